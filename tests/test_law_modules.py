@@ -204,6 +204,73 @@ def test_clearance_null_pass_moves_a_blocked_link_off_the_obstacle(law):
     assert ee < 0.05 * np.linalg.norm(task_moved[-1])                # with the EE (nearly) still
 
 
+def _link_approach(links, th, step, p, m):
+    """mm the closest point of link ``m`` moves toward ``p`` for the joint step ``step`` (exact, not linearised)."""
+    from lce_ctrl.sim.geometry import point_segment_distance
+
+    before = joint_positions(links, th)
+    after = joint_positions(links, th + step)
+    return float(point_segment_distance(p, before[m:m + 1], before[m + 1:m + 2])[0]
+                 - point_segment_distance(p, after[m:m + 1], after[m + 1:m + 2])[0])
+
+
+def _safety_chain(law, lim, th, task, avoid, obstacle):
+    """ClearanceScale, then the joint speed limit and the position clamp (the law's order)."""
+    from lce_ctrl.law.limits.joint_position import JointPositionLimit
+    from lce_ctrl.law.limits.joint_speed import JointSpeedLimit
+
+    def build(ctx):
+        d = lim.apply_split(ctx, ca.DM(task), ca.DM(avoid))
+        d = JointSpeedLimit().apply(ctx, d)
+        return {"out": JointPositionLimit().apply(ctx, d)}
+
+    fn = module_function(law, build)
+    return np.array(fn(inputs(law, th, obstacles=[obstacle]), state_with(law, initialised=1.0))["out"]).ravel()
+
+
+def test_clearance_evade_is_not_scaled_down_by_the_joint_speed_limit(law):
+    """An obstacle moving into link 5 at the margin while the rest of the motion saturates a
+    joint's speed: the speed limit applies before the evade is added, so the link still moves
+    away as fast as the obstacle comes (with speed_first=False the evade is scaled down)."""
+    from lce_ctrl.law.limits.clearance_scale import ClearanceScale
+
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.zeros(7)
+    p = np.array([118 + 88 * 3.5, 25.0])               # 5 mm (the margin) above link 5's middle
+    vel = (0.0, -300.0)                                 # coming down at 300 mm/s: 6 mm per step
+    task = np.zeros(7)
+    task[6] = 0.2                                       # 10 rad/s on the last joint: far over its limit
+    outs = {}
+    for first in (True, False):
+        lim = ClearanceScale(null_first=False, speed_first=first)
+        outs[first] = _safety_chain(law, lim, th, task, np.zeros(7), (p, vel, 20.0))
+    moved_obstacle = 300.0 * law.cfg.dt_s
+    assert _link_approach(links, th, outs[True], p, 4) < -0.9 * moved_obstacle      # keeps ahead of it
+    assert _link_approach(links, th, outs[False], p, 4) > -0.5 * moved_obstacle     # scaled: it is hit
+
+
+def test_clearance_evade_does_not_rely_on_a_joint_at_its_position_limit(law):
+    """Joint 2 at its +150 deg limit: an evade that needs it positive would be clamped away, so
+    the evade uses the other joints (limit_eps_rad < 0 disables that and the clamp undoes it)."""
+    from lce_ctrl.law.limits.clearance_scale import ClearanceScale
+
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, 150.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    joints = joint_positions(links, th)
+    ab = joints[3] - joints[2]
+    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)   # +theta_2 swings link 3 this way
+    p = joints[2] + 0.5 * ab - normal * 25.0                  # 5 mm off link 3 on that side's opposite
+    vel = tuple(150.0 * normal)                                # ... moving in: the link must go +normal
+    outs = {}
+    for eps in (1e-4, -1e9):
+        lim = ClearanceScale(null_first=False, limit_eps_rad=eps)
+        outs[eps] = _safety_chain(law, lim, th, np.zeros(7), np.zeros(7), (p, vel, 20.0))
+    moved_obstacle = 150.0 * law.cfg.dt_s
+    assert outs[1e-4][1] == 0.0                                             # joint 2 left alone
+    assert _link_approach(links, th, outs[1e-4], p, 2) < -0.9 * moved_obstacle
+    assert _link_approach(links, th, outs[-1e9], p, 2) > -0.9 * moved_obstacle
+
+
 def test_nearest_critical_point_matches_brute_force_argmin(law):
     cfg = law.cfg
     av = LCEArmAvoider(cfg.theta2, cfg.d_beta_mm, cfg.point_dls_lambda_mm2, 1.0)

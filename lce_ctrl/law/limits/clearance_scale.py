@@ -35,8 +35,23 @@ N is symmetric positive semi-definite for the DLS inverse, and rho bounds the
 gain when the link cannot leave the obstacle without moving the EE. The
 scaling then still guards every constraint: it credits no negative a_v, so at
 the margin the task still stops for that step while the null-space motion
-moves the link away, and the next step has room (the link slides). Squared distances keep it cheap on
-the DSP: no sqrt and no tanh, one division per obstacle and one per link.
+moves the link away, and the next step has room (the link slides).
+
+Evade (``evade``, after the scaling): an obstacle that moves into a link is
+not fixed by slowing the arm, so each link whose total approach still exceeds
+a_max is moved away by the smallest joint change, dTheta += w_f e / |w_f|^2
+(a velocity damper, one pass). Two rules keep that evade whole, both measured
+on the randomized suite (docs/results.md):
+
+- ``speed_first``: the joint speed limit (same rule as ``JointSpeedLimit``) is
+  applied to the shaped motion before the evade is added, so a fast task or
+  avoidance motion elsewhere on the arm no longer scales the evade down (the
+  later joint speed limit then only acts if the evade alone is too fast);
+- a joint at its position limit (within ``limit_eps_rad``, moving outward or
+  not at all) is left out of w_f: the clamp would undo its share.
+
+Squared distances keep it cheap on the DSP: no sqrt and no tanh, one division
+per obstacle and one per link.
 """
 
 from __future__ import annotations
@@ -51,9 +66,11 @@ class ClearanceScale(NoState):
     name = "clearance_scale"
 
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
-                 null_first: bool = True, null_rel: float = 1e-2) -> None:
+                 null_first: bool = True, null_rel: float = 1e-2,
+                 speed_first: bool = True, limit_eps_rad: float = 1e-4) -> None:
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
         self.null_first, self.null_rel = null_first, null_rel
+        self.speed_first, self.limit_eps = speed_first, limit_eps_rad
 
     def apply_split(self, ctx: StepContext, task: ca.SX, avoid: ca.SX) -> ca.SX:
         vmax = ctx.cfg.ee_speed_max_mm_s * ctx.dt
@@ -106,13 +123,24 @@ class ClearanceScale(NoState):
         ctx.flag("clearance_limited", ca.fmin(s_t, s_v) < 1)
         ctx.diag("clearance_scale", s_t)
         dtheta = s_t * task + s_v * avoid
+        if self.speed_first:
+            # the joint speed limit applies to the shaped motion before the evade is
+            # added, so that it never scales the evade down (safety before the task)
+            ratio = ca.SX(0)
+            for i, qmax in enumerate(ctx.cfg.joint_speed_max_rad_s):
+                ratio = ca.fmax(ratio, ca.fabs(dtheta[i]) * (1.0 / (qmax * ctx.dt)))
+            dtheta = dtheta * (1 / ca.fmax(ratio, 1))
         if self.evade:
             # what scaling cannot fix is an obstacle moving into the arm: move the link
             # away by the smallest joint change (velocity damper, one pass)
+            # a joint at a position limit cannot take part (the clamp would undo it)
+            free = [(ctx.theta[i] + dtheta[i] < hi - self.limit_eps) * (ctx.theta[i] + dtheta[i] > lo + self.limit_eps)
+                    for i, (lo, hi) in enumerate(zip(ctx.cfg.joint_min_rad, ctx.cfg.joint_max_rad))]
             for ob, m, w, rel, allowed, _, a_o in geo:
                 a_all = -ca.dot(w, dtheta[0:m + 1]) + a_o
                 excess = ca.fmax(a_all - allowed, 0) * ob.valid
-                corr = w * (excess / ca.fmax(ca.sumsqr(w), 1e-9))
+                w_free = ca.vertcat(*[w[i] * free[i] for i in range(m + 1)])
+                corr = w_free * (excess / ca.fmax(ca.sumsqr(w_free), 1e-9))
                 dtheta = ca.vertcat(dtheta[0:m + 1] + corr, dtheta[m + 1:])
         return dtheta
 
