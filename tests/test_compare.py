@@ -7,12 +7,14 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from lce_ctrl.compare import cli
 from lce_ctrl.compare.experiments import EXPERIMENTS
 from lce_ctrl.compare.firststep import planner_first_step
 from lce_ctrl.compare.random_suite import random_scene, run_random, summarize
 from lce_ctrl.law.tuning import PAPER_FIRST_STEP
+from lce_ctrl.sim.geometry import joint_positions
 
 
 def test_cli_choices_match_the_experiments():
@@ -74,3 +76,41 @@ def test_random_suite_small_run_is_independent_of_workers():
     assert one["scenes"] == two["scenes"]
     s = summarize(one["scenes"], ("lce", "none"))
     assert set(s) == {"lce", "none"} and 0.0 <= s["lce"]["success_rate"] <= 1.0
+
+
+def test_best_hold_clearance_on_hand_cases(cfg):
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    links = np.array(cfg.link_lengths_mm)
+    lo, hi = np.array(cfg.joint_min_rad), np.array(cfg.joint_max_rad)
+    th = np.radians([40.0, 30.0, -20.0, 40.0, 30.0, -30.0, 20.0])   # EE ~540 mm out
+    tip = joint_positions(links, th)[-1]
+    goal = np.r_[tip, th.sum()]
+    rng = lambda: np.random.default_rng(0)  # noqa: E731
+    assert best_hold_clearance(goal, [], links, lo, hi, rng()) == np.inf               # reachable, nothing in the way
+    assert best_hold_clearance(np.array([900.0, 0.0, 0.0]), [], links, lo, hi, rng()) == -np.inf   # out of reach
+    # an obstacle sitting on the goal: every configuration's last link runs through it
+    on_goal = [(tip[None, :], 20.0)]
+    assert best_hold_clearance(goal, on_goal, links, lo, hi, rng()) == pytest.approx(-20.0)
+    # an obstacle sweeping the whole segment base -> goal at 1/2: the arm must bend around it,
+    # and some configuration does (far less clearance than with a far obstacle)
+    sweep = np.linspace(0.3, 0.6, 20)[:, None] * tip[None, :]
+    around = best_hold_clearance(goal, [(sweep, 15.0)], links, lo, hi, rng())
+    far = best_hold_clearance(goal, [(np.array([[-400.0, -300.0]]), 15.0)], links, lo, hi, rng())
+    assert 0.0 < around < far
+
+
+def test_random_scenes_with_joint_limits_have_a_holdable_goal(cfg):
+    from lce_ctrl.compare.holdable import best_hold_clearance
+    from lce_ctrl.compare.random_suite import DURATION_S, HOLD_CLEARANCE_MM, SAMPLE_DT
+
+    for i in range(6):
+        sc = random_scene(0, i, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
+        ts = np.arange(0.0, DURATION_S + 1e-9, SAMPLE_DT)
+        ts = ts[ts >= max(w[0] for w in sc.object.waypoints)]
+        obs = [(np.array([o.trajectory.at(t)[:2] for t in ts]), o.radius_mm) for o in sc.obstacles]
+        best = best_hold_clearance(np.asarray(sc.object.at(DURATION_S)[:3]), obs, np.array(cfg.link_lengths_mm),
+                                   np.array(cfg.joint_min_rad), np.array(cfg.joint_max_rad),
+                                   np.random.default_rng(1), samples=20000)
+        assert best >= 0.5 * HOLD_CLEARANCE_MM, (i, best)
+        assert "goal hold clearance" in sc.description

@@ -18,7 +18,12 @@ A scene (10 s):
   r + 130 mm .. 560 mm from the base (the first link cannot dodge), at least
   r + 40 mm from the arm at t = 0, and at least r + 60 mm from the object at
   every instant (the goal stays reachable). An obstacle that cannot be placed
-  in 200 tries is dropped (the scene records how many it has).
+  in 200 tries is dropped (the scene records how many it has);
+- the goal must be holdable: some static arm configuration that reaches the
+  object's final pose keeps >= 10 mm from every obstacle over the whole hold
+  window (object stop to the end; ``holdable.best_hold_clearance``). Otherwise
+  every controller must fail the scene, so the obstacle set is drawn again
+  (up to 20 times; the scene's description records the redraws).
 
 Per method: success = converged (|e_pos| < 4 mm and |e_att| < 0.02 rad held
 to the end) and no collision step; collision rate = share of scenes with a
@@ -42,11 +47,16 @@ from tqdm import tqdm
 from ..config import load_controller
 from ..config.scenario import ObstacleSpec, Scenario, Trajectory
 from ..sim.geometry import arm_clearance, joint_positions
+from .holdable import best_hold_clearance
 from .methods import ALL, Method
 
 DEFAULT_METHODS = ("lce", "apf", "lrcm", "cosine", "none")
 DURATION_S = 10.0
 SAMPLE_DT = 0.05
+#: the goal must be holdable: some static configuration clears every obstacle by this much
+HOLD_CLEARANCE_MM = 10.0
+#: obstacle sets drawn at most per scene for that test (the last one is kept regardless)
+HOLD_DRAWS = 20
 
 
 def _ring_point(rng: np.random.Generator, r_lo: float, r_hi: float, a_lo: float, a_hi: float) -> np.ndarray:
@@ -101,10 +111,17 @@ def _obstacle(rng: np.random.Generator, radius: float, across: tuple[np.ndarray,
                       orbit_radius=orbit, period=2 * math.pi * orbit / speed, phase=rng.uniform(0, 2 * math.pi))
 
 
-def random_scene(seed: int, index: int, link_lengths: tuple[float, ...]) -> Scenario:
-    """Scene ``index`` of base seed ``seed`` (reproducible, independent of N and of the worker)."""
+def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
+                 joint_min: tuple[float, ...] | None = None, joint_max: tuple[float, ...] | None = None) -> Scenario:
+    """Scene ``index`` of base seed ``seed`` (reproducible, independent of N and of the worker).
+
+    ``joint_min`` / ``joint_max`` (rad, default +-pi) bound the goal
+    configurations of the holdability test.
+    """
     rng = np.random.default_rng([int(seed), int(index)])
     links = np.asarray(link_lengths, float)
+    lo = np.asarray(joint_min if joint_min is not None else [-math.pi] * len(links), float)
+    hi = np.asarray(joint_max if joint_max is not None else [math.pi] * len(links), float)
     while True:
         theta0 = np.radians(np.r_[rng.uniform(-60, 60), rng.uniform(-35, 35, len(links) - 1)])
         if np.linalg.norm(joint_positions(links, theta0)[-1]) >= 150.0:
@@ -113,25 +130,34 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...]) -> Scen
     ts = np.arange(0.0, DURATION_S + 1e-9, SAMPLE_DT)
     obj_xy = np.array([obj.at(t)[:2] for t in ts])
     joints0 = joint_positions(links, theta0)
-    obstacles = []
-    way = (joints0[-1], np.asarray(obj.at(DURATION_S)[:2], float))
-    for j in range(int(rng.integers(1, 5))):
-        radius = float(rng.uniform(15.0, 25.0))
-        for _try in range(200):
-            traj = _obstacle(rng, radius, way if j == 0 and _try < 100 else None)
-            xy = np.array([traj.at(t)[:2] for t in ts])
-            rbase = np.linalg.norm(xy, axis=1)
-            if rbase.min() < radius + 130.0 or rbase.max() > 560.0 + 1e-6:
-                continue
-            if np.min(np.linalg.norm(xy - obj_xy, axis=1)) < radius + 60.0:
-                continue
-            if arm_clearance(joints0, xy[0], radius) < 40.0:
-                continue
-            obstacles.append(ObstacleSpec(traj, radius))
+    goal = np.asarray(obj.at(DURATION_S)[:3], float)
+    way = (joints0[-1], goal[:2])
+    hold = ts >= max(w[0] for w in obj.waypoints)
+    n_obstacles = int(rng.integers(1, 5))
+    for draw in range(HOLD_DRAWS):
+        obstacles = []
+        for j in range(n_obstacles):
+            radius = float(rng.uniform(15.0, 25.0))
+            for _try in range(200):
+                traj = _obstacle(rng, radius, way if j == 0 and _try < 100 else None)
+                xy = np.array([traj.at(t)[:2] for t in ts])
+                rbase = np.linalg.norm(xy, axis=1)
+                if rbase.min() < radius + 130.0 or rbase.max() > 560.0 + 1e-6:
+                    continue
+                if np.min(np.linalg.norm(xy - obj_xy, axis=1)) < radius + 60.0:
+                    continue
+                if arm_clearance(joints0, xy[0], radius) < 40.0:
+                    continue
+                obstacles.append((ObstacleSpec(traj, radius), xy[hold]))
+                break
+        best = best_hold_clearance(goal, [(xy, spec.radius_mm) for spec, xy in obstacles], links, lo, hi, rng)
+        if best >= HOLD_CLEARANCE_MM:
             break
+    redraws = f", {draw} redraw(s) for holdability" if draw else ""
     return Scenario(name=f"random-{seed}-{index}", source=f"random_scene(seed={seed}, index={index})", paper="",
-                    description="randomized scene", variant_of="", duration_s=DURATION_S,
-                    theta0_rad=tuple(float(v) for v in theta0), object=obj, obstacles=tuple(obstacles),
+                    description=f"randomized scene (goal hold clearance {best:.0f} mm{redraws})", variant_of="",
+                    duration_s=DURATION_S, theta0_rad=tuple(float(v) for v in theta0), object=obj,
+                    obstacles=tuple(spec for spec, _ in obstacles),
                     arm_gains=None, object_stops_at_s=None, tracking_bound_mm=None)
 
 
@@ -153,7 +179,7 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
 
     seed, index = job
     cfg = _WORKER["cfg"]
-    sc = random_scene(seed, index, cfg.link_lengths_mm)
+    sc = random_scene(seed, index, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
     out: dict[str, Any] = {"index": index, "obstacles": len(sc.obstacles), "methods": {}}
     for key, law in _WORKER["laws"].items():
         m = simulate(law, _WORKER["cores"][key], sc, progress=False).metrics
