@@ -30,6 +30,13 @@ from .interfaces import ArmAvoider, EEAvoider, JointLimit, Planner, TaskLimit
 from .layout import Layout, Vector
 from .limits.nonfinite_guard import all_finite, hold_if
 
+#: Options of the step's ``ca.Function``. ``cse``: CasADi's common-subexpression
+#: elimination merges structurally identical SX nodes (same op, same operands), so
+#: every value, in double and in float32, is unchanged, while the instruction list
+#: that the C exporter and the float32 replay walk gets shorter (8264 -> 7713 for
+#: the paper law): fewer statements in ``lce_core.c``, fewer estimated C28x cycles.
+FUNCTION_OPTS: dict[str, object] = {"cse": True}
+
 
 def input_layout(cfg: ControllerConfig) -> Layout:
     s, w = cfg.n_joints, cfg.max_obstacles
@@ -190,10 +197,10 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
     y = ca.vertcat(*[out_parts[f.name] for f in lout])
     assert y.numel() == lout.size and x_next.numel() == lstate.size
     if parameters is None:
-        fun = ca.Function(name, [u, x], [y, x_next], ["inputs", "state"], ["outputs", "next_state"])
+        fun = ca.Function(name, [u, x], [y, x_next], ["inputs", "state"], ["outputs", "next_state"], FUNCTION_OPTS)
     else:
         fun = ca.Function(name, [u, x, parameters], [y, x_next],
-                          ["inputs", "state", "parameters"], ["outputs", "next_state"])
+                          ["inputs", "state", "parameters"], ["outputs", "next_state"], FUNCTION_OPTS)
     return Law(cfg, fun, lin, lstate, lout, modules)
 
 
