@@ -16,9 +16,16 @@ import sys
 import tempfile
 from pathlib import Path
 
-#: host flags: strict C99, float only, no FMA contraction (SPEC 6)
-HOST_CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror",
-               "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
+#: host flags: strict C99, float only, no FMA contraction (SPEC 6).
+#: ``-fno-semantic-interposition``: the exported functions of the shared library
+#: may be inlined within it (otherwise every lce_math call of the unity build
+#: goes through the PLT and nothing is inlined); it changes symbol binding only,
+#: never a float operation, so the results stay bit-exact. ``-Os``: the step is
+#: about 80 KB of straight-line code that runs once per call, so instruction
+#: fetch and decode bound it; smaller code measured ~13 % faster than -O2
+#: (tools/bench_cores.py), with the same bits (no flag here changes float ops).
+HOST_CFLAGS = ("-std=c99", "-Os", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror",
+               "-ffp-contract=off", "-fno-fast-math", "-fno-semantic-interposition", "-fPIC", "-shared")
 
 LIB_NAME = "liblce_core.so" if sys.platform != "darwin" else "liblce_core.dylib"
 
@@ -48,12 +55,22 @@ def _compiler_id(cc: str) -> str:
     return r.stdout.splitlines()[0] if r.stdout else cc
 
 
-def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = ()) -> Path:
-    """Compile ``sources`` (file name -> text; every ``.c`` is compiled) into the cache; its path."""
+def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
+                  units: tuple[str, ...] | None = None) -> Path:
+    """Compile ``sources`` (file name -> text) into the cache; its path.
+
+    ``units``: the ``.c`` files given to the compiler (default: every ``.c``);
+    a unity build passes only the file that includes the others.
+    """
     cc = find_compiler()
     flags = HOST_CFLAGS + tuple(extra_flags)
+    cfiles = sorted(units) if units is not None else sorted(n for n in sources if n.endswith(".c"))
+    missing = [n for n in cfiles if n not in sources]
+    if missing:
+        raise CoreBuildError(f"compilation units {missing} are not among the sources")
     h = hashlib.sha256()
-    for part in (_compiler_id(cc), " ".join(flags), *[f"{k}\0{v}" for k, v in sorted(sources.items())]):
+    for part in (_compiler_id(cc), " ".join(flags), " ".join(cfiles),
+                 *[f"{k}\0{v}" for k, v in sorted(sources.items())]):
         h.update(part.encode())
         h.update(b"\0\0")
     folder = cache_root() / "cores" / h.hexdigest()[:24]
@@ -72,7 +89,6 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = ()) ->
         os.close(fd)
     except OSError as exc:
         raise CoreBuildError(f"cannot write the core build folder {folder}: {exc} (set LCE_CACHE to a writable folder)") from exc
-    cfiles = sorted(n for n in sources if n.endswith(".c"))
     cmd = [cc, *flags, "-o", tmp_lib, *cfiles]
     r = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if r.returncode != 0:

@@ -6,11 +6,21 @@ checked against its manifest: the layout sizes and the config digest the
 library reports must be the manifest's, otherwise :class:`CoreMismatchError`.
 A host-only shim adds a batch entry point (many samples in one call), used by
 the bit-accuracy tests and the benchmark.
+
+The host library is one translation unit (:func:`host_unity_source`): the shim
+includes ``lce_core.c`` and ``lce_math.c``, so the small ``lce_math`` functions
+are inlined into the step, and it defines ``LCE_W(k)`` as a local variable per
+work slot instead of the firmware's static ``lce_w[]`` array, so the compiler
+keeps the slots in registers instead of storing every intermediate. Both only
+change where values live, not one float operation: the result is bit-exact
+with ref32 (tests/test_bitexact.py), and the firmware compiles the same
+``lce_core.c`` with its static array (SPEC 5).
 """
 
 from __future__ import annotations
 
 import ctypes
+import re
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +58,29 @@ void lce_core_step_repeat(uint32_t n, const float *in, const float *state, float
     }
 }
 """
+
+
+#: host-only single translation unit (see the module docstring)
+UNITY_NAME = "lce_core_host_unity.c"
+
+
+def host_unity_source(core_c: str) -> str:
+    """The host unity file for the generated ``lce_core.c`` text ``core_c``.
+
+    Declares one local ``float lce_w_<k>`` per work slot that ``core_c`` uses
+    (``LCE_W(k)``) when ``core_c`` lets a build replace its static work array;
+    sources without the hook are included as they are (static array).
+    """
+    lines = ["/* Host-only unity build of the generated core (lce_ctrl.core.ctypes_core): the",
+             " * work slots are locals, lce_math is inlined; the float operations are unchanged. */"]
+    slots = sorted({int(k) for k in re.findall(r"\bLCE_W\((\d+)\)", core_c)})
+    if slots and "#ifndef LCE_W\n" in core_c:
+        decl = [f"lce_w_{k}" for k in slots]
+        rows = [", ".join(decl[i:i + 12]) for i in range(0, len(decl), 12)]
+        lines += ["#define LCE_W(k) lce_w_##k",
+                  "#define LCE_CORE_WORK_LOCALS float \\\n    " + ", \\\n    ".join(rows) + ";"]
+    lines += ['#include "lce_core.c"', '#include "lce_math.c"', f'#include "{BATCH_SHIM_NAME}"', ""]
+    return "\n".join(lines)
 
 
 class CoreMismatchError(CoreBuildError):
@@ -114,7 +147,8 @@ class CCore:
             raise CoreMismatchError("the manifest's config digest is not the law's config: regenerate the sources")
         srcs = dict(sources)
         srcs[BATCH_SHIM_NAME] = BATCH_SHIM
-        self.library_path = build_library(srcs)
+        srcs[UNITY_NAME] = host_unity_source(srcs["lce_core.c"])
+        self.library_path = build_library(srcs, units=(UNITY_NAME,))
         self.lib = load_library(self.library_path, manifest)
         self._u = np.empty(self.n_in, dtype=F32)
         self._x = np.empty(self.n_state, dtype=F32)
