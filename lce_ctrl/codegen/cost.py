@@ -15,7 +15,8 @@ the figures below for the TMS320F28335 at 150 MHz.
   1 cycle per work-vector operand read and per result written.
 - ``const`` (two MOVIZ/MOVXI 16-bit halves): 2 cycles.
 - ``call`` (LCR + LRETR + argument / result moves + saves): 8 cycles per
-  ``lce_math`` call.
+  ``lce_math`` call. fabs, fmin, fmax and sign are written inline in the
+  generated C (``ops.py``): no call, only their ``OP_COSTS`` primitives.
 
 SPEC 5's FastRTS figures for sqrt / sin / cos / atan2 / exp are listed for
 comparison (``FASTRTS_CYCLES``) but not used: the step calls the project's own
@@ -107,7 +108,8 @@ def cost_table() -> dict:
             "call": "LCR/LRETR + argument and result moves, per lce_math call",
         },
         "instruction_rule": "cycles = op primitives + 1 load per operand + 1 store; "
-                            "lce_math calls add call + the function's fmath32.OP_COSTS primitives",
+                            "lce_math calls add call + the function's fmath32.OP_COSTS primitives; "
+                            "fabs/fmin/fmax/sign are inline in the C: their OP_COSTS primitives, no call",
         "math_function_cycles": {fn: math_function_cycles(fn) + PRIMITIVE_CYCLES["call"] for fn in OP_COSTS},
         "math_function_ops": {fn: dict(v) for fn, v in OP_COSTS.items()},
         "fastrts_cycles_for_comparison": dict(FASTRTS_CYCLES),

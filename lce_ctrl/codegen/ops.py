@@ -17,6 +17,14 @@ true; comparisons and logic produce exactly 0.0f / 1.0f.
 ``primitives``: the primitive operations of the op itself at the top level
 (operand loads and the result store are added by ``cost.py``); a math call adds
 ``call`` plus that function's ``fmath32.OP_COSTS``.
+
+The four cheapest math functions (fabs, fmin, fmax, sign: one or two compares
+and selects) are written inline in the C statement instead of calling
+``lce_<name>f``: the expression is that function's body from ``lce_math.c``,
+the same compares and selects in the same order (so the bits are the same),
+without the call. Their cost is then ``OP_COSTS`` without ``call``. An
+operand macro such as ``LCE_W(k)`` appears more than once in the expression;
+it is a plain read of a work slot (the compiler loads it once).
 """
 
 from __future__ import annotations
@@ -44,8 +52,11 @@ def _cmp(name: str, casadi: str, sym: str) -> OpSpec:
                   primitives={"cmp": 1, "select": 1})
 
 
-def _math(name: str, casadi: str, arity: int, scalar: str | None = None) -> OpSpec:
+def _math(name: str, casadi: str, arity: int, scalar: str | None = None, c_inline: str | None = None) -> OpSpec:
+    """A math op: a call of ``lce_<name>f``, or ``c_inline`` (the function's body, no call)."""
     args = "{a}" if arity == 1 else "{a}, {b}"
+    if c_inline is not None:
+        return OpSpec(name, casadi, arity, c_inline, f"{name}({args})", scalar, math=name)
     return OpSpec(name, casadi, arity, f"lce_{name}f({args})", f"{name}({args})", scalar,
                   math=name, primitives={"call": 1})
 
@@ -72,11 +83,15 @@ _SPECS = [
            "ONE if ({a} or {b}) else ZERO", primitives={"cmp": 2, "select": 1}),
     OpSpec("if_else_zero", "OP_IF_ELSE_ZERO", 2, "{a} ? {b} : 0.0f", "where({a}, {b}, ZERO)",
            "{b} if {a} else ZERO", primitives={"cmp": 1, "select": 1}),
-    # Cheap lce_math functions: the scalar replay inlines the exact fmath32 sequence.
-    _math("fabs", "OP_FABS", 1, "(ZERO - {a}) if {a} <= ZERO else {a}"),
-    _math("fmin", "OP_FMIN", 2, "(({a} if {a} < {b} else {b}) if {b} >= {b} else {a})"),
-    _math("fmax", "OP_FMAX", 2, "(({a} if {a} > {b} else {b}) if {b} >= {b} else {a})"),
-    _math("sign", "OP_SIGN", 1, "(ONE if {a} > ZERO else (MONE if {a} < ZERO else {a}))"),
+    # Cheap lce_math functions, inline in C too (the bodies of lce_fabsf/fminf/fmaxf/signf).
+    _math("fabs", "OP_FABS", 1, "(ZERO - {a}) if {a} <= ZERO else {a}",
+          "({a} <= 0.0f) ? (0.0f - {a}) : {a}"),
+    _math("fmin", "OP_FMIN", 2, "(({a} if {a} < {b} else {b}) if {b} >= {b} else {a})",
+          "({b} >= {b}) ? (({a} < {b}) ? {a} : {b}) : {a}"),
+    _math("fmax", "OP_FMAX", 2, "(({a} if {a} > {b} else {b}) if {b} >= {b} else {a})",
+          "({b} >= {b}) ? (({a} > {b}) ? {a} : {b}) : {a}"),
+    _math("sign", "OP_SIGN", 1, "(ONE if {a} > ZERO else (MONE if {a} < ZERO else {a}))",
+          "({a} > 0.0f) ? 1.0f : (({a} < 0.0f) ? -1.0f : {a})"),
     _math("floor", "OP_FLOOR", 1),
     _math("sqrt", "OP_SQRT", 1),
     _math("sin", "OP_SIN", 1),
