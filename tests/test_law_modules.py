@@ -300,3 +300,56 @@ def test_nearest_critical_point_matches_brute_force_argmin(law):
         d2, p, link = f(inputs(law, th), o)
         assert np.isclose(float(d2), np.sum((best[0] - o) ** 2), rtol=1e-9, atol=1e-6)
         assert int(float(link)) == best[1] and np.allclose(np.array(p).ravel(), best[0])
+
+
+def test_loop_winding_is_two_pi_inside_the_arm_and_zero_outside(law):
+    th = np.radians([90.0, -60.0, -60.0, -60.0, -60.0, -30.0, 0.0])   # curled clockwise around a point
+    joints = joint_positions(np.array(law.cfg.link_lengths_mm), th)
+    inside = joints[:-1].mean(axis=0)                                   # within the arm + chord polygon
+    from matplotlib.path import Path as Polygon
+    assert Polygon(np.vstack([joints, joints[:1]])).contains_point(inside)
+    for point, expected in ((inside, -2 * np.pi), (np.array([-400.0, -400.0]), 0.0)):
+        fn = module_function(law, lambda ctx, p=point: {"w": LCEEndEffectorAvoider.loop_winding(ctx, ca.DM(p))})
+        w = fn(inputs(law, th), state_with(law, initialised=1.0))["w"][0]
+        assert np.isclose(w, expected, atol=1e-9)
+
+
+def test_ee_avoider_unwinds_an_obstacle_inside_the_arm(law):
+    """Arm curled clockwise around an obstacle (winding -2 pi): eq (23) would circle on toward the
+    object; with ``unwind`` the side is the unwrapping one, sign(winding) = -1."""
+    th = np.radians([90.0, -60.0, -60.0, -60.0, -60.0, -30.0, 0.0])
+    links = np.array(law.cfg.link_lengths_mm)
+    joints = joint_positions(links, th)
+    ee = joints[-1]
+    obs = joints[:-1].mean(axis=0)
+    t_obs = obs - ee
+    ccw_of_obs = np.array([-t_obs[1], t_obs[0]])
+    obj = obs + 1.2 * np.linalg.norm(t_obs) * ccw_of_obs / np.linalg.norm(ccw_of_obs)   # object on side +1
+    u = inputs(law, th, obj=(obj[0], obj[1], 0.0), obstacles=[(obs, (0, 0), 15.0)])
+    x = state_with(law, initialised=1.0, ee_cross_prev=0.0, ee_rng=100.0)
+    sides = {}
+    for unwind in (False, True):
+        c = dataclasses.replace(law.cfg, ee_unwind=unwind)
+        lw = build_step(c, paper_modules(c))
+        av = LCEEndEffectorAvoider(0.6, 40.0, 0.1, 12345)
+        fn = module_function(lw, lambda ctx: {"e": av.target_error(ctx)})
+        sides[unwind] = fn(u, x)["state:ee_cross_prev"][0]
+    assert sides[False] == 1.0 and sides[True] == -1.0
+
+
+def test_clearance_margin_grows_with_the_obstacle_speed(law):
+    """20 mm above link 5, the task swinging the arm toward it: a static obstacle lets the link
+    come closer (slowed, margin 5 mm); one passing at 300 mm/s (along the link, so it does not
+    approach by itself) has a 5 + 0.1 * 300 = 35 mm margin, so the link is kept from it."""
+    from lce_ctrl.law.limits.clearance_scale import ClearanceScale
+
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.zeros(7)
+    task = np.zeros(7)
+    task[0] = 0.002                                   # ~0.9 mm per step at link 5, toward +y
+    p = np.array([118 + 88 * 3.5, 40.0])              # surface 20 mm above link 5 (radius 20)
+    lim = ClearanceScale(null_first=False)
+    static = _safety_chain(law, lim, th, task, np.zeros(7), (p, (0.0, 0.0), 20.0))
+    passing = _safety_chain(law, lim, th, task, np.zeros(7), (p, (300.0, 0.0), 20.0))
+    assert 0.0 < _link_approach(links, th, static, p, 4)
+    assert _link_approach(links, th, passing, p, 4) <= 1e-9

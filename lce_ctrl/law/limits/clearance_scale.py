@@ -17,6 +17,10 @@ the margin to full speed at the guard distance (no limit beyond it),
     a_max = v_max dT (r + d_g) max(q - (r + d_m)^2, 0) / ((r + d_g)^2 - (r + d_m)^2)
 
 (d_m = 5 mm, d_g = 25 mm; at the guard distance this is v_max dT in mm per step).
+Both grow by ``margin_time_s`` (0.1 s) of the obstacle's own speed, d_m + 0.1 |c_dot|
+(up to 45 mm at 0.4 m/s): a step in which the evade falls short then costs
+part of the margin, not a contact (an obstacle moves up to 8 mm per step). Static
+obstacles (fig8-fig11) keep 5 mm; one sqrt per obstacle.
 The task is scaled by s_t = min over a_t > 0 of clip((a_max - max(a_v, 0)) / a_t, 0, 1),
 the avoidance part by s_v = min over a_v > a_max of clip(a_max / a_v, 0, 1).
 All constraints are met at once (first order), and scaling only slows the
@@ -67,10 +71,11 @@ class ClearanceScale(NoState):
 
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
                  null_first: bool = True, null_rel: float = 1e-2,
-                 speed_first: bool = True, limit_eps_rad: float = 1e-4) -> None:
+                 speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1) -> None:
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
         self.null_first, self.null_rel = null_first, null_rel
         self.speed_first, self.limit_eps = speed_first, limit_eps_rad
+        self.margin_time = margin_time_s
 
     def apply_split(self, ctx: StepContext, task: ca.SX, avoid: ca.SX) -> ca.SX:
         vmax = ctx.cfg.ee_speed_max_mm_s * ctx.dt
@@ -81,9 +86,11 @@ class ClearanceScale(NoState):
             # w_i = perp(p - p_i) . (p - c) = (c - p_i) x (p - c): the joint-to-centre
             # vectors are shared by every link of this obstacle
             to_centre = [ob.pos - ctx.pts[i] for i in range(ctx.cfg.n_joints)]
-            q_m = (ob.radius + self.margin) ** 2
-            q_g = (ob.radius + self.guard) ** 2
-            ramp = vmax * (ob.radius + self.guard) / (q_g - q_m)
+            # both distances grow with the obstacle's own speed (margin_time_s of its motion)
+            extra = self.margin_time * ca.sqrt(ca.sumsqr(ob.vel)) if self.margin_time else 0.0
+            q_m = (ob.radius + self.margin + extra) ** 2
+            q_g = (ob.radius + self.guard + extra) ** 2
+            ramp = vmax * (ob.radius + self.guard + extra) / (q_g - q_m)
             for m, length in enumerate(ctx.cfg.link_lengths_mm):
                 a, b = ctx.pts[m], ctx.pts[m + 1]
                 ab = b - a
@@ -129,7 +136,10 @@ class ClearanceScale(NoState):
             ratio = ca.SX(0)
             for i, qmax in enumerate(ctx.cfg.joint_speed_max_rad_s):
                 ratio = ca.fmax(ratio, ca.fabs(dtheta[i]) * (1.0 / (qmax * ctx.dt)))
-            dtheta = dtheta * (1 / ca.fmax(ratio, 1))
+            pre_scale = 1 / ca.fmax(ratio, 1)
+            dtheta = dtheta * pre_scale
+            ctx.flag("joint_speed_limited", ratio > 1)
+            ctx.scratch["speed_scale_before_evade"] = pre_scale
         if self.evade:
             # what scaling cannot fix is an obstacle moving into the arm: move the link
             # away by the smallest joint change (velocity damper, one pass)

@@ -1,4 +1,8 @@
-"""Joint velocity limit that keeps the direction: dTheta *= 1 / max(1, max_i |dTheta_i| / (qdot_max_i dT))."""
+"""Joint velocity limit that keeps the direction: dTheta *= 1 / max(1, max_i |dTheta_i| / (qdot_max_i dT)).
+
+The reported ``speed_scale`` includes a scaling the clearance limit applied before its
+evade (``ClearanceScale.speed_first``), so it stays the total scale of the shaped motion.
+"""
 
 from __future__ import annotations
 
@@ -17,5 +21,6 @@ class JointSpeedLimit(NoState):
             ratio = ca.fmax(ratio, ca.fabs(dtheta[i]) * (1.0 / (vmax * ctx.dt)))
         over = ratio > 1
         ctx.flag("joint_speed_limited", over)
-        ctx.diag("speed_scale", 1 / ca.fmax(ratio, 1))
+        # a limit earlier in the chain (ClearanceScale.speed_first) may have scaled already
+        ctx.diag("speed_scale", ctx.scratch.get("speed_scale_before_evade", 1) / ca.fmax(ratio, 1))
         return dtheta * (1 / ca.fmax(ratio, 1))
