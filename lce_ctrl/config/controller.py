@@ -75,6 +75,9 @@ EE_AVOID_KEYS = {
                          "when an arm wrapping the obstacle cannot reach the object"),
     "wrap_slack_mm": Key("float", default=0.0,
                          doc="added to the arm length in the wrap test (> 0: the shadow acts less often)"),
+    "unwind": Key("bool", default=True,
+                  doc="when the arm and its base-EE chord enclose the nearest obstacle, circle it the "
+                      "way that unwraps the arm"),
 }
 
 ARM_AVOID_KEYS = {
@@ -130,6 +133,7 @@ class ControllerConfig:
     seed: int
     ee_arm_aware: bool
     ee_wrap_slack_mm: float
+    ee_unwind: bool
     theta2: float
     d_beta_mm: float
     arm_gains: tuple[float, ...]
@@ -212,6 +216,7 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
         seed=ee["seed"],
         ee_arm_aware=ee["arm_aware"],
         ee_wrap_slack_mm=ee["wrap_slack_mm"],
+        ee_unwind=ee["unwind"],
         theta2=arm["theta2"],
         d_beta_mm=arm["d_beta_mm"],
         arm_gains=tuple(gains),

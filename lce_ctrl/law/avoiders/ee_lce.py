@@ -52,6 +52,16 @@ the whole arm then passes between the obstacle and the base. This is what lets
 fig9 (the paper's numbers under our FK) reach the object; elsewhere (fig10,
 fig11, fig12) the wrap test keeps it off.
 
+Unwinding (our addition, ``unwind``): with the arm closed into a loop by the
+chord from the EE back to the base, an obstacle inside that loop (winding
+angle +-2 pi, the sum over the loop's segments of the angle each subtends at
+the obstacle's centre) is one the arm has wrapped, most often by circling a
+moving obstacle. Circling on would wrap it further, and the obstacle, moving,
+pushes against the inside of the arm; so the EE then circles the other way,
+the way that unwraps the arm (8 atan2 per step, nearest obstacle only). On the
+randomized suite this turned most "obstacle inside the arm" collisions into
+successes (docs/results.md); fig8-fig12 are unchanged by it.
+
 Attitude during avoidance (eq 24): the target frame's x axis is u_c (the EE
 faces its direction of motion). To avoid chatter at the switch the error is
 a blend by f, e_att = f e(u_obj) + (1 - f) e(u_c), which equals eq (24)'s
@@ -59,6 +69,8 @@ a blend by f, e_att = f e(u_obj) + (1 - f) e(u_c), which equals eq (24)'s
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 
@@ -101,9 +113,9 @@ class LCEEndEffectorAvoider:
         layout.add("ee_rng", 1, "1", "state of the rho generator (23-e)")
         layout.add("ee_pos_prev", 2, "mm", "EE position of the previous step (Remark 2)")
 
-    def nearest(self, ctx: StepContext) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    def nearest(self, ctx: StepContext) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
         """Nearest valid obstacle or obstacle shadow: (surface distance, point the EE avoids,
-        obstacle velocity, forced side (0 = choose by eq 23))."""
+        obstacle velocity, forced side (0 = choose by eq 23), obstacle centre)."""
         keys, payloads = [], []
         arm_aware = ctx.cfg.ee_arm_aware
         reach = float(sum(ctx.cfg.link_lengths_mm))
@@ -130,12 +142,23 @@ class LCEEndEffectorAvoider:
                 forced = active * ca.sign(side_obj)
             surface = norm2(ctx.x_ee - avoid) - ob.radius
             keys.append(ca.if_else(ob.valid > 0.5, surface, FAR_MM))
-            payloads.append(ca.vertcat(avoid, ob.vel, forced))
+            payloads.append(ca.vertcat(avoid, ob.vel, forced, ob.pos))
         d, best = select_min(keys, payloads)
-        return d, best[0:2], best[2:4], best[4]
+        return d, best[0:2], best[2:4], best[4], best[5:7]
+
+    @staticmethod
+    def loop_winding(ctx: StepContext, centre: ca.SX) -> ca.SX:
+        """Angle (rad) the closed loop base -> joints -> EE -> base turns around ``centre``:
+        +-2 pi when the arm and its base-EE chord enclose the point, 0 otherwise."""
+        pts = list(ctx.pts) + [ctx.pts[0]]
+        total = ca.SX(0)
+        for a, b in zip(pts[:-1], pts[1:]):
+            ra, rb = a - centre, b - centre
+            total = total + ca.atan2(ra[0] * rb[1] - ra[1] * rb[0], ca.dot(ra, rb))
+        return total
 
     def target_error(self, ctx: StepContext) -> ca.SX:
-        d, obs_pos, obs_vel, forced = self.nearest(ctx)
+        d, obs_pos, obs_vel, forced, centre = self.nearest(ctx)
         f = s_function(d, self.theta1, self.d0)  # eq (19)
         t_obs = obs_pos - ctx.x_ee
         t_obj = ctx.obj_pos - ctx.x_ee
@@ -154,6 +177,12 @@ class LCEEndEffectorAvoider:
         not3 = 1 - ca.fabs(b_side)
         c_eff = phi1 + not1 * phi2 + not1 * not2 * (b_side + not3 * rho_from(r))  # eq (23-a, d, e)
         side = ca.if_else(ca.fabs(forced) > 0.5, forced, ca.sign(c_eff))
+        if ctx.cfg.ee_unwind:
+            # the arm and its base-EE chord enclose the obstacle (winding +-2 pi): circle it
+            # clockwise for +2 pi (u_c = +perp(u_obs) turns the EE clockwise about it), i.e.
+            # the way that unwraps the arm, whatever side eq (23) or the shadow would pick
+            wind = self.loop_winding(ctx, centre)
+            side = ca.if_else(ca.fabs(wind) > math.pi, ca.sign(wind), side)
         u_obs = safe_unit(t_obs)
         u_c = side * perp(u_obs)  # eq (23): perpendicular to T_obs, toward the object
         e_obj = planar_attitude_error(ctx.u_ee, ctx.u_obj)
