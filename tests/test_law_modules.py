@@ -353,3 +353,25 @@ def test_clearance_margin_grows_with_the_obstacle_speed(law):
     passing = _safety_chain(law, lim, th, task, np.zeros(7), (p, (300.0, 0.0), 20.0))
     assert 0.0 < _link_approach(links, th, static, p, 4)
     assert _link_approach(links, th, passing, p, 4) <= 1e-9
+
+
+def test_clearance_evade_clears_both_links_of_an_elbow_corner(law):
+    """An obstacle moving into the inner corner of an elbow (links 3 and 4 at 90 deg) at
+    300 mm/s, inside both links' margins: after the step (obstacle moved too) neither link
+    is closer to it (this symmetric case holds in either evade order; the order's effect is
+    measured on the randomized suite)."""
+    from lce_ctrl.law.limits.clearance_scale import ClearanceScale
+    from lce_ctrl.sim.geometry import point_segment_distance
+
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0])
+    joints = joint_positions(links, th)
+    for heading in (-30.0, -45.0, -60.0):                    # into the corner, (+x, -y)
+        p = joints[3] + np.array([-32.0, 32.0])              # 17 mm from both links
+        vel = 300.0 * np.array([np.cos(np.radians(heading)), np.sin(np.radians(heading))])
+        out = _safety_chain(law, ClearanceScale(null_first=False), th, np.zeros(7), np.zeros(7), (p, vel, 15.0))
+        after = joint_positions(links, th + out)
+        p2 = p + vel * law.cfg.dt_s
+        before_d = point_segment_distance(p, joints[2:4], joints[3:5])
+        after_d = point_segment_distance(p2, after[2:4], after[3:5])
+        assert np.all(after_d >= before_d - 0.05), (heading, before_d, after_d)

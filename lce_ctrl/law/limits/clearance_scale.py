@@ -44,8 +44,8 @@ moves the link away, and the next step has room (the link slides).
 Evade (``evade``, after the scaling): an obstacle that moves into a link is
 not fixed by slowing the arm, so each link whose total approach still exceeds
 a_max is moved away by the smallest joint change, dTheta += w_f e / |w_f|^2
-(a velocity damper, one pass). Two rules keep that evade whole, both measured
-on the randomized suite (docs/results.md):
+(a velocity damper, one pass, links from the EE toward the base). Two rules
+keep that evade whole, both measured on the randomized suite (docs/results.md):
 
 - ``speed_first``: the joint speed limit (same rule as ``JointSpeedLimit``) is
   applied to the shaped motion before the evade is added, so a fast task or
@@ -146,7 +146,11 @@ class ClearanceScale(NoState):
             # a joint at a position limit cannot take part (the clamp would undo it)
             free = [(ctx.theta[i] + dtheta[i] < hi - self.limit_eps) * (ctx.theta[i] + dtheta[i] > lo + self.limit_eps)
                     for i, (lo, hi) in enumerate(zip(ctx.cfg.joint_min_rad, ctx.cfg.joint_max_rad))]
-            for ob, m, w, rel, allowed, _, a_o in geo:
+            # from the EE's link toward the base (and the last slot first): a proximal link's
+            # correction carries the distal links along rigidly, while a distal link's uses
+            # the proximal joints too and would undo the proximal one (an obstacle in an
+            # elbow's inner corner); measured: +3 points on the randomized suite
+            for ob, m, w, rel, allowed, _, a_o in reversed(geo):
                 a_all = -ca.dot(w, dtheta[0:m + 1]) + a_o
                 excess = ca.fmax(a_all - allowed, 0) * ob.valid
                 w_free = ca.vertcat(*[w[i] * free[i] for i in range(m + 1)])
