@@ -375,3 +375,20 @@ def test_clearance_evade_clears_both_links_of_an_elbow_corner(law):
         before_d = point_segment_distance(p, joints[2:4], joints[3:5])
         after_d = point_segment_distance(p2, after[2:4], after[3:5])
         assert np.all(after_d >= before_d - 0.05), (heading, before_d, after_d)
+
+
+def test_joint_limit_margin_pulls_back_inside_the_band_only(law):
+    from lce_ctrl.law.limits.joint_limit_margin import BAND_RAD, GAIN_PER_STEP, joint_limit_margin
+
+    hi, lo = law.cfg.joint_max_rad, law.cfg.joint_min_rad
+    th = np.radians([0.0, 140.0, -145.0, 10.0, 129.9, 0.0, 0.0])    # j2, j3 inside the band, j5 just outside
+    fn = module_function(law, lambda ctx: {"z": joint_limit_margin(ctx),
+                                           "nz": joint_limit_margin(ctx) - ctx.jac_pinv @ (ctx.jac @ joint_limit_margin(ctx)),
+                                           "j": ctx.jac})
+    out = fn(inputs(law, th), state_with(law, initialised=1.0))
+    expected = np.zeros(7)
+    expected[1] = -GAIN_PER_STEP * (th[1] - (hi[1] - BAND_RAD))
+    expected[2] = GAIN_PER_STEP * ((lo[2] + BAND_RAD) - th[2])
+    assert np.allclose(out["z"], expected, atol=1e-12) and expected[1] < 0 < expected[2]
+    jac = out["j"].reshape(3, 7)
+    assert np.linalg.norm(jac @ out["nz"]) < 0.05 * np.linalg.norm(jac @ out["z"])   # projected: the EE hardly moves

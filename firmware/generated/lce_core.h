@@ -20,12 +20,12 @@
 extern "C" {
 #endif
 
-#define LCE_CORE_CONFIG_DIGEST "51990aa14f224798a954ff7081ed65041d2be218e86f9ba339eb7055b0b8c8d3"
+#define LCE_CORE_CONFIG_DIGEST "e69730b7a33de2cd10ace9cad8055e8ac5bbf1465177e62897e835654c54fd5a"
 #define LCE_CORE_N_INPUTS 42
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
 #define LCE_CORE_N_WORK 421
-#define LCE_CORE_N_INSTRUCTIONS 8022L
+#define LCE_CORE_N_INSTRUCTIONS 8081L
 
 /* inputs layout */
 #define LCE_CORE_IN_THETA_MEAS_OFFSET 0  /* [rad] measured joint angles (CAN feedback) */

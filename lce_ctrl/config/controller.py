@@ -47,6 +47,9 @@ CONTROL_KEYS = {
     "attitude_weight_mm_per_rad": Key("float", default=100.0, low=0.0, strict=True),
     "max_obstacles": Key("int", default=4, low=1, high=16),
     "feedforward": Key("bool", default=True),
+    "joint_limit_margin": Key("bool", default=True,
+                              doc="joints within 20 deg of a position limit drift back in the task's "
+                                  "null space (the EE does not move)"),
 }
 
 NEURON_KEYS = {
@@ -126,6 +129,7 @@ class ControllerConfig:
     attitude_weight_mm_per_rad: float
     max_obstacles: int
     feedforward: bool
+    joint_limit_margin: bool
     neuron: NeuronParams
     theta1: float
     d0_mm: float
@@ -209,6 +213,7 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
         attitude_weight_mm_per_rad=control["attitude_weight_mm_per_rad"],
         max_obstacles=w,
         feedforward=control["feedforward"],
+        joint_limit_margin=control["joint_limit_margin"],
         neuron=NeuronParams(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in neuron.items()}),
         theta1=ee["theta1"],
         d0_mm=ee["d0_mm"],

@@ -5,6 +5,7 @@
     dX       = task limits(avoider.shape(dX))         (eq 17-23, 0.7 m/s)
     dT_task  = J* dX                                  (eq 1, 3)
     z        = arm_avoider.null_motion(dT_task)       (eq 26-35)
+               + joint_limit_margin()                 (ours: joints near a limit drift back)
     dTheta   = dT_task + z - J* (J z)                 (eq 25)
     dTheta   = joint limits(dTheta)
     Theta_d  = Theta + dTheta                         (eq 5)
@@ -28,6 +29,7 @@ from ..model.chain import PlanarChain
 from .context import FAULT_BITS, StepContext, declare_base_state
 from .interfaces import ArmAvoider, EEAvoider, JointLimit, Planner, TaskLimit
 from .layout import Layout, Vector
+from .limits.joint_limit_margin import joint_limit_margin
 from .limits.nonfinite_guard import all_finite, hold_if
 
 #: Options of the step's ``ca.Function``. ``cse``: CasADi's common-subexpression
@@ -127,6 +129,8 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
         dx = lim.apply(ctx, dx)
     dtheta_task = ctx.jac_pinv @ dx
     z = modules.arm_avoider.null_motion(ctx, dtheta_task)
+    if cfg.joint_limit_margin:
+        z = z + joint_limit_margin(ctx)
     null = z - ctx.jac_pinv @ (ctx.jac @ z)
     dtheta = dtheta_task + null
     for jl in modules.joint_limits:
