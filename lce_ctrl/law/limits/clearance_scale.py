@@ -54,6 +54,12 @@ keep that evade whole, both measured on the randomized suite (docs/results.md):
 - a joint at its position limit (within ``limit_eps_rad``, moving outward or
   not at all) is left out of w_f: the clamp would undo its share.
 
+``position_first``: before anything else, the share of (t + v) that the joint
+position clamp would cut is cut from t, so every constraint above is checked
+on the motion the arm will make (otherwise a clamped joint can bend an
+approved step into an obstacle: measured, it turns such collisions into
+stalls).
+
 Squared distances keep it cheap on the DSP: no sqrt and no tanh, one division
 per obstacle and one per link.
 """
@@ -71,14 +77,23 @@ class ClearanceScale(NoState):
 
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
                  null_first: bool = True, null_rel: float = 1e-2,
-                 speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1) -> None:
+                 speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1,
+                 position_first: bool = True) -> None:
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
         self.null_first, self.null_rel = null_first, null_rel
         self.speed_first, self.limit_eps = speed_first, limit_eps_rad
-        self.margin_time = margin_time_s
+        self.margin_time, self.position_first = margin_time_s, position_first
 
     def apply_split(self, ctx: StepContext, task: ca.SX, avoid: ca.SX) -> ca.SX:
         vmax = ctx.cfg.ee_speed_max_mm_s * ctx.dt
+        if self.position_first:
+            # the position clamp comes later in the chain; what it would cut is cut here
+            # (from the task part), so the constraints below are checked on the motion the
+            # arm will make and not on a step a joint limit then bends into an obstacle
+            total = task + avoid
+            lo = ca.DM(list(ctx.cfg.joint_min_rad))
+            hi = ca.DM(list(ctx.cfg.joint_max_rad))
+            task = task + (ca.fmin(ca.fmax(ctx.theta + total, lo), hi) - ctx.theta - total)
         s_t, s_v = ca.SX(1), ca.SX(1)
         geo = []
         n_j = ctx.cfg.n_joints
