@@ -73,6 +73,32 @@ WHY: dict[str, list[str]] = {
 }
 
 
+
+#: What the randomized suite taught us (measured on these 200 scenes; static text: update it
+#: when the law changes). Success rates in percent, LCE / APF / no avoidance.
+RANDOM_NOTES = [
+    "What moved the success rate (same 200 scenes unless noted; LCE / APF / no avoidance):",
+    "",
+    "| change | LCE | APF | none |",
+    "|---|---|---|---|",
+    "| before (old scene rules) | 65.0 | 68.5 | 69.5 |",
+    "| scenes: the goal must be holdable (9 of 200 scenes redrawn); clearance evade no longer "
+    "scaled down by the joint speed limit, and not relying on joints at a limit | 71.5 | 74.0 | 73.0 |",
+    "| clearance margin and guard grow by 0.1 s of the obstacle's speed; LCE EE unwinds an "
+    "obstacle the arm has wrapped | 77.5 | 76.5 | 74.5 |",
+    "| evade order from the EE's link toward the base | 80.5 | - | 74.0 |",
+    "| null-space joint-limit margin (20 deg band) | 83.0 | 75.5 | 76.5 |",
+    "| constraints checked after the position clamp (collisions become stalls) | 82.5 | 75.0 | 76.5 |",
+    "",
+    "Where LCE still fails (35 of 200): 26 collisions and 9 stalls. At the first contact of the 26, "
+    "15 have the obstacle inside the loop the arm and its base-EE chord close (the arm is hooked "
+    "around a patrolling obstacle that sweeps back into it), 12 have two obstacles within 30 mm of "
+    "the arm (a squeeze). The stalls are the arm against a joint limit or waiting for a patrol that "
+    "keeps crossing the last stretch to the object. These are the limits of a reactive, one-step "
+    "law against obstacles that reverse instantly at 0.4 m/s; a planner that times the crossing "
+    "would be the next step. The 90% bar is not reached.",
+]
+
 def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 0, workers: int | None = None,
             progress: bool = True) -> str:
     t0 = time.perf_counter()
@@ -120,6 +146,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         lines += [f"LCE succeeds in {100 * s['lce']['success_rate']:.1f}% of the scenes, APF in "
                   f"{100 * s['apf']['success_rate']:.1f}% (issue 6 asks for LCE >= 90% and above APF); "
                   f"no avoidance: {100 * s['none']['success_rate']:.1f}%." if "none" in s else "", ""]
+    lines += RANDOM_NOTES + [""]
     lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted (counting "
               "issue 6's zero-collision bar as a claim).", ""]
     return "\n".join(lines) + "\n"
