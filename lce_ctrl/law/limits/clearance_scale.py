@@ -70,6 +70,7 @@ import casadi as ca
 
 from ..context import StepContext
 from ..interfaces import NoState
+from .joint_speed import speed_ratio
 
 
 class ClearanceScale(NoState):
@@ -148,9 +149,7 @@ class ClearanceScale(NoState):
         if self.speed_first:
             # the joint speed limit applies to the shaped motion before the evade is
             # added, so that it never scales the evade down (safety before the task)
-            ratio = ca.SX(0)
-            for i, qmax in enumerate(ctx.cfg.joint_speed_max_rad_s):
-                ratio = ca.fmax(ratio, ca.fabs(dtheta[i]) * (1.0 / (qmax * ctx.dt)))
+            ratio = speed_ratio(ctx, dtheta)
             pre_scale = 1 / ca.fmax(ratio, 1)
             dtheta = dtheta * pre_scale
             ctx.flag("joint_speed_limited", ratio > 1)
