@@ -76,6 +76,8 @@ def test_random_suite_small_run_is_independent_of_workers():
     assert one["scenes"] == two["scenes"]
     s = summarize(one["scenes"], ("lce", "none"))
     assert set(s) == {"lce", "none"} and 0.0 <= s["lce"]["success_rate"] <= 1.0
+    for k in ("lce", "none"):   # held to the end implies reached once
+        assert s[k]["success_rate"] <= s[k]["reached_no_collision_rate"] <= 1.0
 
 
 def test_best_hold_clearance_on_hand_cases(cfg):

@@ -80,6 +80,8 @@ def test_run_command_writes_a_complete_run_folder(tmp_path):
                 "max_joint_speed_rad_s", "max_joint_accel_rad_s2", "nonfinite"):
         assert key in m
     assert m["scenario"] == "fig8" and m["steps"] == 700
+    # fig8 has no obstacle and the object is static: reached once = reached for good
+    assert m["t_first_reach_s"] is not None and m["t_first_reach_s"] <= m["t_converge_s"]
     lines = (out / "states.csv").read_text().splitlines()
     assert len(lines) == 701 and lines[0].startswith("t_s,theta1_rad")
     for png in ("errors.png", "path.png", "joints.png"):

@@ -27,8 +27,10 @@ A scene (10 s):
 
 Per method: success = converged (|e_pos| < 4 mm and |e_att| < 0.02 rad held
 to the end) and no collision step; collision rate = share of scenes with a
-collision; median convergence time over the converged scenes; median of the
-scenes' minimum clearance. Workers build each method's law once.
+collision; "reached once, no collision" = the EE was within both tolerances
+at some step (it may have lost the object again) and no collision, the
+literal reading of the issue's "reached"; median convergence time over the
+converged scenes; median of the scenes' minimum clearance. Workers build each method's law once.
 """
 
 from __future__ import annotations
@@ -185,6 +187,7 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
         m = simulate(law, _WORKER["cores"][key], sc, progress=False).metrics
         out["methods"][key] = {"converged": bool(m["converged"]), "t_converge_s": m["t_converge_s"],
                                "collisions": int(m["collisions"]), "min_clearance_mm": m["min_clearance_mm"],
+                               "reached": m["t_first_reach_s"] is not None,
                                "success": bool(m["converged"]) and int(m["collisions"]) == 0}
     return out
 
@@ -201,6 +204,8 @@ def summarize(scenes: list[dict[str, Any]], method_keys: tuple[str, ...]) -> dic
             "success_rate": sum(r["success"] for r in rows) / n if n else None,
             "collision_rate": sum(r["collisions"] > 0 for r in rows) / n if n else None,
             "converged_rate": len(conv) / n if n else None,
+            "reached_no_collision_rate": (sum(r.get("reached", False) and r["collisions"] == 0 for r in rows) / n
+                                          if n else None),
             "median_t_converge_s": float(np.median(conv)) if conv else None,
             "median_min_clearance_mm": float(np.median(clear)) if clear else None,
         }
@@ -254,11 +259,15 @@ def _num(v: float | None) -> str:
 def markdown(doc: dict[str, Any]) -> str:
     lines = [f"# Randomized suite: {doc['seeds']} scenes from seed {doc['seed']}", "",
              f"{doc['duration_s']:.0f} s per scene, {doc['workers']} workers, wall time {doc['wall_s']:.1f} s. "
-             "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged and no collision.", "",
-             "| method | modules | success | collision rate | converged | median t_converge (s) | median min clearance (mm) |",
-             "|---|---|---|---|---|---|---|"]
+             "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged (held to the end) and no "
+             "collision; 'reached once' counts scenes where the EE was within both tolerances at some step "
+             "(it may have lost the object again).", "",
+             "| method | modules | success | collision rate | converged | reached once, no collision "
+             "| median t_converge (s) | median min clearance (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
     for k, s in doc["summary"].items():
         lines.append(f"| {s['method']} | {doc['methods'][k]} | {_pct(s['success_rate'])} | {_pct(s['collision_rate'])} | "
-                     f"{_pct(s['converged_rate'])} | {_num(s['median_t_converge_s'])} | {_num(s['median_min_clearance_mm'])} |")
+                     f"{_pct(s['converged_rate'])} | {_pct(s.get('reached_no_collision_rate'))} | "
+                     f"{_num(s['median_t_converge_s'])} | {_num(s['median_min_clearance_mm'])} |")
     lines.append("")
     return "\n".join(lines)

@@ -34,6 +34,8 @@ def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, A
     i_both = _held_from((pos < POS_TOL_MM) & (att < ATT_TOL_RAD))
     i_pos = _held_from(pos < POS_TOL_MM)
     i_att = _held_from(att < ATT_TOL_RAD)
+    reach = np.flatnonzero((pos < POS_TOL_MM) & (att < ATT_TOL_RAD))
+    i_reach = int(reach[0]) if len(reach) else None  # first step within both tolerances (not held)
     ee = rec.output("ee_pose")
     theta = np.asarray(rec.theta)
     cmd = rec.output("theta_cmd")
@@ -61,6 +63,7 @@ def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, A
         "t_converge_s": tm(i_both),
         "t_converge_position_s": tm(i_pos),
         "t_converge_attitude_s": tm(i_att),
+        "t_first_reach_s": tm(i_reach),
         "final_position_error_mm": fin(float(pos[-1])),
         "final_attitude_error_rad": fin(float(att[-1])),
         "max_position_error_after_stop_mm": None,
