@@ -25,15 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each of K points (K x 2) to each of N segments a[n]-b[n] (N x 2): N x K."""
-    ab = b - a
-    rel = points[None, :, :] - a[:, None, :]
-    t = np.einsum("nkd,nd->nk", rel, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-12)[:, None]
-    t = np.clip(t, 0.0, 1.0)
-    closest = a[:, None, :] + t[..., None] * ab[:, None, :]
-    return np.linalg.norm(points[None, :, :] - closest, axis=2)
+from ..sim.geometry import points_segments_distance
 
 
 def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, float]],
@@ -81,6 +73,6 @@ def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, floa
         clear = np.full(int(ok.sum()), np.inf)
         for positions, radius in obstacles:
             for k in range(s):
-                clear = np.minimum(clear, _segment_distances(positions, q[:, k], q[:, k + 1]).min(axis=1) - radius)
+                clear = np.minimum(clear, points_segments_distance(positions, q[:, k], q[:, k + 1]).min(axis=1) - radius)
         best = max(best, float(clear.max()))
     return best

@@ -23,3 +23,13 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
 def arm_clearance(joints: np.ndarray, centre: np.ndarray, radius: float) -> float:
     """Smallest distance from the obstacle's surface to any link segment (and so the EE)."""
     return float(np.min(point_segment_distance(centre, joints[:-1], joints[1:])) - radius)
+
+
+def points_segments_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each of K points (K x 2) to each of N segments a[n]-b[n] (N x 2): N x K."""
+    ab = b - a
+    rel = points[None, :, :] - a[:, None, :]
+    t = np.einsum("nkd,nd->nk", rel, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-12)[:, None]
+    t = np.clip(t, 0.0, 1.0)
+    closest = a[:, None, :] + t[..., None] * ab[:, None, :]
+    return np.linalg.norm(points[None, :, :] - closest, axis=2)

@@ -60,8 +60,8 @@ on the motion the arm will make (otherwise a clamped joint can bend an
 approved step into an obstacle: measured, it turns such collisions into
 stalls).
 
-Squared distances keep it cheap on the DSP: no sqrt and no tanh, one division
-per obstacle and one per link.
+Squared distances keep it cheap on the DSP: no tanh, one sqrt (the
+speed-scaled margin) and one division per obstacle, one division per link.
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ import casadi as ca
 
 from ..context import StepContext
 from ..interfaces import NoState
+from .joint_position import clamped_step
 from .joint_speed import speed_ratio
 
 
@@ -92,9 +93,7 @@ class ClearanceScale(NoState):
             # (from the task part), so the constraints below are checked on the motion the
             # arm will make and not on a step a joint limit then bends into an obstacle
             total = task + avoid
-            lo = ca.DM(list(ctx.cfg.joint_min_rad))
-            hi = ca.DM(list(ctx.cfg.joint_max_rad))
-            task = task + (ca.fmin(ca.fmax(ctx.theta + total, lo), hi) - ctx.theta - total)
+            task = task + (clamped_step(ctx, total) - total)
         s_t, s_v = ca.SX(1), ca.SX(1)
         geo = []
         n_j = ctx.cfg.n_joints
