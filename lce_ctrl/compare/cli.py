@@ -20,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=200, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=0, help="random: base seed (scene i uses rng([seed, i]))")
     p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores)")
+    p.add_argument("--explain", default="lce", help="random: methods whose failed scenes are classified and "
+                                                   "drawn (failures-METHOD.md, failures-METHOD/*.png; "
+                                                   "comma list, default lce, '' for none)")
     p.add_argument("--results", default=None, help="all: also write this results page (e.g. docs/results.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -47,10 +50,21 @@ def run(args: argparse.Namespace) -> int:
     if name == "random":
         from .random_suite import run_random
 
+        from .methods import ALL
+        from .random_suite import DEFAULT_METHODS
+
+        explain = tuple(k for k in args.explain.split(",") if k.strip())
+        for k in explain:
+            if k not in DEFAULT_METHODS:
+                raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
         doc = run_random(args.seeds, seed=args.seed, out=out, config=args.config, workers=args.workers,
-                         progress=progress)
+                         progress=progress, explain=explain)
         for s in doc["summary"].values():
             print(f"{s['method']}: success {100 * s['success_rate']:.1f}% collisions {100 * s['collision_rate']:.1f}%")
+        for k, f in doc["failures"].items():
+            t = f["tally"]
+            cats = ", ".join(f"{v} {c}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1]))
+            print(f"{ALL[k].label} failed {t['failed']} scenes ({cats}) -> {out / f'failures-{k}.md'}")
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
     from .run import run_experiment

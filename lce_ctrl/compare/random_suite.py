@@ -31,6 +31,11 @@ collision; "reached once, no collision" = the EE was within both tolerances
 at some step (it may have lost the object again) and no collision, the
 literal reading of the issue's "reached"; median convergence time over the
 converged scenes; median of the scenes' minimum clearance. Workers build each method's law once.
+
+``explain``: for these methods every failed scene is also classified (``failures.classify``:
+collision squeeze / hooked / early / open, or stall at a joint limit / blocked / slow) and,
+with an output folder, drawn to ``failures-METHOD/scene-NNN.png``; ``failures-METHOD.md`` lists
+them. That costs nothing extra to simulate (the worker has the run already).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from tqdm import tqdm
 from ..config import load_controller
 from ..config.scenario import ObstacleSpec, Scenario, Trajectory
 from ..sim.geometry import arm_clearance, joint_positions
+from . import failures
 from .holdable import best_hold_clearance
 from .methods import ALL, Method
 
@@ -168,12 +174,14 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(config: str | None, method_keys: tuple[str, ...]) -> None:
+def _init_worker(config: str | None, method_keys: tuple[str, ...], explain: tuple[str, ...] = (),
+                 images: str | None = None) -> None:
     from ..core import make_core
 
     cfg = load_controller(config)
     laws = {k: ALL[k].build(cfg) for k in method_keys}
-    _WORKER.update(cfg=cfg, laws=laws, cores={k: make_core("casadi64", law) for k, law in laws.items()})
+    _WORKER.update(cfg=cfg, laws=laws, cores={k: make_core("casadi64", law) for k, law in laws.items()},
+                   explain=explain, images=images)
 
 
 def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
@@ -184,11 +192,21 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
     sc = random_scene(seed, index, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
     out: dict[str, Any] = {"index": index, "obstacles": len(sc.obstacles), "methods": {}}
     for key, law in _WORKER["laws"].items():
-        m = simulate(law, _WORKER["cores"][key], sc, progress=False).metrics
+        run = simulate(law, _WORKER["cores"][key], sc, progress=False)
+        m = run.metrics
         out["methods"][key] = {"converged": bool(m["converged"]), "t_converge_s": m["t_converge_s"],
                                "collisions": int(m["collisions"]), "min_clearance_mm": m["min_clearance_mm"],
                                "reached": m["t_first_reach_s"] is not None,
                                "success": bool(m["converged"]) and int(m["collisions"]) == 0}
+        if key in _WORKER.get("explain", ()) and not out["methods"][key]["success"]:
+            case = failures.classify(run.recorder, sc)
+            out["methods"][key]["failure"] = case
+            if _WORKER.get("images"):
+                folder = Path(_WORKER["images"]) / f"failures-{key}"
+                folder.mkdir(parents=True, exist_ok=True)
+                failures.plot_case(run.recorder, sc, case, folder / f"scene-{index:03d}.png",
+                                   f"{ALL[key].label}, scene {index} (seed {seed}): {case['kind']}, "
+                                   f"{case['category']} at t = {case['t_s']:.2f} s")
     return out
 
 
@@ -214,23 +232,31 @@ def summarize(scenes: list[dict[str, Any]], method_keys: tuple[str, ...]) -> dic
 
 def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str | None = None,
                methods: tuple[str, ...] = DEFAULT_METHODS, workers: int | None = None,
-               progress: bool = True) -> dict[str, Any]:
+               progress: bool = True, explain: tuple[str, ...] = ()) -> dict[str, Any]:
     for k in methods:
         if k not in ALL:
             raise KeyError(k)
+    for k in explain:
+        if k not in methods:
+            raise KeyError(f"explain: '{k}' is not one of the methods run ({', '.join(methods)})")
+    images = str(out) if out is not None else None
+    if out is not None:  # pictures of an earlier run in this folder would mix with this run's
+        for k in explain:
+            for old in (out / f"failures-{k}").glob("scene-*.png"):
+                old.unlink()
     workers = max(1, min(workers or os.cpu_count() or 1, seeds))
     jobs = [(seed, i) for i in range(seeds)]
     t0 = time.perf_counter()
     bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress)
     scenes: list[dict[str, Any]] = []
     if workers == 1:
-        _init_worker(config, methods)
+        _init_worker(config, methods, explain, images)
         for j in jobs:
             scenes.append(_run_scene(j))
             bar.update(1)
     else:
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(config, methods)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(config, methods, explain, images)) as pool:
             for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
                 scenes.append(res)
                 bar.update(1)
@@ -240,10 +266,20 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     doc = {"experiment": "random", "seed": seed, "seeds": seeds, "workers": workers, "wall_s": wall,
            "duration_s": DURATION_S, "methods": {k: ALL[k].describe() for k in methods},
            "summary": summarize(scenes, methods), "scenes": scenes}
+    doc["failures"] = {}
+    for k in explain:
+        cases = [{"index": s["index"], **s["methods"][k]["failure"]} for s in scenes if "failure" in s["methods"][k]]
+        doc["failures"][k] = {"tally": failures.tally(cases), "cases": cases,
+                              "markdown": failures.markdown(ALL[k].label, seeds, cases,
+                                                            f"failures-{k}" if out is not None else None)}
     doc["markdown"] = markdown(doc)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "comparison.json").write_text(json.dumps({k: v for k, v in doc.items() if k != "markdown"}, indent=1) + "\n")
+        for k, f in doc["failures"].items():
+            (out / f"failures-{k}.md").write_text(f["markdown"])
+        saved = {k: v for k, v in doc.items() if k != "markdown"}
+        saved["failures"] = {k: {kk: vv for kk, vv in f.items() if kk != "markdown"} for k, f in doc["failures"].items()}
+        (out / "comparison.json").write_text(json.dumps(saved, indent=1) + "\n")
         (out / "comparison.md").write_text(doc["markdown"])
     return doc
 

@@ -33,3 +33,13 @@ def points_segments_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -
     t = np.clip(t, 0.0, 1.0)
     closest = a[:, None, :] + t[..., None] * ab[:, None, :]
     return np.linalg.norm(points[None, :, :] - closest, axis=2)
+
+
+def winding_number(polygon: np.ndarray, point: np.ndarray) -> int:
+    """How many times the closed polygon (n x 2, last vertex joined to the first) turns around
+    ``point``, counter-clockwise positive; 0 when the point is outside."""
+    rel = np.asarray(polygon, float) - np.asarray(point, float)
+    nxt = np.roll(rel, -1, axis=0)
+    cross = rel[:, 0] * nxt[:, 1] - rel[:, 1] * nxt[:, 0]
+    dot = np.einsum("ij,ij->i", rel, nxt)
+    return int(round(float(np.sum(np.arctan2(cross, dot))) / (2.0 * np.pi)))

@@ -1,0 +1,86 @@
+"""Failure classification of the randomized suite: hand cases, and a small run end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lce_ctrl.compare import failures
+from lce_ctrl.compare.random_suite import run_random
+from lce_ctrl.sim.geometry import winding_number
+
+STRAIGHT = np.array([[0.0, 0.0], [100.0, 0.0], [200.0, 0.0]])
+# base -> up -> right -> down: with the chord back to the base it closes a square around (50, 50)
+HOOK = np.array([[0.0, 0.0], [0.0, 100.0], [100.0, 100.0], [100.0, 0.0]])
+
+
+def test_winding_number_counts_turns_with_sign():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert winding_number(square, np.array([0.5, 0.5])) == 1
+    assert winding_number(square[::-1], np.array([0.5, 0.5])) == -1
+    assert winding_number(square, np.array([2.0, 0.5])) == 0
+    assert winding_number(HOOK, np.array([50.0, 50.0])) == -1  # clockwise loop
+    assert winding_number(STRAIGHT, np.array([150.0, 10.0])) == 0  # a straight arm encloses nothing
+
+
+def test_contact_with_two_obstacles_near_is_a_squeeze():
+    obstacles = [(np.array([150.0, 20.0]), 15.0), (np.array([150.0, -40.0]), 15.0)]  # clearances 5 and 25 mm
+    assert failures.contact_kind(STRAIGHT, obstacles, 0, t_s=3.0) == ("squeeze", 2, False)
+    far = [(np.array([150.0, 20.0]), 15.0), (np.array([150.0, -60.0]), 15.0)]  # 45 mm: not near
+    assert failures.contact_kind(STRAIGHT, far, 0, t_s=3.0)[0] == "open"
+
+
+def test_contact_inside_the_arm_loop_is_hooked_and_early_is_by_time():
+    inside = [(np.array([50.0, 50.0]), 45.0)]  # 5 mm from three links, inside the loop
+    assert failures.contact_kind(HOOK, inside, 0, t_s=3.0) == ("hooked", 1, True)
+    one = [(np.array([150.0, 20.0]), 15.0)]
+    assert failures.contact_kind(STRAIGHT, one, 0, t_s=0.5)[0] == "early"
+    assert failures.contact_kind(STRAIGHT, one, 0, t_s=failures.EARLY_S)[0] == "open"
+
+
+def test_joints_at_limit_uses_one_degree_band():
+    lo, hi = [-math.pi / 2] * 3, [math.pi / 2] * 3
+    theta = np.array([math.pi / 2 - math.radians(0.5), 0.0, -math.pi / 2 + math.radians(2.0)])
+    assert failures.joints_at_limit(theta, lo, hi) == [1]
+
+
+def test_tally_counts_kinds_and_categories():
+    cases = [{"kind": "collision", "category": "squeeze", "hooked": True, "t_s": 0.4},
+             {"kind": "collision", "category": "open", "hooked": False, "t_s": 3.0},
+             {"kind": "stall", "category": "joint limit", "t_s": 9.98}]
+    t = failures.tally(cases)
+    assert (t["failed"], t["collision"], t["stall"], t["hooked"], t["early"]) == (3, 2, 1, 1, 1)
+    assert t["categories"] == {"collision: squeeze": 1, "collision: open": 1, "stall: joint limit": 1}
+
+
+def test_random_run_explains_every_failed_scene(tmp_path):
+    doc = run_random(5, seed=0, methods=("lce",), out=tmp_path, workers=1, progress=False, explain=("lce",))
+    failed = [s for s in doc["scenes"] if not s["methods"]["lce"]["success"]]
+    assert failed, "seed 0 scenes 0-4 include a failure (scene 4); choose other scenes if the law got better"
+    cases = doc["failures"]["lce"]["cases"]
+    assert [c["index"] for c in cases] == [s["index"] for s in failed]
+    page = (tmp_path / "failures-lce.md").read_text()
+    for s, c in zip(failed, cases):
+        assert (c["kind"] == "collision") == (s["methods"]["lce"]["collisions"] > 0)
+        assert c["category"] in (failures.COLLISION_KINDS if c["kind"] == "collision"
+                                 else ("joint limit", "blocked", "slow"))
+        assert (tmp_path / "failures-lce" / f"scene-{c['index']:03d}.png").stat().st_size > 10_000
+        assert f"| {c['index']} | {c['kind']} |" in page
+    ok = [s for s in doc["scenes"] if s["methods"]["lce"]["success"]]
+    assert all("failure" not in s["methods"]["lce"] for s in ok)
+
+
+def test_explain_needs_a_method_that_runs():
+    with pytest.raises(KeyError, match="explain"):
+        run_random(1, methods=("none",), explain=("lce",), progress=False)
+
+
+def test_cli_rejects_an_unknown_explain_method_in_one_line():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--seeds", "1",
+                        "--explain", "lce,bogus"], capture_output=True, text=True)
+    assert r.returncode == 2 and "bogus" in r.stderr and "Traceback" not in r.stderr
