@@ -90,20 +90,43 @@ RANDOM_NOTES = [
     "| null-space joint-limit margin (20 deg band) | 83.0 | 75.5 | 76.5 |",
     "| constraints checked after the position clamp (collisions become stalls) | 82.5 | 75.0 | 76.5 |",
     "",
-    "Where LCE still fails (35 of 200): 26 collisions and 9 stalls. At the first contact of the 26, "
-    "15 have the obstacle inside the loop the arm and its base-EE chord close (the arm is hooked "
-    "around a patrolling obstacle that sweeps back into it), 12 have two obstacles within 30 mm of "
-    "the arm (a squeeze). The stalls are the arm against a joint limit or waiting for a patrol that "
-    "keeps crossing the last stretch to the object. These are the limits of a reactive, one-step "
-    "law against obstacles that reverse instantly at 0.4 m/s; a planner that times the crossing "
-    "would be the next step. The 90% bar is not reached.",
 ]
+
+#: Why the remaining failures are hard for this law (static: the counts come from the run).
+FAILURE_WHY = ("These are the limits of a reactive, one-step law against obstacles that reverse instantly "
+               "at 0.4 m/s: measured, doubling every joint's speed limit does not raise the rate (81.0%), "
+               "so the arm is not too slow, it moves the wrong way or is pinned between two constraints. A "
+               "planner that times the crossing would be the next step.")
+
+
+def failure_notes(rnd: dict[str, Any]) -> list[str]:
+    """Where LCE still fails, from the run's own failure classification."""
+    f = rnd.get("failures", {}).get("lce")
+    if not f:
+        return []
+    t = f["tally"]
+    groups = []
+    for kind in ("collision", "stall"):
+        parts = [f"{c.split(': ', 1)[1]} {v}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1])
+                 if c.startswith(kind + ":")]
+        if parts:
+            groups.append(f"{t[kind]} {kind}s ({', '.join(parts)})")
+    everyone = sum(1 for s in rnd["scenes"] if not any(m["success"] for m in s["methods"].values()))
+    return [f"Where LCE still fails ({t['failed']} of {rnd['seeds']}, classified by "
+            f"lce_ctrl/compare/failures.py; one picture per scene in `random/failures-lce/`, the list in "
+            f"`random/failures-lce.md`): {' and '.join(groups)}. "
+            f"{t['hooked']} of the collisions have the obstacle inside the loop of arm and base-EE chord "
+            f"(the arm is hooked around it), {t['early']} come in the first second. {everyone} scenes fail "
+            f"for every method run ({', '.join(rnd['summary'])}), so the best of them per scene would reach "
+            f"{100 * (1 - everyone / rnd['seeds']):.1f}%. " + FAILURE_WHY, ""]
+
 
 def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 0, workers: int | None = None,
             progress: bool = True) -> str:
     t0 = time.perf_counter()
     docs = {name: run_experiment(name, out / name, config=config, progress=progress) for name in EXPERIMENTS}
-    rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress)
+    rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress,
+                     explain=("lce",))
     return page(docs, rnd, out, time.perf_counter() - t0)
 
 
@@ -146,7 +169,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         lines += [f"LCE succeeds in {100 * s['lce']['success_rate']:.1f}% of the scenes, APF in "
                   f"{100 * s['apf']['success_rate']:.1f}% (issue 6 asks for LCE >= 90% and above APF); "
                   f"no avoidance: {100 * s['none']['success_rate']:.1f}%." if "none" in s else "", ""]
-    lines += RANDOM_NOTES + [""]
+    lines += RANDOM_NOTES
+    lines += failure_notes(rnd)
     lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted (counting "
               "issue 6's zero-collision bar as a claim).", ""]
     return "\n".join(lines) + "\n"
