@@ -10,6 +10,11 @@ Function call in double (``law.function(u, x)`` on numpy arrays, what the
 ``casadi64`` core pays), and the float32 reference (``ref32`` single step),
 with their ratios. The sample is a mid-run state: fig8's start pose with four
 valid obstacles, after 20 steps.
+
+``--ablate`` times, side by side, the C step (inside C) and the CasADi call of the
+law with parts of the clearance limit switched off: where the C step's time goes
+(the sequential null-space pass per obstacle and the 28 sequential evade updates
+are the longest dependency chains). The variants are for measurement only.
 """
 
 from __future__ import annotations
@@ -26,7 +31,13 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.config import load_controller  # noqa: E402
 from lce_ctrl.core import make_core  # noqa: E402
-from lce_ctrl.law.default import build_paper_law  # noqa: E402
+from lce_ctrl.law.default import build_paper_law, paper_modules  # noqa: E402
+from lce_ctrl.law.limits.clearance_scale import ClearanceScale  # noqa: E402
+from lce_ctrl.law.step import build_step  # noqa: E402
+
+#: --ablate: ClearanceScale options per variant (the shipped law is "full")
+ABLATIONS = {"full": {}, "no evade": {"evade": False}, "no null-space pass": {"null_first": False},
+             "neither": {"evade": False, "null_first": False}}
 
 
 def sample(law) -> tuple[np.ndarray, np.ndarray]:
@@ -64,7 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=None)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--seconds", type=float, default=0.3)
+    ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
     args = ap.parse_args(argv)
+    if args.ablate:
+        return ablate(load_controller(args.config), args.rounds, args.seconds)
     law = build_paper_law(load_controller(args.config))
     u, x = sample(law)
     c, r = make_core("c", law), make_core("ref32", law)
@@ -98,6 +112,31 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  CasADi call / C inside C    {cas / med['C step inside C']:10.1f} x")
     print(f"  ref32 / C via ctypes        {med['ref32 step (numpy float32)'] / med['C step via ctypes']:10.1f} x")
     print(f"  ref32 / CasADi call         {med['ref32 step (numpy float32)'] / cas:10.1f} x")
+    return 0
+
+
+def ablate(cfg, rounds: int, seconds: float) -> int:
+    """C step inside C and CasADi call for each of ``ABLATIONS``, interleaved rounds, medians."""
+    runs = {}
+    for name, opts in ABLATIONS.items():
+        mods = paper_modules(cfg)
+        limits = [ClearanceScale(**opts) if isinstance(m, ClearanceScale) else m for m in mods.joint_limits]
+        law = build_step(cfg, type(mods)(mods.planner, mods.ee_avoider, mods.arm_avoider, mods.task_limits, limits),
+                         name="lce_step_ablate")
+        u, x = sample(law)
+        runs[name] = (law, u, x, make_core("c", law))
+    c_t: dict[str, list[float]] = {k: [] for k in runs}
+    f_t: dict[str, list[float]] = {k: [] for k in runs}
+    for _ in range(rounds):
+        for name, (law, u, x, c) in runs.items():
+            c_t[name].append(per_call(lambda: c.step_repeat(u, x, 2000), seconds) / 2000)
+            ud, xd = u.astype(float), x.astype(float)
+            f_t[name].append(per_call(lambda: law.function(ud, xd), seconds))
+    print(f"clearance-limit ablation; medians of {rounds} rounds")
+    print(f"  {'variant':20s} {'instructions':>12s} {'C inside C':>12s} {'CasADi call':>12s} {'ratio':>7s}")
+    for name, (law, *_rest) in runs.items():
+        mc, mf = statistics.median(c_t[name]), statistics.median(f_t[name])
+        print(f"  {name:20s} {law.function.n_instructions():12d} {mc * 1e6:9.2f} us {mf * 1e6:9.1f} us {mf / mc:6.1f}x")
     return 0
 
 
