@@ -27,6 +27,7 @@ import numpy as np
 
 from ..config.scenario import Scenario
 from ..sim.geometry import arm_clearance, joint_positions, point_segment_distance, winding_number
+from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM
 from ..sim.record import Recorder
 
 #: obstacles this close to the arm (mm, surface to link) count as "near" at the contact
@@ -87,7 +88,7 @@ def classify(rec: Recorder, scene: Scenario) -> dict[str, Any]:
                 "pos_error_mm": float(np.hypot(*err[k, :2]))}
     k = len(rec.t) - 1
     joints = joint_positions(links, rec.theta[k])
-    ok = (np.hypot(err[:, 0], err[:, 1]) < 4.0) & (np.abs(err[:, 2]) < 0.02)
+    ok = (np.hypot(err[:, 0], err[:, 1]) < POS_TOL_MM) & (np.abs(err[:, 2]) < ATT_TOL_RAD)
     limits = joints_at_limit(rec.theta[k], cfg.joint_min_rad, cfg.joint_max_rad)
     nearest = float(np.min(rec.clearance[k])) if len(rec.clearance[k]) else None
     if limits:
