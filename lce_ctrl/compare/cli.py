@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
         for k, f in doc["failures"].items():
             t = f["tally"]
             cats = ", ".join(f"{v} {c}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1]))
-            print(f"{ALL[k].label} failed {t['failed']} scenes ({cats}) -> {out / f'failures-{k}.md'}")
+            noun = "scene" if t["failed"] == 1 else "scenes"
+            print(f"{ALL[k].label} failed {t['failed']} {noun} ({cats}) -> {out / f'failures-{k}.md'}")
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
     from .run import run_experiment
