@@ -53,6 +53,8 @@ def test_tally_counts_kinds_and_categories():
     t = failures.tally(cases)
     assert (t["failed"], t["collision"], t["stall"], t["hooked"], t["early"]) == (3, 2, 1, 1, 1)
     assert t["categories"] == {"collision: squeeze": 1, "collision: open": 1, "stall: joint limit": 1}
+    assert failures.tally_text(t) == "2 collisions (squeeze 1, open 1) and 1 stall (joint limit 1)"
+    assert failures.tally_text(failures.tally([])) == "none"
 
 
 def test_random_run_explains_every_failed_scene(tmp_path):

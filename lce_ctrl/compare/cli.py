@@ -48,10 +48,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if args.out else Path("runs") / f"compare-{name}-{stamp}"
     if name == "random":
-        from .random_suite import run_random
-
+        from .failures import tally_text
         from .methods import ALL
-        from .random_suite import DEFAULT_METHODS
+        from .random_suite import DEFAULT_METHODS, run_random
 
         explain = tuple(k for k in args.explain.split(",") if k.strip())
         for k in explain:
@@ -63,9 +62,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"{s['method']}: success {100 * s['success_rate']:.1f}% collisions {100 * s['collision_rate']:.1f}%")
         for k, f in doc["failures"].items():
             t = f["tally"]
-            cats = ", ".join(f"{v} {c}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1]))
             noun = "scene" if t["failed"] == 1 else "scenes"
-            print(f"{ALL[k].label} failed {t['failed']} {noun} ({cats}) -> {out / f'failures-{k}.md'}")
+            print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
     from .run import run_experiment

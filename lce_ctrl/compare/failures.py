@@ -175,11 +175,22 @@ def tally(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def tally_text(t: dict[str, Any]) -> str:
+    """``26 collisions (squeeze 12, hooked 10, ...) and 9 stalls (joint limit 4, ...)`` for a ``tally``."""
+    groups = []
+    for kind in ("collision", "stall"):
+        parts = [f"{c.split(': ', 1)[1]} {v}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1])
+                 if c.startswith(kind + ":")]
+        if parts:
+            groups.append(f"{t[kind]} {kind}{'' if t[kind] == 1 else 's'} ({', '.join(parts)})")
+    return " and ".join(groups) or "none"
+
+
 def markdown(method_label: str, scenes: int, cases: Sequence[dict[str, Any]], images: str | None) -> str:
     """``failures-METHOD.md``: the tally, then one row per failed scene."""
     t = tally(cases)
     lines = [f"# Where {method_label} fails: {t['failed']} of {scenes} scenes", "",
-             f"{t['collision']} collisions and {t['stall']} stalls. Categories (lce_ctrl/compare/failures.py): "
+             f"{tally_text(t)}. Categories (lce_ctrl/compare/failures.py): "
              f"a collision is a *squeeze* when two or more obstacles are within {NEAR_MM:.0f} mm of the arm at "
              f"the first contact, *hooked* when the obstacle is inside the loop of arm and base-EE chord, "
              f"*early* before {EARLY_S:.0f} s, else *open*; a stall is at a *joint limit*, *blocked* (an "

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .experiments import EXPERIMENTS
+from .failures import tally_text
 from .random_suite import run_random
 from .run import _cell, run_experiment, table
 
@@ -105,16 +106,10 @@ def failure_notes(rnd: dict[str, Any]) -> list[str]:
     if not f:
         return []
     t = f["tally"]
-    groups = []
-    for kind in ("collision", "stall"):
-        parts = [f"{c.split(': ', 1)[1]} {v}" for c, v in sorted(t["categories"].items(), key=lambda kv: -kv[1])
-                 if c.startswith(kind + ":")]
-        if parts:
-            groups.append(f"{t[kind]} {kind}s ({', '.join(parts)})")
     everyone = sum(1 for s in rnd["scenes"] if not any(m["success"] for m in s["methods"].values()))
     return [f"Where LCE still fails ({t['failed']} of {rnd['seeds']}, classified by "
             f"lce_ctrl/compare/failures.py; one picture per scene in `random/failures-lce/`, the list in "
-            f"`random/failures-lce.md`): {' and '.join(groups)}. "
+            f"`random/failures-lce.md`): {tally_text(t)}. "
             f"{t['hooked']} of the collisions have the obstacle inside the loop of arm and base-EE chord "
             f"(the arm is hooked around it), {t['early']} come in the first second. {everyone} scenes fail "
             f"for every method run ({', '.join(rnd['summary'])}), so the best of them per scene would reach "
