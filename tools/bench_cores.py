@@ -8,7 +8,8 @@ core for about ``--seconds``): the C core through ctypes (what the bench loop
 pays), the C step inside C (``lce_core_step_repeat``, no Python), the CasADi
 Function call in double (``law.function(u, x)`` on numpy arrays, what the
 ``casadi64`` core pays), and the float32 reference (``ref32`` single step),
-with their ratios. The sample is a mid-run state: fig8's start pose with four
+with their ratios, and a CasADi call with the same inputs and outputs but no work
+(the call's fixed cost: about half of the law's call). The sample is a mid-run state: fig8's start pose with four
 valid obstacles, after 20 steps.
 
 ``--ablate`` times, side by side, the C step (inside C) and the CasADi call of the
@@ -25,6 +26,7 @@ import statistics
 import sys
 import time
 
+import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
@@ -85,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     f = law.function
     ud, xd = u.astype(float), x.astype(float)
     repeat_n = 2000
+    # the same inputs and outputs with one instruction: what a CasADi call costs before it computes
+    us, xs = ca.SX.sym("u", f.size1_in(0)), ca.SX.sym("x", f.size1_in(1))
+    trivial = ca.Function("same_io", [us, xs], [ca.vertcat(us[0], ca.SX.zeros(f.size1_out(0) - 1)), xs])
 
     def c_inside() -> None:
         c.step_repeat(u, x, repeat_n)
@@ -93,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         "C step via ctypes": lambda: c.step(u, x),
         "C step inside C": None,
         "CasADi call (double)": lambda: f(ud, xd),
+        "CasADi call, same I/O, no work": lambda: trivial(ud, xd),
         "ref32 step (numpy float32)": lambda: r.step(u, x),
     }
     res: dict[str, list[float]] = {k: [] for k in timers}
@@ -106,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{law.function.n_instructions()} instructions per step; medians of {args.rounds} rounds")
     for k, v in med.items():
         spread = (max(res[k]) - min(res[k])) / med[k] * 100
-        print(f"  {k:28s} {v * 1e6:10.2f} us   (spread {spread:4.0f} %)")
+        print(f"  {k:32s} {v * 1e6:10.2f} us   (spread {spread:4.0f} %)")
     cas = med["CasADi call (double)"]
     print(f"  CasADi call / C via ctypes  {cas / med['C step via ctypes']:10.1f} x")
     print(f"  CasADi call / C inside C    {cas / med['C step inside C']:10.1f} x")
