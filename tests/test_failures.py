@@ -86,3 +86,30 @@ def test_cli_rejects_an_unknown_explain_method_in_one_line():
     r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--seeds", "1",
                         "--explain", "lce,bogus"], capture_output=True, text=True)
     assert r.returncode == 2 and "bogus" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_replay_one_scene_matches_the_suite_and_draws_each_failure(tmp_path):
+    from lce_ctrl.compare.replay import replay_scene
+
+    suite = run_random(5, seed=0, methods=("lce", "none"), workers=1, progress=False)
+    scene4 = suite["scenes"][4]["methods"]
+    doc = replay_scene(4, seed=0, out=tmp_path, methods=("lce", "none"), progress=False)
+    rows = {r["key"]: r for r in doc["rows"]}
+    for key in ("lce", "none"):
+        assert rows[key]["collisions"] == scene4[key]["collisions"]
+        assert rows[key]["success"] == scene4[key]["success"]
+        assert (key in doc["failures"]) == (not scene4[key]["success"])
+        if key in doc["failures"]:
+            assert (tmp_path / f"failure-{key}.png").stat().st_size > 10_000
+    for name in ("errors.png", "paths.png", "joints.png", "comparison.md", "comparison.json"):
+        assert (tmp_path / name).exists()
+    assert "| LCE |" in (tmp_path / "comparison.md").read_text()
+
+
+def test_cli_rejects_a_negative_scene_index_in_one_line():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--scene", "-3"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--scene" in r.stderr and "Traceback" not in r.stderr

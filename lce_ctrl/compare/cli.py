@@ -20,6 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=200, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=0, help="random: base seed (scene i uses rng([seed, i]))")
     p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores)")
+    p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
+                                                               "plots and failure pictures)")
     p.add_argument("--explain", default="lce", help="random: methods whose failed scenes are classified and "
                                                    "drawn (failures-METHOD.md, failures-METHOD/*.png; "
                                                    "comma list, default lce, '' for none)")
@@ -47,6 +49,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
     out = Path(args.out) if args.out else Path("runs") / f"compare-{name}-{stamp}"
+    if name == "random" and args.scene is not None:
+        from .replay import replay_scene
+
+        if args.scene < 0:
+            raise ConfigError("(command line)", "--scene", args.scene, "a scene index, 0 or more")
+        out = Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}"
+        doc = replay_scene(args.scene, seed=args.seed, out=out, config=args.config, progress=progress)
+        print(doc["markdown"].split("\n![")[0].rstrip())
+        print(f"random scene {args.scene} -> {out}")
+        return 0
     if name == "random":
         from .failures import tally_text
         from .methods import ALL
