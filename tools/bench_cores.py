@@ -16,6 +16,15 @@ valid obstacles, after 20 steps.
 law with parts of the clearance limit switched off: where the C step's time goes
 (the sequential null-space pass per obstacle and the 28 sequential evade updates
 are the longest dependency chains). The variants are for measurement only.
+
+``--flags`` compiles the same generated C with other host flags (-O2, -O1,
+-march=native) and prints, side by side, the machine-code size of
+``lce_core_step`` and its step time, and checks that every build gives the same
+output bits. Measured here: the time follows the code size, nearly the same
+bytes per ns for every flag set within one run (43-47 in one run, 30-36 in a
+busier one). The ~90 KB of straight-line code does not stay in the decoded-
+instruction cache, so the step is bound by instruction fetch and decode; flags
+that schedule better but grow the code do not help.
 """
 
 from __future__ import annotations
@@ -78,7 +87,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--seconds", type=float, default=0.3)
     ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
+    ap.add_argument("--flags", action="store_true", help="time the C step built with other host compiler flags")
     args = ap.parse_args(argv)
+    if args.flags:
+        return flag_sweep(load_controller(args.config), args.rounds, args.seconds)
     if args.ablate:
         return ablate(load_controller(args.config), args.rounds, args.seconds)
     law = build_paper_law(load_controller(args.config))
@@ -143,6 +155,61 @@ def ablate(cfg, rounds: int, seconds: float) -> int:
     for name, (law, *_rest) in runs.items():
         mc, mf = statistics.median(c_t[name]), statistics.median(f_t[name])
         print(f"  {name:20s} {law.function.n_instructions():12d} {mc * 1e6:9.2f} us {mf * 1e6:9.1f} us {mf / mc:6.1f}x")
+    return 0
+
+
+#: --flags: extra host flags per variant (appended to HOST_CFLAGS, so a later -O wins)
+FLAG_SETS = {"-Os (shipped)": (), "-O2": ("-O2",), "-O1": ("-O1",), "-Os -march=native": ("-march=native",)}
+
+
+def symbol_size(lib: pathlib.Path, symbol: str) -> int | None:
+    """Size in bytes of ``symbol`` in ``lib`` (``nm -S``), or None without nm."""
+    import shutil
+    import subprocess
+
+    if shutil.which("nm") is None:
+        return None
+    out = subprocess.run(["nm", "-S", str(lib)], capture_output=True, text=True).stdout
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[3] == symbol and parts[2] in "Tt":
+            return int(parts[1], 16)
+    return None
+
+
+def flag_sweep(cfg, rounds: int, seconds: float) -> int:
+    """Code size and step time of the C step per entry of ``FLAG_SETS``, interleaved rounds, medians."""
+    import ctypes
+
+    from lce_ctrl.codegen import generate
+    from lce_ctrl.core.cbuild import build_library
+    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, UNITY_NAME, host_unity_source, load_library
+
+    law = build_paper_law(cfg)
+    u, x = sample(law)
+    gen = generate(law)
+    srcs = dict(gen.sources)
+    srcs[BATCH_SHIM_NAME] = BATCH_SHIM
+    srcs[UNITY_NAME] = host_unity_source(srcs["lce_core.c"])
+    builds = {}
+    for name, extra in FLAG_SETS.items():
+        path = build_library(srcs, extra_flags=extra, units=(UNITY_NAME,))
+        builds[name] = (path, load_library(path, gen.manifest))
+    outs = {k: (np.zeros(law.outputs.size, np.float32), np.zeros(law.state.size, np.float32)) for k in builds}
+    times: dict[str, list[float]] = {k: [] for k in builds}
+    for _ in range(rounds):
+        for name, (_path, lib) in builds.items():
+            o, nx = outs[name]
+            args = (ctypes.c_uint32(2000), u.ctypes.data, x.ctypes.data, o.ctypes.data, nx.ctypes.data)
+            times[name].append(per_call(lambda: lib.lce_core_step_repeat(*args), seconds) / 2000)
+    ref = outs["-Os (shipped)"]
+    print(f"host flags; medians of {rounds} rounds")
+    print(f"  {'flags':20s} {'code bytes':>11s} {'C inside C':>12s} {'bytes per ns':>13s}  same bits")
+    for name, (path, _lib) in builds.items():
+        size, t = symbol_size(path, "lce_core_step"), statistics.median(times[name])
+        same = all(np.array_equal(a.view(np.uint32), b.view(np.uint32)) for a, b in zip(outs[name], ref))
+        per_ns = "-" if size is None else f"{size / (t * 1e9):.1f}"
+        print(f"  {name:20s} {size if size is not None else '-':>11} {t * 1e6:9.2f} us {per_ns:>13s}  {same}")
     return 0
 
 
