@@ -113,3 +113,20 @@ def test_cli_rejects_a_negative_scene_index_in_one_line():
     r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--scene", "-3"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--scene" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_results_page_paragraph_counts_from_the_run():
+    from lce_ctrl.compare.results import failure_notes
+
+    cases = [{"kind": "collision", "category": "squeeze", "hooked": True, "t_s": 0.5},
+             {"kind": "stall", "category": "slow", "t_s": 9.98}]
+    rnd = {"seeds": 4, "summary": {"lce": {}, "apf": {}},
+           "failures": {"lce": {"tally": failures.tally(cases)}},
+           "scenes": [{"methods": {"lce": {"success": False}, "apf": {"success": False}}},
+                      {"methods": {"lce": {"success": False}, "apf": {"success": True}}},
+                      {"methods": {"lce": {"success": True}, "apf": {"success": True}}},
+                      {"methods": {"lce": {"success": True}, "apf": {"success": False}}}]}
+    text = failure_notes(rnd)[0]
+    assert "(2 of 4" in text and "1 collision (squeeze 1) and 1 stall (slow 1)" in text
+    assert "1 scene fails for every method run (lce, apf)" in text and "would reach 75.0%" in text
+    assert failure_notes({"seeds": 4, "failures": {}}) == []

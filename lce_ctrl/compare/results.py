@@ -111,8 +111,8 @@ def failure_notes(rnd: dict[str, Any]) -> list[str]:
             f"lce_ctrl/compare/failures.py; one picture per scene in `random/failures-lce/`, the list in "
             f"`random/failures-lce.md`): {tally_text(t)}. "
             f"{t['hooked']} of the collisions have the obstacle inside the loop of arm and base-EE chord "
-            f"(the arm is hooked around it), {t['early']} come in the first second. {everyone} scenes fail "
-            f"for every method run ({', '.join(rnd['summary'])}), so the best of them per scene would reach "
+            f"(the arm is hooked around it), {t['early']} come in the first second. {everyone} "
+            f"{'scene fails' if everyone == 1 else 'scenes fail'} for every method run ({', '.join(rnd['summary'])}), so the best of them per scene would reach "
             f"{100 * (1 - everyone / rnd['seeds']):.1f}%. " + FAILURE_WHY, ""]
 
 
