@@ -149,6 +149,12 @@ def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, 
     plt.close(fig)
 
 
+def picture_title(method_label: str, index: int, seed: int, case: dict[str, Any]) -> str:
+    """The heading of a failure picture."""
+    return (f"{method_label}, scene {index} (seed {seed}): {case['kind']}, {case['category']} "
+            f"at t = {case['t_s']:.2f} s")
+
+
 def describe(case: dict[str, Any]) -> str:
     """One line for the failures table."""
     if case["kind"] == "collision":

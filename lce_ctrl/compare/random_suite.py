@@ -205,8 +205,7 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
                 folder = Path(_WORKER["images"]) / f"failures-{key}"
                 folder.mkdir(parents=True, exist_ok=True)
                 failures.plot_case(run.recorder, sc, case, folder / f"scene-{index:03d}.png",
-                                   f"{ALL[key].label}, scene {index} (seed {seed}): {case['kind']}, "
-                                   f"{case['category']} at t = {case['t_s']:.2f} s")
+                                   failures.picture_title(ALL[key].label, index, seed, case))
     return out
 
 

@@ -63,8 +63,7 @@ def replay_scene(index: int, seed: int = 0, out: Path | None = None, config: str
         for key, case in cases.items():
             name = f"failure-{key}.png"
             failures.plot_case(runs[key].result.recorder, scene, case, out / name,
-                               f"{ALL[key].label}, scene {index} (seed {seed}): {case['kind']}, {case['category']} "
-                               f"at t = {case['t_s']:.2f} s")
+                               failures.picture_title(ALL[key].label, index, seed, case))
             plots.append(name)
         doc["plots"] = plots
         lines += [f"![{p}]({p})" for p in plots] + [""]
