@@ -2,7 +2,7 @@
 """How far does looking ahead get on the randomized suite? A probe, not a controller.
 
     python tools/lookahead_probe.py [--seeds 200] [--horizon 25] [--every 5]
-                                    [--safe-mm 15] [--oracle] [--workers 2]
+                                    [--safe-mm 15] [--oracle] [--stuck-mm 0] [--workers 2]
 
 The shipped law is a one-step reactive law. This probe puts a sampling
 lookahead supervisor in front of it, the way a vision host could: every
@@ -13,6 +13,9 @@ lookahead supervisor in front of it, the way a vision host could: every
 the law the best one until the next decision: among the candidates that stay
 safe, the one ending nearest the object; if none does, the one with the largest
 predicted clearance (unless it is not better than the plain law by 1 mm).
+With ``--stuck-mm D`` it also tries them when the plain rollout is safe but
+ends less than D mm closer to the object (where the object will be), and
+takes a safe candidate that ends at least D mm nearer than the plain one.
 Candidates: hold (the law's ``hold`` input), EE targets 80 and 160 mm from the
 EE in 8 directions (same attitude), and the object with the arm gains x0 / x3.
 
@@ -21,14 +24,15 @@ core, and prints both rates and which scenes the supervisor fixes or breaks.
 Measured (200 scenes, seed 0, 2 cores, ~90 s per run; plain LCE on the C core
 82.5 %, collisions 13.0 %, as on the suite's casadi64 core):
 
-    settings                          success  collisions  fixed  broken
-    default (0.5 s, every 0.1 s, 15 mm)  86.0 %      5.5 %      9      2
-    --oracle (true obstacle future)      86.0 %      5.5 %      7      0
-    --horizon 15 (0.3 s)                 83.0 %      7.0 %      4      3
-    --safe-mm 25                         83.5 %      7.5 %     10      8
+    settings                             success  collisions  fixed  broken
+    default (0.5 s, every 0.1 s, 15 mm)   85.5 %      5.5 %      8      2
+    --oracle (true obstacle future)       86.5 %      5.0 %      8      0
+    --horizon 15 (0.3 s)                  83.0 %      6.5 %      4      3
+    --safe-mm 25                          84.5 %      7.0 %     10      6
+    --stuck-mm 10 (also when no progress) 86.0 %      6.0 %     10      3
 
 Collisions fall by more than half, but most of the scenes saved from a
-collision become stalls, and a perfect predictor does no better. What is left:
+collision become stalls, and a perfect predictor does only one point better. What is left:
 collisions in the first second, squeezes between two obstacles, arms hooked
 around a patrol or wound the wrong way around the base. So a lookahead over EE
 targets is not what the 90 % bar needs either (docs/arm-avoidance.md).
@@ -80,6 +84,7 @@ class Settings:
     every: int
     safe_mm: float
     oracle: bool
+    stuck_mm: float
 
 
 _W: dict[str, Any] = {}
@@ -135,15 +140,23 @@ def _rollout(theta: np.ndarray, state: np.ndarray, t: float, cand: Candidate, wo
 
 
 def _decide(theta: np.ndarray, state: np.ndarray, t: float, world: World, gains: np.ndarray) -> Candidate:
+    s = _W["s"]
     plain = Candidate("plain")
-    safe, _ = _rollout(theta, state, t, plain, world, gains)
-    if safe >= _W["s"].safe_mm:
-        return plain
-    goal = np.asarray(world.object_pose(t)[:2])
-    best, key = plain, (0, safe + 1.0)
+    safe, end_plain = _rollout(theta, state, t, plain, world, gains)
+    goal_now = np.asarray(world.object_pose(t)[:2])
+    # where the object will be at the end of the horizon (constant velocity)
+    goal = goal_now + np.asarray(world.object_velocity(t)[:2]) * (s.horizon * _W["cfg"].dt_s)
+    if safe >= s.safe_mm:
+        d_now = float(np.linalg.norm(joint_positions(_W["links"], theta.astype(float))[-1] - goal_now))
+        d_plain = float(np.linalg.norm(end_plain - goal))
+        if not (s.stuck_mm > 0 and d_now > 4.0 and d_plain > d_now - s.stuck_mm):
+            return plain
+        best, key = plain, (1, s.stuck_mm - d_plain)  # stuck: a safe candidate must beat it by stuck_mm
+    else:
+        best, key = plain, (0, safe + 1.0)
     for cand in _candidates(theta):
         clear, end = _rollout(theta, state, t, cand, world, gains)
-        k = (1, -float(np.linalg.norm(end - goal))) if clear >= _W["s"].safe_mm else (0, clear)
+        k = (1, -float(np.linalg.norm(end - goal))) if clear >= s.safe_mm else (0, clear)
         if k > key:
             best, key = cand, k
     return best
@@ -180,11 +193,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--every", type=int, default=5, help="steps between decisions")
     ap.add_argument("--safe-mm", type=float, default=15.0, help="predicted clearance that counts as safe")
     ap.add_argument("--oracle", action="store_true", help="predict with the obstacles' true future")
+    ap.add_argument("--stuck-mm", type=float, default=0.0,
+                    help="also try the candidates when the plain law is safe but gets less than this much "
+                         "closer to the object over the horizon (0: off)")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.horizon < 1 or a.every < 1:
         ap.error("--seeds, --horizon and --every must be at least 1")
-    settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle)
+    settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle, a.stuck_mm)
     jobs = [(i, sup) for i in range(a.seeds) for sup in (False, True)]
     rows: dict[tuple[int, bool], dict[str, Any]] = {}
     with mp.Pool(a.workers, initializer=_init, initargs=(settings,)) as pool:
@@ -192,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             rows[(index, sup)] = r
     n = a.seeds
     print(f"{n} scenes, horizon {a.horizon} steps, decision every {a.every}, safe {a.safe_mm:g} mm, "
-          f"{'oracle' if a.oracle else 'constant-velocity'} prediction")
+          f"{'oracle' if a.oracle else 'constant-velocity'} prediction"
+          + (f", stuck below {a.stuck_mm:g} mm of progress" if a.stuck_mm > 0 else ""))
     for sup, label in ((False, "plain LCE (C core)"), (True, "LCE + lookahead")):
         rs = [rows[(i, sup)] for i in range(n)]
         print(f"  {label:20s} success {100 * sum(r['success'] for r in rs) / n:5.1f} %   "
