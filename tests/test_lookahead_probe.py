@@ -1,0 +1,43 @@
+"""tools/lookahead_probe.py: the plain path is the shipped law, and the supervisor saves a hooked scene."""
+
+from __future__ import annotations
+
+import importlib.util
+import pathlib
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def probe():
+    spec = importlib.util.spec_from_file_location("lookahead_probe", ROOT / "tools" / "lookahead_probe.py")
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    sys.modules[spec.name] = mod  # dataclasses look their module up while the file runs
+    spec.loader.exec_module(mod)
+    mod._init(mod.Settings(horizon=25, every=5, safe_mm=15.0, oracle=False, stuck_mm=0.0))
+    return mod
+
+
+def test_scene_109_collides_plain_and_is_saved_by_the_lookahead(probe):
+    # scene 109: the arm arches over a patrol line and is hit (failures-lce.md: hooked, t = 2.68 s)
+    _, _, plain = probe._run((109, False))
+    assert plain["collision"] and not plain["success"] and plain["switches"] == 0
+    _, _, supervised = probe._run((109, True))
+    assert supervised["success"] and not supervised["collision"] and supervised["switches"] > 0
+
+
+def test_a_safe_scene_is_left_to_the_law(probe):
+    # scene 0 never comes within the safe distance: the supervisor never overrides, same outcome
+    _, _, plain = probe._run((0, False))
+    _, _, supervised = probe._run((0, True))
+    assert plain["success"] and supervised == plain
+
+
+def test_bad_arguments_are_rejected(probe, capsys):
+    with pytest.raises(SystemExit):
+        probe.main(["--seeds", "0"])
+    assert "at least 1" in capsys.readouterr().err
