@@ -17,13 +17,15 @@ import tempfile
 from pathlib import Path
 
 #: host flags: strict C99, float only, no FMA contraction (SPEC 6).
-#: ``-fno-semantic-interposition``: the exported functions of the shared library
-#: may be inlined within it (otherwise every lce_math call of the unity build
-#: goes through the PLT and nothing is inlined); it changes symbol binding only,
-#: never a float operation, so the results stay bit-exact. ``-Os``: the step is
-#: about 80 KB of straight-line code that runs once per call, so instruction
-#: fetch and decode bound it; smaller code measured ~13 % faster than -O2
-#: (tools/bench_cores.py), with the same bits (no flag here changes float ops).
+#: ``-fno-semantic-interposition``: calls between the library's own exported
+#: functions are direct and may be inlined (otherwise every lce_math call of the
+#: unity build goes through the PLT; at -Os the compiler still keeps lce_sqrtf,
+#: lce_sinf, ... as direct calls); it changes symbol binding only, never a float
+#: operation, so the results stay bit-exact. ``-Os``: the step is about 90 KB of
+#: straight-line code that runs once per call, so instruction fetch and decode
+#: bound it; -Os gives the least code and is as fast as -O2 or faster
+#: (``tools/bench_cores.py --flags``: 2.14 vs 2.29 us in one run), with the same
+#: bits (no flag here changes float ops).
 HOST_CFLAGS = ("-std=c99", "-Os", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror",
                "-ffp-contract=off", "-fno-fast-math", "-fno-semantic-interposition", "-fPIC", "-shared")
 
@@ -82,8 +84,10 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
         for name, text in sources.items():
             p = folder / name
             if not p.exists() or p.read_text() != text:
-                tmp = folder / f".{name}.{os.getpid()}"
-                tmp.write_text(text, newline="\n")
+                # a unique temporary per writer (threads of one process too), then an atomic rename
+                fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=folder)
+                with os.fdopen(fd, "w", newline="\n") as f:
+                    f.write(text)
                 os.replace(tmp, p)
         fd, tmp_lib = tempfile.mkstemp(prefix=".lib", suffix=".so", dir=folder)
         os.close(fd)

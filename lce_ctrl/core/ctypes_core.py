@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.manifest import sha256
 from ..law.step import Law
 from .cbuild import CoreBuildError, build_library
 
@@ -125,7 +126,13 @@ def load_library(lib_path: Path, manifest: dict) -> ctypes.CDLL:
 
 
 class CCore:
-    """The generated C of ``law`` (or the sources in ``sources``: file name -> text)."""
+    """The generated C of ``law`` (or the sources in ``sources``: file name -> text).
+
+    The sources must match their manifest (sizes, config digest and every file's
+    sha256). Not thread-safe: every core of one law loads the same library,
+    whose work and state are static, so step from one thread at a time
+    (processes are fine: each has its own copy).
+    """
 
     name = "c"
     dtype = np.float32
@@ -145,6 +152,14 @@ class CCore:
                                     f"{(law.inputs.size, law.state.size, law.outputs.size)}")
         if manifest["config_digest"] != law.cfg.digest():
             raise CoreMismatchError("the manifest's config digest is not the law's config: regenerate the sources")
+        listed = manifest.get("files", {})
+        changed = sorted(n for n, text in sources.items() if n in listed and sha256(text) != listed[n])
+        absent = sorted(n for n in listed if n not in sources)
+        if changed or absent:
+            raise CoreMismatchError(
+                f"the sources do not match their manifest ({'edited: ' + ', '.join(changed) if changed else ''}"
+                f"{'; ' if changed and absent else ''}{'missing: ' + ', '.join(absent) if absent else ''}): "
+                "regenerate them with lce-codegen instead of editing the generated files")
         srcs = dict(sources)
         srcs[BATCH_SHIM_NAME] = BATCH_SHIM
         srcs[UNITY_NAME] = host_unity_source(srcs["lce_core.c"])
@@ -203,6 +218,8 @@ class CCore:
 
     def step_repeat(self, inputs: np.ndarray, state: np.ndarray, n: int) -> None:
         """``n`` steps on the same sample inside C (timing only)."""
+        if not 0 <= n < 2**32:
+            raise ValueError(f"step_repeat: n must be in 0 .. 2**32 - 1, got {n}")
         u = self._vec(inputs, self.n_in, "inputs")
         x = self._vec(state, self.n_state, "state")
         self.lib.lce_core_step_repeat(n, u.ctypes.data, x.ctypes.data, self._out.ctypes.data,
