@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Step time of the three cores, measured side by side in one run.
+"""Step time of the cores (C, CasADi, float32 reference), measured side by side in one run.
 
     python tools/bench_cores.py [--config FILE] [--rounds 7] [--seconds 0.3]
 
@@ -54,7 +54,7 @@ ABLATIONS = {"full": {}, "no evade": {"evade": False}, "no null-space pass": {"n
 def sample(law) -> tuple[np.ndarray, np.ndarray]:
     lin = law.inputs
     u = np.zeros(lin.size, dtype=np.float32)
-    u[lin.slice("theta_meas")] = np.deg2rad([-10, 10, 10, 10, 0, 20, 20])[: law.cfg.n_joints]
+    u[lin.slice("theta_meas")] = np.resize(np.deg2rad([-10, 10, 10, 10, 0, 20, 20]), law.cfg.n_joints)
     u[lin.slice("object_pose")] = [203.0, 296.0, 1.535]
     obs = [(325, 237, 10, -5, 20), (160, 150, 0, 0, 15), (386, 169, -8, 3, 25), (95, 33.8, 0, 4, 10)]
     o = lin["obstacles"].offset

@@ -7,7 +7,8 @@
  * lce_ctrl/reference/replay32.py replays the same list in numpy float32 and
  * agrees bit for bit. Compile with -std=c99 -ffp-contract=off -fno-fast-math
  * (FMA contraction breaks the agreement). Float only, no libm, no heap, no
- * loops or branches on data: the cost of a step is fixed.
+ * loops on data; every select (c ? a : b) picks between values that are
+ * already computed (or constants), so the work of a step is fixed.
  */
 #include "lce_core.h"
 #include "lce_math.h"

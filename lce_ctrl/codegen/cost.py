@@ -110,7 +110,10 @@ def cost_table() -> dict:
         "instruction_rule": "cycles = op primitives + 1 load per operand + 1 store; "
                             "lce_math calls add call + the function's fmath32.OP_COSTS primitives; "
                             "fabs/fmin/fmax/sign are inline in the C: their OP_COSTS primitives, no call",
-        "math_function_cycles": {fn: math_function_cycles(fn) + PRIMITIVE_CYCLES["call"] for fn in OP_COSTS},
+        # per use in the step: the function's primitives, plus the call where the C calls it
+        "math_function_cycles": {
+            fn: math_function_cycles(fn) + PRIMITIVE_CYCLES["call"] * BY_NAME[fn].primitives.get("call", 0)
+            for fn in OP_COSTS},
         "math_function_ops": {fn: dict(v) for fn, v in OP_COSTS.items()},
         "fastrts_cycles_for_comparison": dict(FASTRTS_CYCLES),
     }

@@ -143,8 +143,8 @@ def _statement(ins) -> str:
     return f"{w(ins.out)} = {spec.c.format(a=a, b=b)};"
 
 
-def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
-    """``lce_core.c``: the static work vector and one statement per instruction."""
+def check_step_ports(prog: Program) -> None:
+    """The step must be (inputs, state) -> (outputs, next_state), none empty: else :class:`CodegenError`."""
     if len(prog.in_sizes) != 2 or len(prog.out_sizes) != 2:
         raise CodegenError(f"function '{prog.name}': the step must be (inputs, state) -> (outputs, next_state); "
                            f"got {len(prog.in_sizes)} inputs and {len(prog.out_sizes)} outputs")
@@ -153,6 +153,12 @@ def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
         raise CodegenError(f"function '{prog.name}': next_state has {prog.out_sizes[1]} elements, state {n_state}")
     if min(n_in, n_state, prog.out_sizes[0], prog.n_work) < 1:
         raise CodegenError(f"function '{prog.name}': empty inputs, state, outputs or work vector")
+
+
+def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
+    """``lce_core.c``: the static work vector and one statement per instruction."""
+    check_step_ports(prog)
+    n_in, n_state = prog.in_sizes
     consts = [i.value for i in prog.instrs if i.op == "const"]
     with np.errstate(over="ignore"):
         c32 = [np.float32(v) for v in consts]
@@ -168,7 +174,8 @@ def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
         " * lce_ctrl/reference/replay32.py replays the same list in numpy float32 and",
         " * agrees bit for bit. Compile with -std=c99 -ffp-contract=off -fno-fast-math",
         " * (FMA contraction breaks the agreement). Float only, no libm, no heap, no",
-        " * loops or branches on data: the cost of a step is fixed.",
+        " * loops on data; every select (c ? a : b) picks between values that are",
+        " * already computed (or constants), so the work of a step is fixed.",
         " */",
         '#include "lce_core.h"',
         '#include "lce_math.h"',

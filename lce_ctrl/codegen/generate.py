@@ -7,7 +7,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .emit_c import MARKER, emit_header, emit_source
+from .emit_c import MARKER, check_step_ports, emit_header, emit_source
 from .errors import CodegenError
 from .manifest import build_manifest, dumps
 from .program import Program
@@ -46,6 +46,7 @@ def runtime_sources() -> dict[str, str]:
 def generate(law) -> Generated:
     """Every output file of ``lce-codegen`` for ``law`` (a :class:`lce_ctrl.law.step.Law`)."""
     prog = Program.from_function(law.function)
+    check_step_ports(prog)
     digest = law.cfg.digest()
     layouts = {"inputs": law.inputs.to_json(), "state": law.state.to_json(), "outputs": law.outputs.to_json()}
     for lname, size in (("inputs", prog.in_sizes[0]), ("state", prog.in_sizes[1]),

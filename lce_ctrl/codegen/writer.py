@@ -43,7 +43,7 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
     written = []
     for name, text in files.items():
         dest = out / name
-        if dest.exists() and dest.read_text() == text:
+        if dest.exists() and dest.read_bytes() == text.encode():  # bytes: a CRLF copy is rewritten
             continue
         tmp = out / f".{name}.tmp{os.getpid()}"
         tmp.write_text(text, newline="\n")

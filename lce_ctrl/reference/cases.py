@@ -1,8 +1,9 @@
 """Test inputs for the bit-accuracy checks: a random batch and the edge cases.
 
 Used by ``tests/test_bitexact*.py`` and ``tools/accuracy_report.py``. Fields
-are filled by name where the input layout is known (``law.step.input_layout``)
-and by unit otherwise, so a changed state layout still gets sensible values.
+are filled by name (the input fields of ``law.step.input_layout``); the random
+batch fills the state by unit, so a changed state layout still gets sensible
+values there.
 """
 
 from __future__ import annotations
@@ -109,7 +110,8 @@ def edge_cases(law: Law, ee_of=None) -> tuple[np.ndarray, np.ndarray, list[str]]
     rows_u, rows_x, labels = [], [], []
     base_u = np.zeros(lin.size, dtype=F32)
     init_x = np.zeros(lst.size, dtype=F32)
-    init_x[lst.slice("initialised")] = 1.0 if "initialised" in [f.name for f in lst] else 0.0
+    if "initialised" in [f.name for f in lst]:  # the law has seen a step: its memory is in use
+        init_x[lst.slice("initialised")] = 1.0
     slots = lin["obstacles"].size // 6
     ob0 = lin["obstacles"].offset
 
