@@ -7,8 +7,12 @@ and, for any link but ``direct``, :func:`cmd_run_bench`.
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 
+from ..cli.outdir import prepare_out
+from ..config import ConfigError
+from ..transports.can_bus import LinkError
 from .clock import CLOCKS
 
 
@@ -73,10 +77,17 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     core_tag = args.core or "c"
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-{link.link}-{core_tag}-" \
         f"{time.strftime('%Y%m%d-%H%M%S')}"
+    existed = out.exists()
+    prepare_out(out)
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
-    m = run_bench(opt)
+    try:
+        m = run_bench(opt)
+    except (ConfigError, LinkError):
+        if not existed:  # nothing ran: do not leave a half-made run folder behind
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     b = m["bench"]
     lt = b["loop_timing"]
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"

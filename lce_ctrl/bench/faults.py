@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config.errors import ConfigError
+from ..config.schema import read_toml
 
 SECTIONS = {
     "can": ("drop", "duplicate", "corrupt", "delay", "delay_s"),
@@ -93,17 +94,11 @@ def load_profile(spec: str | None) -> FaultProfile:
         return BUILTIN[spec]
     path = Path(spec)
     if not path.exists():
+        looks_like_file = path.suffix == ".toml" or "/" in spec or "\\" in spec
         raise ConfigError("(command line)", "--faults", spec,
-                          "a built-in profile (" + ", ".join(BUILTIN) + ") or a TOML file")
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(path), "(file)", str(exc), "valid TOML") from exc
+                          ("an existing fault profile file (no such file)" if looks_like_file else
+                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile"))
+    data = read_toml(str(path))
     kw: dict[str, Any] = {"name": path.stem}
     for key, val in data.items():
         if key == "seed":
@@ -112,7 +107,9 @@ def load_profile(spec: str | None) -> FaultProfile:
             kw["seed"] = val
             continue
         if key not in SECTIONS or not isinstance(val, dict):
-            raise ConfigError(str(path), key, val, "one of seed, [can], [sci], [rs485], [outage]")
+            shown = f"a table [{key}]" if isinstance(val, dict) else val
+            raise ConfigError(str(path), key, shown, "one of seed, [can], [sci], [rs485], [outage] "
+                              "(is this a fault profile? docs: README, Bench)")
         for sub, v in val.items():
             if sub not in SECTIONS[key]:
                 raise ConfigError(str(path), f"{key}.{sub}", v, "one of " + ", ".join(SECTIONS[key]))

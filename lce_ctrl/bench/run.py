@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import load_controller, load_scenario
+from ..config.fit import check_scenario_fits
 from ..core import make_core
 from ..transports.can_bus import CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkTimeout, open_pty_pair
@@ -113,6 +114,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
 
     cfg = load_controller(opt.config)
     scenario = load_scenario(opt.scenario)
+    check_scenario_fits(scenario, cfg)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
     dt = cfg.dt_s

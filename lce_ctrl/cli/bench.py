@@ -6,12 +6,16 @@ User mistakes (bad config, unknown scenario) print one line and exit 2; no trace
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
 
 from ..bench import cli as bench_cli
-from ..config import ConfigError, list_scenarios, load_controller, load_scenario
+from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
+from ..config.fit import check_scenario_fits
+from .outdir import prepare_out
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
@@ -30,6 +34,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         link = resolve_link(args.link, args.channel)
     except LinkError:
         raise ConfigError("(command line)", "--link", args.link, "one of " + ", ".join(LINKS)) from None
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError("(command line)", "--duration", args.duration, "a positive number of seconds")
     if link.link != "direct":
         from ..bench.cli import cmd_run_bench
 
@@ -37,10 +43,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.core = args.core or "casadi64"
     cfg = load_controller(args.config)
     scenario = load_scenario(args.scenario)
+    check_scenario_fits(scenario, cfg)
+    if args.duration is not None:  # --duration cuts or extends the run as on the bench
+        scenario = dataclasses.replace(scenario, duration_s=args.duration)
     law = build_paper_law(cfg)
     core = make_core(args.core, law)
+    out = prepare_out(Path(args.out) if args.out else _default_out(scenario.name, args.core))
     result = simulate(law, core, scenario, progress=not args.quiet)
-    out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
     write_run_folder(result, out, scenario, {"core": args.core, "link": args.link,
                                              "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
@@ -54,6 +63,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..calibrate import calibrate, write_neuron_table
 
     cfg = load_controller(args.config)
+    if args.write:  # before the work: a result with nowhere to go would be lost
+        from ..config.schema import read_toml
+
+        target = Path(args.write)
+        if not target.exists():
+            raise ConfigError(args.write, "(file)", "no such file",
+                              "an existing controller TOML whose [neuron] table is replaced "
+                              f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
+        read_toml(args.write)
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
     note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
     if args.write:
@@ -116,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except ConfigError as exc:
+    except (ConfigError, LinkError) as exc:
         print(f"lce-bench: error: {exc}", file=sys.stderr)
         return 2
     except RuntimeError as exc:

@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from ..cli.outdir import prepare_out
 from ..config import ConfigError
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
@@ -17,30 +18,55 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="output folder (default runs/compare-EXPERIMENT-TIME; "
                                                  "for 'all': runs/compare)")
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
-    p.add_argument("--seeds", type=int, default=200, help="random: number of scenes (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="random: base seed (scene i uses rng([seed, i]))")
+    p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
+    p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
     p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores)")
     p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
                                                                "plots and failure pictures)")
-    p.add_argument("--explain", default="lce", help="random: methods whose failed scenes are classified and "
+    p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
                                                    "drawn (failures-METHOD.md, failures-METHOD/*.png; "
                                                    "comma list, default lce, '' for none)")
     p.add_argument("--results", default=None, help="all: also write this results page (e.g. docs/results.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def run(args: argparse.Namespace) -> int:
+#: options of the randomized suite, and the experiments they apply to
+_SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
+                  "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
+                  "--explain": ("explain", ("random",)), "--results": ("results", ("all",))}
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Reject options the experiment would ignore and values out of range, then fill the defaults."""
     name = args.experiment
     if name not in CHOICES:
         raise ConfigError("(command line)", "experiment", name, "one of " + ", ".join(CHOICES))
+    for option, (attr, where) in _SUITE_OPTIONS.items():
+        if getattr(args, attr) is not None and name not in where:
+            raise ConfigError("(command line)", option, getattr(args, attr),
+                              f"only with {' or '.join(where)} (compare {name} does not use it)")
+    if args.scene is not None and args.seeds is not None:
+        raise ConfigError("(command line)", "--seeds", args.seeds, "not with --scene (it runs one scene)")
+    args.seeds = 200 if args.seeds is None else args.seeds
+    args.seed = 0 if args.seed is None else args.seed
+    args.explain = "lce" if args.explain is None else args.explain
     if args.seeds < 1:
         raise ConfigError("(command line)", "--seeds", args.seeds, "a positive number of scenes")
+    if args.seed < 0:
+        raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
+
+
+def run(args: argparse.Namespace) -> int:
+    _check_options(args)
+    name = args.experiment
     stamp = time.strftime("%Y%m%d-%H%M%S")
     progress = not args.quiet
     if name == "all":
         from .results import run_all
 
-        out = Path(args.out or "runs/compare")
+        out = prepare_out(Path(args.out or "runs/compare"))
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                        progress=progress)
         if args.results:
@@ -54,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
         if args.scene < 0:
             raise ConfigError("(command line)", "--scene", args.scene, "a scene index, 0 or more")
-        out = Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}"
+        out = prepare_out(Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}")
         doc = replay_scene(args.scene, seed=args.seed, out=out, config=args.config, progress=progress)
         print(doc["markdown"].split("\n![")[0].rstrip())
         print(f"random scene {args.scene} -> {out}")
@@ -68,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-        doc = run_random(args.seeds, seed=args.seed, out=out, config=args.config, workers=args.workers,
+        doc = run_random(args.seeds, seed=args.seed, out=prepare_out(out), config=args.config, workers=args.workers,
                          progress=progress, explain=explain)
         for s in doc["summary"].values():
             print(f"{s['method']}: success {100 * s['success_rate']:.1f}% collisions {100 * s['collision_rate']:.1f}%")
@@ -80,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from .run import run_experiment
 
-    doc = run_experiment(name, out, config=args.config, progress=progress)
+    doc = run_experiment(name, prepare_out(out), config=args.config, progress=progress)
     for r in doc["rows"]:
         print(f"{r['method']}: converged={r['converged']} t_converge_s={r['t_converge_s']} collisions={r['collisions']}")
     for c in doc["claims"]:

@@ -121,5 +121,9 @@ def read_toml(path: str) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "no such file", "an existing TOML file") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "(file)", "a folder", "a TOML file (not a folder)") from None
+    except OSError as exc:
+        raise ConfigError(path, "(file)", f"unreadable ({exc.strerror or exc})", "a readable TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML") from None

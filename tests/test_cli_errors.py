@@ -1,0 +1,96 @@
+"""Command-line mistakes are one line on stderr and exit 2, checked before any work, leaving nothing behind."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+
+from lce_ctrl.cli.bench import main as bench_main
+
+FIG12 = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data" / "scenarios" / "fig12.toml"
+
+
+def _scenario(tmp_path: Path, old: str, new: str) -> str:
+    text = FIG12.read_text()
+    assert old in text
+    p = tmp_path / "s.toml"
+    p.write_text(text.replace(old, new, 1))
+    return str(p)
+
+
+def _one_line_error(capsys, argv: list[str], *needles: str) -> str:
+    assert bench_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("lce-bench: error:"), err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+@pytest.mark.parametrize("old,new,needles", [
+    ("theta0_deg = [-40.0,", "theta0_deg = [200.0,", ("theta0_deg[0]", "200", "[-170, 170]")),
+    ("theta0_deg = [-40.0, 5.0, 5.0, 10.0, 10.0, 20.0, 20.0]", "theta0_deg = [0.0, 0.0]",
+     ("theta0_deg", "2 values", "7 values")),
+    ("arm_gains = [38.0, 74.0, 38.0]", "arm_gains = [1, 2, 3, 4, 5, 6]", ("arm_gains", "6 values", "at most 4")),
+    ("object_stops_at_s = 15.0", "object_stops_at_s = 50.0", ("object_stops_at_s", "before the end")),
+])
+def test_a_scenario_that_does_not_fit_the_robot(tmp_path, capsys, link, old, new, needles):
+    out = tmp_path / "run"
+    _one_line_error(capsys, ["run", _scenario(tmp_path, old, new), "--link", link, "--out", str(out)], *needles)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("value", ["-5", "0", "nan", "inf"])
+def test_duration_must_be_a_positive_time(tmp_path, capsys, value):
+    _one_line_error(capsys, ["run", "fig8", "--duration", value, "--out", str(tmp_path / "r")], "--duration")
+
+
+def test_duration_shortens_a_direct_run_too(tmp_path, capsys):
+    import csv
+
+    assert bench_main(["run", "fig8", "--duration", "0.2", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    with open(tmp_path / "r" / "states.csv") as fh:
+        assert sum(1 for _ in csv.reader(fh)) - 1 == 10  # 0.2 s of 20 ms steps
+
+
+def test_out_that_is_a_file_or_a_folder_as_config(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    _one_line_error(capsys, ["run", "fig8", "--out", str(f)], "--out", "is a file")
+    _one_line_error(capsys, ["run", "fig8", "--config", str(tmp_path), "--out", str(tmp_path / "r")], "a folder")
+    _one_line_error(capsys, ["run", str(tmp_path), "--out", str(tmp_path / "r")], "a folder")
+
+
+def test_fault_profile_errors_say_what_is_wrong(tmp_path, capsys):
+    _one_line_error(capsys, ["run", "fig12", "--link", "virtual", "--faults", str(tmp_path / "nope.toml")],
+                    "no such file")
+    ctrl = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data" / "planar7.toml"
+    err = _one_line_error(capsys, ["run", "fig12", "--link", "virtual", "--faults", str(ctrl)], "is this a fault profile")
+    assert "link_lengths_mm" not in err  # the table is named, not dumped
+
+
+def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_path, capsys):
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)  # type: ignore[attr-defined]
+        s.close()
+        pytest.skip("this kernel has AF_CAN: the socketcan link may open (covered by the vcan tests)")
+    except (AttributeError, OSError):
+        pass
+    out = tmp_path / "sc"
+    _one_line_error(capsys, ["run", "fig12", "--link", "socketcan", "--out", str(out)], "socketcan", "vcan-guest")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv,needles", [
+    (["compare", "fig8", "--seeds", "5"], ("--seeds", "only with random or all")),
+    (["compare", "fig10", "--scene", "3"], ("--scene", "only with random")),
+    (["compare", "all", "--explain", "apf"], ("--explain", "only with random")),
+    (["compare", "random", "--seed", "-1"], ("--seed", "0 or more")),
+    (["compare", "random", "--workers", "0"], ("--workers", "at least 1")),
+    (["compare", "random", "--scene", "2", "--seeds", "3"], ("--seeds", "not with --scene")),
+])
+def test_compare_rejects_options_it_would_ignore(capsys, argv, needles):
+    _one_line_error(capsys, argv, *needles)
