@@ -42,6 +42,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .config.controller import ControllerConfig, NeuronParams
+from .config.errors import ConfigError
 from .law.default import paper_modules
 from .law.planners.neuron_pid import NeuronPIDPlanner
 from .law.step import build_step
@@ -198,9 +199,39 @@ def neuron_table(params: NeuronParams, note: str) -> str:
 
 
 def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
-    """Replace the [neuron] table of the TOML file at ``path`` (other tables untouched)."""
+    """Replace the [neuron] table of the TOML file at ``path`` (other tables untouched), or append one.
+
+    The table header is found as a line of its own (``[neuron]`` in a comment
+    does not count). The new text is parsed before it is written: every other
+    table must read exactly as before and [neuron] as calibrated, otherwise the
+    file is left as it was and ConfigError says why.
+    """
+    import re
+
+    from .config.schema import read_toml
+
+    file = str(path)
+    before = read_toml(file)  # ConfigError if missing, a folder or not TOML
     text = path.read_text()
-    start = text.index("[neuron]")
-    nxt = text.find("\n[", start + 1)
-    end = len(text) if nxt < 0 else nxt + 1
-    path.write_text(text[:start] + neuron_table(params, note) + ("\n" if nxt >= 0 else "") + text[end:].lstrip("\n"))
+    table = neuron_table(params, note)
+    head = re.search(r"(?m)^[ \t]*\[neuron\][^\n]*(\n|$)", text)
+    if head is None:
+        new = text.rstrip("\n") + ("\n\n" if text.strip() else "") + table
+    else:
+        nxt = re.search(r"(?m)^[ \t]*\[", text[head.end():])
+        end = head.end() + nxt.start() if nxt else len(text)
+        new = text[:head.start()] + table + ("\n" if nxt else "") + text[end:]
+    try:
+        import tomllib  # type: ignore[import-not-found]
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        after = tomllib.loads(new)
+    except tomllib.TOMLDecodeError:
+        after = {}
+    others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
+    if not after or not others_same or after.get("neuron") != tomllib.loads(table)["neuron"]:
+        raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
+                          "a [neuron] table on a line of its own; the file was not changed: paste the table "
+                          "printed without --write instead")
+    path.write_text(new)

@@ -1,0 +1,70 @@
+"""``lce-bench calibrate --write``: the [neuron] table is replaced in place, nothing else moves."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import pytest
+
+from lce_ctrl.calibrate import write_neuron_table
+from lce_ctrl.cli.bench import main as bench_main
+from lce_ctrl.config import ConfigError, load_controller
+from lce_ctrl.config.schema import read_toml
+
+DATA = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data"
+
+
+def _calibrated(params):
+    return dataclasses.replace(params, alpha=tuple(2.0 * a for a in params.alpha))
+
+
+def test_the_table_is_replaced_not_the_comment_that_names_it(tmp_path):
+    # planar7_table2.toml mentions "[neuron]" in a comment above the real table
+    path = tmp_path / "my_robot.toml"
+    shutil.copy(DATA / "planar7_table2.toml", path)
+    before_text, before = path.read_text(), read_toml(str(path))
+    assert before_text.index("[neuron]") < before_text.index("\n[neuron]")
+    params = _calibrated(load_controller(path).neuron)
+    write_neuron_table(path, params, "test")
+    after = read_toml(str(path))
+    assert {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
+    assert tuple(after["neuron"]["alpha"]) == pytest.approx(params.alpha)
+    assert after["neuron"]["calibrated_by"] == "test"
+    assert path.read_text().splitlines()[3] == before_text.splitlines()[3]  # the comment line is untouched
+    assert load_controller(path).neuron.alpha == pytest.approx(params.alpha)  # and the file still loads
+
+
+def test_a_file_without_the_table_gets_one_appended(tmp_path):
+    path = tmp_path / "c.toml"
+    text = (DATA / "planar7.toml").read_text()
+    head = text.index("\n[neuron]")
+    nxt = text.find("\n[", head + 1)
+    path.write_text(text[:head + 1] + (text[nxt + 1:] if nxt >= 0 else ""))
+    assert "neuron" not in read_toml(str(path))
+    params = load_controller(DATA / "planar7.toml").neuron
+    write_neuron_table(path, params, "appended")
+    assert read_toml(str(path))["neuron"]["calibrated_by"] == "appended"
+
+
+def test_write_to_a_missing_file_fails_before_calibrating(tmp_path, capsys, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the result had nowhere to go"))
+    rc = bench_main(["calibrate", "--episodes", "1", "--rounds", "1", "--write", str(tmp_path / "none.toml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no such file" in err and "cp " in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_unsafe_layout_leaves_the_file_unchanged(tmp_path):
+    path = tmp_path / "odd.toml"
+    shutil.copy(DATA / "planar7.toml", path)
+    # an array in the [neuron] table that continues on a line starting with "[": valid TOML,
+    # but it looks like the next table's header, so a splice would break the file
+    text = path.read_text().replace("[neuron]", "[neuron]\nspare = [\n[1, 2],\n]", 1)
+    path.write_text(text)
+    read_toml(str(path))  # valid as written
+    with pytest.raises(ConfigError, match="not changed"):
+        write_neuron_table(path, load_controller(DATA / "planar7.toml").neuron, "x")
+    assert path.read_text() == text
