@@ -158,6 +158,8 @@ def test_assembler_counters_and_stats() -> None:
     assert asm.stats["superseded"] == 1
     v = _period(asm, 2, [4, 5, 6])
     assert len(v) == 1 and v[0].complete and v[0].counter == (3, 2, 2, 5, 2, 2, 2)
+    # a tick after that complete vector: nothing is stale (every joint came in the vector)
+    assert asm.snapshot() is not None and asm.stats["stale"] == 0
     # tick-driven: only joints 0 and 1 refreshed -> 5 stale
     _period(asm, 4, [0, 1])
     snap = asm.snapshot()
@@ -172,7 +174,7 @@ def test_assembler_counters_and_stats() -> None:
     assert asm.stats["joint_out_of_range"] == 1
     assert asm.stats["bad_length"] == 1
     assert asm.stats["bad_frame"] == 1
-    assert asm.stats["vectors"] == 3 and asm.stats["snapshots"] == 1
+    assert asm.stats["vectors"] == 3 and asm.stats["snapshots"] == 2
 
 
 def test_snapshot_before_all_joints_seen() -> None:

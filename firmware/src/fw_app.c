@@ -245,6 +245,7 @@ void fw_app_control_task(void)
 {
     uint32_t now = hal_time_us();
     uint16_t snap_fresh[NJ];
+    uint16_t vec_fresh[NJ];
     uint16_t fresh[NJ];
     uint16_t j;
     uint16_t flags;
@@ -256,10 +257,11 @@ void fw_app_control_task(void)
     for (j = 0u; j < (uint16_t)NJ; ++j) {
         fresh[j] = 0u;
         snap_fresh[j] = 0u;
+        vec_fresh[j] = g.can.vector_fresh[j];  /* the snapshot clears it */
     }
     if (fw_can_asm_snapshot(&g.can, snap_fresh) != 0u) {
         for (j = 0u; j < (uint16_t)NJ; ++j) {
-            uint16_t fr = (uint16_t)(snap_fresh[j] != 0u || g.can.vector_fresh[j] != 0u);
+            uint16_t fr = (uint16_t)(snap_fresh[j] != 0u || vec_fresh[j] != 0u);
             if (fr != 0u || g.rx_valid[j] == 0u) {
                 fresh[j] = fr;
                 g.rx_valid[j] = 1u;
@@ -268,9 +270,6 @@ void fw_app_control_task(void)
                 g.ref_cmd[j] = g.last_cmd[j];
             }
         }
-    }
-    for (j = 0u; j < FW_CAN_MAX_JOINTS; ++j) {
-        g.can.vector_fresh[j] = 0u;
     }
     flags = judge(now, fresh);
     g.task_vision = 0u;

@@ -140,11 +140,14 @@ uint16_t fw_can_asm_snapshot(fw_can_asm_t *a, uint16_t *fresh)
         if (a->seen[j] == 0u) {
             all_seen = 0u;
         }
-        if (a->fresh[j] == 0u) {
+        if (a->fresh[j] == 0u && a->vector_fresh[j] == 0u) {  /* nothing new since the last tick */
             stale += 1uL;
         }
     }
     a->stats[FW_CAN_ST_STALE] += stale;
+    for (j = 0u; j < a->n_joints; ++j) {
+        a->vector_fresh[j] = 0u;  /* read it before the snapshot if you need it */
+    }
     if (all_seen == 0u) {
         return 0u;
     }

@@ -83,7 +83,8 @@ typedef struct {
     uint16_t status[FW_CAN_MAX_JOINTS];
     float position[FW_CAN_MAX_JOINTS];
     float velocity[FW_CAN_MAX_JOINTS];
-    /* fresh flags of the complete vectors handed out by feed since the last snapshot */
+    /* fresh flags of the complete vectors handed out by feed since the last snapshot
+     * (cleared by the snapshot, which counts a joint as stale only if neither flag is set) */
     uint16_t vector_fresh[FW_CAN_MAX_JOINTS];
     uint32_t stats[FW_CAN_N_STATS];
 } fw_can_asm_t;

@@ -329,7 +329,7 @@ STAT_KEYS: tuple[str, ...] = (
     "superseded",  # a fresh sample replaced by a newer one before it was consumed
     "vectors",  # complete vectors returned by feed()
     "snapshots",  # vectors returned by snapshot()
-    "stale",  # joints that were not fresh when snapshot() was taken
+    "stale",  # joints with no new frame since the previous snapshot() (none in a complete vector either)
 )
 
 
@@ -341,8 +341,10 @@ class FeedbackAssembler:
     * event driven: :meth:`feed` returns a :class:`JointVector` as soon as every
       joint has delivered a fresh frame since the previous vector;
     * tick driven (the fixed-step controller): :meth:`snapshot` returns the latest
-      value of every joint at the tick, with per-joint ``fresh`` flags, and counts
-      every non-fresh joint as ``stale``.
+      value of every joint at the tick, with per-joint ``fresh`` flags (new since
+      the previous vector), and counts as ``stale`` every joint that got no new
+      frame since the previous snapshot (a complete vector from :meth:`feed` in
+      between counts as new: a fault-free bus has 0 stale joints).
 
     Counter rule, per joint, with ``d = (counter - previous) mod 16``: ``d == 0`` is a
     repeated (stale) frame and its data is ignored; ``d == 1`` is normal; ``d >= 2``
@@ -359,6 +361,7 @@ class FeedbackAssembler:
         self.stats: dict[str, int] = {}
         self._latest: list[JointState | None] = []
         self._fresh: list[bool] = []
+        self._in_vector: list[bool] = []  # delivered in a complete vector since the last snapshot
         self.reset()
 
     def reset(self) -> None:
@@ -366,6 +369,7 @@ class FeedbackAssembler:
         self.stats = {k: 0 for k in STAT_KEYS}
         self._latest = [None] * self.n_joints
         self._fresh = [False] * self.n_joints
+        self._in_vector = [False] * self.n_joints
 
     def feed_message(self, msg: Any) -> JointVector | None:
         """Feed a python-can ``can.Message`` (checks it is a standard data frame)."""
@@ -410,20 +414,23 @@ class FeedbackAssembler:
         self.stats["accepted"] += 1
         if all(self._fresh):
             self.stats["vectors"] += 1
+            self._in_vector = [True] * self.n_joints
             return self._take()
         return None
 
     def snapshot(self) -> JointVector | None:
         """Return the latest state of all joints now (None until every joint was seen once).
 
-        Joints without a new frame since the previous vector are flagged not fresh and
-        counted in ``stats['stale']``.
+        Joints without a new frame since the previous vector are flagged not fresh;
+        those without one since the previous snapshot either (not fresh and not in
+        a complete vector from :meth:`feed` since) are counted in ``stats['stale']``.
         """
+        stale = sum(1 for f, v in zip(self._fresh, self._in_vector) if not (f or v))
+        self.stats["stale"] += stale
+        self._in_vector = [False] * self.n_joints
         if any(s is None for s in self._latest):
-            self.stats["stale"] += sum(1 for f in self._fresh if not f)
             return None
         self.stats["snapshots"] += 1
-        self.stats["stale"] += sum(1 for f in self._fresh if not f)
         return self._take()
 
     def _take(self) -> JointVector:
