@@ -37,7 +37,10 @@ def test_a_safe_scene_is_left_to_the_law(probe):
     assert plain["success"] and supervised == plain
 
 
-def test_bad_arguments_are_rejected(probe, capsys):
+@pytest.mark.parametrize("argv,needle", [(["--seeds", "0"], "--seeds must be at least 1"),
+                                         (["--workers", "0"], "--workers must be at least 1"),
+                                         (["--safe-mm", "-10"], "--safe-mm must be a distance")])
+def test_bad_arguments_are_rejected(probe, capsys, argv, needle):
     with pytest.raises(SystemExit):
-        probe.main(["--seeds", "0"])
-    assert "at least 1" in capsys.readouterr().err
+        probe.main(argv)
+    assert needle in capsys.readouterr().err

@@ -19,19 +19,20 @@ takes a safe candidate that ends at least D mm nearer than the plain one.
 Candidates: hold (the law's ``hold`` input), EE targets 80 and 160 mm from the
 EE in 8 directions (same attitude), and the object with the arm gains x0 / x3.
 
-It runs every scene twice in one process, plain and supervised, on the same C
-core, and prints both rates and which scenes the supervisor fixes or breaks.
+It runs every scene twice, plain and supervised, on the C core (one per
+worker process), and prints both rates and which scenes the supervisor fixes
+or breaks.
 Measured (200 scenes, seed 0, 2 cores, ~90 s per run; plain LCE on the C core
 82.5 %, collisions 13.0 %, as on the suite's casadi64 core):
 
     settings                             success  collisions  fixed  broken
-    default (0.5 s, every 0.1 s, 15 mm)   85.5 %      5.5 %      8      2
+    default (0.5 s, every 0.1 s, 15 mm)   85.0 %      7.0 %      6      1
     --oracle (true obstacle future)       86.5 %      5.0 %      8      0
-    --horizon 15 (0.3 s)                  83.0 %      6.5 %      4      3
-    --safe-mm 25                          84.5 %      7.0 %     10      6
-    --stuck-mm 10 (also when no progress) 86.0 %      6.0 %     10      3
+    --horizon 15 (0.3 s)                  85.5 %      6.5 %      6      0
+    --safe-mm 25                          85.5 %      7.0 %     13      7
+    --stuck-mm 10 (also when no progress) 86.0 %      7.0 %     10      3
 
-Collisions fall by more than half, but most of the scenes saved from a
+Collisions fall by about half, but most of the scenes saved from a
 collision become stalls, and a perfect predictor does only one point better. What is left:
 collisions in the first second, squeezes between two obstacles, arms hooked
 around a patrol or wound the wrong way around the base. So a lookahead over EE
@@ -128,14 +129,18 @@ def _rollout(theta: np.ndarray, state: np.ndarray, t: float, cand: Candidate, wo
     def obj(tt: float) -> np.ndarray:
         return pose0 + vel0 * (tt - t)
 
+    def obstacles_at(h: int) -> list[ObstacleSample]:
+        if s.oracle:
+            return world.obstacles(t + h * dt)
+        return [ObstacleSample(o.pos + o.vel * (h * dt), o.vel, o.radius) for o in now]
+
     th, st, worst = theta.copy(), state.copy(), math.inf
     for h in range(s.horizon):
-        obs = world.obstacles(t + h * dt) if s.oracle else [
-            ObstacleSample(o.pos + o.vel * (h * dt), o.vel, o.radius) for o in now]
-        out, st = core.step(_inputs(th, cand, obj, vel0, obs, gains, t + h * dt), st)
+        out, st = core.step(_inputs(th, cand, obj, vel0, obstacles_at(h), gains, t + h * dt), st)
         th = out[law.outputs.slice("theta_cmd")].astype(np.float32)
+        # the pose this step commands is reached at t + (h + 1) dt: check it against the obstacles then
         joints = joint_positions(_W["links"], th.astype(float))
-        worst = min([worst] + [arm_clearance(joints, np.asarray(o.pos, float), o.radius) for o in obs])
+        worst = min([worst] + [arm_clearance(joints, np.asarray(o.pos, float), o.radius) for o in obstacles_at(h + 1)])
     return worst, joint_positions(_W["links"], th.astype(float))[-1]
 
 
@@ -198,8 +203,12 @@ def main(argv: list[str] | None = None) -> int:
                          "closer to the object over the horizon (0: off)")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
     a = ap.parse_args(argv)
-    if a.seeds < 1 or a.horizon < 1 or a.every < 1:
-        ap.error("--seeds, --horizon and --every must be at least 1")
+    for option, value in (("--seeds", a.seeds), ("--horizon", a.horizon), ("--every", a.every), ("--workers", a.workers)):
+        if value < 1:
+            ap.error(f"{option} must be at least 1 (got {value})")
+    for option, value in (("--safe-mm", a.safe_mm), ("--stuck-mm", a.stuck_mm)):
+        if not (math.isfinite(value) and value >= 0):
+            ap.error(f"{option} must be a distance of 0 mm or more (got {value})")
     settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle, a.stuck_mm)
     jobs = [(i, sup) for i in range(a.seeds) for sup in (False, True)]
     rows: dict[tuple[int, bool], dict[str, Any]] = {}
