@@ -64,7 +64,6 @@ def test_random_scenes_are_reproducible_and_valid(cfg):
         assert sc.object.max_speed(sc.duration_s) <= 400.0 + 1e-6
         for ob in sc.obstacles:
             assert ob.trajectory.max_speed(sc.duration_s) <= 400.0 + 1e-3
-            obj_final = sc.object.at(sc.duration_s)[:2]
             ts = np.arange(0, sc.duration_s, 0.05)
             assert min(np.linalg.norm(ob.trajectory.at(t)[:2] - sc.object.at(t)[:2]) for t in ts) >= ob.radius_mm + 60 - 1e-6
         assert np.allclose(sc.object.at(sc.duration_s), sc.object.at(6.0))   # the object stops by 6 s

@@ -25,6 +25,8 @@ def test_fig12_firmware_equals_c_core(tmp_path):
     fw = m_fw["bench"]["parser_stats"]["firmware"]
     assert fw["mismatch"] == {"inputs": 0, "ran": 0}
     assert fw["can_feedback"]["accepted"] == 7000 and fw["vision"]["frames_ok"] == 1000
+    # a fault-free bus: every joint is new at every tick, for the firmware's and Python's assembler alike
+    assert fw["can_feedback"]["stale"] == 0 == m_c["bench"]["parser_stats"]["can_feedback"]["stale"]
     # every firmware frame is what the Python encoder makes of the decoded command
     frames = ModbusFrameReader(role="request").feed(tx)
     assert len(frames) == 1000 and b"".join(frames) == tx

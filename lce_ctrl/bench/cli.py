@@ -70,6 +70,7 @@ def _guard(fn):  # type: ignore[no-untyped-def]
 def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-untyped-def]
     import time
 
+    from ..sim.runner import fmt_metric
     from .faults import load_profile
     from .run import BenchOptions, run_bench
 
@@ -94,6 +95,6 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
             if args.clock == "realtime" else f"realtime_factor={m.get('realtime_factor')}")
     print(f"{m['scenario']}: link={link.link} clock={args.clock} core={b['core']} faults={b['faults']} "
           f"converged={m.get('converged')} collisions={m.get('collisions')} "
-          f"min_clearance_mm={m.get('min_clearance_mm')} hold_steps={b['watchdog']['hold_steps']} "
+          f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
     return 0 if not m["aborted"] else 1

@@ -28,7 +28,7 @@ def _default_out(scenario: str, core: str) -> Path:
 def cmd_run(args: argparse.Namespace) -> int:
     from ..core import make_core
     from ..law.default import build_paper_law
-    from ..sim.runner import simulate, write_run_folder
+    from ..sim.runner import fmt_metric, simulate, write_run_folder
 
     try:
         link = resolve_link(args.link, args.channel)
@@ -53,9 +53,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_run_folder(result, out, scenario, {"core": args.core, "link": args.link,
                                              "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
-    print(f"{scenario.name}: converged={m['converged']} t_converge_s={m['t_converge_s']} "
+    print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "
-          f"min_clearance_mm={m['min_clearance_mm']} -> {out}")
+          f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])} -> {out}")
     return 0
 
 

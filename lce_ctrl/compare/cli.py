@@ -104,11 +104,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
+    from ..sim.runner import fmt_metric
     from .run import run_experiment
 
     doc = run_experiment(name, prepare_out(out), config=args.config, progress=progress)
     for r in doc["rows"]:
-        print(f"{r['method']}: converged={r['converged']} t_converge_s={r['t_converge_s']} collisions={r['collisions']}")
+        print(f"{r['method']}: converged={r['converged']} t_converge_s={fmt_metric(r['t_converge_s'])} "
+              f"collisions={r['collisions']}")
     for c in doc["claims"]:
         print(f"[{c['verdict']}] {c['claim']}: {c['evidence']}")
     print(f"{name} -> {out}")

@@ -56,7 +56,7 @@ from ..config.scenario import ObstacleSpec, Scenario, Trajectory
 from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
 from .holdable import best_hold_clearance
-from .methods import ALL, Method
+from .methods import ALL
 
 DEFAULT_METHODS = ("lce", "apf", "lrcm", "cosine", "none")
 DURATION_S = 10.0

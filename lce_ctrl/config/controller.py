@@ -33,9 +33,9 @@ ROBOT_KEYS = {
                 doc="'planar' (N = 3, M = 2); spatial chains come later"),
     "link_lengths_mm": Key("vector", required=True, low=0.0, strict=True,
                            doc="a list of positive link lengths in mm"),
-    "joint_min_deg": Key("vector", required=True, length=_n_joints, low=-360.0, high=360.0),
-    "joint_max_deg": Key("vector", required=True, length=_n_joints, low=-360.0, high=360.0),
-    "joint_speed_max_deg_s": Key("vector", required=True, length=_n_joints, low=0.0, strict=True),
+    "joint_min_deg": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=-360.0, high=360.0),
+    "joint_max_deg": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=-360.0, high=360.0),
+    "joint_speed_max_deg_s": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=0.0, strict=True),
     "critical_points_per_link": Key("int", default=5, low=1, high=20),
 }
 

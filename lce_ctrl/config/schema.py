@@ -20,7 +20,8 @@ class Key:
     """Spec of one key: kind is 'float', 'int', 'bool', 'str', 'vector' or 'table'.
 
     ``length`` fixes a vector's length (an int, or a callable of the already
-    parsed sibling values for lengths that depend on other keys); ``low`` /
+    parsed sibling values for lengths that depend on other keys; ``length_of``
+    then names the key it follows, for the error message); ``low`` /
     ``high`` bound numbers (inclusive unless ``strict``); ``required`` keys
     without ``default`` must be present.
     """
@@ -34,6 +35,7 @@ class Key:
     strict: bool = False
     choices: tuple[str, ...] | None = None
     doc: str = ""
+    length_of: str = ""
 
 
 def _range_text(spec: Key) -> str:
@@ -79,7 +81,8 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
         if not isinstance(value, list):
             raise ConfigError(file, key, value, f"a list of {n if n else 'N'} numbers")
         if n is not None and len(value) != n:
-            raise ConfigError(file, key, f"{len(value)} values", f"{n} values")
+            raise ConfigError(file, key, f"{len(value)} values",
+                              f"{n} values" + (f", one per entry of {spec.length_of}" if spec.length_of else ""))
         return [
             _check_number(file, f"{key}[{i}]", v, spec) for i, v in enumerate(value)
         ]

@@ -93,12 +93,12 @@ def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True) ->
     return RunResult(rec, metrics, wall)
 
 
-def _fmt(v: Any) -> str:
-    """A metric for the report: floats to 4 significant digits, lists element-wise."""
+def fmt_metric(v: Any) -> str:
+    """A metric for reports and the command line: floats to 4 significant digits, lists element-wise."""
     if isinstance(v, float):
         return f"{v:.4g}"
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+        return "[" + ", ".join(fmt_metric(x) for x in v) + "]"
     return str(v)
 
 
@@ -115,6 +115,6 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     lines = [f"# Run: {scenario.name}", "", scenario.description, "", "| metric | value |", "|---|---|"]
     for k in sorted(metrics):
-        lines.append(f"| {k} | {_fmt(metrics[k])} |")
+        lines.append(f"| {k} | {fmt_metric(metrics[k])} |")
     lines += [""] + [f"![{p}]({p})" for p in plots]
     (out / "report.md").write_text("\n".join(lines) + "\n")

@@ -60,7 +60,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...model.dls import dls_pinv
-from ..context import StepContext, norm2
+from ..context import StepContext
 from ..interfaces import NoState
 from .ee_lce import s_function
 from .select import select_min
