@@ -65,3 +65,17 @@ def test_cortex_m4f_build_and_size(tmp_path):
     assert total, r.stdout
     text, data, bss = (int(v) for v in total[0].split()[1:4])
     assert text > 0 and bss < 68 * 1024
+
+
+def test_firmware_refuses_a_hand_edited_generated_core(tmp_path, monkeypatch):
+    import lce_ctrl.firmware.build as fb
+    from lce_ctrl.core.ctypes_core import CoreMismatchError
+
+    fake = tmp_path / "firmware"
+    shutil.copytree(FIRMWARE_DIR, fake, ignore=shutil.ignore_patterns("build", "*.o", "*.so"))
+    core_c = fake / "generated" / "lce_core.c"
+    core_c.write_text(core_c.read_text().replace("0x1p+0f", "0x1.000002p+0f", 1))
+    monkeypatch.setattr(fb, "FIRMWARE_DIR", fake)
+    with pytest.raises(CoreMismatchError, match=r"generated do not match their manifest \(edited: lce_core\.c\)"):
+        fb.firmware_sources()
+    assert "lce_core.c" in fb.firmware_sources({"lce_core.c": "/* given explicitly: not checked */"})

@@ -125,6 +125,18 @@ def load_library(lib_path: Path, manifest: dict) -> ctypes.CDLL:
     return lib
 
 
+def check_sources(sources: dict[str, str], manifest: dict, where: str = "the sources") -> None:
+    """CoreMismatchError unless every file the manifest lists is in ``sources`` with its sha256."""
+    listed = manifest.get("files", {})
+    changed = sorted(n for n, text in sources.items() if n in listed and sha256(text) != listed[n])
+    absent = sorted(n for n in listed if n not in sources)
+    if changed or absent:
+        raise CoreMismatchError(
+            f"{where} do not match their manifest ({'edited: ' + ', '.join(changed) if changed else ''}"
+            f"{'; ' if changed and absent else ''}{'missing: ' + ', '.join(absent) if absent else ''}): "
+            "regenerate them with lce-codegen instead of editing the generated files")
+
+
 class CCore:
     """The generated C of ``law`` (or the sources in ``sources``: file name -> text).
 
@@ -152,14 +164,7 @@ class CCore:
                                     f"{(law.inputs.size, law.state.size, law.outputs.size)}")
         if manifest["config_digest"] != law.cfg.digest():
             raise CoreMismatchError("the manifest's config digest is not the law's config: regenerate the sources")
-        listed = manifest.get("files", {})
-        changed = sorted(n for n, text in sources.items() if n in listed and sha256(text) != listed[n])
-        absent = sorted(n for n in listed if n not in sources)
-        if changed or absent:
-            raise CoreMismatchError(
-                f"the sources do not match their manifest ({'edited: ' + ', '.join(changed) if changed else ''}"
-                f"{'; ' if changed and absent else ''}{'missing: ' + ', '.join(absent) if absent else ''}): "
-                "regenerate them with lce-codegen instead of editing the generated files")
+        check_sources(sources, manifest)
         srcs = dict(sources)
         srcs[BATCH_SHIM_NAME] = BATCH_SHIM
         srcs[UNITY_NAME] = host_unity_source(srcs["lce_core.c"])

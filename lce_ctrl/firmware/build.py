@@ -26,8 +26,14 @@ def firmware_sources(core_sources: dict[str, str] | None = None, *, host: bool =
             if p.suffix in (".c", ".h"):
                 out[p.name] = p.read_text()
     if core_sources is None:
+        import json
+
+        from ..codegen.generate import MANIFEST
+        from ..core.ctypes_core import check_sources
+
         gen = FIRMWARE_DIR / "generated"
         core_sources = {p.name: p.read_text() for p in sorted(gen.iterdir()) if p.suffix in (".c", ".h")}
+        check_sources(core_sources, json.loads((gen / MANIFEST).read_text()), f"the sources in {gen}")
     out.update(core_sources)
     return out
 
