@@ -94,3 +94,9 @@ def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_pat
 ])
 def test_compare_rejects_options_it_would_ignore(capsys, argv, needles):
     _one_line_error(capsys, argv, *needles)
+
+
+def test_printed_metrics_carry_no_float_noise(tmp_path, capsys):
+    assert bench_main(["run", "fig8", "--link", "direct", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert "t_converge_s=1.26 " in line  # 63 steps of 20 ms, not 1.2600000000000002

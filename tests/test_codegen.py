@@ -288,6 +288,23 @@ def test_core_from_folder_checks_the_config(law, cfg, tmp_path):
         CCore.from_folder(build_paper_law(other), FIRMWARE)
 
 
+def test_manifest_math_cycles_match_the_per_instruction_costs():
+    from lce_ctrl.codegen.cost import cost_table, instruction_cycles
+
+    table = cost_table()["math_function_cycles"]
+    for fn, cycles in table.items():  # an instruction adds one load per operand and one store
+        arity = 2 if fn in ("fmin", "fmax", "atan2") else 1
+        assert instruction_cycles(fn) == cycles + arity + 1, fn
+    assert table["fabs"] < table["floor"]  # inline: no call overhead
+
+
+def test_step_repeat_refuses_a_negative_count(ccore, law):
+    u = np.zeros(law.inputs.size, dtype=np.float32)
+    x = np.zeros(law.state.size, dtype=np.float32)
+    with pytest.raises(ValueError, match="n must be"):
+        ccore.step_repeat(u, x, -1)
+
+
 def test_core_from_folder_refuses_edited_or_missing_sources(law, tmp_path):
     from lce_ctrl.core.ctypes_core import CCore, CoreMismatchError
 

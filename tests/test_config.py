@@ -44,6 +44,8 @@ def test_default_reproduces_paper_parameters(cfg):
         ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0, 74.0]", "arm_avoid.gains", "4 values"),
         ('normalisation = "norm"', 'normalisation = "magic"', "neuron.normalisation", "one of scale, norm"),
         ("dt_s = 0.02", 'dt_s = "fast"', "control.dt_s", "a number"),
+        ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0]",
+         "robot.joint_min_deg", "2 values, one per entry of robot.link_lengths_mm"),
     ],
 )
 def test_bad_values_name_file_key_found_expected(tmp_path, old, new, key, expected):
