@@ -208,7 +208,7 @@ def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
     """
     import re
 
-    from .config.schema import read_toml
+    from .config.schema import parse_toml_text, read_toml
 
     file = str(path)
     before = read_toml(file)  # ConfigError if missing, a folder or not TOML
@@ -221,16 +221,9 @@ def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
         nxt = re.search(r"(?m)^[ \t]*\[", text[head.end():])
         end = head.end() + nxt.start() if nxt else len(text)
         new = text[:head.start()] + table + ("\n" if nxt else "") + text[end:]
-    try:
-        import tomllib  # type: ignore[import-not-found]
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-    try:
-        after = tomllib.loads(new)
-    except tomllib.TOMLDecodeError:
-        after = {}
+    after = parse_toml_text(new) or {}
     others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
-    if not after or not others_same or after.get("neuron") != tomllib.loads(table)["neuron"]:
+    if not after or not others_same or after.get("neuron") != (parse_toml_text(table) or {}).get("neuron"):
         raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
                           "a [neuron] table on a line of its own; the file was not changed: paste the table "
                           "printed without --write instead")

@@ -113,12 +113,22 @@ def check_table(
     return out
 
 
+try:
+    import tomllib  # type: ignore[import-not-found]
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+
+def parse_toml_text(text: str) -> dict[str, Any] | None:
+    """The TOML document in ``text``, or None if it is not valid TOML."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return None
+
+
 def read_toml(path: str) -> dict[str, Any]:
     """Parse a TOML file; syntax errors become ConfigError with the line."""
-    try:
-        import tomllib  # type: ignore[import-not-found]
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
