@@ -198,13 +198,13 @@ def neuron_table(params: NeuronParams, note: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
-    """Replace the [neuron] table of the TOML file at ``path`` (other tables untouched), or append one.
+def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
+    """The text of the TOML file at ``path`` with its [neuron] table replaced by ``params`` (or appended).
 
     The table header is found as a line of its own (``[neuron]`` in a comment
-    does not count). The new text is parsed before it is written: every other
-    table must read exactly as before and [neuron] as calibrated, otherwise the
-    file is left as it was and ConfigError says why.
+    does not count); the comment lines that head the next table stay with it.
+    The result is parsed: every other table must read exactly as before and
+    [neuron] as given, otherwise ConfigError says why (nothing is written here).
     """
     import re
 
@@ -220,11 +220,21 @@ def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
     else:
         nxt = re.search(r"(?m)^[ \t]*\[", text[head.end():])
         end = head.end() + nxt.start() if nxt else len(text)
-        new = text[:head.start()] + table + ("\n" if nxt else "") + text[end:]
+        lines = text[head.end():end].splitlines(keepends=True)
+        k = len(lines)
+        while k > 0 and (not lines[k - 1].strip() or lines[k - 1].lstrip().startswith("#")):
+            k -= 1
+        kept = "".join(lines[k:]).lstrip("\n")  # comments (and blank lines) heading the next table
+        new = text[:head.start()] + table + ("\n" + kept if kept or nxt else "") + text[end:]
     after = parse_toml_text(new) or {}
     others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
     if not after or not others_same or after.get("neuron") != (parse_toml_text(table) or {}).get("neuron"):
         raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
-                          "a [neuron] table on a line of its own; the file was not changed: paste the table "
-                          "printed without --write instead")
-    path.write_text(new)
+                          "a [neuron] table on a line of its own; the file is left as it is: paste the table "
+                          "(printed with this error, or by calibrate without --write) by hand")
+    return new
+
+
+def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
+    """Replace the [neuron] table of the TOML file at ``path`` (see :func:`neuron_table_spliced`)."""
+    path.write_text(neuron_table_spliced(path, params, note))

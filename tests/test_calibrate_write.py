@@ -65,6 +65,28 @@ def test_an_unsafe_layout_leaves_the_file_unchanged(tmp_path):
     text = path.read_text().replace("[neuron]", "[neuron]\nspare = [\n[1, 2],\n]", 1)
     path.write_text(text)
     read_toml(str(path))  # valid as written
-    with pytest.raises(ConfigError, match="not changed"):
+    with pytest.raises(ConfigError, match="left as it is"):
         write_neuron_table(path, load_controller(DATA / "planar7.toml").neuron, "x")
     assert path.read_text() == text
+
+
+def test_comments_heading_the_next_table_stay(tmp_path):
+    path = tmp_path / "c.toml"
+    text = (DATA / "planar7.toml").read_text()
+    head = text.index("\n[neuron]")
+    nxt = text.index("\n[", head + 1)
+    text = text[:nxt + 1] + "# ---- the EE avoider, eq (17)-(24) ----\n" + text[nxt + 1:]
+    path.write_text(text)
+    write_neuron_table(path, load_controller(DATA / "planar7.toml").neuron, "kept")
+    out = path.read_text()
+    assert "# ---- the EE avoider, eq (17)-(24) ----\n[" in out and read_toml(str(path))["neuron"]["calibrated_by"] == "kept"
+
+
+def test_an_unsafe_layout_fails_before_calibrating(tmp_path, capsys, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "odd.toml"
+    path.write_text((DATA / "planar7.toml").read_text().replace("[neuron]", "[neuron]\nspare = [\n[1, 2],\n]", 1))
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot take it"))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "1", "--write", str(path)]) == 2
+    assert "cannot edit safely" in capsys.readouterr().err

@@ -48,6 +48,21 @@ def test_duration_must_be_a_positive_time(tmp_path, capsys, value):
     _one_line_error(capsys, ["run", "fig8", "--duration", value, "--out", str(tmp_path / "r")], "--duration")
 
 
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+def test_duration_must_cover_one_step(tmp_path, capsys, link):
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig8", "--link", link, "--duration", "0.005", "--out", str(out)],
+                    "--duration", "at least one control step")
+    assert not out.exists()
+
+
+def test_duration_decides_where_the_object_must_stop(tmp_path, capsys):
+    late = _scenario(tmp_path, "object_stops_at_s = 15.0", "object_stops_at_s = 22.0")  # the file says 20 s
+    _one_line_error(capsys, ["run", late, "--out", str(tmp_path / "a")], "object_stops_at_s", "20 s")
+    assert bench_main(["run", late, "--duration", "24", "--out", str(tmp_path / "b"), "--quiet"]) == 0  # extended
+    assert bench_main(["run", "fig12", "--duration", "0.4", "--out", str(tmp_path / "c"), "--quiet"]) == 0  # a cut
+
+
 def test_duration_shortens_a_direct_run_too(tmp_path, capsys):
     import csv
 
@@ -91,6 +106,8 @@ def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_pat
     (["compare", "random", "--seed", "-1"], ("--seed", "0 or more")),
     (["compare", "random", "--workers", "0"], ("--workers", "at least 1")),
     (["compare", "random", "--scene", "2", "--seeds", "3"], ("--seeds", "not with --scene")),
+    (["compare", "random", "--scene", "2", "--explain", "apf"], ("--explain", "not with --scene")),
+    (["compare", "random", "--scene", "2", "--workers", "2"], ("--workers", "not with --scene")),
 ])
 def test_compare_rejects_options_it_would_ignore(capsys, argv, needles):
     _one_line_error(capsys, argv, *needles)

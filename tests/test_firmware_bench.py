@@ -34,3 +34,11 @@ def test_fig12_firmware_equals_c_core(tmp_path):
         cmd = decode_command(f)
         assert encode_command(cmd.theta_d, cmd.theta_dot_d, cmd.seq, cmd.slave) == f
     json.dumps(m_fw)  # the run folder's metrics stay JSON
+
+
+def test_stale_counters_agree_under_faults(tmp_path):
+    m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile("can_mixed"),
+                               faults_spec="can_mixed", out=tmp_path, core="firmware", duration_s=3.0))
+    stats = m["bench"]["parser_stats"]
+    assert stats["can_feedback"]["stale"] > 0  # the profile drops and delays frames
+    assert stats["firmware"]["can_feedback"]["stale"] == stats["can_feedback"]["stale"]

@@ -114,7 +114,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
 
     cfg = load_controller(opt.config)
     scenario = load_scenario(opt.scenario)
-    check_scenario_fits(scenario, cfg)
+    check_scenario_fits(scenario, cfg, opt.duration_s)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
     dt = cfg.dt_s

@@ -43,7 +43,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.core = args.core or "casadi64"
     cfg = load_controller(args.config)
     scenario = load_scenario(args.scenario)
-    check_scenario_fits(scenario, cfg)
+    check_scenario_fits(scenario, cfg, args.duration)
     if args.duration is not None:  # --duration cuts or extends the run as on the bench
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     law = build_paper_law(cfg)
@@ -60,26 +60,26 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from ..calibrate import calibrate, write_neuron_table
+    from ..calibrate import calibrate, neuron_table, neuron_table_spliced, write_neuron_table
 
     cfg = load_controller(args.config)
     if args.write:  # before the work: a result with nowhere to go would be lost
-        from ..config.schema import read_toml
-
         target = Path(args.write)
         if not target.exists():
             raise ConfigError(args.write, "(file)", "no such file",
                               "an existing controller TOML whose [neuron] table is replaced "
                               f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
-        read_toml(args.write)
+        neuron_table_spliced(target, cfg.neuron, "layout check")  # the same splice, dry: ConfigError if unsafe
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
     note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
     if args.write:
-        write_neuron_table(Path(args.write), params, note)
+        try:
+            write_neuron_table(Path(args.write), params, note)
+        except ConfigError:
+            print(neuron_table(params, note))  # the result is not lost
+            raise
         print(f"wrote the [neuron] table of {args.write}")
     else:
-        from ..calibrate import neuron_table
-
         print(neuron_table(params, note))
     return 0
 

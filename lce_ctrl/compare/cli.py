@@ -45,8 +45,11 @@ def _check_options(args: argparse.Namespace) -> None:
         if getattr(args, attr) is not None and name not in where:
             raise ConfigError("(command line)", option, getattr(args, attr),
                               f"only with {' or '.join(where)} (compare {name} does not use it)")
-    if args.scene is not None and args.seeds is not None:
-        raise ConfigError("(command line)", "--seeds", args.seeds, "not with --scene (it runs one scene)")
+    if args.scene is not None:  # one scene, every method, pictures of every failure: nothing to choose
+        for option, attr in (("--seeds", "seeds"), ("--workers", "workers"), ("--explain", "explain")):
+            if getattr(args, attr) is not None:
+                raise ConfigError("(command line)", option, getattr(args, attr),
+                                  "not with --scene (it runs one scene with every method)")
     args.seeds = 200 if args.seeds is None else args.seeds
     args.seed = 0 if args.seed is None else args.seed
     args.explain = "lce" if args.explain is None else args.explain

@@ -15,9 +15,19 @@ from .errors import ConfigError
 from .scenario import Scenario
 
 
-def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig) -> None:
-    """Raise :class:`ConfigError` if ``scenario`` cannot run as written with ``cfg``."""
+def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: float | None = None) -> None:
+    """Raise :class:`ConfigError` if ``scenario`` cannot run with ``cfg`` (for ``duration_s``, default its own).
+
+    A ``duration_s`` shorter than the scenario's is a deliberate cut (a short
+    run): the object may then stop after the end. A longer one extends the
+    run, so the object's stop is checked against it.
+    """
     file = scenario.source
+    run_s = scenario.duration_s if duration_s is None else duration_s
+    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1):
+        raise ConfigError("(command line)" if duration_s is not None else file,
+                          "--duration" if duration_s is not None else "scenario.duration_s", run_s,
+                          f"at least one control step (dt_s = {cfg.dt_s:g} s)")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
         raise ConfigError(file, "scenario.theta0_deg", f"{len(scenario.theta0_rad)} values",
@@ -33,6 +43,7 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig) -> None:
     if scenario.arm_gains is not None and len(scenario.arm_gains) > cfg.max_obstacles:
         raise ConfigError(file, "scenario.arm_gains", f"{len(scenario.arm_gains)} values",
                           f"at most {cfg.max_obstacles}, one per obstacle slot (control.max_obstacles of {cfg.source})")
-    if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= scenario.duration_s:
+    end_s = max(run_s, scenario.duration_s)
+    if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
-                          f"a time before the end of the run (duration_s = {scenario.duration_s:g})")
+                          f"a time before the end of the run ({end_s:g} s)")
