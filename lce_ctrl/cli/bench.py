@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import time
 from pathlib import Path
@@ -34,8 +33,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         link = resolve_link(args.link, args.channel)
     except LinkError:
         raise ConfigError("(command line)", "--link", args.link, "one of " + ", ".join(LINKS)) from None
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ConfigError("(command line)", "--duration", args.duration, "a positive number of seconds")
     if link.link != "direct":
         from ..bench.cli import cmd_run_bench
 

@@ -27,7 +27,7 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1):
         raise ConfigError("(command line)" if duration_s is not None else file,
                           "--duration" if duration_s is not None else "scenario.duration_s", run_s,
-                          f"at least one control step (dt_s = {cfg.dt_s:g} s)")
+                          f"a positive time of at least one control step (dt_s = {cfg.dt_s:g} s)")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
         raise ConfigError(file, "scenario.theta0_deg", f"{len(scenario.theta0_rad)} values",
