@@ -15,7 +15,7 @@ from lce_ctrl.bench.drive_model import DriveParams
 from lce_ctrl.bench.faults import load_profile
 from lce_ctrl.bench.run import BenchOptions, run_bench
 from lce_ctrl.protocols.can_feedback import DBC_PATH
-from lce_ctrl.transports.can_bus import CanLink, resolve_link
+from lce_ctrl.transports.can_bus import resolve_link
 
 SIM_KEYS = {"collisions", "min_clearance_mm", "converged", "t_converge_s", "final_position_error_mm",
             "path_length_mm", "max_joint_speed_rad_s", "steps", "tracked"}

@@ -117,8 +117,6 @@ def test_c_single_step_matches_its_batch_and_may_update_in_place(law, ccore):
         assert_same_bits(y[None], yb[i:i + 1], "step vs batch")
         assert_same_bits(xn[None], xb[i:i + 1], "state step vs batch")
     # state_next == state (in place) gives the same result
-    import ctypes  # noqa: F401  (the library is already loaded)
-
     st = x[0].copy()
     out = np.empty(law.outputs.size, dtype=np.float32)
     ccore.lib.lce_core_step(u[0].ctypes.data, st.ctypes.data, out.ctypes.data, st.ctypes.data)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from lce_ctrl.protocols.can_feedback import FeedbackAssembler, decode_frame, encode_joint_state
 from lce_ctrl.protocols.modbus_rtu import decode_command, encode_command
-from lce_ctrl.protocols.errors import CrcError, DecodeError, FieldError, LengthError
+from lce_ctrl.protocols.errors import CrcError, FieldError, LengthError
 from lce_ctrl.protocols.vision_packet import Obstacle, VisionFrame, VisionParser, encode_vision
 
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
