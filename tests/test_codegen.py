@@ -16,6 +16,7 @@ import pytest
 
 from lce_ctrl.cli.codegen import main as codegen_main
 from lce_ctrl.codegen import FILES, CodegenError, Program, generate
+from lce_ctrl.codegen.budget import budget_items, over_budget_message
 from lce_ctrl.codegen.emit_c import MARKER, c_float_literal
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -187,16 +188,47 @@ def test_manifest_contents_and_budgets(gen, law, cfg):
     assert "/root" not in text and "/home" not in text and str(ROOT) not in text
 
 
-CYCLE_BUDGET = 60_000  # issue 3: 2 % of the 3,000,000 cycles of a 20 ms period at 150 MHz
+def test_default_step_fits_the_target_budgets(gen):
+    # issue 3: <= 60,000 estimated C28x cycles (2 % of a 20 ms period at 150 MHz), work + state <= 8 KB
+    items = {i.name: i for i in budget_items(gen.manifest)}
+    assert items["estimated C28x cycles per step"].limit == 60_000
+    assert items["work + state"].limit == 8 * 1024
+    assert over_budget_message(gen.manifest) is None, over_budget_message(gen.manifest)
 
 
-def test_cycle_estimate_within_budget(gen):
-    cyc = gen.manifest["cycles"]["cycles_per_step"]
-    if cyc > CYCLE_BUDGET:
-        top = ", ".join(f"{op} {v['cycles']}" for op, v in list(gen.manifest["cycles"]["by_op"].items())[:4])
-        pytest.xfail(f"open: the law's step is estimated at {cyc} C28x cycles > {CYCLE_BUDGET} "
-                     f"(top: {top}; per law part: tools/cycle_report.py)")
-    assert cyc <= CYCLE_BUDGET
+def _five_slot_config(tmp_path: Path) -> Path:
+    src = (ROOT / "lce_ctrl" / "data" / "planar7.toml").read_text()
+    five = src.replace("max_obstacles = 4 ", "max_obstacles = 5 ").replace(
+        "gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0, 74.0, 38.0, 38.0, 38.0]")
+    assert five.count("= 5 ") >= 1 and "38.0, 38.0, 38.0]" in five
+    path = tmp_path / "five_slots.toml"
+    path.write_text(five)
+    return path
+
+
+def test_cli_warns_when_a_config_leaves_the_cycle_budget(tmp_path, capsys):
+    cfg5 = _five_slot_config(tmp_path)
+    assert codegen_main(["--config", str(cfg5), "--out", str(tmp_path / "g")]) == 0
+    cap = capsys.readouterr()
+    assert sorted(p.name for p in (tmp_path / "g").iterdir()) == sorted(FILES)  # still written
+    warning = cap.err.strip()
+    assert len(warning.splitlines()) == 1 and warning.startswith("lce-codegen: warning: ")
+    assert "five_slots.toml" in warning and "of 60,000 cycles" in warning
+    assert "control.max_obstacles (5 here)" in warning
+    assert "60,000 cycles" in cap.out and "8,192 bytes" in cap.out
+    m = json.loads((tmp_path / "g" / "lce_core_manifest.json").read_text())
+    assert m["cycles"]["cycles_per_step"] > 60_000 and over_budget_message(m) is not None
+
+
+def test_cli_fail_over_budget_writes_nothing(tmp_path, capsys):
+    cfg5 = _five_slot_config(tmp_path)
+    assert codegen_main(["--config", str(cfg5), "--out", str(tmp_path / "g"), "--fail-over-budget"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("lce-codegen: error: ") and "nothing written" in err
+    assert not (tmp_path / "g").exists()
+    # the default config fits, so the flag changes nothing there
+    assert codegen_main(["--out", str(tmp_path / "d"), "--fail-over-budget", "--quiet"]) == 0
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == sorted(FILES)
 
 
 def test_header_names_every_layout_field(gen, law):

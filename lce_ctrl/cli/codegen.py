@@ -5,6 +5,11 @@
 writes lce_core.c, lce_core.h, lce_math.c, lce_math.h and lce_core_manifest.json.
 A bad config, a law that cannot be exported or an output folder holding files
 that lce-codegen did not write prints one line and exits with status 2.
+
+The summary line gives the step's estimated C28x cycles and static memory
+against the target's budgets (60,000 cycles, 8 KB; ``codegen/budget.py``). A
+step over budget is still written, with a warning; ``--fail-over-budget`` makes
+it an error (status 2, nothing written), for scripts and CI.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import sys
 from pathlib import Path
 
 from ..codegen import CodegenError, generate, write_files
+from ..codegen.budget import budget_items, over_budget_message
 from ..config import ConfigError, load_controller
 
 
@@ -23,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
     ap.add_argument("--out", required=True, help="output folder (created if missing)")
     ap.add_argument("--quiet", action="store_true", help="print nothing on success")
+    ap.add_argument("--fail-over-budget", action="store_true",
+                    help="exit with status 2 and write nothing when the step exceeds the target's cycle or memory budget")
     return ap
 
 
@@ -34,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_controller(args.config)
         law = build_paper_law(cfg)
         gen = generate(law)
+        over = over_budget_message(gen.manifest)
+        if over is not None and args.fail_over_budget:
+            raise CodegenError(f"{cfg.source}: {over} (nothing written: --fail-over-budget)")
         out = Path(args.out)
         written = write_files(out, gen.files)
     except (ConfigError, CodegenError) as exc:
@@ -42,11 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"lce-codegen: error: {exc}", file=sys.stderr)
         return 2
+    if over is not None:
+        print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
     if not args.quiet:
         m = gen.manifest
         print(f"lce-codegen: {out}: {len(written)} of {len(gen.files)} files written "
-              f"({m['sizes']['instructions']} instructions, work+state {m['bytes']['work_plus_state']} bytes, "
-              f"estimated {m['cycles']['cycles_per_step']} C28x cycles per step)")
+              f"({m['sizes']['instructions']} instructions; "
+              + "; ".join(item.describe() for item in budget_items(m)) + ")")
     return 0
 
 
