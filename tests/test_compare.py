@@ -40,7 +40,10 @@ def test_compare_fig10_writes_table_json_and_plots(tmp_path):
         for k in ("converged", "t_converge_s", "t_converge_attitude_s", "path_length_mm", "min_clearance_mm",
                   "collisions", "max_joint_speed_rad_s", "peak_joint_accel_rad_s2", "peak_joint_jerk_rad_s3"):
             assert k in row
-    assert {c["verdict"] for c in doc["claims"]} <= {"confirms", "contradicts"}
+    verdicts = {c["claim"]: c["verdict"] for c in doc["claims"]}
+    assert len(verdicts) == 2 and verdicts["LCE has no collision (issue 6's bar)"] == "confirms"
+    similar = next(c for c in doc["claims"] if c["claim"].startswith("the cosine-curve model and LCE"))
+    assert similar["verdict"] in ("confirms", "contradicts") and "RMS" in similar["evidence"]
     md = (out / "comparison.md").read_text()
     assert "| method | converged |" in md and "cosine curve" in md and "## The paper's claims" in md
     for p in ("errors.png", "paths.png", "joints.png"):
@@ -61,18 +64,25 @@ def test_random_scenes_are_reproducible_and_valid(cfg):
     for i in range(12):
         sc = random_scene(0, i, cfg.link_lengths_mm)
         assert 1 <= len(sc.obstacles) <= 4
-        assert sc.object.max_speed(sc.duration_s) <= 400.0 + 1e-6
+        assert sc.raw["obstacle_in_the_way"] == ("no obstacle across the way" not in sc.description)
         for ob in sc.obstacles:
             assert ob.trajectory.max_speed(sc.duration_s) <= 400.0 + 1e-3
-            ts = np.arange(0, sc.duration_s, 0.05)
-            assert min(np.linalg.norm(ob.trajectory.at(t)[:2] - sc.object.at(t)[:2]) for t in ts) >= ob.radius_mm + 60 - 1e-6
+            # kept r + 60 mm from the object: exact at the generator's 50 ms samples, about 1 mm less between
+            ts = np.arange(0, sc.duration_s, 0.005)
+            assert min(np.linalg.norm(ob.trajectory.at(t)[:2] - sc.object.at(t)[:2]) for t in ts) >= ob.radius_mm + 60 - 1.5
         assert np.allclose(sc.object.at(sc.duration_s), sc.object.at(6.0))   # the object stops by 6 s
+    # scene 32 of seed 0: the first obstacle found no place across the way, and the scene says so
+    sc = random_scene(0, 32, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
+    assert not sc.raw["obstacle_in_the_way"] and "no obstacle across the way" in sc.description
 
 
 def test_random_suite_small_run_is_independent_of_workers():
     one = run_random(2, seed=5, methods=("lce", "none"), workers=1, progress=False)
     two = run_random(2, seed=5, methods=("lce", "none"), workers=2, progress=False)
     assert one["scenes"] == two["scenes"]
+    three = run_random(3, seed=5, methods=("lce", "none"), workers=2, progress=False)   # and of N
+    assert three["scenes"][:2] == one["scenes"]
+    assert "of the 3 scenes have an obstacle patrolling across" in three["markdown"]
     s = summarize(one["scenes"], ("lce", "none"))
     assert set(s) == {"lce", "none"} and 0.0 <= s["lce"]["success_rate"] <= 1.0
     for k in ("lce", "none"):   # held to the end implies reached once

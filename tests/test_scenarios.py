@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -13,8 +14,9 @@ import pytest
 from lce_ctrl.config import load_controller, load_scenario
 from lce_ctrl.config.controller import default_controller_path
 from lce_ctrl.core import make_core
+from lce_ctrl.law.context import FAULT_BITS
 from lce_ctrl.law.default import build_paper_law
-from lce_ctrl.sim.runner import simulate
+from lce_ctrl.sim.runner import simulate, tracking_metrics
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +45,17 @@ def test_obstacle_scenarios_never_collide(runs, name):
     assert m["nonfinite"] == 0
 
 
+def test_safety_limits_count_as_limited_not_as_faults(runs):
+    # the clearance limit acts in fig11 (the arm slides along obstacle 4): a limit at work
+    # (limited_steps), not a fault
+    m, rec = runs["fig11"].metrics, runs["fig11"].recorder
+    flags = rec.output("fault_flags")[:, 0].astype(int)
+    clearance_bit = 1 << FAULT_BITS["clearance_limited"]
+    assert np.any(flags & clearance_bit)
+    assert m["fault_steps"] == 0
+    assert m["limited_steps"] >= int(np.sum((flags & clearance_bit) != 0)) > 0
+
+
 @pytest.mark.parametrize("name", ["fig9", "fig9_onpath", "fig10", "fig11"])
 def test_obstacle_scenarios_reach_the_object(runs, name):
     assert runs[name].metrics["converged"], name
@@ -52,6 +65,18 @@ def test_fig12_tracks_the_moving_object_without_collision(runs):
     m = runs["fig12"].metrics
     assert m["collisions"] == 0
     assert m["tracked"] and m["max_position_error_after_stop_mm"] < 4.0
+    # while the object moves (9-15 s) the EE follows it; the approach from t = 0 (488 mm) is not tracking
+    assert m["max_tracking_error_while_moving_mm"] < 4.0
+    assert m["tracking_bound_mm"] == 4.0
+
+
+def test_tracking_bound_of_the_scenario_decides_tracked(runs):
+    sc = load_scenario("fig12")
+    rec = runs["fig12"].recorder
+    worst = tracking_metrics(rec, sc)["max_position_error_after_stop_mm"]
+    assert tracking_metrics(rec, dataclasses.replace(sc, tracking_bound_mm=worst * 2))["tracked"]
+    tight = tracking_metrics(rec, dataclasses.replace(sc, tracking_bound_mm=worst / 2))
+    assert not tight["tracked"] and tight["tracking_bound_mm"] == worst / 2
 
 
 def test_table2_literal_diverges_within_about_8_steps():

@@ -80,11 +80,16 @@ def fig8_claims(runs: Runs) -> list[Claim]:
     return out
 
 
+#: fig9: a turn counts as large against APF's small one when its deviation is at least this multiple
+LARGE_TURN_RATIO = 2.0
+
+
 def fig9_claims(runs: Runs) -> list[Claim]:
     r = {k: runs[k].row for k in ("lce", "lrcm", "apf")}
     dev = {k: r[k]["path_deviation_mm"] for k in r}
-    out = [verdict(dev["lce"] > dev["apf"] and dev["lrcm"] > dev["apf"],
-                   "LCE and LRCM make a large turn, APF only a small one",
+    # "large" against "small": at least LARGE_TURN_RATIO times APF's deviation, not merely more
+    out = [verdict(dev["lce"] >= LARGE_TURN_RATIO * dev["apf"] and dev["lrcm"] >= LARGE_TURN_RATIO * dev["apf"],
+                   f"LCE and LRCM make a large turn, APF only a small one (large: at least {LARGE_TURN_RATIO:g}x APF's)",
                    "largest distance from the straight path: " + ", ".join(f"{runs[k].label} {dev[k]:.0f} mm" for k in r)),
            verdict(r["lce"]["path_length_mm"] < r["lrcm"]["path_length_mm"], "the LCE path is shorter than LRCM's",
                    f"LCE {r['lce']['path_length_mm']:.0f} mm, LRCM {r['lrcm']['path_length_mm']:.0f} mm"),

@@ -9,15 +9,19 @@ A scene (10 s):
 - object: a start pose in the half-ring 200-480 mm from the base (polar angle
   -30..150 deg, attitude = polar angle +- 0.5 rad), static until t0 ~ U(0, 3) s,
   then one or two straight legs at 50-200 mm/s to other poses in that ring,
-  stopped by 6 s (4 s left to converge);
+  compressed in time when they would end after 6 s (4 s left to converge),
+  which makes some legs faster (4 of the 200 default scenes exceed 400 mm/s,
+  up to 484);
 - 1-4 obstacles (radius 15-25 mm) patrolling a segment back and forth or
   circling (orbit 20-80 mm), speeds U(0.05, 0.4) m/s; the first one patrols
   a segment (half-length 40-150 mm) centred on the straight way from the EE's
-  start to the object's final position (30-70 % along it), so every scene
-  has an obstacle in the way (first 100 tries); all are kept in the ring
-  r + 130 mm .. 560 mm from the base (the first link cannot dodge), at least
-  r + 40 mm from the arm at t = 0, and at least r + 60 mm from the object at
-  every instant (the goal stays reachable). An obstacle that cannot be placed
+  start to the object's final position (30-70 % along it), so a scene has
+  an obstacle in the way when one of the first 100 tries fits (190 of the 200
+  default scenes; the scene's description and the suite's table say so). All
+  are kept in the ring r + 130 mm .. 560 mm from the base (the first link
+  cannot dodge), at least r + 40 mm from the arm at t = 0, and at least
+  r + 60 mm from the object (the goal stays reachable), checked every 50 ms
+  (between two samples up to about 1 mm less). An obstacle that cannot be placed
   in 200 tries is dropped (the scene records how many it has);
 - the goal must be holdable: some static arm configuration that reaches the
   object's final pose keeps >= 10 mm from every obstacle over the whole hold
@@ -87,7 +91,7 @@ def _object(rng: np.random.Generator) -> Trajectory:
         dist = float(np.linalg.norm(nxt[:2] - np.array(rows[-1][1:3])))
         t = t + max(dist / rng.uniform(50.0, 200.0), 0.2)
         rows.append((t, *nxt))
-    if rows[-1][0] > 6.0:  # compress in time so the object stops by 6 s (speeds only grow to <= 400 mm/s)
+    if rows[-1][0] > 6.0:  # compress in time so the object stops by 6 s (its legs get faster)
         k = 6.0 / rows[-1][0]
         rows = [(r[0] * k, *r[1:]) for r in rows]
     return Trajectory("waypoints", tuple(rows[0][1:]), waypoints=tuple(tuple(float(v) for v in r) for r in rows))
@@ -144,6 +148,7 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
     n_obstacles = int(rng.integers(1, 5))
     for draw in range(HOLD_DRAWS):
         obstacles = []
+        in_the_way = False
         for j in range(n_obstacles):
             radius = float(rng.uniform(15.0, 25.0))
             for _try in range(200):
@@ -157,16 +162,19 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
                 if arm_clearance(joints0, xy[0], radius) < 40.0:
                     continue
                 obstacles.append((ObstacleSpec(traj, radius), xy[hold]))
+                in_the_way = in_the_way or (j == 0 and _try < 100)
                 break
         best = best_hold_clearance(goal, [(xy, spec.radius_mm) for spec, xy in obstacles], links, lo, hi, rng)
         if best >= HOLD_CLEARANCE_MM:
             break
     redraws = f", {draw} redraw(s) for holdability" if draw else ""
+    way_note = "" if in_the_way else ", no obstacle across the way (the first one could not be placed there)"
     return Scenario(name=f"random-{seed}-{index}", source=f"random_scene(seed={seed}, index={index})", paper="",
-                    description=f"randomized scene (goal hold clearance {best:.0f} mm{redraws})", variant_of="",
-                    duration_s=DURATION_S, theta0_rad=tuple(float(v) for v in theta0), object=obj,
+                    description=f"randomized scene (goal hold clearance {best:.0f} mm{redraws}{way_note})",
+                    variant_of="", duration_s=DURATION_S, theta0_rad=tuple(float(v) for v in theta0), object=obj,
                     obstacles=tuple(spec for spec, _ in obstacles),
-                    arm_gains=None, object_stops_at_s=None, tracking_bound_mm=None)
+                    arm_gains=None, object_stops_at_s=None, tracking_bound_mm=None,
+                    raw={"obstacle_in_the_way": in_the_way, "hold_redraws": draw})
 
 
 # ---- workers ---------------------------------------------------------------------------------
@@ -190,7 +198,8 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
     seed, index = job
     cfg = _WORKER["cfg"]
     sc = random_scene(seed, index, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
-    out: dict[str, Any] = {"index": index, "obstacles": len(sc.obstacles), "methods": {}}
+    out: dict[str, Any] = {"index": index, "obstacles": len(sc.obstacles),
+                           "obstacle_in_the_way": bool(sc.raw["obstacle_in_the_way"]), "methods": {}}
     for key, law in _WORKER["laws"].items():
         run = simulate(law, _WORKER["cores"][key], sc, progress=False)
         m = run.metrics
@@ -296,7 +305,10 @@ def markdown(doc: dict[str, Any]) -> str:
              f"{doc['duration_s']:.0f} s per scene, {doc['workers']} workers, wall time {doc['wall_s']:.1f} s. "
              "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged (held to the end) and no "
              "collision; 'reached once' counts scenes where the EE was within both tolerances at some step "
-             "(it may have lost the object again).", "",
+             "(it may have lost the object again). "
+             f"{sum(sc.get('obstacle_in_the_way', False) for sc in doc['scenes'])} of the {doc['seeds']} scenes "
+             "have an obstacle patrolling across the straight way to the object (in the others it could not be "
+             "placed there and was drawn freely).", "",
              "| method | modules | success | collision rate | converged | reached once, no collision "
              "| median t_converge (s) | median min clearance (mm) |",
              "|---|---|---|---|---|---|---|---|"]

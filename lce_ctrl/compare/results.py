@@ -36,14 +36,14 @@ WHY: dict[str, list[str]] = {
         "anti-windup) overshoots on its integral and is slowest. The paper defines none of the baselines, so "
         "this order is a property of our definitions (lce_ctrl/law/planners/*.py) as much as of the methods.",
         "The proposed planner is slower than the fast baselines but faster than fixed proportion and PID, as "
-        "in the paper, and starts gently (first step about 0.003 mm) which is why its acceleration from rest "
+        "in the paper, and starts gently (a first step below 0.01 mm: the last claim below) which is why its acceleration from rest "
         "is the lowest; after the start its learning ramps the gain up, so its peak acceleration during the "
         "motion is higher than the smooth linear laws' (the paper: 'the slope increases gradually').",
         "Attitude: with the attitude row weighted by 100 mm/rad in the DLS, every planner's attitude "
         "converges well within 14 s; the paper's baselines apparently had a weak attitude loop.",
     ],
     "fig9": [
-        "Under our FK the paper's obstacle (325, 237) lies about 88 mm off the EE path, on the base side: "
+        "Under our FK the paper's obstacle (325, 237) lies about 72 mm (52 mm from its surface) off the straight EE path, on the base side: "
         "the EE itself never comes near it (f(d) = 1), but the arm between base and EE would have to wrap "
         "it (the wrapped arm is longer than the arm). LCE's arm-aware routing (ee_lce.py: the obstacle's "
         "'shadow') takes the EE around the obstacle's base side and reaches the object; APF and LRCM lack "
@@ -57,8 +57,12 @@ WHY: dict[str, list[str]] = {
     ],
     "fig10": [
         "The cosine-curve parameters are matched to LCE's (the [d_min, d_max] band is where theta(d) goes "
-        "from 0.02 to 0.98, the push is LCE's at its approach floor), so close arm motions are expected, as "
-        "the paper reports.",
+        "from 0.02 to 0.98, the push is LCE's at its approach floor). The EE motion comes out the same (same "
+        "convergence times, paths and clearances within a few per cent), but the joint angles do not: the "
+        "cosine gain depends on the distance alone, while LCE's push scales with the critical point's "
+        "approach speed (eq 31-33), so the two null-space motions differ, and a redundant arm turns that "
+        "into different joint angles for the same EE path. Hence the verdict on the paper's 'nearly the same "
+        "arm motion' (our bar: joint-angle RMS below 5 deg).",
     ],
     "fig11": [
         "LRCM here keeps the LCE arm module (only the EE method differs), so obstacle 4 (an arm obstacle) is "
@@ -157,7 +161,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
     lines += [f"## Randomized suite ({rnd['seeds']} scenes, seed {rnd['seed']})", "",
               "Not in the paper. Scenes as in lce_ctrl/compare/random_suite.py: random start, a moving object "
               "that stops by 6 s, 1-4 obstacles at up to 0.4 m/s, the first patrolling across the straight "
-              "way to the object.", ""]
+              "way to the object where it can be placed there (the count is below the table).", ""]
     lines += rnd["markdown"].splitlines()[2:] + [""]
     s = rnd["summary"]
     if "lce" in s and "apf" in s:

@@ -12,10 +12,15 @@ from typing import Any
 
 import numpy as np
 
+from ..law.context import FAULT_BITS
 from .record import Recorder
 
 POS_TOL_MM = 4.0
 ATT_TOL_RAD = 0.02
+#: fault_flags bits that report a safety limit acting (``limited_steps``); every other
+#: bit is a fault (``fault_steps``: non-finite values, hold, not initialised)
+LIMIT_BITS = ("joint_speed_limited", "joint_position_limited", "ee_speed_limited", "clearance_limited")
+LIMIT_MASK = sum(1 << FAULT_BITS[name] for name in LIMIT_BITS)
 
 
 def _held_from(ok: np.ndarray) -> int | None:
@@ -75,6 +80,6 @@ def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, A
         "max_joint_jerk_rad_s3": fin(float(np.max(np.abs(qddd)))) if len(qddd) else 0.0,
         "first_step_dx": [float(v) for v in rec.output("dx")[0]],
         "nonfinite": int(np.sum(~np.isfinite(outs))),
-        "fault_steps": int(np.sum(flags & ~((1 << 3) | (1 << 4) | (1 << 5)) != 0)),
-        "limited_steps": int(np.sum((flags & ((1 << 3) | (1 << 4) | (1 << 5))) != 0)),
+        "fault_steps": int(np.sum((flags & ~LIMIT_MASK) != 0)),
+        "limited_steps": int(np.sum((flags & LIMIT_MASK) != 0)),
     }

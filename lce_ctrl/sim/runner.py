@@ -16,7 +16,7 @@ from ..config.scenario import Scenario
 from ..core import Core
 from ..law.step import Law
 from .inputs import pack_inputs
-from .metrics import POS_TOL_MM, compute_metrics
+from .metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics
 from .record import Recorder
 from .world import World
 
@@ -38,20 +38,36 @@ def arm_gains_for(cfg: ControllerConfig, scenario: Scenario) -> np.ndarray:
 
 
 def tracking_metrics(rec: Recorder, scenario: Scenario) -> dict[str, Any]:
-    """For scenarios whose object stops: error from 3 s after the stop to the end."""
+    """For scenarios whose object stops: how well the EE follows it.
+
+    ``max_position_error_after_stop_mm``: the largest error from 3 s after the stop to
+    the end; ``tracked`` when it stays below the scenario's ``tracking_bound_mm``
+    (default: the 4 mm convergence tolerance). ``max_tracking_error_while_moving_mm``:
+    the largest error while the object moves and after the EE first reached it (the
+    initial approach is convergence, not tracking); None if it never did before the stop.
+    """
     if scenario.object_stops_at_s is None:
         return {}
     t = np.asarray(rec.t)
     err = rec.output("pose_error")
     pos = np.hypot(err[:, 0], err[:, 1])
+    bound = scenario.tracking_bound_mm if scenario.tracking_bound_mm is not None else POS_TOL_MM
     after = t >= scenario.object_stops_at_s + 3.0
-    moving = (t >= 0) & (t < scenario.object_stops_at_s)
     worst = float(np.max(pos[after])) if np.any(after) else None
+    obj = np.asarray(rec.object_pose)
+    moved = np.flatnonzero(np.any(obj != obj[0], axis=1)) if len(obj) else np.array([], dtype=int)
+    reached = np.flatnonzero((pos < POS_TOL_MM) & (np.abs(err[:, 2]) < ATT_TOL_RAD))
+    while_moving = None
+    if len(moved) and len(reached):
+        start = t[max(int(moved[0]), int(reached[0]))]
+        window = (t >= start) & (t < scenario.object_stops_at_s)
+        while_moving = float(np.max(pos[window])) if np.any(window) else None
     return {
         "object_stops_at_s": scenario.object_stops_at_s,
+        "tracking_bound_mm": bound,
         "max_position_error_after_stop_mm": worst,
-        "tracked": worst is not None and worst < POS_TOL_MM,
-        "max_tracking_error_while_moving_mm": float(np.max(pos[moving])) if np.any(moving) else None,
+        "tracked": worst is not None and worst < bound,
+        "max_tracking_error_while_moving_mm": while_moving,
     }
 
 
