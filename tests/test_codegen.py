@@ -147,7 +147,8 @@ def test_random_constants_round_trip():
 
 
 def test_generated_c_follows_the_firmware_rules(gen):
-    for name in ("lce_core.c", "lce_core.h", "lce_math.c", "lce_math.h"):
+    for name in ("lce_core.c", "lce_core.h", "lce_math.c", "lce_math.h", "lce_core_selftest.c",
+                 "lce_core_selftest.h"):
         text = gen.files[name]
         assert text.startswith(MARKER)
         code = strip_comments(text)
@@ -253,7 +254,7 @@ def test_cross_compiles_for_cortex_m4f(gen, tmp_path):
         pytest.skip("arm-none-eabi-gcc not installed (Debian package gcc-arm-none-eabi; .ci/run installs it)")
     for name, text in gen.files.items():
         (tmp_path / name).write_text(text)
-    for src in ("lce_core.c", "lce_math.c"):
+    for src in ("lce_core.c", "lce_math.c", "lce_core_selftest.c"):
         r = subprocess.run([cc, *ARM_FLAGS, "-c", src, "-o", src[:-2] + ".o"], cwd=tmp_path,
                            capture_output=True, text=True)
         assert r.returncode == 0 and not r.stderr.strip(), r.stderr

@@ -11,12 +11,13 @@ from .emit_c import MARKER, check_step_ports, emit_header, emit_source
 from .errors import CodegenError
 from .manifest import build_manifest, dumps
 from .program import Program
+from .selftest import HEADER as SELFTEST_H, SOURCE as SELFTEST_C, emit_selftest
 
 #: the deterministic float32 math shipped next to every generated core
 RUNTIME_DIR = Path(__file__).resolve().parents[2] / "codegen" / "runtime"
 MATH_FILES = ("lce_math.c", "lce_math.h")
 MANIFEST = "lce_core_manifest.json"
-FILES = ("lce_core.c", "lce_core.h", *MATH_FILES, MANIFEST)
+FILES = ("lce_core.c", "lce_core.h", *MATH_FILES, SELFTEST_C, SELFTEST_H, MANIFEST)
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ def generate(law) -> Generated:
     sources = {"lce_core.c": emit_source(prog, digest, ca.__version__),
                "lce_core.h": emit_header(prog, layouts, digest)}
     sources.update(runtime_sources())
+    sources.update(emit_selftest(law, prog))
     manifest = build_manifest(law, prog, sources)
     files = dict(sources)
     files[MANIFEST] = dumps(manifest)
