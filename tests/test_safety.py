@@ -90,3 +90,30 @@ def test_random_inputs_never_produce_nan(law):
         x[law.state.slice("initialised")] = rng.integers(0, 2)
         out, nxt = core.step(u, x)
         assert np.all(np.isfinite(out)) and np.all(np.isfinite(nxt))
+
+
+@pytest.mark.parametrize("over_deg", [5.0, 30.0])
+def test_a_joint_measured_outside_its_limit_returns_at_its_speed_limit(law, cfg, over_deg):
+    # joint 1 measured past its upper limit (a drive overshoot): the clamp alone would jump back
+    # in one step at up to 1500 deg/s; the return is cut to the joint's speed limit instead
+    th = TH0.copy()
+    th[0] = cfg.joint_max_rad[0] + np.radians(over_deg)
+    x = state_with(law, initialised=1.0, last_command=th)
+    out, _ = _step(law, inputs(law, th), x)
+    rate = out[law.outputs.slice("theta_dot_cmd")]
+    vmax = np.array(cfg.joint_speed_max_rad_s)
+    assert np.all(np.abs(rate) <= vmax * (1 + 1e-9))
+    assert np.isclose(rate[0], -vmax[0])  # back toward the limit at full speed
+    assert "joint_position_limited" in _bits(out, law)
+    assert np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize("huge", [1e37, -3e38])
+def test_huge_finite_angles_never_give_an_infinite_rate(law, huge):
+    from lce_ctrl.core import make_core
+
+    th = TH0.copy()
+    th[0] = huge
+    core = make_core("ref32", law)
+    out, nxt = core.step(inputs(law, th).astype(np.float32), np.zeros(law.state.size, dtype=np.float32))
+    assert np.all(np.isfinite(out)) and np.all(np.isfinite(nxt))

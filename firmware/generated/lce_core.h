@@ -25,7 +25,7 @@ extern "C" {
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
 #define LCE_CORE_N_WORK 416
-#define LCE_CORE_N_INSTRUCTIONS 8130L
+#define LCE_CORE_N_INSTRUCTIONS 8224L
 
 /* inputs layout */
 #define LCE_CORE_IN_THETA_MEAS_OFFSET 0  /* [rad] measured joint angles (CAN feedback) */
@@ -78,7 +78,7 @@ extern "C" {
 #define LCE_CORE_OUT_DX_SIZE 3
 #define LCE_CORE_OUT_F_EE_OFFSET 24  /* [1] f(d) of the nearest obstacle (eq 19); 1 without obstacles */
 #define LCE_CORE_OUT_F_EE_SIZE 1
-#define LCE_CORE_OUT_D_EE_OFFSET 25  /* [mm] EE distance to the nearest obstacle surface */
+#define LCE_CORE_OUT_D_EE_OFFSET 25  /* [mm] EE distance to the surface the EE avoider avoids (eq 19's d): the nearest obstacle's, or its shadow's while the arm-aware routing is active */
 #define LCE_CORE_OUT_D_EE_SIZE 1
 #define LCE_CORE_OUT_VARTHETA_OFFSET 26  /* [1] theta(d_alpha) per obstacle slot (eq 34) */
 #define LCE_CORE_OUT_VARTHETA_SIZE 4

@@ -63,7 +63,8 @@ def output_layout(cfg: ControllerConfig) -> Layout:
     lay.add("pose_error", 3, "mm,mm,rad", "X_obj - X (attitude wrapped)")
     lay.add("dx", 3, "mm,mm,rad", "EE step after avoidance and limits")
     lay.add("f_ee", 1, "1", "f(d) of the nearest obstacle (eq 19); 1 without obstacles")
-    lay.add("d_ee", 1, "mm", "EE distance to the nearest obstacle surface")
+    lay.add("d_ee", 1, "mm", "EE distance to the surface the EE avoider avoids (eq 19's d): the nearest "
+            "obstacle's, or its shadow's while the arm-aware routing is active")
     lay.add("vartheta", w, "1", "theta(d_alpha) per obstacle slot (eq 34)")
     lay.add("d_arm", w, "mm", "nearest critical point distance to each obstacle surface")
     lay.add("speed_scale", 1, "1", "joint speed limit scale (1 = not limited)")
@@ -142,7 +143,8 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
     inputs_ok = all_finite(u)
     in_ok = all_finite(x) * inputs_ok
     candidate_state = [ctx.next_state.get(f.name, ctx.state[f.name]) for f in lstate]
-    out_ok = all_finite(ca.vertcat(theta_cmd, dtheta, dx, *candidate_state))
+    rate = dtheta / cfg.dt_s  # checked too: a finite step can still overflow to an infinite rate
+    out_ok = all_finite(ca.vertcat(theta_cmd, dtheta, rate, dx, *candidate_state))
     hold = ctx.inp["hold"][0] > 0.5
     ok = ca.if_else(hold, 0, in_ok * out_ok)
     ctx.flag("nonfinite_input", 1 - in_ok)
@@ -152,7 +154,7 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
     held = hold_if(all_finite(held), held, ca.DM.zeros(cfg.n_joints))
     ctx.flag("not_initialised", (1 - ctx.initialised) * (1 - ok))
     cmd = hold_if(ok, theta_cmd, held)
-    cmd_dot = hold_if(ok, dtheta / cfg.dt_s, ca.DM.zeros(cfg.n_joints))
+    cmd_dot = hold_if(ok, rate, ca.DM.zeros(cfg.n_joints))
     ctx.set_state("initialised", ca.SX(1))
     ctx.set_state("last_command", theta_cmd)
 

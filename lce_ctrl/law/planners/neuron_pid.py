@@ -6,8 +6,9 @@ Inputs (eq 8), per pose axis j:
 
 normalised (our addition, see below) to x_hj = e_hj / s_j with
 
-    s_j = n_j                                       normalisation = "scale"
-    s_j = max(sqrt(e1j^2 + e2j^2 + e3j^2), n_j)     normalisation = "norm" (default)
+    s_j = n_j                                       normalisation = "scale" (the schema's default:
+                                                    with n = 1, the paper read literally)
+    s_j = max(sqrt(e1j^2 + e2j^2 + e3j^2), n_j)     normalisation = "norm" (the shipped planar7.toml)
 
 Weights (eq 9, Oja's rule, using the previous step's inputs and output):
 
@@ -26,7 +27,7 @@ Read literally (s = 1, errors in mm) Table II gives eta |x|^2 of order
 0.05 * 200^2 = 2000 and the weights diverge within a few steps; with errors in
 metres it barely learns. A fixed scale (s = alpha) makes it stable, but then
 an axis with a small error learns slowly (the growth rate is eta |x|^2). The
-default divides each axis's input vector by its own norm (floored at n_j, so
+shipped config ("norm") divides each axis's input vector by its own norm (floored at n_j, so
 the output stays continuous as the error vanishes): |x| <= 1 always, eta < 1
 is stable by construction, every axis learns at rate eta, and the
 de-normalised output keeps dX in mm / rad. With normalisation = "scale" and
