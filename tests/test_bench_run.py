@@ -89,6 +89,41 @@ def test_lockstep_is_deterministic_and_udp_equals_virtual(tmp_path):
         assert (a / f).read_bytes() == (u / f).read_bytes(), f
 
 
+def test_foreign_frames_on_a_udp_run_do_not_stall_the_lockstep(tmp_path):
+    """Another node on the group (a frame every 20 ms): counted, logged, and the run goes on unchanged."""
+    import threading
+    import time
+
+    from lce_ctrl.transports.can_bus import UDP_DEFAULT_GROUP, CanLink, open_bus, private_udp_port
+
+    link = CanLink("udp", UDP_DEFAULT_GROUP, private_udp_port())
+    other = open_bus(link)  # hop_limit=0, loopback only
+    stop = threading.Event()
+
+    def send() -> None:
+        while not stop.is_set():
+            other.send(can.Message(arbitration_id=0x101, data=bytes.fromhex("DEADBEEF"), is_extended_id=False))
+            time.sleep(0.02)
+
+    th = threading.Thread(target=send)
+    th.start()
+    try:
+        m = run_bench(BenchOptions("fig12", link, "lockstep", load_profile(None), out=tmp_path / "u",
+                                   duration_s=2.0, ack_timeout_s=5.0))
+    finally:
+        stop.set()
+        th.join()
+        other.shutdown()
+    assert m["aborted"] is None and m["steps"] == 100
+    foreign = [ln for ln in (tmp_path / "u" / "can.log").read_text().splitlines() if ln.endswith("101#DEADBEEF")]
+    assert any(not ln.startswith("(0.000000)") for ln in foreign)  # some arrived during the loop
+    assert m["bench"]["bus_stats"]["rx_foreign_frames"] == len(foreign) > 0
+    assert m["bench"]["parser_stats"]["can_feedback"]["bad_length"] == len(foreign)
+    _run(tmp_path / "v", duration=2.0)
+    for f in ("states.csv", "rs485_tx.bin", "sci_rx.bin"):
+        assert (tmp_path / "u" / f).read_bytes() == (tmp_path / "v" / f).read_bytes(), f
+
+
 def test_drop10_corrupt1_still_collision_free(tmp_path):
     m = _run(tmp_path, faults="can_drop10_sci_corrupt1")
     assert m["collisions"] == 0 and m["aborted"] is None

@@ -103,6 +103,7 @@ class Harness:
         self.seq = 0
         self.can_rx = 0  # JointState (non-bench) frames received
         self.can_foreign = 0  # of those, frames the emulator did not send (lockstep totals)
+        self.can_emulator = 0  # frames the emulator had sent at the last lockstep drain (its until_total)
         self.acks: list[sync.Ack] = []
         self.bus_stats: dict[str, Any] = {"rx_frames": 0, "rx_bench_frames": 0, "tx_sync_frames": 0,
                                           "rx_foreign_frames": 0, "rx_by_id": {}}
@@ -172,8 +173,19 @@ class Harness:
         while msg is not None:
             self._on_frame(t_log, msg)
             msg = self.bus.recv(0.0)
+        self.can_emulator = until_total
         self.can_foreign = self.can_rx - until_total
         self.bus_stats["rx_foreign_frames"] = self.can_foreign
+
+    def emulator_can_total(self, low16: int) -> int:
+        """The emulator's full frame total from the low 16 bits of its ACK.
+
+        Unwrapped against its own total at the last drain, not against ``can_rx``: frames
+        read while waiting for the ACK (:meth:`wait_acks`) may include foreign ones, and
+        ``can_rx - can_foreign`` would then be ahead of the emulator and unwrap to the next
+        65536 boundary.
+        """
+        return sync.unwrap16(self.can_emulator, low16)
 
     def wait_acks(self, step: int, nodes: set[int], timeout: float, alive: Any = None) -> dict[int, sync.Ack]:
         """Lockstep across processes: collect the ACK of ``step`` from every node."""

@@ -201,7 +201,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     harness.bus_stats["tx_sync_frames"] += 1
                     acks = harness.wait_acks(k, {sync.NODE_PLANT, sync.NODE_VISION}, opt.ack_timeout_s,
                                              alive=children.check)
-                    harness.drain_can(t, until_total=sync.unwrap16(harness.can_rx - harness.can_foreign, acks[sync.NODE_PLANT].can_total))
+                    harness.drain_can(t, until_total=harness.emulator_can_total(acks[sync.NODE_PLANT].can_total))
                     harness.read_serial(
                         t, sci_total=sync.unwrap16(sci_m.rx_bytes, acks[sync.NODE_VISION].serial_total),
                         rs485_total=sync.unwrap16(rs485_m.rx_bytes, acks[sync.NODE_PLANT].serial_total))
