@@ -222,6 +222,46 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
     assert m["bench"]["loop_timing"]["ticks"] > 0
 
 
+_SIGNAL_DURING_WRITE = """
+import json, os, signal, sys, time
+from pathlib import Path
+import lce_ctrl.bench.report as report
+from lce_ctrl.bench.faults import load_profile
+from lce_ctrl.bench.run import BenchOptions, run_bench
+from lce_ctrl.transports.can_bus import resolve_link
+
+out = Path(sys.argv[1])
+plot, seen = report._plot_bench, {}
+
+def plot_with_signals(h, path, title):  # bench.png comes after metrics.json: signal in the middle
+    seen["metrics_before_plots"] = "bench" in json.loads((out / "metrics.json").read_text())
+    os.kill(os.getpid(), signal.SIGINT)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(0.05)
+    plot(h, path, title)
+
+report._plot_bench = plot_with_signals
+m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile(None), out=out,
+                           duration_s=0.4, core="casadi64"))
+seen["aborted"] = m["aborted"]
+seen["restored"] = (signal.getsignal(signal.SIGINT) is signal.default_int_handler
+                    and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
+print(json.dumps(seen))
+"""
+
+
+def test_a_signal_while_the_folder_is_written_does_not_cut_it_short(tmp_path):
+    res = subprocess.run([sys.executable, "-c", _SIGNAL_DURING_WRITE, str(tmp_path)], capture_output=True,
+                         text=True, timeout=120, preexec_fn=_default_sigint)
+    assert res.returncode == 0, res.stderr[-2000:]
+    seen = json.loads(res.stdout.strip().splitlines()[-1])
+    assert seen == {"metrics_before_plots": True, "aborted": None, "restored": True}
+    for f in ("metrics.json", "states.csv", "bench.csv", "bench.png", "errors.png", "report.md"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    assert "## Bench" in (tmp_path / "report.md").read_text()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
 def test_socketcan_through_vcan_guest_or_skip():
     import shutil
 

@@ -10,13 +10,15 @@ errors.png, path.png, joints.png, report.md):
 * ``bench.png`` -- hold / watchdog flags and data ages over time;
 * ``metrics.json`` gains ``aborted`` (null or the reason) and ``bench``: link, clock,
   core, fault profile, injected faults, parser statistics, bus statistics, emulator
-  statistics, loop timing.
+  statistics, loop timing.  It is written first, and atomically (temporary file and
+  rename), so it is whole even if the rest of the folder is not.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -53,15 +55,13 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
                      "deadline_misses": timing_summary.get("deadline_misses")})
     else:
         flat["realtime_factor"] = round(info["bench_time_s"] / max(info["loop_wall_s"], 1e-9), 2)
+    sim_metrics: dict[str, Any] = {}
     if rec.t:
-        metrics = compute_metrics(rec, scenario.name, dt)
-        metrics.update(tracking_metrics(rec, scenario))
-        write_run_folder(RunResult(rec, metrics, info["loop_wall_s"]), out, scenario, flat)
-        metrics = json.loads((out / "metrics.json").read_text())
+        sim_metrics = compute_metrics(rec, scenario.name, dt)
+        sim_metrics.update(tracking_metrics(rec, scenario))
+        metrics = {**sim_metrics, **flat}
     else:
-        rec.write_csv(out / "states.csv")
         metrics = {"scenario": scenario.name, "steps": 0, **flat}
-        (out / "report.md").write_text(f"# Run: {scenario.name}\n\nNo step was recorded.\n")
     bench = {
         **info,
         "injected_faults": _injected(harness, emu),
@@ -75,7 +75,16 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
     }
     metrics["aborted"] = aborted
     metrics["bench"] = bench
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True, default=str) + "\n")
+    # metrics.json first (the run's result, small) and atomically: a run stopped while the
+    # rest is written (plots take most of the time) still leaves a whole metrics.json
+    text = json.dumps(metrics, indent=2, sort_keys=True, default=str) + "\n"
+    write_atomic(out / "metrics.json", text)
+    metrics = json.loads(text)
+    if rec.t:
+        write_run_folder(RunResult(rec, sim_metrics, info["loop_wall_s"]), out, scenario, flat, metrics_json=False)
+    else:
+        rec.write_csv(out / "states.csv")
+        (out / "report.md").write_text(f"# Run: {scenario.name}\n\nNo step was recorded.\n")
     with open(out / "bench.csv", "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(BENCH_COLUMNS)
@@ -90,6 +99,16 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
         plots.append("timing.png")
     _append_report(out / "report.md", metrics, bench, plots)
     return metrics
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file next to ``path``, then rename it over ``path``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
 
 
 def _flag_counts(h: Harness) -> dict[str, int]:

@@ -143,7 +143,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     aborted: str | None = None
     emu_stats: dict[str, Any] = {}
     child_codes: dict[str, int | None] = {}
-    old_term = signal.getsignal(signal.SIGTERM)
+    old_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -231,47 +231,70 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         aborted = f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        gc.enable()
-        if timing_policy != "n/a":
-            normal_priority()
-        signal.signal(signal.SIGTERM, old_term)
-        if loop_wall == 0.0:
-            loop_wall = time.perf_counter() - t_wall0
-        if processes:
-            try:
-                bus.send(sync.sync_message(sync.STOP_STEP, 0))
-            except Exception:
-                pass
-            child_codes = children.stop()
-            for name in ("plant", "vision"):
-                p = out / f"{name}_stats.json"
-                if p.exists():
-                    try:
-                        emu_stats[name] = json.loads(p.read_text())
-                    except ValueError:
-                        pass
-        else:
-            if plant is not None:
-                emu_stats["plant"] = plant.all_stats()
-            if cam is not None:
-                emu_stats["vision"] = cam.all_stats()
-        for obj in (bus, plant_bus):
-            if obj is not None:
+        # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
+        # the emulators and writing take a few seconds): both are ignored until it is written
+        _ignore_signals(old_handlers)
+        try:
+            gc.enable()
+            if timing_policy != "n/a":
+                normal_priority()
+            if loop_wall == 0.0:
+                loop_wall = time.perf_counter() - t_wall0
+            if processes:
                 try:
-                    obj.shutdown()
+                    bus.send(sync.sync_message(sync.STOP_STEP, 0))
                 except Exception:
                     pass
-        for l in (rs485_m, rs485_s, sci_m, sci_s):
-            l.close()
-        canlog.close()
-        captures.close()
-        info = {"link": link.link, "channel": link.channel, "clock": opt.clock, "core": core_name,
-                "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
-                "processes": processes, "udp_port": link.port if link.link == "udp" else None,
-                "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
-                "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
-        metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+                child_codes = children.stop()
+                for name in ("plant", "vision"):
+                    p = out / f"{name}_stats.json"
+                    if p.exists():
+                        try:
+                            emu_stats[name] = json.loads(p.read_text())
+                        except ValueError:
+                            pass
+            else:
+                if plant is not None:
+                    emu_stats["plant"] = plant.all_stats()
+                if cam is not None:
+                    emu_stats["vision"] = cam.all_stats()
+            for obj in (bus, plant_bus):
+                if obj is not None:
+                    try:
+                        obj.shutdown()
+                    except Exception:
+                        pass
+            for l in (rs485_m, rs485_s, sci_m, sci_s):
+                l.close()
+            canlog.close()
+            captures.close()
+            info = {"link": link.link, "channel": link.channel, "clock": opt.clock, "core": core_name,
+                    "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
+                    "processes": processes, "udp_port": link.port if link.link == "udp" else None,
+                    "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
+                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
+            metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+        finally:
+            _restore_signals(old_handlers)
     return metrics
+
+
+def _ignore_signals(handlers: dict[int, Any]) -> None:
+    for sig in handlers:
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except ValueError:  # not the main thread: signals go to the main thread anyway
+            pass
+
+
+def _restore_signals(handlers: dict[int, Any]) -> None:
+    for sig, handler in handlers.items():
+        if handler is None:  # installed outside Python: cannot be restored from here
+            continue
+        try:
+            signal.signal(sig, handler)
+        except ValueError:
+            pass
 
 
 def _wait_hellos(harness: Harness, children: _Children, timeout: float) -> None:

@@ -118,8 +118,9 @@ def fmt_metric(v: Any) -> str:
     return str(v)
 
 
-def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: dict[str, Any]) -> None:
-    """metrics.json, states.csv, plots and a short report.md."""
+def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: dict[str, Any],
+                     metrics_json: bool = True) -> None:
+    """metrics.json (unless the caller writes its own: ``metrics_json=False``), states.csv, plots, report.md."""
     from .plots import write_plots
 
     out.mkdir(parents=True, exist_ok=True)
@@ -128,7 +129,8 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
     result.recorder.write_csv(out / "states.csv")
     title = f"{scenario.name} ({scenario.paper})" if scenario.paper else scenario.name
     plots = write_plots(result.recorder, out, title)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    if metrics_json:
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     lines = [f"# Run: {scenario.name}", "", scenario.description, "", "| metric | value |", "|---|---|"]
     for k in sorted(metrics):
         lines.append(f"| {k} | {fmt_metric(metrics[k])} |")
