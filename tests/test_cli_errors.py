@@ -99,6 +99,34 @@ def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_pat
     assert not out.exists()
 
 
+CONTROLLER = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data" / "planar7.toml"
+
+
+def _controller_with_dt(tmp_path: Path, dt: str) -> str:
+    text = CONTROLLER.read_text()
+    assert "\ndt_s = 0.02 " in text
+    p = tmp_path / f"dt{dt}.toml"
+    p.write_text(text.replace("\ndt_s = 0.02 ", f"\ndt_s = {dt} ", 1))
+    return str(p)
+
+
+@pytest.mark.parametrize("link", ["virtual", "udp"])
+def test_the_bench_refuses_a_period_other_than_20ms(tmp_path, capsys, link):
+    cfg = _controller_with_dt(tmp_path, "0.01")
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--link", link, "--config", cfg, "--out", str(out)],
+                    "dt0.01.toml", "control.dt_s", "0.01", "0.02", "--link direct")
+    assert not out.exists()
+    # the simulator takes any period
+    assert bench_main(["run", "fig12", "--link", "direct", "--config", cfg, "--duration", "0.1", "--quiet",
+                       "--out", str(tmp_path / "d")]) == 0
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_refuses_a_period_other_than_20ms(capsys, command, port):
+    _one_line_error(capsys, [command, "--scenario", "fig12", port, "/dev/null", "--dt", "0.01"], "--dt", "0.02")
+
+
 @pytest.mark.parametrize("argv,needles", [
     (["compare", "fig8", "--seeds", "5"], ("--seeds", "only with random or all")),
     (["compare", "fig10", "--scene", "3"], ("--scene", "only with random")),

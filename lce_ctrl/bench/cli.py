@@ -58,6 +58,9 @@ def add_emulator_commands(sub: argparse._SubParsersAction) -> None:
 
 def _guard(fn):  # type: ignore[no-untyped-def]
     def run(args: argparse.Namespace) -> int:
+        from .run import check_bench_dt
+
+        check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
         if args.clock == "realtime" and args.epoch is None:
             import time
 
@@ -72,17 +75,18 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
 
     from ..sim.runner import fmt_metric
     from .faults import load_profile
-    from .run import BenchOptions, run_bench
+    from .run import BenchOptions, check_options, run_bench
 
     faults = load_profile(args.faults)
     core_tag = args.core or "c"
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-{link.link}-{core_tag}-" \
         f"{time.strftime('%Y%m%d-%H%M%S')}"
-    existed = out.exists()
-    prepare_out(out)
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
+    check_options(opt)  # before the run folder exists
+    existed = out.exists()
+    prepare_out(out)
     try:
         m = run_bench(opt)
     except (ConfigError, LinkError):

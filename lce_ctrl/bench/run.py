@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import load_controller, load_scenario
+from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits
 from ..core import make_core
 from ..transports.can_bus import CanLink, open_bus, private_udp_port
@@ -108,13 +108,34 @@ class _Children:
         return codes
 
 
+#: the control period the bench is built for: the drives' feedback period, the camera rate,
+#: the watchdog limits and the fault timings (``bench/drive_model.py``, ``vision.py``,
+#: ``watchdog.py``, ``faults.py``) all assume it
+BENCH_DT_S = 0.02
+
+
+def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",
+                   hint: str = f"set dt_s = {BENCH_DT_S}, or run with --link direct") -> None:
+    """ConfigError unless ``dt_s`` is the bench's period (the simulator, ``--link direct``, takes any)."""
+    if not abs(dt_s - BENCH_DT_S) <= 1e-12:
+        raise ConfigError(file, key, dt_s, f"{BENCH_DT_S} on the bench (its emulators, watchdogs and fault "
+                          f"timings are built for a 20 ms period): {hint}")
+
+
+def check_options(opt: BenchOptions) -> tuple[Any, Any]:
+    """Everything in ``opt`` that can be wrong before anything runs (ConfigError); (config, scenario)."""
+    cfg = load_controller(opt.config)
+    scenario = load_scenario(opt.scenario)
+    check_scenario_fits(scenario, cfg, opt.duration_s)
+    check_bench_dt(cfg.dt_s, cfg.source)
+    return cfg, scenario
+
+
 def run_bench(opt: BenchOptions) -> dict[str, Any]:
     from ..law.default import build_paper_law
     from .report import write_bench_folder
 
-    cfg = load_controller(opt.config)
-    scenario = load_scenario(opt.scenario)
-    check_scenario_fits(scenario, cfg, opt.duration_s)
+    cfg, scenario = check_options(opt)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
     dt = cfg.dt_s
