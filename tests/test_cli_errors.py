@@ -99,6 +99,30 @@ def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_pat
     assert not out.exists()
 
 
+@pytest.mark.parametrize("extra,needles", [
+    (["--faults", "can_mixed"], ("--faults", "can_mixed", "no fault profile with --link direct")),
+    (["--faults", "nonsense_profile"], ("--faults", "nonsense_profile", "a built-in profile")),
+    (["--clock", "realtime"], ("--clock", "realtime", "--link direct")),
+    (["--processes"], ("--processes", "--link direct")),
+    (["--channel", "vcan0"], ("--channel", "vcan0", "--link direct")),
+])
+def test_direct_refuses_the_bench_options_it_would_ignore(tmp_path, capsys, monkeypatch, extra, needles):
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--link", "direct", *extra, "--out", str(out)], *needles)
+    assert not out.exists()
+
+
+def test_direct_from_the_environment_does_not_drop_the_faults(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CAN_INTERFACE", "direct")
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--faults", "can_drop10_sci_corrupt1", "--out", str(out)],
+                    "--faults", "$CAN_INTERFACE=direct")
+    assert not out.exists()
+    # a profile that injects nothing is what the simulator does anyway
+    assert bench_main(["run", "fig12", "--faults", "none", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+
+
 CONTROLLER = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data" / "planar7.toml"
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -37,6 +38,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from ..bench.cli import cmd_run_bench
 
         return cmd_run_bench(args, link)
+    _refuse_bench_options(args)
     args.core = args.core or "casadi64"
     cfg = load_controller(args.config)
     scenario = load_scenario(args.scenario)
@@ -47,13 +49,35 @@ def cmd_run(args: argparse.Namespace) -> int:
     core = make_core(args.core, law)
     out = prepare_out(Path(args.out) if args.out else _default_out(scenario.name, args.core))
     result = simulate(law, core, scenario, progress=not args.quiet)
-    write_run_folder(result, out, scenario, {"core": args.core, "link": args.link,
+    write_run_folder(result, out, scenario, {"core": args.core, "link": link.link,
                                              "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "
           f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])} -> {out}")
     return 0
+
+
+def _refuse_bench_options(args: argparse.Namespace) -> None:
+    """On ``direct`` (the simulator: no bus, no emulators) the bench's options would be ignored: refuse them."""
+    from ..bench.faults import load_profile
+
+    faults = load_profile(args.faults)  # a bad profile is an error on any link
+    where = ("--link direct" if args.link else
+             f"link 'direct' (from $CAN_INTERFACE={os.environ.get('CAN_INTERFACE', '')})")
+    use = "run on the bench (--link virtual, udp or socketcan) or leave it out"
+    if faults.active:
+        raise ConfigError("(command line)", "--faults", args.faults,
+                          f"no fault profile with {where}: the simulator has no bus or serial links to inject "
+                          f"faults into; {use}")
+    if args.clock != "lockstep":
+        raise ConfigError("(command line)", "--clock", args.clock,
+                          f"lockstep with {where} (the simulator does not run on the wall clock); {use}")
+    if args.processes:
+        raise ConfigError("(command line)", "--processes", True, f"not with {where} (there are no emulators); {use}")
+    if args.channel:
+        raise ConfigError("(command line)", "--channel", args.channel, f"no channel with {where} (there is no bus); "
+                          f"{use}")
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
