@@ -185,6 +185,15 @@ def test_crashed_emulator_leaves_a_complete_run_folder(tmp_path):
     assert (tmp_path / "states.csv").exists() and (tmp_path / "report.md").exists()
 
 
+def test_an_earlier_runs_emulator_statistics_are_not_reported(tmp_path):
+    # an earlier run in the same folder left its statistics; this run's plant dies before writing its own
+    (tmp_path / "plant_stats.json").write_text(json.dumps({"plant": {"frames_sent": 123456}}))
+    m = _run(tmp_path, link="udp", duration=1.0, plant_args=["--die-at-step", "10"], ack_timeout_s=3.0)
+    assert m["aborted"] and "plant" in m["aborted"]
+    assert "plant" not in m["bench"]["emulators"] and not (tmp_path / "plant_stats.json").exists()
+    assert m["bench"]["emulators"]["vision"]["vision"]["exposures"] > 0  # the live one's are
+
+
 def _default_sigint() -> None:
     """In the child: SIGINT at its default and unblocked, whatever the test runner inherited."""
     import signal

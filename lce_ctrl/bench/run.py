@@ -181,6 +181,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 common += ["--faults", opt.faults_spec]
             rs485_s.close()
             sci_s.close()
+            for name in ("plant", "vision"):  # an earlier run's statistics in this folder are not this run's
+                (out / f"{name}_stats.json").unlink(missing_ok=True)
             epoch_args: list[str] = []
             if opt.clock == "realtime":
                 clock = RealtimeClock(time.monotonic() + 2.0)  # shared epoch: children start meanwhile
