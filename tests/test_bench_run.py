@@ -194,6 +194,21 @@ def test_an_earlier_runs_emulator_statistics_are_not_reported(tmp_path):
     assert m["bench"]["emulators"]["vision"]["vision"]["exposures"] > 0  # the live one's are
 
 
+def test_a_failed_setup_closes_what_it_opened(tmp_path, monkeypatch):
+    import os
+
+    import lce_ctrl.bench.run as bench_run
+
+    def broken(*a, **k):
+        raise RuntimeError("harness cannot start")
+
+    monkeypatch.setattr(bench_run, "Harness", broken)
+    fds = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(RuntimeError, match="harness cannot start"):
+        _run(tmp_path, duration=0.1)
+    assert len(os.listdir("/proc/self/fd")) == fds  # ptys, captures, can.log and buses closed
+
+
 def _default_sigint() -> None:
     """In the child: SIGINT at its default and unblocked, whatever the test runner inherited."""
     import signal

@@ -151,6 +151,27 @@ def test_an_emulator_refuses_a_period_other_than_20ms(capsys, command, port):
     _one_line_error(capsys, [command, "--scenario", "fig12", port, "/dev/null", "--dt", "0.01"], "--dt", "0.02")
 
 
+def _open_fds() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/fd"))
+
+
+def test_an_unusable_udp_channel_is_one_line_and_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CAN_CHANNEL", "can0")  # a socketcan channel name with --link udp
+    out = tmp_path / "new"
+    fds = _open_fds()
+    _one_line_error(capsys, ["run", "fig12", "--link", "udp", "--out", str(out)], "udp channel 'can0'", "$CAN_CHANNEL")
+    assert not out.exists() and _open_fds() == fds
+    # an existing folder (an earlier run's) is left as it was
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "can.log").write_text("(0.000000) vcan0 101#00\n")
+    _one_line_error(capsys, ["run", "fig12", "--link", "udp", "--out", str(old)], "can0")
+    assert [p.name for p in old.iterdir()] == ["can.log"] and (old / "can.log").read_text().startswith("(0.0")
+    assert _open_fds() == fds
+
+
 @pytest.mark.parametrize("argv,needles", [
     (["compare", "fig8", "--seeds", "5"], ("--seeds", "only with random or all")),
     (["compare", "fig10", "--scene", "3"], ("--scene", "only with random")),

@@ -59,3 +59,11 @@ def test_socketcan_reports_how_to_run_it():
             pass
     with pytest.raises(LinkError, match="vcan-guest"):
         open_bus(CanLink("socketcan", "vcan0"))
+
+
+@pytest.mark.parametrize("channel,why", [("can0", "not an IP address"), ("1.2.3.4", "not a multicast address"),
+                                         ("", "not an IP address")])
+def test_a_udp_channel_that_is_no_multicast_group_is_a_link_error(channel, why):
+    with pytest.raises(LinkError, match=why) as e:
+        open_bus(CanLink("udp", channel, private_udp_port()))
+    assert f"udp channel '{channel}'" in str(e.value) and "$CAN_CHANNEL" in str(e.value)

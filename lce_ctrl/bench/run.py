@@ -14,6 +14,7 @@ emulators are stopped, every file is flushed and the run folder is written with
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import signal
@@ -148,17 +149,31 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     if link.link == "udp" and link.port == 43113:
         link = CanLink(link.link, link.channel, private_udp_port())
     out = Path(opt.out)
-    out.mkdir(parents=True, exist_ok=True)
 
-    canlog = CanLog(out / "can.log", link.log_channel())
-    captures = Captures(open(out / "rs485_tx.bin", "wb"), open(out / "rs485_rx.bin", "wb"),
-                        open(out / "sci_rx.bin", "wb"))
-    rs485_m, rs485_s, rs485_path = open_pty_pair("rs485")
-    sci_m, sci_s, sci_path = open_pty_pair("sci")
-    bus = open_bus(link)
+    # everything the run holds, closed right here if setting up fails (else by the run's finally);
+    # the buses first: a link that cannot be opened leaves no file behind
+    with contextlib.ExitStack() as setup:
+        bus = open_bus(link)
+        setup.callback(_shutdown, bus)
+        plant_bus = None
+        if not processes:
+            plant_bus = open_bus(link)
+            setup.callback(_shutdown, plant_bus)
+        rs485_m, rs485_s, rs485_path = open_pty_pair("rs485")
+        setup.callback(rs485_m.close)
+        setup.callback(rs485_s.close)
+        sci_m, sci_s, sci_path = open_pty_pair("sci")
+        setup.callback(sci_m.close)
+        setup.callback(sci_s.close)
+        out.mkdir(parents=True, exist_ok=True)
+        canlog = CanLog(out / "can.log", link.log_channel())
+        setup.callback(canlog.close)
+        captures = Captures(*(setup.enter_context(open(out / name, "wb"))
+                              for name in ("rs485_tx.bin", "rs485_rx.bin", "sci_rx.bin")))
+        harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
+        setup.pop_all()
     children = _Children()
-    plant = cam = plant_bus = None
-    harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
+    plant = cam = None
     clock = LockstepClock() if opt.clock == "lockstep" else RealtimeClock(time.monotonic() + 1e9)
     timing = LoopTiming(dt)
     aborted: str | None = None
@@ -193,7 +208,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                                       "--stats", str(out / "vision_stats.json")], out)
             _wait_hellos(harness, children, timeout=30.0)
         else:
-            plant_bus = open_bus(link)
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
                                   t_start=-dt, dt=dt)
             cam = VisionEmulator(scenario, sci_s, VisionParams(), opt.faults, t_start=-dt)
@@ -283,10 +297,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     emu_stats["vision"] = cam.all_stats()
             for obj in (bus, plant_bus):
                 if obj is not None:
-                    try:
-                        obj.shutdown()
-                    except Exception:
-                        pass
+                    _shutdown(obj)
             for l in (rs485_m, rs485_s, sci_m, sci_s):
                 l.close()
             canlog.close()
@@ -300,6 +311,13 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         finally:
             _restore_signals(old_handlers)
     return metrics
+
+
+def _shutdown(bus: Any) -> None:
+    try:
+        bus.shutdown()
+    except Exception:
+        pass
 
 
 def _ignore_signals(handlers: dict[int, Any]) -> None:

@@ -18,6 +18,7 @@ refuses anything else.  The UDP port isolates concurrent runs (``CAN_UDP_PORT``)
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import random
 from collections.abc import Mapping
@@ -82,6 +83,20 @@ def private_udp_port() -> int:
     return random.SystemRandom().randrange(20000, 60000)
 
 
+_UDP_CHANNEL_HINT = (f"a udp channel is an IP multicast group (default {UDP_DEFAULT_GROUP}): "
+                     "fix --channel / $CAN_CHANNEL, or leave both unset")
+
+
+def _check_udp_group(channel: str) -> None:
+    """LinkError unless ``channel`` is an IPv4/IPv6 multicast address (checked before any socket exists)."""
+    try:
+        addr = ipaddress.ip_address(channel)
+    except ValueError:
+        raise LinkError(f"udp channel '{channel}': not an IP address; {_UDP_CHANNEL_HINT}") from None
+    if not addr.is_multicast:
+        raise LinkError(f"udp channel '{channel}': not a multicast address; {_UDP_CHANNEL_HINT}")
+
+
 def open_bus(link: CanLink, **kwargs: object) -> can.BusABC:
     """Open the python-can bus of ``link`` (not for ``direct``)."""
     if link.link == "direct":
@@ -93,11 +108,15 @@ def open_bus(link: CanLink, **kwargs: object) -> can.BusABC:
         if hop != 0:
             raise LinkError(f"udp_multicast with hop_limit={hop}: refused, frames must stay on the host "
                             "(hop_limit=0)")
+        _check_udp_group(link.channel)
         try:
             return can.Bus(interface="udp_multicast", channel=link.channel, port=link.port, hop_limit=0,
                            **kwargs)
         except can.CanInterfaceNotImplementedError as exc:
             raise LinkError(f"udp_multicast unavailable: {exc} (pip install msgpack)") from exc
+        except (OSError, ValueError, can.CanError) as exc:
+            raise LinkError(f"udp channel '{link.channel}' (port {link.port}) cannot be opened here ({exc}); "
+                            f"{_UDP_CHANNEL_HINT}") from exc
     try:
         return can.Bus(interface="socketcan", channel=link.channel, **kwargs)
     except (OSError, can.CanError, AttributeError) as exc:
