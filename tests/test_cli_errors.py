@@ -151,6 +151,14 @@ def test_an_emulator_refuses_a_period_other_than_20ms(capsys, command, port):
     _one_line_error(capsys, [command, "--scenario", "fig12", port, "/dev/null", "--dt", "0.01"], "--dt", "0.02")
 
 
+def test_processes_on_the_virtual_link_is_one_line_and_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--processes", "--out", str(out)], "--processes", "udp or socketcan",
+                    "'virtual'")
+    assert not out.exists()
+
+
 def _open_fds() -> int:
     import os
 

@@ -129,6 +129,10 @@ def check_options(opt: BenchOptions) -> tuple[Any, Any]:
     scenario = load_scenario(opt.scenario)
     check_scenario_fits(scenario, cfg, opt.duration_s)
     check_bench_dt(cfg.dt_s, cfg.source)
+    if opt.processes and opt.link.in_process_only:
+        raise ConfigError("(command line)", "--processes", True,
+                          f"a link between processes: --processes needs udp or socketcan (link "
+                          f"'{opt.link.link}' exists inside one process only)")
     return cfg, scenario
 
 
@@ -143,8 +147,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
     processes = opt.link.link == "udp" if opt.processes is None else opt.processes
-    if opt.link.in_process_only and processes:
-        raise ValueError("link 'virtual' exists inside one process only: use udp or socketcan for processes")
     link = opt.link
     if link.link == "udp" and link.port == 43113:
         link = CanLink(link.link, link.channel, private_udp_port())
