@@ -159,6 +159,14 @@ def test_processes_on_the_virtual_link_is_one_line_and_leaves_no_run_folder(tmp_
     assert not out.exists()
 
 
+@pytest.mark.parametrize("var,value,argv", [("CAN_INTERFACE", "pcan", []), ("CAN_UDP_PORT", "abc", ["--link", "udp"])])
+def test_a_bad_environment_value_is_named(tmp_path, capsys, monkeypatch, var, value, argv):
+    monkeypatch.setenv(var, value)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", *argv, "--out", str(out)], f"${var} '{value}'")
+    assert not out.exists()
+
+
 def _open_fds() -> int:
     import os
 

@@ -67,3 +67,15 @@ def test_a_udp_channel_that_is_no_multicast_group_is_a_link_error(channel, why):
     with pytest.raises(LinkError, match=why) as e:
         open_bus(CanLink("udp", channel, private_udp_port()))
     assert f"udp channel '{channel}'" in str(e.value) and "$CAN_CHANNEL" in str(e.value)
+
+
+def test_bad_environment_values_are_named():
+    with pytest.raises(LinkError, match=r"\$CAN_INTERFACE 'pcan': expected one of"):
+        resolve_link(env={"CAN_INTERFACE": "pcan"})
+    for bad in ("abc", "0", "65536", "-1", "4.5"):
+        with pytest.raises(LinkError, match=rf"\$CAN_UDP_PORT '{bad}': expected an integer UDP port 1..65535"):
+            resolve_link("udp", env={"CAN_UDP_PORT": bad})
+    assert resolve_link("udp", env={"CAN_UDP_PORT": "47112"}).port == 47112
+    assert resolve_link("virtual", env={"CAN_UDP_PORT": "abc"}).link == "virtual"  # only udp uses it
+    with pytest.raises(LinkError, match="--udp-port '70000'"):
+        resolve_link("udp", port=70000, env={})

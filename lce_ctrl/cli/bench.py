@@ -30,10 +30,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from ..law.default import build_paper_law
     from ..sim.runner import fmt_metric, simulate, write_run_folder
 
-    try:
-        link = resolve_link(args.link, args.channel)
-    except LinkError:
-        raise ConfigError("(command line)", "--link", args.link, "one of " + ", ".join(LINKS)) from None
+    link = resolve_link(args.link, args.channel)  # a bad --link / $CAN_INTERFACE is a LinkError naming it
     if link.link != "direct":
         from ..bench.cli import cmd_run_bench
 

@@ -65,17 +65,43 @@ class CanLink:
 
 def resolve_link(link: str | None = None, channel: str | None = None, port: int | None = None,
                  env: Mapping[str, str] | None = None) -> CanLink:
-    """Resolve ``link``/``channel`` from arguments, then the environment, then defaults."""
+    """Resolve ``link``/``channel`` from arguments, then the environment, then defaults.
+
+    A bad value is a :class:`LinkError` naming where it came from (``--link``,
+    ``$CAN_INTERFACE``, ``--udp-port``, ``$CAN_UDP_PORT``) and the value.
+    """
     env = os.environ if env is None else env
-    name = link or env.get("CAN_INTERFACE") or DEFAULT_LINK
-    name = _ALIASES.get(name, name)
+    if link:
+        given, source = link, "--link"
+    elif env.get("CAN_INTERFACE"):
+        given, source = env["CAN_INTERFACE"], "$CAN_INTERFACE"
+    else:
+        given, source = DEFAULT_LINK, "default link"
+    name = _ALIASES.get(given, given)
     if name not in LINKS:
-        raise LinkError(f"link '{name}': expected one of {', '.join(LINKS)} "
-                        f"(python-can names: virtual, udp_multicast, socketcan)")
+        raise LinkError(f"{source} '{given}': expected one of {', '.join(LINKS)} "
+                        f"(python-can names: virtual, udp_multicast, socketcan)"
+                        + (" -- fix or unset it, or pass --link" if source.startswith("$") else ""))
     chan = channel or env.get("CAN_CHANNEL") or DEFAULT_CHANNEL[name]
-    if port is None:
-        port = int(env.get("CAN_UDP_PORT", UDP_DEFAULT_PORT))
-    return CanLink(name, chan, int(port))
+    if port is not None:
+        port = _check_port(port, "--udp-port")
+    elif name == "udp" and env.get("CAN_UDP_PORT"):
+        port = _check_port(env["CAN_UDP_PORT"], "$CAN_UDP_PORT")
+    else:
+        port = UDP_DEFAULT_PORT
+    return CanLink(name, chan, port)
+
+
+def _check_port(value: object, source: str) -> int:
+    """``value`` as a UDP port 1..65535, or a LinkError naming ``source``."""
+    try:
+        port = int(str(value).strip(), 10)
+    except ValueError:
+        port = -1
+    if not 1 <= port <= 65535:
+        hint = f" (or unset it for the default {UDP_DEFAULT_PORT})" if source.startswith("$") else ""
+        raise LinkError(f"{source} '{value}': expected an integer UDP port 1..65535{hint}")
+    return port
 
 
 def private_udp_port() -> int:
