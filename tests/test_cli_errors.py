@@ -188,6 +188,25 @@ def test_an_unusable_udp_channel_is_one_line_and_leaves_nothing_behind(tmp_path,
     assert _open_fds() == fds
 
 
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_with_a_bad_port_or_bus_is_one_line_and_closes_what_it_opened(tmp_path, capsys, command, port):
+    import os
+
+    fds = _open_fds()
+    for spec in (str(tmp_path / "no-such-port"), "nosuchproto://x"):
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "udp", port, spec], port, spec)
+        assert _open_fds() == fds
+    master, slave = os.openpty()  # a port that opens, then a bus that does not
+    try:
+        fds = _open_fds()
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "udp", "--channel", "can0",
+                                 port, os.ttyname(slave)], "udp channel 'can0'")
+        assert _open_fds() == fds
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
 @pytest.mark.parametrize("argv,needles", [
     (["compare", "fig8", "--seeds", "5"], ("--seeds", "only with random or all")),
     (["compare", "fig10", "--scene", "3"], ("--scene", "only with random")),

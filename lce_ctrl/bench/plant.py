@@ -129,20 +129,25 @@ def plant_main(args: Any) -> int:
     """``lce-bench plant``: the plant emulator as its own process."""
     from ..config import load_scenario
     from ..transports.can_bus import open_bus, resolve_link
-    from ..transports.serial_link import open_serial
+    from ..transports.serial_link import open_serial_option
     from . import sync
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
     link = resolve_link(args.link, args.channel, args.udp_port)
-    bus = open_bus(link)
-    rs485 = open_serial(args.rs485, "rs485", rs485=True)
+    faults = load_profile(args.faults)
+    rs485 = open_serial_option(args.rs485, "--rs485", "rs485", rs485=True)  # the port first: the likelier mistake
+    try:
+        bus = open_bus(link)
+    except BaseException:
+        rs485.close()
+        raise
     dt = args.dt
-    plant = PlantEmulator(np.array(scenario.theta0_rad), bus, rs485, DriveParams(), load_profile(args.faults),
-                          t_start=-dt, dt=dt)
+    plant = None
     ppid = os.getppid()
     code = 0
     try:
+        plant = PlantEmulator(np.array(scenario.theta0_rad), bus, rs485, DriveParams(), faults, t_start=-dt, dt=dt)
         bus.send(sync.ack_message(sync.NODE_PLANT, sync.KIND_HELLO, 0, 0, 0))
         if args.clock == "lockstep":
             while True:
@@ -167,8 +172,10 @@ def plant_main(args: Any) -> int:
     except KeyboardInterrupt:
         code = 130
     finally:
-        if args.stats:
-            Path(args.stats).write_text(json.dumps(plant.all_stats(), indent=2, sort_keys=True))
-        bus.shutdown()
-        rs485.close()
+        try:
+            if args.stats and plant is not None:
+                Path(args.stats).write_text(json.dumps(plant.all_stats(), indent=2, sort_keys=True))
+        finally:
+            bus.shutdown()
+            rs485.close()
     return code

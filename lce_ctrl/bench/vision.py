@@ -99,19 +99,25 @@ def vision_main(args: Any) -> int:
     """``lce-bench vision``: the vision emulator as its own process."""
     from ..config import load_scenario
     from ..transports.can_bus import open_bus, resolve_link
-    from ..transports.serial_link import open_serial
+    from ..transports.serial_link import open_serial_option
     from . import sync
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
     link = resolve_link(args.link, args.channel, args.udp_port)
-    bus = open_bus(link)
-    sci = open_serial(args.sci, "sci")
+    faults = load_profile(args.faults)
+    sci = open_serial_option(args.sci, "--sci", "sci")  # the port first: the likelier mistake
+    try:
+        bus = open_bus(link)
+    except BaseException:
+        sci.close()
+        raise
     dt = args.dt
-    cam = VisionEmulator(scenario, sci, VisionParams(), load_profile(args.faults), t_start=-dt)
+    cam = None
     ppid = os.getppid()
     code = 0
     try:
+        cam = VisionEmulator(scenario, sci, VisionParams(), faults, t_start=-dt)
         bus.send(sync.ack_message(sync.NODE_VISION, sync.KIND_HELLO, 0, 0, 0))
         if args.clock == "lockstep":
             while True:
@@ -127,8 +133,10 @@ def vision_main(args: Any) -> int:
     except KeyboardInterrupt:
         code = 130
     finally:
-        if args.stats:
-            Path(args.stats).write_text(json.dumps(cam.all_stats(), indent=2, sort_keys=True))
-        bus.shutdown()
-        sci.close()
+        try:
+            if args.stats and cam is not None:
+                Path(args.stats).write_text(json.dumps(cam.all_stats(), indent=2, sort_keys=True))
+        finally:
+            bus.shutdown()
+            sci.close()
     return code

@@ -190,3 +190,16 @@ def open_serial(spec: str, name: str, baudrate: int = 1_000_000, rs485: bool = F
         tty.setraw(fd)
         return FdLink(fd, f"{name} ({spec})")
     return PySerialLink(spec, baudrate=baudrate, rs485=rs485)
+
+
+def open_serial_option(spec: str, option: str, name: str, baudrate: int = 1_000_000, rs485: bool = False) -> ByteLink:
+    """:func:`open_serial` for a command-line option: a port that cannot be opened is a one-line
+    :class:`~lce_ctrl.transports.can_bus.LinkError` naming ``option`` and ``spec``."""
+    from .can_bus import LinkError
+
+    try:
+        return open_serial(spec, name, baudrate=baudrate, rs485=rs485)
+    except (OSError, ValueError, serial.SerialException) as exc:
+        why = " ".join(str(exc).split())
+        raise LinkError(f"{option} '{spec}' cannot be opened ({why}): give a serial port, a pty path or a "
+                        "pyserial URL (loop://, socket://host:port)") from None
