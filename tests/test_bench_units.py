@@ -71,6 +71,21 @@ def test_profile_toml(tmp_path):
         load_profile(str(f))
 
 
+@pytest.mark.parametrize("text,keys", [
+    ("[sci]\ncorrupt = 0.7\ntruncate = 0.5\n", "sci.corrupt + sci.truncate"),
+    ("[can]\ndrop = 0.6\ndelay = 0.6\n", "can.drop + can.duplicate + can.corrupt + can.delay"),
+])
+def test_profile_probabilities_of_one_draw_sum_to_at_most_one(tmp_path, text, keys):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_profile(str(f))
+    msg = str(e.value)
+    assert len(msg.splitlines()) == 1 and str(f) in msg and keys in msg and "sum 1.2" in msg and "at most 1" in msg
+    f.write_text("[sci]\ncorrupt = 0.5\ntruncate = 0.5\n")
+    assert load_profile(str(f)).sci_truncate == 0.5
+
+
 def test_can_faults_are_each_counted_by_the_assembler():
     prof = FaultProfile("t", seed=5, can_drop=0.1, can_duplicate=0.05, can_corrupt=0.05)
     inj = CanFaultInjector(prof)

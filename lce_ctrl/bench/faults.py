@@ -3,13 +3,13 @@
 Profile file (every key optional)::
 
     seed = 1
-    [can]            # per JointState frame, at most one fault per frame
+    [can]            # per JointState frame, at most one fault per frame (probabilities sum <= 1)
     drop = 0.10      # probability the frame never reaches the bus
     duplicate = 0.0  # sent twice back to back       -> assembler 'repeated'
     corrupt = 0.0    # payload cut to 0..7 bytes      -> assembler 'bad_length'
     delay = 0.0      # sent delay_s late              -> 'stale' at the tick, then 'superseded'
     delay_s = 0.010  # must stay below the feedback period (frames are never reordered)
-    [sci]            # per vision packet
+    [sci]            # per vision packet; corrupt + truncate <= 1 (at most one of them)
     corrupt = 0.01   # one byte after LEN flipped     -> parser 'bad_crc'
     truncate = 0.0   # packet cut after 3..n-3 bytes  -> parser 'truncated'
     noise = 0.0      # a burst of noise bytes first   -> parser 'garbage_bytes'
@@ -134,8 +134,13 @@ def load_profile(spec: str | None) -> FaultProfile:
                     raise ConfigError(str(path), name, v, "a probability 0..1")
                 kw[f"{key}_{sub}"] = float(v)
     prof = FaultProfile(**kw)
-    if prof.can_drop + prof.can_duplicate + prof.can_corrupt + prof.can_delay > 1.0:
-        raise ConfigError(str(path), "can", "sum > 1", "probabilities summing to at most 1")
+    # each frame / packet gets at most one of these faults: their probabilities share one draw
+    for section, keys in (("can", ("drop", "duplicate", "corrupt", "delay")), ("sci", ("corrupt", "truncate"))):
+        total = sum(getattr(prof, f"{section}_{k}") for k in keys)
+        if total > 1.0 + 1e-12:
+            raise ConfigError(str(path), " + ".join(f"{section}.{k}" for k in keys), f"sum {total:g}",
+                              "probabilities summing to at most 1 (at most one of them per "
+                              f"{'frame' if section == 'can' else 'packet'})")
     return prof
 
 
