@@ -129,3 +129,64 @@ def test_serial_faults_are_each_counted_by_the_parsers():
     for k in range(300):
         n += len(reader.feed(rs.apply(encode_command([0.1] * 7, [0.0] * 7, k))))
     assert n == 300 and reader.stats["garbage_bytes"] == rs.injected["rs485_noise_bytes"] > 0
+
+
+def test_late_feedback_is_waited_for_and_an_outage_still_holds(law, tmp_path):
+    """Realtime over processes: frames 3 ms after the tick are not an outage; none at all still are."""
+    import threading
+    import time
+
+    import can
+
+    from lce_ctrl.bench.canlog import CanLog
+    from lce_ctrl.bench.harness import Captures, Harness
+    from lce_ctrl.bench.watchdog import FLAG_BITS
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.core import make_core
+    from lce_ctrl.transports.can_bus import CanLink, open_bus
+    from lce_ctrl.transports.serial_link import open_pty_pair
+
+    link = CanLink("virtual", "test-late-feedback")
+    rx, tx = open_bus(link), open_bus(link)
+    rs_m, rs_s, _ = open_pty_pair("rs485")
+    sci_m, sci_s, _ = open_pty_pair("sci")
+    caps = Captures(*(open(tmp_path / n, "wb") for n in ("a", "b", "c")))
+    sc = load_scenario("fig12")
+    h = Harness(law, make_core("casadi64", law), sc, rx, rs_m, sci_m, CanLog(tmp_path / "can.log", "vcan0"),
+                caps, FaultProfile())
+    epoch = time.monotonic()
+
+    def now() -> float:
+        return time.monotonic() - epoch
+
+    def send(counter: int, delay: float = 0.0) -> None:
+        time.sleep(delay)
+        for j in range(h.n):
+            fid, data = encode_joint_state(j, sc.theta0_rad[j], 0.0, counter=counter)
+            tx.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+
+    outage = 1 << FLAG_BITS["feedback_outage"]
+    try:
+        send(0)  # tick 0: on time
+        h.drain_can(now())
+        assert h.wait_late_feedback(now, now() + 0.005) == 0.0
+        h.tick(0.0)
+        late = threading.Thread(target=send, args=(1, 0.003))  # tick 1: 3 ms late
+        late.start()
+        h.drain_can(now())
+        waited = h.wait_late_feedback(now, now() + 0.010)
+        late.join()
+        h.tick(0.02)
+        assert 0.002 < waited < 0.009 and h.rows[-1][3] == h.n and not h.rows[-1][2] & outage
+        h.drain_can(now())  # tick 2: nothing comes (an outage): waits the grace, then holds
+        waited = h.wait_late_feedback(now, now() + 0.005)
+        h.tick(0.04)
+        assert 0.004 < waited < 0.02 and h.rows[-1][2] & outage and h.rows[-1][1] == 1
+        assert h.late_feedback["waits"] == 2 and h.late_feedback["recovered"] == 1
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+        for link_end in (rs_m, rs_s, sci_m, sci_s):
+            link_end.close()
+        caps.close()
+        h.canlog.close()

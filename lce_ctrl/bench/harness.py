@@ -108,6 +108,9 @@ class Harness:
         self.bus_stats: dict[str, Any] = {"rx_frames": 0, "rx_bench_frames": 0, "tx_sync_frames": 0,
                                           "rx_foreign_frames": 0, "rx_by_id": {}}
         self.holds = 0
+        # realtime over processes (wait_late_feedback): ticks that found no feedback and waited,
+        # those at which it then came, the longest wait
+        self.late_feedback: dict[str, Any] = {"waits": 0, "recovered": 0, "wait_ms_max": 0.0}
         self.no_feedback_ticks = 0
         self._tick_vision = 0
         self._fresh_since = [False] * self.n
@@ -186,6 +189,40 @@ class Harness:
         65536 boundary.
         """
         return sync.unwrap16(self.can_emulator, low16)
+
+    def wait_late_feedback(self, now: Any, until: float, batch_s: float = 0.001) -> float:
+        """Realtime, emulators in other processes: tolerate feedback that is a little late.
+
+        If no joint has reported since the last tick, wait (up to bench time ``until``) for the
+        first frame, then up to ``batch_s`` for the rest of its batch (all joints are sent
+        together).  The emulator processes share the CPU with this loop and their frames can
+        arrive a few ms after the tick; without this such a tick looks like a feedback outage
+        and holds.  A real outage only costs the wait.  Returns the time waited (s; 0 if
+        feedback was there).  ``now()`` is bench time; frames are logged at their arrival.
+        """
+        if any(a or b for a, b in zip(self.asm.pending_fresh, self._fresh_since)):
+            return 0.0
+        t0 = now()
+        first: float | None = None
+        while True:
+            fresh = [a or b for a, b in zip(self.asm.pending_fresh, self._fresh_since)]
+            t = now()
+            if first is None and any(fresh):
+                first = t
+            if all(fresh):
+                break
+            limit = until if first is None else min(until, first + batch_s)
+            if t >= limit:
+                break
+            msg = self.bus.recv(min(limit - t, 0.0005))
+            if msg is not None:
+                self._on_frame(now(), msg)
+        waited = now() - t0
+        lf = self.late_feedback
+        lf["waits"] += 1
+        lf["recovered"] += int(first is not None)
+        lf["wait_ms_max"] = max(lf["wait_ms_max"], 1e3 * waited)
+        return waited
 
     def wait_acks(self, step: int, nodes: set[int], timeout: float, alive: Any = None) -> dict[int, sync.Ack]:
         """Lockstep across processes: collect the ACK of ``step`` from every node."""

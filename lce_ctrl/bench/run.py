@@ -7,6 +7,10 @@ emulators in this process by default; ``udp`` (or ``processes=True``) starts the
 UDP port, and drives them with SYNC/ACK frames under the lockstep clock
 (:mod:`.sync`) or a shared monotonic epoch under the realtime clock.
 
+Realtime with emulator processes: a tick that finds no JointState frame waits up to
+:data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
+the core runs, so a few ms of process lateness is not taken for a feedback outage.
+
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
 ``"aborted": reason`` in metrics.json (null for a complete run).
@@ -40,6 +44,11 @@ from .plant import PlantEmulator
 from .vision import VisionEmulator, VisionParams
 
 
+#: realtime with emulator processes: how long after its deadline a tick that found no feedback
+#: waits for late frames (:meth:`Harness.wait_late_feedback`); well inside the 20 ms period
+LATE_FEEDBACK_GRACE_S = 0.005
+
+
 class EmulatorDied(RuntimeError):
     pass
 
@@ -59,6 +68,7 @@ class BenchOptions:
     duration_s: float | None = None
     ack_timeout_s: float = 10.0
     plant_args: list[str] = field(default_factory=list)  # extra arguments for the plant process (tests)
+    late_feedback_grace_s: float | None = None  # None: LATE_FEEDBACK_GRACE_S (realtime, processes)
 
 
 def pick_core(name: str | None, law: Any) -> tuple[Any, str, str | None]:
@@ -178,6 +188,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     plant = cam = None
     clock = LockstepClock() if opt.clock == "lockstep" else RealtimeClock(time.monotonic() + 1e9)
     timing = LoopTiming(dt)
+    grace = LATE_FEEDBACK_GRACE_S if opt.late_feedback_grace_s is None else opt.late_feedback_grace_s
     aborted: str | None = None
     emu_stats: dict[str, Any] = {}
     child_codes: dict[str, int | None] = {}
@@ -256,6 +267,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     clock.wait_until(t)
                 start = clock.now()
                 harness.drain_can(start)
+                if processes and harness.wait_late_feedback(clock.now, t + grace):
+                    start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
                 harness.tick(t)
                 timing.add(t, start, clock.now())
@@ -309,6 +322,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "processes": processes, "udp_port": link.port if link.link == "udp" else None,
                     "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
                     "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
+            if opt.clock == "realtime" and processes:
+                info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
             metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
         finally:
             _restore_signals(old_handlers)

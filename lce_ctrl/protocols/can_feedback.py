@@ -418,6 +418,11 @@ class FeedbackAssembler:
             return self._take()
         return None
 
+    @property
+    def pending_fresh(self) -> tuple[bool, ...]:
+        """Per joint: a new frame arrived since the last vector (what the next snapshot flags fresh)."""
+        return tuple(self._fresh)
+
     def snapshot(self) -> JointVector | None:
         """Return the latest state of all joints now (None until every joint was seen once).
 
