@@ -89,6 +89,41 @@ def test_lockstep_is_deterministic_and_udp_equals_virtual(tmp_path):
         assert (a / f).read_bytes() == (u / f).read_bytes(), f
 
 
+def test_foreign_frames_on_a_udp_run_do_not_stall_the_lockstep(tmp_path):
+    """Another node on the group (a frame every 20 ms): counted, logged, and the run goes on unchanged."""
+    import threading
+    import time
+
+    from lce_ctrl.transports.can_bus import UDP_DEFAULT_GROUP, CanLink, open_bus, private_udp_port
+
+    link = CanLink("udp", UDP_DEFAULT_GROUP, private_udp_port())
+    other = open_bus(link)  # hop_limit=0, loopback only
+    stop = threading.Event()
+
+    def send() -> None:
+        while not stop.is_set():
+            other.send(can.Message(arbitration_id=0x101, data=bytes.fromhex("DEADBEEF"), is_extended_id=False))
+            time.sleep(0.02)
+
+    th = threading.Thread(target=send)
+    th.start()
+    try:
+        m = run_bench(BenchOptions("fig12", link, "lockstep", load_profile(None), out=tmp_path / "u",
+                                   duration_s=2.0, ack_timeout_s=5.0))
+    finally:
+        stop.set()
+        th.join()
+        other.shutdown()
+    assert m["aborted"] is None and m["steps"] == 100
+    foreign = [ln for ln in (tmp_path / "u" / "can.log").read_text().splitlines() if ln.endswith("101#DEADBEEF")]
+    assert any(not ln.startswith("(0.000000)") for ln in foreign)  # some arrived during the loop
+    assert m["bench"]["bus_stats"]["rx_foreign_frames"] == len(foreign) > 0
+    assert m["bench"]["parser_stats"]["can_feedback"]["bad_length"] == len(foreign)
+    _run(tmp_path / "v", duration=2.0)
+    for f in ("states.csv", "rs485_tx.bin", "sci_rx.bin"):
+        assert (tmp_path / "u" / f).read_bytes() == (tmp_path / "v" / f).read_bytes(), f
+
+
 def test_drop10_corrupt1_still_collision_free(tmp_path):
     m = _run(tmp_path, faults="can_drop10_sci_corrupt1")
     assert m["collisions"] == 0 and m["aborted"] is None
@@ -150,6 +185,30 @@ def test_crashed_emulator_leaves_a_complete_run_folder(tmp_path):
     assert (tmp_path / "states.csv").exists() and (tmp_path / "report.md").exists()
 
 
+def test_an_earlier_runs_emulator_statistics_are_not_reported(tmp_path):
+    # an earlier run in the same folder left its statistics; this run's plant dies before writing its own
+    (tmp_path / "plant_stats.json").write_text(json.dumps({"plant": {"frames_sent": 123456}}))
+    m = _run(tmp_path, link="udp", duration=1.0, plant_args=["--die-at-step", "10"], ack_timeout_s=3.0)
+    assert m["aborted"] and "plant" in m["aborted"]
+    assert "plant" not in m["bench"]["emulators"] and not (tmp_path / "plant_stats.json").exists()
+    assert m["bench"]["emulators"]["vision"]["vision"]["exposures"] > 0  # the live one's are
+
+
+def test_a_failed_setup_closes_what_it_opened(tmp_path, monkeypatch):
+    import os
+
+    import lce_ctrl.bench.run as bench_run
+
+    def broken(*a, **k):
+        raise RuntimeError("harness cannot start")
+
+    monkeypatch.setattr(bench_run, "Harness", broken)
+    fds = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(RuntimeError, match="harness cannot start"):
+        _run(tmp_path, duration=0.1)
+    assert len(os.listdir("/proc/self/fd")) == fds  # ptys, captures, can.log and buses closed
+
+
 def _default_sigint() -> None:
     """In the child: SIGINT at its default and unblocked, whatever the test runner inherited."""
     import signal
@@ -185,6 +244,46 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert "interrupted" in m["aborted"] and m["steps"] > 0
     assert m["bench"]["loop_timing"]["ticks"] > 0
+
+
+_SIGNAL_DURING_WRITE = """
+import json, os, signal, sys, time
+from pathlib import Path
+import lce_ctrl.bench.report as report
+from lce_ctrl.bench.faults import load_profile
+from lce_ctrl.bench.run import BenchOptions, run_bench
+from lce_ctrl.transports.can_bus import resolve_link
+
+out = Path(sys.argv[1])
+plot, seen = report._plot_bench, {}
+
+def plot_with_signals(h, path, title):  # bench.png comes after metrics.json: signal in the middle
+    seen["metrics_before_plots"] = "bench" in json.loads((out / "metrics.json").read_text())
+    os.kill(os.getpid(), signal.SIGINT)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(0.05)
+    plot(h, path, title)
+
+report._plot_bench = plot_with_signals
+m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile(None), out=out,
+                           duration_s=0.4, core="casadi64"))
+seen["aborted"] = m["aborted"]
+seen["restored"] = (signal.getsignal(signal.SIGINT) is signal.default_int_handler
+                    and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
+print(json.dumps(seen))
+"""
+
+
+def test_a_signal_while_the_folder_is_written_does_not_cut_it_short(tmp_path):
+    res = subprocess.run([sys.executable, "-c", _SIGNAL_DURING_WRITE, str(tmp_path)], capture_output=True,
+                         text=True, timeout=120, preexec_fn=_default_sigint)
+    assert res.returncode == 0, res.stderr[-2000:]
+    seen = json.loads(res.stdout.strip().splitlines()[-1])
+    assert seen == {"metrics_before_plots": True, "aborted": None, "restored": True}
+    for f in ("metrics.json", "states.csv", "bench.csv", "bench.png", "errors.png", "report.md"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    assert "## Bench" in (tmp_path / "report.md").read_text()
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_socketcan_through_vcan_guest_or_skip():

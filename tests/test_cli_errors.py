@@ -99,6 +99,114 @@ def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_pat
     assert not out.exists()
 
 
+@pytest.mark.parametrize("extra,needles", [
+    (["--faults", "can_mixed"], ("--faults", "can_mixed", "no fault profile with --link direct")),
+    (["--faults", "nonsense_profile"], ("--faults", "nonsense_profile", "a built-in profile")),
+    (["--clock", "realtime"], ("--clock", "realtime", "--link direct")),
+    (["--processes"], ("--processes", "--link direct")),
+    (["--channel", "vcan0"], ("--channel", "vcan0", "--link direct")),
+])
+def test_direct_refuses_the_bench_options_it_would_ignore(tmp_path, capsys, monkeypatch, extra, needles):
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--link", "direct", *extra, "--out", str(out)], *needles)
+    assert not out.exists()
+
+
+def test_direct_from_the_environment_does_not_drop_the_faults(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CAN_INTERFACE", "direct")
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--faults", "can_drop10_sci_corrupt1", "--out", str(out)],
+                    "--faults", "$CAN_INTERFACE=direct")
+    assert not out.exists()
+    # a profile that injects nothing is what the simulator does anyway
+    assert bench_main(["run", "fig12", "--faults", "none", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+
+
+CONTROLLER = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data" / "planar7.toml"
+
+
+def _controller_with_dt(tmp_path: Path, dt: str) -> str:
+    text = CONTROLLER.read_text()
+    assert "\ndt_s = 0.02 " in text
+    p = tmp_path / f"dt{dt}.toml"
+    p.write_text(text.replace("\ndt_s = 0.02 ", f"\ndt_s = {dt} ", 1))
+    return str(p)
+
+
+@pytest.mark.parametrize("link", ["virtual", "udp"])
+def test_the_bench_refuses_a_period_other_than_20ms(tmp_path, capsys, link):
+    cfg = _controller_with_dt(tmp_path, "0.01")
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--link", link, "--config", cfg, "--out", str(out)],
+                    "dt0.01.toml", "control.dt_s", "0.01", "0.02", "--link direct")
+    assert not out.exists()
+    # the simulator takes any period
+    assert bench_main(["run", "fig12", "--link", "direct", "--config", cfg, "--duration", "0.1", "--quiet",
+                       "--out", str(tmp_path / "d")]) == 0
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_refuses_a_period_other_than_20ms(capsys, command, port):
+    _one_line_error(capsys, [command, "--scenario", "fig12", port, "/dev/null", "--dt", "0.01"], "--dt", "0.02")
+
+
+def test_processes_on_the_virtual_link_is_one_line_and_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", "--processes", "--out", str(out)], "--processes", "udp or socketcan",
+                    "'virtual'")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("var,value,argv", [("CAN_INTERFACE", "pcan", []), ("CAN_UDP_PORT", "abc", ["--link", "udp"])])
+def test_a_bad_environment_value_is_named(tmp_path, capsys, monkeypatch, var, value, argv):
+    monkeypatch.setenv(var, value)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig12", *argv, "--out", str(out)], f"${var} '{value}'")
+    assert not out.exists()
+
+
+def _open_fds() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/fd"))
+
+
+def test_an_unusable_udp_channel_is_one_line_and_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CAN_CHANNEL", "can0")  # a socketcan channel name with --link udp
+    out = tmp_path / "new"
+    fds = _open_fds()
+    _one_line_error(capsys, ["run", "fig12", "--link", "udp", "--out", str(out)], "udp channel 'can0'", "$CAN_CHANNEL")
+    assert not out.exists() and _open_fds() == fds
+    # an existing folder (an earlier run's) is left as it was
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "can.log").write_text("(0.000000) vcan0 101#00\n")
+    _one_line_error(capsys, ["run", "fig12", "--link", "udp", "--out", str(old)], "can0")
+    assert [p.name for p in old.iterdir()] == ["can.log"] and (old / "can.log").read_text().startswith("(0.0")
+    assert _open_fds() == fds
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_with_a_bad_port_or_bus_is_one_line_and_closes_what_it_opened(tmp_path, capsys, command, port):
+    import os
+
+    fds = _open_fds()
+    for spec in (str(tmp_path / "no-such-port"), "nosuchproto://x"):
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "udp", port, spec], port, spec)
+        assert _open_fds() == fds
+    master, slave = os.openpty()  # a port that opens, then a bus that does not
+    try:
+        fds = _open_fds()
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "udp", "--channel", "can0",
+                                 port, os.ttyname(slave)], "udp channel 'can0'")
+        assert _open_fds() == fds
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
 @pytest.mark.parametrize("argv,needles", [
     (["compare", "fig8", "--seeds", "5"], ("--seeds", "only with random or all")),
     (["compare", "fig10", "--scene", "3"], ("--scene", "only with random")),

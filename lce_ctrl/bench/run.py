@@ -7,6 +7,10 @@ emulators in this process by default; ``udp`` (or ``processes=True``) starts the
 UDP port, and drives them with SYNC/ACK frames under the lockstep clock
 (:mod:`.sync`) or a shared monotonic epoch under the realtime clock.
 
+Realtime with emulator processes: a tick that finds no JointState frame waits up to
+:data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
+the core runs, so a few ms of process lateness is not taken for a feedback outage.
+
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
 ``"aborted": reason`` in metrics.json (null for a complete run).
@@ -14,6 +18,7 @@ emulators are stopped, every file is flushed and the run folder is written with
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import signal
@@ -24,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import load_controller, load_scenario
+from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits
 from ..core import make_core
 from ..transports.can_bus import CanLink, open_bus, private_udp_port
@@ -37,6 +42,11 @@ from .faults import FaultProfile
 from .harness import BenchStalled, Captures, Harness
 from .plant import PlantEmulator
 from .vision import VisionEmulator, VisionParams
+
+
+#: realtime with emulator processes: how long after its deadline a tick that found no feedback
+#: waits for late frames (:meth:`Harness.wait_late_feedback`); well inside the 20 ms period
+LATE_FEEDBACK_GRACE_S = 0.005
 
 
 class EmulatorDied(RuntimeError):
@@ -58,6 +68,7 @@ class BenchOptions:
     duration_s: float | None = None
     ack_timeout_s: float = 10.0
     plant_args: list[str] = field(default_factory=list)  # extra arguments for the plant process (tests)
+    late_feedback_grace_s: float | None = None  # None: LATE_FEEDBACK_GRACE_S (realtime, processes)
 
 
 def pick_core(name: str | None, law: Any) -> tuple[Any, str, str | None]:
@@ -108,42 +119,80 @@ class _Children:
         return codes
 
 
+#: the control period the bench is built for: the drives' feedback period, the camera rate,
+#: the watchdog limits and the fault timings (``bench/drive_model.py``, ``vision.py``,
+#: ``watchdog.py``, ``faults.py``) all assume it
+BENCH_DT_S = 0.02
+
+
+def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",
+                   hint: str = f"set dt_s = {BENCH_DT_S}, or run with --link direct") -> None:
+    """ConfigError unless ``dt_s`` is the bench's period (the simulator, ``--link direct``, takes any)."""
+    if not abs(dt_s - BENCH_DT_S) <= 1e-12:
+        raise ConfigError(file, key, dt_s, f"{BENCH_DT_S} on the bench (its emulators, watchdogs and fault "
+                          f"timings are built for a 20 ms period): {hint}")
+
+
+def check_options(opt: BenchOptions) -> tuple[Any, Any]:
+    """Everything in ``opt`` that can be wrong before anything runs (ConfigError); (config, scenario)."""
+    cfg = load_controller(opt.config)
+    scenario = load_scenario(opt.scenario)
+    check_scenario_fits(scenario, cfg, opt.duration_s)
+    check_bench_dt(cfg.dt_s, cfg.source)
+    if opt.processes and opt.link.in_process_only:
+        raise ConfigError("(command line)", "--processes", True,
+                          f"a link between processes: --processes needs udp or socketcan (link "
+                          f"'{opt.link.link}' exists inside one process only)")
+    return cfg, scenario
+
+
 def run_bench(opt: BenchOptions) -> dict[str, Any]:
     from ..law.default import build_paper_law
     from .report import write_bench_folder
 
-    cfg = load_controller(opt.config)
-    scenario = load_scenario(opt.scenario)
-    check_scenario_fits(scenario, cfg, opt.duration_s)
+    cfg, scenario = check_options(opt)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
     dt = cfg.dt_s
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
     processes = opt.link.link == "udp" if opt.processes is None else opt.processes
-    if opt.link.in_process_only and processes:
-        raise ValueError("link 'virtual' exists inside one process only: use udp or socketcan for processes")
     link = opt.link
     if link.link == "udp" and link.port == 43113:
         link = CanLink(link.link, link.channel, private_udp_port())
     out = Path(opt.out)
-    out.mkdir(parents=True, exist_ok=True)
 
-    canlog = CanLog(out / "can.log", link.log_channel())
-    captures = Captures(open(out / "rs485_tx.bin", "wb"), open(out / "rs485_rx.bin", "wb"),
-                        open(out / "sci_rx.bin", "wb"))
-    rs485_m, rs485_s, rs485_path = open_pty_pair("rs485")
-    sci_m, sci_s, sci_path = open_pty_pair("sci")
-    bus = open_bus(link)
+    # everything the run holds, closed right here if setting up fails (else by the run's finally);
+    # the buses first: a link that cannot be opened leaves no file behind
+    with contextlib.ExitStack() as setup:
+        bus = open_bus(link)
+        setup.callback(_shutdown, bus)
+        plant_bus = None
+        if not processes:
+            plant_bus = open_bus(link)
+            setup.callback(_shutdown, plant_bus)
+        rs485_m, rs485_s, rs485_path = open_pty_pair("rs485")
+        setup.callback(rs485_m.close)
+        setup.callback(rs485_s.close)
+        sci_m, sci_s, sci_path = open_pty_pair("sci")
+        setup.callback(sci_m.close)
+        setup.callback(sci_s.close)
+        out.mkdir(parents=True, exist_ok=True)
+        canlog = CanLog(out / "can.log", link.log_channel())
+        setup.callback(canlog.close)
+        captures = Captures(*(setup.enter_context(open(out / name, "wb"))
+                              for name in ("rs485_tx.bin", "rs485_rx.bin", "sci_rx.bin")))
+        harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
+        setup.pop_all()
     children = _Children()
-    plant = cam = plant_bus = None
-    harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
+    plant = cam = None
     clock = LockstepClock() if opt.clock == "lockstep" else RealtimeClock(time.monotonic() + 1e9)
     timing = LoopTiming(dt)
+    grace = LATE_FEEDBACK_GRACE_S if opt.late_feedback_grace_s is None else opt.late_feedback_grace_s
     aborted: str | None = None
     emu_stats: dict[str, Any] = {}
     child_codes: dict[str, int | None] = {}
-    old_term = signal.getsignal(signal.SIGTERM)
+    old_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -160,6 +209,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 common += ["--faults", opt.faults_spec]
             rs485_s.close()
             sci_s.close()
+            for name in ("plant", "vision"):  # an earlier run's statistics in this folder are not this run's
+                (out / f"{name}_stats.json").unlink(missing_ok=True)
             epoch_args: list[str] = []
             if opt.clock == "realtime":
                 clock = RealtimeClock(time.monotonic() + 2.0)  # shared epoch: children start meanwhile
@@ -170,7 +221,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                                       "--stats", str(out / "vision_stats.json")], out)
             _wait_hellos(harness, children, timeout=30.0)
         else:
-            plant_bus = open_bus(link)
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
                                   t_start=-dt, dt=dt)
             cam = VisionEmulator(scenario, sci_s, VisionParams(), opt.faults, t_start=-dt)
@@ -201,7 +251,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     harness.bus_stats["tx_sync_frames"] += 1
                     acks = harness.wait_acks(k, {sync.NODE_PLANT, sync.NODE_VISION}, opt.ack_timeout_s,
                                              alive=children.check)
-                    harness.drain_can(t, until_total=sync.unwrap16(harness.can_rx - harness.can_foreign, acks[sync.NODE_PLANT].can_total))
+                    harness.drain_can(t, until_total=harness.emulator_can_total(acks[sync.NODE_PLANT].can_total))
                     harness.read_serial(
                         t, sci_total=sync.unwrap16(sci_m.rx_bytes, acks[sync.NODE_VISION].serial_total),
                         rs485_total=sync.unwrap16(rs485_m.rx_bytes, acks[sync.NODE_PLANT].serial_total))
@@ -217,6 +267,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     clock.wait_until(t)
                 start = clock.now()
                 harness.drain_can(start)
+                if processes and harness.wait_late_feedback(clock.now, t + grace):
+                    start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
                 harness.tick(t)
                 timing.add(t, start, clock.now())
@@ -231,47 +283,76 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         aborted = f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        gc.enable()
-        if timing_policy != "n/a":
-            normal_priority()
-        signal.signal(signal.SIGTERM, old_term)
-        if loop_wall == 0.0:
-            loop_wall = time.perf_counter() - t_wall0
-        if processes:
-            try:
-                bus.send(sync.sync_message(sync.STOP_STEP, 0))
-            except Exception:
-                pass
-            child_codes = children.stop()
-            for name in ("plant", "vision"):
-                p = out / f"{name}_stats.json"
-                if p.exists():
-                    try:
-                        emu_stats[name] = json.loads(p.read_text())
-                    except ValueError:
-                        pass
-        else:
-            if plant is not None:
-                emu_stats["plant"] = plant.all_stats()
-            if cam is not None:
-                emu_stats["vision"] = cam.all_stats()
-        for obj in (bus, plant_bus):
-            if obj is not None:
+        # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
+        # the emulators and writing take a few seconds): both are ignored until it is written
+        _ignore_signals(old_handlers)
+        try:
+            gc.enable()
+            if timing_policy != "n/a":
+                normal_priority()
+            if loop_wall == 0.0:
+                loop_wall = time.perf_counter() - t_wall0
+            if processes:
                 try:
-                    obj.shutdown()
+                    bus.send(sync.sync_message(sync.STOP_STEP, 0))
                 except Exception:
                     pass
-        for l in (rs485_m, rs485_s, sci_m, sci_s):
-            l.close()
-        canlog.close()
-        captures.close()
-        info = {"link": link.link, "channel": link.channel, "clock": opt.clock, "core": core_name,
-                "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
-                "processes": processes, "udp_port": link.port if link.link == "udp" else None,
-                "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
-                "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
-        metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+                child_codes = children.stop()
+                for name in ("plant", "vision"):
+                    p = out / f"{name}_stats.json"
+                    if p.exists():
+                        try:
+                            emu_stats[name] = json.loads(p.read_text())
+                        except ValueError:
+                            pass
+            else:
+                if plant is not None:
+                    emu_stats["plant"] = plant.all_stats()
+                if cam is not None:
+                    emu_stats["vision"] = cam.all_stats()
+            for obj in (bus, plant_bus):
+                if obj is not None:
+                    _shutdown(obj)
+            for l in (rs485_m, rs485_s, sci_m, sci_s):
+                l.close()
+            canlog.close()
+            captures.close()
+            info = {"link": link.link, "channel": link.channel, "clock": opt.clock, "core": core_name,
+                    "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
+                    "processes": processes, "udp_port": link.port if link.link == "udp" else None,
+                    "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
+                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
+            if opt.clock == "realtime" and processes:
+                info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
+            metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+        finally:
+            _restore_signals(old_handlers)
     return metrics
+
+
+def _shutdown(bus: Any) -> None:
+    try:
+        bus.shutdown()
+    except Exception:
+        pass
+
+
+def _ignore_signals(handlers: dict[int, Any]) -> None:
+    for sig in handlers:
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except ValueError:  # not the main thread: signals go to the main thread anyway
+            pass
+
+
+def _restore_signals(handlers: dict[int, Any]) -> None:
+    for sig, handler in handlers.items():
+        if handler is None:  # installed outside Python: cannot be restored from here
+            continue
+        try:
+            signal.signal(sig, handler)
+        except ValueError:
+            pass
 
 
 def _wait_hellos(harness: Harness, children: _Children, timeout: float) -> None:
