@@ -10,7 +10,7 @@ import pytest
 
 from lce_ctrl.calibrate import write_neuron_table
 from lce_ctrl.cli.bench import main as bench_main
-from lce_ctrl.config import ConfigError, load_controller
+from lce_ctrl.config import ConfigError, default_controller_path, load_controller
 from lce_ctrl.config.schema import read_toml
 
 DATA = Path(__file__).resolve().parents[1] / "lce_ctrl" / "data"
@@ -90,3 +90,25 @@ def test_an_unsafe_layout_fails_before_calibrating(tmp_path, capsys, monkeypatch
     monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot take it"))
     assert bench_main(["calibrate", "--episodes", "1", "--rounds", "1", "--write", str(path)]) == 2
     assert "cannot edit safely" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-3"], ["--rounds", "-1"], ["--seed", "-1"]])
+def test_bad_search_options_are_one_line_before_any_work(args, capsys, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated with a bad option"))
+    assert bench_main(["calibrate", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and args[0] in err and "Traceback" not in err
+
+
+def test_a_table_with_a_non_finite_cost_is_never_written(tmp_path, capsys, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "mine.toml"
+    shutil.copy(default_controller_path(), path)
+    before = path.read_text()
+    monkeypatch.setattr(cal, "calibrate", lambda cfg, **k: (cfg.neuron, {}, float("nan")))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    assert "finite training cost" in capsys.readouterr().err
+    assert path.read_text() == before

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -80,6 +81,11 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..calibrate import calibrate, neuron_table, neuron_table_spliced, write_neuron_table
 
+    for flag, value, low, what in (("--episodes", args.episodes, 1, "training episodes: 1 or more"),
+                                   ("--rounds", args.rounds, 0, "search rounds: 0 (keep the start values) or more"),
+                                   ("--seed", args.seed, 0, "a seed: 0 or more")):
+        if value < low:
+            raise ConfigError("(command line)", flag, value, what)
     cfg = load_controller(args.config)
     if args.write:  # before the work: a result with nowhere to go would be lost
         target = Path(args.write)
@@ -89,6 +95,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                               f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
         neuron_table_spliced(target, cfg.neuron, "layout check")  # the same splice, dry: ConfigError if unsafe
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
+    if not math.isfinite(cost):  # nothing learned: never write such a table
+        raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
+                          "a finite training cost (every training episode failed: check the start values)")
     note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
     if args.write:
         try:
