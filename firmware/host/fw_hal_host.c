@@ -1,6 +1,7 @@
 /*
  * fw_hal_host.c - the HAL on the host: software mailboxes and FIFOs that the bench
- * (lce_ctrl.firmware, through ctypes) fills and empties, and a settable clock.
+ * (lce_ctrl.firmware, through ctypes) fills and empties, and a settable clock: constant,
+ * or advancing by a set step at every read (a real clock runs while a task executes).
  * The CAN "mailbox" stores data like eCAN with CANMC.DBO = 1: byte 0 in MDL bits 0..7.
  */
 #include "fw_hal.h"
@@ -19,6 +20,7 @@ static uint16_t sci_len;
 static uint16_t tx_q[TX_Q];
 static uint16_t tx_len;
 static uint32_t now_us;
+static uint32_t step_us;  /* added after every hal_time_us read (a clock that runs during a task) */
 static uint32_t dropped;
 
 void fw_host_hal_reset(void)
@@ -29,10 +31,12 @@ void fw_host_hal_reset(void)
     sci_len = 0u;
     tx_len = 0u;
     now_us = 0uL;
+    step_us = 0uL;
     dropped = 0uL;
 }
 
 void fw_host_set_time_us(uint32_t t) { now_us = t; }
+void fw_host_set_time_step_us(uint32_t step) { step_us = step; }
 
 uint32_t fw_host_dropped(void) { return dropped; }
 
@@ -128,4 +132,9 @@ uint16_t hal_rs485_write(const uint16_t *buf, uint16_t n)
     return n;
 }
 
-uint32_t hal_time_us(void) { return now_us; }
+uint32_t hal_time_us(void)
+{
+    uint32_t t = now_us;
+    now_us += step_us;
+    return t;
+}

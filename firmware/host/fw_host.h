@@ -10,6 +10,8 @@
 /* host HAL */
 void fw_host_hal_reset(void);
 void fw_host_set_time_us(uint32_t t);
+/* from now on every hal_time_us() read returns the time, then advances it by step (0: constant) */
+void fw_host_set_time_step_us(uint32_t step);
 uint32_t fw_host_dropped(void);
 uint16_t fw_host_can_push(uint32_t id, uint16_t flags, uint16_t dlc, const uint16_t *data);
 uint16_t fw_host_sci_push(const uint16_t *data, uint16_t n);

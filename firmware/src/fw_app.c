@@ -165,13 +165,14 @@ static void vision_update(const fw_vision_frame_t *f, uint32_t now)
     g.st.vision_frames += 1uL;
 }
 
-void fw_app_service(void)
+/* the receive path; now: the time of the task that drains it (received data is as old
+ * as the task that reads it; a later clock reading would make it younger than now) */
+static void service_at(uint32_t now)
 {
     fw_can_frame_t f;
     uint16_t chunk[FW_SERVICE_SCI_CHUNK];
     uint16_t k;
     uint16_t c;
-    uint32_t now = hal_time_us();
     for (k = 0u; k < FW_SERVICE_MAX_FRAMES; ++k) {
         if (hal_can_read(&f) == 0u) {
             break;
@@ -190,6 +191,8 @@ void fw_app_service(void)
         }
     }
 }
+
+void fw_app_service(void) { service_at(hal_time_us()); }
 
 static uint16_t judge(uint32_t now, const uint16_t *fresh)
 {
@@ -253,7 +256,7 @@ void fw_app_control_task(void)
     uint16_t n;
     float hold;
     g.st.tasks += 1uL;
-    fw_app_service();  /* whatever arrived since the last receive interrupt */
+    service_at(now);  /* whatever arrived since the last receive interrupt, at the task's time */
     for (j = 0u; j < (uint16_t)NJ; ++j) {
         fresh[j] = 0u;
         snap_fresh[j] = 0u;

@@ -33,6 +33,7 @@ FLAG_EXT, FLAG_RTR, FLAG_ERR = 1, 2, 4
 
 _SIGS = {
     "fw_host_hal_reset": ([], None), "fw_host_set_time_us": ([ctypes.c_uint32], None),
+    "fw_host_set_time_step_us": ([ctypes.c_uint32], None),
     "fw_host_dropped": ([], ctypes.c_uint32),
     "fw_host_can_push": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, VP], ctypes.c_uint16),
     "fw_host_sci_push": ([VP, ctypes.c_uint16], ctypes.c_uint16),
@@ -60,6 +61,8 @@ _SIGS = {
     "fw_fuzz_run": ([ctypes.c_uint32, ctypes.c_uint32, VP], ctypes.c_uint32),
     "lce_core_step": ([VP, VP, VP, VP], None), "lce_core_init": ([VP], None),
     "lce_core_config_digest": ([], ctypes.c_char_p),
+    "lce_core_n_inputs": ([], ctypes.c_uint16), "lce_core_n_outputs": ([], ctypes.c_uint16),
+    "lce_core_n_state": ([], ctypes.c_uint16),
 }
 
 
@@ -185,6 +188,55 @@ class FirmwareLib:
         s = np.zeros(7, U32)
         self.lib.fw_host_vis_stats(_p(s))
         return dict(zip(VISION_STAT_KEYS, (int(v) for v in s)))
+
+    # -- the application on the host HAL (tests) -----------------------------------
+    def app_init(self, *, arm_gains=None, theta_park=None, outage_us: int = 10000, timeout_us: int = 50000,
+                 vision_timeout_us: int = 50000, slave: int = 1, max_obstacles: int = 4) -> None:
+        """``fw_app_init`` with a fresh host HAL (queues empty, clock 0, constant)."""
+        g = np.ascontiguousarray(np.zeros(4) if arm_gains is None else arm_gains, F32)
+        p = np.ascontiguousarray(np.zeros(7) if theta_park is None else theta_park, F32)
+        self.lib.fw_host_app_init(_p(g), _p(p), outage_us, timeout_us, vision_timeout_us, slave, max_obstacles)
+
+    def set_time_us(self, t_us: int) -> None:
+        self.lib.fw_host_set_time_us(t_us & 0xFFFFFFFF)
+
+    def set_time_step_us(self, step_us: int) -> None:
+        """Every later ``hal_time_us()`` read advances the host clock by ``step_us``."""
+        self.lib.fw_host_set_time_step_us(step_us)
+
+    def can_push(self, fid: int, data: bytes, flags: int = 0) -> None:
+        d = np.zeros(8, U16)
+        d[:min(len(data), 8)] = np.frombuffer(bytes(data[:8]), dtype=np.uint8)
+        if not self.lib.fw_host_can_push(fid, flags, len(data), _p(d)):
+            raise RuntimeError("firmware host HAL: CAN queue full")
+
+    def sci_push(self, data: bytes) -> None:
+        d = _octets(data) if data else np.zeros(1, U16)
+        if self.lib.fw_host_sci_push(_p(d), len(data)) != len(data):
+            raise RuntimeError("firmware host HAL: SCI queue full")
+
+    def task(self) -> dict[str, int]:
+        """One ``fw_app_control_task``; the status afterwards."""
+        self.lib.fw_host_task()
+        return self.app_status()
+
+    def app_status(self) -> dict[str, int]:
+        w, c = np.zeros(4, U16), np.zeros(4, U32)
+        self.lib.fw_host_status(_p(w), _p(c))
+        return {"ran_core": int(w[0]), "flags": int(w[1]), "tx_len": int(w[2]), "seq": int(w[3]),
+                "tasks": int(c[0]), "holds": int(c[1]), "no_feedback_tasks": int(c[2]), "vision_frames": int(c[3])}
+
+    def rs485_take(self, max_octets: int = 4096) -> bytes:
+        out = np.zeros(max_octets, U16)
+        n = self.lib.fw_host_rs485_take(_p(out), max_octets)
+        return bytes(out[:n].astype(np.uint8))
+
+    def app_inputs(self) -> np.ndarray:
+        """The inputs of the last core step (float32)."""
+        i = np.zeros(self.lib.lce_core_n_inputs(), F32)
+        o, s = np.zeros(self.lib.lce_core_n_outputs(), F32), np.zeros(self.lib.lce_core_n_state(), F32)
+        self.lib.fw_host_vectors(_p(i), _p(o), _p(s))
+        return i
 
     def fuzz(self, n_streams: int, seed: int = 1) -> dict[str, int]:
         c = np.zeros(len(FUZZ_KEYS), U32)

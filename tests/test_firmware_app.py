@@ -1,0 +1,57 @@
+"""The firmware control task on the host HAL: time base, watchdogs, fault flags, receive path."""
+
+from __future__ import annotations
+
+import pytest
+
+from lce_ctrl.protocols.can_feedback import encode_joint_state
+from lce_ctrl.protocols.vision_packet import Obstacle, VisionFrame, encode_vision
+
+N = 7
+PERIOD_US = 20000
+FEEDBACK_STALE, FEEDBACK_OUTAGE, FEEDBACK_TIMEOUT = 0x0001, 0x0002, 0x0004
+VISION_STALE, VISION_TIMEOUT, HOLD = 0x0008, 0x0010, 0x0020
+NO_FEEDBACK_YET, NO_VISION_YET = 0x0040, 0x0080
+ENCODE_FAILED, TX_OVERFLOW, DRIVE_FAULT = 0x0100, 0x0200, 0x0400
+
+
+@pytest.fixture(scope="module")
+def fw():
+    from lce_ctrl.firmware import FirmwareLib
+
+    return FirmwareLib()
+
+
+def feed_joints(fw, k: int, skip: tuple[int, ...] = (), status: int = 1) -> None:
+    """JointState frames of period k (rolling counter k) for every joint not in skip."""
+    for j in range(N):
+        if j not in skip:
+            fid, data = encode_joint_state(j, 0.01 * (j + 1), 0.0, status, counter=k)
+            fw.can_push(fid, data)
+
+
+def feed_vision(fw, k: int, ts_us: int, pose=(100.0, 200.0, 0.5), obstacles=()) -> None:
+    fw.sci_push(encode_vision(VisionFrame(k & 0xFFFF, ts_us & 0xFFFFFFFF, *pose, tuple(obstacles))))
+
+
+def task_at(fw, t_us: int) -> dict[str, int]:
+    fw.set_time_us(t_us)
+    return fw.task()
+
+
+# -- defect: data stamped later than the task's now ------------------------------------------
+def test_data_read_by_a_task_is_as_old_as_the_task_with_a_running_clock(fw):
+    """A real clock advances while the task runs: the receive path must use the task's now.
+
+    With a second clock reading in the receive path, the vision packet looked 1 us younger
+    than ``now``; ``now - rx`` wrapped to ~4.29e9 us and every task held (flags 0x0030)."""
+    fw.app_init()
+    fw.set_time_step_us(1)  # every hal_time_us() read advances the clock by 1 us
+    t0 = 123_456_789
+    for k in range(6):
+        fw.set_time_us(t0 + k * PERIOD_US)
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        st = fw.task()
+        assert st["ran_core"] == 1 and st["flags"] == 0, f"task {k}: flags 0x{st['flags']:04X}"
+    assert fw.app_status()["holds"] == 0
