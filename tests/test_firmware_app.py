@@ -55,3 +55,24 @@ def test_data_read_by_a_task_is_as_old_as_the_task_with_a_running_clock(fw):
         st = fw.task()
         assert st["ran_core"] == 1 and st["flags"] == 0, f"task {k}: flags 0x{st['flags']:04X}"
     assert fw.app_status()["holds"] == 0
+
+
+# -- defect: the receive path entered twice at once ---------------------------------------------
+def test_a_task_nested_in_the_receive_path_is_refused(fw):
+    """The receive path belongs to the control task; a nested task (Timer0 interrupt inside
+    the task, after an overrun with nesting enabled) must not run a second snapshot, core step
+    and command in the middle of the first one."""
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+    fw.rs485_take()
+    feed_joints(fw, 3)
+    feed_vision(fw, 3, 3 * PERIOD_US)
+    fw.nest_task_at_can_read(2)  # interrupt after the first frame of the period was read
+    st = task_at(fw, 3 * PERIOD_US)
+    assert st["reentries"] == 1 and st["tasks"] == 4
+    # exactly one command, and the period's data all went to the one task that ran
+    assert st["ran_core"] == 1 and st["flags"] == 0 and st["seq"] == 4, st
+    assert len(fw.rs485_take()) == st["tx_len"] == 69

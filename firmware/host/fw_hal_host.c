@@ -4,6 +4,7 @@
  * or advancing by a set step at every read (a real clock runs while a task executes).
  * The CAN "mailbox" stores data like eCAN with CANMC.DBO = 1: byte 0 in MDL bits 0..7.
  */
+#include "fw_app.h"
 #include "fw_hal.h"
 #include "fw_host.h"
 
@@ -22,6 +23,7 @@ static uint16_t tx_len;
 static uint32_t now_us;
 static uint32_t step_us;  /* added after every hal_time_us read (a clock that runs during a task) */
 static uint32_t dropped;
+static uint16_t nest_countdown;  /* hal_can_read calls until a nested task (0: none) */
 
 void fw_host_hal_reset(void)
 {
@@ -33,12 +35,15 @@ void fw_host_hal_reset(void)
     now_us = 0uL;
     step_us = 0uL;
     dropped = 0uL;
+    nest_countdown = 0u;
 }
 
 void fw_host_set_time_us(uint32_t t) { now_us = t; }
 void fw_host_set_time_step_us(uint32_t step) { step_us = step; }
 
 uint32_t fw_host_dropped(void) { return dropped; }
+
+void fw_host_nest_task_at_can_read(uint16_t n) { nest_countdown = n; }
 
 uint16_t fw_host_can_push(uint32_t id, uint16_t flags, uint16_t dlc, const uint16_t *data)
 {
@@ -92,6 +97,12 @@ uint16_t fw_host_rs485_take(uint16_t *out, uint16_t max)
 
 uint16_t hal_can_read(fw_can_frame_t *f)
 {
+    if (nest_countdown != 0u) {
+        nest_countdown = (uint16_t)(nest_countdown - 1u);
+        if (nest_countdown == 0u) {
+            fw_app_control_task();  /* a Timer0 interrupt inside the receive path */
+        }
+    }
     if (can_len == 0u) {
         return 0u;
     }

@@ -31,20 +31,25 @@ void fw_host_app_init(const float *arm_gains, const float *theta_park, uint32_t 
     fw_app_init(&cfg);
 }
 
-void fw_host_service(void) { fw_app_service(); }
 void fw_host_task(void) { fw_app_control_task(); }
 
-void fw_host_status(uint16_t *words4, uint32_t *counters4)
+void fw_host_status(uint16_t *words8, uint32_t *counters8)
 {
     const fw_status_t *s = fw_app_status();
-    words4[0] = s->ran_core;
-    words4[1] = s->flags;
-    words4[2] = s->tx_len;
-    words4[3] = s->seq;
-    counters4[0] = s->tasks;
-    counters4[1] = s->holds;
-    counters4[2] = s->no_feedback_tasks;
-    counters4[3] = s->vision_frames;
+    uint16_t i;
+    for (i = 0u; i < 8u; ++i) {
+        words8[i] = 0u;
+        counters8[i] = 0uL;
+    }
+    words8[0] = s->ran_core;
+    words8[1] = s->flags;
+    words8[2] = s->tx_len;
+    words8[3] = s->seq;
+    counters8[0] = s->tasks;
+    counters8[1] = s->holds;
+    counters8[2] = s->no_feedback_tasks;
+    counters8[3] = s->vision_frames;
+    counters8[4] = s->reentries;
 }
 
 void fw_host_vectors(float *in, float *out, float *state)

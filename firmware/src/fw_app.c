@@ -13,6 +13,7 @@ typedef struct {
     fw_vision_parser_t vis;
     fw_vision_frame_t frame;   /* decoder scratch */
     fw_status_t st;
+    uint16_t busy;             /* inside fw_app_control_task: a nested call is refused */
     /* joint feedback as the controller uses it */
     uint16_t rx_valid[NJ];
     uint32_t rx_us[NJ];
@@ -72,6 +73,8 @@ void fw_app_init(const fw_config_t *cfg)
     g.st.holds = 0uL;
     g.st.no_feedback_tasks = 0uL;
     g.st.vision_frames = 0uL;
+    g.st.reentries = 0uL;
+    g.busy = 0u;
     for (i = 0u; i < (uint16_t)NJ; ++i) {
         g.rx_valid[i] = 0u;
         g.rx_us[i] = 0uL;
@@ -192,8 +195,6 @@ static void service_at(uint32_t now)
     }
 }
 
-void fw_app_service(void) { service_at(hal_time_us()); }
-
 static uint16_t judge(uint32_t now, const uint16_t *fresh)
 {
     uint16_t flags = 0u;
@@ -244,9 +245,8 @@ static uint16_t judge(uint32_t now, const uint16_t *fresh)
     return flags;
 }
 
-void fw_app_control_task(void)
+static void control_task_at(uint32_t now)
 {
-    uint32_t now = hal_time_us();
     uint16_t snap_fresh[NJ];
     uint16_t vec_fresh[NJ];
     uint16_t fresh[NJ];
@@ -256,7 +256,7 @@ void fw_app_control_task(void)
     uint16_t n;
     float hold;
     g.st.tasks += 1uL;
-    service_at(now);  /* whatever arrived since the last receive interrupt, at the task's time */
+    service_at(now);  /* whatever arrived since the previous task, at this task's time */
     for (j = 0u; j < (uint16_t)NJ; ++j) {
         fresh[j] = 0u;
         snap_fresh[j] = 0u;
@@ -337,6 +337,19 @@ void fw_app_control_task(void)
         }
     }
     g.st.flags = flags;
+}
+
+void fw_app_control_task(void)
+{
+    if (g.busy != 0u) {
+        /* nested in a running task (Timer0 nesting after an overrun): the decoders and the
+         * core state are in use, so do nothing this time */
+        g.st.reentries += 1uL;
+        return;
+    }
+    g.busy = 1u;
+    control_task_at(hal_time_us());  /* the only clock reading of the task */
+    g.busy = 0u;
 }
 
 const fw_status_t *fw_app_status(void) { return &g.st; }

@@ -2,11 +2,19 @@
  * fw_app.h - the controller application: inputs -> core -> RS485 command.
  *
  *   fw_app_init(cfg)        once, before the interrupts are enabled
- *   fw_app_service()        receive path: drain the CAN mailboxes and the SCI FIFO into
- *                           the decoders (call from the CAN/SCI receive interrupts or the
- *                           background loop; bounded work per call)
- *   fw_app_control_task()   the 20 ms task (CPU Timer 0 interrupt): snapshot of the joint
- *                           feedback, watchdogs, core step, Modbus command, fault flags
+ *   fw_app_control_task()   the 20 ms task (CPU Timer 0 interrupt): receive path (drain the
+ *                           CAN mailboxes and the SCI receive buffer into the decoders, at
+ *                           most FW_SERVICE_MAX_FRAMES frames and FW_SERVICE_MAX_CHUNKS x
+ *                           FW_SERVICE_SCI_CHUNK octets), snapshot of the joint feedback,
+ *                           watchdogs, core step, Modbus command, fault flags
+ *
+ * One context only: the decoders, the estimates and the core state belong to the control
+ * task, and nothing else in the application touches them.  The receive interrupts of the
+ * board port only move mailbox contents and SCI octets into the port's own buffers, which
+ * the task drains through hal_can_read / hal_sci_read (fw_hal.h).  There is no receive
+ * entry point for the background loop or other interrupts: a second caller would re-enter
+ * the parsers on the same state.  A nested call of the task itself (an overrunning task
+ * with interrupt nesting enabled) returns at once and counts fw_status_t.reentries.
  *
  * The task mirrors lce_ctrl/bench/harness.py (Harness.tick) step for step, so a bench
  * run with the firmware in the loop reproduces the Python controller's run.
@@ -22,8 +30,8 @@
 #define FW_N_JOINTS LCE_CORE_IN_THETA_MEAS_SIZE
 #define FW_N_SLOTS (LCE_CORE_IN_OBSTACLES_SIZE / 6)
 #define FW_SERVICE_SCI_CHUNK 16u   /* octets per hal_sci_read (the SCI FIFO depth) */
-#define FW_SERVICE_MAX_FRAMES 32u  /* mailboxes drained per fw_app_service call */
-#define FW_SERVICE_MAX_CHUNKS 64u  /* SCI chunks per fw_app_service call */
+#define FW_SERVICE_MAX_FRAMES 32u  /* CAN frames drained per control task */
+#define FW_SERVICE_MAX_CHUNKS 64u  /* SCI chunks per control task */
 
 /* watchdog flag bits (lce_ctrl.bench.watchdog.FLAG_BITS) and application faults */
 #define FW_FLAG_FEEDBACK_STALE 0x0001u
@@ -57,11 +65,11 @@ typedef struct {
     uint32_t holds;
     uint32_t no_feedback_tasks;
     uint32_t vision_frames;
+    uint32_t reentries;             /* nested calls of fw_app_control_task (refused) */
 } fw_status_t;
 
 void fw_app_default_config(fw_config_t *cfg);
 void fw_app_init(const fw_config_t *cfg);
-void fw_app_service(void);
 void fw_app_control_task(void);
 
 /* read-only views for the debugger, telemetry and the host tests */

@@ -6,6 +6,13 @@
  * receive mailboxes with CANMC.DBO = 1, SCI-A RX FIFO, SCI-B + RS485 driver enable
  * for the drives, CPU Timer 1 as the microsecond time base; see firmware/README.md).
  * All functions are non-blocking.  Octets are uint16_t values 0..255.
+ *
+ * The application calls these from the control task only (fw_app.h).  A port that fills
+ * software queues in its receive interrupts (the 16-deep SCI FIFO holds less than one
+ * packet: it has to) shares each queue between one producer (the interrupt, which only
+ * writes its head) and one consumer (hal_*_read in the task, which only writes its tail);
+ * 16-bit indices are read and written atomically on the C28x, so no lock is needed.  Size
+ * the queues for one task period of input plus margin and count what they drop.
  */
 #ifndef FW_HAL_H
 #define FW_HAL_H

@@ -5,7 +5,8 @@ tests against the Python codecs) and the fuzz loop.  :class:`FirmwareCore` is th
 bench core ``firmware``: the harness hands it every CAN frame and every SCI octet it
 receives (:meth:`FirmwareCore.can_rx`, :meth:`FirmwareCore.sci_rx`), calls
 :meth:`FirmwareCore.control_task` once per tick and sends the RS485 octets the firmware
-transmitted.  Octet buffers are ``uint16`` arrays, as on the C28x.
+transmitted.  Received data waits in the host HAL's queues (the target port's receive
+buffers) until the control task drains it, as on the target.  Octet buffers are ``uint16`` arrays, as on the C28x.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ _SIGS = {
     "fw_host_rs485_take": ([VP, ctypes.c_uint16], ctypes.c_uint16),
     "fw_host_app_init": ([VP, VP, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint16,
                           ctypes.c_uint16], None),
-    "fw_host_service": ([], None), "fw_host_task": ([], None),
+    "fw_host_task": ([], None), "fw_host_nest_task_at_can_read": ([ctypes.c_uint16], None),
     "fw_host_status": ([VP, VP], None), "fw_host_vectors": ([VP, VP, VP], None),
     "fw_host_app_stats": ([VP, VP], None),
     "fw_host_can_decode": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint32,
@@ -72,6 +73,12 @@ def _octets(data: bytes | bytearray) -> np.ndarray:
 
 def _p(a: np.ndarray) -> int:
     return a.ctypes.data
+
+
+def _status(w: np.ndarray, c: np.ndarray) -> dict[str, int]:
+    return {"ran_core": int(w[0]), "flags": int(w[1]), "tx_len": int(w[2]), "seq": int(w[3]),
+            "tasks": int(c[0]), "holds": int(c[1]), "no_feedback_tasks": int(c[2]), "vision_frames": int(c[3]),
+            "reentries": int(c[4])}
 
 
 @dataclass
@@ -221,10 +228,13 @@ class FirmwareLib:
         return self.app_status()
 
     def app_status(self) -> dict[str, int]:
-        w, c = np.zeros(4, U16), np.zeros(4, U32)
+        w, c = np.zeros(8, U16), np.zeros(8, U32)
         self.lib.fw_host_status(_p(w), _p(c))
-        return {"ran_core": int(w[0]), "flags": int(w[1]), "tx_len": int(w[2]), "seq": int(w[3]),
-                "tasks": int(c[0]), "holds": int(c[1]), "no_feedback_tasks": int(c[2]), "vision_frames": int(c[3])}
+        return _status(w, c)
+
+    def nest_task_at_can_read(self, n: int) -> None:
+        """The n-th ``hal_can_read`` from now first runs the task (a nested Timer0 interrupt)."""
+        self.lib.fw_host_nest_task_at_can_read(n)
 
     def rs485_take(self, max_octets: int = 4096) -> bytes:
         out = np.zeros(max_octets, U16)
@@ -278,7 +288,7 @@ class FirmwareCore:
         self.n_in, self.n_state, self.n_out = law.inputs.size, law.state.size, law.outputs.size
         self._in, self._out = np.zeros(self.n_in, F32), np.zeros(self.n_out, F32)
         self._state = np.zeros(self.n_state, F32)
-        self._w4, self._c4 = np.zeros(4, U16), np.zeros(4, U32)
+        self._w8, self._c8 = np.zeros(8, U16), np.zeros(8, U32)
         self._tx = np.zeros(1024, U16)
         self._frame = np.zeros(8, U16)
         self.attached = False
@@ -297,40 +307,33 @@ class FirmwareCore:
     def time_us(t: float) -> int:
         return int(round(t * 1e6)) & 0xFFFFFFFF
 
-    # -- receive path -------------------------------------------------------------
+    # -- receive path: queued in the host HAL, drained by the next control task ----------
     def can_rx(self, t: float, fid: int, data: bytes, *, extended: bool = False, remote: bool = False,
                error: bool = False) -> None:
-        self.lib.fw_host_set_time_us(self.time_us(t))
         n = min(len(data), 8)
         self._frame[:n] = np.frombuffer(bytes(data[:n]), dtype=np.uint8)
         flags = (FLAG_EXT if extended else 0) | (FLAG_RTR if remote else 0) | (FLAG_ERR if error else 0)
         if not self.lib.fw_host_can_push(fid, flags, len(data), _p(self._frame)):
             raise RuntimeError("firmware host HAL: CAN queue full")
-        self.lib.fw_host_service()
 
     def sci_rx(self, t: float, data: bytes) -> None:
-        self.lib.fw_host_set_time_us(self.time_us(t))
-        for k in range(0, len(data), 4096):
-            d = _octets(data[k:k + 4096])
-            if self.lib.fw_host_sci_push(_p(d), len(d)) != len(d):
-                raise RuntimeError("firmware host HAL: SCI queue full")
-            self.lib.fw_host_service()
+        d = _octets(data)
+        if len(d) > 0xFFFF or self.lib.fw_host_sci_push(_p(d), len(d)) != len(d):
+            raise RuntimeError("firmware host HAL: SCI queue full")
 
     # -- the 20 ms task -------------------------------------------------------------
     def control_task(self, t: float) -> TaskResult:
         self.lib.fw_host_set_time_us(self.time_us(t))
         self.lib.fw_host_task()
-        self.lib.fw_host_status(_p(self._w4), _p(self._c4))
+        self.lib.fw_host_status(_p(self._w8), _p(self._c8))
         n = self.lib.fw_host_rs485_take(_p(self._tx), len(self._tx))
         self.lib.fw_host_vectors(_p(self._in), _p(self._out), _p(self._state))
-        return TaskResult(bool(self._w4[0]), int(self._w4[1]), bytes(self._tx[:n].astype(np.uint8)),
+        return TaskResult(bool(self._w8[0]), int(self._w8[1]), bytes(self._tx[:n].astype(np.uint8)),
                           self._in.copy(), self._out.copy())
 
     def status(self) -> dict[str, int]:
-        self.lib.fw_host_status(_p(self._w4), _p(self._c4))
-        return {"ran_core": int(self._w4[0]), "flags": int(self._w4[1]), "tx_len": int(self._w4[2]),
-                "seq": int(self._w4[3]), "tasks": int(self._c4[0]), "holds": int(self._c4[1]),
-                "no_feedback_tasks": int(self._c4[2]), "vision_frames": int(self._c4[3])}
+        self.lib.fw_host_status(_p(self._w8), _p(self._c8))
+        return _status(self._w8, self._c8)
 
     def stats(self) -> dict[str, dict[str, int]]:
         can, vis = np.zeros(13, U32), np.zeros(7, U32)
