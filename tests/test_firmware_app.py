@@ -76,3 +76,56 @@ def test_a_task_nested_in_the_receive_path_is_refused(fw):
     # exactly one command, and the period's data all went to the one task that ran
     assert st["ran_core"] == 1 and st["flags"] == 0 and st["seq"] == 4, st
     assert len(fw.rs485_take()) == st["tx_len"] == 69
+
+
+# -- defect: the 32-bit microsecond clock wraps after 71.6 min ----------------------------------
+def _python_flags(t_s: float, joint_rx: list[float], fresh: list[bool], vision_rx: float, vision_fresh: bool) -> int:
+    from lce_ctrl.bench.watchdog import WatchdogParams, judge
+
+    return judge(WatchdogParams(), t_s, joint_rx, fresh, vision_rx, vision_fresh).flags
+
+
+def test_vision_silent_past_the_clock_wrap_keeps_hold(fw):
+    fw.app_init()
+    t0 = 3_000_000_000  # the wrap falls inside the silence
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, t0 + k * PERIOD_US)["flags"] == 0
+    last_rx = t0 + 2 * PERIOD_US
+    # the camera stops; the drives go on.  Tasks just after the wrap of now - last_rx:
+    k = 3
+    for t in (last_rx + 60_000, last_rx + 2**31, last_rx + 2**32 - 20_000, last_rx + 2**32,
+              last_rx + 2**32 + 20_000, last_rx + 2**32 + 40_000, last_rx + 2**33 + 20_000):
+        feed_joints(fw, k)
+        st = task_at(fw, t)
+        py = _python_flags((t - t0) * 1e-6, [(t - t0) * 1e-6] * N, [True] * N, (last_rx - t0) * 1e-6, False)
+        assert st["flags"] == py == VISION_STALE | VISION_TIMEOUT | HOLD, (t - last_rx, hex(st["flags"]))
+        k += 1
+    # a new packet clears it at once (the estimate restarts from the old pose: no velocity jump
+    # because the camera time difference is not in (0, 1 s))
+    feed_joints(fw, k)
+    feed_vision(fw, k, 5_000_000)
+    assert task_at(fw, t + PERIOD_US)["flags"] == 0
+
+
+def test_a_joint_silent_past_the_clock_wrap_keeps_hold(fw):
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+    last_rx = 2 * PERIOD_US
+    k = 3
+    for t in (last_rx + 60_000, last_rx + 2**31, last_rx + 2**32 + 20_000, last_rx + 2**32 + 40_000):
+        feed_joints(fw, k, skip=(4,))  # joint 5 went silent
+        feed_vision(fw, k, k * PERIOD_US)
+        st = task_at(fw, t)
+        fresh = [j != 4 for j in range(N)]
+        py = _python_flags(t * 1e-6, [t * 1e-6 if j != 4 else last_rx * 1e-6 for j in range(N)], fresh,
+                           t * 1e-6, True)
+        assert st["flags"] == py == FEEDBACK_STALE | FEEDBACK_TIMEOUT | HOLD, (t - last_rx, hex(st["flags"]))
+        k += 1
+    feed_joints(fw, k)
+    feed_vision(fw, k, k * PERIOD_US)
+    assert task_at(fw, t + PERIOD_US)["flags"] == 0

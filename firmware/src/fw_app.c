@@ -17,12 +17,14 @@ typedef struct {
     /* joint feedback as the controller uses it */
     uint16_t rx_valid[NJ];
     uint32_t rx_us[NJ];
+    uint16_t rx_expired[NJ];   /* age passed every feedback limit: sticky until new data */
     float pos[NJ];
     float last_cmd[NJ];
     float ref_cmd[NJ];         /* last_cmd when the joint's angle was measured */
     /* vision estimate (Remark 2) */
     uint16_t have_vision;
     uint32_t vision_rx_us;
+    uint16_t vision_expired;   /* age passed vision_timeout_us: sticky until a new packet */
     uint32_t prev_ts;
     float pose[3];
     float vel[3];
@@ -78,12 +80,14 @@ void fw_app_init(const fw_config_t *cfg)
     for (i = 0u; i < (uint16_t)NJ; ++i) {
         g.rx_valid[i] = 0u;
         g.rx_us[i] = 0uL;
+        g.rx_expired[i] = 0u;
         g.pos[i] = 0.0f;
         g.last_cmd[i] = g.cfg.theta_park[i];
         g.ref_cmd[i] = g.cfg.theta_park[i];
     }
     g.have_vision = 0u;
     g.vision_rx_us = 0uL;
+    g.vision_expired = 0u;
     g.prev_ts = 0uL;
     for (i = 0u; i < 3u; ++i) {
         g.pose[i] = 0.0f;
@@ -164,6 +168,7 @@ static void vision_update(const fw_vision_frame_t *f, uint32_t now)
     g.prev_ts = f->timestamp_us;
     g.have_vision = 1u;
     g.vision_rx_us = now;
+    g.vision_expired = 0u;
     g.task_vision = (uint16_t)(g.task_vision < 0xFFFFu ? g.task_vision + 1u : g.task_vision);
     g.st.vision_frames += 1uL;
 }
@@ -195,8 +200,25 @@ static void service_at(uint32_t now)
     }
 }
 
+/* The age of data received at rx_us: now - rx_us while it is below limit (the largest
+ * threshold it is compared with), then FW_AGE_EXPIRED until new data clears *expired.
+ * The clock wraps after 2^32 us (71.6 min): a plain difference would make data silent for
+ * that long look new again and release the hold.  Exact as long as two tasks are never
+ * more than 2^32 us - limit apart (the Python watchdog's float ages never wrap). */
+#define FW_AGE_EXPIRED 0xFFFFFFFFuL
+static uint32_t age_us(uint32_t now, uint32_t rx_us, uint16_t *expired, uint32_t limit)
+{
+    uint32_t age = now - rx_us;
+    if (*expired == 0u && age > limit) {
+        *expired = 1u;
+    }
+    return *expired != 0u ? FW_AGE_EXPIRED : age;
+}
+
 static uint16_t judge(uint32_t now, const uint16_t *fresh)
 {
+    uint32_t feedback_limit = g.cfg.feedback_outage_us > g.cfg.feedback_timeout_us ? g.cfg.feedback_outage_us
+                                                                                   : g.cfg.feedback_timeout_us;
     uint16_t flags = 0u;
     uint16_t j;
     uint16_t all_valid = 1u;
@@ -212,7 +234,7 @@ static uint16_t judge(uint32_t now, const uint16_t *fresh)
         uint32_t amax = 0uL;
         uint16_t all_fresh = 1u;
         for (j = 0u; j < (uint16_t)NJ; ++j) {
-            uint32_t age = now - g.rx_us[j];
+            uint32_t age = age_us(now, g.rx_us[j], &g.rx_expired[j], feedback_limit);
             amin = age < amin ? age : amin;
             amax = age > amax ? age : amax;
             if (fresh[j] == 0u) {
@@ -235,7 +257,7 @@ static uint16_t judge(uint32_t now, const uint16_t *fresh)
         if (g.task_vision == 0u) {
             flags |= FW_FLAG_VISION_STALE;
         }
-        if (now - g.vision_rx_us > g.cfg.vision_timeout_us) {
+        if (age_us(now, g.vision_rx_us, &g.vision_expired, g.cfg.vision_timeout_us) > g.cfg.vision_timeout_us) {
             flags |= FW_FLAG_VISION_TIMEOUT;
         }
     }
@@ -269,6 +291,7 @@ static void control_task_at(uint32_t now)
                 fresh[j] = fr;
                 g.rx_valid[j] = 1u;
                 g.rx_us[j] = now;
+                g.rx_expired[j] = 0u;
                 g.pos[j] = g.can.position[j];
                 g.ref_cmd[j] = g.last_cmd[j];
             }
