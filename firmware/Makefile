@@ -31,7 +31,7 @@ $(BUILD):
 	mkdir -p $(BUILD)
 
 host: | $(BUILD)
-	$(CC) $(STRICT) -O2 -fPIC -shared $(INC) -o $(BUILD)/liblce_firmware.so $(APP) $(HOST)
+	$(CC) $(STRICT) -O2 -fPIC -shared -DFW_HOST_COUNTERS $(INC) -o $(BUILD)/liblce_firmware.so $(APP) $(HOST)
 
 fuzz: | $(BUILD)
 	$(CC) $(STRICT) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -DFW_FUZZ_MAIN $(INC) \

@@ -129,3 +129,64 @@ def test_a_joint_silent_past_the_clock_wrap_keeps_hold(fw):
     feed_joints(fw, k)
     feed_vision(fw, k, k * PERIOD_US)
     assert task_at(fw, t + PERIOD_US)["flags"] == 0
+
+
+# -- defect: receive work per task depended on the data ----------------------------------------
+MAX_OCTETS = 512  # FW_SERVICE_MAX_CHUNKS x FW_SERVICE_SCI_CHUNK
+MAX_CHECKS = 2 * (MAX_OCTETS + 251) // 3 + 2  # 510
+MAX_STEPS = 22 * MAX_OCTETS + 251  # 11515
+
+
+def _sync_every_3(n: int) -> bytes:
+    """sync + LEN 247 every 3 octets: every position is a complete 252-octet candidate once."""
+    return (b"\xA5\x5A\xF7" * (n // 3 + 1))[:n]
+
+
+def _nested_candidates(n: int) -> bytes:
+    """The review's stream: a LEN-247 candidate holding sync + LEN patterns 12 octets apart,
+    LENs chosen so that they all end at its last octet (20 look-ahead candidates at once)."""
+    out = bytearray()
+    while len(out) < n:
+        c = bytearray(252)
+        c[0:3] = b"\xA5\x5A\xF7"
+        for m in range(1, 20):
+            c[12 * m: 12 * m + 3] = bytes([0xA5, 0x5A, 252 - 12 * m - 5])
+        out += c
+    return bytes(out[:n])
+
+
+@pytest.mark.parametrize("garbage", [_sync_every_3, _nested_candidates])
+def test_receive_work_per_task_is_bounded_for_crafted_streams(fw, garbage):
+    fw.app_init()
+    fw.sci_push(garbage(3000))
+    feed_vision(fw, 0, 0)  # a clean 24-octet packet after the garbage: found once the garbage is worked off
+    work = []
+    for k in range(10):
+        feed_joints(fw, k)
+        c0 = fw.crc_updates()
+        st = task_at(fw, k * PERIOD_US)
+        assert st["rx_frames"] == N and st["ran_core"] == 1
+        # one CRC register update per octet read, whatever the octets (before: up to 248 per
+        # candidate check, ~85,000 per 512 octets of the first stream)
+        assert fw.crc_updates() - c0 == st["rx_octets"]
+        work.append((st["rx_octets"], st["crc_checks"], st["parse_steps"]))
+    assert all(o <= MAX_OCTETS and c <= MAX_CHECKS and s <= MAX_STEPS for o, c, s in work), work
+    assert [o for o, _, _ in work[:7]] == [MAX_OCTETS] * 5 + [3024 - 5 * MAX_OCTETS, 0]  # carried over
+    assert fw.rx_pending() == 0 and fw.app_status()["vision_frames"] == 1
+    if garbage is _sync_every_3:
+        # the stream does offer close to the bound: two checks per 3 octets
+        assert max(c for _, c, _ in work) >= 2 * MAX_OCTETS // 3 - 2
+
+
+def test_receive_work_of_a_fault_free_period(fw):
+    fw.app_init()
+    obstacles = tuple(Obstacle(100.0 * j, 50.0, 20.0) for j in range(4))
+    for k in range(5):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles)
+        c0 = fw.crc_updates()
+        st = task_at(fw, k * PERIOD_US)
+        # a 72-octet packet: one look-ahead and one head check
+        assert (st["rx_frames"], st["rx_octets"], st["crc_checks"]) == (N, 72, 2)
+        assert fw.crc_updates() - c0 == 72
+        assert st["parse_steps"] < 72 * 22 // 4

@@ -45,6 +45,8 @@ uint32_t fw_host_dropped(void) { return dropped; }
 
 void fw_host_nest_task_at_can_read(uint16_t n) { nest_countdown = n; }
 
+uint32_t fw_host_rx_pending(void) { return (uint32_t)can_len + (uint32_t)sci_len; }
+
 uint16_t fw_host_can_push(uint32_t id, uint16_t flags, uint16_t dlc, const uint16_t *data)
 {
     fw_can_frame_t *f;

@@ -33,6 +33,12 @@ void fw_host_app_init(const float *arm_gains, const float *theta_park, uint32_t 
 
 void fw_host_task(void) { fw_app_control_task(); }
 
+#ifdef FW_HOST_COUNTERS
+uint32_t fw_host_crc_updates(void) { return fw_crc_ccitt_updates; }
+#else
+uint32_t fw_host_crc_updates(void) { return 0xFFFFFFFFuL; }
+#endif
+
 void fw_host_status(uint16_t *words8, uint32_t *counters8)
 {
     const fw_status_t *s = fw_app_status();
@@ -45,6 +51,10 @@ void fw_host_status(uint16_t *words8, uint32_t *counters8)
     words8[1] = s->flags;
     words8[2] = s->tx_len;
     words8[3] = s->seq;
+    words8[4] = s->rx_frames;
+    words8[5] = s->rx_octets;
+    words8[6] = s->crc_checks;
+    words8[7] = s->parse_steps;
     counters8[0] = s->tasks;
     counters8[1] = s->holds;
     counters8[2] = s->no_feedback_tasks;

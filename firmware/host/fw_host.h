@@ -16,6 +16,8 @@ uint32_t fw_host_dropped(void);
 uint16_t fw_host_can_push(uint32_t id, uint16_t flags, uint16_t dlc, const uint16_t *data);
 uint16_t fw_host_sci_push(const uint16_t *data, uint16_t n);
 uint16_t fw_host_rs485_take(uint16_t *out, uint16_t max);
+/* what waits in the receive queues: CAN frames + SCI octets */
+uint32_t fw_host_rx_pending(void);
 /* the n-th hal_can_read() from now first runs fw_app_control_task(), as a Timer0 interrupt
  * nested in the task's receive path would (0: never) */
 void fw_host_nest_task_at_can_read(uint16_t n);
@@ -24,8 +26,10 @@ void fw_host_nest_task_at_can_read(uint16_t n);
 void fw_host_app_init(const float *arm_gains, const float *theta_park, uint32_t outage_us, uint32_t timeout_us,
                       uint32_t vision_timeout_us, uint16_t slave, uint16_t max_obstacles);
 void fw_host_task(void);
-/* status words: ran_core, flags, tx_len, seq, 0...; counters: tasks, holds, no_feedback_tasks,
- * vision_frames, reentries, 0... */
+/* CRC-16/CCITT octet updates so far (built with -DFW_HOST_COUNTERS; else 0xFFFFFFFF) */
+uint32_t fw_host_crc_updates(void);
+/* status words: ran_core, flags, tx_len, seq, rx_frames, rx_octets, crc_checks, parse_steps;
+ * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, 0, 0, 0 */
 void fw_host_status(uint16_t *words8, uint32_t *counters8);
 void fw_host_vectors(float *in, float *out, float *state);
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7);

@@ -76,6 +76,10 @@ void fw_app_init(const fw_config_t *cfg)
     g.st.no_feedback_tasks = 0uL;
     g.st.vision_frames = 0uL;
     g.st.reentries = 0uL;
+    g.st.rx_frames = 0u;
+    g.st.rx_octets = 0u;
+    g.st.crc_checks = 0u;
+    g.st.parse_steps = 0u;
     g.busy = 0u;
     for (i = 0u; i < (uint16_t)NJ; ++i) {
         g.rx_valid[i] = 0u;
@@ -174,17 +178,23 @@ static void vision_update(const fw_vision_frame_t *f, uint32_t now)
 }
 
 /* the receive path; now: the time of the task that drains it (received data is as old
- * as the task that reads it; a later clock reading would make it younger than now) */
+ * as the task that reads it; a later clock reading would make it younger than now).
+ * Bounded per task (fw_app.h): what is left waits in the HAL's queues for the next task. */
 static void service_at(uint32_t now)
 {
     fw_can_frame_t f;
     uint16_t chunk[FW_SERVICE_SCI_CHUNK];
     uint16_t k;
     uint16_t c;
+    uint16_t frames = 0u;
+    uint16_t octets = 0u;
+    uint32_t checks0 = g.vis.crc_checks;
+    uint32_t steps0 = g.vis.steps;
     for (k = 0u; k < FW_SERVICE_MAX_FRAMES; ++k) {
         if (hal_can_read(&f) == 0u) {
             break;
         }
+        frames = (uint16_t)(frames + 1u);
         (void)fw_can_asm_feed(&g.can, &f);  /* a complete vector leaves vector_fresh set */
     }
     for (c = 0u; c < FW_SERVICE_MAX_CHUNKS; ++c) {
@@ -193,11 +203,16 @@ static void service_at(uint32_t now)
             break;
         }
         for (k = 0u; k < n && k < FW_SERVICE_SCI_CHUNK; ++k) {
+            octets = (uint16_t)(octets + 1u);
             if (fw_vision_feed(&g.vis, chunk[k], &g.frame) != 0u) {
                 vision_update(&g.frame, now);
             }
         }
     }
+    g.st.rx_frames = frames;
+    g.st.rx_octets = octets;
+    g.st.crc_checks = (uint16_t)(g.vis.crc_checks - checks0);  /* bounded far below 2^16 */
+    g.st.parse_steps = (uint16_t)(g.vis.steps - steps0);
 }
 
 /* The age of data received at rx_us: now - rx_us while it is below limit (the largest

@@ -29,9 +29,24 @@
 
 #define FW_N_JOINTS LCE_CORE_IN_THETA_MEAS_SIZE
 #define FW_N_SLOTS (LCE_CORE_IN_OBSTACLES_SIZE / 6)
+/*
+ * Receive work per task, bounded whatever arrives (what is left waits for the next task):
+ * at most FW_SERVICE_MAX_FRAMES CAN frames and N = FW_SERVICE_MAX_CHUNKS x
+ * FW_SERVICE_SCI_CHUNK = 512 SCI octets, twice the largest camera stream (252-octet
+ * packets at 50 Hz).  The vision parser's cost per octet does not depend on the data
+ * (fw_vision.h), so for any stream a task does at most N = 512 CRC register updates,
+ * 2 (N + 251) / 3 + 2 = 510 candidate CRC checks (one 16-step GF(2) product each),
+ * 22 N + 251 = 11515 parser steps (look-ahead probes + head-loop iterations) and N + 251
+ * octet drops; fw_status_t counts each task's.  Estimated at ~15 cycles per step, ~60 per
+ * CRC update, ~120 per check (not measured on the target): ~0.3 million cycles, 2 ms at
+ * 150 MHz, before the core step.  (Before: each check walked its candidate, up to 248 CRC
+ * updates; a stream of sync + LEN 247 every 3 octets cost ~85,000 CRC updates per 512
+ * octets, ~5 million cycles.)  A fault-free period (7 frames, one 72-octet packet) costs
+ * about a seventh of the bound.
+ */
 #define FW_SERVICE_SCI_CHUNK 16u   /* octets per hal_sci_read (the SCI FIFO depth) */
 #define FW_SERVICE_MAX_FRAMES 32u  /* CAN frames drained per control task */
-#define FW_SERVICE_MAX_CHUNKS 64u  /* SCI chunks per control task */
+#define FW_SERVICE_MAX_CHUNKS 32u  /* SCI chunks per control task */
 
 /* watchdog flag bits (lce_ctrl.bench.watchdog.FLAG_BITS) and application faults */
 #define FW_FLAG_FEEDBACK_STALE 0x0001u
@@ -66,6 +81,11 @@ typedef struct {
     uint32_t no_feedback_tasks;
     uint32_t vision_frames;
     uint32_t reentries;             /* nested calls of fw_app_control_task (refused) */
+    /* receive work of the last task (bounds in the comment above FW_SERVICE_SCI_CHUNK) */
+    uint16_t rx_frames;             /* CAN frames read */
+    uint16_t rx_octets;             /* SCI octets read (= CRC register updates) */
+    uint16_t crc_checks;            /* vision candidate CRC checks */
+    uint16_t parse_steps;           /* vision parser steps */
 } fw_status_t;
 
 void fw_app_default_config(fw_config_t *cfg);

@@ -121,9 +121,16 @@ uint16_t fw_crc16_modbus_update(uint16_t crc, uint16_t octet)
     return crc;
 }
 
+#ifdef FW_HOST_COUNTERS
+uint32_t fw_crc_ccitt_updates;
+#endif
+
 uint16_t fw_crc16_ccitt_update(uint16_t crc, uint16_t octet)
 {
     uint16_t k;
+#ifdef FW_HOST_COUNTERS
+    fw_crc_ccitt_updates += 1uL;
+#endif
     crc = (uint16_t)(crc ^ (uint16_t)(FW_OCTET(octet) << 8));
     for (k = 0u; k < 8u; ++k) {
         if ((crc & 0x8000u) != 0u) {

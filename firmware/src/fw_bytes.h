@@ -46,4 +46,9 @@ uint16_t fw_crc16_ccitt_update(uint16_t crc, uint16_t octet);
 uint16_t fw_crc16_modbus(const uint16_t *b, uint16_t n);
 uint16_t fw_crc16_ccitt_false(const uint16_t *b, uint16_t n);
 
+#ifdef FW_HOST_COUNTERS
+/* host builds only (-DFW_HOST_COUNTERS): CRC-16/CCITT octet updates so far (the work bound tests) */
+extern uint32_t fw_crc_ccitt_updates;
+#endif
+
 #endif /* FW_BYTES_H */

@@ -10,9 +10,38 @@
 #define K_BAD_CRC 3u
 #define K_OK 4u
 
+#define XPOW_N (FW_VIS_MAX_PACKET - 3u)  /* CRC spans of 0..248 octets */
+
+/* xpow[n] = x^(8 n) mod P, P = x^16 + x^12 + x^5 + 1 (CRC-16/CCITT): the CRC register
+ * update of n zero octets.  Filled by fw_vision_init (the same values every time). */
+static uint16_t xpow[XPOW_N];
+
 static uint16_t at(const fw_vision_parser_t *p, uint16_t i)
 {
     return p->buf[(uint16_t)(p->head + i) & RING_MASK];
+}
+
+static uint16_t pre_at(const fw_vision_parser_t *p, uint16_t i)
+{
+    return p->crc_pre[(uint16_t)(p->head + i) & RING_MASK];
+}
+
+/* a * b mod P in GF(2)[x] (the CRC register algebra), 16 shift-and-add steps */
+static uint16_t gf_mul(uint16_t a, uint16_t b)
+{
+    uint16_t r = 0u;
+    uint16_t k;
+    for (k = 0u; k < 16u; ++k) {
+        uint16_t top = (uint16_t)(r & 0x8000u);
+        r = (uint16_t)((uint16_t)(r << 1) & 0xFFFFu);
+        if (top != 0u) {
+            r = (uint16_t)(r ^ 0x1021u);
+        }
+        if (((uint16_t)(b >> (15u - k)) & 1u) != 0u) {
+            r = (uint16_t)(r ^ a);
+        }
+    }
+    return r;
 }
 
 static uint16_t len_ok(uint16_t length)
@@ -22,20 +51,22 @@ static uint16_t len_ok(uint16_t length)
                       && ((uint16_t)(length - FW_VIS_FIXED_PAYLOAD) % FW_VIS_OBSTACLE_SIZE) == 0u);
 }
 
-/* CRC of the candidate at buffer offset i with total length total: 1 if it matches */
-static uint16_t crc_ok_at(const fw_vision_parser_t *p, uint16_t i, uint16_t total)
+/* CRC of the candidate at buffer offset i with total length total: 1 if it matches.
+ * The register is linear: update(c, b) = c x^8 + b x^16 mod P, so with Z(s) the register
+ * (from 0) before stream octet s, the CRC over octets [a, e) from init I is
+ * Z(e) + (I + Z(a)) x^(8 (e - a)) mod P.  Here a = i + 2 (LEN), e = i + total - 2 (the
+ * first CRC octet, buffered since the candidate is complete), I = 0xFFFF. */
+static uint16_t crc_ok_at(fw_vision_parser_t *p, uint16_t i, uint16_t total)
 {
-    uint16_t crc = 0xFFFFu;
-    uint16_t k;
-    uint16_t rx;
-    for (k = 2u; k < (uint16_t)(total - 2u); ++k) {
-        crc = fw_crc16_ccitt_update(crc, at(p, (uint16_t)(i + k)));
-    }
-    rx = (uint16_t)(at(p, (uint16_t)(i + total - 2u)) | (uint16_t)(at(p, (uint16_t)(i + total - 1u)) << 8));
+    uint16_t za = pre_at(p, (uint16_t)(i + 2u));
+    uint16_t ze = pre_at(p, (uint16_t)(i + total - 2u));
+    uint16_t crc = (uint16_t)(ze ^ gf_mul((uint16_t)(0xFFFFu ^ za), xpow[total - 4u]));
+    uint16_t rx = (uint16_t)(at(p, (uint16_t)(i + total - 2u)) | (uint16_t)(at(p, (uint16_t)(i + total - 1u)) << 8));
+    p->crc_checks += 1uL;
     return (uint16_t)(crc == rx);
 }
 
-static uint16_t classify_head(const fw_vision_parser_t *p, uint16_t *total)
+static uint16_t classify_head(fw_vision_parser_t *p, uint16_t *total)
 {
     uint16_t length;
     *total = 0u;
@@ -163,6 +194,17 @@ void fw_vision_init(fw_vision_parser_t *p, uint16_t max_obstacles)
     for (k = 0u; k <= FW_VIS_WIRE_MAX_OBSTACLES; ++k) {
         p->valid_pos[k] = 0uL;
     }
+    for (k = 0u; k < FW_VIS_RING; ++k) {
+        p->crc_pre[k] = 0u;
+    }
+    p->crc_end = 0u;
+    p->octets = 0uL;
+    p->crc_checks = 0uL;
+    p->steps = 0uL;
+    xpow[0] = 1u;
+    for (k = 1u; k < XPOW_N; ++k) {
+        xpow[k] = fw_crc16_ccitt_update(xpow[k - 1u], 0u);
+    }
     p->max_obstacles = max_obstacles <= FW_VIS_WIRE_MAX_OBSTACLES ? max_obstacles : FW_VIS_WIRE_MAX_OBSTACLES;
     p->have_seq = 0u;
     p->last_seq = 0u;
@@ -180,7 +222,10 @@ uint16_t fw_vision_feed(fw_vision_parser_t *p, uint16_t octet, fw_vision_frame_t
         drop(p, 1u);
     }
     p->buf[(uint16_t)(p->head + p->len) & RING_MASK] = FW_OCTET(octet);
+    p->crc_pre[(uint16_t)(p->head + p->len) & RING_MASK] = p->crc_end;
+    p->crc_end = fw_crc16_ccitt_update(p->crc_end, octet);
     p->len = (uint16_t)(p->len + 1u);
+    p->octets += 1uL;
     /* the complete CRC-valid candidates that end at this octet (bounded look-ahead) */
     p->n_valid = 0u;
     for (k = 0u; k <= FW_VIS_WIRE_MAX_OBSTACLES; ++k) {
@@ -189,6 +234,7 @@ uint16_t fw_vision_feed(fw_vision_parser_t *p, uint16_t octet, fw_vision_frame_t
         if (total > p->len) {
             break;
         }
+        p->steps += 1uL;
         j = (uint16_t)(p->len - total);
         if (at(p, j) == FW_VIS_SYNC0 && at(p, (uint16_t)(j + 1u)) == FW_VIS_SYNC1
             && at(p, (uint16_t)(j + 2u)) == (uint16_t)(total - 5u) && crc_ok_at(p, j, total) != 0u) {
@@ -198,7 +244,9 @@ uint16_t fw_vision_feed(fw_vision_parser_t *p, uint16_t octet, fw_vision_frame_t
     }
     for (guard = 0u; guard <= FW_VIS_RING && p->len > 0u; ++guard) {
         uint16_t total = 0u;
-        uint16_t kind = classify_head(p, &total);
+        uint16_t kind;
+        p->steps += 1uL;
+        kind = classify_head(p, &total);
         if (kind == K_NO) {
             drop(p, 1u);
         } else if (kind == K_MORE) {

@@ -12,6 +12,16 @@
  * complete packet can only end at the octet just received, so at most 20
  * positions (one per LEN) are tested per octet, and only where the sync pair
  * and that LEN are present.  256-entry uint16_t ring buffer, no dynamic memory.
+ *
+ * Fixed cost per octet: every candidate's CRC comes from two stored prefix states
+ * (crc_pre[]: the CRC register, started at 0, before each buffered octet) in one
+ * 16-step GF(2) product with x^(8n) mod P (a 249-entry table made by fw_vision_init),
+ * not from a pass over its up to 248 octets.  So a stream crafted to offer many
+ * candidates (sync + LEN every 3 octets) costs what any stream costs: per octet one
+ * CRC register update, at most 20 look-ahead probes and, over any N consecutive
+ * octets, at most 2 (N + 251) / 3 + 2 candidate checks (each stream position is checked
+ * at most once as a look-ahead candidate and once as the head; candidates start at
+ * least 3 octets apart).  The work counters count them.
  */
 #ifndef FW_VISION_H
 #define FW_VISION_H
@@ -60,7 +70,12 @@ typedef struct {
     uint16_t max_obstacles;
     uint16_t have_seq;
     uint16_t last_seq;
+    uint16_t crc_pre[FW_VIS_RING];  /* CRC-16 register (from 0) before each buffered octet */
+    uint16_t crc_end;     /* ... after the newest octet */
     uint32_t stats[FW_VIS_N_STATS];
+    uint32_t octets;      /* work counters: octets fed, */
+    uint32_t crc_checks;  /* candidate CRCs checked, */
+    uint32_t steps;       /* look-ahead probes + head-loop iterations */
 } fw_vision_parser_t;
 
 void fw_vision_init(fw_vision_parser_t *p, uint16_t max_obstacles);

@@ -35,13 +35,14 @@ FLAG_EXT, FLAG_RTR, FLAG_ERR = 1, 2, 4
 _SIGS = {
     "fw_host_hal_reset": ([], None), "fw_host_set_time_us": ([ctypes.c_uint32], None),
     "fw_host_set_time_step_us": ([ctypes.c_uint32], None),
-    "fw_host_dropped": ([], ctypes.c_uint32),
+    "fw_host_dropped": ([], ctypes.c_uint32), "fw_host_rx_pending": ([], ctypes.c_uint32),
     "fw_host_can_push": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, VP], ctypes.c_uint16),
     "fw_host_sci_push": ([VP, ctypes.c_uint16], ctypes.c_uint16),
     "fw_host_rs485_take": ([VP, ctypes.c_uint16], ctypes.c_uint16),
     "fw_host_app_init": ([VP, VP, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint16,
                           ctypes.c_uint16], None),
     "fw_host_task": ([], None), "fw_host_nest_task_at_can_read": ([ctypes.c_uint16], None),
+    "fw_host_crc_updates": ([], ctypes.c_uint32),
     "fw_host_status": ([VP, VP], None), "fw_host_vectors": ([VP, VP, VP], None),
     "fw_host_app_stats": ([VP, VP], None),
     "fw_host_can_decode": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint32,
@@ -78,7 +79,8 @@ def _p(a: np.ndarray) -> int:
 def _status(w: np.ndarray, c: np.ndarray) -> dict[str, int]:
     return {"ran_core": int(w[0]), "flags": int(w[1]), "tx_len": int(w[2]), "seq": int(w[3]),
             "tasks": int(c[0]), "holds": int(c[1]), "no_feedback_tasks": int(c[2]), "vision_frames": int(c[3]),
-            "reentries": int(c[4])}
+            "reentries": int(c[4]), "rx_frames": int(w[4]), "rx_octets": int(w[5]), "crc_checks": int(w[6]),
+            "parse_steps": int(w[7])}
 
 
 @dataclass
@@ -232,6 +234,14 @@ class FirmwareLib:
         self.lib.fw_host_status(_p(w), _p(c))
         return _status(w, c)
 
+    def crc_updates(self) -> int:
+        """CRC-16/CCITT octet updates done so far by the library (a host-only counter)."""
+        return int(self.lib.fw_host_crc_updates())
+
+    def rx_pending(self) -> int:
+        """CAN frames + SCI octets waiting in the host HAL's receive queues."""
+        return int(self.lib.fw_host_rx_pending())
+
     def nest_task_at_can_read(self, n: int) -> None:
         """The n-th ``hal_can_read`` from now first runs the task (a nested Timer0 interrupt)."""
         self.lib.fw_host_nest_task_at_can_read(n)
@@ -261,6 +271,7 @@ class TaskResult:
     tx: bytes            # RS485 octets transmitted by the task
     inputs: np.ndarray   # the core inputs of this step (float32)
     outputs: np.ndarray  # the core outputs of this step (float32)
+    rx_left: int = 0     # CAN frames + SCI octets the task left for the next one (work bound)
 
 
 class FirmwareCore:
@@ -329,7 +340,7 @@ class FirmwareCore:
         n = self.lib.fw_host_rs485_take(_p(self._tx), len(self._tx))
         self.lib.fw_host_vectors(_p(self._in), _p(self._out), _p(self._state))
         return TaskResult(bool(self._w8[0]), int(self._w8[1]), bytes(self._tx[:n].astype(np.uint8)),
-                          self._in.copy(), self._out.copy())
+                          self._in.copy(), self._out.copy(), int(self.lib.fw_host_rx_pending()))
 
     def status(self) -> dict[str, int]:
         self.lib.fw_host_status(_p(self._w8), _p(self._c8))

@@ -8,8 +8,9 @@ from ..core.cbuild import build_library
 
 #: the firmware tree of the repository (the package is used from a checkout)
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
-#: on top of cbuild.HOST_CFLAGS: the firmware is also -Wconversion clean
-FIRMWARE_FLAGS = ("-Wconversion",)
+#: on top of cbuild.HOST_CFLAGS: the firmware is also -Wconversion clean; the host library
+#: counts the CRC work (FW_HOST_COUNTERS: fw_host_crc_updates, for the work-bound tests)
+FIRMWARE_FLAGS = ("-Wconversion", "-DFW_HOST_COUNTERS")
 
 
 def firmware_sources(core_sources: dict[str, str] | None = None, *, host: bool = True,
