@@ -51,7 +51,8 @@ def test_remark2_velocity_from_timestamps():
     f1 = VisionFrame(1, 30_000, 102.0, 199.0, -3.1, (Obstacle(4.0, -2.0, 20.0),))  # 40 ms later, wrapped
     e.update(f1, 0.04)
     assert e.object_velocity[:2] == pytest.approx([50.0, -25.0])
-    assert e.object_velocity[2] == pytest.approx((2 * math.pi - 6.2) / 0.04)
+    # the estimate is float32 (the firmware's arithmetic): the attitudes are float32(+-3.1)
+    assert e.object_velocity[2] == pytest.approx((2 * math.pi - 2 * float(np.float32(3.1))) / 0.04, rel=1e-6)
     assert e.obstacles[0].vel == pytest.approx([100.0, -50.0])
 
 

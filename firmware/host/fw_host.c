@@ -76,6 +76,25 @@ void fw_host_vectors(float *in, float *out, float *state)
     }
 }
 
+uint16_t fw_host_vision_estimate(float *pose_vel6, float *obs, uint32_t *prev_ts)
+{
+    const fw_vision_estimate_t *e = fw_app_vision_estimate();
+    uint16_t i;
+    for (i = 0u; i < 3u; ++i) {
+        pose_vel6[i] = e->pose[i];
+        pose_vel6[3u + i] = e->vel[i];
+    }
+    for (i = 0u; i < e->n_obs && i < (uint16_t)FW_N_SLOTS; ++i) {
+        obs[5u * i] = e->obs_pos[i][0];
+        obs[5u * i + 1u] = e->obs_pos[i][1];
+        obs[5u * i + 2u] = e->obs_vel[i][0];
+        obs[5u * i + 3u] = e->obs_vel[i][1];
+        obs[5u * i + 4u] = e->obs_r[i];
+    }
+    prev_ts[0] = e->prev_ts;
+    return e->valid != 0u ? e->n_obs : 0xFFFFu;
+}
+
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7)
 {
     uint16_t i;

@@ -33,6 +33,9 @@ uint32_t fw_host_crc_updates(void);
 void fw_host_status(uint16_t *words8, uint32_t *counters8);
 void fw_host_vectors(float *in, float *out, float *state);
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7);
+/* the vision estimate: pose, velocity; per obstacle x, y, vx, vy, radius (FW_N_SLOTS x 5);
+ * the number of obstacles, or 0xFFFF before the first packet */
+uint16_t fw_host_vision_estimate(float *pose_vel6, float *obs, uint32_t *prev_ts);
 
 /* codecs one message at a time */
 uint16_t fw_host_can_decode(uint32_t id, uint16_t flags, uint16_t dlc, uint32_t mdl, uint32_t mdh, int32_t *raw2,

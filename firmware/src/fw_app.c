@@ -21,17 +21,10 @@ typedef struct {
     float pos[NJ];
     float last_cmd[NJ];
     float ref_cmd[NJ];         /* last_cmd when the joint's angle was measured */
-    /* vision estimate (Remark 2) */
-    uint16_t have_vision;
+    /* vision estimate (Remark 2) and its watchdog */
+    fw_vision_estimate_t est;
     uint32_t vision_rx_us;
     uint16_t vision_expired;   /* age passed vision_timeout_us: sticky until a new packet */
-    uint32_t prev_ts;
-    float pose[3];
-    float vel[3];
-    uint16_t n_obs;
-    float obs_pos[NS][2];
-    float obs_vel[NS][2];
-    float obs_r[NS];
     uint16_t task_vision;      /* packets accepted since the previous task */
     /* the core's vectors and the command frame */
     float in[LCE_CORE_N_INPUTS];
@@ -89,21 +82,21 @@ void fw_app_init(const fw_config_t *cfg)
         g.last_cmd[i] = g.cfg.theta_park[i];
         g.ref_cmd[i] = g.cfg.theta_park[i];
     }
-    g.have_vision = 0u;
+    g.est.valid = 0u;
     g.vision_rx_us = 0uL;
     g.vision_expired = 0u;
-    g.prev_ts = 0uL;
+    g.est.prev_ts = 0uL;
     for (i = 0u; i < 3u; ++i) {
-        g.pose[i] = 0.0f;
-        g.vel[i] = 0.0f;
+        g.est.pose[i] = 0.0f;
+        g.est.vel[i] = 0.0f;
     }
-    g.n_obs = 0u;
+    g.est.n_obs = 0u;
     for (i = 0u; i < (uint16_t)NS; ++i) {
-        g.obs_pos[i][0] = 0.0f;
-        g.obs_pos[i][1] = 0.0f;
-        g.obs_vel[i][0] = 0.0f;
-        g.obs_vel[i][1] = 0.0f;
-        g.obs_r[i] = 0.0f;
+        g.est.obs_pos[i][0] = 0.0f;
+        g.est.obs_pos[i][1] = 0.0f;
+        g.est.obs_vel[i][0] = 0.0f;
+        g.est.obs_vel[i][1] = 0.0f;
+        g.est.obs_r[i] = 0.0f;
     }
     g.task_vision = 0u;
     for (i = 0u; i < (uint16_t)LCE_CORE_N_INPUTS; ++i) {
@@ -135,42 +128,43 @@ static float wrap_pi(float d)
     return (d - k * two_pi_hi) - k * two_pi_lo;
 }
 
-/* VisionEstimate.update: velocities from position differences over camera time */
+/* VisionEstimate.update (lce_ctrl/bench/estimator.py does these float32 operations in this
+ * order): velocities from position differences over camera time */
 static void vision_update(const fw_vision_frame_t *f, uint32_t now)
 {
     uint16_t j;
-    uint32_t dus = f->timestamp_us - g.prev_ts;
-    uint16_t ok = (uint16_t)(g.have_vision != 0u && dus > 0uL && dus < 1000000uL);
-    /* v = d / (dus * 1e-6) as d * (1e6 / dus): exact whenever dus divides 10^6 (20 ms, 40 ms) */
+    uint32_t dus = f->timestamp_us - g.est.prev_ts;
+    uint16_t ok = (uint16_t)(g.est.valid != 0u && dus > 0uL && dus < 1000000uL);
+    /* v = d / (dus * 1e-6) as d * (1e6f / dus); dus < 2^24 converts exactly */
     float q = ok != 0u ? 1.0e6f / (float)dus : 0.0f;
     uint16_t n = f->n_obstacles <= (uint16_t)NS ? f->n_obstacles : (uint16_t)NS;
     if (ok != 0u) {
-        g.vel[0] = (f->x - g.pose[0]) * q;
-        g.vel[1] = (f->y - g.pose[1]) * q;
-        g.vel[2] = wrap_pi(f->phi - g.pose[2]) * q;
+        g.est.vel[0] = (f->x - g.est.pose[0]) * q;
+        g.est.vel[1] = (f->y - g.est.pose[1]) * q;
+        g.est.vel[2] = wrap_pi(f->phi - g.est.pose[2]) * q;
     } else {
-        g.vel[0] = 0.0f;
-        g.vel[1] = 0.0f;
-        g.vel[2] = 0.0f;
+        g.est.vel[0] = 0.0f;
+        g.est.vel[1] = 0.0f;
+        g.est.vel[2] = 0.0f;
     }
     for (j = 0u; j < n; ++j) {
-        if (ok != 0u && g.n_obs == n) {
-            g.obs_vel[j][0] = (f->obstacle[j][0] - g.obs_pos[j][0]) * q;
-            g.obs_vel[j][1] = (f->obstacle[j][1] - g.obs_pos[j][1]) * q;
+        if (ok != 0u && g.est.n_obs == n) {
+            g.est.obs_vel[j][0] = (f->obstacle[j][0] - g.est.obs_pos[j][0]) * q;
+            g.est.obs_vel[j][1] = (f->obstacle[j][1] - g.est.obs_pos[j][1]) * q;
         } else {
-            g.obs_vel[j][0] = 0.0f;
-            g.obs_vel[j][1] = 0.0f;
+            g.est.obs_vel[j][0] = 0.0f;
+            g.est.obs_vel[j][1] = 0.0f;
         }
-        g.obs_pos[j][0] = f->obstacle[j][0];
-        g.obs_pos[j][1] = f->obstacle[j][1];
-        g.obs_r[j] = f->obstacle[j][2];
+        g.est.obs_pos[j][0] = f->obstacle[j][0];
+        g.est.obs_pos[j][1] = f->obstacle[j][1];
+        g.est.obs_r[j] = f->obstacle[j][2];
     }
-    g.n_obs = n;
-    g.pose[0] = f->x;
-    g.pose[1] = f->y;
-    g.pose[2] = f->phi;
-    g.prev_ts = f->timestamp_us;
-    g.have_vision = 1u;
+    g.est.n_obs = n;
+    g.est.pose[0] = f->x;
+    g.est.pose[1] = f->y;
+    g.est.pose[2] = f->phi;
+    g.est.prev_ts = f->timestamp_us;
+    g.est.valid = 1u;
     g.vision_rx_us = now;
     g.vision_expired = 0u;
     g.task_vision = (uint16_t)(g.task_vision < 0xFFFFu ? g.task_vision + 1u : g.task_vision);
@@ -266,7 +260,7 @@ static uint16_t judge(uint32_t now, const uint16_t *fresh)
             flags |= FW_FLAG_FEEDBACK_TIMEOUT;
         }
     }
-    if (g.have_vision == 0u) {
+    if (g.est.valid == 0u) {
         flags |= FW_FLAG_NO_VISION_YET;
     } else {
         if (g.task_vision == 0u) {
@@ -342,16 +336,16 @@ static void control_task_at(uint32_t now)
         g.in[LCE_CORE_IN_THETA_MEAS_OFFSET + j] = fresh[j] != 0u ? g.pos[j] : g.pos[j] + (g.last_cmd[j] - g.ref_cmd[j]);
     }
     for (j = 0u; j < 3u; ++j) {
-        g.in[LCE_CORE_IN_OBJECT_POSE_OFFSET + j] = g.pose[j];
-        g.in[LCE_CORE_IN_OBJECT_VELOCITY_OFFSET + j] = g.vel[j];
+        g.in[LCE_CORE_IN_OBJECT_POSE_OFFSET + j] = g.est.pose[j];
+        g.in[LCE_CORE_IN_OBJECT_VELOCITY_OFFSET + j] = g.est.vel[j];
     }
-    for (j = 0u; j < g.n_obs && j < (uint16_t)NS; ++j) {
+    for (j = 0u; j < g.est.n_obs && j < (uint16_t)NS; ++j) {
         uint16_t b = (uint16_t)(LCE_CORE_IN_OBSTACLES_OFFSET + 6u * j);
-        g.in[b] = g.obs_pos[j][0];
-        g.in[b + 1u] = g.obs_pos[j][1];
-        g.in[b + 2u] = g.obs_vel[j][0];
-        g.in[b + 3u] = g.obs_vel[j][1];
-        g.in[b + 4u] = g.obs_r[j];
+        g.in[b] = g.est.obs_pos[j][0];
+        g.in[b + 1u] = g.est.obs_pos[j][1];
+        g.in[b + 2u] = g.est.obs_vel[j][0];
+        g.in[b + 3u] = g.est.obs_vel[j][1];
+        g.in[b + 4u] = g.est.obs_r[j];
         g.in[b + 5u] = 1.0f;
     }
     for (j = 0u; j < (uint16_t)LCE_CORE_IN_ARM_GAINS_SIZE; ++j) {
@@ -397,3 +391,4 @@ const float *fw_app_state(void) { return g.state; }
 const uint16_t *fw_app_tx_frame(void) { return g.tx; }
 const fw_can_asm_t *fw_app_can(void) { return &g.can; }
 const fw_vision_parser_t *fw_app_vision(void) { return &g.vis; }
+const fw_vision_estimate_t *fw_app_vision_estimate(void) { return &g.est; }

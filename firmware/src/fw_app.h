@@ -88,6 +88,19 @@ typedef struct {
     uint16_t parse_steps;           /* vision parser steps */
 } fw_status_t;
 
+/* the Remark-2 vision estimate: lce_ctrl/bench/estimator.py (VisionEstimate) does the same
+ * float32 operations in the same order, so both give the same bits */
+typedef struct {
+    uint16_t valid;                 /* a packet was accepted */
+    uint32_t prev_ts;               /* camera timestamp of the last packet [us] */
+    float pose[3];                  /* x, y [mm], phi [rad] */
+    float vel[3];                   /* [mm/s, mm/s, rad/s] */
+    uint16_t n_obs;
+    float obs_pos[FW_N_SLOTS][2];
+    float obs_vel[FW_N_SLOTS][2];
+    float obs_r[FW_N_SLOTS];
+} fw_vision_estimate_t;
+
 void fw_app_default_config(fw_config_t *cfg);
 void fw_app_init(const fw_config_t *cfg);
 void fw_app_control_task(void);
@@ -100,5 +113,6 @@ const float *fw_app_state(void);    /* LCE_CORE_N_STATE */
 const uint16_t *fw_app_tx_frame(void);
 const fw_can_asm_t *fw_app_can(void);
 const fw_vision_parser_t *fw_app_vision(void);
+const fw_vision_estimate_t *fw_app_vision_estimate(void);
 
 #endif /* FW_APP_H */

@@ -44,7 +44,7 @@ _SIGS = {
     "fw_host_task": ([], None), "fw_host_nest_task_at_can_read": ([ctypes.c_uint16], None),
     "fw_host_crc_updates": ([], ctypes.c_uint32),
     "fw_host_status": ([VP, VP], None), "fw_host_vectors": ([VP, VP, VP], None),
-    "fw_host_app_stats": ([VP, VP], None),
+    "fw_host_app_stats": ([VP, VP], None), "fw_host_vision_estimate": ([VP, VP, VP], ctypes.c_uint16),
     "fw_host_can_decode": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint32,
                             VP, VP, VP], ctypes.c_uint16),
     "fw_host_can_encode": ([ctypes.c_uint16, ctypes.c_int32, ctypes.c_int16, ctypes.c_uint16, ctypes.c_uint16, VP],
@@ -257,6 +257,16 @@ class FirmwareLib:
         o, s = np.zeros(self.lib.lce_core_n_outputs(), F32), np.zeros(self.lib.lce_core_n_state(), F32)
         self.lib.fw_host_vectors(_p(i), _p(o), _p(s))
         return i
+
+    def app_vision_estimate(self) -> dict | None:
+        """The firmware's Remark-2 estimate (float32), or None before the first packet."""
+        pv, obs, ts = np.zeros(6, F32), np.zeros(5 * 64, F32), np.zeros(1, U32)
+        n = self.lib.fw_host_vision_estimate(_p(pv), _p(obs), _p(ts))
+        if n == 0xFFFF:
+            return None
+        o = obs.reshape(64, 5)[:n]
+        return {"pose": pv[:3].copy(), "velocity": pv[3:].copy(), "obstacle_pos": o[:, :2].copy(),
+                "obstacle_vel": o[:, 2:4].copy(), "radius": o[:, 4].copy(), "prev_ts": int(ts[0])}
 
     def fuzz(self, n_streams: int, seed: int = 1) -> dict[str, int]:
         c = np.zeros(len(FUZZ_KEYS), U32)
