@@ -190,3 +190,106 @@ def test_receive_work_of_a_fault_free_period(fw):
         assert (st["rx_frames"], st["rx_octets"], st["crc_checks"]) == (N, 72, 2)
         assert fw.crc_updates() - c0 == 72
         assert st["parse_steps"] < 72 * 22 // 4
+
+
+# -- fault flags -----------------------------------------------------------------------------------
+def test_vision_timeout_flag_follows_the_python_watchdog(fw):
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+    got = []
+    for k in range(3, 8):  # the camera stops after t = 40 ms
+        feed_joints(fw, k)
+        st = task_at(fw, k * PERIOD_US)
+        t = k * 0.02
+        assert st["flags"] == _python_flags(t, [t] * N, [True] * N, 0.04, False)
+        got.append(st["flags"])
+    # 20 and 40 ms without a packet: stale only; 60 ms > 50 ms: timeout and hold
+    assert got == [VISION_STALE] * 2 + [VISION_STALE | VISION_TIMEOUT | HOLD] * 3
+    assert fw.app_status()["holds"] == 3
+
+
+def test_drive_fault_flag(fw):
+    fw.app_init()
+    flags = []
+    for k in range(6):
+        for j in range(N):  # joint 3 reports Enabled | Fault in periods 2 and 3
+            fid, data = encode_joint_state(j, 0.01, 0.0, 0x03 if j == 2 and k in (2, 3) else 0x01, counter=k)
+            fw.can_push(fid, data)
+        feed_vision(fw, k, k * PERIOD_US)
+        st = task_at(fw, k * PERIOD_US)
+        assert st["ran_core"] == 1  # informational: no hold
+        flags.append(st["flags"])
+    assert flags == [0, 0, DRIVE_FAULT, DRIVE_FAULT, 0, 0]
+
+
+def test_tx_overflow_flag(fw):
+    """Nobody drains the RS485 transmitter (host queue: 1024 octets, 69 per command)."""
+    fw.app_init()
+    flags = []
+    for k in range(16):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        flags.append(task_at(fw, k * PERIOD_US)["flags"])
+    assert flags == [0] * 14 + [TX_OVERFLOW] * 2  # 14 * 69 = 966 fit, the 15th frame does not
+    assert len(fw.rs485_take()) == 1024
+    feed_joints(fw, 16)
+    feed_vision(fw, 16, 16 * PERIOD_US)
+    assert task_at(fw, 16 * PERIOD_US)["flags"] == 0
+
+
+STUB_CORE = r"""
+#include "lce_core.h"
+/* test stub: theta_cmd = theta_meas, theta_dot_cmd = 0; an overflow to inf once theta_meas[0] > 1 */
+const char *lce_core_config_digest(void) { return LCE_CORE_CONFIG_DIGEST; }
+uint16_t lce_core_n_inputs(void) { return (uint16_t)LCE_CORE_N_INPUTS; }
+uint16_t lce_core_n_state(void) { return (uint16_t)LCE_CORE_N_STATE; }
+uint16_t lce_core_n_outputs(void) { return (uint16_t)LCE_CORE_N_OUTPUTS; }
+uint16_t lce_core_n_work(void) { return (uint16_t)LCE_CORE_N_WORK; }
+void lce_core_init(float *state)
+{
+    uint16_t i;
+    for (i = 0u; i < (uint16_t)LCE_CORE_N_STATE; ++i) {
+        state[i] = 0.0f;
+    }
+}
+void lce_core_step(const float *in, const float *state, float *out, float *state_next)
+{
+    uint16_t i;
+    for (i = 0u; i < (uint16_t)LCE_CORE_N_OUTPUTS; ++i) {
+        out[i] = 0.0f;
+    }
+    for (i = 0u; i < (uint16_t)LCE_CORE_OUT_THETA_CMD_SIZE; ++i) {
+        out[LCE_CORE_OUT_THETA_CMD_OFFSET + i] = in[LCE_CORE_IN_THETA_MEAS_OFFSET + i];
+    }
+    if (in[LCE_CORE_IN_THETA_MEAS_OFFSET] > 1.0f) {
+        out[LCE_CORE_OUT_THETA_CMD_OFFSET] = in[LCE_CORE_IN_THETA_MEAS_OFFSET] * 3.0e38f;
+    }
+    for (i = 0u; i < (uint16_t)LCE_CORE_N_STATE; ++i) {
+        state_next[i] = state[i];
+    }
+}
+"""
+
+
+def test_encode_failed_flag_with_a_non_finite_command():
+    """A core output that is not finite: no frame goes out, SEQ does not advance, the flag is set."""
+    from lce_ctrl.firmware import FIRMWARE_DIR, FirmwareLib
+
+    gen = FIRMWARE_DIR / "generated"
+    sources = {p.name: p.read_text() for p in gen.iterdir() if p.suffix in (".c", ".h")}
+    sources["lce_core.c"] = STUB_CORE
+    stub = FirmwareLib(sources)
+    stub.app_init()
+    got = []
+    for k, pos0 in enumerate((0.5, 0.5, 1.5, 1.5, 0.5)):
+        for j in range(N):
+            fid, data = encode_joint_state(j, pos0 if j == 0 else 0.0, 0.0, 1, counter=k)
+            stub.can_push(fid, data)
+        feed_vision(stub, k, k * PERIOD_US)
+        st = task_at(stub, k * PERIOD_US)
+        got.append((st["ran_core"], st["flags"], st["tx_len"], st["seq"], len(stub.rs485_take())))
+    assert got == [(1, 0, 69, 1, 69), (1, 0, 69, 2, 69), (1, ENCODE_FAILED, 0, 2, 0), (1, ENCODE_FAILED, 0, 2, 0),
+                   (1, 0, 69, 3, 69)]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from lce_ctrl.bench.faults import load_profile
@@ -19,29 +20,61 @@ def _run(out, core):
 
 
 def _run_recorded(out, profile, duration_s, monkeypatch):
-    """A firmware run under a fault profile; per tick the firmware's flags, what its receive path
-    left for the next task, and the Python watchdog flags of bench.csv."""
+    """A firmware run under a fault profile, checked tick by tick.
+
+    Every tick: the firmware's watchdog flags equal the Python watchdog's (bench.csv; the
+    firmware's own fault bits aside), its receive path drained everything that arrived, and
+    its core inputs equal the harness's bit for bit except for one documented residual, the
+    stale-joint prediction: the harness computes ``pos + (last_cmd - ref)`` in float64 (pos =
+    cantools' raw * 1e-6) and rounds once to float32, the firmware computes it in float32
+    (pos = (float)raw / 1e6f, three roundings), which differ by a few ULP for some values.
+    Returns the metrics and the number of ticks where that float32 and float64 prediction
+    differ for some stale joint, computed here from the harness's own values."""
+    import lce_ctrl.bench.harness as harness
     from lce_ctrl.firmware.binding import FirmwareCore
 
-    ticks = []
-    task = FirmwareCore.control_task
+    f32 = np.float32
+    fw_ticks, py_inputs, residual = [], {}, []
+    task, tick, pack = FirmwareCore.control_task, harness.Harness.tick, harness.pack_inputs
 
-    def recorded(self, t):
+    def rec_task(self, t):
         r = task(self, t)
-        ticks.append((t, r.flags, r.rx_left))
+        fw_ticks.append((t, r))
         return r
 
-    monkeypatch.setattr(FirmwareCore, "control_task", recorded)
+    def rec_pack(*a, **k):
+        u = pack(*a, **k)
+        py_inputs[len(fw_ticks) - 1] = np.asarray(u, dtype=f32)
+        return u
+
+    def rec_tick(self, t):
+        last_cmd = self.last_cmd.copy()  # the command the prediction of this tick uses
+        tick(self, t)
+        if len(fw_ticks) - 1 not in py_inputs:
+            return
+        stale = np.array([r != t for r in self.joint_rx])
+        theta64 = (self.joint_pos + np.where(stale, last_cmd - self.joint_ref_cmd, 0.0)).astype(f32)
+        theta32 = np.where(stale, self.joint_pos.astype(f32) + (last_cmd.astype(f32) - self.joint_ref_cmd.astype(f32)),
+                           self.joint_pos.astype(f32))
+        residual.append((len(fw_ticks) - 1, theta32, bool(np.any(theta32.view(np.uint32) != theta64.view(np.uint32)))))
+
+    monkeypatch.setattr(FirmwareCore, "control_task", rec_task)
+    monkeypatch.setattr(harness, "pack_inputs", rec_pack)
+    monkeypatch.setattr(harness.Harness, "tick", rec_tick)
     m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile(profile),
                                faults_spec=profile, out=out, core="firmware", duration_s=duration_s))
     with open(out / "bench.csv", newline="") as fh:
         py_flags = [int(r["bench_flags"]) for r in csv.DictReader(fh)]
-    assert m["aborted"] is None and len(ticks) == len(py_flags) == m["steps"]
-    # the same watchdog flags for the same data, every tick (the firmware's own fault bits aside);
-    # every task drained all that arrived (the bench compares tick by tick)
-    assert [f & 0xFF for _, f, _ in ticks] == py_flags
-    assert all(left == 0 for _, _, left in ticks)
-    return m
+    assert m["aborted"] is None and len(fw_ticks) == len(py_flags) > 0
+    assert [r.flags & 0xFF for _, r in fw_ticks] == py_flags
+    assert all(r.rx_left == 0 for _, r in fw_ticks)
+    n = 7
+    assert len(residual) == len(py_inputs)
+    for k, theta32, _ in residual:
+        c, py = fw_ticks[k][1].inputs.view(np.uint32), py_inputs[k].view(np.uint32)
+        assert np.array_equal(c[n:], py[n:]), f"tick {k}: inputs other than theta_meas differ"
+        assert np.array_equal(c[:n], theta32.view(np.uint32)), f"tick {k}: theta_meas is not the float32 prediction"
+    return m, sum(d for _, _, d in residual)
 
 
 def test_fig12_firmware_equals_c_core(tmp_path):
@@ -65,21 +98,28 @@ def test_fig12_firmware_equals_c_core(tmp_path):
     json.dumps(m_fw)  # the run folder's metrics stay JSON
 
 
-def test_stale_counters_agree_under_faults(tmp_path):
-    m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile("can_mixed"),
-                               faults_spec="can_mixed", out=tmp_path, core="firmware", duration_s=3.0))
+@pytest.mark.parametrize("profile, duration_s, expected", [("can_mixed", 3.0, 1), ("feedback_outage_200ms", 10.5, 10),
+                                                          ("all", None, 22)])
+def test_stale_counters_and_mismatches_under_feedback_faults(tmp_path, monkeypatch, profile, duration_s, expected):
+    """Dropped, delayed, repeated CAN frames and outages: the same stale counts, the same flags,
+    and core inputs that differ only by the stale-joint prediction residual, on exactly the ticks
+    where the float32 and float64 predictions differ (_run_recorded); nothing else.  The counts
+    of fig12 (of 150, 525 and 1000 ticks) are pinned: a change means the residual changed."""
+    m, residual = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
     stats = m["bench"]["parser_stats"]
     assert stats["can_feedback"]["stale"] > 0  # the profile drops and delays frames
     assert stats["firmware"]["can_feedback"]["stale"] == stats["can_feedback"]["stale"]
+    assert stats["firmware"]["mismatch"] == {"inputs": residual, "ran": 0}
+    assert residual == expected
 
 
 @pytest.mark.parametrize("profile, duration_s", [("vision_outage_200ms", 10.5), ("serial_noise", None)])
 def test_vision_faults_give_the_same_core_inputs(tmp_path, monkeypatch, profile, duration_s):
     """Lost and damaged packets give camera steps that do not divide 10^6: the Remark-2 estimate
     is the firmware's float32 arithmetic in both (was: mismatch.inputs = 1 at t = 10.22 s)."""
-    m = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
+    m, residual = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
     fw = m["bench"]["parser_stats"]["firmware"]
-    assert fw["mismatch"] == {"inputs": 0, "ran": 0}
+    assert residual == 0 and fw["mismatch"] == {"inputs": 0, "ran": 0}
     # the same packets accepted (the harness's parser gets a tick's octets at once, so it can
     # call a damaged packet 'truncated' where the octet-by-octet firmware says 'bad_crc')
     assert fw["vision"]["frames_ok"] == m["bench"]["parser_stats"]["vision"]["frames_ok"] < m["steps"]

@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lce_ctrl.protocols.can_feedback import FeedbackAssembler, decode_frame, encode_joint_state
-from lce_ctrl.protocols.modbus_rtu import decode_command, encode_command
-from lce_ctrl.protocols.errors import CrcError, FieldError, LengthError
+from lce_ctrl.protocols.modbus_rtu import decode_command, decode_response, encode_command, encode_response
+from lce_ctrl.protocols.errors import CrcError, EncodeError, FieldError, LengthError
 from lce_ctrl.protocols.vision_packet import Obstacle, VisionFrame, VisionParser, encode_vision
 
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -103,6 +103,29 @@ def test_modbus_frames_are_byte_identical(fw, n, data, seq, slave):
 def test_modbus_golden_and_non_finite(fw):
     assert fw.mb_encode([1.0], [-2.0], 0x1234).hex().startswith("0110000000060c123400013f800000c0000000")
     assert fw.mb_encode([float("nan")], [0.0], 0) is None
+
+
+@SETTINGS
+@given(address=st.integers(0, 0xFFFF), count=st.one_of(st.integers(0, 130), st.integers(0, 0xFFFF)),
+       slave=st.one_of(st.integers(0, 255), st.integers(0, 0xFFFF)))
+def test_modbus_response_encode_is_byte_identical(fw, address, count, slave):
+    c = fw.mb_encode_response(address, count, slave)
+    try:
+        py = encode_response(address, count, slave)
+    except EncodeError:
+        assert c is None  # slave outside 1..247 or count outside 1..123: refused by both
+        return
+    assert c == py and len(c) == 8
+    r = decode_response(c)
+    assert (r.slave, r.address, r.count) == (slave, address, count)
+    assert fw.mb_decode_response(c) == ("ok", (slave, address, count, 0))
+
+
+def test_modbus_response_golden(fw):
+    # the echo of a 7-joint command (start 0x0000, 30 registers) and an edge case; CRC low byte first
+    assert fw.mb_encode_response(0, 30, 1).hex() == "01100000001e4001" == encode_response(0, 30, 1).hex()
+    assert fw.mb_encode_response(0x1234, 123, 247).hex() == "f7101234007bd00a"
+    assert fw.mb_encode_response(0, 124, 1) is None and fw.mb_encode_response(0, 1, 0) is None
 
 
 def _py_kind(frame: bytes) -> str:

@@ -167,6 +167,11 @@ uint16_t fw_host_mb_decode(const uint16_t *frame, uint16_t len, uint16_t *slave_
     return r;
 }
 
+uint16_t fw_host_mb_encode_response(uint16_t address, uint16_t count, uint16_t slave, uint16_t *out)
+{
+    return fw_mb_encode_response(address, count, slave, out);
+}
+
 uint16_t fw_host_mb_decode_response(const uint16_t *frame, uint16_t len, uint16_t *words4)
 {
     words4[0] = 0u;

@@ -46,6 +46,7 @@ uint16_t fw_host_mb_encode(const float *theta, const float *theta_dot, uint16_t 
                            uint16_t *out);
 uint16_t fw_host_mb_decode(const uint16_t *frame, uint16_t len, uint16_t *slave_seq_n, float *theta,
                            float *theta_dot);
+uint16_t fw_host_mb_encode_response(uint16_t address, uint16_t count, uint16_t slave, uint16_t *out);
 uint16_t fw_host_mb_decode_response(const uint16_t *frame, uint16_t len, uint16_t *words4);
 uint16_t fw_host_vis_encode(uint16_t seq, uint32_t ts, const float *pose, uint16_t n, const float *obs,
                             uint16_t *out);

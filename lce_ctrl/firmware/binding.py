@@ -52,6 +52,7 @@ _SIGS = {
     "fw_host_mb_encode": ([VP, VP, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint16, VP], ctypes.c_uint16),
     "fw_host_mb_decode": ([VP, ctypes.c_uint16, VP, VP, VP], ctypes.c_uint16),
     "fw_host_mb_decode_response": ([VP, ctypes.c_uint16, VP], ctypes.c_uint16),
+    "fw_host_mb_encode_response": ([ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint16, VP], ctypes.c_uint16),
     "fw_host_vis_encode": ([ctypes.c_uint16, ctypes.c_uint32, VP, ctypes.c_uint16, VP, VP], ctypes.c_uint16),
     "fw_host_asm_reset": ([ctypes.c_uint16], None),
     "fw_host_asm_feed": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, VP], ctypes.c_uint16),
@@ -158,6 +159,12 @@ class FirmwareLib:
         n = int(ssn[2])
         return "ok", {"slave": int(ssn[0]), "seq": int(ssn[1]), "theta_d": th[:n].copy(),
                       "theta_dot_d": dth[:n].copy()}
+
+    def mb_encode_response(self, address: int, count: int, slave: int = 1) -> bytes | None:
+        """The slave's normal 0x10 response (``fw_mb_encode_response``), or None if refused."""
+        out = np.zeros(16, U16)
+        n = self.lib.fw_host_mb_encode_response(address & 0xFFFF, count & 0xFFFF, slave & 0xFFFF, _p(out))
+        return bytes(out[:n].astype(np.uint8)) if n else None
 
     def mb_decode_response(self, frame: bytes) -> tuple[str, tuple[int, int, int, int]]:
         f = _octets(frame) if frame else np.zeros(1, U16)
