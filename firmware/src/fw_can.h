@@ -10,8 +10,10 @@
  * MDH 0x0705FF06.
  *
  * Physical values: position = (float)raw / 1.0e6f, velocity = (float)raw /
- * 1000.0f (one correctly rounded division: equal to float32(raw * 1e-6)
- * computed in 64-bit floating point, which is what the Python harness feeds the core).
+ * 1000.0f.  With a correctly rounded division (IEEE-754 hosts, Cortex-M4F) this
+ * equals float32(raw * 1e-6) computed in 64-bit floating point, which is what the
+ * Python harness feeds the core; the C28x's division routine is not guaranteed
+ * correctly rounded and may differ by 1 ULP (firmware/README.md).
  */
 #ifndef FW_CAN_H
 #define FW_CAN_H
