@@ -13,7 +13,7 @@ typedef struct {
     fw_vision_parser_t vis;
     fw_vision_frame_t frame;   /* decoder scratch */
     fw_status_t st;
-    uint16_t busy;             /* inside fw_app_control_task: a nested call is refused */
+    volatile uint16_t busy;    /* inside fw_app_control_task: a nested call is refused */
     /* joint feedback as the controller uses it */
     uint16_t rx_valid[NJ];
     uint32_t rx_us[NJ];
