@@ -24,18 +24,14 @@ def _run_recorded(out, profile, duration_s, monkeypatch):
 
     Every tick: the firmware's watchdog flags equal the Python watchdog's (bench.csv; the
     firmware's own fault bits aside), its receive path drained everything that arrived, and
-    its core inputs equal the harness's bit for bit except for one documented residual, the
-    stale-joint prediction: the harness computes ``pos + (last_cmd - ref)`` in float64 (pos =
-    cantools' raw * 1e-6) and rounds once to float32, the firmware computes it in float32
-    (pos = (float)raw / 1e6f, three roundings), which differ by a few ULP for some values.
-    Returns the metrics and the number of ticks where that float32 and float64 prediction
-    differ for some stale joint, computed here from the harness's own values."""
+    its core inputs equal the harness's bit for bit, stale-joint prediction included (both
+    compute ``pos + (last_cmd - ref)`` in float32, in that order). Returns the metrics."""
     import lce_ctrl.bench.harness as harness
     from lce_ctrl.firmware.binding import FirmwareCore
 
     f32 = np.float32
-    fw_ticks, py_inputs, residual = [], {}, []
-    task, tick, pack = FirmwareCore.control_task, harness.Harness.tick, harness.pack_inputs
+    fw_ticks, py_inputs = [], {}
+    task, pack = FirmwareCore.control_task, harness.pack_inputs
 
     def rec_task(self, t):
         r = task(self, t)
@@ -47,20 +43,8 @@ def _run_recorded(out, profile, duration_s, monkeypatch):
         py_inputs[len(fw_ticks) - 1] = np.asarray(u, dtype=f32)
         return u
 
-    def rec_tick(self, t):
-        last_cmd = self.last_cmd.copy()  # the command the prediction of this tick uses
-        tick(self, t)
-        if len(fw_ticks) - 1 not in py_inputs:
-            return
-        stale = np.array([r != t for r in self.joint_rx])
-        theta64 = (self.joint_pos + np.where(stale, last_cmd - self.joint_ref_cmd, 0.0)).astype(f32)
-        theta32 = np.where(stale, self.joint_pos.astype(f32) + (last_cmd.astype(f32) - self.joint_ref_cmd.astype(f32)),
-                           self.joint_pos.astype(f32))
-        residual.append((len(fw_ticks) - 1, theta32, bool(np.any(theta32.view(np.uint32) != theta64.view(np.uint32)))))
-
     monkeypatch.setattr(FirmwareCore, "control_task", rec_task)
     monkeypatch.setattr(harness, "pack_inputs", rec_pack)
-    monkeypatch.setattr(harness.Harness, "tick", rec_tick)
     m = run_bench(BenchOptions("fig12", resolve_link("virtual", env={}), "lockstep", load_profile(profile),
                                faults_spec=profile, out=out, core="firmware", duration_s=duration_s))
     with open(out / "bench.csv", newline="") as fh:
@@ -68,13 +52,11 @@ def _run_recorded(out, profile, duration_s, monkeypatch):
     assert m["aborted"] is None and len(fw_ticks) == len(py_flags) > 0
     assert [r.flags & 0xFF for _, r in fw_ticks] == py_flags
     assert all(r.rx_left == 0 for _, r in fw_ticks)
-    n = 7
-    assert len(residual) == len(py_inputs)
-    for k, theta32, _ in residual:
-        c, py = fw_ticks[k][1].inputs.view(np.uint32), py_inputs[k].view(np.uint32)
-        assert np.array_equal(c[n:], py[n:]), f"tick {k}: inputs other than theta_meas differ"
-        assert np.array_equal(c[:n], theta32.view(np.uint32)), f"tick {k}: theta_meas is not the float32 prediction"
-    return m, sum(d for _, _, d in residual)
+    assert len(py_inputs) > 0
+    for k, u in py_inputs.items():
+        c = fw_ticks[k][1].inputs.view(np.uint32)
+        assert np.array_equal(c, u.view(np.uint32)), f"tick {k}: the firmware's core inputs differ"
+    return m
 
 
 def test_fig12_firmware_equals_c_core(tmp_path):
@@ -98,28 +80,25 @@ def test_fig12_firmware_equals_c_core(tmp_path):
     json.dumps(m_fw)  # the run folder's metrics stay JSON
 
 
-@pytest.mark.parametrize("profile, duration_s, expected", [("can_mixed", 3.0, 1), ("feedback_outage_200ms", 10.5, 10),
-                                                          ("all", None, 22)])
-def test_stale_counters_and_mismatches_under_feedback_faults(tmp_path, monkeypatch, profile, duration_s, expected):
+@pytest.mark.parametrize("profile, duration_s", [("can_mixed", 3.0), ("feedback_outage_200ms", 10.5), ("all", None)])
+def test_stale_counters_and_mismatches_under_feedback_faults(tmp_path, monkeypatch, profile, duration_s):
     """Dropped, delayed, repeated CAN frames and outages: the same stale counts, the same flags,
-    and core inputs that differ only by the stale-joint prediction residual, on exactly the ticks
-    where the float32 and float64 predictions differ (_run_recorded); nothing else.  The counts
-    of fig12 (of 150, 525 and 1000 ticks) are pinned: a change means the residual changed."""
-    m, residual = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
+    and the same core inputs, stale-joint predictions included (_run_recorded); the firmware's
+    own mismatch counter agrees (0)."""
+    m = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
     stats = m["bench"]["parser_stats"]
     assert stats["can_feedback"]["stale"] > 0  # the profile drops and delays frames
     assert stats["firmware"]["can_feedback"]["stale"] == stats["can_feedback"]["stale"]
-    assert stats["firmware"]["mismatch"] == {"inputs": residual, "ran": 0}
-    assert residual == expected
+    assert stats["firmware"]["mismatch"] == {"inputs": 0, "ran": 0}
 
 
 @pytest.mark.parametrize("profile, duration_s", [("vision_outage_200ms", 10.5), ("serial_noise", None)])
 def test_vision_faults_give_the_same_core_inputs(tmp_path, monkeypatch, profile, duration_s):
     """Lost and damaged packets give camera steps that do not divide 10^6: the Remark-2 estimate
     is the firmware's float32 arithmetic in both (was: mismatch.inputs = 1 at t = 10.22 s)."""
-    m, residual = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
+    m = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
     fw = m["bench"]["parser_stats"]["firmware"]
-    assert residual == 0 and fw["mismatch"] == {"inputs": 0, "ran": 0}
+    assert fw["mismatch"] == {"inputs": 0, "ran": 0}
     # the same packets accepted (the harness's parser gets a tick's octets at once, so it can
     # call a damaged packet 'truncated' where the octet-by-octet firmware says 'bad_crc')
     assert fw["vision"]["frames_ok"] == m["bench"]["parser_stats"]["vision"]["frames_ok"] < m["steps"]

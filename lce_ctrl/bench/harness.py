@@ -297,8 +297,11 @@ class Harness:
                 self.fw_mismatch["ran"] += 1
             self.rows.append((t,) + row_common + (1e3 * (time.perf_counter() - c0),))
             return
-        # a stale joint: its last angle plus the motion commanded since it was measured
-        theta = self.joint_pos + np.where(fresh, 0.0, self.last_cmd - self.joint_ref_cmd)
+        # a stale joint: its last angle plus the motion commanded since it was measured, in
+        # float32 and in the firmware's order (fw_app.c), so both cores get the same bits
+        f32 = np.float32
+        predicted = (self.joint_pos.astype(f32) + (self.last_cmd.astype(f32) - self.joint_ref_cmd.astype(f32)))
+        theta = np.where(fresh, self.joint_pos, predicted.astype(float))
         self.holds += int(v.hold)
         u = pack_inputs(self.law.inputs, theta, self.est.object_pose, self.est.object_velocity,
                         self.est.obstacles[: self.law.cfg.max_obstacles], self.gains, hold=v.hold,
