@@ -161,7 +161,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
     lines += [f"## Randomized suite ({rnd['seeds']} scenes, seed {rnd['seed']})", "",
               "Not in the paper. Scenes as in lce_ctrl/compare/random_suite.py: random start, a moving object "
               "that stops by 6 s, 1-4 obstacles at up to 0.4 m/s, the first patrolling across the straight "
-              "way to the object where it can be placed there (the count is below the table).", ""]
+              "way to the object where it can be placed there (the count is given with the table).", ""]
     lines += rnd["markdown"].splitlines()[2:] + [""]
     s = rnd["summary"]
     if "lce" in s and "apf" in s:
