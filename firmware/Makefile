@@ -14,7 +14,7 @@ FUZZ_SEED ?= 1
 
 STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wdouble-promotion -Wconversion -Werror -ffp-contract=off -fno-fast-math
 INC := -Isrc -Ihost -Igenerated
-APP := $(wildcard src/*.c) generated/lce_core.c generated/lce_math.c
+APP := $(wildcard src/*.c) generated/lce_core.c generated/lce_math.c generated/lce_core_selftest.c
 HOST := host/fw_hal_host.c host/fw_host.c host/fw_fuzz.c
 PARSERS := src/fw_bytes.c src/fw_can.c src/fw_modbus.c src/fw_vision.c host/fw_fuzz.c
 M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2 -ffunction-sections -fdata-sections

@@ -102,3 +102,22 @@ def test_vision_faults_give_the_same_core_inputs(tmp_path, monkeypatch, profile,
     # the same packets accepted (the harness's parser gets a tick's octets at once, so it can
     # call a damaged packet 'truncated' where the octet-by-octet firmware says 'bad_crc')
     assert fw["vision"]["frames_ok"] == m["bench"]["parser_stats"]["vision"]["frames_ok"] < m["steps"]
+
+
+def test_a_stalled_bench_overflows_the_host_queues_without_ending_the_run(law):
+    """Data waits in the host HAL's queues until the next task; a bench that stalls for many
+    periods fills them. Like a board's receive interrupt, the host port then drops and counts
+    (stats()['rx_dropped']) instead of raising, and the next tasks drain what was kept."""
+    from lce_ctrl.firmware.binding import FirmwareCore
+    from lce_ctrl.protocols.can_feedback import encode_joint_state
+
+    fw = FirmwareCore(law)
+    fw.attach(np.full(law.cfg.max_obstacles, 38.0), np.zeros(7), 0.05, 0.2, 0.2, law.cfg.max_obstacles)
+    for k in range(10):  # ten periods of feedback and no task: 70 frames for a 64-frame queue
+        for j in range(7):
+            fid, data = encode_joint_state(j, 0.01 * j, 0.0, 1, counter=k)
+            fw.can_rx(0.02 * k, fid, data)
+    fw.sci_rx(0.2, bytes(5000))  # more than the 4096-octet SCI queue
+    assert fw.stats()["rx_dropped"] == (70 - 64) + (5000 - 4096)
+    left = [fw.control_task(0.2 + 0.02 * i).rx_left for i in range(20)]
+    assert left[-1] == 0 and left[0] > 0  # bounded work per task: drained over several tasks

@@ -117,3 +117,30 @@ def test_huge_finite_angles_never_give_an_infinite_rate(law, huge):
     core = make_core("ref32", law)
     out, nxt = core.step(inputs(law, th).astype(np.float32), np.zeros(law.state.size, dtype=np.float32))
     assert np.all(np.isfinite(out)) and np.all(np.isfinite(nxt))
+
+
+def test_an_infinite_rate_from_a_finite_step_is_caught_by_the_guard(cfg):
+    # a joint limit that jumps back in one step (the plain clamp, without the speed cut of
+    # JointPositionLimit) turns 1e37 rad into a finite step whose rate overflows float32;
+    # the non-finite guard checks the rate too, so the command is held and flagged
+    from lce_ctrl.core import make_core
+    from lce_ctrl.law.default import paper_modules
+    from lce_ctrl.law.interfaces import NoState
+    from lce_ctrl.law.limits.joint_position import clamped_step
+    from lce_ctrl.law.step import build_step
+
+    class PlainClamp(NoState):
+        name = "plain_clamp"
+
+        def apply(self, ctx, dtheta):
+            return clamped_step(ctx, dtheta)
+
+    mods = paper_modules(cfg)
+    mods.joint_limits = [*mods.joint_limits[:-1], PlainClamp()]
+    law = build_step(cfg, mods)
+    th = TH0.copy()
+    th[0] = 1e37
+    out, nxt = make_core("ref32", law).step(inputs(law, th).astype(np.float32), np.zeros(law.state.size, np.float32))
+    assert np.all(np.isfinite(out)) and np.all(np.isfinite(nxt))
+    assert "nonfinite_output" in _bits(out, law)
+    assert np.all(out[law.outputs.slice("theta_dot_cmd")] == 0)

@@ -13,7 +13,7 @@ from pathlib import Path
 from ..cli.outdir import prepare_out
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
-from .clock import CLOCKS
+from .clock import BENCH_DT_S, CLOCKS
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
@@ -36,7 +36,7 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--udp-port", type=int, default=None)
     p.add_argument("--clock", default="lockstep", choices=CLOCKS)
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
-    p.add_argument("--dt", type=float, default=0.02)
+    p.add_argument("--dt", type=float, default=BENCH_DT_S)
     p.add_argument("--faults", default=None)
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
 

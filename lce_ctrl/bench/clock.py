@@ -18,6 +18,10 @@ from typing import Any
 import numpy as np
 
 CLOCKS = ("lockstep", "realtime")
+#: the control period the bench is built for (s): the drives' feedback period, the camera rate,
+#: the watchdog limits and the fault timings (``drive_model.py``, ``vision.py``, ``watchdog.py``,
+#: ``faults.py``) all assume it
+BENCH_DT_S = 0.02
 SPIN_S = 0.0015
 
 

@@ -36,7 +36,7 @@ from ..transports.can_bus import CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkTimeout, open_pty_pair
 from . import sync
 from .canlog import CanLog
-from .clock import LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
+from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
 from .drive_model import DriveParams
 from .faults import FaultProfile
 from .harness import BenchStalled, Captures, Harness
@@ -117,12 +117,6 @@ class _Children:
         for f in self.files:
             f.close()
         return codes
-
-
-#: the control period the bench is built for: the drives' feedback period, the camera rate,
-#: the watchdog limits and the fault timings (``bench/drive_model.py``, ``vision.py``,
-#: ``watchdog.py``, ``faults.py``) all assume it
-BENCH_DT_S = 0.02
 
 
 def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",

@@ -2,7 +2,9 @@
 
     lce-codegen --config lce_ctrl/data/planar7.toml --out firmware/generated
 
-writes lce_core.c, lce_core.h, lce_math.c, lce_math.h and lce_core_manifest.json.
+writes lce_core.c, lce_core.h, lce_math.c, lce_math.h, lce_core_selftest.c,
+lce_core_selftest.h (reference vectors and a check to run on the board) and
+lce_core_manifest.json.
 A bad config, a law that cannot be exported or an output folder holding files
 that lce-codegen did not write prints one line and exits with status 2.
 

@@ -341,13 +341,15 @@ class FirmwareCore:
         n = min(len(data), 8)
         self._frame[:n] = np.frombuffer(bytes(data[:n]), dtype=np.uint8)
         flags = (FLAG_EXT if extended else 0) | (FLAG_RTR if remote else 0) | (FLAG_ERR if error else 0)
-        if not self.lib.fw_host_can_push(fid, flags, len(data), _p(self._frame)):
-            raise RuntimeError("firmware host HAL: CAN queue full")
+        # a full queue drops the frame and counts it (stats()['rx_dropped']), as a board's
+        # receive interrupt would: a stalled bench must not end the run
+        self.lib.fw_host_can_push(fid, flags, len(data), _p(self._frame))
 
     def sci_rx(self, t: float, data: bytes) -> None:
         d = _octets(data)
-        if len(d) > 0xFFFF or self.lib.fw_host_sci_push(_p(d), len(d)) != len(d):
-            raise RuntimeError("firmware host HAL: SCI queue full")
+        for k in range(0, len(d), 0xFFFF):  # the push takes a 16-bit count; overflow is dropped and counted
+            chunk = np.ascontiguousarray(d[k:k + 0xFFFF])
+            self.lib.fw_host_sci_push(_p(chunk), len(chunk))
 
     # -- the 20 ms task -------------------------------------------------------------
     def control_task(self, t: float) -> TaskResult:
@@ -367,7 +369,8 @@ class FirmwareCore:
         can, vis = np.zeros(13, U32), np.zeros(7, U32)
         self.lib.fw_host_app_stats(_p(can), _p(vis))
         return {"can_feedback": dict(zip(CAN_STAT_KEYS, (int(v) for v in can))),
-                "vision": dict(zip(VISION_STAT_KEYS, (int(v) for v in vis)))}
+                "vision": dict(zip(VISION_STAT_KEYS, (int(v) for v in vis))),
+                "rx_dropped": int(self.lib.fw_host_dropped())}
 
     # -- plain step (links without raw I/O) ------------------------------------------
     def step(self, inputs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
