@@ -1,7 +1,7 @@
 # firmware/Makefile - the controller firmware: application layer (src/), host HAL (host/)
 # and the generated core (generated/, from `lce-codegen --out firmware/generated`).
 #
-#   make host    shared library for the host (what lce_ctrl.firmware loads) + fuzz driver
+#   make host    shared library for the host (what lce_ctrl.firmware loads; it holds the fuzz driver's entry points)
 #   make fuzz    ASan + UBSan fuzz driver, 1e6 streams   (FUZZ_N=..., FUZZ_SEED=...)
 #   make m4      Cortex-M4F objects and the text/data/bss size report
 #   make c2000   prints the TI C2000 (cl2000) command for the TMS320F28335 (not run here)

@@ -230,8 +230,8 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
     others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
     if not after or not others_same or after.get("neuron") != (parse_toml_text(table) or {}).get("neuron"):
         raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
-                          "a [neuron] table on a line of its own; the file is left as it is: paste the table "
-                          "(printed with this error, or by calibrate without --write) by hand")
+                          "a [neuron] table on a line of its own; the file is left as it is: run calibrate "
+                          "without --write and paste the table it prints by hand")
     return new
 
 

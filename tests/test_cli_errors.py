@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -36,6 +38,7 @@ def _one_line_error(capsys, argv: list[str], *needles: str) -> str:
      ("theta0_deg", "2 values", "7 values")),
     ("arm_gains = [38.0, 74.0, 38.0]", "arm_gains = [1, 2, 3, 4, 5, 6]", ("arm_gains", "6 values", "at most 4")),
     ("object_stops_at_s = 15.0", "object_stops_at_s = 50.0", ("object_stops_at_s", "before the end")),
+    ("object_stops_at_s = 15.0", "object_stops_at_s = 12.0", ("object_stops_at_s", "last waypoint (15 s)")),
 ])
 def test_a_scenario_that_does_not_fit_the_robot(tmp_path, capsys, link, old, new, needles):
     out = tmp_path / "run"
@@ -225,3 +228,18 @@ def test_printed_metrics_carry_no_float_noise(tmp_path, capsys):
     assert bench_main(["run", "fig8", "--link", "direct", "--out", str(tmp_path / "r"), "--quiet"]) == 0
     line = capsys.readouterr().out.strip()
     assert "t_converge_s=1.26 " in line  # 63 steps of 20 ms, not 1.2600000000000002
+
+
+def test_a_reused_run_folder_holds_only_the_new_runs_files(tmp_path):
+    # an earlier bench run's captures must not sit next to a later direct run's results
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("bench.csv", "can.log", "rs485_tx.bin", "plant_stats.json", "metrics.json"):
+        (out / name).write_text("earlier run\n")
+    (out / "notes.txt").write_text("mine\n")
+    r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig8", "--link", "direct",
+                        "--duration", "0.2", "--quiet", "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert "bench.csv" not in names and "can.log" not in names and "plant_stats.json" not in names
+    assert "notes.txt" in names and "earlier run" not in (out / "metrics.json").read_text()

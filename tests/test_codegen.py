@@ -82,6 +82,14 @@ def test_cli_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
     assert codegen_main(["--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "g")]) == 2
 
 
+def test_cli_out_that_cannot_be_created_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert codegen_main(["--out", str(blocker / "gen")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot create the output folder" in err and "Errno" not in err
+
+
 def test_cli_out_is_a_file(tmp_path, capsys):
     f = tmp_path / "afile"
     f.write_text("x")

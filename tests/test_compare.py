@@ -125,3 +125,9 @@ def test_random_scenes_with_joint_limits_have_a_holdable_goal(cfg):
                                    np.random.default_rng(1), samples=20000)
         assert best >= 0.5 * HOLD_CLEARANCE_MM, (i, best)
         assert "goal hold clearance" in sc.description
+
+
+def test_claim_evidence_says_never_not_never_s():
+    from lce_ctrl.compare.experiments import _secs
+
+    assert _secs(None) == "never" and _secs(1.5) == "1.50 s"

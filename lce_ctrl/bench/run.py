@@ -29,10 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..cli.outdir import clear_run_files
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits
 from ..core import make_core
-from ..transports.can_bus import CanLink, open_bus, private_udp_port
+from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkTimeout, open_pty_pair
 from . import sync
 from .canlog import CanLog
@@ -152,7 +153,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     steps = int(round(duration / dt))
     processes = opt.link.link == "udp" if opt.processes is None else opt.processes
     link = opt.link
-    if link.link == "udp" and link.port == 43113:
+    if link.link == "udp" and link.port == UDP_DEFAULT_PORT:  # not chosen: a private port per run
         link = CanLink(link.link, link.channel, private_udp_port())
     out = Path(opt.out)
 
@@ -172,6 +173,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.callback(sci_m.close)
         setup.callback(sci_s.close)
         out.mkdir(parents=True, exist_ok=True)
+        clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
         canlog = CanLog(out / "can.log", link.log_channel())
         setup.callback(canlog.close)
         captures = Captures(*(setup.enter_context(open(out / name, "wb"))
@@ -203,8 +205,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 common += ["--faults", opt.faults_spec]
             rs485_s.close()
             sci_s.close()
-            for name in ("plant", "vision"):  # an earlier run's statistics in this folder are not this run's
-                (out / f"{name}_stats.json").unlink(missing_ok=True)
             epoch_args: list[str] = []
             if opt.clock == "realtime":
                 clock = RealtimeClock(time.monotonic() + 2.0)  # shared epoch: children start meanwhile

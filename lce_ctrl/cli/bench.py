@@ -16,7 +16,7 @@ from pathlib import Path
 from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.fit import check_scenario_fits
-from .outdir import prepare_out
+from .outdir import clear_run_files, prepare_out
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
@@ -47,6 +47,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     core = make_core(args.core, law)
     out = prepare_out(Path(args.out) if args.out else _default_out(scenario.name, args.core))
     result = simulate(law, core, scenario, progress=not args.quiet)
+    clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
     write_run_folder(result, out, scenario, {"core": args.core, "link": link.link,
                                              "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
@@ -135,7 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--core", default=None, choices=CORE_NAMES,
                      help="default: c on the bus links (casadi64 if c is unavailable), casadi64 on direct")
     run.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
-    run.add_argument("--out", default=None, help="run folder (default runs/SCENARIO-CORE-TIME)")
+    run.add_argument("--out", default=None,
+                     help="run folder (default runs/SCENARIO-LINK-CORE-TIME, direct runs runs/SCENARIO-CORE-TIME); "
+                          "an earlier run's files in it are replaced, other files are kept")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     bench_cli.add_run_options(run)
     run.set_defaults(func=cmd_run)

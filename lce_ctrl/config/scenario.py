@@ -177,6 +177,16 @@ def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
     for i, t in enumerate(raw_obs):
         traj, radius, note = _parse_traj(file, f"obstacles[{i}]", t, 2)
         obstacles.append(ObstacleSpec(traj, radius, note))
+    stop = sc["object_stops_at_s"]
+    if stop is not None:  # the declared stop must be where the object's motion ends
+        if obj.motion in ("linear", "circle"):
+            raise ConfigError(file, "scenario.object_stops_at_s", stop,
+                              f"no stop time: the object's motion '{obj.motion}' never stops "
+                              "(use 'waypoints', or remove the key)")
+        last = obj.waypoints[-1][0] if obj.motion == "waypoints" and obj.waypoints else 0.0
+        if stop < last - 1e-9:
+            raise ConfigError(file, "scenario.object_stops_at_s", stop,
+                              f"a time at or after the object's last waypoint ({last:g} s), where it stops")
     speed = obj.max_speed(sc["duration_s"])
     if speed > 400.0 + 1e-6:
         raise ConfigError(file, "object", f"a peak speed of {speed:.0f} mm/s", "at most 400 mm/s (section IV-B)")

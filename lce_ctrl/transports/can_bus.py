@@ -99,7 +99,7 @@ def _check_port(value: object, source: str) -> int:
     except ValueError:
         port = -1
     if not 1 <= port <= 65535:
-        hint = f" (or unset it for the default {UDP_DEFAULT_PORT})" if source.startswith("$") else ""
+        hint = " (or unset it: a bench run then picks a private port)" if source.startswith("$") else ""
         raise LinkError(f"{source} '{value}': expected an integer UDP port 1..65535{hint}")
     return port
 
