@@ -143,10 +143,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench_cli.add_run_options(run)
     run.set_defaults(func=cmd_run)
     cal = sub.add_parser("calibrate", help="pre-learning: produce the neuron parameter set")
-    cal.add_argument("--config", default=None, help="start from this controller file (Table II values are used)")
-    cal.add_argument("--episodes", type=int, default=6)
-    cal.add_argument("--seed", type=int, default=2026)
-    cal.add_argument("--rounds", type=int, default=2)
+    cal.add_argument("--config", default=None,
+                     help="controller file: its robot and limits are used; the search starts from Table II's "
+                          "alpha and initial weights (lce_ctrl/calibrate.py says why)")
+    cal.add_argument("--episodes", type=int, default=6,
+                     help="training episodes (random start and target, 10 s each; default 6, 1 or more)")
+    cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
+    cal.add_argument("--rounds", type=int, default=2,
+                     help="coordinate-descent rounds over the grid (default 2; 0 keeps the start values); "
+                          "the default search takes about 20 s")
     cal.add_argument("--write", default=None, help="replace the [neuron] table of this TOML file")
     cal.set_defaults(func=cmd_calibrate)
     cmp = sub.add_parser("compare", help="the paper's comparisons with the baselines (fig8-fig12, random, all)")
