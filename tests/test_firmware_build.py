@@ -54,6 +54,9 @@ def test_sanitized_fuzz_one_million_streams(tmp_path):
     assert c["streams"] == 1_000_000 and c["octets"] > 100_000_000
     assert c["vision_violations"] == c["modbus_violations"] == c["can_violations"] == c["resync_lost"] == 0
     assert c["vision_accepted"] > 100_000 and c["modbus_accepted"] > 10_000
+    for bad in ("-5", "10x", ""):  # -5 used to wrap to 4294967291 streams (hours of fuzzing)
+        r = subprocess.run([str(exe), bad, "1"], capture_output=True, text=True, timeout=10)
+        assert r.returncode == 2 and "expected a whole number" in r.stderr
 
 
 def test_cortex_m4f_build_and_size(tmp_path):

@@ -21,7 +21,7 @@ from lce_ctrl.protocols.errors import EncodeError, LengthError
 @given(
     joint=st.integers(0, cf.MAX_JOINTS - 1),
     position=st.floats(-2147.0, 2147.0),
-    velocity=st.floats(-32.767, 32.767),
+    velocity=st.floats(-32.768, 32.767),
     status=st.integers(0, 7),
     counter=st.integers(0, 10_000),
 )
@@ -76,6 +76,8 @@ def test_decode_rejects_and_ignores() -> None:
         (0, 0.0, float("inf")),
         (0, 3000.0, 0.0),
         (0, 0.0, 40.0),
+        (0, 0.0, -32.769),
+        (0, 0.0, 32.768),
     ],
 )
 def test_encode_errors(args: tuple[int, float, float]) -> None:
@@ -84,6 +86,14 @@ def test_encode_errors(args: tuple[int, float, float]) -> None:
         cf.encode_joint_state(*args)
     with pytest.raises(EncodeError, match="bits other than"):
         cf.encode_joint_state(0, 0.0, 0.0, 0x08)
+
+
+def test_the_whole_raw_range_encodes_as_the_dbc_says() -> None:
+    """int32 / int16 raw limits: -2147.483648..2147.483647 rad and -32.768..32.767 rad/s."""
+    for pos, vel in ((-2147.483648, -32.768), (2147.483647, 32.767)):
+        fid, data = cf.encode_joint_state(0, pos, vel)
+        st_ = cf.decode_frame(fid, data)
+        assert st_.position == pytest.approx(pos, abs=1e-6) and st_.velocity == pytest.approx(vel, abs=1e-3)
 
 
 def _log(tmp_path: Path, n: int = 7) -> tuple[Path, list[tuple[int, bytes]]]:

@@ -84,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=None)
     ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"))
     args = ap.parse_args(argv)
+    if args.n < 1:
+        ap.error(f"-n must be 1 or more (got {args.n})")
     cfg = load_controller(args.config)
     law = build_paper_law(cfg)
     ref = make_core("ref32", law)

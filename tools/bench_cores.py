@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
     ap.add_argument("--flags", action="store_true", help="time the C step built with other host compiler flags")
     args = ap.parse_args(argv)
+    if args.rounds < 1 or not args.seconds > 0:
+        ap.error(f"--rounds must be 1 or more and --seconds above 0 (got {args.rounds}, {args.seconds})")
     if args.flags:
         return flag_sweep(load_controller(args.config), args.rounds, args.seconds)
     if args.ablate:

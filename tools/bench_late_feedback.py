@@ -31,6 +31,8 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--duration", type=float, default=20.0, help="bench seconds per run")
     a = ap.parse_args()
+    if a.pairs < 1:
+        ap.error(f"--pairs must be 1 or more (got {a.pairs})")
     totals: dict[float, list[int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.pairs):

@@ -90,6 +90,8 @@ def main(argv=None) -> int:
     ap.add_argument("-n", type=int, default=2_000_000, help="samples per function")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
+    if a.n < 1:
+        ap.error(f"-n must be 1 or more (got {a.n})")
     rng = np.random.default_rng(a.seed)
     print(f"{'function':8s} {'max ULP':>9s} {'ULP|r|>1e-3':>11s} {'max abs err':>12s}"
           f"  domain (n={a.n})")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Long fuzz runs of the firmware parsers (vision, Modbus, CAN) under ASan + UBSan.
 
-    python tools/fuzz_firmware.py [--streams 20000000] [--seeds 1 2 3] [--jobs 2]
+    python tools/fuzz_firmware.py [--streams 20000000] [--seeds 1 2 3]
 
 Builds firmware/host/fw_fuzz.c with the parsers (make -C firmware fuzz does one run) and
 runs one process per seed; prints the counts of every run and exits 1 on any violation or
@@ -25,6 +25,8 @@ def main() -> int:
     ap.add_argument("--streams", type=int, default=20_000_000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     args = ap.parse_args()
+    if not 1 <= args.streams < 2**32 or any(s < 0 for s in args.seeds):
+        ap.error(f"--streams must be 1 .. 2**32 - 1 and seeds 0 or more (got {args.streams}, {args.seeds})")
     with tempfile.TemporaryDirectory() as tmp:
         exe = pathlib.Path(tmp) / "fw_fuzz"
         subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Werror", "-O1", "-g",

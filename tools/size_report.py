@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import re
 import shutil
 import subprocess
 import sys
@@ -69,7 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--levels", nargs="+", default=["O2", "Os"], help="optimisation levels, without the dash")
     args = ap.parse_args(argv)
     opts = ["-" + lv.lstrip("-") for lv in args.levels]
+    bad = [lv for lv in args.levels if not re.fullmatch(r"-?(O[0-3sgz]?|Ofast)", lv)]
+    if bad:
+        ap.error(f"--levels: {', '.join(bad)} is not a gcc optimisation level (O0-O3, Os, Og, Oz, Ofast)")
     if args.dir:
+        if not pathlib.Path(args.dir).is_dir():
+            ap.error(f"--dir {args.dir}: no such folder (lce-codegen --out DIR writes one)")
         return report(pathlib.Path(args.dir), opts)
     from lce_ctrl.codegen import generate, write_files
     from lce_ctrl.config import load_controller

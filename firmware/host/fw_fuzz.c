@@ -375,9 +375,23 @@ uint32_t fw_fuzz_run(uint32_t seed, uint32_t n_streams, uint32_t *counts)
 int main(int argc, char **argv)
 {
     uint32_t counts[N_COUNTS];
-    uint32_t n = argc > 1 ? (uint32_t)strtoul(argv[1], NULL, 10) : 1000000uL;
-    uint32_t seed = argc > 2 ? (uint32_t)strtoul(argv[2], NULL, 10) : 1uL;
-    uint32_t bad = fw_fuzz_run(seed, n, counts);
+    uint32_t n = 1000000uL, seed = 1uL, bad;
+    int k;
+    for (k = 1; k < argc && k < 3; ++k) {
+        char *end = NULL;
+        unsigned long v = strtoul(argv[k], &end, 10);
+        if (argv[k][0] < '0' || argv[k][0] > '9' || end == argv[k] || *end != '\0' || v > 0xFFFFFFFFuL) {
+            fprintf(stderr, "fw_fuzz: argument %d '%s': expected a whole number 0 .. 4294967295 (streams, seed)\n",
+                    k, argv[k]);
+            return 2;
+        }
+        if (k == 1) {
+            n = (uint32_t)v;
+        } else {
+            seed = (uint32_t)v;
+        }
+    }
+    bad = fw_fuzz_run(seed, n, counts);
     printf("{\"streams\": %lu, \"octets\": %lu, \"vision_accepted\": %lu, \"vision_violations\": %lu, "
            "\"modbus_frames\": %lu, \"modbus_accepted\": %lu, \"modbus_violations\": %lu, \"can_frames\": %lu, "
            "\"can_accepted\": %lu, \"can_violations\": %lu, \"resync_sent\": %lu, \"resync_lost\": %lu, \"resync_shadowed\": %lu}\n",

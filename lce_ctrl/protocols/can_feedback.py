@@ -28,7 +28,7 @@ future drive-chain heartbeat.
 Why these scales: int32 * 1e-6 rad gives 1 urad resolution (far below any encoder a
 plant emulates, so the wire never limits accuracy) over +-2147 rad (multi-turn);
 for |theta| <= 2*pi the raw value is below 2**24, so the C side's ``(float)raw`` is
-exact.  int16 * 1e-3 rad/s covers +-32.767 rad/s at 1 mrad/s.
+exact.  int16 * 1e-3 rad/s covers -32.768..32.767 rad/s at 1 mrad/s.
 
 Status byte 6 equals :class:`DriveStatus` as an integer (bit 0 enabled, bit 1 fault,
 bit 2 limit), which makes the C decoder a mask.
@@ -211,18 +211,19 @@ def encode_joint_state(
 
     Raises:
         EncodeError: joint index outside 0..7, non-finite value, value outside the
-            signal range (+-2147.48 rad, +-32.767 rad/s), or unknown status bits.
+            signal range (-2147.483648..2147.483647 rad, -32.768..32.767 rad/s: the
+            int32 / int16 raw ranges), or unknown status bits.
     """
     frame_id = arbitration_id(joint)
-    for name, value, limit in (
-        ("position", position, 2147.483647),
-        ("velocity", velocity, 32.767),
+    for name, value, lo, hi in (
+        ("position", position, -2147.483648, 2147.483647),
+        ("velocity", velocity, -32.768, 32.767),
     ):
         if not math.isfinite(value):
             raise EncodeError(f"joint {joint}: {name} is {value!r}, expected a finite number")
-        if abs(value) > limit:
+        if not lo <= value <= hi:
             raise EncodeError(
-                f"joint {joint}: {name} {value!r} outside the wire range +-{limit}"
+                f"joint {joint}: {name} {value!r} outside the wire range {lo}..{hi}"
             )
     status_i = int(status)
     if status_i & ~int(DriveStatus.ENABLED | DriveStatus.FAULT | DriveStatus.LIMIT):

@@ -1,0 +1,28 @@
+"""The tools/ scripts refuse arguments that would crash or run for ever, with argparse's one-line error."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["bench_cores.py", "--rounds", "0"], "--rounds"),
+    (["bench_cores.py", "--seconds", "0"], "--seconds"),
+    (["fmath_accuracy.py", "-n", "0"], "-n"),
+    (["accuracy_report.py", "-n", "-3"], "-n"),
+    (["size_report.py", "--levels", "Oz3"], "--levels"),
+    (["size_report.py", "--dir", "no/such/folder"], "--dir"),
+    (["fuzz_firmware.py", "--streams", "-5"], "--streams"),
+    (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
+])
+def test_bad_arguments_are_one_line(args, needle):
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,
+                       cwd=ROOT, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert needle in r.stderr and "Traceback" not in r.stderr
