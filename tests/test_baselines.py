@@ -114,7 +114,7 @@ def test_classical_pid_positional_form(base):
 def test_sliding_mode_with_boundary_layer(base):
     lam, k, phi = np.array([1.0, 2.0, 1.5]), np.array([100.0, 50.0, 0.5]), np.array([200.0, 10.0, 1.0])
     p = SlidingModePlanner(lam, k, phi)
-    sat = np.clip(E / phi, -1, 1)                                          # x inside the layer, y and phi outside
+    sat = np.clip(E / phi, -1, 1)                                          # x and phi inside the layer, y outside
     assert np.allclose(plan(base, p)["dx"], (OBJ_VEL + lam * E + k * sat) * 0.02)
     assert sat[0] == -0.6 and sat[1] == 1.0
 

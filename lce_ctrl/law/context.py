@@ -40,7 +40,7 @@ def norm2(v: ca.SX) -> ca.SX:
 
 
 def safe_unit(v: ca.SX, tiny: float = 1e-9) -> ca.SX:
-    """v / |v|, or a zero vector when |v| is below ``tiny`` (no division by zero)."""
+    """v / max(|v|, tiny): the unit vector, or a vector shorter than 1 when |v| < tiny (zero only for v = 0)."""
     n = norm2(v)
     return v / ca.fmax(n, tiny)
 

@@ -20,7 +20,8 @@ EE module (``APFEndEffectorAvoider``):
     dX = dX_plan + sum_j dx_rep,j(x_EE)                      (every obstacle in range)
 
 Arm module (``APFArmAvoider``), on the nearest critical point c_j of each obstacle
-(eq 35's 5 points per link; the EE is the last one), through the null space:
+(section III-C's 5 points per link, nearest by eq 35's d_alpha; the EE is the
+last one), through the null space:
     z = sum_j k_j J_oj* dx_rep,j(c_j),   k_j = K_j * gain_scale * valid_j   (as the LCE arm module)
 
 Default tuning (``DEFAULTS``): rho0 = 100 mm; eta such that the repulsive step

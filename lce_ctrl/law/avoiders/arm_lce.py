@@ -1,8 +1,8 @@
 r"""LCE arm avoidance in the null space, eq (25)-(35).
 
 For each obstacle j, the nearest critical point (argmin over the 5 points per
-link, eq 35; a branch-free selection) is pushed away from it. Our reading of
-the loose eq (29)-(33):
+link of section III-C, by the distance d_alpha of eq 35; a branch-free
+selection) is pushed away from it. Our reading of the loose eq (29)-(33):
 
 - the critical point's velocity "without considering obstacle avoidance" is
   the motion the primary task gives it this step, v_task = J_oj J* dX;

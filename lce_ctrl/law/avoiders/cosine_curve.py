@@ -1,7 +1,8 @@
 r"""Cosine-curve null-space arm avoidance (baseline; the model of the paper's [20]).
 
-For each obstacle j, the nearest critical point c_j (5 per link, eq 35; the EE
-is the last one) at surface distance d (centre distance minus radius) is
+For each obstacle j, the nearest critical point c_j (5 per link, section
+III-C, by the distance of eq 35; the EE is the last one) at surface distance
+d (centre distance minus radius) is
 pushed straight away from the obstacle with a speed shaped by the piecewise
 cosine gain
 
@@ -20,8 +21,8 @@ avoidance starts, d_min where it reaches its maximum.
 Default tuning (``DEFAULTS``), chosen to match the LCE arm module's
 parameters so fig10 compares like with like: [d_min, d_max] = [80, 100] mm is
 where LCE's theta(d) (theta2 = 0.2, d_beta = 90) goes from 0.018 to 0.982;
-v_push = 2 mm per step is LCE's push at contact for its 1 mm approach floor
-(2 |a|, |a| >= 1 mm).
+v_push = 2 mm per step is a fixed push speed (LCE's push at contact is 2 |a|,
+i.e. 2 mm for an approach of 1 mm per step; LCE has no push floor by default).
 """
 
 from __future__ import annotations

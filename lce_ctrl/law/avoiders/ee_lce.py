@@ -16,7 +16,8 @@ T_obj, i.e. along T_obs x (T_obs x T_obj), signed toward the object. In the
 plane, u_c = sgn(c) perp(T_obs / |T_obs|) with c = (T_obs x T_obj)_z.
 
 Degenerate case (Remark 3, eq 23a-e): when |c| <= tol |T_obs| |T_obj| (object
-and obstacle in nearly the same direction; tol = ``degenerate_tolerance``,
+and obstacle in nearly the same or opposite directions from the EE,
+|sin angle(T_obs, T_obj)| <= tol; tol = ``degenerate_tolerance``,
 default 0.1, i.e. within about 6 degrees, where the object gives no clear side)
 c is replaced by the previous step's effective side (23-d). If there is none
 (first step), we take the side that passes between the obstacle and the arm's

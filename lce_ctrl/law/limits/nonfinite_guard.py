@@ -6,7 +6,9 @@ at most 3.4e8 each, so the sum cannot overflow. One comparison |s| <= FLT_MAX
 then decides (false for inf, and for NaN, since every comparison with NaN is
 false). That costs a multiply and an add per value instead of an abs, a
 compare and a select. "Finite" is in the core's own precision: 1e39 is inf
-in the float32 cores (and held) but finite for the double casadi64 core. The
+in the float32 cores (and held) but finite for the double casadi64 core
+(where "finite" means |x| <= FLT_MAX / 1e-30, about 3.4e68: larger values
+are held there too). The
 guard selects with ``if_else``, which exports as a select (never 0 * NaN), so
 no NaN ever reaches an output.
 """

@@ -1,6 +1,6 @@
 r"""Fixed-proportion planner (baseline), eq (2) and (4).
 
-    dX(p) = dX_obj(p) + mu (X_obj - X)                              eq (4), mu = K_p dT (eq 2)
+    dX(p) = dX_obj(p) + mu (X_obj - X)                              eq (4), mu = K_p dT (defined with eq 4; K_p is eq (2)'s gain)
 
 mu = diag(mu_x, mu_y, mu_phi) is a fixed gain per pose axis (1 / step);
 dX_obj = Xdot_obj dT is the object's own motion (feedforward, on when the

@@ -16,7 +16,8 @@ outside the layer), has two gains per axis for one equation; we split it in
 halves, lambda_j dT = 0.5 dX0_j / e0_j and k_j dT = 0.5 |dX0_j|, and put the
 layer at Phi_j = 4 k_j dT (in-layer switching gain k dT / Phi = 0.25 per step,
 well inside the stable range) (``first_step_tuning``). The first step then
-equals the paper's exactly.
+equals the paper's exactly when sgn(dX0_j) = sgn(e0_j) on every axis (true
+for fig8); otherwise no k >= 0 can, and ``lce_ctrl.law.tuning`` refuses it.
 """
 
 from __future__ import annotations
