@@ -11,6 +11,8 @@ form is kept for a spatial chain and tested to agree with it.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
 
@@ -19,6 +21,12 @@ def planar_attitude_error(u_ee: ca.SX, u_target: ca.SX) -> ca.SX:
     cross = u_ee[0] * u_target[1] - u_ee[1] * u_target[0]
     dot = u_ee[0] * u_target[0] + u_ee[1] * u_target[1]
     return ca.atan2(cross, dot)
+
+
+def wrap_pi(a: ca.SX) -> ca.SX:
+    """``a`` in [-2 pi, 2 pi] wrapped to [-pi, pi] by one 2 pi step (two selects, no atan2)."""
+    two_pi = 2 * math.pi
+    return a - ca.if_else(a > math.pi, two_pi, 0) + ca.if_else(a < -math.pi, two_pi, 0)
 
 
 def rotation_attitude_error(r_ee: ca.SX, r_target: ca.SX) -> ca.SX:

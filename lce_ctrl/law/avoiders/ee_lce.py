@@ -64,9 +64,17 @@ randomized suite this turned most "obstacle inside the arm" collisions into
 successes (docs/results.md); fig8-fig12 are unchanged by it.
 
 Attitude during avoidance (eq 24): the target frame's x axis is u_c (the EE
-faces its direction of motion). To avoid chatter at the switch the error is
-a blend by f, e_att = f e(u_obj) + (1 - f) e(u_c), which equals eq (24)'s
-"no avoiding" case for f = 1 and its "avoiding" case for f = 0.
+faces its direction of motion). To avoid chatter at the switch the target is
+a blend by f: the direction that turns from u_obj toward u_c by (1 - f) of
+the short arc between them,
+
+    e_att = wrap(e(u_obj) + (1 - f) e(u_obj -> u_c)),   wrap to [-pi, pi],
+
+which equals eq (24)'s "no avoiding" case for f = 1 and its "avoiding" case
+for f = 0. (Blending the two wrapped errors, f e(u_obj) + (1 - f) e(u_c),
+jumped by up to 2 pi (1 - f) when e(u_obj) or e(u_c) alone crossed +-pi,
+even with the blended target next to the EE's attitude.) It costs what the
+old blend did: one atan2 for e(u_obj -> u_c) instead of one for e(u_c).
 """
 
 from __future__ import annotations
@@ -75,7 +83,7 @@ import math
 
 import casadi as ca
 
-from ...model.attitude import planar_attitude_error
+from ...model.attitude import planar_attitude_error, wrap_pi
 from ...model.chain import perp
 from ..context import FAR_MM, StepContext, norm2, safe_unit
 from ..layout import Layout
@@ -187,8 +195,8 @@ class LCEEndEffectorAvoider:
         u_obs = safe_unit(t_obs)
         u_c = side * perp(u_obs)  # eq (23): perpendicular to T_obs, toward the object
         e_obj = planar_attitude_error(ctx.u_ee, ctx.u_obj)
-        e_c = planar_attitude_error(ctx.u_ee, u_c)
-        e_att = f * e_obj + (1 - f) * e_c  # eq (24), blended by f
+        e_turn = planar_attitude_error(ctx.u_obj, u_c)    # the short arc from u_obj to u_c
+        e_att = wrap_pi(e_obj + (1 - f) * e_turn)         # eq (24), blended by f on the circle
         ctx.set_state("ee_cross_prev", side)
         ctx.set_state("ee_rng", r)
         ctx.scratch.update(ee_f=f, ee_uc=u_c, ee_uobs=u_obs, ee_obs_vel=obs_vel)
