@@ -393,3 +393,14 @@ def test_bench_run_with_the_c_core_without_gcc_exits_2(monkeypatch, capsys, tmp_
     assert bench_main(["run", "fig8", "--core", "c", "--quiet", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "gcc" in err
+
+
+def test_a_missing_lce_cc_compiler_is_named(monkeypatch):
+    from lce_ctrl.core.cbuild import CoreBuildError, find_compiler
+
+    monkeypatch.setenv("LCE_CC", "/no/such/cc")
+    with pytest.raises(CoreBuildError, match=r"LCE_CC='/no/such/cc': no such compiler.*unset LCE_CC"):
+        find_compiler()
+    monkeypatch.setenv("LCE_CC", "gcc")
+    if shutil.which("gcc"):
+        assert find_compiler() == "gcc"

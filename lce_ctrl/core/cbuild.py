@@ -4,6 +4,7 @@ The library lands in ``$LCE_CACHE/cores/<hash>/liblce_core.so`` (default cache
 ``~/.cache/lce-ctrl``), where ``<hash>`` covers the sources, the flags and the
 compiler's version: the same sources are compiled once. Warnings are errors
 (the strict flags of SPEC 5/6), so a library in the cache is warning-free.
+The compiler is ``$LCE_CC`` if set (a command name or path), else ``gcc``.
 """
 
 from __future__ import annotations
@@ -42,8 +43,14 @@ def cache_root() -> Path:
 
 
 def find_compiler() -> str:
-    cc = os.environ.get("LCE_CC") or shutil.which("gcc")
-    if not cc or not shutil.which(cc):
+    env = os.environ.get("LCE_CC")
+    if env:
+        if not shutil.which(env):
+            raise CoreBuildError(f"LCE_CC={env!r}: no such compiler (a command on PATH or the path of an "
+                                 "executable; unset LCE_CC to use gcc, or use --core ref32)")
+        return env
+    cc = shutil.which("gcc")
+    if not cc:
         raise CoreBuildError("the 'c' core needs gcc to compile the generated C (none found on PATH; "
                              "install gcc, e.g. `apt-get install gcc`, or use --core ref32)")
     return cc
