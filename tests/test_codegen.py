@@ -404,3 +404,18 @@ def test_a_missing_lce_cc_compiler_is_named(monkeypatch):
     monkeypatch.setenv("LCE_CC", "gcc")
     if shutil.which("gcc"):
         assert find_compiler() == "gcc"
+
+
+@pytest.mark.parametrize("text, needle", [("{}", "generator None"), ("[]", "a JSON list"),
+                                          ('{"generator": "lce-codegen", "config_digest": "x"}', "sizes"),
+                                          ('{"generator": "lce-codegen", "sizes": {"inputs": 1, "state": 1, '
+                                           '"outputs": 1, "work": 1}, "config_digest": "x"}', "files")])
+def test_core_from_folder_with_a_malformed_manifest_is_one_error(law, tmp_path, text, needle):
+    from lce_ctrl.core.ctypes_core import CCore, CoreMismatchError
+
+    folder = tmp_path / "gen"
+    shutil.copytree(FIRMWARE, folder)
+    (folder / "lce_core_manifest.json").write_text(text)
+    with pytest.raises(CoreMismatchError, match=r"lce_core_manifest\.json: not an lce-codegen manifest") as exc:
+        CCore.from_folder(law, folder)
+    assert needle in str(exc.value) and "regenerate" in str(exc.value)

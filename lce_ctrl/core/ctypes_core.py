@@ -125,6 +125,27 @@ def load_library(lib_path: Path, manifest: dict) -> ctypes.CDLL:
     return lib
 
 
+def check_manifest(manifest, where: str = "the manifest") -> None:
+    """CoreMismatchError unless ``manifest`` has what a core is checked against (an lce-codegen manifest)."""
+    from ..codegen.manifest import GENERATOR
+
+    problem = None
+    if not isinstance(manifest, dict):
+        problem = f"a JSON {type(manifest).__name__}, not an object"
+    elif manifest.get("generator") != GENERATOR:
+        problem = f"generator {manifest.get('generator')!r}, not {GENERATOR!r}"
+    elif not isinstance(manifest.get("sizes"), dict) or not all(
+            type(manifest["sizes"].get(k)) is int for k in ("inputs", "state", "outputs", "work")):
+        problem = "no integer sizes.inputs / state / outputs / work"
+    elif not isinstance(manifest.get("config_digest"), str):
+        problem = "no config_digest"
+    elif not isinstance(manifest.get("files"), dict):
+        problem = "no files table"
+    if problem is not None:
+        raise CoreMismatchError(f"{where}: not an lce-codegen manifest ({problem}): "
+                                "regenerate the folder with lce-codegen")
+
+
 def check_sources(sources: dict[str, str], manifest: dict, where: str = "the sources") -> None:
     """CoreMismatchError unless every file the manifest lists is in ``sources`` with its sha256."""
     listed = manifest.get("files", {})
@@ -156,6 +177,7 @@ class CCore:
 
             gen = generate(law)
             sources, manifest = gen.sources, gen.manifest
+        check_manifest(manifest)
         self.manifest = manifest
         self.n_in, self.n_state = manifest["sizes"]["inputs"], manifest["sizes"]["state"]
         self.n_out = manifest["sizes"]["outputs"]
@@ -190,6 +212,7 @@ class CCore:
             sources = {p.name: p.read_text() for p in sorted(folder.iterdir()) if p.suffix in (".c", ".h")}
         except (OSError, ValueError) as exc:
             raise CoreBuildError(f"{folder}: cannot read the generated core: {exc}") from exc
+        check_manifest(manifest, str(folder / MANIFEST))
         return cls(law, sources, manifest)
 
     def _vec(self, a: np.ndarray, n: int, what: str) -> np.ndarray:
