@@ -419,3 +419,12 @@ def test_core_from_folder_with_a_malformed_manifest_is_one_error(law, tmp_path, 
     with pytest.raises(CoreMismatchError, match=r"lce_core_manifest\.json: not an lce-codegen manifest") as exc:
         CCore.from_folder(law, folder)
     assert needle in str(exc.value) and "regenerate" in str(exc.value)
+
+
+def test_cli_binary_config_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "robot.toml"
+    bad.write_bytes(b"[robot]\nname = \"\xff\xfe\"\n")
+    assert codegen_main(["--config", str(bad), "--out", str(tmp_path / "g")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "robot.toml" in err and "UTF-8" in err
+    assert not (tmp_path / "g").exists()
