@@ -20,6 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
     (["size_report.py", "--dir", "no/such/folder"], "--dir"),
     (["fuzz_firmware.py", "--streams", "-5"], "--streams"),
     (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
+    (["size_report.py", "--dir", "tools"], "lce_core.c"),
+    (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
+    (["bench_cores.py", "--config", "no/such/robot.toml"], "--config"),
+    (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),
+    (["accuracy_report.py", "-n", "1", "--out", "no/such/folder/accuracy.md"], "--out"),
+    (["accuracy_report.py", "-n", "1", "--out", "tools"], "--out"),
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,

@@ -27,7 +27,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lce_ctrl.config import load_controller, load_scenario  # noqa: E402
+from lce_ctrl.config import ConfigError, load_controller, load_scenario  # noqa: E402
 from lce_ctrl.core import make_core  # noqa: E402
 from lce_ctrl.law.default import build_paper_law  # noqa: E402
 from lce_ctrl.reference.cases import random_batch  # noqa: E402
@@ -86,7 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error(f"-n must be 1 or more (got {args.n})")
-    cfg = load_controller(args.config)
+    out = pathlib.Path(args.out)
+    if out.is_dir() or not out.parent.is_dir():  # checked now: the report takes a while
+        ap.error(f"--out {args.out}: " + ("is a folder; give a file name" if out.is_dir()
+                                          else "its folder does not exist"))
+    try:
+        cfg = load_controller(args.config)
+    except ConfigError as exc:
+        ap.error(f"--config: {exc}")
     law = build_paper_law(cfg)
     ref = make_core("ref32", law)
     fl = law.outputs.slice("fault_flags")
@@ -154,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
                f"final position error: float32 {m32.get('final_position_error_mm'):.4g} mm, "
                f"float64 {m64.get('final_position_error_mm'):.4g} mm.", ""]
     text = "\n".join(md) + "\n"
-    pathlib.Path(args.out).write_text(text)
+    out.write_text(text)
     print(text)
     return 0
 

@@ -40,7 +40,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from lce_ctrl.config import load_controller  # noqa: E402
+from lce_ctrl.config import ConfigError, load_controller  # noqa: E402
 from lce_ctrl.core import make_core  # noqa: E402
 from lce_ctrl.law.default import build_paper_law, paper_modules  # noqa: E402
 from lce_ctrl.law.limits.clearance_scale import ClearanceScale  # noqa: E402
@@ -91,11 +91,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.rounds < 1 or not args.seconds > 0:
         ap.error(f"--rounds must be 1 or more and --seconds above 0 (got {args.rounds}, {args.seconds})")
+    try:
+        cfg = load_controller(args.config)
+    except ConfigError as exc:
+        ap.error(f"--config: {exc}")
     if args.flags:
-        return flag_sweep(load_controller(args.config), args.rounds, args.seconds)
+        return flag_sweep(cfg, args.rounds, args.seconds)
     if args.ablate:
-        return ablate(load_controller(args.config), args.rounds, args.seconds)
-    law = build_paper_law(load_controller(args.config))
+        return ablate(cfg, args.rounds, args.seconds)
+    law = build_paper_law(cfg)
     u, x = sample(law)
     c, r = make_core("c", law), make_core("ref32", law)
     f = law.function

@@ -24,7 +24,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.codegen import cost  # noqa: E402
 from lce_ctrl.codegen.program import Program  # noqa: E402
-from lce_ctrl.config import load_controller  # noqa: E402
+from lce_ctrl.config import ConfigError, load_controller  # noqa: E402
 from lce_ctrl.law.default import build_paper_law  # noqa: E402
 
 
@@ -86,7 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=None)
     args = ap.parse_args(argv)
-    cfg = load_controller(args.config)
+    try:
+        cfg = load_controller(args.config)
+    except ConfigError as exc:
+        ap.error(f"--config: {exc}")
     law = build_paper_law(cfg)
     prog = Program.from_function(law.function)
     est = cost.estimate(prog)
