@@ -4,9 +4,10 @@
     python tools/size_report.py [--dir firmware/generated] [--levels O2 Os O1]
 
 Compiles lce_core.c and lce_math.c with arm-none-eabi-gcc
-(-mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -std=c99 -ffp-contract=off)
+(-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -std=c99 -ffp-contract=off)
 at each optimisation level and prints text / data / bss per object
-(arm-none-eabi-size) and the stack frame of every function (-fstack-usage).
+(arm-none-eabi-size), their total, and the largest stack frames (-fstack-usage);
+then what lce_core_selftest.c adds (outside the total), when the folder has it.
 Without a folder it generates the default config's core in a temporary one.
 """
 
@@ -26,9 +27,16 @@ FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", 
          "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion", "-ffp-contract=off",
          "-fstack-usage"]
 SOURCES = ("lce_core.c", "lce_math.c")
+#: reported after the total: the start-up self-test is optional in a firmware image
+SELFTEST = "lce_core_selftest.c"
 
 
 def report(folder: pathlib.Path, opts: list[str]) -> int:
+    missing = [n for n in (*SOURCES, "lce_core.h", "lce_math.h") if not (folder / n).is_file()]
+    if missing:
+        print(f"size_report: {folder}: no {', '.join(missing)} (not an lce-codegen output folder; "
+              "lce-codegen --out DIR writes one)", file=sys.stderr)
+        return 2
     cc, size = shutil.which("arm-none-eabi-gcc"), shutil.which("arm-none-eabi-size")
     if not cc or not size:
         print("size_report: arm-none-eabi-gcc / arm-none-eabi-size not found "
@@ -39,22 +47,33 @@ def report(folder: pathlib.Path, opts: list[str]) -> int:
         for p in folder.iterdir():
             if p.suffix in (".c", ".h"):
                 shutil.copy(p, t / p.name)
+        extra = (SELFTEST,) if (t / SELFTEST).is_file() else ()
         for opt in opts:
             objs = []
-            for src in SOURCES:
+            for src in (*SOURCES, *extra):
                 obj = src[:-2] + ".o"
-                subprocess.run([cc, *FLAGS, opt, "-c", src, "-o", obj], cwd=t, check=True)
+                r = subprocess.run([cc, *FLAGS, opt, "-c", src, "-o", obj], cwd=t, capture_output=True, text=True)
+                if r.returncode != 0:
+                    first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:200])
+                    print(f"size_report: {folder / src} does not compile with {opt}: {first.strip()}", file=sys.stderr)
+                    return 2
                 objs.append(obj)
             out = subprocess.run([size, *objs], cwd=t, check=True, capture_output=True, text=True).stdout
             rows = [line.split() for line in out.strip().splitlines()[1:]]
-            tot = [sum(int(r[i]) for r in rows) for i in range(3)]
+            core = [r for r in rows if r[5] != SELFTEST[:-2] + ".o"]
+            tot = [sum(int(r[i]) for r in core) for i in range(3)]
             print(f"Cortex-M4F {opt}:")
-            print(f"  {'object':14s} {'text':>8s} {'data':>6s} {'bss':>6s}")
+            print(f"  {'object':20s} {'text':>8s} {'data':>6s} {'bss':>6s}")
+            for r in core:
+                print(f"  {r[5]:20s} {int(r[0]):8d} {int(r[1]):6d} {int(r[2]):6d}")
+            print(f"  {'total':20s} {tot[0]:8d} {tot[1]:6d} {tot[2]:6d}")
             for r in rows:
-                print(f"  {r[5]:14s} {int(r[0]):8d} {int(r[1]):6d} {int(r[2]):6d}")
-            print(f"  {'total':14s} {tot[0]:8d} {tot[1]:6d} {tot[2]:6d}")
+                if r not in core:
+                    print(f"  {'+ ' + r[5]:20s} {int(r[0]):8d} {int(r[1]):6d} {int(r[2]):6d}  (the start-up self-test)")
             frames = []
             for su in sorted(t.glob("*.su")):
+                if su.name.startswith(SELFTEST[:-2]):
+                    continue
                 for line in su.read_text().splitlines():
                     loc, n, kind = line.rsplit("\t", 2)
                     frames.append((int(n), loc.split(":")[-1], kind))
