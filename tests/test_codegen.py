@@ -428,3 +428,18 @@ def test_cli_binary_config_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "robot.toml" in err and "UTF-8" in err
     assert not (tmp_path / "g").exists()
+
+
+def test_a_10_ms_config_is_budgeted_against_its_own_period(tmp_path, capsys):
+    src = (ROOT / "lce_ctrl" / "data" / "planar7.toml").read_text()
+    assert "dt_s = 0.02 " in src
+    cfg10 = tmp_path / "dt10.toml"
+    cfg10.write_text(src.replace("dt_s = 0.02 ", "dt_s = 0.01 "))
+    assert codegen_main(["--config", str(cfg10), "--out", str(tmp_path / "g")]) == 0
+    cap = capsys.readouterr()
+    m = json.loads((tmp_path / "g" / "lce_core_manifest.json").read_text())
+    assert m["robot"]["dt_s"] == m["cycles"]["period_s"] == 0.01
+    assert m["cycles"]["fraction_of_period"] == round(m["cycles"]["cycles_per_step"] / 1_500_000, 5)
+    assert "one 10 ms step" in (tmp_path / "g" / "lce_core.h").read_text()
+    # 2% of 10 ms is 30,000 cycles: the default law's ~57,000 is over it
+    assert "of 30,000 cycles" in cap.out and "control.dt_s (0.01 s here)" in cap.err

@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     est = cost.estimate(prog)
     total = est["cycles_per_step"]
     print(f"{len(prog.instrs)} instructions, {total} estimated C28x cycles per step "
-          f"({total / 3e6 * 100:.2f} % of 20 ms at 150 MHz)")
+          f"({est['fraction_of_period'] * 100:.2f} % of {cfg.dt_s * 1000:g} ms at 150 MHz)")
     print("\nby operation (count x cycles each):")
     for op, v in list(est["by_op"].items())[:12]:
         print(f"  {op:14s} {v['count']:6d} x {v['cycles_each']:4d} = {v['cycles']:7d}  ({v['cycles'] / total * 100:4.1f} %)")

@@ -9,7 +9,8 @@ A bad config, a law that cannot be exported or an output folder holding files
 that lce-codegen did not write prints one line and exits with status 2.
 
 The summary line gives the step's estimated C28x cycles and static memory
-against the target's budgets (60,000 cycles, 8 KB; ``codegen/budget.py``). A
+against the target's budgets (2% of the control period: 60,000 cycles at 20 ms;
+8 KB; ``codegen/budget.py``). A
 step over budget is still written, with a warning; ``--fail-over-budget`` makes
 it an error (status 2, nothing written), for scripts and CI.
 """

@@ -1,7 +1,8 @@
 """The target's budgets for one generated step, checked against its manifest.
 
 The TMS320F28335 runs the step in a 20 ms period at 150 MHz (3,000,000 cycles).
-The control step may take 2% of it, 60,000 cycles by the manifest's estimate,
+The control step may take 2% of it, 60,000 cycles by the manifest's estimate
+(2% of the config's period: a 10 ms ``dt_s`` leaves 30,000),
 and its static work vector and state together at most 8 KB of the 68 KB SARAM
 (issue 3, SPEC section 5). The estimate grows with obstacle slots and critical
 points (about 1,600 instructions per obstacle slot for the paper's arm), so a
@@ -13,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: the share of the control period the step may take
+PERIOD_SHARE = 0.02
 #: 2% of the 3,000,000 cycles of a 20 ms period at 150 MHz
 CYCLE_BUDGET = 60_000
 #: static work vector + state (the step's own memory), bytes
@@ -37,10 +40,17 @@ class BudgetItem:
         return f"{self.name} {self.value:,} of {self.limit:,} {self.unit} ({share:.1f}%)"
 
 
+def cycle_budget(manifest: dict) -> int:
+    """2% of the manifest's control period in C28x cycles (60,000 for 20 ms at 150 MHz)."""
+    cyc = manifest["cycles"]
+    return int(round(PERIOD_SHARE * cyc["cpu_hz"] * cyc["period_s"]))
+
+
 def budget_items(manifest: dict) -> list[BudgetItem]:
     """The estimated C28x cycles and the static memory of the manifest's step, with their limits."""
     return [
-        BudgetItem("estimated C28x cycles per step", int(manifest["cycles"]["cycles_per_step"]), CYCLE_BUDGET, "cycles"),
+        BudgetItem("estimated C28x cycles per step", int(manifest["cycles"]["cycles_per_step"]),
+                   cycle_budget(manifest), "cycles"),
         BudgetItem("work + state", int(manifest["bytes"]["work_plus_state"]), MEMORY_BUDGET_BYTES, "bytes"),
     ]
 
@@ -53,5 +63,6 @@ def over_budget_message(manifest: dict) -> str | None:
     robot = manifest["robot"]
     return ("over the TMS320F28335 budget: " + "; ".join(item.describe() for item in over)
             + f". The step's cost grows with control.max_obstacles ({robot['obstacle_slots']} here) and the "
-            f"critical points ({robot['critical_points']} here: robot.critical_points_per_link per link); "
+            f"critical points ({robot['critical_points']} here: robot.critical_points_per_link per link), and the "
+            f"cycle budget is 2% of control.dt_s ({manifest['cycles']['period_s']:g} s here); "
             "reduce one of them, or check the cycle count on the target before flashing")

@@ -66,8 +66,15 @@ def instruction_cycles(op: str) -> int:
     return sum(n * PRIMITIVE_CYCLES[p] for p, n in instruction_primitives(op).items())
 
 
-def estimate(prog: Program) -> dict:
-    """Cycles per step: total, per op (most expensive first) with counts, per primitive."""
+#: the TMS320F28335's clock
+CPU_HZ = 150_000_000
+
+
+def estimate(prog: Program, period_s: float = 0.02) -> dict:
+    """Cycles per step: total, per op (most expensive first) with counts, per primitive.
+
+    ``period_s``: the control period (the config's ``dt_s``) the fraction is of.
+    """
     counts = prog.op_counts()
     by_op = {op: {"count": n, "cycles_each": instruction_cycles(op), "cycles": n * instruction_cycles(op)}
              for op, n in counts.items()}
@@ -86,9 +93,9 @@ def estimate(prog: Program) -> dict:
             alt -= counts[fn] * (math_function_cycles(fn) + PRIMITIVE_CYCLES["call"] - FASTRTS_CYCLES[fn])
     return {
         "cycles_per_step": total,
-        "cpu_hz": 150_000_000,
-        "period_s": 0.02,
-        "fraction_of_period": round(total / 3_000_000, 5),
+        "cpu_hz": CPU_HZ,
+        "period_s": period_s,
+        "fraction_of_period": round(total / (CPU_HZ * period_s), 5),
         "by_op": by_op,
         "by_primitive": by_prim,
         "cycles_per_step_with_fastrts_math": alt,

@@ -64,8 +64,8 @@ _PORT_OUT = {0: "out", 1: "state_next"}
 _PREFIX = {"inputs": "IN", "state": "STATE", "outputs": "OUT"}
 
 
-def emit_header(prog: Program, layouts: dict, digest: str) -> str:
-    """``lce_core.h``: sizes, per-field offsets and sizes, and the prototypes."""
+def emit_header(prog: Program, layouts: dict, digest: str, period_s: float = 0.02) -> str:
+    """``lce_core.h``: sizes, per-field offsets and sizes, and the prototypes (``period_s``: the config's dt_s)."""
     n_in, n_state = prog.in_sizes
     n_out, _ = prog.out_sizes
     lines = [
@@ -75,7 +75,7 @@ def emit_header(prog: Program, layouts: dict, digest: str) -> str:
         " *",
         " *   lce_core_init(state)                     zero the state (the first step",
         " *                                             initialises it from its inputs)",
-        " *   lce_core_step(in, state, out, state_next) one 20 ms step; fixed cost;",
+        f" *   lce_core_step(in, state, out, state_next) one {period_s * 1000:g} ms step; fixed cost;",
         " *                                             state_next may be state (in place)",
         " *",
         " * Arrays are float, laid out as the LCE_CORE_<IN|STATE|OUT>_<FIELD>_OFFSET",

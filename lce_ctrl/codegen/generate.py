@@ -56,7 +56,7 @@ def generate(law) -> Generated:
         if lay_size != size:
             raise CodegenError(f"law '{prog.name}': layout '{lname}' has {lay_size} elements, the function {size}")
     sources = {"lce_core.c": emit_source(prog, digest, ca.__version__),
-               "lce_core.h": emit_header(prog, layouts, digest)}
+               "lce_core.h": emit_header(prog, layouts, digest, law.cfg.dt_s)}
     sources.update(runtime_sources())
     sources.update(emit_selftest(law, prog))
     manifest = build_manifest(law, prog, sources)

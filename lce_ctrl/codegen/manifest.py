@@ -28,7 +28,7 @@ def build_manifest(law, prog: Program, sources: dict[str, str]) -> dict:
     n_out = prog.out_sizes[0]
     work_b = prog.n_work * FLOAT_BYTES
     state_b = n_state * FLOAT_BYTES
-    est = cost.estimate(prog)
+    est = cost.estimate(prog, law.cfg.dt_s)
     return {
         "generator": GENERATOR,
         "format": FORMAT,
