@@ -443,3 +443,40 @@ def test_a_10_ms_config_is_budgeted_against_its_own_period(tmp_path, capsys):
     assert "one 10 ms step" in (tmp_path / "g" / "lce_core.h").read_text()
     # 2% of 10 ms is 30,000 cycles: the default law's ~57,000 is over it
     assert "of 30,000 cycles" in cap.out and "control.dt_s (0.01 s here)" in cap.err
+
+
+def test_core_cache_is_keyed_by_the_compiler_target(tmp_path, monkeypatch):
+    """Two compilers with the same version line (a distribution's gcc on x86-64 and on arm64) but
+    different targets must not share a cached library."""
+    import os
+
+    from lce_ctrl.core.cbuild import build_library
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc not installed")
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    srcs = {"a.c": "int lce_probe_b(void);\nint lce_probe_b(void) { return 3; }\n"}
+    libs = []
+    for target in ("x86_64-linux-gnu", "aarch64-linux-gnu"):
+        cc = tmp_path / f"cc-{target}"
+        cc.write_text("#!/bin/sh\n"
+                      'if [ "$1" = "--version" ]; then echo "gcc (Debian 12.2.0-14) 12.2.0"; exit 0; fi\n'
+                      f'if [ "$1" = "-dumpmachine" ]; then echo {target}; exit 0; fi\n'
+                      f'exec {gcc} "$@"\n')
+        cc.chmod(0o755)
+        monkeypatch.setenv("LCE_CC", str(cc))
+        libs.append(build_library(srcs))
+    assert libs[0] != libs[1] and all(p.is_file() for p in libs)
+    assert os.path.commonpath(libs).endswith("cores")
+
+
+def test_an_unloadable_cached_library_says_how_to_rebuild_it(tmp_path):
+    from lce_ctrl.core.cbuild import CoreBuildError
+    from lce_ctrl.core.ctypes_core import load_library
+
+    lib = tmp_path / "cores" / "0123" / "liblce_core.so"
+    lib.parent.mkdir(parents=True)
+    lib.write_bytes(b"\x7fELF truncated")
+    with pytest.raises(CoreBuildError, match=r"cannot load the C core .*delete the folder .*0123 to have it rebuilt"):
+        load_library(lib, {})

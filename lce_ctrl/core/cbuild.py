@@ -1,8 +1,9 @@
 """Compiling generated C sources into a cached shared library for the host.
 
 The library lands in ``$LCE_CACHE/cores/<hash>/liblce_core.so`` (default cache
-``~/.cache/lce-ctrl``), where ``<hash>`` covers the sources, the flags and the
-compiler's version: the same sources are compiled once. Warnings are errors
+``~/.cache/lce-ctrl``), where ``<hash>`` covers the sources, the flags, the
+compiler's version and target and the machine's architecture: the same sources
+are compiled once per compiler and machine. Warnings are errors
 (the strict flags of SPEC 5/6), so a library in the cache is warning-free.
 The compiler is ``$LCE_CC`` if set (a command name or path), else ``gcc``.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -57,11 +59,20 @@ def find_compiler() -> str:
 
 
 def _compiler_id(cc: str) -> str:
+    """The compiler's version line and target (``-dumpmachine``), and this machine's architecture.
+
+    The version line alone is the same for a distribution's gcc on every architecture
+    ("gcc (Debian 12.2.0-14) 12.2.0"): a cache shared between an x86-64 and an arm64 host
+    (a network home) would hand one the other's library.
+    """
     try:
         r = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
+        t = subprocess.run([cc, "-dumpmachine"], capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise CoreBuildError(f"cannot run the C compiler {cc}: {exc}") from exc
-    return r.stdout.splitlines()[0] if r.stdout else cc
+    version = r.stdout.splitlines()[0] if r.stdout else cc
+    target = t.stdout.strip() if t.returncode == 0 else ""
+    return f"{version}\0{target}\0{platform.machine()}"
 
 
 def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
