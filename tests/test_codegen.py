@@ -480,3 +480,24 @@ def test_an_unloadable_cached_library_says_how_to_rebuild_it(tmp_path):
     lib.write_bytes(b"\x7fELF truncated")
     with pytest.raises(CoreBuildError, match=r"cannot load the C core .*delete the folder .*0123 to have it rebuilt"):
         load_library(lib, {})
+
+
+def test_core_cache_files_are_readable_by_other_users(tmp_path, monkeypatch):
+    """A cache built by one user (a CI image, a shared LCE_CACHE) must load for another:
+    dlopen needs read permission, and mkstemp's files are owner-only."""
+    import os
+    import stat
+
+    from lce_ctrl.core.cbuild import build_library
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("LCE_CC", raising=False)
+    old = os.umask(0o022)
+    try:
+        lib = build_library({"a.c": "int lce_probe_c(void);\nint lce_probe_c(void) { return 5; }\n"})
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(lib.stat().st_mode) == 0o755
+    assert stat.S_IMODE((lib.parent / "a.c").stat().st_mode) == 0o644

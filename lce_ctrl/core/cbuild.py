@@ -75,6 +75,18 @@ def _compiler_id(cc: str) -> str:
     return f"{version}\0{target}\0{platform.machine()}"
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it (``os.umask`` would, for every thread)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
+
+
 def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
                   units: tuple[str, ...] | None = None) -> Path:
     """Compile ``sources`` (file name -> text) into the cache; its path.
@@ -99,6 +111,9 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
         return lib
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        # mkstemp makes owner-only files (0600); a cache filled by one user (a CI image, a shared
+        # LCE_CACHE) must stay loadable by others, so the files get the modes the umask allows
+        umask = _umask()
         for name, text in sources.items():
             p = folder / name
             if not p.exists() or p.read_text() != text:
@@ -106,6 +121,7 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
                 fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=folder)
                 with os.fdopen(fd, "w", newline="\n") as f:
                     f.write(text)
+                os.chmod(tmp, 0o666 & ~umask)
                 os.replace(tmp, p)
         fd, tmp_lib = tempfile.mkstemp(prefix=".lib", suffix=".so", dir=folder)
         os.close(fd)
@@ -118,5 +134,9 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
         msg = (r.stderr or r.stdout).strip().splitlines()
         head = "\n".join(msg[:20])
         raise CoreBuildError(f"compiling the generated C failed ({' '.join(cmd[:1] + list(flags))}) in {folder}:\n{head}")
+    try:
+        os.chmod(tmp_lib, 0o777 & ~umask)  # the linker may keep the temporary's 0600 (+x)
+    except OSError:
+        pass
     os.replace(tmp_lib, lib)
     return lib
