@@ -501,3 +501,11 @@ def test_core_cache_files_are_readable_by_other_users(tmp_path, monkeypatch):
         os.umask(old)
     assert stat.S_IMODE(lib.stat().st_mode) == 0o755
     assert stat.S_IMODE((lib.parent / "a.c").stat().st_mode) == 0o644
+
+
+def test_the_cycle_budget_of_a_tiny_period_is_not_a_crash(gen):
+    m = json.loads(json.dumps(gen.manifest))
+    m["cycles"]["period_s"] = 1e-9  # dt_s only has to be > 0
+    items = {i.name: i for i in budget_items(m)}
+    assert items["estimated C28x cycles per step"].limit == 1
+    assert "of 1 cycles" in over_budget_message(m)

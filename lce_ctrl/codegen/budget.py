@@ -43,7 +43,7 @@ class BudgetItem:
 def cycle_budget(manifest: dict) -> int:
     """2% of the manifest's control period in C28x cycles (60,000 for 20 ms at 150 MHz)."""
     cyc = manifest["cycles"]
-    return int(round(PERIOD_SHARE * cyc["cpu_hz"] * cyc["period_s"]))
+    return max(1, int(round(PERIOD_SHARE * cyc["cpu_hz"] * cyc["period_s"])))
 
 
 def budget_items(manifest: dict) -> list[BudgetItem]:
