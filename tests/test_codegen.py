@@ -509,3 +509,22 @@ def test_the_cycle_budget_of_a_tiny_period_is_not_a_crash(gen):
     items = {i.name: i for i in budget_items(m)}
     assert items["estimated C28x cycles per step"].limit == 1
     assert "of 1 cycles" in over_budget_message(m)
+
+
+def test_core_from_folder_refuses_another_law_of_the_same_config(law, cfg, tmp_path):
+    """Same config digest and layouts, another arm avoider: not the law's core."""
+    from lce_ctrl.codegen import write_files
+    from lce_ctrl.core.ctypes_core import CCore, CoreMismatchError
+    from lce_ctrl.law.registry import build_law
+
+    other = build_law(cfg, arm="cosine")
+    assert other.cfg.digest() == law.cfg.digest() and other.state.size == law.state.size
+    write_files(tmp_path / "other", generate(other).files)
+    with pytest.raises(CoreMismatchError, match=r"exported from the law '.*cosine.*', not"):
+        CCore.from_folder(law, tmp_path / "other")
+    # the same modules, but the folder's instruction list is not this law's (the law changed since)
+    m = json.loads((FIRMWARE / "lce_core_manifest.json").read_text())
+    m["op_counts"]["add"] += 1
+    sources = {p.name: p.read_text() for p in FIRMWARE.iterdir() if p.suffix in (".c", ".h")}
+    with pytest.raises(CoreMismatchError, match="another version of the law"):
+        CCore(law, sources, m)

@@ -147,6 +147,25 @@ def check_manifest(manifest, where: str = "the manifest") -> None:
                                 "regenerate the folder with lce-codegen")
 
 
+def check_law(manifest: dict, law: Law, where: str = "the sources") -> None:
+    """CoreMismatchError unless ``manifest`` was exported from ``law``: its modules and its instruction list.
+
+    The config digest and the layouts alone do not tell apart two laws of one config (another
+    arm avoider, or the law's code changed since the export).
+    """
+    from ..codegen.program import Program
+
+    if manifest.get("law") != law.describe():
+        raise CoreMismatchError(f"{where} were exported from the law '{manifest.get('law')}', not "
+                                f"'{law.describe()}': regenerate them with lce-codegen for this law")
+    counts = Program.from_function(law.function).op_counts()
+    if manifest.get("op_counts") != counts:
+        raise CoreMismatchError(
+            f"{where} were exported from another version of the law ({manifest['sizes'].get('instructions')} "
+            f"instructions; this law has {sum(counts.values())}, or other operations): regenerate them with "
+            "lce-codegen")
+
+
 def check_sources(sources: dict[str, str], manifest: dict, where: str = "the sources") -> None:
     """CoreMismatchError unless every file the manifest lists is in ``sources`` with its sha256."""
     listed = manifest.get("files", {})
@@ -163,9 +182,10 @@ class CCore:
     """The generated C of ``law`` (or the sources in ``sources``: file name -> text).
 
     The sources must match their manifest (sizes, config digest and every file's
-    sha256). Not thread-safe: every core of one law loads the same library,
-    whose work and state are static, so step from one thread at a time
-    (processes are fine: each has its own copy).
+    sha256), and the manifest the law (its modules and its instruction list).
+    Not thread-safe: every core of one law loads the same library, whose work
+    and state are static, so step from one thread at a time (processes are
+    fine: each has its own copy).
     """
 
     name = "c"
@@ -173,7 +193,8 @@ class CCore:
 
     def __init__(self, law: Law, sources: dict[str, str] | None = None, manifest: dict | None = None) -> None:
         self.law = law
-        if sources is None or manifest is None:
+        given = sources is not None and manifest is not None
+        if not given:
             from ..codegen import generate
 
             gen = generate(law)
@@ -187,6 +208,8 @@ class CCore:
                                     f"{(law.inputs.size, law.state.size, law.outputs.size)}")
         if manifest["config_digest"] != law.cfg.digest():
             raise CoreMismatchError("the manifest's config digest is not the law's config: regenerate the sources")
+        if given:
+            check_law(manifest, law)
         check_sources(sources, manifest)
         srcs = dict(sources)
         srcs[BATCH_SHIM_NAME] = BATCH_SHIM
