@@ -528,3 +528,21 @@ def test_core_from_folder_refuses_another_law_of_the_same_config(law, cfg, tmp_p
     sources = {p.name: p.read_text() for p in FIRMWARE.iterdir() if p.suffix in (".c", ".h")}
     with pytest.raises(CoreMismatchError, match="another version of the law"):
         CCore(law, sources, m)
+
+
+def test_cli_out_that_cannot_be_written_is_one_line(tmp_path, capsys, monkeypatch):
+    """A read-only output folder (tests may run as root, so the write itself is made to fail)."""
+    real = Path.write_text
+
+    def refuse(self, *args, **kwargs):
+        if self.parent == tmp_path / "ro":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, *args, **kwargs)
+
+    (tmp_path / "ro").mkdir()
+    monkeypatch.setattr(Path, "write_text", refuse)
+    assert codegen_main(["--out", str(tmp_path / "ro")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "lce_core.c: cannot write it (Permission denied)" in err
+    assert "Errno" not in err and ".tmp" not in err and "--out" in err
+    assert list((tmp_path / "ro").iterdir()) == []

@@ -48,10 +48,19 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
     written = []
     for name, text in files.items():
         dest = out / name
-        if dest.exists() and dest.read_bytes() == text.encode():  # bytes: a CRLF copy is rewritten
-            continue
         tmp = out / f".{name}.tmp{os.getpid()}"
-        tmp.write_text(text, newline="\n")
-        os.replace(tmp, dest)
+        try:
+            if dest.exists() and dest.read_bytes() == text.encode():  # bytes: a CRLF copy is rewritten
+                continue
+            tmp.write_text(text, newline="\n")
+            os.replace(tmp, dest)
+        except OSError as exc:
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            done = f" ({', '.join(written)} already written)" if written else ""
+            raise CodegenError(f"{dest}: cannot write it ({exc.strerror or exc}){done}; make {out} writable "
+                               "or choose another --out") from None
         written.append(name)
     return written
