@@ -93,7 +93,8 @@ def load_library(lib_path: Path, manifest: dict) -> ctypes.CDLL:
     try:
         lib = ctypes.CDLL(str(lib_path))
     except OSError as exc:
-        raise CoreBuildError(f"cannot load the C core {lib_path}: {exc} (delete the folder "
+        raise CoreBuildError(f"cannot load the C core {lib_path}: {exc} (the compiler, $LCE_CC or gcc, must "
+                             f"target this machine; a damaged cache entry: delete the folder "
                              f"{Path(lib_path).parent} to have it rebuilt)") from exc
     try:
         for fn in ("lce_core_n_inputs", "lce_core_n_state", "lce_core_n_outputs", "lce_core_n_work"):
