@@ -546,3 +546,16 @@ def test_cli_out_that_cannot_be_written_is_one_line(tmp_path, capsys, monkeypatc
     assert len(err.splitlines()) == 1 and "lce_core.c: cannot write it (Permission denied)" in err
     assert "Errno" not in err and ".tmp" not in err and "--out" in err
     assert list((tmp_path / "ro").iterdir()) == []
+
+
+def test_core_cache_without_a_home_folder_is_one_clear_message(monkeypatch, tmp_path):
+    from lce_ctrl.core.cbuild import CoreBuildError, cache_root
+
+    monkeypatch.delenv("LCE_CACHE", raising=False)
+    monkeypatch.setattr(Path, "home", classmethod(lambda cls: (_ for _ in ()).throw(
+        RuntimeError("Could not determine home directory."))))
+    with pytest.raises(CoreBuildError, match="set LCE_CACHE"):
+        cache_root()
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv("LCE_CACHE", "~/lce-cache")  # unexpanded, as a .env file or a quoted YAML value gives it
+    assert cache_root() == tmp_path / "lce-cache"

@@ -41,7 +41,11 @@ class CoreBuildError(RuntimeError):
 
 def cache_root() -> Path:
     env = os.environ.get("LCE_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "lce-ctrl"
+    try:
+        return Path(env).expanduser() if env else Path.home() / ".cache" / "lce-ctrl"
+    except RuntimeError:  # no HOME and no passwd entry (a container's arbitrary uid, a bare service)
+        raise CoreBuildError("no home folder for the core cache (~/.cache/lce-ctrl): set LCE_CACHE to a "
+                             "writable folder") from None
 
 
 def find_compiler() -> str:
