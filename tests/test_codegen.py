@@ -442,7 +442,7 @@ def test_a_10_ms_config_is_budgeted_against_its_own_period(tmp_path, capsys):
     assert m["cycles"]["fraction_of_period"] == round(m["cycles"]["cycles_per_step"] / 1_500_000, 5)
     assert "one 10 ms step" in (tmp_path / "g" / "lce_core.h").read_text()
     # 2% of 10 ms is 30,000 cycles: the default law's ~57,000 is over it
-    assert "of 30,000 cycles" in cap.out and "control.dt_s (0.01 s here)" in cap.err
+    assert "of 30,000 cycles" in cap.out and "2% of control.dt_s, 0.01 s here" in cap.err
 
 
 def test_core_cache_is_keyed_by_the_compiler_target(tmp_path, monkeypatch):
