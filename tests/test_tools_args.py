@@ -32,3 +32,12 @@ def test_bad_arguments_are_one_line(args, needle):
                        cwd=ROOT, timeout=60)
     assert r.returncode == 2, r.stdout + r.stderr
     assert needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_bench_cores_without_a_compiler_is_one_line():
+    import os
+
+    env = dict(os.environ, LCE_CC="/no/such/cc")
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_cores.py"), "--rounds", "1", "--seconds", "0.01"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120, env=env)
+    assert r.returncode == 2 and "LCE_CC" in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -42,6 +42,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.config import ConfigError, load_controller  # noqa: E402
 from lce_ctrl.core import make_core  # noqa: E402
+from lce_ctrl.core.cbuild import CoreBuildError  # noqa: E402
 from lce_ctrl.law.default import build_paper_law, paper_modules  # noqa: E402
 from lce_ctrl.law.limits.clearance_scale import ClearanceScale  # noqa: E402
 from lce_ctrl.law.step import build_step  # noqa: E402
@@ -95,10 +96,19 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_controller(args.config)
     except ConfigError as exc:
         ap.error(f"--config: {exc}")
-    if args.flags:
-        return flag_sweep(cfg, args.rounds, args.seconds)
-    if args.ablate:
-        return ablate(cfg, args.rounds, args.seconds)
+    try:
+        if args.flags:
+            return flag_sweep(cfg, args.rounds, args.seconds)
+        if args.ablate:
+            return ablate(cfg, args.rounds, args.seconds)
+        return cores(cfg, args.rounds, args.seconds)
+    except CoreBuildError as exc:  # no compiler, a build or load failure: one line
+        print(f"bench_cores: {exc}", file=sys.stderr)
+        return 2
+
+
+def cores(cfg, rounds: int, seconds: float) -> int:
+    """The C core (through ctypes and inside C), the CasADi call and ref32, interleaved rounds, medians."""
     law = build_paper_law(cfg)
     u, x = sample(law)
     c, r = make_core("c", law), make_core("ref32", law)
@@ -120,14 +130,14 @@ def main(argv: list[str] | None = None) -> int:
         "ref32 step (numpy float32)": lambda: r.step(u, x),
     }
     res: dict[str, list[float]] = {k: [] for k in timers}
-    for _ in range(args.rounds):
+    for _ in range(rounds):
         for name, fn in timers.items():
             if fn is None:
-                res[name].append(per_call(c_inside, args.seconds) / repeat_n)
+                res[name].append(per_call(c_inside, seconds) / repeat_n)
             else:
-                res[name].append(per_call(fn, args.seconds))
+                res[name].append(per_call(fn, seconds))
     med = {k: statistics.median(v) for k, v in res.items()}
-    print(f"{law.function.n_instructions()} instructions per step; medians of {args.rounds} rounds")
+    print(f"{law.function.n_instructions()} instructions per step; medians of {rounds} rounds")
     for k, v in med.items():
         spread = (max(res[k]) - min(res[k])) / med[k] * 100
         print(f"  {k:32s} {v * 1e6:10.2f} us   (spread {spread:4.0f} %)")
