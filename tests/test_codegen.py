@@ -197,6 +197,16 @@ def test_manifest_contents_and_budgets(gen, law, cfg):
     assert "/root" not in text and "/home" not in text and str(ROOT) not in text
 
 
+def test_cycle_estimate_counts_the_state_copy_of_the_step(gen, law):
+    """The step starts by copying its state (``lce_s[k] = state[k]``): a load and a store per word."""
+    import re
+
+    copies = re.findall(r"lce_s\[\d+\] = state\[\d+\];", gen.files["lce_core.c"])
+    entry = gen.manifest["cycles"]["by_op"]["state_copy"]
+    assert entry["count"] == len(copies) == law.state.size
+    assert entry["cycles"] == 2 * law.state.size
+
+
 def test_default_step_fits_the_target_budgets(gen):
     # issue 3: <= 60,000 estimated C28x cycles (2 % of a 20 ms period at 150 MHz), work + state <= 8 KB
     items = {i.name: i for i in budget_items(gen.manifest)}

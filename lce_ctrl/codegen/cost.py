@@ -66,6 +66,9 @@ def instruction_cycles(op: str) -> int:
     return sum(n * PRIMITIVE_CYCLES[p] for p, n in instruction_primitives(op).items())
 
 
+#: the ``by_op`` entry of the step's copy of its state (one load and one store per word)
+STATE_COPY = "state_copy"
+
 #: the TMS320F28335's clock
 CPU_HZ = 150_000_000
 
@@ -78,11 +81,17 @@ def estimate(prog: Program, period_s: float = 0.02) -> dict:
     counts = prog.op_counts()
     by_op = {op: {"count": n, "cycles_each": instruction_cycles(op), "cycles": n * instruction_cycles(op)}
              for op, n in counts.items()}
-    by_op = dict(sorted(by_op.items(), key=lambda kv: (-kv[1]["cycles"], kv[0])))
     prims: Counter = Counter()
     for op, n in counts.items():
         for p, k in instruction_primitives(op).items():
             prims[p] += n * k
+    # the step first copies the state into its own array (so that state and state_next may alias)
+    n_state = prog.in_sizes[1]
+    if n_state:
+        each = PRIMITIVE_CYCLES["load"] + PRIMITIVE_CYCLES["store"]
+        by_op[STATE_COPY] = {"count": n_state, "cycles_each": each, "cycles": n_state * each}
+        prims.update(load=n_state, store=n_state)
+    by_op = dict(sorted(by_op.items(), key=lambda kv: (-kv[1]["cycles"], kv[0])))
     by_prim = {p: {"count": prims[p], "cycles": prims[p] * PRIMITIVE_CYCLES[p]}
                for p in sorted(prims, key=lambda p: -prims[p] * PRIMITIVE_CYCLES[p])}
     total = sum(v["cycles"] for v in by_op.values())
@@ -115,6 +124,7 @@ def cost_table() -> dict:
             "call": "LCR/LRETR + argument and result moves, per lce_math call",
         },
         "instruction_rule": "cycles = op primitives + 1 load per operand + 1 store; "
+                            "the state copy at the start of the step: 1 load + 1 store per state word; "
                             "lce_math calls add call + the function's fmath32.OP_COSTS primitives; "
                             "fabs/fmin/fmax/sign are inline in the C: their OP_COSTS primitives, no call",
         # per use in the step: the function's primitives, plus the call where the C calls it
