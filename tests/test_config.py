@@ -95,3 +95,37 @@ def test_cli_reports_user_errors_without_traceback(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and "fig8" in r.stderr
+
+
+@pytest.mark.parametrize("loader", [load_controller, load_scenario])
+@pytest.mark.parametrize("content,needles", [
+    (b"\xff\xfe[robot]\n", ("not UTF-8", "at byte 0", "UTF-8 text file")),            # e.g. saved as UTF-16
+    (b"# Th\xe9ta\n[robot]\n", ("not UTF-8", "at byte 4")),                          # a Latin-1 comment
+    (b"[control]\ndt_s = 1" + b"0" * 5000 + b"\n", ("(syntax)", "4300 digits")),     # beyond int conversion
+])
+def test_unreadable_bytes_are_one_config_error(tmp_path, loader, content, needles):
+    p = tmp_path / "bad.toml"
+    p.write_bytes(content)
+    with pytest.raises(ConfigError) as ei:
+        loader(str(p))
+    msg = str(ei.value)
+    assert str(p) in msg and all(n in msg for n in needles), msg
+
+
+def test_an_integer_beyond_the_float_range_is_a_config_error(tmp_path):
+    p = _write(tmp_path, _base().replace("dt_s = 0.02", "dt_s = 1" + "0" * 400, 1))
+    with pytest.raises(ConfigError) as ei:
+        load_controller(p)
+    msg = str(ei.value)
+    assert "key 'control.dt_s'" in msg and "an integer of about 400 digits" in msg and "finite number" in msg
+    assert len(msg) < 200  # the digits are not dumped
+
+
+def test_a_non_utf8_file_is_one_line_on_the_command_line(tmp_path, capsys):
+    from lce_ctrl.cli.bench import main
+
+    p = tmp_path / "scene.toml"
+    p.write_bytes(b"\xff\xfe[scenario]\n")
+    assert main(["run", str(p), "--link", "direct", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not UTF-8" in err and not (tmp_path / "r").exists()

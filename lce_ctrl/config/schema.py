@@ -47,7 +47,11 @@ def _range_text(spec: Key) -> str:
 def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(file, key, value, f"a number ({_range_text(spec)})")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range (its digits are not worth printing)
+        raise ConfigError(file, key, f"an integer of about {int(value.bit_length() * 0.30103)} digits",
+                          f"a finite number ({_range_text(spec)})") from None
     if not math.isfinite(v):
         raise ConfigError(file, key, value, "a finite number")
     if spec.low is not None and (v <= spec.low if spec.strict else v < spec.low):
@@ -123,7 +127,7 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
     """The TOML document in ``text``, or None if it is not valid TOML."""
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or a value Python cannot convert
         return None
 
 
@@ -138,5 +142,10 @@ def read_toml(path: str) -> dict[str, Any]:
         raise ConfigError(path, "(file)", "a folder", "a TOML file (not a folder)") from None
     except OSError as exc:
         raise ConfigError(path, "(file)", f"unreadable ({exc.strerror or exc})", "a readable TOML file") from None
+    except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not a ConfigError of its own
+        raise ConfigError(path, "(file)", f"bytes that are not UTF-8 (at byte {exc.start})",
+                          "a UTF-8 text file (TOML is UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise ConfigError(path, "(syntax)", str(exc), "valid TOML with values Python can read") from None
