@@ -129,3 +129,36 @@ def test_a_non_utf8_file_is_one_line_on_the_command_line(tmp_path, capsys):
     assert main(["run", str(p), "--link", "direct", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "not UTF-8" in err and not (tmp_path / "r").exists()
+
+
+def _shipped_optional_keys():
+    from lce_ctrl.config.controller import ARM_AVOID_KEYS, CONTROL_KEYS, EE_AVOID_KEYS, ROBOT_KEYS
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    tables = {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS}
+    return [(t, k) for t, specs in tables.items() for k in data[t]
+            if not specs[k].required and (t, k) != ("robot", "name")]  # the name is a label, not a parameter
+
+
+@pytest.mark.parametrize("table,key", _shipped_optional_keys())
+def test_a_key_left_out_takes_the_shipped_default(table, key):
+    # a user's own file that omits a key must run the shipped (paper) controller, not a stale schema default
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    full = parse_controller(data, "planar7.toml")
+    del data[table][key]
+    assert parse_controller(data, "planar7.toml").digest() == full.digest(), f"[{table}] {key}"
+
+
+def test_a_file_with_only_robot_and_neuron_is_the_shipped_controller():
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    minimal = parse_controller({"robot": data["robot"], "neuron": data["neuron"]}, "mine.toml")
+    assert minimal.dls_lambda_mm2 == 400.0 and minimal.arm_gain_scale == 0.06
+    assert minimal.arm_gains == (38.0, 74.0, 38.0, 38.0)
+    assert minimal.digest() == parse_controller(data, "planar7.toml").digest()

@@ -2,7 +2,9 @@
 
 The default file ``lce_ctrl/data/planar7.toml`` is the paper's planar 7-DoF arm
 with the calibrated neuron parameters; ``planar7_table2.toml`` is the same arm
-with Table II read literally (which diverges, see docs/neuron.md).
+with Table II read literally (which diverges, see docs/neuron.md). A key left out
+of a file takes the value ``planar7.toml`` gives it, so a user's robot file that
+only has ``[robot]`` and ``[neuron]`` runs the shipped controller.
 """
 
 from __future__ import annotations
@@ -42,8 +44,8 @@ ROBOT_KEYS = {
 CONTROL_KEYS = {
     "dt_s": Key("float", default=0.02, low=0.0, strict=True),
     "ee_speed_max_mm_s": Key("float", default=700.0, low=0.0, strict=True),
-    "dls_lambda_mm2": Key("float", default=25.0, low=0.0, strict=True),
-    "point_dls_lambda_mm2": Key("float", default=25.0, low=0.0, strict=True),
+    "dls_lambda_mm2": Key("float", default=400.0, low=0.0, strict=True),
+    "point_dls_lambda_mm2": Key("float", default=400.0, low=0.0, strict=True),
     "attitude_weight_mm_per_rad": Key("float", default=100.0, low=0.0, strict=True),
     "max_obstacles": Key("int", default=4, low=1, high=16),
     "feedforward": Key("bool", default=True),
@@ -86,9 +88,17 @@ EE_AVOID_KEYS = {
 ARM_AVOID_KEYS = {
     "theta2": Key("float", default=0.2, low=0.0, strict=True),
     "d_beta_mm": Key("float", default=90.0, low=0.0),
-    "gains": Key("vector", default=None, low=0.0),
-    "gain_scale": Key("float", default=1.0, low=0.0),
+    "gains": Key("vector", default=None, low=0.0,
+                 doc="K per obstacle slot; default (38, 74, 38, 38, ...) cut or padded with 38 to max_obstacles"),
+    "gain_scale": Key("float", default=0.06, low=0.0),
 }
+
+#: The default K: Fig 13's (38, 74, 38), then 38 for every further slot (planar7.toml's (38, 74, 38, 38)).
+DEFAULT_ARM_GAINS = (38.0, 74.0, 38.0)
+
+
+def default_arm_gains(w: int) -> list[float]:
+    return [DEFAULT_ARM_GAINS[i] if i < len(DEFAULT_ARM_GAINS) else 38.0 for i in range(w)]
 
 TOP_KEYS = {"robot", "control", "neuron", "ee_avoid", "arm_avoid"}
 
@@ -193,7 +203,7 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
             raise ConfigError(file, f"robot.joint_min_deg[{i}]", f"{lo} (max {hi})",
                               "joint_min_deg < joint_max_deg for every joint")
     w = control["max_obstacles"]
-    gains = arm["gains"] if arm["gains"] is not None else [38.0] * w
+    gains = arm["gains"] if arm["gains"] is not None else default_arm_gains(w)
     if len(gains) != w:
         raise ConfigError(file, "arm_avoid.gains", f"{len(gains)} values",
                           f"{w} values (control.max_obstacles)")
