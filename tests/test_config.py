@@ -162,3 +162,46 @@ def test_a_file_with_only_robot_and_neuron_is_the_shipped_controller():
     assert minimal.dls_lambda_mm2 == 400.0 and minimal.arm_gain_scale == 0.06
     assert minimal.arm_gains == (38.0, 74.0, 38.0, 38.0)
     assert minimal.digest() == parse_controller(data, "planar7.toml").digest()
+
+
+_SCENE = '[scenario]\nname = "x"\nduration_s = 2.0\ntheta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, 20.0]\n'
+_OBJECT = '[object]\npose = [203.0, 296.0, 1.535]\n'
+
+
+@pytest.mark.parametrize("block,key,needles", [
+    # the motion key forgotten: the obstacle would stand still although the file gives it a velocity
+    ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nvelocity = [50.0, 0.0]\n',
+     "obstacles[0].velocity", ("motion 'static' (the default)", "'linear'")),
+    ('[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, 0.0]\nperiod_s = 4.0\n',
+     "obstacles[0].period_s", ("motion 'linear'", "'circle'")),
+    ('[[obstacles]]\nmotion = "circle"\nposition_mm = [300.0, 100.0]\ncenter_mm = [300.0, 100.0]\n'
+     'orbit_radius_mm = 10.0\nperiod_s = 4.0\n', "obstacles[0].position_mm", ("motion 'circle'", "'static'")),
+    ('[[obstacles]]\nmotion = "waypoints"\nposition_mm = [1.0, 2.0]\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n',
+     "obstacles[0].position_mm", ("motion 'waypoints'",)),
+    ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n',
+     "obstacles[0].waypoints", ("motion 'static'", "'waypoints'")),
+])
+def test_a_key_the_motion_does_not_use_is_refused(tmp_path, block, key, needles):
+    p = _write(tmp_path, _SCENE + _OBJECT + block, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    msg = str(ei.value)
+    assert f"key '{key}'" in msg and all(n in msg for n in needles), msg
+
+
+def test_the_object_has_no_radius(tmp_path):
+    p = _write(tmp_path, _SCENE + _OBJECT + "radius_mm = 5.0\n", "s.toml")
+    with pytest.raises(ConfigError, match=r"key 'object.radius_mm'.*unknown key.*waypoints"):
+        load_scenario(str(p))
+
+
+def test_every_motion_takes_its_own_keys(tmp_path):
+    obstacles = ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nradius_mm = 15.0\nnote = "still"\n'
+                 '[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, 0.0]\n'
+                 '[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\norbit_radius_mm = 25.0\n'
+                 'period_s = 10.0\nphase_deg = 90.0\n'
+                 '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n')
+    obj = '[object]\nmotion = "circle"\npose = [0.0, 0.0, 1.5]\ncenter_mm = [200.0, 300.0]\norbit_radius_mm = 20.0\nperiod_s = 5.0\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + obj + obstacles, "s.toml")))
+    assert [o.trajectory.motion for o in sc.obstacles] == ["static", "linear", "circle", "waypoints"]
+    assert sc.obstacles[0].radius_mm == 15.0 and sc.object.at(0.0)[2] == 1.5

@@ -3,7 +3,12 @@
 Trajectories are one of ``static`` (a pose), ``waypoints`` (piecewise linear
 in time, held after the last point), ``linear`` (start + constant velocity) or
 ``circle`` (centre, orbit radius, period, phase). Positions are mm, angles
-rad unless the key says ``_deg``.
+rad unless the key says ``_deg``. Each motion takes only its own keys (``pose``
+for the object, ``position_mm`` for an obstacle): static the start; waypoints
+``waypoints``; linear the start and ``velocity``; circle ``center_mm``,
+``orbit_radius_mm``, ``period_s``, ``phase_deg`` (and the object's ``pose`` for
+its attitude); any of them ``note`` and, for an obstacle, ``radius_mm``. A key
+the motion would ignore is an error, not a no-op.
 """
 
 from __future__ import annotations
@@ -46,6 +51,19 @@ def _traj_keys(dim: int) -> dict[str, Key]:
         "phase_deg": Key("float", default=0.0),
         "radius_mm": Key("float", default=20.0, low=0.0, strict=True),
         "note": Key("str", default=""),
+    }
+
+
+def _motion_keys(start_key: str) -> dict[str, set[str]]:
+    """The keys each motion reads (``note`` and an obstacle's ``radius_mm`` go with any)."""
+    common = {"motion", "note", "radius_mm"}
+    return {
+        "static": common | {start_key},
+        "waypoints": common | {"waypoints"},
+        "linear": common | {start_key, "velocity"},
+        # an obstacle's circle starts at center + orbit radius at phase_deg; the object's pose gives its attitude
+        "circle": common | {"center_mm", "orbit_radius_mm", "period_s", "phase_deg"}
+        | ({"pose"} if start_key == "pose" else set()),
     }
 
 
@@ -115,10 +133,19 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
     specs = _traj_keys(dim)
     if not isinstance(table, dict):
         raise ConfigError(file, key, table, "a table")
+    if dim == 3:  # the object has no radius (only obstacles do)
+        specs.pop("radius_mm")
     plain = {k: v for k, v in table.items() if k != "waypoints"}
-    vals = check_table(file, key, plain, {k: s for k, s in specs.items() if k != "waypoints"})
+    vals = check_table(file, key, plain, specs)  # waypoints: checked by hand below
     motion = vals["motion"]
     start_key = "pose" if dim == 3 else "position_mm"
+    uses = _motion_keys(start_key)
+    for k in table:  # a key the motion ignores is a mistake (a forgotten motion = "linear"), not a no-op
+        if k not in uses[motion]:
+            users = [m for m in MOTIONS if k in uses[m]]
+            raise ConfigError(file, f"{key}.{k}", table[k],
+                              f"no '{k}' with motion '{motion}'{' (the default)' if 'motion' not in table else ''}"
+                              f", which does not use it (it is used by motion {' / '.join(repr(m) for m in users)})")
     waypoints: tuple[tuple[float, ...], ...] = ()
     if motion == "waypoints":
         wp = table.get("waypoints")
@@ -135,8 +162,6 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
         waypoints = tuple(rows)
         start = rows[0][1:]
     else:
-        if "waypoints" in table:
-            raise ConfigError(file, f"{key}.waypoints", "waypoints", f"no waypoints for motion '{motion}'")
         if vals[start_key] is None and motion == "circle" and vals["center_mm"] is not None:
             vals[start_key] = list(vals["center_mm"]) + ([0.0] if dim == 3 else [])
         if vals[start_key] is None:
@@ -156,7 +181,7 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
         period=vals["period_s"] or 1.0,
         phase=math.radians(vals["phase_deg"]),
     )
-    return traj, vals["radius_mm"], vals["note"]
+    return traj, vals.get("radius_mm", 0.0), vals["note"]
 
 
 def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
