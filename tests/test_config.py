@@ -205,3 +205,26 @@ def test_every_motion_takes_its_own_keys(tmp_path):
     sc = load_scenario(str(_write(tmp_path, _SCENE + obj + obstacles, "s.toml")))
     assert [o.trajectory.motion for o in sc.obstacles] == ["static", "linear", "circle", "waypoints"]
     assert sc.obstacles[0].radius_mm == 15.0 and sc.object.at(0.0)[2] == 1.5
+
+
+def test_a_folder_named_like_a_shipped_scenario_does_not_hide_it(tmp_path, monkeypatch, capsys):
+    # `lce-bench run fig8 --out fig8` leaves a folder fig8 in the working directory
+    from lce_ctrl.cli.bench import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig8").mkdir()
+    assert load_scenario("fig8").source == "fig8.toml"
+    assert main(["list"]) == 0
+    assert "fig8 " in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="a folder"):  # asked for as a path, it is the folder
+        load_scenario("fig8/")
+
+
+def test_list_shows_the_shipped_scenarios_not_files_of_the_same_name(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig9").write_text("not a scenario\n")
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert [line.split()[0] for line in out.splitlines()] == list_scenarios() and "Fig 9 " in out

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
+from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
 from .outdir import clear_run_files, prepare_out
 from ..core import CORE_NAMES
@@ -114,7 +115,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     for name in list_scenarios():
-        sc = load_scenario(name)
+        sc = load_shipped_scenario(name)  # never a file or folder of that name in the working directory
         tag = f" (variant of {sc.variant_of})" if sc.variant_of else ""
         print(f"{name:16s} {sc.paper:10s}{tag} {sc.description}")
     return 0

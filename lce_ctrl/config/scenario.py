@@ -235,15 +235,25 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
 
 
+def load_shipped_scenario(name: str) -> Scenario:
+    """The shipped scenario ``name`` (one of :func:`list_scenarios`)."""
+    shipped = _scenario_dir() / f"{name}.toml"
+    return parse_scenario(read_toml(str(shipped)), shipped.name)
+
+
 def load_scenario(name_or_path: str) -> Scenario:
-    """A shipped scenario by name, or a scenario file by path."""
+    """A shipped scenario by name, or a scenario file by path.
+
+    A folder of the same name in the working directory (``--out fig8`` makes
+    one) does not hide the shipped scenario.
+    """
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return parse_scenario(read_toml(str(p)), str(p))
     shipped = _scenario_dir() / f"{name_or_path}.toml"
+    if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
+        return parse_scenario(read_toml(str(p)), str(p))
     if not shipped.exists():
         raise ConfigError(
             "(scenario)", "name", name_or_path,
             "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file",
         )
-    return parse_scenario(read_toml(str(shipped)), shipped.name)
+    return load_shipped_scenario(name_or_path)
