@@ -203,8 +203,10 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
 
     The table header is found as a line of its own (``[neuron]`` in a comment
     does not count); the comment lines that head the next table stay with it.
-    The result is parsed: every other table must read exactly as before and
-    [neuron] as given, otherwise ConfigError says why (nothing is written here).
+    The result is parsed: every other table must read exactly as before,
+    [neuron] as given, and the whole must be a valid controller file (not a
+    scenario given by mistake), otherwise ConfigError says why (nothing is
+    written here).
     """
     import re
 
@@ -232,6 +234,14 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
         raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
                           "a [neuron] table on a line of its own; the file is left as it is: run calibrate "
                           "without --write and paste the table it prints by hand")
+    from .config.controller import parse_controller
+
+    try:  # a scenario, a fault profile or a broken controller file must not get a [neuron] table
+        parse_controller(after, file)
+    except ConfigError as exc:
+        raise ConfigError(file, exc.key, exc.found,
+                          f"{exc.expected} (--write replaces the [neuron] table of a controller file; "
+                          "this one is left as it is)") from None
     return new
 
 

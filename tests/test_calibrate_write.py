@@ -112,3 +112,20 @@ def test_a_table_with_a_non_finite_cost_is_never_written(tmp_path, capsys, monke
     assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
     assert "finite training cost" in capsys.readouterr().err
     assert path.read_text() == before
+
+
+@pytest.mark.parametrize("source,key", [
+    (DATA / "scenarios" / "fig8.toml", "object"),             # a scenario given to --write by mistake
+    (DATA / "planar7.toml", "control.dt_s"),                  # a controller file that is not valid itself
+])
+def test_write_refuses_a_file_that_is_not_a_valid_controller(tmp_path, capsys, monkeypatch, source, key):
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "target.toml"
+    text = source.read_text().replace("dt_s = 0.02", "dt_s = -1.0", 1)
+    path.write_text(text)
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot take it"))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and f"key '{key}'" in err and "left as it is" in err, err
+    assert path.read_text() == text
