@@ -31,8 +31,12 @@ starting file give the same parameters.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
+import stat
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -213,12 +217,14 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
     from .config.schema import parse_toml_text, read_toml
 
     file = str(path)
-    before = read_toml(file)  # ConfigError if missing, a folder or not TOML
-    text = path.read_text()
-    table = neuron_table(params, note)
+    before = read_toml(file)  # ConfigError if missing, a folder, not UTF-8 or not TOML
+    with open(path, encoding="utf-8", newline="") as fh:  # TOML is UTF-8; keep the file's line endings
+        text = fh.read()
+    nl = "\r\n" if "\r\n" in text else "\n"
+    table = neuron_table(params, note).replace("\n", nl)
     head = re.search(r"(?m)^[ \t]*\[neuron\][^\n]*(\n|$)", text)
     if head is None:
-        new = text.rstrip("\n") + ("\n\n" if text.strip() else "") + table
+        new = text.rstrip("\r\n") + (nl + nl if text.strip() else "") + table
     else:
         nxt = re.search(r"(?m)^[ \t]*\[", text[head.end():])
         end = head.end() + nxt.start() if nxt else len(text)
@@ -226,8 +232,8 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
         k = len(lines)
         while k > 0 and (not lines[k - 1].strip() or lines[k - 1].lstrip().startswith("#")):
             k -= 1
-        kept = "".join(lines[k:]).lstrip("\n")  # comments (and blank lines) heading the next table
-        new = text[:head.start()] + table + ("\n" + kept if kept or nxt else "") + text[end:]
+        kept = "".join(lines[k:]).lstrip("\r\n")  # comments (and blank lines) heading the next table
+        new = text[:head.start()] + table + (nl + kept if kept or nxt else "") + text[end:]
     after = parse_toml_text(new) or {}
     others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
     if not after or not others_same or after.get("neuron") != (parse_toml_text(table) or {}).get("neuron"):
@@ -245,6 +251,40 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
     return new
 
 
+def check_writable(path: Path) -> None:
+    """ConfigError unless the file at ``path`` can be written (checked before the search, so no result is lost)."""
+    if not os.access(os.path.realpath(path), os.W_OK):
+        raise ConfigError(str(path), "(file)", "a file this user cannot write",
+                          "a writable controller file (or run calibrate without --write and paste the table)")
+
+
 def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
-    """Replace the [neuron] table of the TOML file at ``path`` (see :func:`neuron_table_spliced`)."""
-    path.write_text(neuron_table_spliced(path, params, note))
+    """Replace the [neuron] table of the TOML file at ``path`` (see :func:`neuron_table_spliced`).
+
+    The new text goes to a temporary file next to it, which then replaces it
+    (``os.replace``): an interrupted or failed write leaves the old file whole.
+    A symbolic link is followed (the link stays), and the mode is kept. Where
+    the folder cannot take a temporary file, the file is rewritten in place.
+    """
+    text = neuron_table_spliced(path, params, note)
+    real = Path(os.path.realpath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
+    except OSError:
+        with open(real, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        return
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        st = os.stat(real)
+        os.chmod(tmp, stat.S_IMODE(st.st_mode))
+        with contextlib.suppress(OSError):  # only root can give the copy back to the file's owner
+            os.chown(tmp, st.st_uid, st.st_gid)
+        os.replace(tmp, real)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

@@ -129,3 +129,64 @@ def test_write_refuses_a_file_that_is_not_a_valid_controller(tmp_path, capsys, m
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(path) in err and f"key '{key}'" in err and "left as it is" in err, err
     assert path.read_text() == text
+
+
+def _quick_calibrate(monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda cfg, **k: (_calibrated(cfg.neuron), {}, 1.0))
+
+
+def test_a_failed_write_prints_the_table_and_leaves_the_file_whole(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    path = tmp_path / "mine.toml"
+    shutil.copy(default_controller_path(), path)
+    before = path.read_text()
+    _quick_calibrate(monkeypatch)
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert len(err.strip().splitlines()) == 1 and "No space left on device" in err and "Traceback" not in err
+    assert "[neuron]" in out and "alpha = [800, 560, 4]" in out  # the result is not lost
+    assert path.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == ["mine.toml"]
+
+
+def test_an_unwritable_file_is_refused_before_calibrating(tmp_path, capsys, monkeypatch):
+    import os
+
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "mine.toml"
+    shutil.copy(default_controller_path(), path)
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **k: False if mode & os.W_OK else real_access(p, mode, **k))
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot be written"))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot write" in err and str(path) in err
+
+
+def test_the_write_keeps_mode_symlink_and_line_endings(tmp_path):
+    import os
+    import stat
+
+    real = tmp_path / "robots" / "mine.toml"
+    real.parent.mkdir()
+    text = (DATA / "planar7.toml").read_text().replace("\n", "\r\n")  # edited on Windows
+    real.write_bytes(text.encode())
+    os.chmod(real, 0o640)
+    link = tmp_path / "current.toml"
+    link.symlink_to(real)
+    params = _calibrated(load_controller(real).neuron)
+    write_neuron_table(link, params, "crlf")
+    assert link.is_symlink() and stat.S_IMODE(os.stat(real).st_mode) == 0o640
+    data = real.read_bytes()
+    assert data.count(b"\n") == data.count(b"\r\n") and b"# The paper's planar 7-DoF arm" in data
+    assert load_controller(real).neuron.alpha == pytest.approx(params.alpha)
+    assert sorted(p.name for p in real.parent.iterdir()) == ["mine.toml"]  # no temporary file left

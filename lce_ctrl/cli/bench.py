@@ -81,7 +81,7 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from ..calibrate import calibrate, neuron_table, neuron_table_spliced, write_neuron_table
+    from ..calibrate import calibrate, check_writable, neuron_table, neuron_table_spliced, write_neuron_table
 
     for flag, value, low, what in (("--episodes", args.episodes, 1, "training episodes: 1 or more"),
                                    ("--rounds", args.rounds, 0, "search rounds: 0 (keep the start values) or more"),
@@ -96,6 +96,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                               "an existing controller TOML whose [neuron] table is replaced "
                               f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
         neuron_table_spliced(target, cfg.neuron, "layout check")  # the same splice, dry: ConfigError if unsafe
+        check_writable(target)
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
     if not math.isfinite(cost):  # nothing learned: never write such a table
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
@@ -107,6 +108,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         except ConfigError:
             print(neuron_table(params, note))  # the result is not lost
             raise
+        except OSError as exc:  # e.g. the disk filled up or the file became read-only during the search
+            print(neuron_table(params, note))
+            raise ConfigError(args.write, "(file)", f"not written ({exc.strerror or exc})",
+                              "a writable file: the table printed above is the result, paste it by hand") from None
         print(f"wrote the [neuron] table of {args.write}")
     else:
         print(neuron_table(params, note))
