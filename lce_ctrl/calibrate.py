@@ -191,8 +191,12 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
 
 def neuron_table(params: NeuronParams, note: str) -> str:
     """The [neuron] TOML table text for ``params``."""
+    def num(x: float) -> str:  # the shortest text that reads back as the same float (6 digits lost bits)
+        x = float(x)
+        return next((t for t in (f"{x:.{d}g}" for d in range(6, 18)) if float(t) == x), repr(x))
+
     def vec(v: tuple[float, ...]) -> str:
-        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+        return "[" + ", ".join(num(x) for x in v) + "]"
 
     lines = ["[neuron]                         # calibrated by `lce-bench calibrate` (docs/neuron.md)"]
     for n in PARAM_NAMES:

@@ -190,3 +190,18 @@ def test_the_write_keeps_mode_symlink_and_line_endings(tmp_path):
     assert data.count(b"\n") == data.count(b"\r\n") and b"# The paper's planar 7-DoF arm" in data
     assert load_controller(real).neuron.alpha == pytest.approx(params.alpha)
     assert sorted(p.name for p in real.parent.iterdir()) == ["mine.toml"]  # no temporary file left
+
+
+def test_the_written_table_holds_the_calibrated_values_exactly(tmp_path):
+    # 6 significant digits dropped the tail of a user's k_p and of grid products such as 0.28 * 0.7**6
+    from lce_ctrl.calibrate import neuron_table
+    from lce_ctrl.config.schema import parse_toml_text
+
+    base = load_controller(DATA / "planar7.toml").neuron
+    params = dataclasses.replace(base, k_p=(1.23456789e-4, 1.23456789e-4, 0.05), eta_p=(0.28 * 0.7 ** 6,) * 3,
+                                 beta=(1 / 3, 0.08, 0.00375))
+    text = neuron_table(params, "exact")
+    table = parse_toml_text(text)["neuron"]
+    for name in ("k_p", "eta_p", "beta", "alpha", "input_scale"):
+        assert tuple(float(x) for x in table[name]) == getattr(params, name), name
+    assert "alpha = [400, 280, 2]" in text and "k_p = [0.000123456789, 0.000123456789, 0.05]" in text  # still short
