@@ -228,3 +228,30 @@ def test_list_shows_the_shipped_scenarios_not_files_of_the_same_name(tmp_path, m
     assert main(["list"]) == 0
     out = capsys.readouterr().out
     assert [line.split()[0] for line in out.splitlines()] == list_scenarios() and "Fig 9 " in out
+
+
+@pytest.mark.parametrize("table,key,expected", [
+    ("robot", "joint_min_deg", "a list of 7 numbers, one per entry of robot.link_lengths_mm (each >= -360.0"),
+    ("neuron", "alpha", "a list of 3 numbers (each > 0.0)"),
+    ("neuron", "k_p", "a list of 3 numbers"),
+])
+def test_a_missing_key_says_what_it_holds(tmp_path, table, key, expected):
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    del data[table][key]
+    with pytest.raises(ConfigError) as ei:
+        parse_controller(data, "mine.toml")
+    msg = str(ei.value)
+    assert f"key '{table}.{key}'" in msg and "missing" in msg and expected in msg and "vector" not in msg, msg
+
+
+@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0)"),
+                                          ("theta0_deg", "start angles in degrees, one per joint")])
+def test_a_missing_scenario_key_says_what_it_holds(tmp_path, key, expected):
+    lines = [line for line in _SCENE.splitlines() if not line.startswith(key + " ")]
+    p = _write(tmp_path, "\n".join(lines) + "\n" + _OBJECT, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    assert f"key 'scenario.{key}'" in str(ei.value) and expected in str(ei.value), str(ei.value)

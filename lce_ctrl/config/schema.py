@@ -44,6 +44,27 @@ def _range_text(spec: Key) -> str:
     return " and ".join(t for t in (lo, hi) if t) or "a finite number"
 
 
+def _expected_text(spec: Key, siblings: dict[str, Any]) -> str:
+    """What a key of this spec holds, in the file's words (for a missing or mistyped key)."""
+    if spec.doc:
+        return spec.doc
+    if spec.kind == "vector":
+        n = spec.length(siblings) if callable(spec.length) else spec.length
+        rng = _range_text(spec)
+        return (f"a list of {n if n is not None else 'N'} numbers"
+                + (f", one per entry of {spec.length_of}" if spec.length_of else "")
+                + (f" (each {rng})" if rng != "a finite number" else ""))
+    if spec.kind == "float":
+        return f"a number ({_range_text(spec)})"
+    if spec.kind == "int":
+        return f"an integer ({_range_text(spec)})"
+    if spec.kind == "str":
+        return "a string" + (" (one of " + ", ".join(spec.choices) + ")" if spec.choices else "")
+    if spec.kind == "bool":
+        return "true or false"
+    return f"a {spec.kind}"
+
+
 def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(file, key, value, f"a number ({_range_text(spec)})")
@@ -110,7 +131,7 @@ def check_table(
         key = f"{prefix}.{name}" if prefix else name
         if name not in table:
             if spec.required:
-                raise ConfigError(file, key, "nothing (missing)", spec.doc or f"a {spec.kind}")
+                raise ConfigError(file, key, "nothing (missing)", _expected_text(spec, out))
             out[name] = spec.default
             continue
         out[name] = check_value(file, key, table[name], spec, out)
