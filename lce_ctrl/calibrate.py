@@ -12,8 +12,9 @@ we ship a calibrated set instead, produced by this procedure:
    path would bow about 80 mm off the straight line (measured on fig8), which
    leads the arm around the wrong side of obstacles (fig11).
 2. Draw training episodes from a fixed seed: a random start configuration and
-   a random reachable static target (the FK of another random configuration),
-   no obstacles, 10 s each. The paper's scenarios are *not* in the training set.
+   a random reachable static target (the FK of another random configuration)
+   150-450 mm away (scaled by the arm's length against Table I's), no
+   obstacles, 10 s each. The paper's scenarios are *not* in the training set.
 3. Search by coordinate descent on a multiplicative grid: one learning rate
    (eta_p = eta_I = eta_d) for the position axes and one for the attitude axis,
    each capped for stability of Oja's rule, and beta / delta shared by the
@@ -66,19 +67,40 @@ class Episode:
     target: np.ndarray
 
 
+#: Table I's link lengths: the episode distances below are for an arm of this reach.
+TABLE1_LINKS_MM = (118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85)
+#: Draws per requested episode before the search gives up (the paper's arm needs about 5).
+MAX_DRAWS_PER_EPISODE = 10_000
+
+
 def training_episodes(cfg: ControllerConfig, count: int, seed: int) -> list[Episode]:
-    """Random start / reachable target pairs with position errors of 150-450 mm."""
+    """Random start / reachable target pairs with position errors of 150-450 mm.
+
+    The distances (and the 50 mm floor of the target's y) are for Table I's arm,
+    615.85 mm long; another arm's are scaled by its length, so a short arm gets
+    episodes too (the search would otherwise draw for ever). The paper's arm gets
+    exactly the distances above.
+    """
     rng = np.random.default_rng(seed)
     links = np.asarray(cfg.link_lengths_mm)
+    scale = float(np.sum(links)) / float(np.sum(np.asarray(TABLE1_LINKS_MM)))
+    d_lo, d_hi, y_min = 150.0 * scale, 450.0 * scale, 50.0 * scale
     out: list[Episode] = []
-    while len(out) < count:
+    for _ in range(MAX_DRAWS_PER_EPISODE * count):
+        if len(out) == count:
+            break
         th0 = np.radians(rng.uniform(-35, 35, cfg.n_joints))
         tht = np.radians(rng.uniform(-35, 35, cfg.n_joints))
         p0, pt = joint_positions(links, th0)[-1], joint_positions(links, tht)[-1]
         d = float(np.linalg.norm(pt - p0))
         att = float(np.sum(tht) - np.sum(th0))
-        if 150.0 <= d <= 450.0 and abs(att) <= 1.0 and pt[1] > 50.0:
+        if d_lo <= d <= d_hi and abs(att) <= 1.0 and pt[1] > y_min:
             out.append(Episode(th0, np.array([pt[0], pt[1], float(np.sum(tht))])))
+    if len(out) < count:
+        raise ConfigError(cfg.source, "robot.link_lengths_mm", f"{len(out)} of {count} training episodes drawn "
+                          f"in {MAX_DRAWS_PER_EPISODE * count} tries",
+                          f"an arm whose start / target pairs (joints within +-35 deg) lie {d_lo:.0f}-{d_hi:.0f} mm "
+                          f"apart with the target above y = {y_min:.0f} mm")
     return out
 
 

@@ -205,3 +205,63 @@ def test_the_written_table_holds_the_calibrated_values_exactly(tmp_path):
     for name in ("k_p", "eta_p", "beta", "alpha", "input_scale"):
         assert tuple(float(x) for x in table[name]) == getattr(params, name), name
     assert "alpha = [400, 280, 2]" in text and "k_p = [0.000123456789, 0.000123456789, 0.05]" in text  # still short
+
+
+def _small_arm(tmp_path, links):
+    text = (DATA / "planar7.toml").read_text()
+    n = len(links)
+    for key, old, new in (("link_lengths_mm", "[118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", links),
+                          ("joint_min_deg", "[-170.0, -150.0, -150.0, -150.0, -150.0, -150.0, -150.0]", [-150.0] * n),
+                          ("joint_max_deg", "[170.0, 150.0, 150.0, 150.0, 150.0, 150.0, 150.0]", [150.0] * n),
+                          ("joint_speed_max_deg_s", "[150.0, 180.0, 180.0, 180.0, 180.0, 180.0, 180.0]", [180.0] * n)):
+        text = text.replace(f"{key} = {old}", f"{key} = {new}", 1)
+    path = tmp_path / "small.toml"
+    path.write_text(text)
+    return load_controller(path)
+
+
+def test_a_short_arm_gets_training_episodes_instead_of_an_endless_draw(tmp_path):
+    # 4 links of 20 mm (+-35 deg per joint) are never 150 mm from where they started: the draw loop ran for ever
+    import signal
+
+    import numpy as np
+
+    from lce_ctrl.calibrate import training_episodes
+    from lce_ctrl.sim.geometry import joint_positions
+
+    cfg = _small_arm(tmp_path, [20.0] * 4)
+    assert cfg.n_joints == 4
+
+    def endless(*_):
+        pytest.fail("the episode draw does not end for a short arm")
+
+    old = signal.signal(signal.SIGALRM, endless)
+    signal.alarm(30)
+    try:
+        eps = training_episodes(cfg, 3, 2026)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    for e in eps:
+        d = np.linalg.norm(e.target[:2] - joint_positions(np.asarray(cfg.link_lengths_mm), e.theta0)[-1])
+        assert 150.0 * 80 / 615.85 <= d <= 450.0 * 80 / 615.85
+
+
+def test_the_papers_arm_keeps_its_training_episodes():
+    import hashlib
+
+    import numpy as np
+
+    from lce_ctrl.calibrate import training_episodes
+
+    eps = training_episodes(load_controller(DATA / "planar7.toml"), 6, 2026)
+    digest = hashlib.sha256(b"".join(np.concatenate([e.theta0, e.target]).tobytes() for e in eps)).hexdigest()
+    assert digest.startswith("ba1f33a2b59ed766")  # the episodes planar7.toml's [neuron] was calibrated on
+
+
+def test_episodes_that_cannot_be_drawn_are_one_error(tmp_path, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "MAX_DRAWS_PER_EPISODE", 0)
+    with pytest.raises(ConfigError, match=r"key 'robot.link_lengths_mm'.*0 of 2 training episodes"):
+        cal.training_episodes(load_controller(DATA / "planar7.toml"), 2, 2026)
