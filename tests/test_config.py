@@ -255,3 +255,21 @@ def test_a_missing_scenario_key_says_what_it_holds(tmp_path, key, expected):
     with pytest.raises(ConfigError) as ei:
         load_scenario(str(p))
     assert f"key 'scenario.{key}'" in str(ei.value) and expected in str(ei.value), str(ei.value)
+
+
+@pytest.mark.parametrize("first,bad_row,needles", [
+    (0.0, 700, ("waypoints[700][0]", "found 6.99", "after the previous row's 6.99 s")),
+    (0.5, None, ("waypoints[0][0]", "found 0.5", "the times start at 0 s")),
+])
+def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
+    # a logged trajectory of 2000 rows: the message names the row, it does not list every time
+    rows = [[first + 0.01 * i, 200.0, 300.0, 1.5] for i in range(2000)]
+    if bad_row is not None:
+        rows[bad_row][0] = rows[bad_row - 1][0]
+    obj = "[object]\nmotion = \"waypoints\"\nwaypoints = [\n" + ",\n".join(
+        "[" + ", ".join(repr(v) for v in r) + "]" for r in rows) + "]\n"
+    p = _write(tmp_path, _SCENE + obj, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    msg = str(ei.value)
+    assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]

@@ -158,8 +158,12 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
             from .schema import check_value
             rows.append(tuple(check_value(file, f"{key}.waypoints[{i}]", row, spec, {})))
         times = [r[0] for r in rows]
-        if any(b <= a for a, b in zip(times, times[1:])) or times[0] != 0.0:
-            raise ConfigError(file, f"{key}.waypoints", times, "times starting at 0 and strictly increasing")
+        if times[0] != 0.0:  # name the first bad row, not every time of a long (logged) trajectory
+            raise ConfigError(file, f"{key}.waypoints[0][0]", times[0], "0 (the times start at 0 s)")
+        for i in range(1, len(times)):
+            if not times[i] > times[i - 1]:
+                raise ConfigError(file, f"{key}.waypoints[{i}][0]", times[i],
+                                  f"a time after the previous row's {times[i - 1]:g} s (strictly increasing)")
         waypoints = tuple(rows)
         start = rows[0][1:]
     else:
