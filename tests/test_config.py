@@ -273,3 +273,24 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
         load_scenario(str(p))
     msg = str(ei.value)
     assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]
+
+
+@pytest.mark.parametrize("edit,key,needles", [
+    (lambda t: "max_obstacles = 2\n" + t, "max_obstacles", ("outside any table", "[control] max_obstacles")),
+    (lambda t: "wobble = 2\n" + t, "wobble", ("outside any table", "one of arm_avoid, control")),
+    (lambda t: t.replace("max_obstacles = 4 ", "theta1 = 0.6\nmax_obstacles = 4 ", 1), "control.theta1",
+     ("a key of another table", "[ee_avoid]")),
+    (lambda t: t.replace("[robot]", "[robots]", 1), "robots", ("an unknown table", "one of arm_avoid")),
+])
+def test_a_key_in_the_wrong_place_names_its_table(tmp_path, edit, key, needles):
+    p = _write(tmp_path, edit(_base()))
+    with pytest.raises(ConfigError) as ei:
+        load_controller(p)
+    msg = str(ei.value)
+    assert f"key '{key}'" in msg and all(n in msg for n in needles), msg
+
+
+def test_a_scenario_key_above_its_table_names_it(tmp_path):
+    p = _write(tmp_path, "duration_s = 3.0\n" + _SCENE.replace("duration_s = 2.0\n", "") + _OBJECT, "s.toml")
+    with pytest.raises(ConfigError, match=r"key 'duration_s'.*outside any table.*\[scenario\] duration_s"):
+        load_scenario(str(p))

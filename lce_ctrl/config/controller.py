@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .schema import Key, check_table, read_toml
+from .schema import Key, check_table, check_tables, read_toml
 
 
 def default_controller_path() -> str:
@@ -183,9 +183,8 @@ class ControllerConfig:
 
 def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     """Validate a parsed TOML document and build a ControllerConfig."""
-    unknown = sorted(set(data) - TOP_KEYS)
-    if unknown:
-        raise ConfigError(file, unknown[0], "an unknown table", "one of " + ", ".join(sorted(TOP_KEYS)))
+    check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
+                              "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS})
     for required in ("robot", "neuron"):
         if required not in data:
             raise ConfigError(file, required, "nothing (missing)", f"a [{required}] table")

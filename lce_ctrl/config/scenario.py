@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
-from .schema import Key, check_table, read_toml
+from .schema import Key, check_table, check_tables, read_toml
 
 MOTIONS = ("static", "waypoints", "linear", "circle")
 
@@ -190,10 +190,7 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
 
 
 def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
-    allowed = {"scenario", "object", "obstacles"}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ConfigError(file, unknown[0], "an unknown table", "one of " + ", ".join(sorted(allowed)))
+    check_tables(file, data, {"scenario": SCENARIO_KEYS, "object": None, "obstacles": None})
     if "scenario" not in data:
         raise ConfigError(file, "scenario", "nothing (missing)", "a [scenario] table")
     sc = check_table(file, "scenario", data["scenario"], SCENARIO_KEYS)

@@ -114,6 +114,31 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
     raise AssertionError(f"unknown key kind {spec.kind}")
 
 
+def check_tables(file: str, data: dict[str, Any], tables: dict[str, dict[str, Key] | None]) -> None:
+    """Reject what sits in the wrong place before the tables are checked one by one.
+
+    ``tables`` maps each allowed top-level table to its key specs (None: checked
+    elsewhere). A key written above the first table header, or in another
+    table than its own, is named with the table it belongs in.
+    """
+    home = {k: t for t, specs in tables.items() if specs for k in specs}
+    for name in sorted(set(data) - set(tables)):
+        value = data[name]
+        if isinstance(value, dict) or (isinstance(value, list) and value and isinstance(value[0], dict)):
+            raise ConfigError(file, name, "an unknown table", "one of " + ", ".join(sorted(tables)))
+        where = f"[{home[name]}] {name} = ..." if name in home else "a table: one of " + ", ".join(sorted(tables))
+        raise ConfigError(file, name, "a key outside any table (above the first [table] line)",
+                          f"it inside {where}")
+    for t, specs in tables.items():
+        table = data.get(t)
+        if not specs or not isinstance(table, dict):
+            continue
+        for name in sorted(set(table) - set(specs)):
+            if name in home and home[name] != t:
+                raise ConfigError(file, f"{t}.{name}", "a key of another table",
+                                  f"it in [{home[name]}] (keys of [{t}]: " + ", ".join(sorted(specs)) + ")")
+
+
 def check_table(
     file: str, prefix: str, table: Any, specs: dict[str, Key]
 ) -> dict[str, Any]:
