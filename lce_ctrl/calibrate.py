@@ -246,6 +246,8 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
     before = read_toml(file)  # ConfigError if missing, a folder, not UTF-8 or not TOML
     with open(path, encoding="utf-8", newline="") as fh:  # TOML is UTF-8; keep the file's line endings
         text = fh.read()
+    bom = "\ufeff" if text.startswith("\ufeff") else ""  # kept, as read_toml skips it
+    text = text[len(bom):]
     nl = "\r\n" if "\r\n" in text else "\n"
     table = neuron_table(params, note).replace("\n", nl)
     head = re.search(r"(?m)^[ \t]*\[neuron\][^\n]*(\n|$)", text)
@@ -274,7 +276,7 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
         raise ConfigError(file, exc.key, exc.found,
                           f"{exc.expected} (--write replaces the [neuron] table of a controller file; "
                           "this one is left as it is)") from None
-    return new
+    return bom + new
 
 
 def check_writable(path: Path) -> None:

@@ -265,3 +265,12 @@ def test_episodes_that_cannot_be_drawn_are_one_error(tmp_path, monkeypatch):
     monkeypatch.setattr(cal, "MAX_DRAWS_PER_EPISODE", 0)
     with pytest.raises(ConfigError, match=r"key 'robot.link_lengths_mm'.*0 of 2 training episodes"):
         cal.training_episodes(load_controller(DATA / "planar7.toml"), 2, 2026)
+
+
+def test_the_write_keeps_a_byte_order_mark(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (DATA / "planar7.toml").read_bytes())
+    params = _calibrated(load_controller(path).neuron)
+    write_neuron_table(path, params, "bom")
+    assert path.read_bytes().startswith(b"\xef\xbb\xbf# The paper's")
+    assert load_controller(path).neuron.calibrated_by == "bom"

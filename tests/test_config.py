@@ -294,3 +294,10 @@ def test_a_scenario_key_above_its_table_names_it(tmp_path):
     p = _write(tmp_path, "duration_s = 3.0\n" + _SCENE.replace("duration_s = 2.0\n", "") + _OBJECT, "s.toml")
     with pytest.raises(ConfigError, match=r"key 'duration_s'.*outside any table.*\[scenario\] duration_s"):
         load_scenario(str(p))
+
+
+def test_a_utf8_byte_order_mark_is_skipped(tmp_path):
+    # Windows editors may start a UTF-8 file with a BOM; tomllib reported "Invalid statement (line 1, column 1)"
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + _base().encode())
+    assert load_controller(p).digest() == load_controller().digest()

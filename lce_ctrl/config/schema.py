@@ -178,10 +178,13 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
 
 
 def read_toml(path: str) -> dict[str, Any]:
-    """Parse a TOML file; syntax errors become ConfigError with the line."""
+    """Parse a TOML file (a leading UTF-8 byte order mark is skipped); errors become ConfigError with the line."""
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+        # a UTF-8 byte order mark (Windows editors write one) is not TOML: tomllib would
+        # report an "invalid statement" at line 1, column 1 of a file that looks right
+        return tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "no such file", "an existing TOML file") from None
     except IsADirectoryError:
