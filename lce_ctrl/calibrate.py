@@ -4,7 +4,8 @@ The paper (section IV-B) says Table II "came from online learning run before
 the experiment". Read literally Table II diverges (eq 9 with errors in mm), so
 we ship a calibrated set instead, produced by this procedure:
 
-1. Start from Table II's alpha and initial weights k_p, k_I, k_d, with the "norm"
+1. Start from the --config file's alpha and initial weights k_p, k_I, k_d
+   (Table II's in both shipped files; its other [neuron] values are not used), with the "norm"
    input normalisation (each axis's inputs divided by their norm, floored at
    1 mm / 0.01 rad; docs/neuron.md), which makes Oja's rule stable for eta < 1.
    Both position axes take Table II's y-axis initial weights: its x-axis ones

@@ -274,3 +274,26 @@ def test_the_write_keeps_a_byte_order_mark(tmp_path):
     write_neuron_table(path, params, "bom")
     assert path.read_bytes().startswith(b"\xef\xbb\xbf# The paper's")
     assert load_controller(path).neuron.calibrated_by == "bom"
+
+
+def test_the_search_starts_from_the_config_files_alpha_and_weights(tmp_path, monkeypatch):
+    # --help and docs/neuron.md say where the start comes from: the file's alpha and k (x takes y's k)
+    import lce_ctrl.calibrate as cal
+
+    cfg = load_controller(DATA / "planar7.toml")
+    cfg = dataclasses.replace(cfg, neuron=dataclasses.replace(cfg.neuron, alpha=(300.0, 200.0, 1.5),
+                                                              k_p=(7e-5, 3e-4, 0.04), eta_p=(0.9, 0.9, 0.9)))
+    seen = {}
+
+    class FakeSim:
+        def __init__(self, cfg):
+            pass
+
+        def cost(self, params, ep):
+            seen["params"] = params
+            return 1.0
+
+    monkeypatch.setattr(cal, "EpisodeSimulator", FakeSim)
+    params, _, _ = cal.calibrate(cfg, episodes=1, rounds=0, log=lambda s: None)
+    assert params.alpha == (300.0, 200.0, 1.5) and params.k_p == (3e-4, 3e-4, 0.04)
+    assert params.eta_p == (0.3, 0.3, 0.28) and params.normalisation == "norm"

@@ -150,8 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
     cal = sub.add_parser("calibrate", help="pre-learning: produce the neuron parameter set")
     cal.add_argument("--config", default=None,
-                     help="controller file: its robot and limits are used; the search starts from Table II's "
-                          "alpha and initial weights (lce_ctrl/calibrate.py says why)")
+                     help="controller file (default: the shipped planar7.toml): its robot and limits are used, "
+                          "and the search starts from its [neuron] alpha and initial weights k_p, k_i, k_d "
+                          "(Table II's in both shipped files; the x axis takes the y axis's weights, "
+                          "lce_ctrl/calibrate.py says why)")
     cal.add_argument("--episodes", type=int, default=6,
                      help="training episodes (random start and target, 10 s each; default 6, 1 or more)")
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
