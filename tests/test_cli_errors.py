@@ -243,3 +243,18 @@ def test_a_reused_run_folder_holds_only_the_new_runs_files(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert "bench.csv" not in names and "can.log" not in names and "plant_stats.json" not in names
     assert "notes.txt" in names and "earlier run" not in (out / "metrics.json").read_text()
+
+
+@pytest.mark.parametrize("argv,needles", [
+    (["run", "fig8", "--link", "direct", "--config", ""], ("''", "an empty path")),
+    (["run", "", "--link", "direct"], ("(scenario)", "fig8", "found ''")),
+    (["calibrate", "--episodes", "1", "--rounds", "0", "--write", ""], ("--write", "found ''")),
+])
+def test_an_empty_path_is_one_line_not_a_folder_or_a_silent_no_write(tmp_path, capsys, monkeypatch, argv, needles):
+    # e.g. --config "$CFG" with CFG unset; --write '' printed the table, wrote nothing and exited 0
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated with nowhere to write"))
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(capsys, argv + (["--out", str(tmp_path / "r")] if argv[0] == "run" else []), *needles)
+    assert not (tmp_path / "r").exists()

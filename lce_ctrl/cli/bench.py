@@ -88,8 +88,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    ("--seed", args.seed, 0, "a seed: 0 or more")):
         if value < low:
             raise ConfigError("(command line)", flag, value, what)
+    if args.write is not None and not args.write.strip():  # e.g. --write "$OUT" with OUT unset: never a silent no-write
+        raise ConfigError("(command line)", "--write", args.write, "the path of an existing controller TOML file")
     cfg = load_controller(args.config)
-    if args.write:  # before the work: a result with nowhere to go would be lost
+    if args.write is not None:  # before the work: a result with nowhere to go would be lost
         target = Path(args.write)
         if not target.exists():
             raise ConfigError(args.write, "(file)", "no such file",
@@ -102,7 +104,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
                           "a finite training cost (every training episode failed: check the start values)")
     note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
-    if args.write:
+    if args.write is not None:
         try:
             write_neuron_table(Path(args.write), params, note)
         except ConfigError:

@@ -249,6 +249,9 @@ def load_scenario(name_or_path: str) -> Scenario:
     A folder of the same name in the working directory (``--out fig8`` makes
     one) does not hide the shipped scenario.
     """
+    if not str(name_or_path).strip():  # Path("") is the current folder
+        raise ConfigError("(scenario)", "name", name_or_path,
+                          "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file")
     p = Path(name_or_path)
     shipped = _scenario_dir() / f"{name_or_path}.toml"
     if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):

@@ -179,6 +179,8 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
 
 def read_toml(path: str) -> dict[str, Any]:
     """Parse a TOML file (a leading UTF-8 byte order mark is skipped); errors become ConfigError with the line."""
+    if not str(path).strip():  # "" would name no file in the message ("" is also the current folder to Path)
+        raise ConfigError(repr(str(path)), "(file)", "an empty path", "the path of a TOML file (an unset variable?)")
     try:
         with open(path, "rb") as fh:
             raw = fh.read()
