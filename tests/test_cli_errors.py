@@ -258,3 +258,33 @@ def test_an_empty_path_is_one_line_not_a_folder_or_a_silent_no_write(tmp_path, c
     monkeypatch.chdir(tmp_path)
     _one_line_error(capsys, argv + (["--out", str(tmp_path / "r")] if argv[0] == "run" else []), *needles)
     assert not (tmp_path / "r").exists()
+
+
+_OWN = ('[scenario]\nname = "own"\nduration_s = 2.0\ntheta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, 20.0]\n'
+        '[object]\npose = [203.0, 296.0, 1.535]\n')
+
+
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+@pytest.mark.parametrize("extra,argv,needles", [
+    ('[[obstacles]]\nposition_mm = [-1500.0, -1500.0]\nradius_mm = 600.0\n', [],
+     ("obstacles[0].radius_mm", "600", "at most 500 mm", "vision packet")),
+    ('[[obstacles]]\nmotion = "linear"\nposition_mm = [1990.0, 0.0]\nvelocity = [10.0, 0.0]\n', [],
+     ("obstacles[0]", "x = 2000.2 mm at t = 1.02 s", "|x| <= 2000 mm")),
+    ('[[obstacles]]\nmotion = "linear"\nposition_mm = [1960.0, 0.0]\nvelocity = [10.0, 0.0]\n', ["--duration", "6"],
+     ("obstacles[0]", "at t = 4.02 s")),                          # inside the file's 2 s, out in the extension
+])
+def test_a_scenario_the_vision_link_cannot_carry(tmp_path, capsys, link, extra, argv, needles):
+    # the bench's vision emulator raised EncodeError mid-run (a traceback); now one line before anything runs
+    p = tmp_path / "own.toml"
+    p.write_text(_OWN + extra)
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", str(p), "--link", link, *argv, "--out", str(out)], *needles)
+    assert not out.exists()
+
+
+def test_an_object_attitude_beyond_two_pi_is_refused(tmp_path, capsys):
+    p = tmp_path / "own.toml"
+    p.write_text(_OWN.replace('[object]\npose = [203.0, 296.0, 1.535]\n',
+                              '[object]\nmotion = "linear"\npose = [203.0, 296.0, 6.0]\nvelocity = [0.0, 0.0, 0.5]\n'))
+    _one_line_error(capsys, ["run", str(p), "--link", "virtual", "--out", str(tmp_path / "r")],
+                    "key 'object'", "phi = 6.29 rad at t = 0.58 s", "|phi| <= 6.28319 rad")

@@ -47,3 +47,39 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
                           f"a time before the end of the run ({end_s:g} s)")
+    _check_vision_range(scenario, run_s, cfg.dt_s)
+
+
+def _check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
+    """Every pose the run will see must fit the SCI vision packet (``protocols/vision_packet.py``).
+
+    The bench's vision emulator (and the camera PC on the real system) cannot
+    encode a coordinate beyond +-COORD_LIMIT_MM, an attitude beyond +-2 pi or a
+    radius over RADIUS_MAX_MM: such a scenario stopped the bench with a
+    traceback mid-run. Checked on every control step of the run, for every link.
+    """
+    from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, RADIUS_MAX_MM
+
+    file = scenario.source
+    where = "protocols/vision_packet.py"
+    for i, ob in enumerate(scenario.obstacles):
+        if ob.radius_mm > RADIUS_MAX_MM:
+            raise ConfigError(file, f"obstacles[{i}].radius_mm", ob.radius_mm,
+                              f"at most {RADIUS_MAX_MM:g} mm (what the vision packet carries, {where})")
+    steps = int(round(run_s / dt_s))
+    for k in range(steps + 1):
+        t = k * dt_s
+        pose = scenario.object.at(t)
+        for name, v, limit, unit in (("x", pose[0], COORD_LIMIT_MM, "mm"), ("y", pose[1], COORD_LIMIT_MM, "mm"),
+                                     ("phi", pose[2], PHI_LIMIT_RAD, "rad")):
+            if abs(v) > limit:
+                raise ConfigError(file, "object", f"{name} = {v:.6g} {unit} at t = {t:g} s",
+                                  f"|{name}| <= {limit:.6g} {unit} over the whole run (what the vision packet "
+                                  f"carries, {where})")
+        for i, ob in enumerate(scenario.obstacles):
+            p = ob.trajectory.at(t)
+            for name, v in (("x", p[0]), ("y", p[1])):
+                if abs(v) > COORD_LIMIT_MM:
+                    raise ConfigError(file, f"obstacles[{i}]", f"{name} = {v:.6g} mm at t = {t:g} s",
+                                      f"|{name}| <= {COORD_LIMIT_MM:g} mm over the whole run (what the vision "
+                                      f"packet carries, {where})")
