@@ -301,3 +301,24 @@ def test_a_utf8_byte_order_mark_is_skipped(tmp_path):
     p = tmp_path / "bom.toml"
     p.write_bytes(b"\xef\xbb\xbf" + _base().encode())
     assert load_controller(p).digest() == load_controller().digest()
+
+
+@pytest.mark.parametrize("block,key,needles", [
+    # a circle without its centre asked for position_mm, which a circle does not use
+    ('[[obstacles]]\nmotion = "circle"\norbit_radius_mm = 25.0\nperiod_s = 10.0\n', "obstacles[0].center_mm",
+     ("missing", "motion 'circle'")),
+    ('[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\nperiod_s = 10.0\n', "obstacles[0].orbit_radius_mm",
+     ("missing",)),
+])
+def test_a_circle_asks_for_its_own_keys(tmp_path, block, key, needles):
+    p = _write(tmp_path, _SCENE + _OBJECT + block, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    assert f"key '{key}'" in str(ei.value) and all(n in str(ei.value) for n in needles), str(ei.value)
+
+
+def test_a_circling_object_needs_its_pose_for_the_attitude(tmp_path):
+    # without pose its attitude target silently became 0 rad
+    obj = '[object]\nmotion = "circle"\ncenter_mm = [200.0, 300.0]\norbit_radius_mm = 20.0\nperiod_s = 5.0\n'
+    with pytest.raises(ConfigError, match=r"key 'object.pose'.*missing.*attitude phi"):
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))

@@ -167,17 +167,19 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
         waypoints = tuple(rows)
         start = rows[0][1:]
     else:
-        if vals[start_key] is None and motion == "circle" and vals["center_mm"] is not None:
-            vals[start_key] = list(vals["center_mm"]) + ([0.0] if dim == 3 else [])
+        if motion == "circle":  # its own keys first: a circle has no start position to ask for
+            for k in ("center_mm", "orbit_radius_mm", "period_s"):
+                if vals[k] is None:
+                    raise ConfigError(file, f"{key}.{k}", "nothing (missing)", "a value for motion 'circle'")
+            if dim == 2:
+                vals[start_key] = list(vals["center_mm"])
         if vals[start_key] is None:
-            raise ConfigError(file, f"{key}.{start_key}", "nothing (missing)", f"a list of {dim} numbers")
+            raise ConfigError(file, f"{key}.{start_key}", "nothing (missing)",
+                              f"a list of {dim} numbers" + (" (x, y, phi: a circle takes its attitude phi from it)"
+                                                            if motion == "circle" else ""))
         start = tuple(vals[start_key])
     if motion == "linear" and vals["velocity"] is None:
         raise ConfigError(file, f"{key}.velocity", "nothing (missing)", f"a list of {dim} numbers for motion 'linear'")
-    if motion == "circle":
-        for k in ("center_mm", "orbit_radius_mm", "period_s"):
-            if vals[k] is None:
-                raise ConfigError(file, f"{key}.{k}", "nothing (missing)", "a value for motion 'circle'")
     traj = Trajectory(
         motion=motion, start=tuple(start), waypoints=waypoints,
         velocity=tuple(vals["velocity"] or ()),
