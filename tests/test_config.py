@@ -322,3 +322,32 @@ def test_a_circling_object_needs_its_pose_for_the_attitude(tmp_path):
     obj = '[object]\nmotion = "circle"\ncenter_mm = [200.0, 300.0]\norbit_radius_mm = 20.0\nperiod_s = 5.0\n'
     with pytest.raises(ConfigError, match=r"key 'object.pose'.*missing.*attitude phi"):
         load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+
+
+def test_at_many_is_at_for_every_motion(tmp_path):
+    import numpy as np
+
+    obstacles = ('[[obstacles]]\nposition_mm = [300.0, 100.0]\n'
+                 '[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, -3.0]\n'
+                 '[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\norbit_radius_mm = 25.0\n'
+                 'period_s = 10.0\nphase_deg = 30.0\n'
+                 '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0, 300, 100], [1, 310, 90], [2.5, 290, 120]]\n')
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacles, "s.toml")))
+    ts = np.arange(0.0, 4.0, 0.013)
+    for tr in [sc.object] + [o.trajectory for o in sc.obstacles]:
+        assert np.array_equal(tr.at_many(ts), np.array([tr.at(t) for t in ts])), tr.motion
+
+
+def test_an_hour_long_scenario_loads_and_fits_quickly(tmp_path):
+    # the object's speed check called at() 360,000 times (7 s); the vision range check would add as many
+    import time
+
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    fig12 = Path(default_controller_path()).parent / "scenarios" / "fig12.toml"
+    p = _write(tmp_path, fig12.read_text().replace("duration_s = 20.0", "duration_s = 3600.0", 1), "hour.toml")
+    t0 = time.perf_counter()
+    sc = load_scenario(str(p))
+    with pytest.raises(ConfigError, match=r"obstacles\[2\]'.*x = 2000.04 mm at t = 970.02 s"):  # 2 mm/s drift
+        check_scenario_fits(sc, load_controller())
+    assert time.perf_counter() - t0 < 3.0

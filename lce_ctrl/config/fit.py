@@ -67,19 +67,25 @@ def _check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
             raise ConfigError(file, f"obstacles[{i}].radius_mm", ob.radius_mm,
                               f"at most {RADIUS_MAX_MM:g} mm (what the vision packet carries, {where})")
     steps = int(round(run_s / dt_s))
-    for k in range(steps + 1):
-        t = k * dt_s
-        pose = scenario.object.at(t)
-        for name, v, limit, unit in (("x", pose[0], COORD_LIMIT_MM, "mm"), ("y", pose[1], COORD_LIMIT_MM, "mm"),
-                                     ("phi", pose[2], PHI_LIMIT_RAD, "rad")):
-            if abs(v) > limit:
+    import numpy as np
+
+    for k0 in range(0, steps + 1, 100_000):  # in chunks: an hour-long run has 180,000 steps
+        ts = np.arange(k0, min(steps + 1, k0 + 100_000)) * dt_s
+        pose = scenario.object.at_many(ts)
+        for col, name, limit, unit in ((0, "x", COORD_LIMIT_MM, "mm"), (1, "y", COORD_LIMIT_MM, "mm"),
+                                       (2, "phi", PHI_LIMIT_RAD, "rad")):
+            bad = np.flatnonzero(np.abs(pose[:, col]) > limit)
+            if bad.size:
+                v, t = pose[bad[0], col], ts[bad[0]]
                 raise ConfigError(file, "object", f"{name} = {v:.6g} {unit} at t = {t:g} s",
                                   f"|{name}| <= {limit:.6g} {unit} over the whole run (what the vision packet "
                                   f"carries, {where})")
         for i, ob in enumerate(scenario.obstacles):
-            p = ob.trajectory.at(t)
-            for name, v in (("x", p[0]), ("y", p[1])):
-                if abs(v) > COORD_LIMIT_MM:
+            p = ob.trajectory.at_many(ts)
+            for col, name in ((0, "x"), (1, "y")):
+                bad = np.flatnonzero(np.abs(p[:, col]) > COORD_LIMIT_MM)
+                if bad.size:
+                    v, t = p[bad[0], col], ts[bad[0]]
                     raise ConfigError(file, f"obstacles[{i}]", f"{name} = {v:.6g} mm at t = {t:g} s",
                                       f"|{name}| <= {COORD_LIMIT_MM:g} mm over the whole run (what the vision "
                                       f"packet carries, {where})")

@@ -97,13 +97,35 @@ class Trajectory:
         times = wp[:, 0]
         return np.array([np.interp(t, times, wp[:, k]) for k in range(1, wp.shape[1])])
 
+    def at_many(self, ts: np.ndarray) -> np.ndarray:
+        """``at(t)`` for every t of ``ts`` (one row each), vectorised: the same values."""
+        ts = np.asarray(ts, dtype=float)
+        start = np.array(self.start, dtype=float)
+        if self.motion == "static":
+            return np.broadcast_to(start, (len(ts), len(start))).copy()
+        if self.motion == "linear":
+            return start + ts[:, None] * np.array(self.velocity, dtype=float)
+        if self.motion == "circle":
+            a = self.phase + 2 * math.pi * ts / self.period
+            p = np.broadcast_to(start, (len(ts), len(start))).copy()
+            p[:, 0] = self.center[0] + self.orbit_radius * np.cos(a)
+            p[:, 1] = self.center[1] + self.orbit_radius * np.sin(a)
+            return p
+        wp = np.array(self.waypoints, dtype=float)
+        return np.stack([np.interp(ts, wp[:, 0], wp[:, k]) for k in range(1, wp.shape[1])], axis=1)
+
     def max_speed(self, duration: float, dt: float = 0.01) -> float:
-        """Largest position speed (mm/s) over [0, duration], sampled."""
-        ts = np.arange(0.0, duration + dt, dt)
-        p = np.array([self.at(t)[:2] for t in ts])
-        if len(p) < 2:
-            return 0.0
-        return float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1)) / dt)
+        """Largest position speed (mm/s) over [0, duration], sampled (in chunks: an hour-long run is 360,000 samples)."""
+        n = max(0, math.ceil((duration + dt) / dt))  # len(np.arange(0, duration + dt, dt))
+        peak, prev = 0.0, None
+        for k0 in range(0, n, 100_000):
+            p = self.at_many(np.arange(k0, min(n, k0 + 100_000)) * dt)[:, :2]
+            if prev is not None:
+                p = np.vstack([prev, p])
+            if len(p) >= 2:
+                peak = max(peak, float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1))))
+            prev = p[-1:]
+        return peak / dt
 
 
 @dataclass(frozen=True)
