@@ -351,3 +351,19 @@ def test_an_hour_long_scenario_loads_and_fits_quickly(tmp_path):
     with pytest.raises(ConfigError, match=r"obstacles\[2\]'.*x = 2000.04 mm at t = 970.02 s"):  # 2 mm/s drift
         check_scenario_fits(sc, load_controller())
     assert time.perf_counter() - t0 < 3.0
+
+
+def test_table2_file_is_the_papers_table_ii_and_section_iv_b():
+    # every Table II entry (the test above checked two of the nine rows), dT, and the 0.7 m/s EE limit
+    lit = load_controller(Path(default_controller_path()).with_name("planar7_table2.toml"))
+    n = lit.neuron
+    assert n.alpha == (400.0, 280.0, 2.0)
+    assert n.beta == (0.0025, 0.015, 1.0) and n.delta == (0.0005, 0.001, 0.5)
+    assert n.eta_p == (0.008, 0.05, 1.3) and n.eta_i == (3.2e-4, 0.006, 1.6) and n.eta_d == (0.009, 0.05, 1.3)
+    assert n.k_p == (1e-4, 1e-4, 0.05) and n.k_i == (1e-5, 1e-4, 0.06) and n.k_d == (1e-5, 2e-4, 0.05)
+    assert lit.dt_s == 0.02 and lit.ee_speed_max_mm_s == 700.0
+    # and only [neuron] differs from the default file, as its header says
+    from lce_ctrl.config.schema import read_toml
+
+    a, b = read_toml(default_controller_path()), read_toml(lit.source)
+    assert {k: v for k, v in a.items() if k != "neuron"} == {k: v for k, v in b.items() if k != "neuron"}
