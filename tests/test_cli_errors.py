@@ -288,3 +288,26 @@ def test_an_object_attitude_beyond_two_pi_is_refused(tmp_path, capsys):
                               '[object]\nmotion = "linear"\npose = [203.0, 296.0, 6.0]\nvelocity = [0.0, 0.0, 0.5]\n'))
     _one_line_error(capsys, ["run", str(p), "--link", "virtual", "--out", str(tmp_path / "r")],
                     "key 'object'", "phi = 6.29 rad at t = 0.58 s", "|phi| <= 6.28319 rad")
+
+
+@pytest.mark.parametrize("argv,needles", [
+    (["--duration", "1e300"], ("--duration", "at most 86400 s")),       # sampled its trajectories for ever
+    (["--duration", "100000"], ("--duration", "at most 86400 s")),
+])
+def test_a_run_longer_than_a_day_is_refused(tmp_path, capsys, argv, needles):
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig8", "--link", "direct", *argv, "--out", str(out)], *needles)
+    assert not out.exists()
+
+
+def test_a_scenario_longer_than_a_day_is_refused(tmp_path, capsys):
+    # np.arange over 1e300 s raised "Maximum allowed size exceeded" (a traceback)
+    p = _scenario(tmp_path, "duration_s = 20.0", "duration_s = 1e300")
+    _one_line_error(capsys, ["run", p, "--link", "direct", "--out", str(tmp_path / "r")],
+                    "scenario.duration_s", "< 86400.0")
+
+
+def test_a_period_too_small_for_the_run_is_refused(tmp_path, capsys):
+    cfg = _controller_with_dt(tmp_path, "1e-9")
+    _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--config", cfg, "--out", str(tmp_path / "r")],
+                    "scenario.duration_s", "10,000,000 steps")

@@ -247,7 +247,7 @@ def test_a_missing_key_says_what_it_holds(tmp_path, table, key, expected):
     assert f"key '{table}.{key}'" in msg and "missing" in msg and expected in msg and "vector" not in msg, msg
 
 
-@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0)"),
+@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0 and < 86400.0)"),
                                           ("theta0_deg", "start angles in degrees, one per joint")])
 def test_a_missing_scenario_key_says_what_it_holds(tmp_path, key, expected):
     lines = [line for line in _SCENE.splitlines() if not line.startswith(key + " ")]

@@ -12,7 +12,7 @@ import math
 
 from .controller import ControllerConfig
 from .errors import ConfigError
-from .scenario import Scenario
+from .scenario import MAX_DURATION_S, MAX_STEPS, Scenario
 
 
 def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: float | None = None) -> None:
@@ -24,10 +24,13 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     """
     file = scenario.source
     run_s = scenario.duration_s if duration_s is None else duration_s
-    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1):
+    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1
+            and run_s <= MAX_DURATION_S and run_s / cfg.dt_s <= MAX_STEPS):
+        # (an unbounded run would sample its trajectories for ever before it starts)
         raise ConfigError("(command line)" if duration_s is not None else file,
                           "--duration" if duration_s is not None else "scenario.duration_s", run_s,
-                          f"a positive time of at least one control step (dt_s = {cfg.dt_s:g} s)")
+                          f"a positive time of at least one control step (dt_s = {cfg.dt_s:g} s) and at most "
+                          f"{MAX_DURATION_S:g} s (a day) and {MAX_STEPS:,} steps")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
         raise ConfigError(file, "scenario.theta0_deg", f"{len(scenario.theta0_rad)} values",

@@ -25,13 +25,17 @@ from .errors import ConfigError
 from .schema import Key, check_table, check_tables, read_toml
 
 MOTIONS = ("static", "waypoints", "linear", "circle")
+#: Longest run a scenario (or --duration) may ask for: one day (4.32 million 20 ms steps).
+MAX_DURATION_S = 86400.0
+#: Most control steps a run may take (a day at 20 ms, with room).
+MAX_STEPS = 10_000_000
 
 SCENARIO_KEYS = {
     "name": Key("str", required=True),
     "paper": Key("str", default=""),
     "description": Key("str", default=""),
     "variant_of": Key("str", default=""),
-    "duration_s": Key("float", required=True, low=0.0, strict=True),
+    "duration_s": Key("float", required=True, low=0.0, high=MAX_DURATION_S, strict=True),
     "theta0_deg": Key("vector", required=True, low=-360.0, high=360.0,
                       doc="a list of start angles in degrees, one per joint (each within its limits)"),
     "arm_gains": Key("vector", default=None, low=0.0),
