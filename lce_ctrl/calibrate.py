@@ -4,7 +4,8 @@ The paper (section IV-B) says Table II "came from online learning run before
 the experiment". Read literally Table II diverges (eq 9 with errors in mm), so
 we ship a calibrated set instead, produced by this procedure:
 
-1. Start from Table II's alpha and initial weights k_p, k_I, k_d, with the "norm"
+1. Start from the --config file's alpha and initial weights k_p, k_I, k_d
+   (Table II's in both shipped files; its other [neuron] values are not used), with the "norm"
    input normalisation (each axis's inputs divided by their norm, floored at
    1 mm / 0.01 rad; docs/neuron.md), which makes Oja's rule stable for eta < 1.
    Both position axes take Table II's y-axis initial weights: its x-axis ones
@@ -12,8 +13,9 @@ we ship a calibrated set instead, produced by this procedure:
    path would bow about 80 mm off the straight line (measured on fig8), which
    leads the arm around the wrong side of obstacles (fig11).
 2. Draw training episodes from a fixed seed: a random start configuration and
-   a random reachable static target (the FK of another random configuration),
-   no obstacles, 10 s each. The paper's scenarios are *not* in the training set.
+   a random reachable static target (the FK of another random configuration)
+   150-450 mm away (scaled by the arm's length against Table I's), no
+   obstacles, 10 s each. The paper's scenarios are *not* in the training set.
 3. Search by coordinate descent on a multiplicative grid: one learning rate
    (eta_p = eta_I = eta_d) for the position axes and one for the attitude axis,
    each capped for stability of Oja's rule, and beta / delta shared by the
@@ -31,8 +33,12 @@ starting file give the same parameters.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
+import stat
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -62,19 +68,40 @@ class Episode:
     target: np.ndarray
 
 
+#: Table I's link lengths: the episode distances below are for an arm of this reach.
+TABLE1_LINKS_MM = (118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85)
+#: Draws per requested episode before the search gives up (the paper's arm needs about 5).
+MAX_DRAWS_PER_EPISODE = 10_000
+
+
 def training_episodes(cfg: ControllerConfig, count: int, seed: int) -> list[Episode]:
-    """Random start / reachable target pairs with position errors of 150-450 mm."""
+    """Random start / reachable target pairs with position errors of 150-450 mm.
+
+    The distances (and the 50 mm floor of the target's y) are for Table I's arm,
+    615.85 mm long; another arm's are scaled by its length, so a short arm gets
+    episodes too (the search would otherwise draw for ever). The paper's arm gets
+    exactly the distances above.
+    """
     rng = np.random.default_rng(seed)
     links = np.asarray(cfg.link_lengths_mm)
+    scale = float(np.sum(links)) / float(np.sum(np.asarray(TABLE1_LINKS_MM)))
+    d_lo, d_hi, y_min = 150.0 * scale, 450.0 * scale, 50.0 * scale
     out: list[Episode] = []
-    while len(out) < count:
+    for _ in range(MAX_DRAWS_PER_EPISODE * count):
+        if len(out) == count:
+            break
         th0 = np.radians(rng.uniform(-35, 35, cfg.n_joints))
         tht = np.radians(rng.uniform(-35, 35, cfg.n_joints))
         p0, pt = joint_positions(links, th0)[-1], joint_positions(links, tht)[-1]
         d = float(np.linalg.norm(pt - p0))
         att = float(np.sum(tht) - np.sum(th0))
-        if 150.0 <= d <= 450.0 and abs(att) <= 1.0 and pt[1] > 50.0:
+        if d_lo <= d <= d_hi and abs(att) <= 1.0 and pt[1] > y_min:
             out.append(Episode(th0, np.array([pt[0], pt[1], float(np.sum(tht))])))
+    if len(out) < count:
+        raise ConfigError(cfg.source, "robot.link_lengths_mm", f"{len(out)} of {count} training episodes drawn "
+                          f"in {MAX_DRAWS_PER_EPISODE * count} tries",
+                          f"an arm whose start / target pairs (joints within +-35 deg) lie {d_lo:.0f}-{d_hi:.0f} mm "
+                          f"apart with the target above y = {y_min:.0f} mm")
     return out
 
 
@@ -187,8 +214,12 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
 
 def neuron_table(params: NeuronParams, note: str) -> str:
     """The [neuron] TOML table text for ``params``."""
+    def num(x: float) -> str:  # the shortest text that reads back as the same float (6 digits lost bits)
+        x = float(x)
+        return next((t for t in (f"{x:.{d}g}" for d in range(6, 18)) if float(t) == x), repr(x))
+
     def vec(v: tuple[float, ...]) -> str:
-        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+        return "[" + ", ".join(num(x) for x in v) + "]"
 
     lines = ["[neuron]                         # calibrated by `lce-bench calibrate` (docs/neuron.md)"]
     for n in PARAM_NAMES:
@@ -203,20 +234,26 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
 
     The table header is found as a line of its own (``[neuron]`` in a comment
     does not count); the comment lines that head the next table stay with it.
-    The result is parsed: every other table must read exactly as before and
-    [neuron] as given, otherwise ConfigError says why (nothing is written here).
+    The result is parsed: every other table must read exactly as before,
+    [neuron] as given, and the whole must be a valid controller file (not a
+    scenario given by mistake), otherwise ConfigError says why (nothing is
+    written here).
     """
     import re
 
     from .config.schema import parse_toml_text, read_toml
 
     file = str(path)
-    before = read_toml(file)  # ConfigError if missing, a folder or not TOML
-    text = path.read_text()
-    table = neuron_table(params, note)
+    before = read_toml(file)  # ConfigError if missing, a folder, not UTF-8 or not TOML
+    with open(path, encoding="utf-8", newline="") as fh:  # TOML is UTF-8; keep the file's line endings
+        text = fh.read()
+    bom = "\ufeff" if text.startswith("\ufeff") else ""  # kept, as read_toml skips it
+    text = text[len(bom):]
+    nl = "\r\n" if "\r\n" in text else "\n"
+    table = neuron_table(params, note).replace("\n", nl)
     head = re.search(r"(?m)^[ \t]*\[neuron\][^\n]*(\n|$)", text)
     if head is None:
-        new = text.rstrip("\n") + ("\n\n" if text.strip() else "") + table
+        new = text.rstrip("\r\n") + (nl + nl if text.strip() else "") + table
     else:
         nxt = re.search(r"(?m)^[ \t]*\[", text[head.end():])
         end = head.end() + nxt.start() if nxt else len(text)
@@ -224,17 +261,59 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
         k = len(lines)
         while k > 0 and (not lines[k - 1].strip() or lines[k - 1].lstrip().startswith("#")):
             k -= 1
-        kept = "".join(lines[k:]).lstrip("\n")  # comments (and blank lines) heading the next table
-        new = text[:head.start()] + table + ("\n" + kept if kept or nxt else "") + text[end:]
+        kept = "".join(lines[k:]).lstrip("\r\n")  # comments (and blank lines) heading the next table
+        new = text[:head.start()] + table + (nl + kept if kept or nxt else "") + text[end:]
     after = parse_toml_text(new) or {}
     others_same = {k: v for k, v in after.items() if k != "neuron"} == {k: v for k, v in before.items() if k != "neuron"}
     if not after or not others_same or after.get("neuron") != (parse_toml_text(table) or {}).get("neuron"):
         raise ConfigError(file, "neuron", "a layout this writer cannot edit safely",
                           "a [neuron] table on a line of its own; the file is left as it is: run calibrate "
                           "without --write and paste the table it prints by hand")
-    return new
+    from .config.controller import parse_controller
+
+    try:  # a scenario, a fault profile or a broken controller file must not get a [neuron] table
+        parse_controller(after, file)
+    except ConfigError as exc:
+        raise ConfigError(file, exc.key, exc.found,
+                          f"{exc.expected} (--write replaces the [neuron] table of a controller file; "
+                          "this one is left as it is)") from None
+    return bom + new
+
+
+def check_writable(path: Path) -> None:
+    """ConfigError unless the file at ``path`` can be written (checked before the search, so no result is lost)."""
+    if not os.access(os.path.realpath(path), os.W_OK):
+        raise ConfigError(str(path), "(file)", "a file this user cannot write",
+                          "a writable controller file (or run calibrate without --write and paste the table)")
 
 
 def write_neuron_table(path: Path, params: NeuronParams, note: str) -> None:
-    """Replace the [neuron] table of the TOML file at ``path`` (see :func:`neuron_table_spliced`)."""
-    path.write_text(neuron_table_spliced(path, params, note))
+    """Replace the [neuron] table of the TOML file at ``path`` (see :func:`neuron_table_spliced`).
+
+    The new text goes to a temporary file next to it, which then replaces it
+    (``os.replace``): an interrupted or failed write leaves the old file whole.
+    A symbolic link is followed (the link stays), and the mode is kept. Where
+    the folder cannot take a temporary file, the file is rewritten in place.
+    """
+    text = neuron_table_spliced(path, params, note)
+    real = Path(os.path.realpath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
+    except OSError:
+        with open(real, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        return
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        st = os.stat(real)
+        os.chmod(tmp, stat.S_IMODE(st.st_mode))
+        with contextlib.suppress(OSError):  # only root can give the copy back to the file's owner
+            os.chown(tmp, st.st_uid, st.st_gid)
+        os.replace(tmp, real)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

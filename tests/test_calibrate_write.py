@@ -112,3 +112,188 @@ def test_a_table_with_a_non_finite_cost_is_never_written(tmp_path, capsys, monke
     assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
     assert "finite training cost" in capsys.readouterr().err
     assert path.read_text() == before
+
+
+@pytest.mark.parametrize("source,key", [
+    (DATA / "scenarios" / "fig8.toml", "object"),             # a scenario given to --write by mistake
+    (DATA / "planar7.toml", "control.dt_s"),                  # a controller file that is not valid itself
+])
+def test_write_refuses_a_file_that_is_not_a_valid_controller(tmp_path, capsys, monkeypatch, source, key):
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "target.toml"
+    text = source.read_text().replace("dt_s = 0.02", "dt_s = -1.0", 1)
+    path.write_text(text)
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot take it"))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and f"key '{key}'" in err and "left as it is" in err, err
+    assert path.read_text() == text
+
+
+def _quick_calibrate(monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda cfg, **k: (_calibrated(cfg.neuron), {}, 1.0))
+
+
+def test_a_failed_write_prints_the_table_and_leaves_the_file_whole(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    path = tmp_path / "mine.toml"
+    shutil.copy(default_controller_path(), path)
+    before = path.read_text()
+    _quick_calibrate(monkeypatch)
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert len(err.strip().splitlines()) == 1 and "No space left on device" in err and "Traceback" not in err
+    assert "[neuron]" in out and "alpha = [800, 560, 4]" in out  # the result is not lost
+    assert path.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == ["mine.toml"]
+
+
+def test_an_unwritable_file_is_refused_before_calibrating(tmp_path, capsys, monkeypatch):
+    import os
+
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "mine.toml"
+    shutil.copy(default_controller_path(), path)
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **k: False if mode & os.W_OK else real_access(p, mode, **k))
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated although the file cannot be written"))
+    assert bench_main(["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot write" in err and str(path) in err
+
+
+def test_the_write_keeps_mode_symlink_and_line_endings(tmp_path):
+    import os
+    import stat
+
+    real = tmp_path / "robots" / "mine.toml"
+    real.parent.mkdir()
+    text = (DATA / "planar7.toml").read_text().replace("\n", "\r\n")  # edited on Windows
+    real.write_bytes(text.encode())
+    os.chmod(real, 0o640)
+    link = tmp_path / "current.toml"
+    link.symlink_to(real)
+    params = _calibrated(load_controller(real).neuron)
+    write_neuron_table(link, params, "crlf")
+    assert link.is_symlink() and stat.S_IMODE(os.stat(real).st_mode) == 0o640
+    data = real.read_bytes()
+    assert data.count(b"\n") == data.count(b"\r\n") and b"# The paper's planar 7-DoF arm" in data
+    assert load_controller(real).neuron.alpha == pytest.approx(params.alpha)
+    assert sorted(p.name for p in real.parent.iterdir()) == ["mine.toml"]  # no temporary file left
+
+
+def test_the_written_table_holds_the_calibrated_values_exactly(tmp_path):
+    # 6 significant digits dropped the tail of a user's k_p and of grid products such as 0.28 * 0.7**6
+    from lce_ctrl.calibrate import neuron_table
+    from lce_ctrl.config.schema import parse_toml_text
+
+    base = load_controller(DATA / "planar7.toml").neuron
+    params = dataclasses.replace(base, k_p=(1.23456789e-4, 1.23456789e-4, 0.05), eta_p=(0.28 * 0.7 ** 6,) * 3,
+                                 beta=(1 / 3, 0.08, 0.00375))
+    text = neuron_table(params, "exact")
+    table = parse_toml_text(text)["neuron"]
+    for name in ("k_p", "eta_p", "beta", "alpha", "input_scale"):
+        assert tuple(float(x) for x in table[name]) == getattr(params, name), name
+    assert "alpha = [400, 280, 2]" in text and "k_p = [0.000123456789, 0.000123456789, 0.05]" in text  # still short
+
+
+def _small_arm(tmp_path, links):
+    text = (DATA / "planar7.toml").read_text()
+    n = len(links)
+    for key, old, new in (("link_lengths_mm", "[118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", links),
+                          ("joint_min_deg", "[-170.0, -150.0, -150.0, -150.0, -150.0, -150.0, -150.0]", [-150.0] * n),
+                          ("joint_max_deg", "[170.0, 150.0, 150.0, 150.0, 150.0, 150.0, 150.0]", [150.0] * n),
+                          ("joint_speed_max_deg_s", "[150.0, 180.0, 180.0, 180.0, 180.0, 180.0, 180.0]", [180.0] * n)):
+        text = text.replace(f"{key} = {old}", f"{key} = {new}", 1)
+    path = tmp_path / "small.toml"
+    path.write_text(text)
+    return load_controller(path)
+
+
+def test_a_short_arm_gets_training_episodes_instead_of_an_endless_draw(tmp_path):
+    # 4 links of 20 mm (+-35 deg per joint) are never 150 mm from where they started: the draw loop ran for ever
+    import signal
+
+    import numpy as np
+
+    from lce_ctrl.calibrate import training_episodes
+    from lce_ctrl.sim.geometry import joint_positions
+
+    cfg = _small_arm(tmp_path, [20.0] * 4)
+    assert cfg.n_joints == 4
+
+    def endless(*_):
+        pytest.fail("the episode draw does not end for a short arm")
+
+    old = signal.signal(signal.SIGALRM, endless)
+    signal.alarm(30)
+    try:
+        eps = training_episodes(cfg, 3, 2026)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    for e in eps:
+        d = np.linalg.norm(e.target[:2] - joint_positions(np.asarray(cfg.link_lengths_mm), e.theta0)[-1])
+        assert 150.0 * 80 / 615.85 <= d <= 450.0 * 80 / 615.85
+
+
+def test_the_papers_arm_keeps_its_training_episodes():
+    import hashlib
+
+    import numpy as np
+
+    from lce_ctrl.calibrate import training_episodes
+
+    eps = training_episodes(load_controller(DATA / "planar7.toml"), 6, 2026)
+    digest = hashlib.sha256(b"".join(np.concatenate([e.theta0, e.target]).tobytes() for e in eps)).hexdigest()
+    assert digest.startswith("ba1f33a2b59ed766")  # the episodes planar7.toml's [neuron] was calibrated on
+
+
+def test_episodes_that_cannot_be_drawn_are_one_error(tmp_path, monkeypatch):
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "MAX_DRAWS_PER_EPISODE", 0)
+    with pytest.raises(ConfigError, match=r"key 'robot.link_lengths_mm'.*0 of 2 training episodes"):
+        cal.training_episodes(load_controller(DATA / "planar7.toml"), 2, 2026)
+
+
+def test_the_write_keeps_a_byte_order_mark(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (DATA / "planar7.toml").read_bytes())
+    params = _calibrated(load_controller(path).neuron)
+    write_neuron_table(path, params, "bom")
+    assert path.read_bytes().startswith(b"\xef\xbb\xbf# The paper's")
+    assert load_controller(path).neuron.calibrated_by == "bom"
+
+
+def test_the_search_starts_from_the_config_files_alpha_and_weights(tmp_path, monkeypatch):
+    # --help and docs/neuron.md say where the start comes from: the file's alpha and k (x takes y's k)
+    import lce_ctrl.calibrate as cal
+
+    cfg = load_controller(DATA / "planar7.toml")
+    cfg = dataclasses.replace(cfg, neuron=dataclasses.replace(cfg.neuron, alpha=(300.0, 200.0, 1.5),
+                                                              k_p=(7e-5, 3e-4, 0.04), eta_p=(0.9, 0.9, 0.9)))
+    seen = {}
+
+    class FakeSim:
+        def __init__(self, cfg):
+            pass
+
+        def cost(self, params, ep):
+            seen["params"] = params
+            return 1.0
+
+    monkeypatch.setattr(cal, "EpisodeSimulator", FakeSim)
+    params, _, _ = cal.calibrate(cfg, episodes=1, rounds=0, log=lambda s: None)
+    assert params.alpha == (300.0, 200.0, 1.5) and params.k_p == (3e-4, 3e-4, 0.04)
+    assert params.eta_p == (0.3, 0.3, 0.28) and params.normalisation == "norm"

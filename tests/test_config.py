@@ -95,3 +95,275 @@ def test_cli_reports_user_errors_without_traceback(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and "fig8" in r.stderr
+
+
+@pytest.mark.parametrize("loader", [load_controller, load_scenario])
+@pytest.mark.parametrize("content,needles", [
+    (b"\xff\xfe[robot]\n", ("not UTF-8", "at byte 0", "UTF-8 text file")),            # e.g. saved as UTF-16
+    (b"# Th\xe9ta\n[robot]\n", ("not UTF-8", "at byte 4")),                          # a Latin-1 comment
+    (b"[control]\ndt_s = 1" + b"0" * 5000 + b"\n", ("(syntax)", "4300 digits")),     # beyond int conversion
+])
+def test_unreadable_bytes_are_one_config_error(tmp_path, loader, content, needles):
+    p = tmp_path / "bad.toml"
+    p.write_bytes(content)
+    with pytest.raises(ConfigError) as ei:
+        loader(str(p))
+    msg = str(ei.value)
+    assert str(p) in msg and all(n in msg for n in needles), msg
+
+
+def test_an_integer_beyond_the_float_range_is_a_config_error(tmp_path):
+    p = _write(tmp_path, _base().replace("dt_s = 0.02", "dt_s = 1" + "0" * 400, 1))
+    with pytest.raises(ConfigError) as ei:
+        load_controller(p)
+    msg = str(ei.value)
+    assert "key 'control.dt_s'" in msg and "an integer of about 400 digits" in msg and "finite number" in msg
+    assert len(msg) < 200  # the digits are not dumped
+
+
+def test_a_non_utf8_file_is_one_line_on_the_command_line(tmp_path, capsys):
+    from lce_ctrl.cli.bench import main
+
+    p = tmp_path / "scene.toml"
+    p.write_bytes(b"\xff\xfe[scenario]\n")
+    assert main(["run", str(p), "--link", "direct", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not UTF-8" in err and not (tmp_path / "r").exists()
+
+
+def _shipped_optional_keys():
+    from lce_ctrl.config.controller import ARM_AVOID_KEYS, CONTROL_KEYS, EE_AVOID_KEYS, ROBOT_KEYS
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    tables = {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS}
+    return [(t, k) for t, specs in tables.items() for k in data[t]
+            if not specs[k].required and (t, k) != ("robot", "name")]  # the name is a label, not a parameter
+
+
+@pytest.mark.parametrize("table,key", _shipped_optional_keys())
+def test_a_key_left_out_takes_the_shipped_default(table, key):
+    # a user's own file that omits a key must run the shipped (paper) controller, not a stale schema default
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    full = parse_controller(data, "planar7.toml")
+    del data[table][key]
+    assert parse_controller(data, "planar7.toml").digest() == full.digest(), f"[{table}] {key}"
+
+
+def test_a_file_with_only_robot_and_neuron_is_the_shipped_controller():
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    minimal = parse_controller({"robot": data["robot"], "neuron": data["neuron"]}, "mine.toml")
+    assert minimal.dls_lambda_mm2 == 400.0 and minimal.arm_gain_scale == 0.06
+    assert minimal.arm_gains == (38.0, 74.0, 38.0, 38.0)
+    assert minimal.digest() == parse_controller(data, "planar7.toml").digest()
+
+
+_SCENE = '[scenario]\nname = "x"\nduration_s = 2.0\ntheta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, 20.0]\n'
+_OBJECT = '[object]\npose = [203.0, 296.0, 1.535]\n'
+
+
+@pytest.mark.parametrize("block,key,needles", [
+    # the motion key forgotten: the obstacle would stand still although the file gives it a velocity
+    ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nvelocity = [50.0, 0.0]\n',
+     "obstacles[0].velocity", ("motion 'static' (the default)", "'linear'")),
+    ('[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, 0.0]\nperiod_s = 4.0\n',
+     "obstacles[0].period_s", ("motion 'linear'", "'circle'")),
+    ('[[obstacles]]\nmotion = "circle"\nposition_mm = [300.0, 100.0]\ncenter_mm = [300.0, 100.0]\n'
+     'orbit_radius_mm = 10.0\nperiod_s = 4.0\n', "obstacles[0].position_mm", ("motion 'circle'", "'static'")),
+    ('[[obstacles]]\nmotion = "waypoints"\nposition_mm = [1.0, 2.0]\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n',
+     "obstacles[0].position_mm", ("motion 'waypoints'",)),
+    ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n',
+     "obstacles[0].waypoints", ("motion 'static'", "'waypoints'")),
+])
+def test_a_key_the_motion_does_not_use_is_refused(tmp_path, block, key, needles):
+    p = _write(tmp_path, _SCENE + _OBJECT + block, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    msg = str(ei.value)
+    assert f"key '{key}'" in msg and all(n in msg for n in needles), msg
+
+
+def test_the_object_has_no_radius(tmp_path):
+    p = _write(tmp_path, _SCENE + _OBJECT + "radius_mm = 5.0\n", "s.toml")
+    with pytest.raises(ConfigError, match=r"key 'object.radius_mm'.*unknown key.*waypoints"):
+        load_scenario(str(p))
+
+
+def test_every_motion_takes_its_own_keys(tmp_path):
+    obstacles = ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nradius_mm = 15.0\nnote = "still"\n'
+                 '[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, 0.0]\n'
+                 '[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\norbit_radius_mm = 25.0\n'
+                 'period_s = 10.0\nphase_deg = 90.0\n'
+                 '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0, 300, 100], [1, 310, 100]]\n')
+    obj = '[object]\nmotion = "circle"\npose = [0.0, 0.0, 1.5]\ncenter_mm = [200.0, 300.0]\norbit_radius_mm = 20.0\nperiod_s = 5.0\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + obj + obstacles, "s.toml")))
+    assert [o.trajectory.motion for o in sc.obstacles] == ["static", "linear", "circle", "waypoints"]
+    assert sc.obstacles[0].radius_mm == 15.0 and sc.object.at(0.0)[2] == 1.5
+
+
+def test_a_folder_named_like_a_shipped_scenario_does_not_hide_it(tmp_path, monkeypatch, capsys):
+    # `lce-bench run fig8 --out fig8` leaves a folder fig8 in the working directory
+    from lce_ctrl.cli.bench import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig8").mkdir()
+    assert load_scenario("fig8").source == "fig8.toml"
+    assert main(["list"]) == 0
+    assert "fig8 " in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="a folder"):  # asked for as a path, it is the folder
+        load_scenario("fig8/")
+
+
+def test_list_shows_the_shipped_scenarios_not_files_of_the_same_name(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig9").write_text("not a scenario\n")
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert [line.split()[0] for line in out.splitlines()] == list_scenarios() and "Fig 9 " in out
+
+
+@pytest.mark.parametrize("table,key,expected", [
+    ("robot", "joint_min_deg", "a list of 7 numbers, one per entry of robot.link_lengths_mm (each >= -360.0"),
+    ("neuron", "alpha", "a list of 3 numbers (each > 0.0)"),
+    ("neuron", "k_p", "a list of 3 numbers"),
+])
+def test_a_missing_key_says_what_it_holds(tmp_path, table, key, expected):
+    from lce_ctrl.config.controller import parse_controller
+    from lce_ctrl.config.schema import read_toml
+
+    data = read_toml(default_controller_path())
+    del data[table][key]
+    with pytest.raises(ConfigError) as ei:
+        parse_controller(data, "mine.toml")
+    msg = str(ei.value)
+    assert f"key '{table}.{key}'" in msg and "missing" in msg and expected in msg and "vector" not in msg, msg
+
+
+@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0 and < 86400.0)"),
+                                          ("theta0_deg", "start angles in degrees, one per joint")])
+def test_a_missing_scenario_key_says_what_it_holds(tmp_path, key, expected):
+    lines = [line for line in _SCENE.splitlines() if not line.startswith(key + " ")]
+    p = _write(tmp_path, "\n".join(lines) + "\n" + _OBJECT, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    assert f"key 'scenario.{key}'" in str(ei.value) and expected in str(ei.value), str(ei.value)
+
+
+@pytest.mark.parametrize("first,bad_row,needles", [
+    (0.0, 700, ("waypoints[700][0]", "found 6.99", "after the previous row's 6.99 s")),
+    (0.5, None, ("waypoints[0][0]", "found 0.5", "the times start at 0 s")),
+])
+def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
+    # a logged trajectory of 2000 rows: the message names the row, it does not list every time
+    rows = [[first + 0.01 * i, 200.0, 300.0, 1.5] for i in range(2000)]
+    if bad_row is not None:
+        rows[bad_row][0] = rows[bad_row - 1][0]
+    obj = "[object]\nmotion = \"waypoints\"\nwaypoints = [\n" + ",\n".join(
+        "[" + ", ".join(repr(v) for v in r) + "]" for r in rows) + "]\n"
+    p = _write(tmp_path, _SCENE + obj, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    msg = str(ei.value)
+    assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]
+
+
+@pytest.mark.parametrize("edit,key,needles", [
+    (lambda t: "max_obstacles = 2\n" + t, "max_obstacles", ("outside any table", "[control] max_obstacles")),
+    (lambda t: "wobble = 2\n" + t, "wobble", ("outside any table", "one of arm_avoid, control")),
+    (lambda t: t.replace("max_obstacles = 4 ", "theta1 = 0.6\nmax_obstacles = 4 ", 1), "control.theta1",
+     ("a key of another table", "[ee_avoid]")),
+    (lambda t: t.replace("[robot]", "[robots]", 1), "robots", ("an unknown table", "one of arm_avoid")),
+])
+def test_a_key_in_the_wrong_place_names_its_table(tmp_path, edit, key, needles):
+    p = _write(tmp_path, edit(_base()))
+    with pytest.raises(ConfigError) as ei:
+        load_controller(p)
+    msg = str(ei.value)
+    assert f"key '{key}'" in msg and all(n in msg for n in needles), msg
+
+
+def test_a_scenario_key_above_its_table_names_it(tmp_path):
+    p = _write(tmp_path, "duration_s = 3.0\n" + _SCENE.replace("duration_s = 2.0\n", "") + _OBJECT, "s.toml")
+    with pytest.raises(ConfigError, match=r"key 'duration_s'.*outside any table.*\[scenario\] duration_s"):
+        load_scenario(str(p))
+
+
+def test_a_utf8_byte_order_mark_is_skipped(tmp_path):
+    # Windows editors may start a UTF-8 file with a BOM; tomllib reported "Invalid statement (line 1, column 1)"
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + _base().encode())
+    assert load_controller(p).digest() == load_controller().digest()
+
+
+@pytest.mark.parametrize("block,key,needles", [
+    # a circle without its centre asked for position_mm, which a circle does not use
+    ('[[obstacles]]\nmotion = "circle"\norbit_radius_mm = 25.0\nperiod_s = 10.0\n', "obstacles[0].center_mm",
+     ("missing", "motion 'circle'")),
+    ('[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\nperiod_s = 10.0\n', "obstacles[0].orbit_radius_mm",
+     ("missing",)),
+])
+def test_a_circle_asks_for_its_own_keys(tmp_path, block, key, needles):
+    p = _write(tmp_path, _SCENE + _OBJECT + block, "s.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(str(p))
+    assert f"key '{key}'" in str(ei.value) and all(n in str(ei.value) for n in needles), str(ei.value)
+
+
+def test_a_circling_object_needs_its_pose_for_the_attitude(tmp_path):
+    # without pose its attitude target silently became 0 rad
+    obj = '[object]\nmotion = "circle"\ncenter_mm = [200.0, 300.0]\norbit_radius_mm = 20.0\nperiod_s = 5.0\n'
+    with pytest.raises(ConfigError, match=r"key 'object.pose'.*missing.*attitude phi"):
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+
+
+def test_at_many_is_at_for_every_motion(tmp_path):
+    import numpy as np
+
+    obstacles = ('[[obstacles]]\nposition_mm = [300.0, 100.0]\n'
+                 '[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [5.0, -3.0]\n'
+                 '[[obstacles]]\nmotion = "circle"\ncenter_mm = [250.0, 40.0]\norbit_radius_mm = 25.0\n'
+                 'period_s = 10.0\nphase_deg = 30.0\n'
+                 '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0, 300, 100], [1, 310, 90], [2.5, 290, 120]]\n')
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacles, "s.toml")))
+    ts = np.arange(0.0, 4.0, 0.013)
+    for tr in [sc.object] + [o.trajectory for o in sc.obstacles]:
+        assert np.array_equal(tr.at_many(ts), np.array([tr.at(t) for t in ts])), tr.motion
+
+
+def test_an_hour_long_scenario_loads_and_fits_quickly(tmp_path):
+    # the object's speed check called at() 360,000 times (7 s); the vision range check would add as many
+    import time
+
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    fig12 = Path(default_controller_path()).parent / "scenarios" / "fig12.toml"
+    p = _write(tmp_path, fig12.read_text().replace("duration_s = 20.0", "duration_s = 3600.0", 1), "hour.toml")
+    t0 = time.perf_counter()
+    sc = load_scenario(str(p))
+    with pytest.raises(ConfigError, match=r"obstacles\[2\]'.*x = 2000.04 mm at t = 970.02 s"):  # 2 mm/s drift
+        check_scenario_fits(sc, load_controller())
+    assert time.perf_counter() - t0 < 3.0
+
+
+def test_table2_file_is_the_papers_table_ii_and_section_iv_b():
+    # every Table II entry (the test above checked two of the nine rows), dT, and the 0.7 m/s EE limit
+    lit = load_controller(Path(default_controller_path()).with_name("planar7_table2.toml"))
+    n = lit.neuron
+    assert n.alpha == (400.0, 280.0, 2.0)
+    assert n.beta == (0.0025, 0.015, 1.0) and n.delta == (0.0005, 0.001, 0.5)
+    assert n.eta_p == (0.008, 0.05, 1.3) and n.eta_i == (3.2e-4, 0.006, 1.6) and n.eta_d == (0.009, 0.05, 1.3)
+    assert n.k_p == (1e-4, 1e-4, 0.05) and n.k_i == (1e-5, 1e-4, 0.06) and n.k_d == (1e-5, 2e-4, 0.05)
+    assert lit.dt_s == 0.02 and lit.ee_speed_max_mm_s == 700.0
+    # and only [neuron] differs from the default file, as its header says
+    from lce_ctrl.config.schema import read_toml
+
+    a, b = read_toml(default_controller_path()), read_toml(lit.source)
+    assert {k: v for k, v in a.items() if k != "neuron"} == {k: v for k, v in b.items() if k != "neuron"}

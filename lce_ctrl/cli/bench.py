@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
+from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
 from .outdir import clear_run_files, prepare_out
 from ..core import CORE_NAMES
@@ -80,32 +81,39 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from ..calibrate import calibrate, neuron_table, neuron_table_spliced, write_neuron_table
+    from ..calibrate import calibrate, check_writable, neuron_table, neuron_table_spliced, write_neuron_table
 
     for flag, value, low, what in (("--episodes", args.episodes, 1, "training episodes: 1 or more"),
                                    ("--rounds", args.rounds, 0, "search rounds: 0 (keep the start values) or more"),
                                    ("--seed", args.seed, 0, "a seed: 0 or more")):
         if value < low:
             raise ConfigError("(command line)", flag, value, what)
+    if args.write is not None and not args.write.strip():  # e.g. --write "$OUT" with OUT unset: never a silent no-write
+        raise ConfigError("(command line)", "--write", args.write, "the path of an existing controller TOML file")
     cfg = load_controller(args.config)
-    if args.write:  # before the work: a result with nowhere to go would be lost
+    if args.write is not None:  # before the work: a result with nowhere to go would be lost
         target = Path(args.write)
         if not target.exists():
             raise ConfigError(args.write, "(file)", "no such file",
                               "an existing controller TOML whose [neuron] table is replaced "
                               f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
         neuron_table_spliced(target, cfg.neuron, "layout check")  # the same splice, dry: ConfigError if unsafe
+        check_writable(target)
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
     if not math.isfinite(cost):  # nothing learned: never write such a table
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
                           "a finite training cost (every training episode failed: check the start values)")
     note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
-    if args.write:
+    if args.write is not None:
         try:
             write_neuron_table(Path(args.write), params, note)
         except ConfigError:
             print(neuron_table(params, note))  # the result is not lost
             raise
+        except OSError as exc:  # e.g. the disk filled up or the file became read-only during the search
+            print(neuron_table(params, note))
+            raise ConfigError(args.write, "(file)", f"not written ({exc.strerror or exc})",
+                              "a writable file: the table printed above is the result, paste it by hand") from None
         print(f"wrote the [neuron] table of {args.write}")
     else:
         print(neuron_table(params, note))
@@ -114,7 +122,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     for name in list_scenarios():
-        sc = load_scenario(name)
+        sc = load_shipped_scenario(name)  # never a file or folder of that name in the working directory
         tag = f" (variant of {sc.variant_of})" if sc.variant_of else ""
         print(f"{name:16s} {sc.paper:10s}{tag} {sc.description}")
     return 0
@@ -144,8 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
     cal = sub.add_parser("calibrate", help="pre-learning: produce the neuron parameter set")
     cal.add_argument("--config", default=None,
-                     help="controller file: its robot and limits are used; the search starts from Table II's "
-                          "alpha and initial weights (lce_ctrl/calibrate.py says why)")
+                     help="controller file (default: the shipped planar7.toml): its robot and limits are used, "
+                          "and the search starts from its [neuron] alpha and initial weights k_p, k_i, k_d "
+                          "(Table II's in both shipped files; the x axis takes the y axis's weights, "
+                          "lce_ctrl/calibrate.py says why)")
     cal.add_argument("--episodes", type=int, default=6,
                      help="training episodes (random start and target, 10 s each; default 6, 1 or more)")
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")

@@ -12,7 +12,7 @@ import math
 
 from .controller import ControllerConfig
 from .errors import ConfigError
-from .scenario import Scenario
+from .scenario import MAX_DURATION_S, MAX_STEPS, Scenario
 
 
 def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: float | None = None) -> None:
@@ -24,10 +24,13 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     """
     file = scenario.source
     run_s = scenario.duration_s if duration_s is None else duration_s
-    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1):
+    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1
+            and run_s <= MAX_DURATION_S and run_s / cfg.dt_s <= MAX_STEPS):
+        # (an unbounded run would sample its trajectories for ever before it starts)
         raise ConfigError("(command line)" if duration_s is not None else file,
                           "--duration" if duration_s is not None else "scenario.duration_s", run_s,
-                          f"a positive time of at least one control step (dt_s = {cfg.dt_s:g} s)")
+                          f"a positive time of at least one control step (dt_s = {cfg.dt_s:g} s) and at most "
+                          f"{MAX_DURATION_S:g} s (a day) and {MAX_STEPS:,} steps")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
         raise ConfigError(file, "scenario.theta0_deg", f"{len(scenario.theta0_rad)} values",
@@ -47,3 +50,45 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
                           f"a time before the end of the run ({end_s:g} s)")
+    _check_vision_range(scenario, run_s, cfg.dt_s)
+
+
+def _check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
+    """Every pose the run will see must fit the SCI vision packet (``protocols/vision_packet.py``).
+
+    The bench's vision emulator (and the camera PC on the real system) cannot
+    encode a coordinate beyond +-COORD_LIMIT_MM, an attitude beyond +-2 pi or a
+    radius over RADIUS_MAX_MM: such a scenario stopped the bench with a
+    traceback mid-run. Checked on every control step of the run, for every link.
+    """
+    from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, RADIUS_MAX_MM
+
+    file = scenario.source
+    where = "protocols/vision_packet.py"
+    for i, ob in enumerate(scenario.obstacles):
+        if ob.radius_mm > RADIUS_MAX_MM:
+            raise ConfigError(file, f"obstacles[{i}].radius_mm", ob.radius_mm,
+                              f"at most {RADIUS_MAX_MM:g} mm (what the vision packet carries, {where})")
+    steps = int(round(run_s / dt_s))
+    import numpy as np
+
+    for k0 in range(0, steps + 1, 100_000):  # in chunks: an hour-long run has 180,000 steps
+        ts = np.arange(k0, min(steps + 1, k0 + 100_000)) * dt_s
+        pose = scenario.object.at_many(ts)
+        for col, name, limit, unit in ((0, "x", COORD_LIMIT_MM, "mm"), (1, "y", COORD_LIMIT_MM, "mm"),
+                                       (2, "phi", PHI_LIMIT_RAD, "rad")):
+            bad = np.flatnonzero(np.abs(pose[:, col]) > limit)
+            if bad.size:
+                v, t = pose[bad[0], col], ts[bad[0]]
+                raise ConfigError(file, "object", f"{name} = {v:.6g} {unit} at t = {t:g} s",
+                                  f"|{name}| <= {limit:.6g} {unit} over the whole run (what the vision packet "
+                                  f"carries, {where})")
+        for i, ob in enumerate(scenario.obstacles):
+            p = ob.trajectory.at_many(ts)
+            for col, name in ((0, "x"), (1, "y")):
+                bad = np.flatnonzero(np.abs(p[:, col]) > COORD_LIMIT_MM)
+                if bad.size:
+                    v, t = p[bad[0], col], ts[bad[0]]
+                    raise ConfigError(file, f"obstacles[{i}]", f"{name} = {v:.6g} mm at t = {t:g} s",
+                                      f"|{name}| <= {COORD_LIMIT_MM:g} mm over the whole run (what the vision "
+                                      f"packet carries, {where})")

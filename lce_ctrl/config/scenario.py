@@ -3,7 +3,12 @@
 Trajectories are one of ``static`` (a pose), ``waypoints`` (piecewise linear
 in time, held after the last point), ``linear`` (start + constant velocity) or
 ``circle`` (centre, orbit radius, period, phase). Positions are mm, angles
-rad unless the key says ``_deg``.
+rad unless the key says ``_deg``. Each motion takes only its own keys (``pose``
+for the object, ``position_mm`` for an obstacle): static the start; waypoints
+``waypoints``; linear the start and ``velocity``; circle ``center_mm``,
+``orbit_radius_mm``, ``period_s``, ``phase_deg`` (and the object's ``pose`` for
+its attitude); any of them ``note`` and, for an obstacle, ``radius_mm``. A key
+the motion would ignore is an error, not a no-op.
 """
 
 from __future__ import annotations
@@ -17,17 +22,22 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
-from .schema import Key, check_table, read_toml
+from .schema import Key, check_table, check_tables, read_toml
 
 MOTIONS = ("static", "waypoints", "linear", "circle")
+#: Longest run a scenario (or --duration) may ask for: one day (4.32 million 20 ms steps).
+MAX_DURATION_S = 86400.0
+#: Most control steps a run may take (a day at 20 ms, with room).
+MAX_STEPS = 10_000_000
 
 SCENARIO_KEYS = {
     "name": Key("str", required=True),
     "paper": Key("str", default=""),
     "description": Key("str", default=""),
     "variant_of": Key("str", default=""),
-    "duration_s": Key("float", required=True, low=0.0, strict=True),
-    "theta0_deg": Key("vector", required=True, low=-360.0, high=360.0),
+    "duration_s": Key("float", required=True, low=0.0, high=MAX_DURATION_S, strict=True),
+    "theta0_deg": Key("vector", required=True, low=-360.0, high=360.0,
+                      doc="a list of start angles in degrees, one per joint (each within its limits)"),
     "arm_gains": Key("vector", default=None, low=0.0),
     "object_stops_at_s": Key("float", default=None, low=0.0),
     "tracking_bound_mm": Key("float", default=None, low=0.0, strict=True),
@@ -46,6 +56,19 @@ def _traj_keys(dim: int) -> dict[str, Key]:
         "phase_deg": Key("float", default=0.0),
         "radius_mm": Key("float", default=20.0, low=0.0, strict=True),
         "note": Key("str", default=""),
+    }
+
+
+def _motion_keys(start_key: str) -> dict[str, set[str]]:
+    """The keys each motion reads (``note`` and an obstacle's ``radius_mm`` go with any)."""
+    common = {"motion", "note", "radius_mm"}
+    return {
+        "static": common | {start_key},
+        "waypoints": common | {"waypoints"},
+        "linear": common | {start_key, "velocity"},
+        # an obstacle's circle starts at center + orbit radius at phase_deg; the object's pose gives its attitude
+        "circle": common | {"center_mm", "orbit_radius_mm", "period_s", "phase_deg"}
+        | ({"pose"} if start_key == "pose" else set()),
     }
 
 
@@ -78,13 +101,35 @@ class Trajectory:
         times = wp[:, 0]
         return np.array([np.interp(t, times, wp[:, k]) for k in range(1, wp.shape[1])])
 
+    def at_many(self, ts: np.ndarray) -> np.ndarray:
+        """``at(t)`` for every t of ``ts`` (one row each), vectorised: the same values."""
+        ts = np.asarray(ts, dtype=float)
+        start = np.array(self.start, dtype=float)
+        if self.motion == "static":
+            return np.broadcast_to(start, (len(ts), len(start))).copy()
+        if self.motion == "linear":
+            return start + ts[:, None] * np.array(self.velocity, dtype=float)
+        if self.motion == "circle":
+            a = self.phase + 2 * math.pi * ts / self.period
+            p = np.broadcast_to(start, (len(ts), len(start))).copy()
+            p[:, 0] = self.center[0] + self.orbit_radius * np.cos(a)
+            p[:, 1] = self.center[1] + self.orbit_radius * np.sin(a)
+            return p
+        wp = np.array(self.waypoints, dtype=float)
+        return np.stack([np.interp(ts, wp[:, 0], wp[:, k]) for k in range(1, wp.shape[1])], axis=1)
+
     def max_speed(self, duration: float, dt: float = 0.01) -> float:
-        """Largest position speed (mm/s) over [0, duration], sampled."""
-        ts = np.arange(0.0, duration + dt, dt)
-        p = np.array([self.at(t)[:2] for t in ts])
-        if len(p) < 2:
-            return 0.0
-        return float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1)) / dt)
+        """Largest position speed (mm/s) over [0, duration], sampled (in chunks: an hour-long run is 360,000 samples)."""
+        n = max(0, math.ceil((duration + dt) / dt))  # len(np.arange(0, duration + dt, dt))
+        peak, prev = 0.0, None
+        for k0 in range(0, n, 100_000):
+            p = self.at_many(np.arange(k0, min(n, k0 + 100_000)) * dt)[:, :2]
+            if prev is not None:
+                p = np.vstack([prev, p])
+            if len(p) >= 2:
+                peak = max(peak, float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1))))
+            prev = p[-1:]
+        return peak / dt
 
 
 @dataclass(frozen=True)
@@ -115,10 +160,19 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
     specs = _traj_keys(dim)
     if not isinstance(table, dict):
         raise ConfigError(file, key, table, "a table")
+    if dim == 3:  # the object has no radius (only obstacles do)
+        specs.pop("radius_mm")
     plain = {k: v for k, v in table.items() if k != "waypoints"}
-    vals = check_table(file, key, plain, {k: s for k, s in specs.items() if k != "waypoints"})
+    vals = check_table(file, key, plain, specs)  # waypoints: checked by hand below
     motion = vals["motion"]
     start_key = "pose" if dim == 3 else "position_mm"
+    uses = _motion_keys(start_key)
+    for k in table:  # a key the motion ignores is a mistake (a forgotten motion = "linear"), not a no-op
+        if k not in uses[motion]:
+            users = [m for m in MOTIONS if k in uses[m]]
+            raise ConfigError(file, f"{key}.{k}", table[k],
+                              f"no '{k}' with motion '{motion}'{' (the default)' if 'motion' not in table else ''}"
+                              f", which does not use it (it is used by motion {' / '.join(repr(m) for m in users)})")
     waypoints: tuple[tuple[float, ...], ...] = ()
     if motion == "waypoints":
         wp = table.get("waypoints")
@@ -130,24 +184,28 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
             from .schema import check_value
             rows.append(tuple(check_value(file, f"{key}.waypoints[{i}]", row, spec, {})))
         times = [r[0] for r in rows]
-        if any(b <= a for a, b in zip(times, times[1:])) or times[0] != 0.0:
-            raise ConfigError(file, f"{key}.waypoints", times, "times starting at 0 and strictly increasing")
+        if times[0] != 0.0:  # name the first bad row, not every time of a long (logged) trajectory
+            raise ConfigError(file, f"{key}.waypoints[0][0]", times[0], "0 (the times start at 0 s)")
+        for i in range(1, len(times)):
+            if not times[i] > times[i - 1]:
+                raise ConfigError(file, f"{key}.waypoints[{i}][0]", times[i],
+                                  f"a time after the previous row's {times[i - 1]:g} s (strictly increasing)")
         waypoints = tuple(rows)
         start = rows[0][1:]
     else:
-        if "waypoints" in table:
-            raise ConfigError(file, f"{key}.waypoints", "waypoints", f"no waypoints for motion '{motion}'")
-        if vals[start_key] is None and motion == "circle" and vals["center_mm"] is not None:
-            vals[start_key] = list(vals["center_mm"]) + ([0.0] if dim == 3 else [])
+        if motion == "circle":  # its own keys first: a circle has no start position to ask for
+            for k in ("center_mm", "orbit_radius_mm", "period_s"):
+                if vals[k] is None:
+                    raise ConfigError(file, f"{key}.{k}", "nothing (missing)", "a value for motion 'circle'")
+            if dim == 2:
+                vals[start_key] = list(vals["center_mm"])
         if vals[start_key] is None:
-            raise ConfigError(file, f"{key}.{start_key}", "nothing (missing)", f"a list of {dim} numbers")
+            raise ConfigError(file, f"{key}.{start_key}", "nothing (missing)",
+                              f"a list of {dim} numbers" + (" (x, y, phi: a circle takes its attitude phi from it)"
+                                                            if motion == "circle" else ""))
         start = tuple(vals[start_key])
     if motion == "linear" and vals["velocity"] is None:
         raise ConfigError(file, f"{key}.velocity", "nothing (missing)", f"a list of {dim} numbers for motion 'linear'")
-    if motion == "circle":
-        for k in ("center_mm", "orbit_radius_mm", "period_s"):
-            if vals[k] is None:
-                raise ConfigError(file, f"{key}.{k}", "nothing (missing)", "a value for motion 'circle'")
     traj = Trajectory(
         motion=motion, start=tuple(start), waypoints=waypoints,
         velocity=tuple(vals["velocity"] or ()),
@@ -156,14 +214,11 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
         period=vals["period_s"] or 1.0,
         phase=math.radians(vals["phase_deg"]),
     )
-    return traj, vals["radius_mm"], vals["note"]
+    return traj, vals.get("radius_mm", 0.0), vals["note"]
 
 
 def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
-    allowed = {"scenario", "object", "obstacles"}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ConfigError(file, unknown[0], "an unknown table", "one of " + ", ".join(sorted(allowed)))
+    check_tables(file, data, {"scenario": SCENARIO_KEYS, "object": None, "obstacles": None})
     if "scenario" not in data:
         raise ConfigError(file, "scenario", "nothing (missing)", "a [scenario] table")
     sc = check_table(file, "scenario", data["scenario"], SCENARIO_KEYS)
@@ -210,15 +265,28 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
 
 
+def load_shipped_scenario(name: str) -> Scenario:
+    """The shipped scenario ``name`` (one of :func:`list_scenarios`)."""
+    shipped = _scenario_dir() / f"{name}.toml"
+    return parse_scenario(read_toml(str(shipped)), shipped.name)
+
+
 def load_scenario(name_or_path: str) -> Scenario:
-    """A shipped scenario by name, or a scenario file by path."""
+    """A shipped scenario by name, or a scenario file by path.
+
+    A folder of the same name in the working directory (``--out fig8`` makes
+    one) does not hide the shipped scenario.
+    """
+    if not str(name_or_path).strip():  # Path("") is the current folder
+        raise ConfigError("(scenario)", "name", name_or_path,
+                          "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file")
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return parse_scenario(read_toml(str(p)), str(p))
     shipped = _scenario_dir() / f"{name_or_path}.toml"
+    if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
+        return parse_scenario(read_toml(str(p)), str(p))
     if not shipped.exists():
         raise ConfigError(
             "(scenario)", "name", name_or_path,
             "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file",
         )
-    return parse_scenario(read_toml(str(shipped)), shipped.name)
+    return load_shipped_scenario(name_or_path)

@@ -44,10 +44,35 @@ def _range_text(spec: Key) -> str:
     return " and ".join(t for t in (lo, hi) if t) or "a finite number"
 
 
+def _expected_text(spec: Key, siblings: dict[str, Any]) -> str:
+    """What a key of this spec holds, in the file's words (for a missing or mistyped key)."""
+    if spec.doc:
+        return spec.doc
+    if spec.kind == "vector":
+        n = spec.length(siblings) if callable(spec.length) else spec.length
+        rng = _range_text(spec)
+        return (f"a list of {n if n is not None else 'N'} numbers"
+                + (f", one per entry of {spec.length_of}" if spec.length_of else "")
+                + (f" (each {rng})" if rng != "a finite number" else ""))
+    if spec.kind == "float":
+        return f"a number ({_range_text(spec)})"
+    if spec.kind == "int":
+        return f"an integer ({_range_text(spec)})"
+    if spec.kind == "str":
+        return "a string" + (" (one of " + ", ".join(spec.choices) + ")" if spec.choices else "")
+    if spec.kind == "bool":
+        return "true or false"
+    return f"a {spec.kind}"
+
+
 def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(file, key, value, f"a number ({_range_text(spec)})")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range (its digits are not worth printing)
+        raise ConfigError(file, key, f"an integer of about {int(value.bit_length() * 0.30103)} digits",
+                          f"a finite number ({_range_text(spec)})") from None
     if not math.isfinite(v):
         raise ConfigError(file, key, value, "a finite number")
     if spec.low is not None and (v <= spec.low if spec.strict else v < spec.low):
@@ -89,6 +114,31 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
     raise AssertionError(f"unknown key kind {spec.kind}")
 
 
+def check_tables(file: str, data: dict[str, Any], tables: dict[str, dict[str, Key] | None]) -> None:
+    """Reject what sits in the wrong place before the tables are checked one by one.
+
+    ``tables`` maps each allowed top-level table to its key specs (None: checked
+    elsewhere). A key written above the first table header, or in another
+    table than its own, is named with the table it belongs in.
+    """
+    home = {k: t for t, specs in tables.items() if specs for k in specs}
+    for name in sorted(set(data) - set(tables)):
+        value = data[name]
+        if isinstance(value, dict) or (isinstance(value, list) and value and isinstance(value[0], dict)):
+            raise ConfigError(file, name, "an unknown table", "one of " + ", ".join(sorted(tables)))
+        where = f"[{home[name]}] {name} = ..." if name in home else "a table: one of " + ", ".join(sorted(tables))
+        raise ConfigError(file, name, "a key outside any table (above the first [table] line)",
+                          f"it inside {where}")
+    for t, specs in tables.items():
+        table = data.get(t)
+        if not specs or not isinstance(table, dict):
+            continue
+        for name in sorted(set(table) - set(specs)):
+            if name in home and home[name] != t:
+                raise ConfigError(file, f"{t}.{name}", "a key of another table",
+                                  f"it in [{home[name]}] (keys of [{t}]: " + ", ".join(sorted(specs)) + ")")
+
+
 def check_table(
     file: str, prefix: str, table: Any, specs: dict[str, Key]
 ) -> dict[str, Any]:
@@ -106,7 +156,7 @@ def check_table(
         key = f"{prefix}.{name}" if prefix else name
         if name not in table:
             if spec.required:
-                raise ConfigError(file, key, "nothing (missing)", spec.doc or f"a {spec.kind}")
+                raise ConfigError(file, key, "nothing (missing)", _expected_text(spec, out))
             out[name] = spec.default
             continue
         out[name] = check_value(file, key, table[name], spec, out)
@@ -123,20 +173,30 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
     """The TOML document in ``text``, or None if it is not valid TOML."""
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or a value Python cannot convert
         return None
 
 
 def read_toml(path: str) -> dict[str, Any]:
-    """Parse a TOML file; syntax errors become ConfigError with the line."""
+    """Parse a TOML file (a leading UTF-8 byte order mark is skipped); errors become ConfigError with the line."""
+    if not str(path).strip():  # "" would name no file in the message ("" is also the current folder to Path)
+        raise ConfigError(repr(str(path)), "(file)", "an empty path", "the path of a TOML file (an unset variable?)")
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+        # a UTF-8 byte order mark (Windows editors write one) is not TOML: tomllib would
+        # report an "invalid statement" at line 1, column 1 of a file that looks right
+        return tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "no such file", "an existing TOML file") from None
     except IsADirectoryError:
         raise ConfigError(path, "(file)", "a folder", "a TOML file (not a folder)") from None
     except OSError as exc:
         raise ConfigError(path, "(file)", f"unreadable ({exc.strerror or exc})", "a readable TOML file") from None
+    except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not a ConfigError of its own
+        raise ConfigError(path, "(file)", f"bytes that are not UTF-8 (at byte {exc.start})",
+                          "a UTF-8 text file (TOML is UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise ConfigError(path, "(syntax)", str(exc), "valid TOML with values Python can read") from None
