@@ -131,3 +131,51 @@ def test_claim_evidence_says_never_not_never_s():
     from lce_ctrl.compare.experiments import _secs
 
     assert _secs(None) == "never" and _secs(1.5) == "1.50 s"
+
+
+def _bench(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", *argv], capture_output=True, text=True,
+                          timeout=120)
+
+
+def _two_slot_config(tmp_path):
+    """The default controller with 2 obstacle slots (fig11 has 4 obstacles, the random scenes up to 4)."""
+    import re
+
+    from lce_ctrl.config.controller import default_controller_path
+
+    text = open(default_controller_path()).read()
+    text = re.sub(r"(?m)^max_obstacles\s*=\s*4", "max_obstacles = 2", text)
+    text = re.sub(r"(?m)^gains\s*=\s*\[[^\]]*\]", "gains = [38.0, 74.0]", text)
+    path = tmp_path / "two_slots.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("experiment, needle", [("fig11", "obstacles"), ("random", "control.max_obstacles"),
+                                                ("all", "obstacles")])
+def test_compare_config_that_does_not_fit_is_one_line_before_anything_runs(tmp_path, experiment, needle):
+    cfg = _two_slot_config(tmp_path)
+    out = tmp_path / "out"
+    r = _bench("compare", experiment, "--config", str(cfg), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert needle in r.stderr and ("at least 4" in r.stderr or "at most 2" in r.stderr)
+    assert not out.exists()          # nothing ran, no run folder
+
+
+def test_compare_bad_config_file_leaves_no_run_folder(tmp_path):
+    out = tmp_path / "out"
+    r = _bench("compare", "fig10", "--config", str(tmp_path / "missing.toml"), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "missing.toml" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_compare_all_checks_the_results_page_before_running(tmp_path):
+    out = tmp_path / "out"
+    r = _bench("compare", "all", "--results", str(tmp_path), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "--results" in r.stderr and "folder" in r.stderr and "Traceback" not in r.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = _bench("compare", "all", "--results", str(blocker / "results.md"), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "--results" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()

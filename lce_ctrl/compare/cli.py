@@ -61,8 +61,44 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
 
 
+def _check_config(args: argparse.Namespace) -> None:
+    """Load the controller file and check that every scenario the experiment runs fits it (one-line
+    ConfigError, before any output folder is made)."""
+    from ..config import load_controller, load_scenario
+    from ..config.fit import check_scenario_fits
+    from .experiments import EXPERIMENTS
+    from .random_suite import check_config_fits
+
+    cfg = load_controller(args.config)
+    name = args.experiment
+    for exp in (EXPERIMENTS.values() if name == "all" else [EXPERIMENTS[name]] if name in EXPERIMENTS else []):
+        check_scenario_fits(load_scenario(exp.scenario), cfg)
+    if name in ("random", "all"):
+        check_config_fits(cfg)
+
+
+def _check_results(path: str) -> None:
+    """The results page of ``all`` must be writable before the run, not after it."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError("(command line)", "--results", path, "a file for the results page (this path is a folder)")
+    existed = p.exists()
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with open(p, "a"):
+            pass
+    except OSError as exc:
+        raise ConfigError("(command line)", "--results", path,
+                          f"a file that can be written ({exc.strerror or exc})") from None
+    if not existed:
+        p.unlink()
+
+
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
+    _check_config(args)
+    if args.results:
+        _check_results(args.results)
     name = args.experiment
     stamp = time.strftime("%Y%m%d-%H%M%S")
     progress = not args.quiet
@@ -73,7 +109,6 @@ def run(args: argparse.Namespace) -> int:
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                        progress=progress)
         if args.results:
-            Path(args.results).parent.mkdir(parents=True, exist_ok=True)
             Path(args.results).write_text(page)
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0

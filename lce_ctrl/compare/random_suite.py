@@ -55,7 +55,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..config import load_controller
+from ..config import ConfigError, load_controller
+from ..config.controller import ControllerConfig
 from ..config.scenario import ObstacleSpec, Scenario, Trajectory
 from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
@@ -64,6 +65,8 @@ from .methods import ALL
 
 DEFAULT_METHODS = ("lce", "apf", "lrcm", "cosine", "none")
 DURATION_S = 10.0
+#: a scene has 1 to this many obstacles (the controller needs as many slots)
+MAX_OBSTACLES = 4
 SAMPLE_DT = 0.05
 #: the goal must be holdable: some static configuration clears every obstacle by this much
 HOLD_CLEARANCE_MM = 10.0
@@ -145,7 +148,7 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
     goal = np.asarray(obj.at(DURATION_S)[:3], float)
     way = (joints0[-1], goal[:2])
     hold = ts >= max(w[0] for w in obj.waypoints)
-    n_obstacles = int(rng.integers(1, 5))
+    n_obstacles = int(rng.integers(1, MAX_OBSTACLES + 1))
     for draw in range(HOLD_DRAWS):
         obstacles = []
         in_the_way = False
@@ -175,6 +178,16 @@ def random_scene(seed: int, index: int, link_lengths: tuple[float, ...],
                     obstacles=tuple(spec for spec, _ in obstacles),
                     arm_gains=None, object_stops_at_s=None, tracking_bound_mm=None,
                     raw={"obstacle_in_the_way": in_the_way, "hold_redraws": draw})
+
+
+def check_config_fits(cfg: ControllerConfig) -> None:
+    """Raise :class:`ConfigError` if the suite's scenes cannot run with ``cfg`` (before any work)."""
+    if cfg.max_obstacles < MAX_OBSTACLES:
+        raise ConfigError(cfg.source, "control.max_obstacles", cfg.max_obstacles,
+                          f"at least {MAX_OBSTACLES} for compare random (its scenes have up to {MAX_OBSTACLES} obstacles)")
+    if cfg.n_joints < 3:
+        raise ConfigError(cfg.source, "robot.link_lengths_mm", f"{cfg.n_joints} links",
+                          "at least 3 links for compare random (its holdability test solves the last three)")
 
 
 # ---- workers ---------------------------------------------------------------------------------
