@@ -130,3 +130,27 @@ def test_results_page_paragraph_counts_from_the_run():
     assert "(2 of 4" in text and "1 collision (squeeze 1) and 1 stall (slow 1)" in text
     assert "1 scene fails for every method run (lce, apf)" in text and "would reach 75.0%" in text
     assert failure_notes({"seeds": 4, "failures": {}}) == []
+
+
+def _stale_compare_files(folder):
+    """What an earlier compare run (another scene, another --explain) left in a folder, and a user's file."""
+    (folder / "failures-apf").mkdir(parents=True)
+    for name in ("failure-apf.png", "failures-apf.md", "failures-apf/scene-007.png", "errors.png"):
+        (folder / name).write_text("an earlier run")
+    (folder / "notes.txt").write_text("mine")
+
+
+@pytest.mark.parametrize("how", ["scene", "suite"])
+def test_a_reused_out_folder_holds_only_the_new_runs_files(tmp_path, how):
+    from lce_ctrl.compare.replay import replay_scene
+
+    _stale_compare_files(tmp_path)
+    if how == "scene":   # scene 0 of seed 0: every method succeeds, so no failure picture is new
+        doc = replay_scene(0, seed=0, out=tmp_path, methods=("lce",), progress=False)
+        assert "lce" not in doc["failures"]
+    else:
+        run_random(1, seed=0, methods=("lce",), out=tmp_path, workers=1, progress=False, explain=("lce",))
+    for name in ("failure-apf.png", "failures-apf.md", "failures-apf/scene-007.png", "failures-apf"):
+        assert not (tmp_path / name).exists(), name
+    assert (tmp_path / "notes.txt").read_text() == "mine" and (tmp_path / "comparison.json").exists()
+    assert (tmp_path / "errors.png").exists() == (how == "scene")   # the suite draws no overlays

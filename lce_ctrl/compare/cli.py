@@ -16,7 +16,8 @@ CHOICES = ("fig8", "fig9", "fig9_onpath", "fig10", "fig11", "fig12", "random", "
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("experiment", help="one of " + ", ".join(CHOICES))
     p.add_argument("--out", default=None, help="output folder (default runs/compare-EXPERIMENT-TIME; "
-                                                 "for 'all': runs/compare)")
+                                                 "for 'all': runs/compare); an earlier compare run's files in "
+                                                 "it are replaced, other files are kept")
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
     p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")

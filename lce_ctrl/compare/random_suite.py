@@ -62,6 +62,7 @@ from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
 from .holdable import best_hold_clearance
 from .methods import ALL
+from .run import clear_compare_files
 
 DEFAULT_METHODS = ("lce", "apf", "lrcm", "cosine", "none")
 DURATION_S = 10.0
@@ -261,10 +262,9 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
         if k not in methods:
             raise KeyError(f"explain: '{k}' is not one of the methods run ({', '.join(methods)})")
     images = str(out) if out is not None else None
-    if out is not None:  # pictures of an earlier run in this folder would mix with this run's
-        for k in explain:
-            for old in (out / f"failures-{k}").glob("scene-*.png"):
-                old.unlink()
+    if out is not None:  # an earlier run's files in this folder (tables, pictures) would mix with this run's
+        out.mkdir(parents=True, exist_ok=True)
+        clear_compare_files(out)
     workers = max(1, min(workers or os.cpu_count() or 1, seeds))
     jobs = [(seed, i) for i in range(seeds)]
     t0 = time.perf_counter()

@@ -22,7 +22,7 @@ from .measure import MethodRun, run_method
 from .methods import ALL
 from .plots import write_overlays
 from .random_suite import DEFAULT_METHODS, random_scene
-from .run import table
+from .run import clear_compare_files, table
 
 
 def replay_scene(index: int, seed: int = 0, out: Path | None = None, config: str | None = None,
@@ -59,6 +59,7 @@ def replay_scene(index: int, seed: int = 0, out: Path | None = None, config: str
     lines.append("")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+        clear_compare_files(out)
         plots = write_overlays(list(runs.values()), out, f"random scene {index} (seed {seed})")
         for key, case in cases.items():
             name = f"failure-{key}.png"

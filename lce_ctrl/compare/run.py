@@ -25,6 +25,23 @@ COLUMNS = [
 ]
 
 
+#: the files ``compare`` writes into its output folder (figure experiments, ``random``, ``random --scene``)
+OUTPUT_GLOBS = ("comparison.json", "comparison.md", "errors.png", "paths.png", "joints.png", "failure-*.png",
+                "failures-*.md", "failures-*/scene-*.png")
+
+
+def clear_compare_files(out: Path) -> None:
+    """Remove an earlier compare run's files from ``out`` (a reused ``--out``), so the folder holds only
+    the new run's: a scene's ``failure-apf.png`` must not sit beside another scene's table. Other
+    files are kept."""
+    for pattern in OUTPUT_GLOBS:
+        for old in out.glob(pattern):
+            old.unlink()
+    for folder in out.glob("failures-*"):
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+
+
 def _cell(v: Any) -> str:
     if v is None:
         return "-"
@@ -91,6 +108,7 @@ def run_experiment(name: str, out: Path | None = None, config: str | None = None
     doc["markdown"] = markdown(doc)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+        clear_compare_files(out)
         title = f"{name} ({exp.paper})"
         plots = write_overlays([runs[k] for k in order], out, title)
         doc["plots"] = plots
