@@ -179,3 +179,72 @@ def test_compare_all_checks_the_results_page_before_running(tmp_path):
     r = _bench("compare", "all", "--results", str(blocker / "results.md"), "--out", str(out), "--quiet")
     assert r.returncode == 2 and "--results" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypatch):
+    from lce_ctrl.compare import random_suite
+
+    real = random_suite._run_scene
+
+    def ctrl_c_at_scene_2(job):
+        if job[1] == 2:
+            raise KeyboardInterrupt
+        return real(job)
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_2)
+    try:
+        doc = run_random(5, seed=0, methods=("lce",), out=tmp_path, workers=1, progress=False, explain=("lce",))
+    except KeyboardInterrupt:
+        pytest.fail("the interrupt threw away the scenes that had finished")
+    assert doc["aborted"] == "interrupted after 2 of 5 scenes" and doc["scenes_done"] == 2
+    saved = json.loads((tmp_path / "comparison.json").read_text())
+    assert [s["index"] for s in saved["scenes"]] == [0, 1] and saved["summary"]["lce"]["scenes"] == 2
+    md = (tmp_path / "comparison.md").read_text()
+    assert "Incomplete: interrupted after 2 of 5 scenes" in md and "of the 2 scenes have an obstacle" in md
+    assert "of 2 scenes" in (tmp_path / "failures-lce.md").read_text()
+
+
+def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(tmp_path):
+    import os
+    import re
+    import signal
+    import threading
+    import time
+
+    out = tmp_path / "rnd"
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--seeds", "40",
+                          "--workers", "2", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    err: list[str] = [""]
+    seen: list[int] = []
+
+    def watch():   # the progress bar says how many scenes are done
+        buf = ""
+        while True:
+            c = p.stderr.read(1)
+            if not c:
+                return
+            buf += c
+            seen[:] = [int(n) for n in re.findall(r"\| (\d+)/40", buf)] or [0]
+            err[:] = [buf]
+
+    reader = threading.Thread(target=watch, daemon=True)
+    reader.start()
+    t0 = time.monotonic()
+    while (not seen or max(seen) < 2) and time.monotonic() - t0 < 90 and p.poll() is None:
+        time.sleep(0.1)
+    group = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert len(group) == 3, (group, err)   # the CLI and its two workers
+    os.killpg(p.pid, signal.SIGINT)        # Ctrl-C in a terminal: the whole foreground group
+    p.wait(timeout=60)
+    reader.join(10)
+    stdout = p.stdout.read()
+    assert p.returncode == 130, err
+    time.sleep(1.0)
+    left = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert left == [], left
+    doc = json.loads((out / "comparison.json").read_text())
+    assert doc["aborted"].startswith("interrupted after") and 2 <= doc["scenes_done"] < 40
+    assert len(doc["scenes"]) == doc["scenes_done"] and "Traceback" not in err[0]
+    assert "the finished scenes are in" in err[0] and "LCE: success" in stdout

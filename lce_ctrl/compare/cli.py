@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -141,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
             t = f["tally"]
             noun = "scene" if t["failed"] == 1 else "scenes"
             print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
+        if doc["aborted"]:
+            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); the finished scenes are in {out}",
+                  file=sys.stderr)
+            return 130
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
     from ..sim.runner import fmt_metric

@@ -40,6 +40,10 @@ converged scenes; median of the scenes' minimum clearance. Workers build each me
 collision squeeze / hooked / early / open, or stall at a joint limit / blocked / slow) and,
 with an output folder, drawn to ``failures-METHOD/scene-NNN.png``; ``failures-METHOD.md`` lists
 them. That costs nothing extra to simulate (the worker has the run already).
+
+Ctrl-C or SIGTERM stops the suite: the workers are stopped, and the scenes that finished are
+written as usual, marked incomplete (``aborted`` and ``scenes_done`` in comparison.json, a line
+on top of comparison.md; the rates are over those scenes); the command exits with status 130.
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -206,6 +212,14 @@ def _init_worker(config: str | None, method_keys: tuple[str, ...], explain: tupl
                    explain=explain, images=images)
 
 
+def _init_pool_worker(*args: Any) -> None:
+    """A pool worker: Ctrl-C is the main process's to handle (it stops the pool), and the pool stops
+    a worker with SIGTERM (not the main process's handler inherited through fork)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _init_worker(*args)
+
+
 def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
     from ..sim.runner import simulate
 
@@ -270,28 +284,61 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     t0 = time.perf_counter()
     bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress)
     scenes: list[dict[str, Any]] = []
-    if workers == 1:
-        _init_worker(config, methods, explain, images)
-        for j in jobs:
-            scenes.append(_run_scene(j))
-            bar.update(1)
-    else:
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(config, methods, explain, images)) as pool:
-            for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
-                scenes.append(res)
+    aborted = None
+    # Ctrl-C or SIGTERM: stop, keep the scenes that are done and write them (nothing finished is lost)
+    on_main = threading.current_thread() is threading.main_thread()
+    old_int, old_term = (signal.getsignal(signal.SIGINT), signal.signal(signal.SIGTERM, _interrupt)) if on_main \
+        else (None, None)
+    try:
+        if workers == 1:
+            _init_worker(config, methods, explain, images)
+            for j in jobs:
+                scenes.append(_run_scene(j))
                 bar.update(1)
-    bar.close()
+        else:
+            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            with ctx.Pool(workers, initializer=_init_pool_worker, initargs=(config, methods, explain, images)) as pool:
+                for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
+                    scenes.append(res)
+                    bar.update(1)
+    except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
+        aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
+    finally:
+        bar.close()
+        if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
+    finally:
+        if on_main:
+            signal.signal(signal.SIGINT, signal.SIG_DFL if old_int is None else old_int)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _finish(scenes: list[dict[str, Any]], seeds: int, seed: int, workers: int, methods: tuple[str, ...],
+            explain: tuple[str, ...], out: Path | None, wall: float, aborted: str | None) -> dict[str, Any]:
     scenes.sort(key=lambda s: s["index"])
-    wall = time.perf_counter() - t0
-    doc = {"experiment": "random", "seed": seed, "seeds": seeds, "workers": workers, "wall_s": wall,
+    done = len(scenes)
+    doc = {"experiment": "random", "seed": seed, "seeds": seeds, "scenes_done": done, "aborted": aborted,
+           "workers": workers, "wall_s": wall,
            "duration_s": DURATION_S, "methods": {k: ALL[k].describe() for k in methods},
            "summary": summarize(scenes, methods), "scenes": scenes}
+    if aborted and out is not None:  # pictures a worker drew for a scene whose result never came back
+        kept = {s["index"] for s in scenes}
+        for k in explain:
+            for pic in (out / f"failures-{k}").glob("scene-*.png"):
+                if int(pic.stem.split("-")[1]) not in kept:
+                    pic.unlink()
     doc["failures"] = {}
     for k in explain:
         cases = [{"index": s["index"], **s["methods"][k]["failure"]} for s in scenes if "failure" in s["methods"][k]]
         doc["failures"][k] = {"tally": failures.tally(cases), "cases": cases,
-                              "markdown": failures.markdown(ALL[k].label, seeds, cases,
+                              "markdown": failures.markdown(ALL[k].label, done, cases,
                                                             f"failures-{k}" if out is not None else None)}
     doc["markdown"] = markdown(doc)
     if out is not None:
@@ -314,12 +361,17 @@ def _num(v: float | None) -> str:
 
 
 def markdown(doc: dict[str, Any]) -> str:
-    lines = [f"# Randomized suite: {doc['seeds']} scenes from seed {doc['seed']}", "",
+    done = doc.get("scenes_done", doc["seeds"])
+    lines = [f"# Randomized suite: {doc['seeds']} scenes from seed {doc['seed']}", ""]
+    if doc.get("aborted"):
+        lines += [f"**Incomplete: {doc['aborted']}.** The table is over the {done} scenes that finished "
+                  "(comparison.json lists them); run again for the whole suite.", ""]
+    lines += [
              f"{doc['duration_s']:.0f} s per scene, {doc['workers']} workers, wall time {doc['wall_s']:.1f} s. "
              "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged (held to the end) and no "
              "collision; 'reached once' counts scenes where the EE was within both tolerances at some step "
              "(it may have lost the object again). "
-             f"{sum(sc.get('obstacle_in_the_way', False) for sc in doc['scenes'])} of the {doc['seeds']} scenes "
+             f"{sum(sc.get('obstacle_in_the_way', False) for sc in doc['scenes'])} of the {done} scenes "
              "have an obstacle patrolling across the straight way to the object (in the others it could not be "
              "placed there and was drawn freely).", "",
              "| method | modules | success | collision rate | converged | reached once, no collision "

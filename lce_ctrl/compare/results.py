@@ -10,6 +10,7 @@ changes; the "why" notes name the mechanism behind each verdict.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,10 @@ def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 
     docs = {name: run_experiment(name, out / name, config=config, progress=progress) for name in EXPERIMENTS}
     rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress,
                      explain=("lce",))
+    if rnd["aborted"]:  # its finished scenes are written; a results page of part of the suite is not
+        print(f"compare all: random {rnd['aborted']}; the finished scenes are in {out / 'random'}, "
+              "no results page", file=sys.stderr)
+        raise KeyboardInterrupt
     return page(docs, rnd, out, time.perf_counter() - t0)
 
 
