@@ -248,3 +248,18 @@ def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(
     assert doc["aborted"].startswith("interrupted after") and 2 <= doc["scenes_done"] < 40
     assert len(doc["scenes"]) == doc["scenes_done"] and "Traceback" not in err[0]
     assert "the finished scenes are in" in err[0] and "LCE: success" in stdout
+
+
+def test_fig8_claims_say_never_for_an_attitude_that_never_converges():
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare.experiments import PAPER_FIG8_T, fig8_claims
+
+    row = dict(t_converge_position_s=2.0, t_converge_attitude_s=None, peak_joint_accel_rad_s2=1.0,
+               max_joint_accel_rad_s2=1.0, path_length_mm=100.0, first_step_dx=[0.0, 0.0, 0.0])
+    runs = {k: SimpleNamespace(row=dict(row), label=k) for k in PAPER_FIG8_T}
+    claims = {c["claim"]: c for c in fig8_claims(runs)}
+    own = claims["the proposed attitude converges within 7.4 s"]
+    assert own["verdict"] == "contradicts" and own["evidence"] == "never"
+    others = claims["the other five attitudes do not converge within 14 s"]
+    assert "inf" not in others["evidence"] and others["evidence"].count("never") == 5

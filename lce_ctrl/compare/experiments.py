@@ -28,8 +28,8 @@ def _t(v: Any) -> float:
 
 
 def _secs(v: Any) -> str:
-    """A time in seconds for the evidence text: '1.54 s', or 'never'."""
-    return "never" if v is None else f"{_fmt(v)} s"
+    """A time in seconds for the evidence text: '1.54 s', or 'never' (None, or the inf that ``_t`` sorts by)."""
+    return "never" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{_fmt(v)} s"
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
