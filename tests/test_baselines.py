@@ -226,6 +226,12 @@ def test_no_avoidance_is_a_pass_through(base):
     assert np.allclose(out["dx"], [-5.0, 3.0, 0.01]) and np.allclose(out["z"], 0.0)
 
 
+def _one_sx_graph_without_calls(f: ca.Function) -> bool:
+    if not f.is_a("SXFunction") or f.has_free():
+        return False
+    return all(int(f.instruction_id(k)) != ca.OP_CALL for k in range(f.n_instructions()))
+
+
 def test_registry_builds_every_combination_branch_free(cfg):
     for p in PLANNERS:
         law = build_law(cfg, planner=p, ee="none", arm="none")
@@ -234,6 +240,7 @@ def test_registry_builds_every_combination_branch_free(cfg):
         for a in ARM_AVOIDERS:
             law = build_law(cfg, ee=e, arm=a)
             # branch-free: no Python-level switch survives; the function is one SX graph with no calls
-            assert "if_else" not in type(law.function).__name__
+            # (the old check, "if_else" not in the class name "Function", could not fail)
+            assert _one_sx_graph_without_calls(law.function), (e, a)
     with pytest.raises(ValueError, match="unknown planner"):
         build_law(cfg, planner="nope")
