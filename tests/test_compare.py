@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,3 +264,39 @@ def test_fig8_claims_say_never_for_an_attitude_that_never_converges():
     assert own["verdict"] == "contradicts" and own["evidence"] == "never"
     others = claims["the other five attitudes do not converge within 14 s"]
     assert "inf" not in others["evidence"] and others["evidence"].count("never") == 5
+
+
+def _fig9_runs(lrcm_converged: bool):
+    from types import SimpleNamespace
+
+    def row(converged, path, err):
+        return dict(converged=converged, path_length_mm=path, final_position_error_mm=err, path_deviation_mm=50.0,
+                    max_joint_accel_rad_s2=10.0, t_converge_attitude_s=1.0 if converged else None, collisions=0,
+                    min_clearance_mm=10.0)
+
+    return {"lce": SimpleNamespace(label="LCE", row=row(True, 590.0, 0.5)),
+            "lrcm": SimpleNamespace(label="LRCM", row=row(lrcm_converged, 340.0, 0.5 if lrcm_converged else 120.0)),
+            "apf": SimpleNamespace(label="APF", row=row(True, 500.0, 0.5))}
+
+
+def test_a_path_that_stops_short_of_the_object_does_not_decide_the_path_length_claim():
+    from lce_ctrl.compare.experiments import fig9_claims
+
+    claim = "the LCE path is shorter than LRCM's"
+    stuck = {c["claim"]: c for c in fig9_claims(_fig9_runs(lrcm_converged=False))}[claim]
+    assert stuck["verdict"] == "not testable" and "LRCM never reaches the object (stops 120 mm from it)" in stuck["evidence"]
+    both = {c["claim"]: c for c in fig9_claims(_fig9_runs(lrcm_converged=True))}[claim]
+    assert both["verdict"] == "contradicts" and both["evidence"] == "LCE 590 mm, LRCM 340 mm"
+
+
+def test_results_summary_counts_untestable_claims_apart():
+    from lce_ctrl.compare.experiments import fig9_claims
+    from lce_ctrl.compare.results import page
+
+    doc = {"paper": "Fig 9", "paper_reports": "-", "rows": [], "notes": [],
+           "claims": fig9_claims(_fig9_runs(lrcm_converged=False))}
+    rnd = {"seeds": 1, "seed": 0, "summary": {}, "failures": {}, "scenes": [], "markdown": "# x\n\n"}
+    text = page({"fig9": doc}, rnd, Path("runs/compare"), 1.0)
+    verdicts = [c["verdict"] for c in doc["claims"]]
+    assert (f"{verdicts.count('confirms')} of the paper's claims confirmed, {verdicts.count('contradicts')} "
+            f"contradicted, 1 not testable") in text

@@ -1,7 +1,9 @@
 """The paper's comparisons (section IV, SPEC section 4): scenario, methods, reported numbers, claims.
 
 Each claim is checked against the measured rows and gets a verdict,
-``confirms`` or ``contradicts``, with the numbers behind it.
+``confirms`` or ``contradicts``, with the numbers behind it; ``not testable``
+when the run cannot decide it (a path-length comparison with a method that
+never reached the object: its path stops short, so it is not a path to the object).
 """
 
 from __future__ import annotations
@@ -42,6 +44,10 @@ def _fmt(v: Any, nd: int = 2) -> str:
 
 def verdict(ok: bool, claim: str, evidence: str) -> Claim:
     return {"claim": claim, "verdict": "confirms" if ok else "contradicts", "evidence": evidence}
+
+
+def not_testable(claim: str, evidence: str) -> Claim:
+    return {"claim": claim, "verdict": "not testable", "evidence": evidence}
 
 
 def zero_collisions(runs: Runs, key: str = "lce") -> Claim:
@@ -89,6 +95,19 @@ def fig8_claims(runs: Runs) -> list[Claim]:
 LARGE_TURN_RATIO = 2.0
 
 
+def _shorter_path(runs: Runs, a: str, b: str) -> Claim:
+    """'a's path is shorter than b's': decidable only when both reach the object and hold it."""
+    ra, rb = runs[a].row, runs[b].row
+    claim = f"the {runs[a].label} path is shorter than {runs[b].label}'s"
+    lengths = f"{runs[a].label} {ra['path_length_mm']:.0f} mm, {runs[b].label} {rb['path_length_mm']:.0f} mm"
+    short = [k for k in (a, b) if not runs[k].row["converged"]]
+    if short:
+        return not_testable(claim, lengths + "; " + ", ".join(
+            f"{runs[k].label} never reaches the object (stops {_fmt(runs[k].row['final_position_error_mm'], 0)} mm "
+            "from it)" for k in short))
+    return verdict(ra["path_length_mm"] < rb["path_length_mm"], claim, lengths)
+
+
 def fig9_claims(runs: Runs) -> list[Claim]:
     r = {k: runs[k].row for k in ("lce", "lrcm", "apf")}
     dev = {k: r[k]["path_deviation_mm"] for k in r}
@@ -96,8 +115,7 @@ def fig9_claims(runs: Runs) -> list[Claim]:
     out = [verdict(dev["lce"] >= LARGE_TURN_RATIO * dev["apf"] and dev["lrcm"] >= LARGE_TURN_RATIO * dev["apf"],
                    f"LCE and LRCM make a large turn, APF only a small one (large: at least {LARGE_TURN_RATIO:g}x APF's)",
                    "largest distance from the straight path: " + ", ".join(f"{runs[k].label} {dev[k]:.0f} mm" for k in r)),
-           verdict(r["lce"]["path_length_mm"] < r["lrcm"]["path_length_mm"], "the LCE path is shorter than LRCM's",
-                   f"LCE {r['lce']['path_length_mm']:.0f} mm, LRCM {r['lrcm']['path_length_mm']:.0f} mm"),
+           _shorter_path(runs, "lce", "lrcm"),
            verdict(r["lce"]["max_joint_accel_rad_s2"] < r["lrcm"]["max_joint_accel_rad_s2"],
                    "the LCE motion is smoother than LRCM's (LRCM's path fluctuations shake the joints)",
                    f"peak joint acceleration after the start: LCE {r['lce']['max_joint_accel_rad_s2']:.1f}, "

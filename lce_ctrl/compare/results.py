@@ -143,7 +143,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
              "lce_ctrl/law/avoiders/ (equations in each docstring). Convergence: |e_pos| < 4 mm and "
              "|e_att| < 0.02 rad held to the end of the run. Peak acceleration / jerk count the start from "
              "rest; 'acc. after start' is metrics.json's max_joint_accel_rad_s2.", ""]
-    agree = disagree = 0
+    agree = disagree = untestable = 0
     for name, doc in docs.items():
         lines += [f"## {name} ({doc['paper']})", "", f"Paper reports: {doc['paper_reports']}.", ""]
         if name == "fig8":
@@ -156,7 +156,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         for c in doc["claims"]:
             lines.append(f"| {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
             agree += c["verdict"] == "confirms"
-            disagree += c["verdict"] != "confirms"
+            disagree += c["verdict"] == "contradicts"
+            untestable += c["verdict"] == "not testable"
         lines.append("")
         why = WHY.get(name) or WHY.get(name.split("_")[0], [])
         if why:
@@ -175,6 +176,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
                   f"no avoidance: {100 * s['none']['success_rate']:.1f}%." if "none" in s else "", ""]
     lines += RANDOM_NOTES
     lines += failure_notes(rnd)
-    lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted (counting "
-              "issue 6's zero-collision bar as a claim).", ""]
+    lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted"
+              + (f", {untestable} not testable (a method the claim compares never reached the object)"
+                 if untestable else "")
+              + " (counting issue 6's zero-collision bar as a claim).", ""]
     return "\n".join(lines) + "\n"
