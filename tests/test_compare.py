@@ -300,3 +300,21 @@ def test_results_summary_counts_untestable_claims_apart():
     verdicts = [c["verdict"] for c in doc["claims"]]
     assert (f"{verdicts.count('confirms')} of the paper's claims confirmed, {verdicts.count('contradicts')} "
             f"contradicted, 1 not testable") in text
+
+
+def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, monkeypatch):
+    """fig9's APF and LRCM stall at the same place: with one line style the later curve hid the first."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare import plots
+
+    figs = []
+    monkeypatch.setattr(plots.plt, "close", figs.append)
+    err = np.c_[np.linspace(100, 50, 20), np.zeros(20), np.linspace(0.5, 0.1, 20)]
+    rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err)
+    runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec)) for i in range(6)]
+    plots.plot_errors(runs, tmp_path / "e.png", "same curves")
+    for ax in figs[0].axes:
+        looks = [(ln.get_linestyle(), ln.get_linewidth(), ln.get_color()) for ln in ax.get_lines()
+                 if ln.get_label().startswith("m")]
+        assert len(looks) == 6 and len({(s, w) for s, w, _ in looks}) == 6, looks

@@ -16,13 +16,26 @@ from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM  # noqa: E402
 from .measure import MethodRun  # noqa: E402
 
 
+#: (line style, width) per method: methods that behave alike draw over each other (fig9's APF and
+#: LRCM stall at the same place), so each also gets its own dash pattern and the later ones are
+#: thinner: a covered curve still shows through
+STYLES = [("-", 2.6), ((0, (6, 2)), 2.0), ((0, (1, 1.5)), 2.2), ((0, (6, 2, 1, 2)), 1.5), ((0, (3, 3)), 1.2),
+          ((0, (1, 3)), 1.8)]
+
+
+def style(i: int) -> dict:
+    """Colour, dash pattern and width of the i-th method's curves."""
+    ls, lw = STYLES[i % len(STYLES)]
+    return {"color": f"C{i}", "ls": ls, "lw": lw}
+
+
 def plot_errors(runs: Sequence[MethodRun], path: Path, title: str) -> None:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for i, r in enumerate(runs):
         t = np.asarray(r.result.recorder.t)
         err = r.result.recorder.output("pose_error")
-        a1.plot(t, np.hypot(err[:, 0], err[:, 1]), color=f"C{i}", lw=1.6, label=r.label)
-        a2.plot(t, err[:, 2], color=f"C{i}", lw=1.6, label=r.label)
+        a1.plot(t, np.hypot(err[:, 0], err[:, 1]), label=r.label, **style(i))
+        a2.plot(t, err[:, 2], label=r.label, **style(i))
     a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
     a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
     a1.set_ylabel("(a) position error |e| (mm)")
@@ -46,7 +59,7 @@ def plot_paths(runs: Sequence[MethodRun], path: Path, title: str) -> None:
     for i, r in enumerate(runs):
         rec = r.result.recorder
         ee = rec.output("ee_pose")
-        ax.plot(ee[:, 0], ee[:, 1], color=f"C{i}", lw=1.8, label=r.label)
+        ax.plot(ee[:, 0], ee[:, 1], label=r.label, **style(i))
         jf = joint_positions(links, rec.theta[-1])
         ax.plot(jf[:, 0], jf[:, 1], "-", color=f"C{i}", lw=1, alpha=0.5)
     obj = np.asarray(rec0.object_pose)
