@@ -318,3 +318,17 @@ def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, 
         looks = [(ln.get_linestyle(), ln.get_linewidth(), ln.get_color()) for ln in ax.get_lines()
                  if ln.get_label().startswith("m")]
         assert len(looks) == 6 and len({(s, w) for s, w, _ in looks}) == 6, looks
+
+
+def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    def ctrl_c(job):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c)
+    assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 130
+    out, err = capsys.readouterr()
+    assert "interrupted after 0 of 3 scenes" in err and "LCE: success -" in out
+    assert json.loads((tmp_path / "comparison.json").read_text())["scenes"] == []

@@ -136,8 +136,10 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
         doc = run_random(args.seeds, seed=args.seed, out=prepare_out(out), config=args.config, workers=args.workers,
                          progress=progress, explain=explain)
-        for s in doc["summary"].values():
-            print(f"{s['method']}: success {100 * s['success_rate']:.1f}% collisions {100 * s['collision_rate']:.1f}%")
+        from .random_suite import _pct
+
+        for s in doc["summary"].values():   # rates are None when no scene finished (Ctrl-C at once)
+            print(f"{s['method']}: success {_pct(s['success_rate'])} collisions {_pct(s['collision_rate'])}")
         for k, f in doc["failures"].items():
             t = f["tally"]
             noun = "scene" if t["failed"] == 1 else "scenes"
