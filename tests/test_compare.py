@@ -332,3 +332,18 @@ def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_
     out, err = capsys.readouterr()
     assert "interrupted after 0 of 3 scenes" in err and "LCE: success -" in out
     assert json.loads((tmp_path / "comparison.json").read_text())["scenes"] == []
+
+
+def test_a_scene_that_raises_leaves_the_callers_signal_handlers(monkeypatch):
+    import signal
+
+    from lce_ctrl.compare import random_suite
+
+    def broken(job):
+        raise RuntimeError("a broken scene")
+
+    monkeypatch.setattr(random_suite, "_run_scene", broken)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    with pytest.raises(RuntimeError, match="broken scene"):
+        run_random(2, methods=("none",), workers=1, progress=False)
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before

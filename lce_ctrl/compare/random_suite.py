@@ -290,27 +290,28 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     old_int, old_term = (signal.getsignal(signal.SIGINT), signal.signal(signal.SIGTERM, _interrupt)) if on_main \
         else (None, None)
     try:
-        if workers == 1:
-            _init_worker(config, methods, explain, images)
-            for j in jobs:
-                scenes.append(_run_scene(j))
-                bar.update(1)
-        else:
-            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-            with ctx.Pool(workers, initializer=_init_pool_worker, initargs=(config, methods, explain, images)) as pool:
-                for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
-                    scenes.append(res)
+        try:
+            if workers == 1:
+                _init_worker(config, methods, explain, images)
+                for j in jobs:
+                    scenes.append(_run_scene(j))
                     bar.update(1)
-    except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
-        aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
-    finally:
-        bar.close()
-        if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    try:
+            else:
+                ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+                with ctx.Pool(workers, initializer=_init_pool_worker,
+                              initargs=(config, methods, explain, images)) as pool:
+                    for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
+                        scenes.append(res)
+                        bar.update(1)
+        except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
+            aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
+        finally:
+            bar.close()
+            if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, signal.SIG_IGN)
         return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
-    finally:
+    finally:   # also when a scene raised: the caller gets its own handlers back
         if on_main:
             signal.signal(signal.SIGINT, signal.SIG_DFL if old_int is None else old_int)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
