@@ -138,6 +138,7 @@ def _stale_compare_files(folder):
     for name in ("failure-apf.png", "failures-apf.md", "failures-apf/scene-007.png", "errors.png"):
         (folder / name).write_text("an earlier run")
     (folder / "notes.txt").write_text("mine")
+    (folder / "comparison.json").write_text("{}")
 
 
 @pytest.mark.parametrize("how", ["scene", "suite"])
@@ -154,3 +155,11 @@ def test_a_reused_out_folder_holds_only_the_new_runs_files(tmp_path, how):
         assert not (tmp_path / name).exists(), name
     assert (tmp_path / "notes.txt").read_text() == "mine" and (tmp_path / "comparison.json").exists()
     assert (tmp_path / "errors.png").exists() == (how == "scene")   # the suite draws no overlays
+
+
+def test_a_run_folders_plots_are_not_taken_for_a_compare_runs(tmp_path):
+    # errors.png / joints.png of an `lce-bench run` folder: no comparison.json, so they are not ours
+    for name in ("errors.png", "joints.png", "states.csv"):
+        (tmp_path / name).write_text("lce-bench run")
+    run_random(1, seed=0, methods=("none",), out=tmp_path, workers=1, progress=False)
+    assert all((tmp_path / n).read_text() == "lce-bench run" for n in ("errors.png", "joints.png", "states.csv"))

@@ -28,13 +28,19 @@ COLUMNS = [
 #: the files ``compare`` writes into its output folder (figure experiments, ``random``, ``random --scene``)
 OUTPUT_GLOBS = ("comparison.json", "comparison.md", "errors.png", "paths.png", "joints.png", "failure-*.png",
                 "failures-*.md", "failures-*/scene-*.png")
+#: names an ``lce-bench run`` folder has too
+SHARED_NAMES = ("errors.png", "joints.png")
 
 
 def clear_compare_files(out: Path) -> None:
     """Remove an earlier compare run's files from ``out`` (a reused ``--out``), so the folder holds only
     the new run's: a scene's ``failure-apf.png`` must not sit beside another scene's table. Other
     files are kept."""
+    # errors.png and joints.png are also an ``lce-bench run`` folder's: only a compare folder loses them
+    was_compare = (out / "comparison.json").exists() or (out / "comparison.md").exists()
     for pattern in OUTPUT_GLOBS:
+        if pattern in SHARED_NAMES and not was_compare:
+            continue
         for old in out.glob(pattern):
             old.unlink()
     for folder in out.glob("failures-*"):
