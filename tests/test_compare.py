@@ -347,3 +347,20 @@ def test_a_scene_that_raises_leaves_the_callers_signal_handlers(monkeypatch):
     with pytest.raises(RuntimeError, match="broken scene"):
         run_random(2, methods=("none",), workers=1, progress=False)
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def test_fig12_tracking_claim_looks_at_the_object_while_it_moves():
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare.experiments import fig12_claims
+
+    def runs(moving_mm):
+        row = dict(tracked=True, max_position_error_after_stop_mm=0.1, max_tracking_error_while_moving_mm=moving_mm,
+                   tracking_bound_mm=4.0, collisions=0, min_clearance_mm=8.0)
+        return {"lce": SimpleNamespace(label="LCE", row=row), "apf": SimpleNamespace(label="APF", row=dict(row))}
+
+    claim = "LCE tracks the moving object without collision"
+    lags = {c["claim"]: c for c in fig12_claims(runs(30.0))}[claim]   # settles after the stop, lags 30 mm before
+    assert lags["verdict"] == "contradicts" and "error while the object moves 30.00 mm" in lags["evidence"]
+    follows = {c["claim"]: c for c in fig12_claims(runs(0.8))}[claim]
+    assert follows["verdict"] == "confirms"

@@ -148,13 +148,25 @@ def fig11_claims(runs: Runs) -> list[Claim]:
             zero_collisions(runs)]
 
 
+def _follows(row: dict[str, Any]) -> bool:
+    """Follows the object while it moves (after first reaching it) and holds it after the stop, within the
+    scenario's tracking bound; ``tracked`` alone only looks at the rest from 3 s after the stop."""
+    moving = row.get("max_tracking_error_while_moving_mm")
+    bound = row.get("tracking_bound_mm") or 4.0
+    return bool(row.get("tracked")) and moving is not None and moving < bound
+
+
+def _tracking(label: str, row: dict[str, Any]) -> str:
+    return (f"{label}: error while the object moves {_fmt(row.get('max_tracking_error_while_moving_mm'))} mm, "
+            f"from 3 s after it stops {_fmt(row.get('max_position_error_after_stop_mm'))} mm "
+            f"(bound {_fmt(row.get('tracking_bound_mm') or 4.0, 0)} mm), {row['collisions']} collision steps")
+
+
 def fig12_claims(runs: Runs) -> list[Claim]:
     r = runs["lce"].row
-    return [verdict(bool(r.get("tracked")) and r["collisions"] == 0,
+    return [verdict(_follows(r) and r["collisions"] == 0,
                     "LCE tracks the moving object without collision",
-                    f"tracked {r.get('tracked')}, error 3 s after the object stops "
-                    f"{_fmt(r.get('max_position_error_after_stop_mm'))} mm, {r['collisions']} collision steps; "
-                    f"APF: tracked {runs['apf'].row.get('tracked')}, {runs['apf'].row['collisions']} collision steps"),
+                    _tracking("LCE", r) + "; " + _tracking("APF", runs["apf"].row)),
             zero_collisions(runs)]
 
 

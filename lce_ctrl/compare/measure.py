@@ -62,7 +62,8 @@ def row_for(result: RunResult, scenario: Scenario, law: Law) -> dict[str, Any]:
                                  "path_length_mm", "min_clearance_mm", "collisions", "max_joint_speed_rad_s",
                                  "max_joint_accel_rad_s2", "max_joint_jerk_rad_s3", "first_step_dx",
                                  "final_position_error_mm", "final_attitude_error_rad", "nonfinite",
-                                 "limited_steps", "tracked", "max_position_error_after_stop_mm")}
+                                 "limited_steps", "tracked", "max_position_error_after_stop_mm",
+                                 "max_tracking_error_while_moving_mm", "tracking_bound_mm")}
     row["peak_joint_accel_rad_s2"] = float(np.max(np.abs(qdd)))
     row["peak_joint_jerk_rad_s3"] = float(np.max(np.abs(qddd)))
     row["path_deviation_mm"] = path_deviation_mm(ee, np.asarray(rec.object_pose)[-1])
