@@ -179,5 +179,5 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
     lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted"
               + (f", {untestable} not testable (a method the claim compares never reached the object)"
                  if untestable else "")
-              + " (counting issue 6's zero-collision bar as a claim).", ""]
+              + "; issue 6's zero-collision bar counts as a claim.", ""]
     return "\n".join(lines) + "\n"
