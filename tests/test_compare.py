@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +132,235 @@ def test_claim_evidence_says_never_not_never_s():
     from lce_ctrl.compare.experiments import _secs
 
     assert _secs(None) == "never" and _secs(1.5) == "1.50 s"
+
+
+def _bench(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", *argv], capture_output=True, text=True,
+                          timeout=120)
+
+
+def _two_slot_config(tmp_path):
+    """The default controller with 2 obstacle slots (fig11 has 4 obstacles, the random scenes up to 4)."""
+    import re
+
+    from lce_ctrl.config.controller import default_controller_path
+
+    text = open(default_controller_path()).read()
+    text = re.sub(r"(?m)^max_obstacles\s*=\s*4", "max_obstacles = 2", text)
+    text = re.sub(r"(?m)^gains\s*=\s*\[[^\]]*\]", "gains = [38.0, 74.0]", text)
+    path = tmp_path / "two_slots.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("experiment, needle", [("fig11", "obstacles"), ("random", "control.max_obstacles"),
+                                                ("all", "obstacles")])
+def test_compare_config_that_does_not_fit_is_one_line_before_anything_runs(tmp_path, experiment, needle):
+    cfg = _two_slot_config(tmp_path)
+    out = tmp_path / "out"
+    r = _bench("compare", experiment, "--config", str(cfg), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert needle in r.stderr and ("at least 4" in r.stderr or "at most 2" in r.stderr)
+    assert not out.exists()          # nothing ran, no run folder
+
+
+def test_compare_bad_config_file_leaves_no_run_folder(tmp_path):
+    out = tmp_path / "out"
+    r = _bench("compare", "fig10", "--config", str(tmp_path / "missing.toml"), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "missing.toml" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_compare_all_checks_the_results_page_before_running(tmp_path):
+    out = tmp_path / "out"
+    r = _bench("compare", "all", "--results", str(tmp_path), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "--results" in r.stderr and "folder" in r.stderr and "Traceback" not in r.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = _bench("compare", "all", "--results", str(blocker / "results.md"), "--out", str(out), "--quiet")
+    assert r.returncode == 2 and "--results" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypatch):
+    from lce_ctrl.compare import random_suite
+
+    real = random_suite._run_scene
+
+    def ctrl_c_at_scene_2(job):
+        if job[1] == 2:
+            raise KeyboardInterrupt
+        return real(job)
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_2)
+    try:
+        doc = run_random(5, seed=0, methods=("lce",), out=tmp_path, workers=1, progress=False, explain=("lce",))
+    except KeyboardInterrupt:
+        pytest.fail("the interrupt threw away the scenes that had finished")
+    assert doc["aborted"] == "interrupted after 2 of 5 scenes" and doc["scenes_done"] == 2
+    saved = json.loads((tmp_path / "comparison.json").read_text())
+    assert [s["index"] for s in saved["scenes"]] == [0, 1] and saved["summary"]["lce"]["scenes"] == 2
+    md = (tmp_path / "comparison.md").read_text()
+    assert "Incomplete: interrupted after 2 of 5 scenes" in md and "of the 2 scenes have an obstacle" in md
+    assert "of 2 scenes" in (tmp_path / "failures-lce.md").read_text()
+
+
+def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(tmp_path):
+    import os
+    import re
+    import signal
+    import threading
+    import time
+
+    out = tmp_path / "rnd"
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.bench", "compare", "random", "--seeds", "40",
+                          "--workers", "2", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    err: list[str] = [""]
+    seen: list[int] = []
+
+    def watch():   # the progress bar says how many scenes are done
+        buf = ""
+        while True:
+            c = p.stderr.read(1)
+            if not c:
+                return
+            buf += c
+            seen[:] = [int(n) for n in re.findall(r"\| (\d+)/40", buf)] or [0]
+            err[:] = [buf]
+
+    reader = threading.Thread(target=watch, daemon=True)
+    reader.start()
+    t0 = time.monotonic()
+    while (not seen or max(seen) < 2) and time.monotonic() - t0 < 90 and p.poll() is None:
+        time.sleep(0.1)
+    group = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert len(group) == 3, (group, err)   # the CLI and its two workers
+    os.killpg(p.pid, signal.SIGINT)        # Ctrl-C in a terminal: the whole foreground group
+    p.wait(timeout=60)
+    reader.join(10)
+    stdout = p.stdout.read()
+    assert p.returncode == 130, err
+    time.sleep(1.0)
+    left = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert left == [], left
+    doc = json.loads((out / "comparison.json").read_text())
+    assert doc["aborted"].startswith("interrupted after") and 2 <= doc["scenes_done"] < 40
+    assert len(doc["scenes"]) == doc["scenes_done"] and "Traceback" not in err[0]
+    assert "the finished scenes are in" in err[0] and "LCE: success" in stdout
+
+
+def test_fig8_claims_say_never_for_an_attitude_that_never_converges():
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare.experiments import PAPER_FIG8_T, fig8_claims
+
+    row = dict(t_converge_position_s=2.0, t_converge_attitude_s=None, peak_joint_accel_rad_s2=1.0,
+               max_joint_accel_rad_s2=1.0, path_length_mm=100.0, first_step_dx=[0.0, 0.0, 0.0])
+    runs = {k: SimpleNamespace(row=dict(row), label=k) for k in PAPER_FIG8_T}
+    claims = {c["claim"]: c for c in fig8_claims(runs)}
+    own = claims["the proposed attitude converges within 7.4 s"]
+    assert own["verdict"] == "contradicts" and own["evidence"] == "never"
+    others = claims["the other five attitudes do not converge within 14 s"]
+    assert "inf" not in others["evidence"] and others["evidence"].count("never") == 5
+
+
+def _fig9_runs(lrcm_converged: bool):
+    from types import SimpleNamespace
+
+    def row(converged, path, err):
+        return dict(converged=converged, path_length_mm=path, final_position_error_mm=err, path_deviation_mm=50.0,
+                    max_joint_accel_rad_s2=10.0, t_converge_attitude_s=1.0 if converged else None, collisions=0,
+                    min_clearance_mm=10.0)
+
+    return {"lce": SimpleNamespace(label="LCE", row=row(True, 590.0, 0.5)),
+            "lrcm": SimpleNamespace(label="LRCM", row=row(lrcm_converged, 340.0, 0.5 if lrcm_converged else 120.0)),
+            "apf": SimpleNamespace(label="APF", row=row(True, 500.0, 0.5))}
+
+
+def test_a_path_that_stops_short_of_the_object_does_not_decide_the_path_length_claim():
+    from lce_ctrl.compare.experiments import fig9_claims
+
+    claim = "the LCE path is shorter than LRCM's"
+    stuck = {c["claim"]: c for c in fig9_claims(_fig9_runs(lrcm_converged=False))}[claim]
+    assert stuck["verdict"] == "not testable" and "LRCM never reaches the object (stops 120 mm from it)" in stuck["evidence"]
+    both = {c["claim"]: c for c in fig9_claims(_fig9_runs(lrcm_converged=True))}[claim]
+    assert both["verdict"] == "contradicts" and both["evidence"] == "LCE 590 mm, LRCM 340 mm"
+
+
+def test_results_summary_counts_untestable_claims_apart():
+    from lce_ctrl.compare.experiments import fig9_claims
+    from lce_ctrl.compare.results import page
+
+    doc = {"paper": "Fig 9", "paper_reports": "-", "rows": [], "notes": [],
+           "claims": fig9_claims(_fig9_runs(lrcm_converged=False))}
+    rnd = {"seeds": 1, "seed": 0, "summary": {}, "failures": {}, "scenes": [], "markdown": "# x\n\n"}
+    text = page({"fig9": doc}, rnd, Path("runs/compare"), 1.0)
+    verdicts = [c["verdict"] for c in doc["claims"]]
+    assert (f"{verdicts.count('confirms')} of the paper's claims confirmed, {verdicts.count('contradicts')} "
+            f"contradicted, 1 not testable") in text
+
+
+def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, monkeypatch):
+    """fig9's APF and LRCM stall at the same place: with one line style the later curve hid the first."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare import plots
+
+    figs = []
+    monkeypatch.setattr(plots.plt, "close", figs.append)
+    err = np.c_[np.linspace(100, 50, 20), np.zeros(20), np.linspace(0.5, 0.1, 20)]
+    rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err)
+    runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec)) for i in range(6)]
+    plots.plot_errors(runs, tmp_path / "e.png", "same curves")
+    for ax in figs[0].axes:
+        looks = [(ln.get_linestyle(), ln.get_linewidth(), ln.get_color()) for ln in ax.get_lines()
+                 if ln.get_label().startswith("m")]
+        assert len(looks) == 6 and len({(s, w) for s, w, _ in looks}) == 6, looks
+
+
+def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    def ctrl_c(job):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c)
+    assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 130
+    out, err = capsys.readouterr()
+    assert "interrupted after 0 of 3 scenes" in err and "LCE: success -" in out
+    assert json.loads((tmp_path / "comparison.json").read_text())["scenes"] == []
+
+
+def test_a_scene_that_raises_leaves_the_callers_signal_handlers(monkeypatch):
+    import signal
+
+    from lce_ctrl.compare import random_suite
+
+    def broken(job):
+        raise RuntimeError("a broken scene")
+
+    monkeypatch.setattr(random_suite, "_run_scene", broken)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    with pytest.raises(RuntimeError, match="broken scene"):
+        run_random(2, methods=("none",), workers=1, progress=False)
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def test_fig12_tracking_claim_looks_at_the_object_while_it_moves():
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare.experiments import fig12_claims
+
+    def runs(moving_mm):
+        row = dict(tracked=True, max_position_error_after_stop_mm=0.1, max_tracking_error_while_moving_mm=moving_mm,
+                   tracking_bound_mm=4.0, collisions=0, min_clearance_mm=8.0)
+        return {"lce": SimpleNamespace(label="LCE", row=row), "apf": SimpleNamespace(label="APF", row=dict(row))}
+
+    claim = "LCE tracks the moving object without collision"
+    lags = {c["claim"]: c for c in fig12_claims(runs(30.0))}[claim]   # settles after the stop, lags 30 mm before
+    assert lags["verdict"] == "contradicts" and "error while the object moves 30.00 mm" in lags["evidence"]
+    follows = {c["claim"]: c for c in fig12_claims(runs(0.8))}[claim]
+    assert follows["verdict"] == "confirms"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -16,7 +17,8 @@ CHOICES = ("fig8", "fig9", "fig9_onpath", "fig10", "fig11", "fig12", "random", "
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("experiment", help="one of " + ", ".join(CHOICES))
     p.add_argument("--out", default=None, help="output folder (default runs/compare-EXPERIMENT-TIME; "
-                                                 "for 'all': runs/compare)")
+                                                 "for 'all': runs/compare); an earlier compare run's files in "
+                                                 "it are replaced, other files are kept")
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
     p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
@@ -61,8 +63,44 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
 
 
+def _check_config(args: argparse.Namespace) -> None:
+    """Load the controller file and check that every scenario the experiment runs fits it (one-line
+    ConfigError, before any output folder is made)."""
+    from ..config import load_controller, load_scenario
+    from ..config.fit import check_scenario_fits
+    from .experiments import EXPERIMENTS
+    from .random_suite import check_config_fits
+
+    cfg = load_controller(args.config)
+    name = args.experiment
+    for exp in (EXPERIMENTS.values() if name == "all" else [EXPERIMENTS[name]] if name in EXPERIMENTS else []):
+        check_scenario_fits(load_scenario(exp.scenario), cfg)
+    if name in ("random", "all"):
+        check_config_fits(cfg)
+
+
+def _check_results(path: str) -> None:
+    """The results page of ``all`` must be writable before the run, not after it."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError("(command line)", "--results", path, "a file for the results page (this path is a folder)")
+    existed = p.exists()
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with open(p, "a"):
+            pass
+    except OSError as exc:
+        raise ConfigError("(command line)", "--results", path,
+                          f"a file that can be written ({exc.strerror or exc})") from None
+    if not existed:
+        p.unlink()
+
+
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
+    _check_config(args)
+    if args.results:
+        _check_results(args.results)
     name = args.experiment
     stamp = time.strftime("%Y%m%d-%H%M%S")
     progress = not args.quiet
@@ -73,7 +111,6 @@ def run(args: argparse.Namespace) -> int:
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                        progress=progress)
         if args.results:
-            Path(args.results).parent.mkdir(parents=True, exist_ok=True)
             Path(args.results).write_text(page)
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
@@ -99,12 +136,18 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
         doc = run_random(args.seeds, seed=args.seed, out=prepare_out(out), config=args.config, workers=args.workers,
                          progress=progress, explain=explain)
-        for s in doc["summary"].values():
-            print(f"{s['method']}: success {100 * s['success_rate']:.1f}% collisions {100 * s['collision_rate']:.1f}%")
+        from .random_suite import _pct
+
+        for s in doc["summary"].values():   # rates are None when no scene finished (Ctrl-C at once)
+            print(f"{s['method']}: success {_pct(s['success_rate'])} collisions {_pct(s['collision_rate'])}")
         for k, f in doc["failures"].items():
             t = f["tally"]
             noun = "scene" if t["failed"] == 1 else "scenes"
             print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
+        if doc["aborted"]:
+            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); the finished scenes are in {out}",
+                  file=sys.stderr)
+            return 130
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
     from ..sim.runner import fmt_metric

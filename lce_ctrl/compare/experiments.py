@@ -1,7 +1,9 @@
 """The paper's comparisons (section IV, SPEC section 4): scenario, methods, reported numbers, claims.
 
 Each claim is checked against the measured rows and gets a verdict,
-``confirms`` or ``contradicts``, with the numbers behind it.
+``confirms`` or ``contradicts``, with the numbers behind it; ``not testable``
+when the run cannot decide it (a path-length comparison with a method that
+never reached the object: its path stops short, so it is not a path to the object).
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ def _t(v: Any) -> float:
 
 
 def _secs(v: Any) -> str:
-    """A time in seconds for the evidence text: '1.54 s', or 'never'."""
-    return "never" if v is None else f"{_fmt(v)} s"
+    """A time in seconds for the evidence text: '1.54 s', or 'never' (None, or the inf that ``_t`` sorts by)."""
+    return "never" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{_fmt(v)} s"
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
@@ -42,6 +44,10 @@ def _fmt(v: Any, nd: int = 2) -> str:
 
 def verdict(ok: bool, claim: str, evidence: str) -> Claim:
     return {"claim": claim, "verdict": "confirms" if ok else "contradicts", "evidence": evidence}
+
+
+def not_testable(claim: str, evidence: str) -> Claim:
+    return {"claim": claim, "verdict": "not testable", "evidence": evidence}
 
 
 def zero_collisions(runs: Runs, key: str = "lce") -> Claim:
@@ -89,6 +95,19 @@ def fig8_claims(runs: Runs) -> list[Claim]:
 LARGE_TURN_RATIO = 2.0
 
 
+def _shorter_path(runs: Runs, a: str, b: str) -> Claim:
+    """'a's path is shorter than b's': decidable only when both reach the object and hold it."""
+    ra, rb = runs[a].row, runs[b].row
+    claim = f"the {runs[a].label} path is shorter than {runs[b].label}'s"
+    lengths = f"{runs[a].label} {ra['path_length_mm']:.0f} mm, {runs[b].label} {rb['path_length_mm']:.0f} mm"
+    short = [k for k in (a, b) if not runs[k].row["converged"]]
+    if short:
+        return not_testable(claim, lengths + "; " + ", ".join(
+            f"{runs[k].label} never reaches the object (stops {_fmt(runs[k].row['final_position_error_mm'], 0)} mm "
+            "from it)" for k in short))
+    return verdict(ra["path_length_mm"] < rb["path_length_mm"], claim, lengths)
+
+
 def fig9_claims(runs: Runs) -> list[Claim]:
     r = {k: runs[k].row for k in ("lce", "lrcm", "apf")}
     dev = {k: r[k]["path_deviation_mm"] for k in r}
@@ -96,8 +115,7 @@ def fig9_claims(runs: Runs) -> list[Claim]:
     out = [verdict(dev["lce"] >= LARGE_TURN_RATIO * dev["apf"] and dev["lrcm"] >= LARGE_TURN_RATIO * dev["apf"],
                    f"LCE and LRCM make a large turn, APF only a small one (large: at least {LARGE_TURN_RATIO:g}x APF's)",
                    "largest distance from the straight path: " + ", ".join(f"{runs[k].label} {dev[k]:.0f} mm" for k in r)),
-           verdict(r["lce"]["path_length_mm"] < r["lrcm"]["path_length_mm"], "the LCE path is shorter than LRCM's",
-                   f"LCE {r['lce']['path_length_mm']:.0f} mm, LRCM {r['lrcm']['path_length_mm']:.0f} mm"),
+           _shorter_path(runs, "lce", "lrcm"),
            verdict(r["lce"]["max_joint_accel_rad_s2"] < r["lrcm"]["max_joint_accel_rad_s2"],
                    "the LCE motion is smoother than LRCM's (LRCM's path fluctuations shake the joints)",
                    f"peak joint acceleration after the start: LCE {r['lce']['max_joint_accel_rad_s2']:.1f}, "
@@ -130,13 +148,25 @@ def fig11_claims(runs: Runs) -> list[Claim]:
             zero_collisions(runs)]
 
 
+def _follows(row: dict[str, Any]) -> bool:
+    """Follows the object while it moves (after first reaching it) and holds it after the stop, within the
+    scenario's tracking bound; ``tracked`` alone only looks at the rest from 3 s after the stop."""
+    moving = row.get("max_tracking_error_while_moving_mm")
+    bound = row.get("tracking_bound_mm") or 4.0
+    return bool(row.get("tracked")) and moving is not None and moving < bound
+
+
+def _tracking(label: str, row: dict[str, Any]) -> str:
+    return (f"{label}: error while the object moves {_fmt(row.get('max_tracking_error_while_moving_mm'))} mm, "
+            f"from 3 s after it stops {_fmt(row.get('max_position_error_after_stop_mm'))} mm "
+            f"(bound {_fmt(row.get('tracking_bound_mm') or 4.0, 0)} mm), {row['collisions']} collision steps")
+
+
 def fig12_claims(runs: Runs) -> list[Claim]:
     r = runs["lce"].row
-    return [verdict(bool(r.get("tracked")) and r["collisions"] == 0,
+    return [verdict(_follows(r) and r["collisions"] == 0,
                     "LCE tracks the moving object without collision",
-                    f"tracked {r.get('tracked')}, error 3 s after the object stops "
-                    f"{_fmt(r.get('max_position_error_after_stop_mm'))} mm, {r['collisions']} collision steps; "
-                    f"APF: tracked {runs['apf'].row.get('tracked')}, {runs['apf'].row['collisions']} collision steps"),
+                    _tracking("LCE", r) + "; " + _tracking("APF", runs["apf"].row)),
             zero_collisions(runs)]
 
 

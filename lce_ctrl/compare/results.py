@@ -10,6 +10,7 @@ changes; the "why" notes name the mechanism behind each verdict.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,10 @@ def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 
     docs = {name: run_experiment(name, out / name, config=config, progress=progress) for name in EXPERIMENTS}
     rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress,
                      explain=("lce",))
+    if rnd["aborted"]:  # its finished scenes are written; a results page of part of the suite is not
+        print(f"compare all: random {rnd['aborted']}; the finished scenes are in {out / 'random'}, "
+              "no results page", file=sys.stderr)
+        raise KeyboardInterrupt
     return page(docs, rnd, out, time.perf_counter() - t0)
 
 
@@ -138,7 +143,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
              "lce_ctrl/law/avoiders/ (equations in each docstring). Convergence: |e_pos| < 4 mm and "
              "|e_att| < 0.02 rad held to the end of the run. Peak acceleration / jerk count the start from "
              "rest; 'acc. after start' is metrics.json's max_joint_accel_rad_s2.", ""]
-    agree = disagree = 0
+    agree = disagree = untestable = 0
     for name, doc in docs.items():
         lines += [f"## {name} ({doc['paper']})", "", f"Paper reports: {doc['paper_reports']}.", ""]
         if name == "fig8":
@@ -151,7 +156,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         for c in doc["claims"]:
             lines.append(f"| {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
             agree += c["verdict"] == "confirms"
-            disagree += c["verdict"] != "confirms"
+            disagree += c["verdict"] == "contradicts"
+            untestable += c["verdict"] == "not testable"
         lines.append("")
         why = WHY.get(name) or WHY.get(name.split("_")[0], [])
         if why:
@@ -170,6 +176,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
                   f"no avoidance: {100 * s['none']['success_rate']:.1f}%." if "none" in s else "", ""]
     lines += RANDOM_NOTES
     lines += failure_notes(rnd)
-    lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted (counting "
-              "issue 6's zero-collision bar as a claim).", ""]
+    lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted"
+              + (f", {untestable} not testable (a method the claim compares never reached the object)"
+                 if untestable else "")
+              + "; issue 6's zero-collision bar counts as a claim.", ""]
     return "\n".join(lines) + "\n"
