@@ -214,3 +214,51 @@ def test_vision_streams_match_the_python_parser(fw, parts, max_obs):
     p2 = VisionParser(max_obstacles=max_obs)
     ref2 = p2.feed(stream)
     assert len(got) == len(ref2) and all(_same(c, f) for c, f in zip(got, ref2))
+
+
+def _f32_of(u: int) -> float:
+    return struct.unpack("<f", struct.pack("<I", u))[0]
+
+
+# values at the edges of the range checks: subnormals (the C28x's FPU32 treats them as zero),
+# the limits themselves and the next float beyond them
+_EDGES = {
+    "radius": [1, 0x007FFFFF, 0x00800000, 0x80000001, 0x80000000, 0, 0x43FA0000, 0x43FA0001],
+    "x": [1, 0x80000001, 0x44FA0000, 0x44FA0001, 0xC4FA0000, 0xC4FA0001],
+    "phi": [0x80000001, 0x40C90FDB, 0x40C90FDC, 0xC0C90FDB, 0xC0C90FDC],
+}
+
+
+def _edge_packet(field: str, u: int) -> bytes:
+    v = _f32_of(u)
+    x, phi, r = (v if field == "x" else 100.0), (v if field == "phi" else 0.5), (v if field == "radius" else 30.0)
+    return encode_vision(VisionFrame(1, 1000, x, -200.0, phi, (Obstacle(50.0, 60.0, r),)), validate=False)
+
+
+def _c_verdicts(fw, packets: list[bytes]) -> list[tuple[int, int]]:
+    out = []
+    for pkt in packets:
+        fw.vis_reset(4)
+        got = fw.vis_feed(pkt)
+        out.append((len(got), fw.vis_stats()["out_of_range"]))
+    return out
+
+
+def test_vision_range_checks_do_not_depend_on_subnormal_flushing(fw):
+    """The C28x's FPU32 treats subnormal operands as zero: a float comparison r > 0.0f rejected
+    a packet with a subnormal radius (1.4e-45 mm) that Python and IEEE hosts accept.  The checks
+    compare bit patterns, so every FPU gives Python's verdict (emulated here with MXCSR DAZ/FTZ)."""
+    packets = [_edge_packet(f, u) for f, us in _EDGES.items() for u in us]
+    py = []
+    for pkt in packets:
+        p = VisionParser(max_obstacles=4)
+        py.append((len(p.feed(pkt)), p.stats["out_of_range"]))
+    assert py.count((1, 0)) == 11 and py.count((0, 1)) == len(packets) - 11  # both verdicts occur
+    assert _c_verdicts(fw, packets) == py
+    if not fw.flush_denormals(True):
+        pytest.skip("this host cannot treat subnormals as zero (x86 SSE MXCSR only)")
+    try:
+        flushed = _c_verdicts(fw, packets)
+    finally:
+        fw.flush_denormals(False)
+    assert flushed == py

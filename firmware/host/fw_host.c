@@ -33,6 +33,23 @@ void fw_host_app_init(const float *arm_gains, const float *theta_park, uint32_t 
 
 void fw_host_task(void) { fw_app_control_task(); }
 
+#if defined(__SSE__) && (defined(__x86_64__) || defined(__i386__))
+#include <xmmintrin.h>
+#define FW_HOST_MXCSR_DAZ_FTZ 0x8040u  /* bit 6 denormals are zero, bit 15 flush to zero */
+uint16_t fw_host_flush_denormals(uint16_t on)
+{
+    unsigned int csr = _mm_getcsr();
+    _mm_setcsr(on != 0u ? (csr | FW_HOST_MXCSR_DAZ_FTZ) : (csr & ~FW_HOST_MXCSR_DAZ_FTZ));
+    return 1u;
+}
+#else
+uint16_t fw_host_flush_denormals(uint16_t on)
+{
+    (void)on;
+    return 0u;
+}
+#endif
+
 #ifdef FW_HOST_COUNTERS
 uint32_t fw_host_crc_updates(void) { return fw_crc_ccitt_updates; }
 #else

@@ -120,24 +120,26 @@ static void reject(fw_vision_parser_t *p, uint16_t reason)
     drop(p, 1u);
 }
 
-static float f32_at(const fw_vision_parser_t *p, uint16_t i, uint16_t *finite)
+/* the binary32 pattern of the 4 little-endian octets at buffer offset i */
+static uint32_t bits_at(const fw_vision_parser_t *p, uint16_t i)
 {
     uint16_t b[4];
-    uint32_t u;
     b[0] = at(p, i);
     b[1] = at(p, (uint16_t)(i + 1u));
     b[2] = at(p, (uint16_t)(i + 2u));
     b[3] = at(p, (uint16_t)(i + 3u));
-    u = fw_get_u32le(b);
-    if (fw_f32_bits_finite(u) == 0u) {
-        *finite = 0u;
-    }
-    return fw_f32_from_bits(u);
+    return fw_get_u32le(b);
 }
 
-static uint16_t coord_bad(float v)
+/* range checks on bit patterns of finite values (fw_vision.h): no float comparison */
+static uint16_t abs_above(uint32_t u, uint32_t limit_bits)
 {
-    return (uint16_t)(v > FW_VIS_COORD_LIMIT_MM || v < -FW_VIS_COORD_LIMIT_MM);
+    return (uint16_t)((u & 0x7FFFFFFFuL) > limit_bits);
+}
+
+static uint16_t radius_bad(uint32_t u)
+{
+    return (uint16_t)(u == 0uL || u > FW_VIS_RADIUS_MAX_BITS);  /* also any sign bit set */
 }
 
 /* the head is a complete CRC-valid packet of length total: decode and check it.
@@ -149,7 +151,9 @@ static uint16_t decode_head(const fw_vision_parser_t *p, uint16_t total, fw_visi
     uint16_t k;
     uint16_t finite = 1u;
     uint16_t bad = 0u;
-    float phi_limit = fw_f32_from_bits(FW_VIS_PHI_LIMIT_BITS);
+    uint32_t ux;
+    uint32_t uy;
+    uint32_t uphi;
     if ((uint32_t)at(p, 2u) != (uint32_t)FW_VIS_FIXED_PAYLOAD + (uint32_t)FW_VIS_OBSTACLE_SIZE * n) {
         return FW_VIS_ST_BAD_LENGTH;
     }
@@ -157,28 +161,34 @@ static uint16_t decode_head(const fw_vision_parser_t *p, uint16_t total, fw_visi
     for (k = 0u; k < 6u; ++k) {
         b[k] = at(p, (uint16_t)(3u + k));
     }
+    ux = bits_at(p, 9u);
+    uy = bits_at(p, 13u);
+    uphi = bits_at(p, 17u);
     f->seq = fw_get_u16le(&b[0]);
     f->timestamp_us = fw_get_u32le(&b[2]);
-    f->x = f32_at(p, 9u, &finite);
-    f->y = f32_at(p, 13u, &finite);
-    f->phi = f32_at(p, 17u, &finite);
+    f->x = fw_f32_from_bits(ux);
+    f->y = fw_f32_from_bits(uy);
+    f->phi = fw_f32_from_bits(uphi);
     f->n_obstacles = n;
+    finite = (uint16_t)(fw_f32_bits_finite(ux) & fw_f32_bits_finite(uy) & fw_f32_bits_finite(uphi));
+    bad = (uint16_t)(abs_above(ux, FW_VIS_COORD_LIMIT_BITS) | abs_above(uy, FW_VIS_COORD_LIMIT_BITS)
+                     | abs_above(uphi, FW_VIS_PHI_LIMIT_BITS));
     for (k = 0u; k < n; ++k) {  /* n <= 19: LEN was checked */
         uint16_t o = (uint16_t)(22u + 12u * k);
-        f->obstacle[k][0] = f32_at(p, o, &finite);
-        f->obstacle[k][1] = f32_at(p, (uint16_t)(o + 4u), &finite);
-        f->obstacle[k][2] = f32_at(p, (uint16_t)(o + 8u), &finite);
+        uint32_t u0 = bits_at(p, o);
+        uint32_t u1 = bits_at(p, (uint16_t)(o + 4u));
+        uint32_t u2 = bits_at(p, (uint16_t)(o + 8u));
+        f->obstacle[k][0] = fw_f32_from_bits(u0);
+        f->obstacle[k][1] = fw_f32_from_bits(u1);
+        f->obstacle[k][2] = fw_f32_from_bits(u2);
+        finite = (uint16_t)(finite & fw_f32_bits_finite(u0) & fw_f32_bits_finite(u1) & fw_f32_bits_finite(u2));
+        bad = (uint16_t)(bad | abs_above(u0, FW_VIS_COORD_LIMIT_BITS) | abs_above(u1, FW_VIS_COORD_LIMIT_BITS)
+                         | radius_bad(u2));
     }
-    if (n > p->max_obstacles || finite == 0u) {
+    if (n > p->max_obstacles || finite == 0u || bad != 0u) {
         return FW_VIS_ST_OUT_OF_RANGE;
     }
-    bad = (uint16_t)(coord_bad(f->x) | coord_bad(f->y) | (uint16_t)(f->phi > phi_limit || f->phi < -phi_limit));
-    for (k = 0u; k < n; ++k) {
-        float r = f->obstacle[k][2];
-        bad = (uint16_t)(bad | coord_bad(f->obstacle[k][0]) | coord_bad(f->obstacle[k][1])
-                         | (uint16_t)(!(r > 0.0f) || r > FW_VIS_RADIUS_MAX_MM));
-    }
-    return bad != 0u ? FW_VIS_ST_OUT_OF_RANGE : 0u;
+    return 0u;
 }
 
 void fw_vision_init(fw_vision_parser_t *p, uint16_t max_obstacles)

@@ -35,9 +35,16 @@
 #define FW_VIS_WIRE_MAX_OBSTACLES 19u
 #define FW_VIS_MAX_PACKET (24u + 12u * FW_VIS_WIRE_MAX_OBSTACLES)  /* 252 */
 #define FW_VIS_RING 256u
+/* Range limits as binary32 bit patterns.  The checks compare patterns, not floats: for a
+ * finite v, |v| <= L exactly when (bits(v) & 0x7FFFFFFF) <= bits(L), and 0 < r <= R exactly
+ * when bits(r) is in 1 .. bits(R), so the verdict does not depend on how the FPU treats
+ * subnormals (the C28x's FPU32 reads them as zero: a float test r > 0.0f rejected a
+ * subnormal radius that Python and IEEE hosts accept). */
 #define FW_VIS_COORD_LIMIT_MM 2000.0f
 #define FW_VIS_RADIUS_MAX_MM 500.0f
-#define FW_VIS_PHI_LIMIT_BITS 0x40C90FDBuL  /* float32 nearest 2 pi, 6.28318548f */
+#define FW_VIS_COORD_LIMIT_BITS 0x44FA0000uL  /* 2000.0f */
+#define FW_VIS_RADIUS_MAX_BITS 0x43FA0000uL   /* 500.0f */
+#define FW_VIS_PHI_LIMIT_BITS 0x40C90FDBuL    /* float32 nearest 2 pi, 6.28318548f */
 
 enum {
     FW_VIS_ST_FRAMES_OK = 0,

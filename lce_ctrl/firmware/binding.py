@@ -42,7 +42,7 @@ _SIGS = {
     "fw_host_app_init": ([VP, VP, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint16,
                           ctypes.c_uint16], None),
     "fw_host_task": ([], None), "fw_host_nest_task_at_can_read": ([ctypes.c_uint16], None),
-    "fw_host_crc_updates": ([], ctypes.c_uint32),
+    "fw_host_crc_updates": ([], ctypes.c_uint32), "fw_host_flush_denormals": ([ctypes.c_uint16], ctypes.c_uint16),
     "fw_host_status": ([VP, VP], None), "fw_host_vectors": ([VP, VP, VP], None),
     "fw_host_app_stats": ([VP, VP], None), "fw_host_vision_estimate": ([VP, VP, VP], ctypes.c_uint16),
     "fw_host_can_decode": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint32,
@@ -199,6 +199,11 @@ class FirmwareLib:
                           tuple(tuple(float(v) for v in obs[57 * k + 3 * j: 57 * k + 3 * j + 3])
                                 for j in range(int(nobs[k]))), int(ends[k]))
                 for k in range(n)]
+
+    def flush_denormals(self, on: bool) -> bool:
+        """Subnormals as zero in this thread's FPU (the C28x FPU32's arithmetic), or IEEE again;
+        False if the host cannot (then nothing changed).  Tests only: switch it off again."""
+        return bool(self.lib.fw_host_flush_denormals(1 if on else 0))
 
     def vis_stats(self) -> dict[str, int]:
         s = np.zeros(7, U32)
