@@ -223,6 +223,8 @@ def test_drive_fault_flag(fw):
         assert st["ran_core"] == 1  # informational: no hold
         flags.append(st["flags"])
     assert flags == [0, 0, DRIVE_FAULT, DRIVE_FAULT, 0, 0]
+    # counted too: a flag of the last task alone is gone by the time telemetry reads the status
+    assert fw.app_status()["drive_fault_tasks"] == 2
 
 
 def test_tx_overflow_flag(fw):
@@ -237,7 +239,8 @@ def test_tx_overflow_flag(fw):
     assert len(fw.rs485_take()) == 1024
     feed_joints(fw, 16)
     feed_vision(fw, 16, 16 * PERIOD_US)
-    assert task_at(fw, 16 * PERIOD_US)["flags"] == 0
+    st = task_at(fw, 16 * PERIOD_US)
+    assert st["flags"] == 0 and st["tx_overflows"] == 2  # the flags are clear again, the count stays
 
 
 STUB_CORE = r"""
@@ -293,3 +296,5 @@ def test_encode_failed_flag_with_a_non_finite_command():
         got.append((st["ran_core"], st["flags"], st["tx_len"], st["seq"], len(stub.rs485_take())))
     assert got == [(1, 0, 69, 1, 69), (1, 0, 69, 2, 69), (1, ENCODE_FAILED, 0, 2, 0), (1, ENCODE_FAILED, 0, 2, 0),
                    (1, 0, 69, 3, 69)]
+    st = stub.app_status()  # the two periods without a command are counted, not only flagged
+    assert (st["encode_failures"], st["tx_overflows"], st["drive_fault_tasks"]) == (2, 0, 0)

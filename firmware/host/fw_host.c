@@ -77,6 +77,9 @@ void fw_host_status(uint16_t *words8, uint32_t *counters8)
     counters8[2] = s->no_feedback_tasks;
     counters8[3] = s->vision_frames;
     counters8[4] = s->reentries;
+    counters8[5] = s->encode_failures;
+    counters8[6] = s->tx_overflows;
+    counters8[7] = s->drive_fault_tasks;
 }
 
 void fw_host_vectors(float *in, float *out, float *state)

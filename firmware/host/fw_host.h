@@ -33,7 +33,8 @@ uint16_t fw_host_flush_denormals(uint16_t on);
 /* CRC-16/CCITT octet updates so far (built with -DFW_HOST_COUNTERS; else 0xFFFFFFFF) */
 uint32_t fw_host_crc_updates(void);
 /* status words: ran_core, flags, tx_len, seq, rx_frames, rx_octets, crc_checks, parse_steps;
- * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, 0, 0, 0 */
+ * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, encode_failures,
+ * tx_overflows, drive_fault_tasks */
 void fw_host_status(uint16_t *words8, uint32_t *counters8);
 void fw_host_vectors(float *in, float *out, float *state);
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7);

@@ -69,6 +69,9 @@ void fw_app_init(const fw_config_t *cfg)
     g.st.no_feedback_tasks = 0uL;
     g.st.vision_frames = 0uL;
     g.st.reentries = 0uL;
+    g.st.encode_failures = 0uL;
+    g.st.tx_overflows = 0uL;
+    g.st.drive_fault_tasks = 0uL;
     g.st.rx_frames = 0u;
     g.st.rx_octets = 0u;
     g.st.crc_checks = 0u;
@@ -316,6 +319,9 @@ static void control_task_at(uint32_t now)
             flags |= FW_FLAG_DRIVE_FAULT;
         }
     }
+    if ((flags & FW_FLAG_DRIVE_FAULT) != 0u) {
+        g.st.drive_fault_tasks += 1uL;
+    }
     g.st.ran_core = 0u;
     g.st.tx_len = 0u;
     if (all_valid == 0u) {
@@ -361,11 +367,13 @@ static void control_task_at(uint32_t now)
     g.st.ran_core = 1u;
     if (n == 0u) {
         flags |= FW_FLAG_ENCODE_FAILED;
+        g.st.encode_failures += 1uL;
     } else {
         g.st.seq = (uint16_t)((uint16_t)(g.st.seq + 1u) & 0xFFFFu);
         g.st.tx_len = n;
         if (hal_rs485_write(g.tx, n) != n) {
             flags |= FW_FLAG_TX_OVERFLOW;
+            g.st.tx_overflows += 1uL;
         }
     }
     g.st.flags = flags;

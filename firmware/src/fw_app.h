@@ -81,6 +81,10 @@ typedef struct {
     uint32_t no_feedback_tasks;
     uint32_t vision_frames;
     uint32_t reentries;             /* nested calls of fw_app_control_task (refused) */
+    /* tasks that raised an application fault flag (the flags hold only the last task's) */
+    uint32_t encode_failures;       /* FW_FLAG_ENCODE_FAILED: no command sent */
+    uint32_t tx_overflows;          /* FW_FLAG_TX_OVERFLOW: the command went out cut short */
+    uint32_t drive_fault_tasks;     /* FW_FLAG_DRIVE_FAULT */
     /* receive work of the last task (bounds in the comment above FW_SERVICE_SCI_CHUNK) */
     uint16_t rx_frames;             /* CAN frames read */
     uint16_t rx_octets;             /* SCI octets read (= CRC register updates) */

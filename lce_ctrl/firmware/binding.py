@@ -80,7 +80,8 @@ def _p(a: np.ndarray) -> int:
 def _status(w: np.ndarray, c: np.ndarray) -> dict[str, int]:
     return {"ran_core": int(w[0]), "flags": int(w[1]), "tx_len": int(w[2]), "seq": int(w[3]),
             "tasks": int(c[0]), "holds": int(c[1]), "no_feedback_tasks": int(c[2]), "vision_frames": int(c[3]),
-            "reentries": int(c[4]), "rx_frames": int(w[4]), "rx_octets": int(w[5]), "crc_checks": int(w[6]),
+            "reentries": int(c[4]), "encode_failures": int(c[5]), "tx_overflows": int(c[6]),
+            "drive_fault_tasks": int(c[7]), "rx_frames": int(w[4]), "rx_octets": int(w[5]), "crc_checks": int(w[6]),
             "parse_steps": int(w[7])}
 
 
