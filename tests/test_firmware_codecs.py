@@ -262,3 +262,31 @@ def test_vision_range_checks_do_not_depend_on_subnormal_flushing(fw):
     finally:
         fw.flush_denormals(False)
     assert flushed == py
+
+
+flagged = st.lists(st.tuples(st.sampled_from([0x101, 0x102, 0x103, 0x104, 0x1ABCDEF, 0x7FF]), st.integers(0, 15),
+                             st.sampled_from([8, 8, 8, 3]), st.sampled_from([0, 0, 0, 1, 2, 4, 3]), st.booleans()),
+                   max_size=40)
+
+
+@SETTINGS
+@given(seq=flagged)
+def test_can_assembler_bad_frames_match_python(fw, seq):
+    """Extended, remote and error frames (fw_can.h FW_CAN_FLAG_*): the C assembler counts them
+    as Python's feed_message does (bad_frame with a JointState id, ignored_id otherwise), and
+    they never touch the joint data or the counters."""
+    import can
+
+    fw.asm_reset(3)
+    asm = FeedbackAssembler(3)
+    for fid, counter, dlc, flags, snap in seq:
+        ext = bool(flags & 1) or fid > 0x7FF
+        data = bytes([7, 0, 0, 0, 0, 0, 1, counter])[:dlc]
+        msg = can.Message(arbitration_id=fid, data=b"" if flags & 2 else data, dlc=dlc, is_extended_id=ext,
+                          is_remote_frame=bool(flags & 2), is_error_frame=bool(flags & 4))
+        assert fw.asm_feed(fid, data, (1 if ext else 0) | (flags & 6)) == (asm.feed_message(msg) is not None)
+        if snap:
+            v = asm.snapshot()
+            ok, fresh, _ = fw.asm_snapshot(3)
+            assert ok == (v is not None) and (v is None or fresh == list(v.fresh))
+    assert fw.asm_stats() == asm.stats
