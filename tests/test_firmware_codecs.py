@@ -290,3 +290,61 @@ def test_can_assembler_bad_frames_match_python(fw, seq):
             ok, fresh, _ = fw.asm_snapshot(3)
             assert ok == (v is not None) and (v is None or fresh == list(v.fresh))
     assert fw.asm_stats() == asm.stats
+
+
+def _py_response(frame: bytes):
+    from lce_ctrl.protocols.errors import ModbusExceptionResponse
+
+    try:
+        r = decode_response(frame)
+        return "ok", (r.slave, r.address, r.count, 0)
+    except ModbusExceptionResponse as exc:
+        return "exception", (exc.slave, 0, 0, exc.code)
+    except CrcError:
+        return "crc", None
+    except LengthError:
+        return "length", None
+    except FieldError:
+        return "field", None
+
+
+@SETTINGS
+@given(kind=st.sampled_from(["echo", "exception", "bytes"]), slave=st.integers(1, 247), code=st.integers(1, 255),
+       address=st.integers(0, 0xFFFF), count=st.integers(1, 123), junk=st.binary(max_size=10), data=st.data())
+def test_modbus_response_decode_matches_python(fw, kind, slave, code, address, count, junk, data):
+    """fw_mb_decode_response against decode_response: echo, exception (slave and code), and
+    mutated, re-CRC'd or cut frames get the same verdict and fields."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus, encode_exception
+
+    frame = bytearray({"echo": lambda: encode_response(address, count, slave),
+                       "exception": lambda: encode_exception(code, slave), "bytes": lambda: junk}[kind]())
+    for _ in range(data.draw(st.integers(0, 2))):
+        if frame:
+            frame[data.draw(st.integers(0, len(frame) - 1))] = data.draw(st.integers(0, 255))
+    if len(frame) >= 3 and data.draw(st.booleans()):
+        frame[-2:] = struct.pack("<H", crc16_modbus(bytes(frame[:-2])))
+    if data.draw(st.integers(0, 4)) == 0:
+        frame = frame[: data.draw(st.integers(0, len(frame)))]
+    c_kind, words = fw.mb_decode_response(bytes(frame))
+    py_kind, fields = _py_response(bytes(frame))
+    assert c_kind == py_kind
+    if fields is not None:
+        assert words == fields
+
+
+def test_codec_encoders_refuse_what_python_refuses(fw):
+    """Values the wire cannot carry: nothing encoded (C returns no frame, Python raises)."""
+    inf, nan = float("inf"), float("nan")
+    for th, dth, slave in (([0.0], [inf], 1), ([0.0], [nan], 1), ([-inf], [0.0], 1), ([0.0] * 9, [0.0] * 9, 1),
+                           ([0.0], [0.0], 248)):
+        with pytest.raises(EncodeError):
+            encode_command(th, dth, 0, slave)
+        assert fw.mb_encode(th, dth, 0, slave) is None
+    assert fw.mb_encode([], [], 0) is None  # n = 0
+    assert fw.can_encode(8, 0, 0, 1, 0) is None and fw.can_encode(0, 0, 0, 0x08, 0) is None
+    with pytest.raises(EncodeError):
+        encode_joint_state(8, 0.0, 0.0)
+    with pytest.raises(EncodeError):
+        encode_joint_state(0, 0.0, 0.0, 0x08)
+    # the counter is taken modulo 16 by both
+    assert fw.can_encode(0, 0, 0, 1, 23)[1] == encode_joint_state(0, 0.0, 0.0, 1, 23)[1]
