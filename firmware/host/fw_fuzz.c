@@ -229,6 +229,31 @@ static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
     }
 }
 
+/* an accepted CAN frame: is every field what the octets say (octet arithmetic, not fw_bytes)? */
+static uint16_t can_bad(const fw_can_frame_t *f, const fw_joint_state_t *s)
+{
+    uint32_t o[8];
+    uint16_t k;
+    int32_t vel;
+    int32_t pos_hi;
+    for (k = 0u; k < 4u; ++k) {
+        o[k] = (f->mdl >> (8u * k)) & 0xFFuL;
+        o[4u + k] = (f->mdh >> (8u * k)) & 0xFFuL;
+    }
+    vel = (int32_t)(o[4] | (o[5] << 8)) - ((o[5] & 0x80uL) != 0uL ? 65536L : 0L);
+    /* position: the top octet as a signed value times 2^24 plus the three below (no overflow) */
+    pos_hi = (int32_t)o[3] - ((o[3] & 0x80uL) != 0uL ? 256L : 0L);
+    if (f->dlc != 8u || f->flags != 0u || (uint32_t)s->joint + 0x101uL != f->id
+        || (int32_t)s->velocity_raw != vel || s->status != (uint16_t)(o[6] & 0x07uL)
+        || s->counter != (uint16_t)(o[7] & 0x0FuL)
+        || s->position_raw != pos_hi * 16777216L + (int32_t)(o[0] | (o[1] << 8) | (o[2] << 16))
+        || fw_f32_bits(s->position) != fw_f32_bits((float)s->position_raw / 1.0e6f)
+        || fw_f32_bits(s->velocity) != fw_f32_bits((float)vel / 1000.0f)) {
+        return 1u;
+    }
+    return 0u;
+}
+
 static void fuzz_can(uint32_t *counts)
 {
     fw_can_frame_t f;
@@ -244,8 +269,7 @@ static void fuzz_can(uint32_t *counts)
         counts[7] += 1uL;
         if (fw_can_decode(&f, &s) == FW_CAN_OK) {
             counts[8] += 1uL;
-            if (s.joint > 7u || s.status > 7u || s.counter > 15u || f.dlc != 8u || f.flags != 0u
-                || fw_u32_from_s32(s.position_raw) != f.mdl) {
+            if (can_bad(&f, &s) != 0u) {
                 counts[9] += 1uL;
             }
         }
