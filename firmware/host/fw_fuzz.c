@@ -198,6 +198,11 @@ static uint16_t vision_bad(uint32_t end, const fw_vision_frame_t *f)
     return 0u;
 }
 
+static uint32_t be32(const uint16_t *b)
+{
+    return ((uint32_t)b[0] << 24) | ((uint32_t)b[1] << 16) | ((uint32_t)b[2] << 8) | (uint32_t)b[3];
+}
+
 static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
 {
     fw_mb_command_t c;
@@ -209,12 +214,15 @@ static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
         counts[5] += 1uL;
         if (ref_modbus(b, (uint16_t)(l - 2u)) != (uint16_t)(b[l - 2u] | (uint16_t)(b[l - 1u] << 8))
             || c.n_joints < 1u || c.n_joints > 8u || l != (uint16_t)(13u + 8u * c.n_joints)
-            || c.seq != fw_get_u16be(&b[7])) {
+            || c.seq != (uint16_t)((b[7] << 8) | b[8]) || c.slave != b[0] || b[1] != 0x10u
+            || (uint16_t)((b[9] << 8) | b[10]) != c.n_joints) {
             counts[6] += 1uL;
         }
-        for (k = 0u; k < c.n_joints; ++k) {
-            if (fw_f32_bits(c.theta_d[k]) != fw_get_u32be(&b[11u + 8u * k])
-                || fw_f32_bits_finite(fw_f32_bits(c.theta_dot_d[k])) == 0u) {
+        for (k = 0u; k < c.n_joints; ++k) {  /* the ABCD octets of each float, as on the wire */
+            if (fw_f32_bits(c.theta_d[k]) != be32(&b[11u + 8u * k])
+                || fw_f32_bits(c.theta_dot_d[k]) != be32(&b[15u + 8u * k])
+                || fw_f32_bits_finite(be32(&b[11u + 8u * k])) == 0u
+                || fw_f32_bits_finite(be32(&b[15u + 8u * k])) == 0u) {
                 counts[6] += 1uL;
             }
         }
@@ -224,6 +232,11 @@ static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
         uint16_t rl = (uint16_t)(l >= 8u ? 8u : 5u);
         if ((r == FW_MB_OK || r == FW_MB_EXCEPTION)
             && ref_modbus(b, (uint16_t)(rl - 2u)) != (uint16_t)(b[rl - 2u] | (uint16_t)(b[rl - 1u] << 8))) {
+            counts[6] += 1uL;
+        }
+        if ((r == FW_MB_OK && (rl != 8u || w[0] != b[0] || b[1] != 0x10u || w[1] != (uint16_t)((b[2] << 8) | b[3])
+                               || w[2] != (uint16_t)((b[4] << 8) | b[5])))
+            || (r == FW_MB_EXCEPTION && (rl != 5u || w[0] != b[0] || b[1] != 0x90u || w[3] != b[2]))) {
             counts[6] += 1uL;
         }
     }
