@@ -298,3 +298,21 @@ def test_encode_failed_flag_with_a_non_finite_command():
                    (1, 0, 69, 3, 69)]
     st = stub.app_status()  # the two periods without a command are counted, not only flagged
     assert (st["encode_failures"], st["tx_overflows"], st["drive_fault_tasks"]) == (2, 0, 0)
+
+
+def test_config_slave_and_max_obstacles(fw):
+    """fw_config_t.slave addresses every command; max_obstacles above the core's slots is
+    clamped to them (FW_N_SLOTS = 4), so a 5-obstacle packet is refused, not cut to 4."""
+    from lce_ctrl.protocols.modbus_rtu import decode_command
+
+    fw.app_init(slave=17, max_obstacles=9)
+    obstacles = tuple(Obstacle(100.0 * j, 50.0, 20.0) for j in range(5))
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles[: 4 if k != 1 else 5])
+        st = task_at(fw, k * PERIOD_US)
+        assert st["ran_core"] == 1 and st["vision_frames"] == (1 if k < 2 else 2)
+        cmd = decode_command(fw.rs485_take())
+        assert cmd.slave == 17 and cmd.seq == k
+    est = fw.app_vision_estimate()
+    assert len(est["obstacle_pos"]) == 4
