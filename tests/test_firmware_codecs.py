@@ -348,3 +348,43 @@ def test_codec_encoders_refuse_what_python_refuses(fw):
         encode_joint_state(0, 0.0, 0.0, 0x08)
     # the counter is taken modulo 16 by both
     assert fw.can_encode(0, 0, 0, 1, 23)[1] == encode_joint_state(0, 0.0, 0.0, 1, 23)[1]
+
+
+vframe_long = st.builds(VisionFrame, st.integers(0, 0xFFFF), st.integers(0, 2**32 - 1), coord, coord,
+                        st.floats(-6.2831854820251465, 6.2831854820251465, width=32),
+                        st.lists(obstacle, min_size=5, max_size=19).map(tuple))
+chunk_long = st.one_of(
+    vframe_long.map(encode_vision),
+    st.tuples(vframe_long, st.integers(0, 251), st.integers(0, 255)).map(
+        lambda t: (lambda p: p[: t[1] % len(p)] + bytes([t[2]]) + p[t[1] % len(p) + 1:])(encode_vision(t[0]))),
+    st.tuples(vframe_long, st.integers(1, 251)).map(lambda t: encode_vision(t[0])[: t[1]]),
+    vframe.map(encode_vision),
+    st.lists(st.sampled_from([0xA5, 0x5A, 0x13, 0xF7, 0xEB, 0x00]), max_size=12).map(bytes),
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(parts=st.lists(chunk_long, min_size=1, max_size=6), max_obs=st.integers(0, 19))
+def test_vision_long_packets_match_the_python_parser(fw, parts, max_obs):
+    """Packets of 5..19 obstacles (up to 252 octets, the CRC spans up to 248 octets): the same
+    packets and counts as the Python parser, for any max_obstacles (the other stream test stops
+    at 6 obstacles: a parser that refused every packet over 96 octets passed it)."""
+    stream = b"".join(parts)
+    fw.vis_reset(max_obs)
+    got = fw.vis_feed(stream)
+    p = VisionParser(max_obstacles=max_obs)
+    ref = [f for b in stream for f in p.feed(bytes([b]))]
+    assert len(got) == len(ref) and all(_same(c, f) for c, f in zip(got, ref))
+    assert fw.vis_stats() == p.stats
+
+
+def test_vision_packets_of_every_length_are_accepted(fw):
+    """0..19 obstacles, back to back and byte-aligned anywhere in the ring buffer: all accepted."""
+    frames = [VisionFrame(k, 1000 * k, 10.0 * k, -5.0, 0.25, tuple(Obstacle(1.0 * j, 2.0, 3.0 + j) for j in range(k)))
+              for k in range(20)]
+    stream = b"\x00\x01\x02" + b"".join(encode_vision(f) for f in frames) * 2
+    fw.vis_reset(19)
+    got = fw.vis_feed(stream)
+    assert [len(c.obstacles) for c in got] == list(range(20)) * 2
+    assert all(_same(c, f) for c, f in zip(got, frames * 2))
+    assert fw.vis_stats()["frames_ok"] == 40 and fw.vis_stats()["garbage_bytes"] == 3
