@@ -214,3 +214,177 @@ def test_vision_streams_match_the_python_parser(fw, parts, max_obs):
     p2 = VisionParser(max_obstacles=max_obs)
     ref2 = p2.feed(stream)
     assert len(got) == len(ref2) and all(_same(c, f) for c, f in zip(got, ref2))
+
+
+def _f32_of(u: int) -> float:
+    return struct.unpack("<f", struct.pack("<I", u))[0]
+
+
+# values at the edges of the range checks: subnormals (the C28x's FPU32 treats them as zero),
+# the limits themselves and the next float beyond them
+_EDGES = {
+    "radius": [1, 0x007FFFFF, 0x00800000, 0x80000001, 0x80000000, 0, 0x43FA0000, 0x43FA0001],
+    "x": [1, 0x80000001, 0x44FA0000, 0x44FA0001, 0xC4FA0000, 0xC4FA0001],
+    "phi": [0x80000001, 0x40C90FDB, 0x40C90FDC, 0xC0C90FDB, 0xC0C90FDC],
+}
+
+
+def _edge_packet(field: str, u: int) -> bytes:
+    v = _f32_of(u)
+    x, phi, r = (v if field == "x" else 100.0), (v if field == "phi" else 0.5), (v if field == "radius" else 30.0)
+    return encode_vision(VisionFrame(1, 1000, x, -200.0, phi, (Obstacle(50.0, 60.0, r),)), validate=False)
+
+
+def _c_verdicts(fw, packets: list[bytes]) -> list[tuple[int, int]]:
+    out = []
+    for pkt in packets:
+        fw.vis_reset(4)
+        got = fw.vis_feed(pkt)
+        out.append((len(got), fw.vis_stats()["out_of_range"]))
+    return out
+
+
+def test_vision_range_checks_do_not_depend_on_subnormal_flushing(fw):
+    """The C28x's FPU32 treats subnormal operands as zero: a float comparison r > 0.0f rejected
+    a packet with a subnormal radius (1.4e-45 mm) that Python and IEEE hosts accept.  The checks
+    compare bit patterns, so every FPU gives Python's verdict (emulated here with MXCSR DAZ/FTZ)."""
+    packets = [_edge_packet(f, u) for f, us in _EDGES.items() for u in us]
+    py = []
+    for pkt in packets:
+        p = VisionParser(max_obstacles=4)
+        py.append((len(p.feed(pkt)), p.stats["out_of_range"]))
+    assert py.count((1, 0)) == 11 and py.count((0, 1)) == len(packets) - 11  # both verdicts occur
+    assert _c_verdicts(fw, packets) == py
+    if not fw.flush_denormals(True):
+        pytest.skip("this host cannot treat subnormals as zero (x86 SSE MXCSR only)")
+    try:
+        flushed = _c_verdicts(fw, packets)
+    finally:
+        fw.flush_denormals(False)
+    assert flushed == py
+
+
+flagged = st.lists(st.tuples(st.sampled_from([0x101, 0x102, 0x103, 0x104, 0x1ABCDEF, 0x7FF]), st.integers(0, 15),
+                             st.sampled_from([8, 8, 8, 3]), st.sampled_from([0, 0, 0, 1, 2, 4, 3]), st.booleans()),
+                   max_size=40)
+
+
+@SETTINGS
+@given(seq=flagged)
+def test_can_assembler_bad_frames_match_python(fw, seq):
+    """Extended, remote and error frames (fw_can.h FW_CAN_FLAG_*): the C assembler counts them
+    as Python's feed_message does (bad_frame with a JointState id, ignored_id otherwise), and
+    they never touch the joint data or the counters."""
+    import can
+
+    fw.asm_reset(3)
+    asm = FeedbackAssembler(3)
+    for fid, counter, dlc, flags, snap in seq:
+        ext = bool(flags & 1) or fid > 0x7FF
+        data = bytes([7, 0, 0, 0, 0, 0, 1, counter])[:dlc]
+        msg = can.Message(arbitration_id=fid, data=b"" if flags & 2 else data, dlc=dlc, is_extended_id=ext,
+                          is_remote_frame=bool(flags & 2), is_error_frame=bool(flags & 4))
+        assert fw.asm_feed(fid, data, (1 if ext else 0) | (flags & 6)) == (asm.feed_message(msg) is not None)
+        if snap:
+            v = asm.snapshot()
+            ok, fresh, _ = fw.asm_snapshot(3)
+            assert ok == (v is not None) and (v is None or fresh == list(v.fresh))
+    assert fw.asm_stats() == asm.stats
+
+
+def _py_response(frame: bytes):
+    from lce_ctrl.protocols.errors import ModbusExceptionResponse
+
+    try:
+        r = decode_response(frame)
+        return "ok", (r.slave, r.address, r.count, 0)
+    except ModbusExceptionResponse as exc:
+        return "exception", (exc.slave, 0, 0, exc.code)
+    except CrcError:
+        return "crc", None
+    except LengthError:
+        return "length", None
+    except FieldError:
+        return "field", None
+
+
+@SETTINGS
+@given(kind=st.sampled_from(["echo", "exception", "bytes"]), slave=st.integers(1, 247), code=st.integers(1, 255),
+       address=st.integers(0, 0xFFFF), count=st.integers(1, 123), junk=st.binary(max_size=10), data=st.data())
+def test_modbus_response_decode_matches_python(fw, kind, slave, code, address, count, junk, data):
+    """fw_mb_decode_response against decode_response: echo, exception (slave and code), and
+    mutated, re-CRC'd or cut frames get the same verdict and fields."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus, encode_exception
+
+    frame = bytearray({"echo": lambda: encode_response(address, count, slave),
+                       "exception": lambda: encode_exception(code, slave), "bytes": lambda: junk}[kind]())
+    for _ in range(data.draw(st.integers(0, 2))):
+        if frame:
+            frame[data.draw(st.integers(0, len(frame) - 1))] = data.draw(st.integers(0, 255))
+    if len(frame) >= 3 and data.draw(st.booleans()):
+        frame[-2:] = struct.pack("<H", crc16_modbus(bytes(frame[:-2])))
+    if data.draw(st.integers(0, 4)) == 0:
+        frame = frame[: data.draw(st.integers(0, len(frame)))]
+    c_kind, words = fw.mb_decode_response(bytes(frame))
+    py_kind, fields = _py_response(bytes(frame))
+    assert c_kind == py_kind
+    if fields is not None:
+        assert words == fields
+
+
+def test_codec_encoders_refuse_what_python_refuses(fw):
+    """Values the wire cannot carry: nothing encoded (C returns no frame, Python raises)."""
+    inf, nan = float("inf"), float("nan")
+    for th, dth, slave in (([0.0], [inf], 1), ([0.0], [nan], 1), ([-inf], [0.0], 1), ([0.0] * 9, [0.0] * 9, 1),
+                           ([0.0], [0.0], 248)):
+        with pytest.raises(EncodeError):
+            encode_command(th, dth, 0, slave)
+        assert fw.mb_encode(th, dth, 0, slave) is None
+    assert fw.mb_encode([], [], 0) is None  # n = 0
+    assert fw.can_encode(8, 0, 0, 1, 0) is None and fw.can_encode(0, 0, 0, 0x08, 0) is None
+    with pytest.raises(EncodeError):
+        encode_joint_state(8, 0.0, 0.0)
+    with pytest.raises(EncodeError):
+        encode_joint_state(0, 0.0, 0.0, 0x08)
+    # the counter is taken modulo 16 by both
+    assert fw.can_encode(0, 0, 0, 1, 23)[1] == encode_joint_state(0, 0.0, 0.0, 1, 23)[1]
+
+
+vframe_long = st.builds(VisionFrame, st.integers(0, 0xFFFF), st.integers(0, 2**32 - 1), coord, coord,
+                        st.floats(-6.2831854820251465, 6.2831854820251465, width=32),
+                        st.lists(obstacle, min_size=5, max_size=19).map(tuple))
+chunk_long = st.one_of(
+    vframe_long.map(encode_vision),
+    st.tuples(vframe_long, st.integers(0, 251), st.integers(0, 255)).map(
+        lambda t: (lambda p: p[: t[1] % len(p)] + bytes([t[2]]) + p[t[1] % len(p) + 1:])(encode_vision(t[0]))),
+    st.tuples(vframe_long, st.integers(1, 251)).map(lambda t: encode_vision(t[0])[: t[1]]),
+    vframe.map(encode_vision),
+    st.lists(st.sampled_from([0xA5, 0x5A, 0x13, 0xF7, 0xEB, 0x00]), max_size=12).map(bytes),
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(parts=st.lists(chunk_long, min_size=1, max_size=6), max_obs=st.integers(0, 19))
+def test_vision_long_packets_match_the_python_parser(fw, parts, max_obs):
+    """Packets of 5..19 obstacles (up to 252 octets, the CRC spans up to 248 octets): the same
+    packets and counts as the Python parser, for any max_obstacles (the other stream test stops
+    at 6 obstacles: a parser that refused every packet over 96 octets passed it)."""
+    stream = b"".join(parts)
+    fw.vis_reset(max_obs)
+    got = fw.vis_feed(stream)
+    p = VisionParser(max_obstacles=max_obs)
+    ref = [f for b in stream for f in p.feed(bytes([b]))]
+    assert len(got) == len(ref) and all(_same(c, f) for c, f in zip(got, ref))
+    assert fw.vis_stats() == p.stats
+
+
+def test_vision_packets_of_every_length_are_accepted(fw):
+    """0..19 obstacles, back to back and byte-aligned anywhere in the ring buffer: all accepted."""
+    frames = [VisionFrame(k, 1000 * k, 10.0 * k, -5.0, 0.25, tuple(Obstacle(1.0 * j, 2.0, 3.0 + j) for j in range(k)))
+              for k in range(20)]
+    stream = b"\x00\x01\x02" + b"".join(encode_vision(f) for f in frames) * 2
+    fw.vis_reset(19)
+    got = fw.vis_feed(stream)
+    assert [len(c.obstacles) for c in got] == list(range(20)) * 2
+    assert all(_same(c, f) for c, f in zip(got, frames * 2))
+    assert fw.vis_stats()["frames_ok"] == 40 and fw.vis_stats()["garbage_bytes"] == 3

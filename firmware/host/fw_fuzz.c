@@ -198,6 +198,11 @@ static uint16_t vision_bad(uint32_t end, const fw_vision_frame_t *f)
     return 0u;
 }
 
+static uint32_t be32(const uint16_t *b)
+{
+    return ((uint32_t)b[0] << 24) | ((uint32_t)b[1] << 16) | ((uint32_t)b[2] << 8) | (uint32_t)b[3];
+}
+
 static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
 {
     fw_mb_command_t c;
@@ -209,12 +214,15 @@ static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
         counts[5] += 1uL;
         if (ref_modbus(b, (uint16_t)(l - 2u)) != (uint16_t)(b[l - 2u] | (uint16_t)(b[l - 1u] << 8))
             || c.n_joints < 1u || c.n_joints > 8u || l != (uint16_t)(13u + 8u * c.n_joints)
-            || c.seq != fw_get_u16be(&b[7])) {
+            || c.seq != (uint16_t)((b[7] << 8) | b[8]) || c.slave != b[0] || b[1] != 0x10u
+            || (uint16_t)((b[9] << 8) | b[10]) != c.n_joints) {
             counts[6] += 1uL;
         }
-        for (k = 0u; k < c.n_joints; ++k) {
-            if (fw_f32_bits(c.theta_d[k]) != fw_get_u32be(&b[11u + 8u * k])
-                || fw_f32_bits_finite(fw_f32_bits(c.theta_dot_d[k])) == 0u) {
+        for (k = 0u; k < c.n_joints; ++k) {  /* the ABCD octets of each float, as on the wire */
+            if (fw_f32_bits(c.theta_d[k]) != be32(&b[11u + 8u * k])
+                || fw_f32_bits(c.theta_dot_d[k]) != be32(&b[15u + 8u * k])
+                || fw_f32_bits_finite(be32(&b[11u + 8u * k])) == 0u
+                || fw_f32_bits_finite(be32(&b[15u + 8u * k])) == 0u) {
                 counts[6] += 1uL;
             }
         }
@@ -226,7 +234,37 @@ static void fuzz_modbus(const uint16_t *b, uint16_t len, uint32_t *counts)
             && ref_modbus(b, (uint16_t)(rl - 2u)) != (uint16_t)(b[rl - 2u] | (uint16_t)(b[rl - 1u] << 8))) {
             counts[6] += 1uL;
         }
+        if ((r == FW_MB_OK && (rl != 8u || w[0] != b[0] || b[1] != 0x10u || w[1] != (uint16_t)((b[2] << 8) | b[3])
+                               || w[2] != (uint16_t)((b[4] << 8) | b[5])))
+            || (r == FW_MB_EXCEPTION && (rl != 5u || w[0] != b[0] || b[1] != 0x90u || w[3] != b[2]))) {
+            counts[6] += 1uL;
+        }
     }
+}
+
+/* an accepted CAN frame: is every field what the octets say (octet arithmetic, not fw_bytes)? */
+static uint16_t can_bad(const fw_can_frame_t *f, const fw_joint_state_t *s)
+{
+    uint32_t o[8];
+    uint16_t k;
+    int32_t vel;
+    int32_t pos_hi;
+    for (k = 0u; k < 4u; ++k) {
+        o[k] = (f->mdl >> (8u * k)) & 0xFFuL;
+        o[4u + k] = (f->mdh >> (8u * k)) & 0xFFuL;
+    }
+    vel = (int32_t)(o[4] | (o[5] << 8)) - ((o[5] & 0x80uL) != 0uL ? 65536L : 0L);
+    /* position: the top octet as a signed value times 2^24 plus the three below (no overflow) */
+    pos_hi = (int32_t)o[3] - ((o[3] & 0x80uL) != 0uL ? 256L : 0L);
+    if (f->dlc != 8u || f->flags != 0u || (uint32_t)s->joint + 0x101uL != f->id
+        || (int32_t)s->velocity_raw != vel || s->status != (uint16_t)(o[6] & 0x07uL)
+        || s->counter != (uint16_t)(o[7] & 0x0FuL)
+        || s->position_raw != pos_hi * 16777216L + (int32_t)(o[0] | (o[1] << 8) | (o[2] << 16))
+        || fw_f32_bits(s->position) != fw_f32_bits((float)s->position_raw / 1.0e6f)
+        || fw_f32_bits(s->velocity) != fw_f32_bits((float)vel / 1000.0f)) {
+        return 1u;
+    }
+    return 0u;
 }
 
 static void fuzz_can(uint32_t *counts)
@@ -244,8 +282,7 @@ static void fuzz_can(uint32_t *counts)
         counts[7] += 1uL;
         if (fw_can_decode(&f, &s) == FW_CAN_OK) {
             counts[8] += 1uL;
-            if (s.joint > 7u || s.status > 7u || s.counter > 15u || f.dlc != 8u || f.flags != 0u
-                || fw_u32_from_s32(s.position_raw) != f.mdl) {
+            if (can_bad(&f, &s) != 0u) {
                 counts[9] += 1uL;
             }
         }

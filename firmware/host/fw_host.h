@@ -26,10 +26,15 @@ void fw_host_nest_task_at_can_read(uint16_t n);
 void fw_host_app_init(const float *arm_gains, const float *theta_park, uint32_t outage_us, uint32_t timeout_us,
                       uint32_t vision_timeout_us, uint16_t slave, uint16_t max_obstacles);
 void fw_host_task(void);
+/* the FPU treats subnormal operands and results as zero from now on (on != 0), as the C28x's
+ * FPU32 always does, or follows IEEE-754 again (on == 0): 1 if this host can do it (x86 SSE:
+ * MXCSR DAZ and FTZ), else 0.  Tests only: restore it before returning to other code. */
+uint16_t fw_host_flush_denormals(uint16_t on);
 /* CRC-16/CCITT octet updates so far (built with -DFW_HOST_COUNTERS; else 0xFFFFFFFF) */
 uint32_t fw_host_crc_updates(void);
 /* status words: ran_core, flags, tx_len, seq, rx_frames, rx_octets, crc_checks, parse_steps;
- * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, 0, 0, 0 */
+ * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, encode_failures,
+ * tx_overflows, drive_fault_tasks */
 void fw_host_status(uint16_t *words8, uint32_t *counters8);
 void fw_host_vectors(float *in, float *out, float *state);
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7);
