@@ -301,3 +301,36 @@ def test_socketcan_through_vcan_guest_or_skip():
                          cwd=root)
     assert "OK" in res.stdout, res.stdout + res.stderr
     del shutil
+
+
+def test_a_run_in_a_worker_thread_completes_and_closes_everything(tmp_path):
+    """Signal handlers can only be set in the main thread: a run in another one must not fail (and leak)."""
+    import os
+    import threading
+
+    def fds() -> list[str]:  # what this process has open, but matplotlib's cached font files
+        out = []
+        for n in os.listdir("/proc/self/fd"):
+            try:
+                target = os.readlink(f"/proc/self/fd/{n}")
+            except OSError:  # the listing's own fd
+                continue
+            if not target.endswith((".ttf", ".otf")):
+                out.append(target)
+        return sorted(out)
+
+    before = fds()
+    res: dict = {}
+
+    def work() -> None:
+        try:
+            res["m"] = _run(tmp_path, duration=0.2, core="casadi64")
+        except Exception as exc:  # noqa: BLE001 - reported below
+            res["error"] = repr(exc)
+
+    th = threading.Thread(target=work)
+    th.start()
+    th.join(120)
+    assert "error" not in res, res["error"]
+    assert res["m"]["aborted"] is None and res["m"]["steps"] == 10
+    assert fds() == before  # ptys, buses, captures and can.log closed

@@ -193,7 +193,10 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, on_term)
+    try:
+        signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread (a tool's worker): signals go to the main thread anyway
+        pass
     t_wall0 = time.perf_counter()
     timing_policy = "n/a"
     loop_wall = 0.0
