@@ -334,3 +334,34 @@ def test_a_run_in_a_worker_thread_completes_and_closes_everything(tmp_path):
     assert "error" not in res, res["error"]
     assert res["m"]["aborted"] is None and res["m"]["steps"] == 10
     assert fds() == before  # ptys, buses, captures and can.log closed
+
+
+def _realtime(out: Path, link: str, **kw) -> dict:
+    return run_bench(BenchOptions("fig12", resolve_link(link, env={}), "realtime", load_profile(None), out=out,
+                                  core="casadi64", **kw))
+
+
+def test_realtime_starts_on_time_however_long_the_emulator_processes_take_to_start(tmp_path, monkeypatch):
+    """The epoch was fixed 2 s after starting the processes: a slower start began the run late, the
+    first ticks back to back (about 1 s late here), counted as jitter, deadline misses and holds."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    m = _realtime(tmp_path, "udp", duration_s=1.0, plant_args=["--start-delay", "3"], ack_timeout_s=5.0)
+    lt = m["bench"]["loop_timing"]
+    assert m["aborted"] is None and m["steps"] == 50 and m["bench"]["children_exit"] == {"plant": 0, "vision": 0}
+    assert lt["ticks"] == 50 and lt["jitter_ms_max"] < 400, lt
+
+
+def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypatch):
+    """A slow setup before the loop (gc, scheduler) must not make the first ticks late."""
+    import time
+
+    import lce_ctrl.bench.run as bench_run
+
+    def slow_priority() -> str:
+        time.sleep(0.3)
+        return "SCHED_OTHER"
+
+    monkeypatch.setattr(bench_run, "try_realtime_priority", slow_priority)
+    m = _realtime(tmp_path, "virtual", duration_s=0.3)
+    lt = m["bench"]["loop_timing"]
+    assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt

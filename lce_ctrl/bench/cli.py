@@ -36,6 +36,8 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--udp-port", type=int, default=None)
     p.add_argument("--clock", default="lockstep", choices=CLOCKS)
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
+    # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
+    p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--dt", type=float, default=BENCH_DT_S)
     p.add_argument("--faults", default=None)
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
@@ -49,6 +51,7 @@ def add_emulator_commands(sub: argparse._SubParsersAction) -> None:
     _emulator_common(pl)
     pl.add_argument("--rs485", required=True, help="serial port, pty path or pyserial URL of the RS485 link")
     pl.add_argument("--die-at-step", type=int, default=None, help=argparse.SUPPRESS)
+    pl.add_argument("--start-delay", type=float, default=0.0, help=argparse.SUPPRESS)
     pl.set_defaults(func=_guard(plant_main))
     vi = sub.add_parser("vision", help="vision-PC emulator: scenario trajectories as SCI packets")
     _emulator_common(vi)
@@ -61,7 +64,7 @@ def _guard(fn):  # type: ignore[no-untyped-def]
         from .run import check_bench_dt
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
-        if args.clock == "realtime" and args.epoch is None:
+        if args.clock == "realtime" and args.epoch is None and not args.epoch_from_bus:
             import time
 
             args.epoch = time.monotonic()

@@ -148,6 +148,10 @@ def plant_main(args: Any) -> int:
     code = 0
     try:
         plant = PlantEmulator(np.array(scenario.theta0_rad), bus, rs485, DriveParams(), faults, t_start=-dt, dt=dt)
+        if args.start_delay:
+            import time
+
+            time.sleep(args.start_delay)  # test hook: a process slow to start (imports on a loaded machine)
         bus.send(sync.ack_message(sync.NODE_PLANT, sync.KIND_HELLO, 0, 0, 0))
         if args.clock == "lockstep":
             while True:
@@ -168,7 +172,10 @@ def plant_main(args: Any) -> int:
                 plant.receive(rs485.read(0.0), now - plant.wire_s)
                 plant.advance(now)
 
-            return sync.serve_realtime(bus, args.epoch, ppid, advance, plant.next_event, 0.001)
+            epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
+            if epoch is None:
+                return code
+            return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001)
     except KeyboardInterrupt:
         code = 130
     finally:

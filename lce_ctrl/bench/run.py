@@ -5,7 +5,8 @@ and one bus; the emulators own the other ends.  ``virtual`` and ``socketcan`` ru
 emulators in this process by default; ``udp`` (or ``processes=True``) starts them as
 ``lce-bench plant`` / ``lce-bench vision`` processes on the pty paths, with a private
 UDP port, and drives them with SYNC/ACK frames under the lockstep clock
-(:mod:`.sync`) or a shared monotonic epoch under the realtime clock.
+(:mod:`.sync`) or a shared monotonic epoch under the realtime clock (sent in an EPOCH frame
+once both have started).
 
 Realtime with emulator processes: a tick that finds no JointState frame waits up to
 :data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
@@ -48,6 +49,10 @@ from .vision import VisionEmulator, VisionParams
 #: realtime with emulator processes: how long after its deadline a tick that found no feedback
 #: waits for late frames (:meth:`Harness.wait_late_feedback`); well inside the 20 ms period
 LATE_FEEDBACK_GRACE_S = 0.005
+#: realtime: bench t = 0 is this long after the loop is ready; with emulator processes, after their
+#: EPOCH frame is sent (:mod:`.sync`), so that they have it before their first event (2-4 ms before t = 0)
+EPOCH_MARGIN_S = 0.05
+EPOCH_MARGIN_PROCESSES_S = 0.2
 
 
 class EmulatorDied(RuntimeError):
@@ -208,10 +213,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 common += ["--faults", opt.faults_spec]
             rs485_s.close()
             sci_s.close()
-            epoch_args: list[str] = []
-            if opt.clock == "realtime":
-                clock = RealtimeClock(time.monotonic() + 2.0)  # shared epoch: children start meanwhile
-                epoch_args = ["--epoch", repr(clock.epoch)]
+            # realtime: the epoch is sent once both have started (below), however long that took
+            epoch_args = ["--epoch-from-bus"] if opt.clock == "realtime" else []
             children.start("plant", ["plant", *common, *epoch_args, "--rs485", rs485_path,
                                      "--stats", str(out / "plant_stats.json"), *opt.plant_args], out)
             children.start("vision", ["vision", *common, *epoch_args, "--sci", sci_path,
@@ -221,8 +224,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
                                   t_start=-dt, dt=dt)
             cam = VisionEmulator(scenario, sci_s, VisionParams(), opt.faults, t_start=-dt)
-            if opt.clock == "realtime":
-                clock = RealtimeClock(time.monotonic() + 0.05)
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc=f"{scenario.name} [{link.link}/{opt.clock}/{core_name}]", unit="step",
@@ -232,6 +233,11 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             gc.freeze()
             gc.disable()  # no collector pauses inside the 20 ms loop (re-enabled when it ends)
             timing_policy = try_realtime_priority()
+            # bench t = 0 is chosen now that everything is ready: an epoch fixed before the setup (or
+            # before the emulator processes started) let the first ticks start late and run back to back
+            clock = RealtimeClock(time.monotonic() + (EPOCH_MARGIN_PROCESSES_S if processes else EPOCH_MARGIN_S))
+            if processes:
+                bus.send(sync.epoch_message(clock.epoch))
         t_loop0 = time.perf_counter()
         for k in range(steps):
             t = k * dt

@@ -10,6 +10,11 @@ Only used when emulators run as separate processes (``--link udp``, or any link 
 * ``ACK`` (id 0x081, emulator -> controller): ``<BBHII``... packed into 8 bytes as
   node (1 plant, 2 vision), kind (0 ack, 1 hello, 2 error), step mod 65536, CAN frames it
   has sent so far mod 65536, serial bytes it has written so far mod 65536.
+* ``EPOCH`` (id 0x082, controller -> emulators, realtime clock only): ``<d``, the
+  ``time.monotonic()`` of bench t = 0, sent once every emulator has said hello.  The
+  epoch is chosen then, not when the processes are started: one that took longer to
+  start than a fixed margin would otherwise begin the run late, every tick up to the
+  catch-up running back to back (and counted as deadline misses and holds).
 
 The harness then reads the bus and its serial links until those totals are reached,
 so every byte and frame of step k is in before the core runs, whatever the transport's
@@ -30,7 +35,8 @@ import can
 
 SYNC_ID = 0x080
 ACK_ID = 0x081
-BENCH_IDS = frozenset((SYNC_ID, ACK_ID))
+EPOCH_ID = 0x082
+BENCH_IDS = frozenset((SYNC_ID, ACK_ID, EPOCH_ID))
 STOP_STEP = 0xFFFFFFFF
 NODE_PLANT, NODE_VISION = 1, 2
 KIND_ACK, KIND_HELLO, KIND_ERROR = 0, 1, 2
@@ -66,6 +72,33 @@ def parse_ack(msg: can.Message) -> Ack | None:
     if msg.arbitration_id != ACK_ID or msg.is_extended_id or len(msg.data) != 8:
         return None
     return Ack(*struct.unpack("<BBHHH", bytes(msg.data)))
+
+
+def epoch_message(epoch: float) -> can.Message:
+    return can.Message(arbitration_id=EPOCH_ID, is_extended_id=False, data=struct.pack("<d", epoch))
+
+
+def parse_epoch(msg: can.Message) -> float | None:
+    if msg.arbitration_id != EPOCH_ID or msg.is_extended_id or len(msg.data) != 8:
+        return None
+    return struct.unpack("<d", bytes(msg.data))[0]
+
+
+def wait_epoch(bus: can.BusABC, parent_pid: int) -> tuple[float | None, int]:
+    """Realtime over processes: (the EPOCH frame's epoch, 0); (None, 0) on a STOP first, (None, 3) once
+    the parent died."""
+    while True:
+        msg = bus.recv(0.5)
+        if msg is None:
+            if os.getppid() != parent_pid:
+                return None, 3
+            continue
+        epoch = parse_epoch(msg)
+        if epoch is not None:
+            return epoch, 0
+        s = parse_sync(msg)
+        if s is not None and s[0] == STOP_STEP:
+            return None, 0
 
 
 def unwrap16(current: int, low16: int) -> int:

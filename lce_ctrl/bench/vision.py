@@ -129,7 +129,10 @@ def vision_main(args: Any) -> int:
                 cam.advance(s[0] * dt)
                 bus.send(sync.ack_message(sync.NODE_VISION, sync.KIND_ACK, s[0], 0, sci.tx_bytes))
         else:
-            return sync.serve_realtime(bus, args.epoch, ppid, cam.advance, cam.next_event, 0.002)
+            epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
+            if epoch is None:
+                return code
+            return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
     except KeyboardInterrupt:
         code = 130
     finally:
