@@ -365,3 +365,31 @@ def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypat
     m = _realtime(tmp_path, "virtual", duration_s=0.3)
     lt = m["bench"]["loop_timing"]
     assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt
+
+
+def test_an_emulator_started_alone_runs_on_the_wall_clock():
+    """README's 'emulators alone': lce-bench plant with a real controller on its port sends feedback.
+    Its default clock was lockstep, which waits for SYNC frames no controller sends: it sent nothing."""
+    import threading
+
+    from lce_ctrl.bench import sync
+    from lce_ctrl.cli.bench import main as bench_main
+    from lce_ctrl.transports.can_bus import CanLink, open_bus
+
+    bus = open_bus(CanLink("virtual", "test-plant-alone"))
+    res: dict = {}
+    th = threading.Thread(target=lambda: res.setdefault("rc", bench_main(
+        ["plant", "--scenario", "fig12", "--link", "virtual", "--channel", "test-plant-alone", "--rs485", "loop://"])))
+    th.start()
+    try:
+        ids = set()
+        msg = bus.recv(20.0)
+        while msg is not None and 0x107 not in ids:
+            ids.add(msg.arbitration_id)
+            msg = bus.recv(1.0)
+        assert ids >= set(range(0x101, 0x108)), ids  # JointState frames of all joints, not only the hello
+    finally:
+        bus.send(sync.sync_message(sync.STOP_STEP, 0))
+        th.join(10)
+        bus.shutdown()
+    assert res.get("rc") == 0

@@ -34,7 +34,11 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", default=None, help="virtual | udp | socketcan (default $CAN_INTERFACE)")
     p.add_argument("--channel", default=None)
     p.add_argument("--udp-port", type=int, default=None)
-    p.add_argument("--clock", default="lockstep", choices=CLOCKS)
+    # alone (a real controller on the other end) only the wall clock makes sense: under lockstep an
+    # emulator does nothing until SYNC frames come, and only lce-bench run sends them (it passes --clock)
+    p.add_argument("--clock", default="realtime", choices=CLOCKS,
+                   help="realtime (default): on the wall clock, bench t = 0 at start (or --epoch); lockstep: "
+                        "one step per SYNC frame of lce-bench run, which starts its emulators so")
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
     # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
     p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
