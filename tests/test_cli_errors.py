@@ -243,3 +243,18 @@ def test_a_reused_run_folder_holds_only_the_new_runs_files(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert "bench.csv" not in names and "can.log" not in names and "plant_stats.json" not in names
     assert "notes.txt" in names and "earlier run" not in (out / "metrics.json").read_text()
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_stats_path_that_cannot_be_written_is_refused_at_start(tmp_path, capsys, monkeypatch,
+                                                                          command, port):
+    """--stats is written on exit: a bad one was a traceback after the whole session, the statistics lost."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    # the emulator itself would run until stopped: here it ends at once (refused before it starts)
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
+    for bad in (str(tmp_path / "no-such-folder" / "s.json"), str(tmp_path)):
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
+                                 "--stats", bad], "--stats", bad)

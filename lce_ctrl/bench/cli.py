@@ -68,6 +68,11 @@ def _guard(fn):  # type: ignore[no-untyped-def]
         from .run import check_bench_dt
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
+        if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
+            stats = Path(args.stats)
+            if stats.is_dir() or not stats.parent.is_dir():
+                raise ConfigError("(command line)", "--stats", args.stats,
+                                  "a file path in an existing folder (the statistics are written there on exit)")
         if args.clock == "realtime" and args.epoch is None and not args.epoch_from_bus:
             import time
 
