@@ -20,6 +20,18 @@ def test_resolution_order_like_python_can():
         resolve_link("pcan", env={})
 
 
+def test_udp_defaults_are_python_cans():
+    """--channel's help and the code say the default udp channel is python-can's group: it was another
+    address, so python-can's tools on their default channel never heard a run."""
+    from can.interfaces.udp_multicast import UdpMulticastBus
+
+    from lce_ctrl.transports.can_bus import UDP_DEFAULT_GROUP, UDP_DEFAULT_PORT
+
+    assert UDP_DEFAULT_GROUP == UdpMulticastBus.DEFAULT_GROUP_IPv6
+    assert resolve_link(env={"CAN_INTERFACE": "udp_multicast"}).channel == UdpMulticastBus.DEFAULT_GROUP_IPv6
+    assert UDP_DEFAULT_PORT == 43113  # UdpMulticastBus's default port
+
+
 def test_virtual_bus_in_process():
     link = CanLink("virtual", "test-virtual-1")
     a, b = open_bus(link), open_bus(link)

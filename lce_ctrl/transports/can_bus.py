@@ -30,8 +30,9 @@ LINKS: tuple[str, ...] = ("direct", "virtual", "udp", "socketcan")
 DEFAULT_LINK = "virtual"
 INTERFACE_OF: dict[str, str] = {"virtual": "virtual", "udp": "udp_multicast", "socketcan": "socketcan"}
 _ALIASES: dict[str, str] = {"udp_multicast": "udp", "none": "direct"}
-#: python-can's default IPv6 group for udp_multicast.
-UDP_DEFAULT_GROUP = "ff15:7079:7468:6f6e:6d75:6c74:6963:6173"
+#: python-can's default IPv6 group for udp_multicast (``UdpMulticastBus.DEFAULT_GROUP_IPv6``), so that its
+#: tools (``python -m can.logger -i udp_multicast``, can.viewer) hear a run on their default channel
+UDP_DEFAULT_GROUP = "ff15:7079:7468:6f6e:6465:6d6f:6d63:6173"
 UDP_DEFAULT_PORT = 43113
 DEFAULT_CHANNEL: dict[str, str] = {"direct": "", "virtual": "lce-bench", "udp": UDP_DEFAULT_GROUP,
                                    "socketcan": "vcan0"}
