@@ -91,3 +91,17 @@ def test_bad_environment_values_are_named():
     assert resolve_link("virtual", env={"CAN_UDP_PORT": "abc"}).link == "virtual"  # only udp uses it
     with pytest.raises(LinkError, match="--udp-port '70000'"):
         resolve_link("udp", port=70000, env={})
+
+
+def test_a_chosen_udp_port_is_kept_even_if_it_is_python_cans_default():
+    """README: a private port per run unless $CAN_UDP_PORT sets one. Setting python-can's own 43113 (so that
+    its logger hears the run) was taken for 'not set' and replaced by a random port."""
+    from lce_ctrl.bench.run import run_link
+
+    assert run_link(resolve_link("udp", env={"CAN_UDP_PORT": "43113"})).port == 43113
+    assert run_link(resolve_link("udp", env={"CAN_UDP_PORT": "47112"})).port == 47112
+    assert run_link(resolve_link("udp", port=43113, env={})).port == 43113
+    unset = run_link(resolve_link("udp", env={}))
+    assert unset.port != 43113 and 20000 <= unset.port < 60000  # not chosen: private
+    fixed = CanLink("udp", "ff15::1", 47000)  # a link built with a port (tests, tools) keeps it
+    assert run_link(fixed) == fixed

@@ -125,6 +125,13 @@ class _Children:
         return codes
 
 
+def run_link(link: CanLink) -> CanLink:
+    """The link a run uses: udp on a private port per run, unless one was chosen (``$CAN_UDP_PORT``)."""
+    if link.link == "udp" and link.port == UDP_DEFAULT_PORT and not link.port_chosen:
+        return CanLink(link.link, link.channel, private_udp_port())
+    return link
+
+
 def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",
                    hint: str = f"set dt_s = {BENCH_DT_S}, or run with --link direct") -> None:
     """ConfigError unless ``dt_s`` is the bench's period (the simulator, ``--link direct``, takes any)."""
@@ -157,9 +164,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
     processes = opt.link.link == "udp" if opt.processes is None else opt.processes
-    link = opt.link
-    if link.link == "udp" and link.port == UDP_DEFAULT_PORT:  # not chosen: a private port per run
-        link = CanLink(link.link, link.channel, private_udp_port())
+    link = run_link(opt.link)
     out = Path(opt.out)
 
     # everything the run holds, closed right here if setting up fails (else by the run's finally);

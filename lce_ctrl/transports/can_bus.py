@@ -49,6 +49,9 @@ class CanLink:
     link: str
     channel: str
     port: int = UDP_DEFAULT_PORT
+    #: the port was chosen (``--udp-port`` / ``$CAN_UDP_PORT``); a bench run replaces only a default
+    #: port by a private one, even where the chosen one is the default's number
+    port_chosen: bool = False
 
     @property
     def interface(self) -> str | None:
@@ -84,13 +87,14 @@ def resolve_link(link: str | None = None, channel: str | None = None, port: int 
                         f"(python-can names: virtual, udp_multicast, socketcan)"
                         + (" -- fix or unset it, or pass --link" if source.startswith("$") else ""))
     chan = channel or env.get("CAN_CHANNEL") or DEFAULT_CHANNEL[name]
+    chosen = True
     if port is not None:
         port = _check_port(port, "--udp-port")
     elif name == "udp" and env.get("CAN_UDP_PORT"):
         port = _check_port(env["CAN_UDP_PORT"], "$CAN_UDP_PORT")
     else:
-        port = UDP_DEFAULT_PORT
-    return CanLink(name, chan, port)
+        port, chosen = UDP_DEFAULT_PORT, False
+    return CanLink(name, chan, port, chosen)
 
 
 def _check_port(value: object, source: str) -> int:
