@@ -367,6 +367,16 @@ def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypat
     assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt
 
 
+
+def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, monkeypatch):
+    """The loop runs with gc frozen and disabled; afterwards the caller's objects must be collectable again."""
+    import gc
+
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    m = _realtime(tmp_path, "virtual", duration_s=0.1)
+    assert m["aborted"] is None and gc.isenabled() and gc.get_freeze_count() == 0
+
+
 def test_an_emulator_started_alone_runs_on_the_wall_clock():
     """README's 'emulators alone': lce-bench plant with a real controller on its port sends feedback.
     Its default clock was lockstep, which waits for SYNC frames no controller sends: it sent nothing."""

@@ -296,6 +296,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         _ignore_signals(old_handlers)
         try:
             gc.enable()
+            gc.unfreeze()  # else every object alive before the loop (the caller's too) is never collected
             if timing_policy != "n/a":
                 normal_priority()
             if loop_wall == 0.0:
