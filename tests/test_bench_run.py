@@ -403,3 +403,30 @@ def test_an_emulator_started_alone_runs_on_the_wall_clock():
         th.join(10)
         bus.shutdown()
     assert res.get("rc") == 0
+
+
+def test_a_signal_inside_a_step_is_taken_after_it(tmp_path, monkeypatch):
+    """SIGTERM (or Ctrl-C) while a step is being recorded: the step completes, then the run stops with a
+    complete folder. It used to cut the record of the step in half: an IndexError, no report or bench.csv."""
+    import os
+    import signal
+
+    import lce_ctrl.sim.record as record
+
+    clearance, calls = record.arm_clearance, [0]
+
+    def clearance_with_a_signal(*a):  # the first obstacle's clearance at step 50 (3 obstacles per step)
+        calls[0] += 1
+        if calls[0] == 3 * 50 + 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return clearance(*a)
+
+    monkeypatch.setattr(record, "arm_clearance", clearance_with_a_signal)
+    m = _run(tmp_path, duration=2.0, core="casadi64")
+    assert m["aborted"] and "interrupted" in m["aborted"] and m["steps"] == 51
+    with open(tmp_path / "states.csv") as fh:
+        assert sum(1 for _ in fh) - 1 == 51
+    with open(tmp_path / "bench.csv") as fh:
+        assert sum(1 for _ in fh) - 1 == 51
+    assert "## Bench" in (tmp_path / "report.md").read_text()
+    assert len((tmp_path / "rs485_tx.bin").read_bytes()) == 51 * 69  # every command sent is captured

@@ -200,11 +200,11 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     child_codes: dict[str, int | None] = {}
     old_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
+    gate = _StepGate()
     try:
-        signal.signal(signal.SIGTERM, on_term)
+        signal.signal(signal.SIGTERM, gate.handler)
+        if old_handlers[signal.SIGINT] is signal.default_int_handler:  # (an ignored SIGINT stays ignored)
+            signal.signal(signal.SIGINT, gate.handler)
     except ValueError:  # not the main thread (a tool's worker): signals go to the main thread anyway
         pass
     t_wall0 = time.perf_counter()
@@ -264,7 +264,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                         t, sci_total=sync.unwrap16(sci_m.rx_bytes, acks[sync.NODE_VISION].serial_total),
                         rs485_total=sync.unwrap16(rs485_m.rx_bytes, acks[sync.NODE_PLANT].serial_total))
                 clock.wait_until(t)
-                harness.tick(t)
+                with gate.step():
+                    harness.tick(t)
                 w1 = time.perf_counter()
                 timing.add(w0, w0, w1)
             else:
@@ -278,7 +279,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 if processes and harness.wait_late_feedback(clock.now, t + grace):
                     start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
-                harness.tick(t)
+                with gate.step():
+                    harness.tick(t)
                 timing.add(t, start, clock.now())
             bar.update(1)
         bar.close()
@@ -337,6 +339,36 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         finally:
             _restore_signals(old_handlers)
     return metrics
+
+
+class _StepGate:
+    """SIGINT / SIGTERM as KeyboardInterrupt, but never in the middle of a step.
+
+    A Ctrl-C that landed inside ``Harness.tick`` could leave the step half recorded (its time
+    and angles without its clearances: the run folder then failed with an IndexError, or a
+    command sent but not captured); inside a step it is held and raised when the step is done
+    (a millisecond or so later).
+    """
+
+    def __init__(self) -> None:
+        self.in_step = False
+        self.pending = False
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.in_step:
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def step(self) -> Any:
+        self.in_step = True
+        try:
+            yield
+        finally:
+            self.in_step = False
+        if self.pending:
+            raise KeyboardInterrupt
 
 
 def _shutdown(bus: Any) -> None:
