@@ -235,11 +235,14 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
         assert time.monotonic() < deadline
         time.sleep(0.1)
     p.send_signal(signal.SIGINT)
-    try:
-        rc = p.wait(5)
-    except subprocess.TimeoutExpired:  # SIGINT blocked by the environment: the same path via SIGTERM
-        p.send_signal(signal.SIGTERM)
-        rc = p.wait(30)
+    # the run reacts by writing metrics.json first; the rest of the folder (plots) can take longer than
+    # a few seconds on a loaded machine, and a SIGTERM sent once it is written would kill the exiting process
+    deadline = time.monotonic() + 5
+    while p.poll() is None and not (tmp_path / "metrics.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if p.poll() is None and not (tmp_path / "metrics.json").exists():
+        p.send_signal(signal.SIGTERM)  # SIGINT blocked by the environment: the same path via SIGTERM
+    rc = p.wait(60)
     assert rc == 1
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert "interrupted" in m["aborted"] and m["steps"] > 0
