@@ -258,3 +258,17 @@ def test_an_emulator_stats_path_that_cannot_be_written_is_refused_at_start(tmp_p
     for bad in (str(tmp_path / "no-such-folder" / "s.json"), str(tmp_path)):
         _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
                                  "--stats", bad], "--stats", bad)
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+@pytest.mark.parametrize("epoch", ["nan", "inf", "-inf", "0"])
+def test_an_emulator_epoch_that_is_not_a_recent_time_is_refused(capsys, monkeypatch, command, port, epoch):
+    """The emulator catches up on every event since --epoch at once: NaN sent frames without end, 0 (the
+    boot) the whole uptime's feedback in one burst, inf nothing ever."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)  # refused before it starts
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
+    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
+                             f"--epoch={epoch}"], "--epoch", "time.monotonic()")

@@ -7,6 +7,7 @@ and, for any link but ``direct``, :func:`cmd_run_bench`.
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 from pathlib import Path
 
@@ -14,6 +15,9 @@ from ..cli.outdir import prepare_out
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
+
+#: how long ago an emulator's --epoch may be (it catches up on everything since at once)
+EPOCH_PAST_S = 10.0
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
@@ -73,9 +77,17 @@ def _guard(fn):  # type: ignore[no-untyped-def]
             if stats.is_dir() or not stats.parent.is_dir():
                 raise ConfigError("(command line)", "--stats", args.stats,
                                   "a file path in an existing folder (the statistics are written there on exit)")
-        if args.clock == "realtime" and args.epoch is None and not args.epoch_from_bus:
-            import time
+        import time
 
+        if args.epoch is not None:
+            # the emulator runs every event from bench t = 0 to now at once: an epoch long past (--epoch 0,
+            # i.e. the boot) flooded the bus with the feedback of the whole uptime, NaN without end
+            now = time.monotonic()
+            if not (math.isfinite(args.epoch) and args.epoch >= now - EPOCH_PAST_S):
+                raise ConfigError("(command line)", "--epoch", args.epoch,
+                                  f"the time.monotonic() of bench t = 0, at most {EPOCH_PAST_S:g} s ago (now "
+                                  f"{now:.3f}); leave it out to start at once")
+        elif args.clock == "realtime" and not args.epoch_from_bus:
             args.epoch = time.monotonic()
         return int(fn(args))
 
