@@ -427,6 +427,7 @@ def test_a_signal_inside_a_step_is_taken_after_it(tmp_path, monkeypatch):
     monkeypatch.setattr(record, "arm_clearance", clearance_with_a_signal)
     m = _run(tmp_path, duration=2.0, core="casadi64")
     assert m["aborted"] and "interrupted" in m["aborted"] and m["steps"] == 51
+    assert m["bench"]["loop_timing"]["ticks"] == 51
     with open(tmp_path / "states.csv") as fh:
         assert sum(1 for _ in fh) - 1 == 51
     with open(tmp_path / "bench.csv") as fh:

@@ -264,10 +264,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                         t, sci_total=sync.unwrap16(sci_m.rx_bytes, acks[sync.NODE_VISION].serial_total),
                         rs485_total=sync.unwrap16(rs485_m.rx_bytes, acks[sync.NODE_PLANT].serial_total))
                 clock.wait_until(t)
-                with gate.step():
+                with gate.step():  # (the step and its timing record, then a held signal)
                     harness.tick(t)
-                w1 = time.perf_counter()
-                timing.add(w0, w0, w1)
+                    timing.add(w0, w0, time.perf_counter())
             else:
                 if plant is not None and cam is not None:
                     _service_until(clock, plant, cam, rs485_s, t, t - dt + 0.0015)
@@ -281,7 +280,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 harness.read_serial(start)
                 with gate.step():
                     harness.tick(t)
-                timing.add(t, start, clock.now())
+                    timing.add(t, start, clock.now())
             bar.update(1)
         bar.close()
         loop_wall = time.perf_counter() - t_loop0
