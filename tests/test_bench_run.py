@@ -235,11 +235,14 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
         assert time.monotonic() < deadline
         time.sleep(0.1)
     p.send_signal(signal.SIGINT)
-    try:
-        rc = p.wait(5)
-    except subprocess.TimeoutExpired:  # SIGINT blocked by the environment: the same path via SIGTERM
-        p.send_signal(signal.SIGTERM)
-        rc = p.wait(30)
+    # the run reacts by writing metrics.json first; the rest of the folder (plots) can take longer than
+    # a few seconds on a loaded machine, and a SIGTERM sent once it is written would kill the exiting process
+    deadline = time.monotonic() + 5
+    while p.poll() is None and not (tmp_path / "metrics.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if p.poll() is None and not (tmp_path / "metrics.json").exists():
+        p.send_signal(signal.SIGTERM)  # SIGINT blocked by the environment: the same path via SIGTERM
+    rc = p.wait(60)
     assert rc == 1
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert "interrupted" in m["aborted"] and m["steps"] > 0
@@ -301,3 +304,133 @@ def test_socketcan_through_vcan_guest_or_skip():
                          cwd=root)
     assert "OK" in res.stdout, res.stdout + res.stderr
     del shutil
+
+
+def test_a_run_in_a_worker_thread_completes_and_closes_everything(tmp_path):
+    """Signal handlers can only be set in the main thread: a run in another one must not fail (and leak)."""
+    import os
+    import threading
+
+    def fds() -> list[str]:  # what this process has open, but matplotlib's cached font files
+        out = []
+        for n in os.listdir("/proc/self/fd"):
+            try:
+                target = os.readlink(f"/proc/self/fd/{n}")
+            except OSError:  # the listing's own fd
+                continue
+            if not target.endswith((".ttf", ".otf")):
+                out.append(target)
+        return sorted(out)
+
+    before = fds()
+    res: dict = {}
+
+    def work() -> None:
+        try:
+            res["m"] = _run(tmp_path, duration=0.2, core="casadi64")
+        except Exception as exc:  # noqa: BLE001 - reported below
+            res["error"] = repr(exc)
+
+    th = threading.Thread(target=work)
+    th.start()
+    th.join(120)
+    assert "error" not in res, res["error"]
+    assert res["m"]["aborted"] is None and res["m"]["steps"] == 10
+    assert fds() == before  # ptys, buses, captures and can.log closed
+
+
+def _realtime(out: Path, link: str, **kw) -> dict:
+    return run_bench(BenchOptions("fig12", resolve_link(link, env={}), "realtime", load_profile(None), out=out,
+                                  core="casadi64", **kw))
+
+
+def test_realtime_starts_on_time_however_long_the_emulator_processes_take_to_start(tmp_path, monkeypatch):
+    """The epoch was fixed 2 s after starting the processes: a slower start began the run late, the
+    first ticks back to back (about 1 s late here), counted as jitter, deadline misses and holds."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    m = _realtime(tmp_path, "udp", duration_s=1.0, plant_args=["--start-delay", "3"], ack_timeout_s=5.0)
+    lt = m["bench"]["loop_timing"]
+    assert m["aborted"] is None and m["steps"] == 50 and m["bench"]["children_exit"] == {"plant": 0, "vision": 0}
+    assert lt["ticks"] == 50 and lt["jitter_ms_max"] < 400, lt
+
+
+def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypatch):
+    """A slow setup before the loop (gc, scheduler) must not make the first ticks late."""
+    import time
+
+    import lce_ctrl.bench.run as bench_run
+
+    def slow_priority() -> str:
+        time.sleep(0.3)
+        return "SCHED_OTHER"
+
+    monkeypatch.setattr(bench_run, "try_realtime_priority", slow_priority)
+    m = _realtime(tmp_path, "virtual", duration_s=0.3)
+    lt = m["bench"]["loop_timing"]
+    assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt
+
+
+
+def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, monkeypatch):
+    """The loop runs with gc frozen and disabled; afterwards the caller's objects must be collectable again."""
+    import gc
+
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    m = _realtime(tmp_path, "virtual", duration_s=0.1)
+    assert m["aborted"] is None and gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_an_emulator_started_alone_runs_on_the_wall_clock():
+    """README's 'emulators alone': lce-bench plant with a real controller on its port sends feedback.
+    Its default clock was lockstep, which waits for SYNC frames no controller sends: it sent nothing."""
+    import threading
+
+    from lce_ctrl.bench import sync
+    from lce_ctrl.cli.bench import main as bench_main
+    from lce_ctrl.transports.can_bus import CanLink, open_bus
+
+    bus = open_bus(CanLink("virtual", "test-plant-alone"))
+    res: dict = {}
+    th = threading.Thread(target=lambda: res.setdefault("rc", bench_main(
+        ["plant", "--scenario", "fig12", "--link", "virtual", "--channel", "test-plant-alone", "--rs485", "loop://"])))
+    th.start()
+    try:
+        ids = set()
+        msg = bus.recv(20.0)
+        while msg is not None and 0x107 not in ids:
+            ids.add(msg.arbitration_id)
+            msg = bus.recv(1.0)
+        assert ids >= set(range(0x101, 0x108)), ids  # JointState frames of all joints, not only the hello
+    finally:
+        bus.send(sync.sync_message(sync.STOP_STEP, 0))
+        th.join(10)
+        bus.shutdown()
+    assert res.get("rc") == 0
+
+
+def test_a_signal_inside_a_step_is_taken_after_it(tmp_path, monkeypatch):
+    """SIGTERM (or Ctrl-C) while a step is being recorded: the step completes, then the run stops with a
+    complete folder. It used to cut the record of the step in half: an IndexError, no report or bench.csv."""
+    import os
+    import signal
+
+    import lce_ctrl.sim.record as record
+
+    clearance, calls = record.arm_clearance, [0]
+
+    def clearance_with_a_signal(*a):  # the first obstacle's clearance at step 50 (3 obstacles per step)
+        calls[0] += 1
+        if calls[0] == 3 * 50 + 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return clearance(*a)
+
+    monkeypatch.setattr(record, "arm_clearance", clearance_with_a_signal)
+    m = _run(tmp_path, duration=2.0, core="casadi64")
+    assert m["aborted"] and "interrupted" in m["aborted"] and m["steps"] == 51
+    assert m["bench"]["loop_timing"]["ticks"] == 51
+    with open(tmp_path / "states.csv") as fh:
+        assert sum(1 for _ in fh) - 1 == 51
+    with open(tmp_path / "bench.csv") as fh:
+        assert sum(1 for _ in fh) - 1 == 51
+    assert "## Bench" in (tmp_path / "report.md").read_text()
+    assert len((tmp_path / "rs485_tx.bin").read_bytes()) == 51 * 69  # every command sent is captured

@@ -311,3 +311,32 @@ def test_a_period_too_small_for_the_run_is_refused(tmp_path, capsys):
     cfg = _controller_with_dt(tmp_path, "1e-9")
     _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--config", cfg, "--out", str(tmp_path / "r")],
                     "scenario.duration_s", "10,000,000 steps")
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_stats_path_that_cannot_be_written_is_refused_at_start(tmp_path, capsys, monkeypatch,
+                                                                          command, port):
+    """--stats is written on exit: a bad one was a traceback after the whole session, the statistics lost."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    # the emulator itself would run until stopped: here it ends at once (refused before it starts)
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
+    for bad in (str(tmp_path / "no-such-folder" / "s.json"), str(tmp_path)):
+        _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
+                                 "--stats", bad], "--stats", bad)
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+@pytest.mark.parametrize("epoch", ["nan", "inf", "-inf", "0"])
+def test_an_emulator_epoch_that_is_not_a_recent_time_is_refused(capsys, monkeypatch, command, port, epoch):
+    """The emulator catches up on every event since --epoch at once: NaN sent frames without end, 0 (the
+    boot) the whole uptime's feedback in one burst, inf nothing ever."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)  # refused before it starts
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
+    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
+                             f"--epoch={epoch}"], "--epoch", "time.monotonic()")

@@ -7,6 +7,7 @@ and, for any link but ``direct``, :func:`cmd_run_bench`.
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 from pathlib import Path
 
@@ -14,6 +15,9 @@ from ..cli.outdir import prepare_out
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
+
+#: how long ago an emulator's --epoch may be (it catches up on everything since at once)
+EPOCH_PAST_S = 10.0
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
@@ -34,8 +38,14 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", default=None, help="virtual | udp | socketcan (default $CAN_INTERFACE)")
     p.add_argument("--channel", default=None)
     p.add_argument("--udp-port", type=int, default=None)
-    p.add_argument("--clock", default="lockstep", choices=CLOCKS)
+    # alone (a real controller on the other end) only the wall clock makes sense: under lockstep an
+    # emulator does nothing until SYNC frames come, and only lce-bench run sends them (it passes --clock)
+    p.add_argument("--clock", default="realtime", choices=CLOCKS,
+                   help="realtime (default): on the wall clock, bench t = 0 at start (or --epoch); lockstep: "
+                        "one step per SYNC frame of lce-bench run, which starts its emulators so")
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
+    # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
+    p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--dt", type=float, default=BENCH_DT_S)
     p.add_argument("--faults", default=None)
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
@@ -49,6 +59,7 @@ def add_emulator_commands(sub: argparse._SubParsersAction) -> None:
     _emulator_common(pl)
     pl.add_argument("--rs485", required=True, help="serial port, pty path or pyserial URL of the RS485 link")
     pl.add_argument("--die-at-step", type=int, default=None, help=argparse.SUPPRESS)
+    pl.add_argument("--start-delay", type=float, default=0.0, help=argparse.SUPPRESS)
     pl.set_defaults(func=_guard(plant_main))
     vi = sub.add_parser("vision", help="vision-PC emulator: scenario trajectories as SCI packets")
     _emulator_common(vi)
@@ -61,9 +72,22 @@ def _guard(fn):  # type: ignore[no-untyped-def]
         from .run import check_bench_dt
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
-        if args.clock == "realtime" and args.epoch is None:
-            import time
+        if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
+            stats = Path(args.stats)
+            if stats.is_dir() or not stats.parent.is_dir():
+                raise ConfigError("(command line)", "--stats", args.stats,
+                                  "a file path in an existing folder (the statistics are written there on exit)")
+        import time
 
+        if args.epoch is not None:
+            # the emulator runs every event from bench t = 0 to now at once: an epoch long past (--epoch 0,
+            # i.e. the boot) flooded the bus with the feedback of the whole uptime, NaN without end
+            now = time.monotonic()
+            if not (math.isfinite(args.epoch) and args.epoch >= now - EPOCH_PAST_S):
+                raise ConfigError("(command line)", "--epoch", args.epoch,
+                                  f"the time.monotonic() of bench t = 0, at most {EPOCH_PAST_S:g} s ago (now "
+                                  f"{now:.3f}); leave it out to start at once")
+        elif args.clock == "realtime" and not args.epoch_from_bus:
             args.epoch = time.monotonic()
         return int(fn(args))
 

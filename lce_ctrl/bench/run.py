@@ -5,7 +5,8 @@ and one bus; the emulators own the other ends.  ``virtual`` and ``socketcan`` ru
 emulators in this process by default; ``udp`` (or ``processes=True``) starts them as
 ``lce-bench plant`` / ``lce-bench vision`` processes on the pty paths, with a private
 UDP port, and drives them with SYNC/ACK frames under the lockstep clock
-(:mod:`.sync`) or a shared monotonic epoch under the realtime clock.
+(:mod:`.sync`) or a shared monotonic epoch under the realtime clock (sent in an EPOCH frame
+once both have started).
 
 Realtime with emulator processes: a tick that finds no JointState frame waits up to
 :data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
@@ -48,6 +49,10 @@ from .vision import VisionEmulator, VisionParams
 #: realtime with emulator processes: how long after its deadline a tick that found no feedback
 #: waits for late frames (:meth:`Harness.wait_late_feedback`); well inside the 20 ms period
 LATE_FEEDBACK_GRACE_S = 0.005
+#: realtime: bench t = 0 is this long after the loop is ready; with emulator processes, after their
+#: EPOCH frame is sent (:mod:`.sync`), so that they have it before their first event (2-4 ms before t = 0)
+EPOCH_MARGIN_S = 0.05
+EPOCH_MARGIN_PROCESSES_S = 0.2
 
 
 class EmulatorDied(RuntimeError):
@@ -120,6 +125,13 @@ class _Children:
         return codes
 
 
+def run_link(link: CanLink) -> CanLink:
+    """The link a run uses: udp on a private port per run, unless one was chosen (``$CAN_UDP_PORT``)."""
+    if link.link == "udp" and link.port == UDP_DEFAULT_PORT and not link.port_chosen:
+        return CanLink(link.link, link.channel, private_udp_port())
+    return link
+
+
 def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",
                    hint: str = f"set dt_s = {BENCH_DT_S}, or run with --link direct") -> None:
     """ConfigError unless ``dt_s`` is the bench's period (the simulator, ``--link direct``, takes any)."""
@@ -152,9 +164,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
     processes = opt.link.link == "udp" if opt.processes is None else opt.processes
-    link = opt.link
-    if link.link == "udp" and link.port == UDP_DEFAULT_PORT:  # not chosen: a private port per run
-        link = CanLink(link.link, link.channel, private_udp_port())
+    link = run_link(opt.link)
     out = Path(opt.out)
 
     # everything the run holds, closed right here if setting up fails (else by the run's finally);
@@ -190,10 +200,13 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     child_codes: dict[str, int | None] = {}
     old_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_term)
+    gate = _StepGate()
+    try:
+        signal.signal(signal.SIGTERM, gate.handler)
+        if old_handlers[signal.SIGINT] is signal.default_int_handler:  # (an ignored SIGINT stays ignored)
+            signal.signal(signal.SIGINT, gate.handler)
+    except ValueError:  # not the main thread (a tool's worker): signals go to the main thread anyway
+        pass
     t_wall0 = time.perf_counter()
     timing_policy = "n/a"
     loop_wall = 0.0
@@ -205,10 +218,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 common += ["--faults", opt.faults_spec]
             rs485_s.close()
             sci_s.close()
-            epoch_args: list[str] = []
-            if opt.clock == "realtime":
-                clock = RealtimeClock(time.monotonic() + 2.0)  # shared epoch: children start meanwhile
-                epoch_args = ["--epoch", repr(clock.epoch)]
+            # realtime: the epoch is sent once both have started (below), however long that took
+            epoch_args = ["--epoch-from-bus"] if opt.clock == "realtime" else []
             children.start("plant", ["plant", *common, *epoch_args, "--rs485", rs485_path,
                                      "--stats", str(out / "plant_stats.json"), *opt.plant_args], out)
             children.start("vision", ["vision", *common, *epoch_args, "--sci", sci_path,
@@ -218,8 +229,6 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
                                   t_start=-dt, dt=dt)
             cam = VisionEmulator(scenario, sci_s, VisionParams(), opt.faults, t_start=-dt)
-            if opt.clock == "realtime":
-                clock = RealtimeClock(time.monotonic() + 0.05)
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc=f"{scenario.name} [{link.link}/{opt.clock}/{core_name}]", unit="step",
@@ -229,6 +238,11 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             gc.freeze()
             gc.disable()  # no collector pauses inside the 20 ms loop (re-enabled when it ends)
             timing_policy = try_realtime_priority()
+            # bench t = 0 is chosen now that everything is ready: an epoch fixed before the setup (or
+            # before the emulator processes started) let the first ticks start late and run back to back
+            clock = RealtimeClock(time.monotonic() + (EPOCH_MARGIN_PROCESSES_S if processes else EPOCH_MARGIN_S))
+            if processes:
+                bus.send(sync.epoch_message(clock.epoch))
         t_loop0 = time.perf_counter()
         for k in range(steps):
             t = k * dt
@@ -250,9 +264,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                         t, sci_total=sync.unwrap16(sci_m.rx_bytes, acks[sync.NODE_VISION].serial_total),
                         rs485_total=sync.unwrap16(rs485_m.rx_bytes, acks[sync.NODE_PLANT].serial_total))
                 clock.wait_until(t)
-                harness.tick(t)
-                w1 = time.perf_counter()
-                timing.add(w0, w0, w1)
+                with gate.step():  # (the step and its timing record, then a held signal)
+                    harness.tick(t)
+                    timing.add(w0, w0, time.perf_counter())
             else:
                 if plant is not None and cam is not None:
                     _service_until(clock, plant, cam, rs485_s, t, t - dt + 0.0015)
@@ -264,8 +278,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 if processes and harness.wait_late_feedback(clock.now, t + grace):
                     start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
-                harness.tick(t)
-                timing.add(t, start, clock.now())
+                with gate.step():
+                    harness.tick(t)
+                    timing.add(t, start, clock.now())
             bar.update(1)
         bar.close()
         loop_wall = time.perf_counter() - t_loop0
@@ -282,6 +297,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         _ignore_signals(old_handlers)
         try:
             gc.enable()
+            gc.unfreeze()  # else every object alive before the loop (the caller's too) is never collected
             if timing_policy != "n/a":
                 normal_priority()
             if loop_wall == 0.0:
@@ -322,6 +338,36 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         finally:
             _restore_signals(old_handlers)
     return metrics
+
+
+class _StepGate:
+    """SIGINT / SIGTERM as KeyboardInterrupt, but never in the middle of a step.
+
+    A Ctrl-C that landed inside ``Harness.tick`` could leave the step half recorded (its time
+    and angles without its clearances: the run folder then failed with an IndexError, or a
+    command sent but not captured); inside a step it is held and raised when the step is done
+    (a millisecond or so later).
+    """
+
+    def __init__(self) -> None:
+        self.in_step = False
+        self.pending = False
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.in_step:
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def step(self) -> Any:
+        self.in_step = True
+        try:
+            yield
+        finally:
+            self.in_step = False
+        if self.pending:
+            raise KeyboardInterrupt
 
 
 def _shutdown(bus: Any) -> None:
