@@ -77,6 +77,11 @@ def table(rows: list[tuple]) -> list[str]:
     return out
 
 
+
+def _secs(t: float | None) -> str:
+    """A convergence time as '1.40 s' (steps are 20 ms; the raw float prints 1.4000000000000001), or 'never'."""
+    return "never" if t is None else f"{t:.2f} s"
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-n", type=int, default=100_000)
@@ -157,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             d = np.abs(o32[:, s] - o64[:, s])
             md.append(f"| {f} | {d.max():.3g} | {d[-1].max():.3g} |")
         m32, m64 = run32.metrics, run64.metrics
-        md += ["", f"Convergence time: float32 {m32.get('t_converge_s')} s, float64 {m64.get('t_converge_s')} s; "
+        md += ["", f"Convergence time: float32 {_secs(m32.get('t_converge_s'))}, "
+               f"float64 {_secs(m64.get('t_converge_s'))}; "
                f"final position error: float32 {m32.get('final_position_error_mm'):.4g} mm, "
                f"float64 {m64.get('final_position_error_mm'):.4g} mm.", ""]
     text = "\n".join(md) + "\n"
