@@ -243,7 +243,7 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
     if p.poll() is None and not (tmp_path / "metrics.json").exists():
         p.send_signal(signal.SIGTERM)  # SIGINT blocked by the environment: the same path via SIGTERM
     rc = p.wait(60)
-    assert rc == 1
+    assert rc == 130  # as an interrupted --link direct run and compare (it was 1, as for a dead emulator)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert "interrupted" in m["aborted"] and m["steps"] > 0
     assert m["bench"]["loop_timing"]["ticks"] > 0

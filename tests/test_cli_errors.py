@@ -293,6 +293,7 @@ def test_an_object_attitude_beyond_two_pi_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize("argv,needles", [
     (["--duration", "1e300"], ("--duration", "at most 86400 s")),       # sampled its trajectories for ever
     (["--duration", "100000"], ("--duration", "at most 86400 s")),
+    (["--duration", "1e308"], ("--duration", "at most 86400 s")),       # run_s / dt_s overflowed round()
 ])
 def test_a_run_longer_than_a_day_is_refused(tmp_path, capsys, argv, needles):
     out = tmp_path / "r"
@@ -340,3 +341,41 @@ def test_an_emulator_epoch_that_is_not_a_recent_time_is_refused(capsys, monkeypa
     monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
     _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
                              f"--epoch={epoch}"], "--epoch", "time.monotonic()")
+
+
+def test_a_robot_with_more_joints_than_the_can_feedback_carries_is_refused_on_the_bench(tmp_path, capsys):
+    # the CAN decoder raised "n_joints=9: expected 1..8" (a traceback) and left a half-made run folder
+    import re
+
+    from lce_ctrl.config import default_controller_path
+
+    text = Path(default_controller_path()).read_text()
+    for key, row in (("link_lengths_mm", "[100.0, 80.0, 80.0, 80.0, 80.0, 60.0, 40.0, 40.0, 30.0]"),
+                     ("joint_min_deg", "[-170.0" + ", -150.0" * 8 + "]"),
+                     ("joint_max_deg", "[170.0" + ", 150.0" * 8 + "]"),
+                     ("joint_speed_max_deg_s", "[150.0" + ", 180.0" * 8 + "]")):
+        text = re.sub(rf"^{key} = .*$", f"{key} = {row}", text, flags=re.M)
+    cfg = tmp_path / "nine.toml"
+    cfg.write_text(text)
+    scene = tmp_path / "nine_scene.toml"
+    scene.write_text('[scenario]\nname = "nine"\nduration_s = 0.1\ntheta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, '
+                     '20.0, 0.0, 0.0]\n[object]\npose = [203.0, 296.0, 1.535]\n')
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", str(scene), "--config", str(cfg), "--link", "virtual", "--out", str(out)],
+                    "robot.link_lengths_mm", "9 joints", "at most 8 joints on the bench", "--link direct")
+    assert not out.exists()
+    assert bench_main(["run", str(scene), "--config", str(cfg), "--link", "direct", "--out", str(out), "--quiet"]) == 0
+
+
+def test_output_into_a_closed_pipe_stops_quietly():
+    # ``lce-bench list | head -1`` ended in a BrokenPipeError traceback
+    import os
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "list"], stdout=w, stderr=subprocess.PIPE,
+                           text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""

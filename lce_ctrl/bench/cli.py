@@ -99,7 +99,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
 
     from ..sim.runner import fmt_metric
     from .faults import load_profile
-    from .run import BenchOptions, check_options, run_bench
+    from .run import INTERRUPTED, INTERRUPTED_STATUS, BenchOptions, check_options, run_bench
 
     faults = load_profile(args.faults)
     core_tag = args.core or "c"
@@ -125,4 +125,6 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
           f"converged={m.get('converged')} collisions={m.get('collisions')} "
           f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
-    return 0 if not m["aborted"] else 1
+    if not m["aborted"]:
+        return 0
+    return INTERRUPTED_STATUS if m["aborted"].startswith(INTERRUPTED) else 1

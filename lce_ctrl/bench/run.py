@@ -140,12 +140,29 @@ def check_bench_dt(dt_s: float, file: str, key: str = "control.dt_s",
                           f"timings are built for a 20 ms period): {hint}")
 
 
+#: how ``"aborted"`` starts for a run stopped by Ctrl-C or SIGTERM; the command then exits with
+#: INTERRUPTED_STATUS (128 + SIGINT, as ``--link direct`` and ``compare`` do), 1 for other aborts
+INTERRUPTED = "interrupted"
+INTERRUPTED_STATUS = 130
+
+
+def check_bench_joints(n_joints: int, file: str) -> None:
+    """ConfigError unless the CAN feedback (the DBC: one JointState frame per joint) carries ``n_joints``."""
+    from ..protocols.can_feedback import MAX_JOINTS
+
+    if not 1 <= n_joints <= MAX_JOINTS:
+        raise ConfigError(file, "robot.link_lengths_mm", f"{n_joints} joints",
+                          f"at most {MAX_JOINTS} joints on the bench (the CAN feedback's DBC has a JointState "
+                          f"frame for joints 1..{MAX_JOINTS}): run this robot with --link direct")
+
+
 def check_options(opt: BenchOptions) -> tuple[Any, Any]:
     """Everything in ``opt`` that can be wrong before anything runs (ConfigError); (config, scenario)."""
     cfg = load_controller(opt.config)
     scenario = load_scenario(opt.scenario)
     check_scenario_fits(scenario, cfg, opt.duration_s)
     check_bench_dt(cfg.dt_s, cfg.source)
+    check_bench_joints(cfg.n_joints, cfg.source)
     if opt.processes and opt.link.in_process_only:
         raise ConfigError("(command line)", "--processes", True,
                           f"a link between processes: --processes needs udp or socketcan (link "
@@ -285,7 +302,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         bar.close()
         loop_wall = time.perf_counter() - t_loop0
     except KeyboardInterrupt:
-        aborted = "interrupted (Ctrl-C or SIGTERM)"
+        aborted = f"{INTERRUPTED} (Ctrl-C or SIGTERM)"
     except (BenchStalled, EmulatorDied, LinkTimeout) as exc:
         aborted = f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # still leave a complete run folder, then re-raise below

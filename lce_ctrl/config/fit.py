@@ -24,8 +24,8 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     """
     file = scenario.source
     run_s = scenario.duration_s if duration_s is None else duration_s
-    if not (math.isfinite(run_s) and round(run_s / cfg.dt_s) >= 1
-            and run_s <= MAX_DURATION_S and run_s / cfg.dt_s <= MAX_STEPS):
+    if not (math.isfinite(run_s) and run_s <= MAX_DURATION_S and run_s / cfg.dt_s <= MAX_STEPS
+            and round(run_s / cfg.dt_s) >= 1):  # the bounds first: round(1e308 / dt) overflows
         # (an unbounded run would sample its trajectories for ever before it starts)
         raise ConfigError("(command line)" if duration_s is not None else file,
                           "--duration" if duration_s is not None else "scenario.duration_s", run_s,
