@@ -5,8 +5,9 @@ Feedback (per joint, the bench time of its last accepted JointState frame):
 * outage: no joint has delivered a frame for ``feedback_outage_s`` (half a period):
   hold at once, i.e. within the step in which the outage starts;
 * timeout: some joint silent for more than ``feedback_timeout_s`` (2.5 periods):
-  hold.  A joint that misses one or two frames (CAN drops) is not a fault: its angle
-  is extrapolated from its last position and velocity;
+  hold.  A joint that misses one or two frames (CAN drops) is not a fault: the
+  harness predicts its angle as its last measured angle plus the motion commanded
+  since that measurement (``harness.py``, in float32 as the firmware does);
 * vision: no accepted packet for more than ``vision_timeout_s`` (2.5 camera periods):
   hold.
 

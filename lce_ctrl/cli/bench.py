@@ -161,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
     cal.add_argument("--rounds", type=int, default=2,
                      help="coordinate-descent rounds over the grid (default 2; 0 keeps the start values); "
-                          "the default search takes about 20 s")
+                          "the default search takes about 20-30 s on a quiet 2-core machine")
     cal.add_argument("--write", default=None, help="replace the [neuron] table of this TOML file")
     cal.set_defaults(func=cmd_calibrate)
     cmp = sub.add_parser("compare", help="the paper's comparisons with the baselines (fig8-fig12, random, all)")
