@@ -434,3 +434,19 @@ def test_a_signal_inside_a_step_is_taken_after_it(tmp_path, monkeypatch):
         assert sum(1 for _ in fh) - 1 == 51
     assert "## Bench" in (tmp_path / "report.md").read_text()
     assert len((tmp_path / "rs485_tx.bin").read_bytes()) == 51 * 69  # every command sent is captured
+
+
+def test_a_pose_at_the_edge_of_the_vision_range_saturates_instead_of_stopping_the_run(tmp_path):
+    # an obstacle at x = 2000 mm passes the range check, then the camera noise pushed it to 2000.13 mm
+    # and encode_vision stopped the bench with an EncodeError traceback
+    from lce_ctrl.cli.bench import main as bench_main
+
+    scene = tmp_path / "edge.toml"
+    scene.write_text('[scenario]\nname = "edge"\nduration_s = 1.0\ntheta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, '
+                     '20.0]\n[object]\npose = [203.0, 296.0, 1.535]\n[[obstacles]]\nposition_mm = [2000.0, 0.0]\n'
+                     'radius_mm = 20.0\n')
+    out = tmp_path / "r"
+    assert bench_main(["run", str(scene), "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    vision = m["bench"]["emulators"]["vision"]["vision"]
+    assert m["aborted"] is None and vision["packets_sent"] == 50 and vision["saturated"] > 0

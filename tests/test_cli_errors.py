@@ -264,7 +264,7 @@ _OWN = ('[scenario]\nname = "own"\nduration_s = 2.0\ntheta0_deg = [-10.0, 10.0, 
         '[object]\npose = [203.0, 296.0, 1.535]\n')
 
 
-@pytest.mark.parametrize("link", ["direct", "virtual"])
+@pytest.mark.parametrize("link", ["virtual"])
 @pytest.mark.parametrize("extra,argv,needles", [
     ('[[obstacles]]\nposition_mm = [-1500.0, -1500.0]\nradius_mm = 600.0\n', [],
      ("obstacles[0].radius_mm", "600", "at most 500 mm", "vision packet")),
@@ -280,6 +280,13 @@ def test_a_scenario_the_vision_link_cannot_carry(tmp_path, capsys, link, extra, 
     out = tmp_path / "r"
     _one_line_error(capsys, ["run", str(p), "--link", link, *argv, "--out", str(out)], *needles)
     assert not out.exists()
+
+
+def test_the_simulator_runs_what_the_vision_packet_could_not_carry(tmp_path):
+    # --link direct sends no packets: the packet's range must not refuse it (it did for a few hours)
+    p = tmp_path / "own.toml"
+    p.write_text(_OWN + '[[obstacles]]\nposition_mm = [-1500.0, -1500.0]\nradius_mm = 600.0\n')
+    assert bench_main(["run", str(p), "--link", "direct", "--quiet", "--out", str(tmp_path / "r")]) == 0
 
 
 def test_an_object_attitude_beyond_two_pi_is_refused(tmp_path, capsys):
@@ -305,7 +312,7 @@ def test_a_scenario_longer_than_a_day_is_refused(tmp_path, capsys):
     # np.arange over 1e300 s raised "Maximum allowed size exceeded" (a traceback)
     p = _scenario(tmp_path, "duration_s = 20.0", "duration_s = 1e300")
     _one_line_error(capsys, ["run", p, "--link", "direct", "--out", str(tmp_path / "r")],
-                    "scenario.duration_s", "< 86400.0")
+                    "scenario.duration_s", "<= 86400.0")
 
 
 def test_a_period_too_small_for_the_run_is_refused(tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -205,6 +206,20 @@ def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypa
     assert "of 2 scenes" in (tmp_path / "failures-lce.md").read_text()
 
 
+def _process_group(pgid: int) -> list[int]:
+    """PIDs in process group ``pgid``, from /proc (what ``pgrep -g`` prints, without needing procps)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[2]) == pgid:
+                pids.append(int(d))
+    return pids
+
+
 def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(tmp_path):
     import os
     import re
@@ -235,7 +250,7 @@ def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(
     t0 = time.monotonic()
     while (not seen or max(seen) < 2) and time.monotonic() - t0 < 90 and p.poll() is None:
         time.sleep(0.1)
-    group = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    group = _process_group(p.pid)
     assert len(group) == 3, (group, err)   # the CLI and its two workers
     os.killpg(p.pid, signal.SIGINT)        # Ctrl-C in a terminal: the whole foreground group
     p.wait(timeout=60)
@@ -243,7 +258,7 @@ def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(
     stdout = p.stdout.read()
     assert p.returncode == 130, err
     time.sleep(1.0)
-    left = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True, text=True).stdout.split()
+    left = _process_group(p.pid)
     assert left == [], left
     doc = json.loads((out / "comparison.json").read_text())
     assert doc["aborted"].startswith("interrupted after") and 2 <= doc["scenes_done"] < 40

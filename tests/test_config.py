@@ -247,7 +247,7 @@ def test_a_missing_key_says_what_it_holds(tmp_path, table, key, expected):
     assert f"key '{table}.{key}'" in msg and "missing" in msg and expected in msg and "vector" not in msg, msg
 
 
-@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0 and < 86400.0)"),
+@pytest.mark.parametrize("key,expected", [("name", "a string"), ("duration_s", "a number (> 0.0 and <= 86400.0)"),
                                           ("theta0_deg", "start angles in degrees, one per joint")])
 def test_a_missing_scenario_key_says_what_it_holds(tmp_path, key, expected):
     lines = [line for line in _SCENE.splitlines() if not line.startswith(key + " ")]
@@ -335,21 +335,24 @@ def test_at_many_is_at_for_every_motion(tmp_path):
     sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacles, "s.toml")))
     ts = np.arange(0.0, 4.0, 0.013)
     for tr in [sc.object] + [o.trajectory for o in sc.obstacles]:
-        assert np.array_equal(tr.at_many(ts), np.array([tr.at(t) for t in ts])), tr.motion
+        # numpy's vectorised cos / sin may differ from math's by an ULP on some CPUs
+        assert np.allclose(tr.at_many(ts), np.array([tr.at(t) for t in ts]), rtol=1e-12, atol=1e-9), tr.motion
 
 
 def test_an_hour_long_scenario_loads_and_fits_quickly(tmp_path):
     # the object's speed check called at() 360,000 times (7 s); the vision range check would add as many
     import time
 
-    from lce_ctrl.config.fit import check_scenario_fits
+    from lce_ctrl.config.fit import check_scenario_fits, check_vision_range
 
     fig12 = Path(default_controller_path()).parent / "scenarios" / "fig12.toml"
     p = _write(tmp_path, fig12.read_text().replace("duration_s = 20.0", "duration_s = 3600.0", 1), "hour.toml")
     t0 = time.perf_counter()
     sc = load_scenario(str(p))
+    cfg = load_controller()
+    check_scenario_fits(sc, cfg)  # the simulator sends no vision packets: any range runs there
     with pytest.raises(ConfigError, match=r"obstacles\[2\]'.*x = 2000.04 mm at t = 970.02 s"):  # 2 mm/s drift
-        check_scenario_fits(sc, load_controller())
+        check_vision_range(sc, sc.duration_s, cfg.dt_s)  # the bench's check
     assert time.perf_counter() - t0 < 3.0
 
 
@@ -367,3 +370,13 @@ def test_table2_file_is_the_papers_table_ii_and_section_iv_b():
 
     a, b = read_toml(default_controller_path()), read_toml(lit.source)
     assert {k: v for k, v in a.items() if k != "neuron"} == {k: v for k, v in b.items() if k != "neuron"}
+
+
+def test_a_scenario_of_exactly_a_day_is_accepted(tmp_path):
+    # strict bounds made the high end exclusive: duration_s = 86400 was refused while --duration 86400 ran
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    p = _write(tmp_path, _SCENE.replace("duration_s = ", "duration_s = 86400.0 # ", 1) + _OBJECT, "s.toml")
+    sc = load_scenario(str(p))
+    assert sc.duration_s == 86400.0
+    check_scenario_fits(sc, load_controller(), None)

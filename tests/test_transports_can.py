@@ -7,7 +7,7 @@ import socket
 import can
 import pytest
 
-from lce_ctrl.transports.can_bus import CanLink, LinkError, open_bus, private_udp_port, resolve_link
+from lce_ctrl.transports.can_bus import UDP_DEFAULT_GROUP, CanLink, LinkError, open_bus, private_udp_port, resolve_link
 
 
 def test_resolution_order_like_python_can():
@@ -46,7 +46,7 @@ def test_virtual_bus_in_process():
 
 
 def test_udp_multicast_always_hop_limit_zero():
-    link = CanLink("udp", "ff15:7079:7468:6f6e:6d75:6c74:6963:6173", private_udp_port())
+    link = CanLink("udp", UDP_DEFAULT_GROUP, private_udp_port())
     with pytest.raises(LinkError, match="hop_limit"):
         open_bus(link, hop_limit=1)
     a, b = open_bus(link), open_bus(link)

@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--config: {exc}")
     law = build_paper_law(cfg)
     prog = Program.from_function(law.function)
-    est = cost.estimate(prog)
+    est = cost.estimate(prog, cfg.dt_s)
     total = est["cycles_per_step"]
     print(f"{len(prog.instrs)} instructions, {total} estimated C28x cycles per step "
           f"({est['fraction_of_period'] * 100:.2f} % of {cfg.dt_s * 1000:g} ms at 150 MHz)")

@@ -32,7 +32,7 @@ from typing import Any
 
 from ..cli.outdir import clear_run_files
 from ..config import ConfigError, load_controller, load_scenario
-from ..config.fit import check_scenario_fits
+from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkTimeout, open_pty_pair
@@ -161,6 +161,7 @@ def check_options(opt: BenchOptions) -> tuple[Any, Any]:
     cfg = load_controller(opt.config)
     scenario = load_scenario(opt.scenario)
     check_scenario_fits(scenario, cfg, opt.duration_s)
+    check_vision_range(scenario, scenario.duration_s if opt.duration_s is None else opt.duration_s, cfg.dt_s)
     check_bench_dt(cfg.dt_s, cfg.source)
     check_bench_joints(cfg.n_joints, cfg.source)
     if opt.processes and opt.link.in_process_only:
@@ -313,8 +314,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         # the emulators and writing take a few seconds): both are ignored until it is written
         _ignore_signals(old_handlers)
         try:
-            gc.enable()
-            gc.unfreeze()  # else every object alive before the loop (the caller's too) is never collected
+            if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
+                gc.enable()
+                gc.unfreeze()  # else every object alive before the loop (the caller's too) is never collected
             if timing_policy != "n/a":
                 normal_priority()
             if loop_wall == 0.0:

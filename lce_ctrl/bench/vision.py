@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..config.scenario import Scenario
-from ..protocols.vision_packet import Obstacle, VisionFrame, encode_vision
+from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, VisionFrame, encode_vision
 from ..transports.serial_link import ByteLink
 from .faults import FaultProfile, SerialFaultInjector, in_windows
 
@@ -54,21 +54,37 @@ class VisionEmulator:
         self.next_exposure = k * self.period - self.p.lead_s
         self.seq = 0
         self.t = t_start
-        self.stats = {"exposures": 0, "packets_sent": 0, "dropouts": 0, "outage_frames": 0, "bytes_sent": 0}
+        self.stats = {"exposures": 0, "packets_sent": 0, "dropouts": 0, "outage_frames": 0, "bytes_sent": 0,
+                      "saturated": 0}
 
     def next_event(self) -> float:
         return self.next_exposure + self.p.latency_s
+
+    def _saturate(self, v: float, limit: float) -> float:
+        """``v`` within +-``limit``, as a camera's output saturates at its range (counted in the stats).
+
+        The bench checks the scenario's own poses against the packet's range before it runs
+        (``config.fit.check_vision_range``); this only catches the noise and the exposure
+        offset pushing a pose at the edge just past it, which would otherwise stop the run.
+        """
+        if -limit <= v <= limit:
+            return v
+        self.stats["saturated"] += 1
+        return limit if v > 0 else -limit
 
     def frame_at(self, te: float) -> VisionFrame:
         obj = self.sc.object.at(te)
         nz = self.rng.normal(size=2 + 2 * len(self.sc.obstacles)) * self.p.noise_mm
         phi_n = float(self.rng.normal()) * self.p.noise_rad
+        sat = self._saturate
         obs = []
         for j, spec in enumerate(self.sc.obstacles):
             pos = spec.trajectory.at(te)[:2]
-            obs.append(Obstacle(float(pos[0] + nz[2 + 2 * j]), float(pos[1] + nz[3 + 2 * j]), float(spec.radius_mm)))
+            obs.append(Obstacle(sat(float(pos[0] + nz[2 + 2 * j]), COORD_LIMIT_MM),
+                                sat(float(pos[1] + nz[3 + 2 * j]), COORD_LIMIT_MM), float(spec.radius_mm)))
         ts = int(round((te + CAMERA_EPOCH_S) * 1e6)) & 0xFFFFFFFF
-        return VisionFrame(self.seq, ts, float(obj[0] + nz[0]), float(obj[1] + nz[1]), float(obj[2] + phi_n),
+        return VisionFrame(self.seq, ts, sat(float(obj[0] + nz[0]), COORD_LIMIT_MM),
+                           sat(float(obj[1] + nz[1]), COORD_LIMIT_MM), sat(float(obj[2] + phi_n), PHI_LIMIT_RAD),
                            tuple(obs))
 
     def advance(self, t_end: float) -> None:

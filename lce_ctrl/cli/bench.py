@@ -182,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not at exit
         return status
     except BrokenPipeError:
-        # the reader went away (``lce-bench list | head -1``): stop quietly, as a Unix tool does
+        # the reader of stdout went away (``lce-bench list | head -1``): stop quietly, as a Unix tool
+        # does (the bench's own links are datagram sockets and ptys, which never raise EPIPE)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what the shell reports for a tool killed by it

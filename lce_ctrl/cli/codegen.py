@@ -42,12 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from ..law.default import build_paper_law
 
-        try:
-            cfg = load_controller(args.config)
-        except UnicodeDecodeError as exc:  # a binary or non-UTF-8 file: TOML is UTF-8
-            raise CodegenError(f"{args.config}: not a UTF-8 text file (byte {exc.start}: "
-                               f"{exc.object[exc.start:exc.start + 1]!r}); --config takes a TOML controller "
-                               "file such as lce_ctrl/data/planar7.toml") from None
+        cfg = load_controller(args.config)  # a non-UTF-8 file is a ConfigError (config/schema.py)
         law = build_paper_law(cfg)
         gen = generate(law)
         over = over_budget_message(gen.manifest)

@@ -2,9 +2,12 @@
 
 The default file ``lce_ctrl/data/planar7.toml`` is the paper's planar 7-DoF arm
 with the calibrated neuron parameters; ``planar7_table2.toml`` is the same arm
-with Table II read literally (which diverges, see docs/neuron.md). A key left out
-of a file takes the value ``planar7.toml`` gives it, so a user's robot file that
-only has ``[robot]`` and ``[neuron]`` runs the shipped controller.
+with Table II read literally (which diverges, see docs/neuron.md). A key of
+``[control]``, ``[ee_avoid]`` or ``[arm_avoid]`` left out of a file takes the value
+``planar7.toml`` gives it. In ``[neuron]``, ``normalisation`` and ``input_scale``
+default to the literal paper (``"scale"``, ``[1, 1, 1]``), not to the shipped
+file's calibrated ``"norm"`` and ``[1, 1, 0.01]``: a robot file meant to run the
+shipped planner must spell them out.
 """
 
 from __future__ import annotations

@@ -50,16 +50,17 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
                           f"a time before the end of the run ({end_s:g} s)")
-    _check_vision_range(scenario, run_s, cfg.dt_s)
 
 
-def _check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
-    """Every pose the run will see must fit the SCI vision packet (``protocols/vision_packet.py``).
+def check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
+    """Every pose a bench run will see must fit the SCI vision packet (``protocols/vision_packet.py``).
 
     The bench's vision emulator (and the camera PC on the real system) cannot
     encode a coordinate beyond +-COORD_LIMIT_MM, an attitude beyond +-2 pi or a
     radius over RADIUS_MAX_MM: such a scenario stopped the bench with a
-    traceback mid-run. Checked on every control step of the run, for every link.
+    traceback mid-run. Checked on every control step of the run, by the bench
+    only: the simulator (``--link direct``, ``compare``) sends no packets, so
+    any range runs there.
     """
     from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, RADIUS_MAX_MM
 

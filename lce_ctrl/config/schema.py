@@ -22,7 +22,7 @@ class Key:
     ``length`` fixes a vector's length (an int, or a callable of the already
     parsed sibling values for lengths that depend on other keys; ``length_of``
     then names the key it follows, for the error message); ``low`` /
-    ``high`` bound numbers (inclusive unless ``strict``); ``required`` keys
+    ``high`` bound numbers (``high`` inclusive; ``low`` too unless ``strict``); ``required`` keys
     without ``default`` must be present.
     """
 
@@ -40,7 +40,7 @@ class Key:
 
 def _range_text(spec: Key) -> str:
     lo = "" if spec.low is None else (f"> {spec.low}" if spec.strict else f">= {spec.low}")
-    hi = "" if spec.high is None else (f"< {spec.high}" if spec.strict else f"<= {spec.high}")
+    hi = "" if spec.high is None else f"<= {spec.high}"
     return " and ".join(t for t in (lo, hi) if t) or "a finite number"
 
 
@@ -77,7 +77,7 @@ def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
         raise ConfigError(file, key, value, "a finite number")
     if spec.low is not None and (v <= spec.low if spec.strict else v < spec.low):
         raise ConfigError(file, key, value, f"a number {_range_text(spec)}")
-    if spec.high is not None and (v >= spec.high if spec.strict else v > spec.high):
+    if spec.high is not None and v > spec.high:
         raise ConfigError(file, key, value, f"a number {_range_text(spec)}")
     return v
 
