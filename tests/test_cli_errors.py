@@ -386,3 +386,12 @@ def test_output_into_a_closed_pipe_stops_quietly():
     finally:
         os.close(w)
     assert p.returncode == 141 and p.stderr == ""
+
+
+def test_a_c_core_without_a_compiler_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
+    # the error was one line, but an empty runs/... folder was left behind
+    monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", "fig8", "--core", "c", "--out", str(out)], "LCE_CC", "--core casadi64")
+    assert not out.exists()

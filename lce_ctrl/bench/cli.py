@@ -36,8 +36,12 @@ def add_run_options(run: argparse.ArgumentParser) -> None:
 def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", required=True, help="scenario name or .toml (theta0 / trajectories)")
     p.add_argument("--link", default=None, help="virtual | udp | socketcan (default $CAN_INTERFACE)")
-    p.add_argument("--channel", default=None)
-    p.add_argument("--udp-port", type=int, default=None)
+    p.add_argument("--channel", default=None,
+                   help="bus channel (default $CAN_CHANNEL, or the link's default: python-can's udp_multicast "
+                        "group for udp); the controller side must use the same")
+    p.add_argument("--udp-port", type=int, default=None,
+                   help="udp: port (default $CAN_UDP_PORT, else python-can's 43113; `lce-bench run --link udp` "
+                        "picks a private port for its own emulators, so give both sides the same one)")
     # alone (a real controller on the other end) only the wall clock makes sense: under lockstep an
     # emulator does nothing until SYNC frames come, and only lce-bench run sends them (it passes --clock)
     p.add_argument("--clock", default="realtime", choices=CLOCKS,
@@ -46,8 +50,8 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
     # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
     p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--dt", type=float, default=BENCH_DT_S)
-    p.add_argument("--faults", default=None)
+    p.add_argument("--dt", type=float, default=BENCH_DT_S, help=f"control period in s (default {BENCH_DT_S})")
+    p.add_argument("--faults", default=None, help="fault profile: a built-in name or a .toml file (as for run)")
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
 
 
@@ -111,10 +115,13 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     check_options(opt)  # before the run folder exists
     existed = out.exists()
     prepare_out(out)
+    from ..codegen import CodegenError
+    from ..core.cbuild import CoreBuildError
+
     try:
         m = run_bench(opt)
-    except (ConfigError, LinkError):
-        if not existed:  # nothing ran: do not leave a half-made run folder behind
+    except (ConfigError, LinkError, CoreBuildError, CodegenError):
+        if not existed:  # nothing ran (a bad option, or no compiler): leave no half-made run folder
             shutil.rmtree(out, ignore_errors=True)
         raise
     b = m["bench"]

@@ -5,8 +5,9 @@
 writes lce_core.c, lce_core.h, lce_math.c, lce_math.h, lce_core_selftest.c,
 lce_core_selftest.h (reference vectors and a check to run on the board) and
 lce_core_manifest.json.
-A bad config, a law that cannot be exported or an output folder holding files
-that lce-codegen did not write prints one line and exits with status 2.
+A bad config, a law that cannot be exported or an output file of one of these
+names that lce-codegen did not write (no generator marker) prints one line and
+exits with status 2; other files in the output folder are left alone.
 
 The summary line gives the step's estimated C28x cycles and static memory
 against the target's budgets (2% of the control period: 60,000 cycles at 20 ms;

@@ -53,12 +53,14 @@ def find_compiler() -> str:
     if env:
         if not shutil.which(env):
             raise CoreBuildError(f"LCE_CC={env!r}: no such compiler (a command on PATH or the path of an "
-                                 "executable; unset LCE_CC to use gcc, or use --core ref32)")
+                                 "executable; unset LCE_CC to use gcc, or use --core casadi64, or --core ref32 for the "
+                                 "same bits at about 2 ms per step)")
         return env
     cc = shutil.which("gcc")
     if not cc:
         raise CoreBuildError("the 'c' core needs gcc to compile the generated C (none found on PATH; "
-                             "install gcc, e.g. `apt-get install gcc`, or use --core ref32)")
+                             "install gcc, e.g. `apt-get install gcc`, or use --core casadi64, or --core ref32 for "
+                             "the same bits at about 2 ms per step)")
     return cc
 
 

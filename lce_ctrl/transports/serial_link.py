@@ -202,4 +202,4 @@ def open_serial_option(spec: str, option: str, name: str, baudrate: int = 1_000_
     except (OSError, ValueError, serial.SerialException) as exc:
         why = " ".join(str(exc).split())
         raise LinkError(f"{option} '{spec}' cannot be opened ({why}): give a serial port, a pty path or a "
-                        "pyserial URL (loop://, socket://host:port)") from None
+                        "pyserial URL (socket://host:port, rfc2217://host:port)") from None
