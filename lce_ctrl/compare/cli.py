@@ -96,6 +96,22 @@ def _check_results(path: str) -> None:
         p.unlink()
 
 
+def _command_line(args: argparse.Namespace, out: Path) -> str:
+    """``lce-bench compare all ...`` with the options that change the page (for its header)."""
+    import shlex
+
+    parts = ["lce-bench", "compare", "all", "--out", str(out)]
+    if args.config:
+        parts += ["--config", args.config]
+    if args.seeds != 200:
+        parts += ["--seeds", str(args.seeds)]
+    if args.seed:
+        parts += ["--seed", str(args.seed)]
+    if args.results:
+        parts += ["--results", args.results]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
     _check_config(args)
@@ -109,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
 
         out = prepare_out(Path(args.out or "runs/compare"))
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
-                       progress=progress)
+                       progress=progress, command=_command_line(args, out))
         if args.results:
             Path(args.results).write_text(page)
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
