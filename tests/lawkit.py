@@ -46,3 +46,24 @@ def state_with(law: Law, **fields) -> np.ndarray:
     for k, v in fields.items():
         x[law.state.slice(k)] = v
     return x
+
+
+def baseline_state_law(cfg) -> Law:
+    """A law whose planner passes the error through and whose state layout holds the
+    virtual-controller and classical-PID planners' fields (for testing those planners alone)."""
+    from lce_ctrl.law.avoiders.none import NoArmAvoider, NoEEAvoider
+    from lce_ctrl.law.planners.classical_pid import ClassicalPIDPlanner
+    from lce_ctrl.law.planners.virtual_controller import VirtualControllerPlanner
+    from lce_ctrl.law.step import LawModules, build_step
+
+    class All:
+        name = "all"
+
+        def declare_state(self, layout):
+            VirtualControllerPlanner([1] * 3, [1] * 3).declare_state(layout)
+            ClassicalPIDPlanner([1] * 3, [1] * 3, [1] * 3).declare_state(layout)
+
+        def plan(self, ctx, error):
+            return error
+
+    return build_step(cfg, LawModules(All(), NoEEAvoider(), NoArmAvoider()))

@@ -20,7 +20,7 @@ from lce_ctrl.law.planners.virtual_controller import VirtualControllerPlanner
 from lce_ctrl.law.registry import ARM_AVOIDERS, EE_AVOIDERS, PLANNERS, build_law
 from lce_ctrl.law.tuning import PAPER_FIRST_STEP, fig8_initial_error, first_step_tuning
 from lce_ctrl.sim.geometry import joint_positions
-from lawkit import inputs, module_function, state_with
+from lawkit import baseline_state_law, inputs, module_function, state_with
 
 TH0 = np.radians([-10, 10, 10, 10, 0, 20, 20])
 E = np.array([-120.0, 35.0, 0.4])
@@ -30,19 +30,7 @@ OBJ_VEL = np.array([50.0, -25.0, 0.5])   # mm/s, rad/s: dX_obj = (1, -0.5, 0.01)
 @pytest.fixture(scope="module")
 def base(cfg):
     """A law whose state layout holds every baseline planner's fields."""
-    from lce_ctrl.law.step import LawModules, build_step
-
-    class All:
-        name = "all"
-
-        def declare_state(self, layout):
-            VirtualControllerPlanner([1] * 3, [1] * 3).declare_state(layout)
-            ClassicalPIDPlanner([1] * 3, [1] * 3, [1] * 3).declare_state(layout)
-
-        def plan(self, ctx, error):
-            return error
-
-    return build_step(cfg, LawModules(All(), NoEEAvoider(), NoArmAvoider()))
+    return baseline_state_law(cfg)
 
 
 def plan(law, planner, e=E, state=None, obj_vel=OBJ_VEL, theta=TH0):

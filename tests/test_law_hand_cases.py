@@ -17,12 +17,10 @@ from lce_ctrl.law.avoiders.arm_lce import LCEArmAvoider
 from lce_ctrl.law.avoiders.cosine_curve import CosineCurveArmAvoider
 from lce_ctrl.law.avoiders.ee_lce import LCEEndEffectorAvoider
 from lce_ctrl.law.avoiders.lrcm import LRCMEndEffectorAvoider
-from lce_ctrl.law.avoiders.none import NoArmAvoider, NoEEAvoider
 from lce_ctrl.law.planners.classical_pid import ClassicalPIDPlanner
 from lce_ctrl.law.planners.neuron_pid import NeuronPIDPlanner
 from lce_ctrl.law.planners.virtual_controller import VirtualControllerPlanner
-from lce_ctrl.law.step import LawModules, build_step
-from lawkit import inputs, module_function, state_with
+from lawkit import baseline_state_law, inputs, module_function, state_with
 
 TH0 = np.radians([-10, 10, 10, 10, 0, 20, 20])
 DT = 0.02
@@ -69,18 +67,7 @@ def links(cfg):
 @pytest.fixture(scope="module")
 def base(cfg):
     """A law whose state layout holds the virtual-controller and classical-PID planners' fields."""
-
-    class All:
-        name = "all"
-
-        def declare_state(self, layout):
-            VirtualControllerPlanner([1] * 3, [1] * 3).declare_state(layout)
-            ClassicalPIDPlanner([1] * 3, [1] * 3, [1] * 3).declare_state(layout)
-
-        def plan(self, ctx, error):
-            return error
-
-    return build_step(cfg, LawModules(All(), NoEEAvoider(), NoArmAvoider()))
+    return baseline_state_law(cfg)
 
 
 # ---------------------------------------------------------------- LCE arm avoider, eq (25)-(35)
