@@ -378,6 +378,12 @@ def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, mo
     monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
     m = _realtime(tmp_path, "virtual", duration_s=0.1)
     assert m["aborted"] is None and gc.isenabled() and gc.get_freeze_count() == 0
+    gc.disable()  # a caller that runs with the collector off keeps it off
+    try:
+        m = _realtime(tmp_path / "again", "virtual", duration_s=0.1)
+        assert m["aborted"] is None and not gc.isenabled()
+    finally:
+        gc.enable()
 
 
 def test_an_emulator_started_alone_runs_on_the_wall_clock():
@@ -446,7 +452,7 @@ def test_a_pose_at_the_edge_of_the_vision_range_saturates_instead_of_stopping_th
                      '20.0]\n[object]\npose = [203.0, 296.0, 1.535]\n[[obstacles]]\nposition_mm = [2000.0, 0.0]\n'
                      'radius_mm = 20.0\n')
     out = tmp_path / "r"
-    assert bench_main(["run", str(scene), "--out", str(out), "--quiet"]) == 0
+    assert bench_main(["run", str(scene), "--link", "virtual", "--out", str(out), "--quiet"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     vision = m["bench"]["emulators"]["vision"]["vision"]
     assert m["aborted"] is None and vision["packets_sent"] == 50 and vision["saturated"] > 0

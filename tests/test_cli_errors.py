@@ -395,3 +395,18 @@ def test_a_c_core_without_a_compiler_leaves_no_run_folder(tmp_path, capsys, monk
     out = tmp_path / "r"
     _one_line_error(capsys, ["run", "fig8", "--core", "c", "--out", str(out)], "LCE_CC", "--core casadi64")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command,port,scene,needles", [
+    ("vision", "--sci", '[[obstacles]]\nposition_mm = [300.0, 0.0]\nradius_mm = 600.0\n',
+     ("obstacles[0].radius_mm", "at most 500 mm")),
+    ("vision", "--sci", '[[obstacles]]\nmotion = "linear"\nposition_mm = [1990.0, 0.0]\nvelocity = [10.0, 0.0]\n',
+     ("obstacles[0]", "|x| <= 2000 mm")),
+    ("plant", "--rs485", None, ("scenario.theta0_deg", "9 joints", "at most 8 joints")),
+])
+def test_an_emulator_alone_refuses_what_the_bench_refuses(tmp_path, capsys, command, port, scene, needles):
+    # run alone, the vision emulator stopped with an EncodeError traceback (radius) or pinned the pose at
+    # the range without a word; the plant raised "joint index 8 out of range"
+    p = tmp_path / "s.toml"
+    p.write_text(_OWN + scene if scene else _OWN.replace("20.0, 20.0]", "20.0, 20.0, 0.0, 0.0]"))
+    _one_line_error(capsys, [command, "--scenario", str(p), "--link", "virtual", port, "loop://"], *needles)

@@ -128,12 +128,14 @@ class PlantEmulator:
 def plant_main(args: Any) -> int:
     """``lce-bench plant``: the plant emulator as its own process."""
     from ..config import load_scenario
+    from .run import check_bench_joints
     from ..transports.can_bus import open_bus, resolve_link
     from ..transports.serial_link import open_serial_option
     from . import sync
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
+    check_bench_joints(len(scenario.theta0_rad), scenario.source, "scenario.theta0_deg")  # DBC: joints 1..8
     link = resolve_link(args.link, args.channel, args.udp_port)
     faults = load_profile(args.faults)
     rs485 = open_serial_option(args.rs485, "--rs485", "rs485", rs485=True)  # the port first: the likelier mistake

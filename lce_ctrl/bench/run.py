@@ -146,12 +146,12 @@ INTERRUPTED = "interrupted"
 INTERRUPTED_STATUS = 130
 
 
-def check_bench_joints(n_joints: int, file: str) -> None:
+def check_bench_joints(n_joints: int, file: str, key: str = "robot.link_lengths_mm") -> None:
     """ConfigError unless the CAN feedback (the DBC: one JointState frame per joint) carries ``n_joints``."""
     from ..protocols.can_feedback import MAX_JOINTS
 
     if not 1 <= n_joints <= MAX_JOINTS:
-        raise ConfigError(file, "robot.link_lengths_mm", f"{n_joints} joints",
+        raise ConfigError(file, key, f"{n_joints} joints",
                           f"at most {MAX_JOINTS} joints on the bench (the CAN feedback's DBC has a JointState "
                           f"frame for joints 1..{MAX_JOINTS}): run this robot with --link direct")
 
@@ -227,6 +227,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         pass
     t_wall0 = time.perf_counter()
     timing_policy = "n/a"
+    gc_was_enabled, gc_frozen_before = gc.isenabled(), gc.get_freeze_count()
     loop_wall = 0.0
     try:
         if processes:
@@ -315,8 +316,10 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         _ignore_signals(old_handlers)
         try:
             if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
-                gc.enable()
-                gc.unfreeze()  # else every object alive before the loop (the caller's too) is never collected
+                if gc_was_enabled:
+                    gc.enable()
+                if not gc_frozen_before:  # else unfreeze would also release what the caller froze
+                    gc.unfreeze()  # else every object alive before the loop is never collected
             if timing_policy != "n/a":
                 normal_priority()
             if loop_wall == 0.0:

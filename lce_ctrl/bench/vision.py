@@ -114,12 +114,16 @@ class VisionEmulator:
 def vision_main(args: Any) -> int:
     """``lce-bench vision``: the vision emulator as its own process."""
     from ..config import load_scenario
+    from ..config.fit import check_vision_range
     from ..transports.can_bus import open_bus, resolve_link
     from ..transports.serial_link import open_serial_option
     from . import sync
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
+    # as `lce-bench run` does on the bench: over the scenario's own duration (alone, the emulator runs on;
+    # a pose past the packet's range after that saturates, see VisionEmulator._saturate)
+    check_vision_range(scenario, scenario.duration_s, args.dt)
     link = resolve_link(args.link, args.channel, args.udp_port)
     faults = load_profile(args.faults)
     sci = open_serial_option(args.sci, "--sci", "sci")  # the port first: the likelier mistake

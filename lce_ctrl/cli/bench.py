@@ -184,8 +184,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         # the reader of stdout went away (``lce-bench list | head -1``): stop quietly, as a Unix tool
         # does (the bench's own links are datagram sockets and ptys, which never raise EPIPE)
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's last flush is quiet too
+        except (OSError, ValueError):  # a stdout without a file descriptor (called in-process)
+            pass
         return 141  # 128 + SIGPIPE, what the shell reports for a tool killed by it
     except (ConfigError, LinkError) as exc:
         print(f"lce-bench: error: {exc}", file=sys.stderr)

@@ -70,11 +70,13 @@ def _check_config(args: argparse.Namespace) -> None:
     from ..config.fit import check_scenario_fits
     from .experiments import EXPERIMENTS
     from .random_suite import check_config_fits
+    from .run import tuning_notes
 
     cfg = load_controller(args.config)
     name = args.experiment
     for exp in (EXPERIMENTS.values() if name == "all" else [EXPERIMENTS[name]] if name in EXPERIMENTS else []):
         check_scenario_fits(load_scenario(exp.scenario), cfg)
+        tuning_notes(cfg, exp)  # fig8's baselines must be tunable to the paper's first step on this robot
     if name in ("random", "all"):
         check_config_fits(cfg)
 

@@ -73,8 +73,11 @@ the short arc between them,
 which equals eq (24)'s "no avoiding" case for f = 1 and its "avoiding" case
 for f = 0. (Blending the two wrapped errors, f e(u_obj) + (1 - f) e(u_c),
 jumped by up to 2 pi (1 - f) when e(u_obj) or e(u_c) alone crossed +-pi,
-even with the blended target next to the EE's attitude.) It costs what the
-old blend did: one atan2 for e(u_obj -> u_c) instead of one for e(u_c).
+even with the blended target next to the EE's attitude.) The blend still
+jumps where no blend of two directions can be continuous: when u_obj and u_c
+are opposite (the short arc between them changes side), and, as every
+attitude error does, when the target passes opposite the EE. It costs what
+the old blend did: one atan2 for e(u_obj -> u_c) instead of one for e(u_c).
 """
 
 from __future__ import annotations
