@@ -199,17 +199,23 @@ chunk = st.one_of(
 )
 
 
+def _vision_like_python(fw, stream: bytes, max_obs: int) -> list:
+    """The firmware parser's packets for ``stream``, asserted equal (and its counts) to the Python
+    parser's fed byte by byte: the same decisions and counts."""
+    fw.vis_reset(max_obs)
+    got = fw.vis_feed(stream)
+    py = VisionParser(max_obstacles=max_obs)
+    ref = [f for b in stream for f in py.feed(bytes([b]))]
+    assert len(got) == len(ref) and all(_same(c, f) for c, f in zip(got, ref))
+    assert fw.vis_stats() == py.stats
+    return got
+
+
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(parts=st.lists(chunk, max_size=8), max_obs=st.integers(0, 6))
 def test_vision_streams_match_the_python_parser(fw, parts, max_obs):
     stream = b"".join(parts)
-    fw.vis_reset(max_obs)
-    got = fw.vis_feed(stream)
-    # byte by byte, the Python parser makes the same decisions and counts
-    p1 = VisionParser(max_obstacles=max_obs)
-    ref = [f for b in stream for f in p1.feed(bytes([b]))]
-    assert len(got) == len(ref) and all(_same(c, f) for c, f in zip(got, ref))
-    assert fw.vis_stats() == p1.stats
+    got = _vision_like_python(fw, stream, max_obs)
     # in one chunk: the same packets
     p2 = VisionParser(max_obstacles=max_obs)
     ref2 = p2.feed(stream)
@@ -369,13 +375,7 @@ def test_vision_long_packets_match_the_python_parser(fw, parts, max_obs):
     """Packets of 5..19 obstacles (up to 252 octets, the CRC spans up to 248 octets): the same
     packets and counts as the Python parser, for any max_obstacles (the other stream test stops
     at 6 obstacles: a parser that refused every packet over 96 octets passed it)."""
-    stream = b"".join(parts)
-    fw.vis_reset(max_obs)
-    got = fw.vis_feed(stream)
-    p = VisionParser(max_obstacles=max_obs)
-    ref = [f for b in stream for f in p.feed(bytes([b]))]
-    assert len(got) == len(ref) and all(_same(c, f) for c, f in zip(got, ref))
-    assert fw.vis_stats() == p.stats
+    _vision_like_python(fw, b"".join(parts), max_obs)
 
 
 def test_vision_packets_of_every_length_are_accepted(fw):
