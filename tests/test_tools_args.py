@@ -41,3 +41,28 @@ def test_bench_cores_without_a_compiler_is_one_line():
     r = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_cores.py"), "--rounds", "1", "--seconds", "0.01"],
                        capture_output=True, text=True, cwd=ROOT, timeout=120, env=env)
     assert r.returncode == 2 and "LCE_CC" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_cycle_report_headline_follows_the_period():
+    """The share of the period is of the config's dt_s: a 10 ms step has twice the share of a 20 ms one."""
+    import importlib.util
+
+    import casadi as ca
+
+    from lce_ctrl.codegen import cost
+    from lce_ctrl.codegen.program import Program
+
+    spec = importlib.util.spec_from_file_location("cycle_report", ROOT / "tools" / "cycle_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 1)
+    y = u[0] * u[1] + x
+    for _ in range(300):  # enough cycles for the share to show in two decimals
+        y = ca.sqrt(y / u[0] + 1)
+    prog = Program.from_function(ca.Function("f", [u, x], [y, x + 1]))
+    c = cost.estimate(prog)["cycles_per_step"]
+    assert c > 30_000
+    line20, line10 = mod.headline(prog, 0.02), mod.headline(prog, 0.01)
+    assert f"{c} estimated C28x cycles" in line20
+    assert f"({c / 3_000_000 * 100:.2f} % of 20 ms at 150 MHz)" in line20
+    assert f"({c / 1_500_000 * 100:.2f} % of 10 ms at 150 MHz)" in line10

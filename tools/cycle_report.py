@@ -82,6 +82,13 @@ def if_else_patterns(prog: Program) -> int:
     return n
 
 
+def headline(prog: Program, dt_s: float) -> str:
+    """The report's first line: size, estimated cycles, and their share of the config's period ``dt_s``."""
+    est = cost.estimate(prog, dt_s)
+    return (f"{len(prog.instrs)} instructions, {est['cycles_per_step']} estimated C28x cycles per step "
+            f"({est['fraction_of_period'] * 100:.2f} % of {dt_s * 1000:g} ms at 150 MHz)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=None)
@@ -94,8 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = Program.from_function(law.function)
     est = cost.estimate(prog, cfg.dt_s)
     total = est["cycles_per_step"]
-    print(f"{len(prog.instrs)} instructions, {total} estimated C28x cycles per step "
-          f"({est['fraction_of_period'] * 100:.2f} % of {cfg.dt_s * 1000:g} ms at 150 MHz)")
+    print(headline(prog, cfg.dt_s))
     print("\nby operation (count x cycles each):")
     for op, v in list(est["by_op"].items())[:12]:
         print(f"  {op:14s} {v['count']:6d} x {v['cycles_each']:4d} = {v['cycles']:7d}  ({v['cycles'] / total * 100:4.1f} %)")
