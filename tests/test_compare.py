@@ -130,9 +130,10 @@ def test_random_scenes_with_joint_limits_have_a_holdable_goal(cfg):
 
 
 def test_claim_evidence_says_never_not_never_s():
-    from lce_ctrl.compare.experiments import _secs
+    from lce_ctrl.sim.metrics import format_seconds
 
-    assert _secs(None) == "never" and _secs(1.5) == "1.50 s"
+    assert format_seconds(None) == "never" and format_seconds(float("inf")) == "never"
+    assert format_seconds(1.5) == "1.50 s" and format_seconds(0.02 * 70) == "1.40 s"
 
 
 def _bench(*argv: str) -> subprocess.CompletedProcess:

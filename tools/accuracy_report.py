@@ -32,6 +32,7 @@ from lce_ctrl.core import make_core  # noqa: E402
 from lce_ctrl.law.default import build_paper_law  # noqa: E402
 from lce_ctrl.reference.cases import random_batch  # noqa: E402
 from lce_ctrl.sim.runner import simulate  # noqa: E402
+from lce_ctrl.sim.metrics import format_seconds  # noqa: E402
 
 
 class Recording:
@@ -77,10 +78,6 @@ def table(rows: list[tuple]) -> list[str]:
     return out
 
 
-
-def _secs(t: float | None) -> str:
-    """A convergence time as '1.40 s' (steps are 20 ms; the raw float prints 1.4000000000000001), or 'never'."""
-    return "never" if t is None else f"{t:.2f} s"
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -162,8 +159,8 @@ def main(argv: list[str] | None = None) -> int:
             d = np.abs(o32[:, s] - o64[:, s])
             md.append(f"| {f} | {d.max():.3g} | {d[-1].max():.3g} |")
         m32, m64 = run32.metrics, run64.metrics
-        md += ["", f"Convergence time: float32 {_secs(m32.get('t_converge_s'))}, "
-               f"float64 {_secs(m64.get('t_converge_s'))}; "
+        md += ["", f"Convergence time: float32 {format_seconds(m32.get('t_converge_s'))}, "
+               f"float64 {format_seconds(m64.get('t_converge_s'))}; "
                f"final position error: float32 {m32.get('final_position_error_mm'):.4g} mm, "
                f"float64 {m64.get('final_position_error_mm'):.4g} mm.", ""]
     text = "\n".join(md) + "\n"

@@ -14,6 +14,7 @@ from typing import Any, Callable
 
 from .measure import MethodRun, joint_rms_difference_deg
 from .methods import APF, COSINE, LCE, LRCM, PLANNER_METHODS, Method
+from ..sim.metrics import format_seconds
 
 Runs = dict[str, MethodRun]
 Claim = dict[str, str]
@@ -27,11 +28,6 @@ SIMILAR_ARM_RMS_DEG = 5.0
 
 def _t(v: Any) -> float:
     return math.inf if v is None else float(v)
-
-
-def _secs(v: Any) -> str:
-    """A time in seconds for the evidence text: '1.54 s', or 'never' (None, or the inf that ``_t`` sorts by)."""
-    return "never" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{_fmt(v)} s"
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
@@ -64,14 +60,14 @@ def fig8_claims(runs: Runs) -> list[Claim]:
     agree = sum(1 for a, b in pairs if _t(runs[a].row["t_converge_position_s"]) < _t(runs[b].row["t_converge_position_s"]))
     lab = {k: runs[k].label for k in keys}
     out = [verdict(ours == paper, "position convergence order: " + " < ".join(lab[k] for k in paper),
-                   "ours: " + " < ".join(f"{lab[k]} {_secs(runs[k].row['t_converge_position_s'])}" for k in ours)
+                   "ours: " + " < ".join(f"{lab[k]} {format_seconds(runs[k].row['t_converge_position_s'])}" for k in ours)
                    + f"; {agree} of {len(pairs)} pairs in the paper's order")]
     prop_att = _t(runs["proposed"].row["t_converge_attitude_s"])
     others_att = {k: _t(runs[k].row["t_converge_attitude_s"]) for k in keys if k != "proposed"}
     out.append(verdict(prop_att <= 7.4, "the proposed attitude converges within 7.4 s",
-                       f"{_secs(prop_att)}"))
+                       f"{format_seconds(prop_att)}"))
     out.append(verdict(all(v > 14.0 for v in others_att.values()), "the other five attitudes do not converge within 14 s",
-                       ", ".join(f"{lab[k]} {_secs(v)}" for k, v in others_att.items())))
+                       ", ".join(f"{lab[k]} {format_seconds(v)}" for k, v in others_att.items())))
     acc = {k: runs[k].row["peak_joint_accel_rad_s2"] for k in keys}
     low = min(acc, key=acc.get)
     out.append(verdict(low == "proposed", "the proposed planner has the lowest peak joint acceleration (smooth start from rest)",
@@ -123,7 +119,7 @@ def fig9_claims(runs: Runs) -> list[Claim]:
            verdict(_t(r["lce"]["t_converge_attitude_s"]) < min(_t(r["lrcm"]["t_converge_attitude_s"]),
                                                              _t(r["apf"]["t_converge_attitude_s"])),
                    "the LCE attitude converges fastest",
-                   ", ".join(f"{runs[k].label} {_secs(r[k]['t_converge_attitude_s'])}" for k in r)),
+                   ", ".join(f"{runs[k].label} {format_seconds(r[k]['t_converge_attitude_s'])}" for k in r)),
            zero_collisions(runs)]
     return out
 

@@ -23,6 +23,14 @@ LIMIT_BITS = ("joint_speed_limited", "joint_position_limited", "ee_speed_limited
 LIMIT_MASK = sum(1 << FAULT_BITS[name] for name in LIMIT_BITS)
 
 
+def format_seconds(t: float | None) -> str:
+    """A time such as ``t_converge_s`` for a report: '1.40 s', or 'never' (None, or inf as sorting uses).
+
+    Two decimals: the steps are 20 ms, and the raw float would print 1.4000000000000001.
+    """
+    return "never" if t is None or math.isinf(t) else f"{t:.2f} s"
+
+
 def _held_from(ok: np.ndarray) -> int | None:
     """First index from which ``ok`` is true to the end, or None."""
     if len(ok) == 0 or not ok[-1]:
