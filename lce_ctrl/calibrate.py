@@ -36,6 +36,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import json
 import os
 import stat
 import tempfile
@@ -225,7 +226,7 @@ def neuron_table(params: NeuronParams, note: str) -> str:
     for n in PARAM_NAMES:
         lines.append(f"{n} = {vec(getattr(params, n))}")
     lines.append(f'normalisation = "{params.normalisation}"')
-    lines.append(f'calibrated_by = "{note}"')
+    lines.append(f"calibrated_by = {json.dumps(note, ensure_ascii=False)}")  # a JSON string is a TOML basic string
     return "\n".join(lines) + "\n"
 
 

@@ -297,3 +297,15 @@ def test_the_search_starts_from_the_config_files_alpha_and_weights(tmp_path, mon
     params, _, _ = cal.calibrate(cfg, episodes=1, rounds=0, log=lambda s: None)
     assert params.alpha == (300.0, 200.0, 1.5) and params.k_p == (3e-4, 3e-4, 0.04)
     assert params.eta_p == (0.3, 0.3, 0.28) and params.normalisation == "norm"
+
+
+def test_the_note_names_the_config_and_survives_quotes_in_its_path(tmp_path, capsys):
+    """calibrated_by is the command that redoes the search, --config included, as a valid TOML string."""
+    odd = tmp_path / 'my "robot" \\ v2'
+    odd.mkdir()
+    path = odd / "r.toml"
+    shutil.copy(DATA / "planar7.toml", path)
+    assert bench_main(["calibrate", "--config", str(path), "--episodes", "1", "--rounds", "0",
+                       "--write", str(path)]) == 0
+    note = load_controller(path).neuron.calibrated_by
+    assert note.startswith(f"lce-bench calibrate --config {path} --episodes 1 --seed 2026 --rounds 0 (mean cost ")

@@ -103,7 +103,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not math.isfinite(cost):  # nothing learned: never write such a table
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
                           "a finite training cost (every training episode failed: check the start values)")
-    note = f"lce-bench calibrate --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} (mean cost {cost:.3f} s)"
+    config_arg = f" --config {args.config}" if args.config else ""  # the note is the command that redoes it
+    note = (f"lce-bench calibrate{config_arg} --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} "
+            f"(mean cost {cost:.3f} s)").encode("utf-8", "replace").decode("utf-8")  # a non-UTF-8 path: still text
     if args.write is not None:
         try:
             write_neuron_table(Path(args.write), params, note)
