@@ -32,16 +32,16 @@ def gen(law):
     return generate(law)
 
 
-def _run_selftest(files: dict[str, str], folder) -> tuple[int, ...]:
+def _run_selftest(files: dict[str, str], folder, main: str = MAIN, libs: tuple[str, ...] = ()) -> tuple[int, ...]:
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("gcc not installed (the C self-test needs a host C compiler)")
     for name, text in files.items():
         (folder / name).write_text(text)
-    (folder / "main.c").write_text(MAIN)
+    (folder / "main.c").write_text(main)
     flags = [f for f in HOST_CFLAGS if f not in ("-shared", "-fPIC")]
     exe = folder / "selftest"
-    r = subprocess.run([gcc, *flags, "main.c", "lce_core.c", "lce_math.c", "lce_core_selftest.c", "-o", str(exe)],
+    r = subprocess.run([gcc, *flags, "main.c", "lce_core.c", "lce_math.c", "lce_core_selftest.c", "-o", str(exe), *libs],
                        cwd=folder, capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
@@ -75,3 +75,18 @@ def test_a_differing_word_is_found_and_measured_in_ulp(gen, tmp_path):
     files = dict(gen.files, **{"lce_core_selftest.c": tampered})
     vectors, failed, worst, v, w = _run_selftest(files, tmp_path)
     assert (failed, worst, v, w) == (1, 3, 0, 0) and vectors == N_RANDOM + len(EDGE_LABELS)
+
+
+@pytest.mark.parametrize("mode", ["FE_TOWARDZERO", "FE_UPWARD"])
+def test_a_target_that_does_not_round_to_nearest_fails_the_selftest(gen, tmp_path, mode):
+    """The C28x FPU truncates unless RND32 is set: the start-up self-test is what tells.
+
+    The same vectors on the host with the FPU switched to another rounding mode
+    before the self-test must report failed vectors (here as on a target whose
+    start-up code left RND32 clear).
+    """
+    main = MAIN.replace("#include <stdio.h>", "#include <fenv.h>\n#include <stdio.h>").replace(
+        "    lce_core_selftest(&r);", f"    if (fesetround({mode}) != 0) return 3;\n    lce_core_selftest(&r);")
+    vectors, failed, worst, _, _ = _run_selftest(gen.files, tmp_path, main, libs=("-lm",))  # fesetround
+    assert vectors == N_RANDOM + len(EDGE_LABELS)
+    assert failed >= vectors // 2 and worst >= 1, (failed, worst)
