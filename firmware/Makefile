@@ -4,11 +4,13 @@
 #   make host    shared library for the host (what lce_ctrl.firmware loads; it holds the fuzz driver's entry points)
 #   make fuzz    ASan + UBSan fuzz driver, 1e6 streams   (FUZZ_N=..., FUZZ_SEED=...)
 #   make m4      Cortex-M4F objects and the text/data/bss size report
+#   make qemu-selftest  lce_core_selftest() on QEMU's Cortex-M4F board (mps2-an386); exit 1 on other bits
 #   make c2000   prints the TI C2000 (cl2000) command for the TMS320F28335 (not run here)
 BUILD ?= build
 CC ?= gcc
 ARMCC ?= arm-none-eabi-gcc
 ARMSIZE ?= arm-none-eabi-size
+QEMU ?= qemu-system-arm
 FUZZ_N ?= 1000000
 FUZZ_SEED ?= 1
 
@@ -24,7 +26,7 @@ CL2000 ?= cl2000
 C2000FLAGS := -v28 -ml -mt --float_support=fpu32 --fp_mode=strict --float_operations_allowed=32 \
 	--abi=eabi -O2 --c99 --diag_warning=225 --display_error_number --emit_warnings_as_errors
 
-.PHONY: all host fuzz m4 c2000 clean
+.PHONY: all host fuzz m4 qemu-selftest c2000 clean
 all: host m4
 
 $(BUILD):
@@ -43,6 +45,14 @@ m4: | $(BUILD)
 	@for f in $(APP); do $(ARMCC) $(STRICT) $(M4FLAGS) $(INC) -c $$f -o $(BUILD)/m4_$$(basename $$f .c).o || exit 1; done
 	@$(ARMSIZE) $(BUILD)/m4_*.o | awk 'NR == 1 {print "object text data bss"} NR > 1 {t += $$1; d += $$2; b += $$3; \
 		n = split($$6, p, "/"); print p[n], $$1, $$2, $$3} END {print "total", t, d, b}' | column -t
+
+# bare metal on the emulated Cortex-M4F: start-up and semihosting in qemu/ (lce_ctrl/firmware/qemu_m4.py runs the same)
+qemu-selftest: | $(BUILD)
+	$(ARMCC) $(STRICT) $(M4FLAGS) -ffreestanding -nostdlib -nostartfiles -T qemu/m4_qemu.ld -Iqemu -Igenerated \
+		qemu/m4_start.c qemu/m4_selftest_main.c generated/lce_core.c generated/lce_math.c generated/lce_core_selftest.c \
+		-lgcc -o $(BUILD)/m4_selftest.elf
+	$(QEMU) -M mps2-an386 -nographic -monitor none -serial none -semihosting-config enable=on,target=native \
+		-kernel $(BUILD)/m4_selftest.elf
 
 c2000:
 	@echo "$(CL2000) $(C2000FLAGS) -Isrc -Igenerated -I<board HAL port> $(APP) <hal_f28335.c> \\"

@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (["fuzz_firmware.py", "--streams", "-5"], "--streams"),
     (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
+    (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
+    (["m4_selftest.py", "--levels", "O9"], "--levels"),
     (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["bench_cores.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),

@@ -37,15 +37,28 @@ EDGE_LABELS = ("all zeros [zeroed]",
 WORDS_PER_LINE = 6
 
 
-def selftest_vectors(law, prog: Program) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(inputs, states, outputs, next states) as float32 rows, and a label per row."""
+#: the vector index is a uint16_t on the target
+MAX_VECTORS = 65535
+
+
+def selftest_vectors(law, prog: Program, n_random: int = N_RANDOM, edge_labels: tuple[str, ...] | None = EDGE_LABELS,
+                     wild_fraction: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(inputs, states, outputs, next states) as float32 rows, and a label per row.
+
+    The defaults are the shipped self-test's few plausible vectors (a board's
+    memory is small). A host-side check with room to spare, such as the emulated
+    Cortex-M4F run (``lce_ctrl.firmware.qemu_m4``), takes many more:
+    ``edge_labels=None`` is every edge case of ``cases.edge_cases`` (NaN and
+    inf in each element, denormals, singular arms), ``wild_fraction`` the share
+    of random rows with mixed magnitudes 1e-30 .. 1e30.
+    """
     from ..reference.cases import edge_cases, random_batch
     from ..reference.replay32 import Replay32
 
-    u, x = random_batch(law, N_RANDOM, seed=SEED, wild_fraction=0.0)
-    labels = [f"random {i}" for i in range(N_RANDOM)]
+    u, x = random_batch(law, n_random, seed=SEED, wild_fraction=wild_fraction)
+    labels = [f"random {i}" for i in range(n_random)]
     eu, ex, elabels = edge_cases(law)
-    for label in EDGE_LABELS:
+    for label in (elabels if edge_labels is None else edge_labels):
         k = elabels.index(label)
         u = np.vstack([u, eu[k:k + 1]])
         x = np.vstack([x, ex[k:k + 1]])
@@ -67,10 +80,15 @@ def _table(name: str, rows: np.ndarray, labels: list[str], width: str) -> list[s
     return lines
 
 
-def emit_selftest(law, prog: Program) -> dict[str, str]:
-    """The two files, for ``prog`` (the law's step) and its layouts in ``lce_core.h``."""
-    u, x, y, xn, labels = selftest_vectors(law, prog)
+def emit_selftest(law, prog: Program, **vectors) -> dict[str, str]:
+    """The two files, for ``prog`` (the law's step) and its layouts in ``lce_core.h``.
+
+    ``vectors``: :func:`selftest_vectors`'s options (default: the shipped self-test's).
+    """
+    u, x, y, xn, labels = selftest_vectors(law, prog, **vectors)
     n = len(labels)
+    if not 1 <= n <= MAX_VECTORS:
+        raise ValueError(f"a self-test holds 1 .. {MAX_VECTORS} vectors, not {n}")
     header = "\n".join([
         MARKER,
         "/*",

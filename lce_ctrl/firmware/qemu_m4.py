@@ -1,0 +1,145 @@
+"""The generated core's self-test on an emulated Cortex-M4F (QEMU ``mps2-an386``).
+
+The host's bit-accuracy tests compare the C core built by the host's gcc on
+x86-64 with the float32 reference. This runs the same generated sources, built
+by ``arm-none-eabi-gcc`` for ``-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
+-mfloat-abi=hard`` (another instruction set, another compiler, the single-
+precision FPU with its fused multiply-add that ``-ffp-contract=off`` must keep
+out), and runs ``lce_core_selftest()`` on QEMU's Cortex-M4F board, whose FPU is
+emulated bit-exactly. It reports the self-test's own verdict: how many of its
+vectors give other bits than the host's reference.
+
+The harness (``firmware/qemu/``) is bare metal: a vector table, the FPU enable,
+and ARM semihosting for one line of output and the exit. ``fpscr_set`` ORs bits
+into the FPU's control register before the self-test (round toward zero:
+``FPSCR_ROUND_TOWARD_ZERO``, the C28x FPU's mode when its RND32 bit is clear),
+which shows that the self-test catches such a target.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .build import FIRMWARE_DIR
+
+HARNESS_DIR = FIRMWARE_DIR / "qemu"
+#: the generated files the self-test program is built from
+CORE_FILES = ("lce_core.c", "lce_math.c", "lce_core_selftest.c")
+HARNESS_FILES = ("m4_start.c", "m4_selftest_main.c")
+ARM_CC = "arm-none-eabi-gcc"
+QEMU = "qemu-system-arm"
+#: the same strict flags as the firmware's Cortex-M4F build (firmware/Makefile, target m4)
+M4_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Wconversion", "-Werror",
+            "-ffp-contract=off", "-fno-fast-math", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
+            "-mfloat-abi=hard", "-ffreestanding", "-nostdlib", "-nostartfiles")
+QEMU_ARGS = ("-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none",
+             "-semihosting-config", "enable=on,target=native")
+#: FPSCR RMode = 0b11 (bits 23:22)
+FPSCR_ROUND_TOWARD_ZERO = 0x00C00000
+#: FPSCR FZ (bit 24): subnormal operands and results are flushed to zero
+FPSCR_FLUSH_TO_ZERO = 0x01000000
+_LINE = re.compile(r"LCE_SELFTEST vectors=(\d+) failed=(\d+) worst_ulp=(\d+) worst_vector=(\d+) worst_word=(\d+)")
+
+
+class M4ToolMissing(RuntimeError):
+    """arm-none-eabi-gcc or qemu-system-arm is not installed (the message says which package)."""
+
+
+class M4RunError(RuntimeError):
+    """The self-test program did not build, or did not run to its result line."""
+
+
+@dataclass(frozen=True)
+class M4SelftestResult:
+    """The fields of ``lce_core_selftest_result`` as the emulated M4F reported them."""
+
+    vectors: int
+    failed: int
+    worst_ulp: int
+    worst_vector: int
+    worst_word: int
+
+
+def missing_tools() -> str | None:
+    """None when both tools are here, else one line saying what to install."""
+    missing = [(tool, pkg) for tool, pkg in ((ARM_CC, "gcc-arm-none-eabi"), (QEMU, "qemu-system-arm"))
+               if shutil.which(tool) is None]
+    if not missing:
+        return None
+    return (" and ".join(t for t, _ in missing) + " not installed (Debian: apt-get install "
+            + " ".join(p for _, p in missing) + "; .ci/run installs them)")
+
+
+def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt: str = "-O2",
+                       fpscr_set: int = 0, timeout_s: float = 120.0) -> M4SelftestResult:
+    """Build the self-test of the core in ``core_dir`` for the Cortex-M4F and run it under QEMU.
+
+    ``opt``: the optimisation flag (the bits must not depend on it); ``fpscr_set``:
+    FPSCR bits set before the self-test (0: the reset state, round to nearest).
+    """
+    core = Path(core_dir)
+    absent = [f for f in CORE_FILES + ("lce_core.h", "lce_math.h", "lce_core_selftest.h") if not (core / f).is_file()]
+    if absent:
+        raise M4RunError(f"{core}: no {', '.join(absent)} (a folder written by lce-codegen --out holds them)")
+    why = missing_tools()
+    if why:
+        raise M4ToolMissing(why)
+    if opt not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
+        raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
+    if not 0 <= fpscr_set < 2 ** 32:
+        raise ValueError(f"fpscr_set must be a 32-bit mask, got {fpscr_set!r}")
+    with tempfile.TemporaryDirectory(prefix="lce-m4-") as tmp:
+        elf = Path(tmp) / "selftest.elf"
+        cmd = [ARM_CC, *M4_FLAGS, opt, "-T", str(HARNESS_DIR / "m4_qemu.ld"), f"-I{core}", f"-I{HARNESS_DIR}",
+               *([f"-DM4_FPSCR_SET={fpscr_set:#x}u"] if fpscr_set else []),
+               *(str(HARNESS_DIR / f) for f in HARNESS_FILES), *(str(core / f) for f in CORE_FILES),
+               "-lgcc", "-o", str(elf)]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0 or r.stderr.strip():
+            raise M4RunError(f"the Cortex-M4F build of {core} failed:\n{r.stderr.strip()}")
+        try:
+            r = subprocess.run([QEMU, *QEMU_ARGS, "-kernel", str(elf)], capture_output=True, text=True,
+                               timeout=timeout_s, stdin=subprocess.DEVNULL)
+        except subprocess.TimeoutExpired:
+            raise M4RunError(f"{QEMU} did not finish the self-test in {timeout_s:g} s") from None
+    m = _LINE.search(r.stdout + "\n" + r.stderr)  # semihosting writes to QEMU's stderr
+    result = None if m is None else M4SelftestResult(*(int(g) for g in m.groups()))
+    if result is None or r.returncode != (1 if result.failed else 0):  # exit 1: the program saw failed vectors
+        raise M4RunError(f"{QEMU} exited with {r.returncode} without the self-test's line "
+                         f"(stdout: {r.stdout.strip()[-300:]!r}, stderr: {r.stderr.strip()[-300:]!r})")
+    return result
+
+
+def many_vector_sources(law, n_random: int, wild_fraction: float = 0.1) -> dict[str, str]:
+    """The generated C of ``law`` with a self-test of ``n_random`` random vectors and every edge case.
+
+    The shipped self-test has 20 vectors to fit a board; on the emulated M4F
+    there is room for thousands, drawn as the bit-exactness tests draw theirs
+    (``wild_fraction`` of them with magnitudes 1e-30 .. 1e30), plus each edge
+    case of ``lce_ctrl.reference.cases.edge_cases`` (NaN and inf in every
+    element, denormals, singular arms, an obstacle exactly at the EE).
+    """
+    from ..codegen.generate import generate
+    from ..codegen.selftest import emit_selftest
+
+    gen = generate(law)
+    files = dict(gen.sources)
+    files.update(emit_selftest(law, gen.program, n_random=n_random, edge_labels=None, wild_fraction=wild_fraction))
+    return files
+
+
+def run_many_vectors_on_m4(law, n_random: int = 2000, *, opt: str = "-O2", fpscr_set: int = 0,
+                           timeout_s: float = 300.0) -> M4SelftestResult:
+    """:func:`run_selftest_on_m4` on :func:`many_vector_sources` of ``law`` (built in a temporary folder)."""
+    why = missing_tools()
+    if why:
+        raise M4ToolMissing(why)
+    with tempfile.TemporaryDirectory(prefix="lce-m4-core-") as tmp:
+        for name, text in many_vector_sources(law, n_random).items():
+            (Path(tmp) / name).write_text(text)
+        return run_selftest_on_m4(tmp, opt=opt, fpscr_set=fpscr_set, timeout_s=timeout_s)

@@ -1,0 +1,52 @@
+#!/usr/bin/env python3
+"""The generated core's self-test on an emulated Cortex-M4F (QEMU mps2-an386).
+
+    python tools/m4_selftest.py [--dir firmware/generated] [--levels O2 Os ...] [--round-toward-zero]
+
+Builds lce_core_selftest() with arm-none-eabi-gcc (-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
+-mfloat-abi=hard, the firmware's strict flags) and runs it under qemu-system-arm:
+one line per optimisation level with the self-test's verdict (vectors whose bits
+differ from the host's float32 reference). Exit 0 when every level passes, 1 when
+one fails, 2 when a tool is missing or the folder is not an lce-codegen output.
+``--round-toward-zero`` sets the FPU to round toward zero first (what a C28x whose
+start-up code leaves RND32 clear does): the self-test must then fail.
+Use it on a folder written by ``lce-codegen --out DIR`` before flashing a board.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from lce_ctrl.firmware.qemu_m4 import (FPSCR_ROUND_TOWARD_ZERO, M4RunError, M4ToolMissing,  # noqa: E402
+                                       run_selftest_on_m4)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dir", default=str(pathlib.Path(__file__).resolve().parents[1] / "firmware" / "generated"),
+                    help="an lce-codegen output folder (default: firmware/generated)")
+    ap.add_argument("--levels", nargs="+", default=["O2", "Os"], choices=["O0", "O1", "O2", "O3", "Os"],
+                    help="optimisation levels to build with (default: O2 Os)")
+    ap.add_argument("--round-toward-zero", action="store_true", help="set FPSCR RMode = RZ before the self-test")
+    args = ap.parse_args(argv)
+    fpscr = FPSCR_ROUND_TOWARD_ZERO if args.round_toward_zero else 0
+    ok = True
+    for opt in (f"-{level}" for level in args.levels):
+        try:
+            r = run_selftest_on_m4(args.dir, opt=opt, fpscr_set=fpscr)
+        except (M4ToolMissing, M4RunError) as exc:
+            print(f"m4_selftest: {exc}", file=sys.stderr)
+            return 2
+        verdict = "same bits as the host" if r.failed == 0 else "DIFFERENT BITS"
+        print(f"Cortex-M4F {opt}: {r.vectors} vectors, {r.failed} failed, worst {r.worst_ulp} ULP "
+              f"(vector {r.worst_vector}, word {r.worst_word}): {verdict}")
+        ok = ok and r.failed == 0
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
