@@ -59,6 +59,25 @@ def test_sanitized_fuzz_one_million_streams(tmp_path):
         assert r.returncode == 2 and "expected a whole number" in r.stderr
 
 
+def test_the_fuzz_catches_a_parser_that_loses_packets(tmp_path):
+    """A vision parser that drops a whole bad-CRC candidate (not its first octet) loses the packets
+    that begin inside it: the fuzz counts them as lost (not as shadowed by a 2^-16 CRC match)."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc not found")
+    _copy(tmp_path)
+    vision = tmp_path / "fw_vision.c"
+    good = "reject(p, valid_after(p, 1u, total) != 0u ? FW_VIS_ST_TRUNCATED : FW_VIS_ST_BAD_CRC);"
+    assert good in vision.read_text()
+    vision.write_text(vision.read_text().replace(good, "drop(p, total);"))
+    exe = tmp_path / "fw_fuzz"
+    subprocess.run([gcc, *STRICT, "-O1", "-DFW_FUZZ_MAIN", "-o", str(exe), "fw_bytes.c", "fw_can.c", "fw_modbus.c",
+                    "fw_vision.c", "fw_fuzz.c"], cwd=tmp_path, check=True)
+    r = subprocess.run([str(exe), "20000", "5"], capture_output=True, text=True, timeout=120)
+    c = json.loads(r.stdout)
+    assert r.returncode == 1 and c["resync_lost"] > 100 and c["resync_lost"] > 20 * c["resync_shadowed"], c
+
+
 def test_cortex_m4f_build_and_size(tmp_path):
     if shutil.which("arm-none-eabi-gcc") is None or shutil.which("make") is None:
         pytest.skip("arm-none-eabi-gcc / make not installed")

@@ -11,7 +11,8 @@
  * counts[]: 0 streams, 1 octets, 2 vision frames accepted, 3 vision violations,
  * 4 Modbus frames tried, 5 Modbus accepted, 6 Modbus violations, 7 CAN frames,
  * 8 CAN accepted, 9 CAN violations, 10 resync packets sent, 11 resync packets lost,
- * 12 resync packets shadowed by a CRC-valid false packet (random 2^-16 CRC matches: not a fault).
+ * 12 resync packets shadowed by a CRC-valid false packet, accepted or rejected for its content
+ * (random 2^-16 CRC matches: not a fault).
  * Build with -DFW_FUZZ_MAIN for the command-line driver (sanitizer builds).
  */
 #include "fw_bytes.h"
@@ -121,12 +122,18 @@ static uint16_t make_command(uint16_t *out)
     float th[8];
     float dth[8];
     uint16_t k;
+    uint16_t seq;
+    uint16_t slave;
     uint16_t n = (uint16_t)(1u + below(8u));
     for (k = 0u; k < 8u; ++k) {
         th[k] = rand_float();
         dth[k] = rand_float();
     }
-    return fw_mb_encode_command(th, dth, n, (uint16_t)(next() & 0xFFFFu), below(250u), out);
+    /* one draw per statement: the order of a call's arguments is unspecified in C, and
+     * compilers differ (the streams must be the same on every platform) */
+    seq = (uint16_t)(next() & 0xFFFFu);
+    slave = below(250u);
+    return fw_mb_encode_command(th, dth, n, seq, slave, out);
 }
 
 static void mutate(uint16_t *b, uint16_t *len, uint16_t cap)
@@ -296,6 +303,36 @@ static void fuzz_can(uint32_t *counts)
     }
 }
 
+/* 1 if a CRC-valid candidate that starts before the clean packet at clean_at ends inside it:
+ * the parser takes such a candidate whole (accepted, or rejected for its content), so the
+ * clean packet is shadowed by a random 2^-16 CRC match, not lost.  Independent of the parser:
+ * the framing rules and the table CRC only. */
+static uint16_t shadowed(const uint16_t *b, uint16_t len, uint16_t clean_at, uint16_t clean_len)
+{
+    uint16_t j;
+    for (j = 0u; j < clean_at; ++j) {
+        uint16_t l;
+        uint16_t total;
+        uint32_t end;
+        if (b[j] != 0xA5u || (uint32_t)j + 3uL > (uint32_t)len || b[j + 1u] != 0x5Au) {
+            continue;
+        }
+        l = b[j + 2u];
+        if (l < 19u || l > 19u + 12u * 19u || (uint16_t)(l - 19u) % 12u != 0u) {
+            continue;
+        }
+        total = (uint16_t)(l + 5u);
+        end = (uint32_t)j + (uint32_t)total - 1u;
+        if (end < (uint32_t)clean_at || end >= (uint32_t)clean_at + clean_len || end >= (uint32_t)len) {
+            continue;
+        }
+        if (ref_ccitt(&b[j + 2u], (uint16_t)(total - 4u)) == (uint16_t)(b[end - 1u] | (uint16_t)(b[end] << 8))) {
+            return 1u;
+        }
+    }
+    return 0u;
+}
+
 #ifdef FW_FUZZ_DUMP
 #include <stdio.h>
 static void fw_fuzz_dump(const uint16_t *b, uint16_t n, uint16_t maxo)
@@ -387,7 +424,11 @@ uint32_t fw_fuzz_run(uint32_t seed, uint32_t n_streams, uint32_t *counts)
             }
         }
         if (clean_len != 0u && found_clean == 0uL && parser.max_obstacles >= 1u) {
-            counts[11] += 1uL;
+            if (shadowed(stream, len, clean_at, clean_len) != 0u) {
+                found_clean = 2uL;  /* taken whole with the false candidate (rejected for its content) */
+            } else {
+                counts[11] += 1uL;
+            }
         }
         if (found_clean == 2uL) {
             counts[12] += 1uL;
