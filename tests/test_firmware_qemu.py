@@ -83,8 +83,9 @@ def test_missing_tools_name_their_debian_packages(monkeypatch):
 @needs_m4
 def test_the_tool_reports_each_level_and_exits_1_on_different_bits():
     tool = [sys.executable, str(ROOT / "tools" / "m4_selftest.py"), "--levels", "O1"]
-    ok = subprocess.run(tool, capture_output=True, text=True, timeout=300)
+    ok = subprocess.run([*tool, "--fuzz", "500"], capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0 and "Cortex-M4F -O1: 20 vectors, 0 failed" in ok.stdout, ok.stderr
+    assert "parser fuzz, 500 streams (seed 1): the same 13 counters on the M4F and the host" in ok.stdout
     bad = subprocess.run([*tool, "--round-toward-zero"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 1 and "DIFFERENT BITS" in bad.stdout, bad.stderr
 
@@ -100,3 +101,19 @@ def test_make_qemu_selftest_runs_it_without_python(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "LCE_SELFTEST vectors=20 failed=0 worst_ulp=0" in r.stdout + r.stderr
+
+
+@needs_m4
+def test_the_parsers_take_the_same_octets_the_same_way_on_the_m4f():
+    """fw_fuzz's streams, on the emulated M4F and in the host library: all 13 counters equal.
+
+    (They did not before: a call drew two random numbers in its argument list,
+    whose order C leaves open, and the two compilers took them in opposite orders.)
+    """
+    from lce_ctrl.firmware import FirmwareLib
+    from lce_ctrl.firmware.qemu_m4 import run_fuzz_on_m4
+
+    m4 = run_fuzz_on_m4(3000, seed=11)
+    assert m4 == FirmwareLib().fuzz(3000, seed=11)
+    assert m4["modbus_accepted"] > 100 and m4["vision_accepted"] > 1000 and m4["can_accepted"] > 10000
+    assert m4["vision_violations"] == m4["modbus_violations"] == m4["can_violations"] == m4["resync_lost"] == 0

@@ -2,6 +2,7 @@
 """The generated core's self-test on an emulated Cortex-M4F (QEMU mps2-an386).
 
     python tools/m4_selftest.py [--dir firmware/generated] [--levels O2 Os ...] [--round-toward-zero]
+                                [--fuzz STREAMS [--seed N]]
 
 Builds lce_core_selftest() with arm-none-eabi-gcc (-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
 -mfloat-abi=hard, the firmware's strict flags) and runs it under qemu-system-arm:
@@ -10,6 +11,9 @@ differ from the host's float32 reference). Exit 0 when every level passes, 1 whe
 one fails, 2 when a tool is missing or the folder is not an lce-codegen output.
 ``--round-toward-zero`` sets the FPU to round toward zero first (what a C28x whose
 start-up code leaves RND32 clear does): the self-test must then fail.
+``--fuzz STREAMS`` also runs the firmware's parser fuzz (firmware/host/fw_fuzz.c)
+on the M4F and in the host library and compares their 13 counters: the CAN,
+Modbus and vision codecs must take the same octets the same way on both.
 Use it on a folder written by ``lce-codegen --out DIR`` before flashing a board.
 """
 
@@ -22,7 +26,7 @@ import sys
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.firmware.qemu_m4 import (FPSCR_ROUND_TOWARD_ZERO, M4RunError, M4ToolMissing,  # noqa: E402
-                                       run_selftest_on_m4)
+                                       run_fuzz_on_m4, run_selftest_on_m4)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,7 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--levels", nargs="+", default=["O2", "Os"], choices=["O0", "O1", "O2", "O3", "Os"],
                     help="optimisation levels to build with (default: O2 Os)")
     ap.add_argument("--round-toward-zero", action="store_true", help="set FPSCR RMode = RZ before the self-test")
+    ap.add_argument("--fuzz", type=int, default=0, metavar="STREAMS",
+                    help="also compare the parser fuzz's counters on the M4F and the host (e.g. 20000)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the fuzz streams (default 1)")
     args = ap.parse_args(argv)
+    for flag, value in (("--fuzz", args.fuzz), ("--seed", args.seed)):
+        if not 0 <= value < 2 ** 32:
+            ap.error(f"{flag} must be 0 .. 4294967295 (got {value})")
     fpscr = FPSCR_ROUND_TOWARD_ZERO if args.round_toward_zero else 0
     ok = True
     for opt in (f"-{level}" for level in args.levels):
@@ -45,6 +55,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Cortex-M4F {opt}: {r.vectors} vectors, {r.failed} failed, worst {r.worst_ulp} ULP "
               f"(vector {r.worst_vector}, word {r.worst_word}): {verdict}")
         ok = ok and r.failed == 0
+    if args.fuzz:
+        from lce_ctrl.core.cbuild import CoreBuildError
+        from lce_ctrl.firmware import FirmwareLib
+
+        try:
+            m4 = run_fuzz_on_m4(args.fuzz, args.seed)
+            host = FirmwareLib().fuzz(args.fuzz, seed=args.seed)
+        except (M4ToolMissing, M4RunError, CoreBuildError) as exc:
+            print(f"m4_selftest: {exc}", file=sys.stderr)
+            return 2
+        differ = [k for k in m4 if m4[k] != host[k]]
+        print(f"parser fuzz, {args.fuzz} streams (seed {args.seed}): "
+              + ("the same 13 counters on the M4F and the host" if not differ else
+                 "DIFFERENT COUNTERS: " + ", ".join(f"{k} M4F {m4[k]} host {host[k]}" for k in differ)))
+        bad = m4["vision_violations"] + m4["modbus_violations"] + m4["can_violations"] + m4["resync_lost"]
+        if bad:
+            print(f"parser fuzz on the M4F: {bad} violations or lost packets ({m4})")
+        ok = ok and not differ and not bad
     return 0 if ok else 1
 
 

@@ -93,26 +93,60 @@ def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt
         raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
     if not 0 <= fpscr_set < 2 ** 32:
         raise ValueError(f"fpscr_set must be a 32-bit mask, got {fpscr_set!r}")
+    rc, text = _build_and_run([HARNESS_DIR / f for f in HARNESS_FILES] + [core / f for f in CORE_FILES], [core],
+                              [f"M4_FPSCR_SET={fpscr_set:#x}u"] if fpscr_set else [], opt, timeout_s,
+                              f"the self-test of {core}")
+    m = _LINE.search(text)
+    result = None if m is None else M4SelftestResult(*(int(g) for g in m.groups()))
+    if result is None or rc != (1 if result.failed else 0):  # exit 1: the program saw failed vectors
+        raise M4RunError(f"{QEMU} exited with {rc} without the self-test's line (output: {text.strip()[-300:]!r})")
+    return result
+
+
+def _build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[str], opt: str, timeout_s: float,
+                   what: str) -> tuple[int, str]:
+    """Link ``sources`` with the bare-metal start-up for mps2-an386 and run them: (exit status, output)."""
     with tempfile.TemporaryDirectory(prefix="lce-m4-") as tmp:
-        elf = Path(tmp) / "selftest.elf"
-        cmd = [ARM_CC, *M4_FLAGS, opt, "-T", str(HARNESS_DIR / "m4_qemu.ld"), f"-I{core}", f"-I{HARNESS_DIR}",
-               *([f"-DM4_FPSCR_SET={fpscr_set:#x}u"] if fpscr_set else []),
-               *(str(HARNESS_DIR / f) for f in HARNESS_FILES), *(str(core / f) for f in CORE_FILES),
-               "-lgcc", "-o", str(elf)]
+        elf = Path(tmp) / "program.elf"
+        cmd = [ARM_CC, *M4_FLAGS, opt, "-T", str(HARNESS_DIR / "m4_qemu.ld"),
+               *(f"-I{d}" for d in include_dirs), f"-I{HARNESS_DIR}", *(f"-D{d}" for d in defines),
+               *(str(f) for f in sources), "-lgcc", "-o", str(elf)]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0 or r.stderr.strip():
-            raise M4RunError(f"the Cortex-M4F build of {core} failed:\n{r.stderr.strip()}")
+            raise M4RunError(f"the Cortex-M4F build of {what} failed:\n{r.stderr.strip()}")
         try:
             r = subprocess.run([QEMU, *QEMU_ARGS, "-kernel", str(elf)], capture_output=True, text=True,
                                timeout=timeout_s, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
-            raise M4RunError(f"{QEMU} did not finish the self-test in {timeout_s:g} s") from None
-    m = _LINE.search(r.stdout + "\n" + r.stderr)  # semihosting writes to QEMU's stderr
-    result = None if m is None else M4SelftestResult(*(int(g) for g in m.groups()))
-    if result is None or r.returncode != (1 if result.failed else 0):  # exit 1: the program saw failed vectors
-        raise M4RunError(f"{QEMU} exited with {r.returncode} without the self-test's line "
-                         f"(stdout: {r.stdout.strip()[-300:]!r}, stderr: {r.stderr.strip()[-300:]!r})")
-    return result
+            raise M4RunError(f"{QEMU} did not finish {what} in {timeout_s:g} s") from None
+    return r.returncode, r.stdout + "\n" + r.stderr  # semihosting writes to QEMU's stderr
+
+
+def run_fuzz_on_m4(n_streams: int, seed: int = 1, *, opt: str = "-O2", timeout_s: float = 300.0) -> dict[str, int]:
+    """The firmware's parser fuzz (``firmware/host/fw_fuzz.c``) on the emulated M4F: its 13 counters.
+
+    The same seed gives the same streams on every platform, so the counters must
+    equal the host library's (``FirmwareLib.fuzz``): the CAN, Modbus and vision
+    codecs accept, reject and decode the same octets on both.
+    """
+    from .binding import FUZZ_KEYS
+
+    if not (0 <= n_streams < 2 ** 32 and 0 <= seed < 2 ** 32):
+        raise ValueError(f"n_streams and seed must be 0 .. 2**32 - 1, got {n_streams}, {seed}")
+    if opt not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
+        raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
+    why = missing_tools()
+    if why:
+        raise M4ToolMissing(why)
+    src, host = FIRMWARE_DIR / "src", FIRMWARE_DIR / "host"
+    sources = [HARNESS_DIR / "m4_start.c", HARNESS_DIR / "m4_fuzz_main.c", host / "fw_fuzz.c",
+               *(src / f for f in ("fw_bytes.c", "fw_can.c", "fw_modbus.c", "fw_vision.c"))]
+    rc, text = _build_and_run(sources, [src, host], [f"M4_FUZZ_STREAMS={n_streams}uL", f"M4_FUZZ_SEED={seed}uL"],
+                              opt, timeout_s, "the parser fuzz")
+    m = re.search(r"LCE_FUZZ((?: \d+){%d})" % len(FUZZ_KEYS), text)
+    if m is None or rc not in (0, 1):
+        raise M4RunError(f"{QEMU} exited with {rc} without the fuzz counters (output: {text.strip()[-300:]!r})")
+    return dict(zip(FUZZ_KEYS, (int(v) for v in m.group(1).split())))
 
 
 def many_vector_sources(law, n_random: int, wild_fraction: float = 0.1) -> dict[str, str]:
