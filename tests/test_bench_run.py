@@ -456,3 +456,24 @@ def test_a_pose_at_the_edge_of_the_vision_range_saturates_instead_of_stopping_th
     m = json.loads((out / "metrics.json").read_text())
     vision = m["bench"]["emulators"]["vision"]["vision"]
     assert m["aborted"] is None and vision["packets_sent"] == 50 and vision["saturated"] > 0
+
+
+@pytest.mark.parametrize("link", ["virtual", "udp"])
+def test_the_last_command_and_its_rs485_noise_reach_the_plant(tmp_path, link):
+    """The command of the last tick (and the noise injected before it) is counted by the plant.
+
+    It was written after the plant had been advanced for that tick and was never read: with
+    this seed the plant's reader counted 27 garbage bytes of the 31 injected and 9 of the
+    10 requests sent, on every link.
+    """
+    prof = tmp_path / "f.toml"
+    prof.write_text("seed = 1\n[rs485]\nnoise = 0.5\n")
+    m = _run(tmp_path / "run", link=link, faults=str(prof), duration=0.2, core="casadi64")
+    inj = m["bench"]["injected_faults"]
+    plant = m["bench"]["emulators"]["plant"]
+    reader, counts = plant["plant_modbus_reader"], plant["plant"]
+    assert m["aborted"] is None and m["steps"] == 10 and len((tmp_path / "run" / "rs485_tx.bin").read_bytes()) > 690
+    assert reader["garbage_bytes"] == inj["rs485_noise_bytes"] == 31
+    assert reader["requests"] == reader["frames_ok"] == 10
+    assert counts["commands_applied"] + counts["commands_rejected"] + counts["commands_unapplied"] == 10
+    assert counts["commands_unapplied"] == 1

@@ -191,3 +191,26 @@ def test_late_feedback_is_waited_for_and_an_outage_still_holds(law, tmp_path):
             link_end.close()
         caps.close()
         h.canlog.close()
+
+
+def test_the_plant_closes_its_rs485_input_at_the_end_of_the_run():
+    """finish(): a command cut off by the end of the run is counted (truncated, its bytes garbage);
+    whole commands received but not yet due are counted as unapplied, not lost from the totals."""
+    from lce_ctrl.bench.plant import PlantEmulator
+
+    class _NoBus:
+        def send(self, msg) -> None:  # the drives' feedback: not looked at here
+            pass
+
+    class _NoLink:
+        def write(self, data: bytes) -> None:
+            pass
+
+    plant = PlantEmulator(np.zeros(7), _NoBus(), _NoLink())
+    a, b = encode_command([0.1] * 7, [0.0] * 7, 1), encode_command([0.2] * 7, [0.0] * 7, 2)
+    plant.receive(a, 0.0)
+    plant.advance(0.02)  # a is applied
+    plant.finish(b + b[:40], 0.02)  # b arrives whole at the end, then a frame cut after 40 bytes
+    r, s = plant.reader.stats, plant.stats
+    assert (r["requests"], r["truncated"], r["garbage_bytes"], plant.reader.pending) == (2, 1, 40, 0)
+    assert (s["commands_applied"], s["commands_rejected"], s["commands_unapplied"]) == (1, 0, 1)

@@ -52,8 +52,8 @@ class PlantEmulator:
         self._tx: list[tuple[float, int, int, bytes]] = []  # (t_send, seq, id, data)
         self._seq = 0
         self.frames_sent = 0
-        self.stats: dict[str, int] = {"commands_applied": 0, "commands_rejected": 0, "responses_sent": 0,
-                                      "samples": 0, "outage_samples": 0, "frames_sent": 0}
+        self.stats: dict[str, int] = {"commands_applied": 0, "commands_rejected": 0, "commands_unapplied": 0,
+                                      "responses_sent": 0, "samples": 0, "outage_samples": 0, "frames_sent": 0}
         self.wire_s = 69 * 10 / self.p.rs485_baud
 
     # -- input ------------------------------------------------------------------
@@ -61,7 +61,25 @@ class PlantEmulator:
         """RS485 bytes that were written at bench time ``t_sent``."""
         if not data:
             return
-        for frame in self.reader.feed(data):
+        self._take(self.reader.feed(data), t_sent)
+
+    def finish(self, data: bytes, t_sent: float) -> None:
+        """End of the run: take the last RS485 bytes (written at ``t_sent``) and close the input.
+
+        The controller's last command is written at the last tick, after the drives were
+        advanced for it, so without this its bytes (and the noise injected before it) never
+        reach the reader: ``plant_modbus_reader.garbage_bytes`` then fell short of the
+        injected ``rs485_noise_bytes``.  A frame cut off by the end of the run is resolved
+        by :meth:`ModbusFrameReader.flush` (``truncated``, its bytes ``garbage_bytes``)
+        instead of staying buffered uncounted.  Commands received but not yet due are
+        counted as ``commands_unapplied``, so that ``requests`` = applied + rejected +
+        unapplied.
+        """
+        self._take(self.reader.feed(data) + self.reader.flush(), t_sent)
+        self.stats["commands_unapplied"] = len(self._pending)
+
+    def _take(self, frames: list[bytes], t_sent: float) -> None:
+        for frame in frames:
             try:
                 cmd = decode_command(frame, slave=DEFAULT_SLAVE)
             except DecodeError:
@@ -156,18 +174,21 @@ def plant_main(args: Any) -> int:
             time.sleep(args.start_delay)  # test hook: a process slow to start (imports on a loaded machine)
         bus.send(sync.ack_message(sync.NODE_PLANT, sync.KIND_HELLO, 0, 0, 0))
         if args.clock == "lockstep":
+            last_step = -1
             while True:
                 s = sync.wait_sync(bus, ppid)
                 if s is None:
                     return 3
                 step, total = s
                 if step == sync.STOP_STEP:
+                    _finish_input(plant, rs485, total, last_step * dt)
                     break
                 if args.die_at_step is not None and step >= args.die_at_step:
                     os._exit(9)  # test hook: a crashed drive chain
                 data = rs485.read_until_total(total, timeout=5.0)
                 plant.receive(data, (step - 1) * dt)
                 plant.advance(step * dt)
+                last_step = step
                 bus.send(sync.ack_message(sync.NODE_PLANT, sync.KIND_ACK, step, plant.frames_sent, rs485.tx_bytes))
         else:
             def advance(now: float) -> None:
@@ -177,7 +198,10 @@ def plant_main(args: Any) -> int:
             epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
             if epoch is None:
                 return code
-            return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001)
+            def stop(total: int) -> None:
+                _finish_input(plant, rs485, total, plant.t)
+
+            return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
     except KeyboardInterrupt:
         code = 130
     finally:
@@ -188,3 +212,19 @@ def plant_main(args: Any) -> int:
             bus.shutdown()
             rs485.close()
     return code
+
+
+def _finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: float) -> None:
+    """At the harness's STOP: read its RS485 bytes up to ``total`` (what it wrote) and close the input.
+
+    The same end of run as the in-process bench (:meth:`PlantEmulator.finish`), so that the
+    plant's counters agree across links; bytes that do not come within a second are left out.
+    """
+    from ..transports.serial_link import LinkTimeout
+
+    data = b""
+    try:
+        data = rs485.read_until_total(total, timeout=1.0)
+    except LinkTimeout:
+        data = rs485.read(0.0)
+    plant.finish(data, t_sent)

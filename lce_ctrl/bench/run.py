@@ -325,8 +325,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             if loop_wall == 0.0:
                 loop_wall = time.perf_counter() - t_wall0
             if processes:
-                try:
-                    bus.send(sync.sync_message(sync.STOP_STEP, 0))
+                try:  # (with the RS485 total: the plant takes the last command before its statistics)
+                    bus.send(sync.sync_message(sync.STOP_STEP, rs485_m.tx_bytes))
                 except Exception:
                     pass
                 child_codes = children.stop()
@@ -339,6 +339,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                             pass
             else:
                 if plant is not None:
+                    _finish_plant(plant, rs485_m, rs485_s, (len(harness.rows) - 1) * dt)
                     emu_stats["plant"] = plant.all_stats()
                 if cam is not None:
                     emu_stats["vision"] = cam.all_stats()
@@ -390,6 +391,24 @@ class _StepGate:
             self.in_step = False
         if self.pending:
             raise KeyboardInterrupt
+
+
+def _finish_plant(plant: PlantEmulator, rs485_m: Any, rs485_s: Any, t_sent: float) -> None:
+    """In-process end of run: the plant takes the harness's last RS485 bytes and closes its input.
+
+    The last command is written at the last tick, after the plant was advanced: without
+    this it never reached the plant's reader (nor did the noise injected before it), as the
+    emulator process does at the STOP frame (``plant._finish_input``).  Never raises: the
+    run folder is written whatever the links' state.
+    """
+    try:
+        data = rs485_s.read_until_total(rs485_m.tx_bytes, timeout=1.0)
+    except Exception:
+        data = b""
+    try:
+        plant.finish(data, t_sent)
+    except Exception:
+        pass
 
 
 def _shutdown(bus: Any) -> None:

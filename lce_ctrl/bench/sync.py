@@ -4,7 +4,8 @@ Only used when emulators run as separate processes (``--link udp``, or any link 
 ``--processes``) under the lockstep clock.  The harness is the time master:
 
 * ``SYNC`` (id 0x080, controller -> emulators, like a CANopen SYNC): ``<II`` step k,
-  RS485 bytes the controller has written so far (mod 2**32).  Step 0xFFFFFFFF = stop.
+  RS485 bytes the controller has written so far (mod 2**32).  Step 0xFFFFFFFF = stop
+  (its total too: the plant reads the last command before it writes its statistics).
   An emulator reads its serial input up to that total, advances to t_k = k dT and
   answers with:
 * ``ACK`` (id 0x081, emulator -> controller): ``<BBHII``... packed into 8 bytes as
@@ -107,11 +108,13 @@ def unwrap16(current: int, low16: int) -> int:
 
 
 def serve_realtime(bus: can.BusABC, epoch: float, parent_pid: int, advance: Callable[[float], None],
-                   next_event: Callable[[], float], max_wait_s: float) -> int:
+                   next_event: Callable[[], float], max_wait_s: float,
+                   on_stop: Callable[[int], None] | None = None) -> int:
     """Run an emulator process on the wall clock: 0 on the harness's STOP, 3 if the parent died.
 
     ``advance(t)`` moves the emulator to bench time t (s since ``epoch`` on the
     monotonic clock); between events the loop sleeps at most ``max_wait_s``.
+    ``on_stop(total)`` gets the STOP frame's RS485 total (the bytes the harness wrote).
     """
     while True:
         advance(time.monotonic() - epoch)
@@ -119,6 +122,8 @@ def serve_realtime(bus: can.BusABC, epoch: float, parent_pid: int, advance: Call
         while msg is not None:
             s = parse_sync(msg)
             if s is not None and s[0] == STOP_STEP:
+                if on_stop is not None:
+                    on_stop(s[1])
                 return 0
             msg = bus.recv(0.0)
         if os.getppid() != parent_pid:
