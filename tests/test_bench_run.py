@@ -477,3 +477,12 @@ def test_the_last_command_and_its_rs485_noise_reach_the_plant(tmp_path, link):
     assert reader["requests"] == reader["frames_ok"] == 10
     assert counts["commands_applied"] + counts["commands_rejected"] + counts["commands_unapplied"] == 10
     assert counts["commands_unapplied"] == 1
+    # every serial end's counters are reported (bytes dropped on a full link too), on both links alike
+    ends, run = m["bench"]["serial_links"], tmp_path / "run"
+    assert ends["rs485"] == {"tx_bytes": len((run / "rs485_tx.bin").read_bytes()),
+                             "rx_bytes": len((run / "rs485_rx.bin").read_bytes()), "tx_overflow": 0}
+    assert plant["rs485_link"] == {"tx_bytes": ends["rs485"]["rx_bytes"], "rx_bytes": ends["rs485"]["tx_bytes"],
+                                   "tx_overflow": 0}
+    sci = m["bench"]["emulators"]["vision"]["sci_link"]
+    assert sci["tx_bytes"] == ends["sci"]["rx_bytes"] == len((run / "sci_rx.bin").read_bytes()) > 0
+    assert sci["tx_overflow"] == ends["sci"]["tx_overflow"] == 0

@@ -44,3 +44,45 @@ def test_pyserial_url():
     link.write(b"abc")
     assert link.read_until_total(3, timeout=1.0) == b"abc"
     link.close()
+
+
+def test_bytes_dropped_by_a_full_pty_are_counted_and_reported():
+    """A writer whose reader stopped drops after 0.5 s: every byte is written or counted, and the
+    emulator's statistics carry the count (it was counted on the link object and reported nowhere)."""
+    from lce_ctrl.bench.vision import VisionEmulator
+    from lce_ctrl.config import load_scenario
+
+    m, s, _ = open_pty_pair("sci")
+    try:
+        cam = VisionEmulator(load_scenario("fig12"), s)
+        chunk = bytes(4096)
+        n = 0
+        while not s.tx_overflow:  # nobody reads the master end
+            s.write(chunk)
+            n += len(chunk)
+            assert n < 1 << 24
+        assert s.tx_bytes + s.tx_overflow == n and s.tx_overflow > 0
+        written, dropped = s.tx_bytes, s.tx_overflow
+        cam.advance(0.02)  # a packet into the full pty: dropped, counted
+        st = cam.all_stats()
+        assert st["vision"]["packets_sent"] == 1 and st["vision"]["bytes_sent"] == 60  # 3 obstacles
+        assert st["sci_link"] == {"tx_bytes": written, "rx_bytes": 0, "tx_overflow": dropped + 60}
+    finally:
+        m.close()
+        s.close()
+
+
+def test_a_timed_out_pyserial_write_is_counted_not_raised(monkeypatch):
+    """A pyserial port that cannot take a write (write_timeout) drops it and counts it like a pty does."""
+    import serial
+
+    link = PySerialLink("loop://")
+    try:
+        def timeout(data: bytes) -> int:
+            raise serial.SerialTimeoutException("Write timeout")
+
+        monkeypatch.setattr(link.port, "write", timeout)
+        link.write(b"\x01\x10\x00")
+        assert (link.tx_bytes, link.tx_overflow) == (0, 3)
+    finally:
+        link.close()

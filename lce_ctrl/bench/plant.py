@@ -26,7 +26,7 @@ import numpy as np
 from ..protocols.can_feedback import DriveStatus, encode_joint_state
 from ..protocols.errors import DecodeError
 from ..protocols.modbus_rtu import DEFAULT_SLAVE, ModbusFrameReader, decode_command, encode_response
-from ..transports.serial_link import ByteLink
+from ..transports.serial_link import ByteLink, link_stats
 from .drive_model import DriveModel, DriveParams
 from .faults import CanFaultInjector, FaultProfile, in_windows
 
@@ -140,7 +140,7 @@ class PlantEmulator:
     def all_stats(self) -> dict[str, Any]:
         self.stats["frames_sent"] = self.frames_sent
         return {"plant": dict(self.stats), "plant_modbus_reader": dict(self.reader.stats),
-                "injected": dict(self.injector.injected)}
+                "injected": dict(self.injector.injected), "rs485_link": link_stats(self.rs485)}
 
 
 def plant_main(args: Any) -> int:

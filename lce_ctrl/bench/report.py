@@ -10,7 +10,8 @@ errors.png, path.png, joints.png, report.md):
 * ``bench.png`` -- hold / watchdog flags and data ages over time;
 * ``metrics.json`` gains ``aborted`` (null or the reason) and ``bench``: link, clock,
   core, fault profile, injected faults, parser statistics, bus statistics, emulator
-  statistics, loop timing.  It is written first, and atomically (temporary file and
+  statistics, serial link counters (``serial_links`` for the controller's ends, the
+  emulators' ``rs485_link`` / ``sci_link``: bytes written, read, dropped), loop timing.  It is written first, and atomically (temporary file and
   rename), so it is whole even if the rest of the folder is not.
 """
 
@@ -111,6 +112,16 @@ def write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _serial_links(bench: dict[str, Any]) -> dict[str, dict[str, int]]:
+    """Every serial link end of the run with its counters: the controller's and the emulators'."""
+    out = {f"controller {k}": v for k, v in bench.get("serial_links", {}).items()}
+    for name, key in (("plant", "rs485_link"), ("vision", "sci_link")):
+        st = bench.get("emulators", {}).get(name, {}).get(key)
+        if st is not None:
+            out[f"{name} {key.split('_')[0]}"] = st
+    return out
+
+
 def _flag_counts(h: Harness) -> dict[str, int]:
     flags = np.array([r[2] for r in h.rows], dtype=int) if h.rows else np.zeros(0, dtype=int)
     return {name: int(np.sum((flags >> bit) & 1)) for name, bit in FLAG_BITS.items()}
@@ -177,6 +188,10 @@ def _append_report(path: Path, metrics: dict[str, Any], bench: dict[str, Any], p
     lines += ["", "| parser | counter | value |", "|---|---|---|"]
     for p, st in bench["parser_stats"].items():
         lines += [f"| {p} | {k} | {v} |" for k, v in st.items() if v]
+    links = _serial_links(bench)
+    if any(st["tx_overflow"] for st in links.values()):
+        lines += ["", "| serial link end | bytes written | bytes dropped (the reader stopped) |", "|---|---|---|"]
+        lines += [f"| {name} | {st['tx_bytes']} | {st['tx_overflow']} |" for name, st in links.items()]
     lt = bench["loop_timing"]
     lines += ["", "| loop timing | value |", "|---|---|"]
     lines += [f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in lt.items()]

@@ -35,7 +35,7 @@ from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
-from ..transports.serial_link import LinkTimeout, open_pty_pair
+from ..transports.serial_link import LinkTimeout, link_stats, open_pty_pair
 from . import sync
 from .canlog import CanLog
 from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
@@ -354,7 +354,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
                     "processes": processes, "udp_port": link.port if link.link == "udp" else None,
                     "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
-                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
+                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source,
+                    # the controller's ends (the emulators report theirs: rs485_link, sci_link)
+                    "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
             metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)

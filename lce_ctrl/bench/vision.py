@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config.scenario import Scenario
 from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, VisionFrame, encode_vision
-from ..transports.serial_link import ByteLink
+from ..transports.serial_link import ByteLink, link_stats
 from .faults import FaultProfile, SerialFaultInjector, in_windows
 
 EPS = 1e-9
@@ -108,7 +108,7 @@ class VisionEmulator:
         self.t = t_end
 
     def all_stats(self) -> dict[str, Any]:
-        return {"vision": dict(self.stats), "injected": dict(self.injector.injected)}
+        return {"vision": dict(self.stats), "injected": dict(self.injector.injected), "sci_link": link_stats(self.link)}
 
 
 def vision_main(args: Any) -> int:

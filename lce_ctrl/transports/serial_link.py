@@ -10,7 +10,8 @@ Every link has the same small interface (:class:`ByteLink`): ``write(bytes)``,
 ``read(timeout)`` returning what is available (waiting up to ``timeout`` for the
 first byte), ``read_until_total(total, timeout)`` for the lockstep clock (the writer
 tells the reader how many bytes it has written so far), ``close()``, and the
-counters ``tx_bytes`` / ``rx_bytes``.
+counters ``tx_bytes`` / ``rx_bytes`` / ``tx_overflow`` (bytes dropped because the other
+end stopped reading; :func:`link_stats` gives all three for a run's metrics).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class ByteLink(Protocol):
     name: str
     tx_bytes: int
     rx_bytes: int
+    tx_overflow: int
 
     def write(self, data: bytes) -> None: ...
 
@@ -48,6 +50,7 @@ class _Counting:
     name: str
     tx_bytes: int
     rx_bytes: int
+    tx_overflow: int
 
     def read(self, timeout: float = 0.0) -> bytes:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -136,9 +139,20 @@ class PySerialLink(_Counting):
             self.port.rs485_mode = RS485Settings()
             self.rs485 = True
         self.tx_bytes = self.rx_bytes = 0
+        self.tx_overflow = 0
 
     def write(self, data: bytes) -> None:
-        self.port.write(data)
+        """Write ``data``; a write that times out (1 s: the port cannot take it) is dropped and counted.
+
+        pyserial does not say how much of a timed-out write went out: its whole length is
+        counted in ``tx_overflow`` (as :class:`FdLink` counts what it drops), instead of a
+        ``SerialTimeoutException`` ending the emulator with a traceback.
+        """
+        try:
+            self.port.write(data)
+        except serial.SerialTimeoutException:
+            self.tx_overflow += len(data)
+            return
         self.tx_bytes += len(data)
 
     def read(self, timeout: float = 0.0) -> bytes:
@@ -153,6 +167,11 @@ class PySerialLink(_Counting):
 
     def close(self) -> None:
         self.port.close()
+
+
+def link_stats(link: ByteLink) -> dict[str, int]:
+    """A link's counters for a run's metrics: bytes written, bytes read, bytes dropped on write."""
+    return {"tx_bytes": link.tx_bytes, "rx_bytes": link.rx_bytes, "tx_overflow": link.tx_overflow}
 
 
 def is_pty_path(path: str) -> bool:
