@@ -244,3 +244,49 @@ def test_random_garbage_accounting() -> None:
     got += reader.flush()
     assert got == frames
     assert reader.stats["garbage_bytes"] == len(stream) - sum(map(len, frames))
+
+
+#: slaves whose 8-joint echo has a CRC low byte equal to the request's byte count (68 = 0x44)
+_ECHO_LIKE_SLAVES = [s for s in range(1, 248) if mb.encode_response(0, 34, slave=s)[6] == 68]
+
+
+def test_reader_both_a_request_that_begins_like_a_valid_echo():
+    """role='both': a request whose first 8 bytes are a CRC-valid echo is still the request.
+
+    Slave 48, 8 joints: the echo ``30 10 0000 0022`` has CRC 0x3144 (low byte 0x44 = the
+    request's byte count), so for SEQ 0x3100..0x31FF (1 in 256) the request's first 8
+    bytes were returned as an echo and its other 69 bytes counted as garbage.
+    """
+    assert _ECHO_LIKE_SLAVES == [48, 51, 53, 54, 57, 58, 60, 63]
+    for slave in _ECHO_LIKE_SLAVES:
+        hi = mb.encode_response(0, 34, slave=slave)[7]
+        for seq in range(hi << 8, (hi << 8) + 256, 17):
+            req = mb.encode_command([0.5] * 8, [-0.25] * 8, seq, slave=slave)
+            for chunk in (len(req), 1, 10):
+                reader = mb.ModbusFrameReader(slaves={slave})
+                got = [f for i in range(0, len(req), chunk) for f in reader.feed(req[i : i + chunk])]
+                assert got == [req], (slave, seq, chunk)
+                assert reader.stats["requests"] == 1 and reader.stats["garbage_bytes"] == 0
+
+
+@pytest.mark.parametrize("strict_map", [True, False])
+def test_reader_both_an_echo_that_could_begin_a_request_is_resolved(strict_map: bool):
+    """The genuine echo of such a slave is returned: by flush, by a silence, or by the next frame."""
+    echo = mb.encode_response(0, 34, slave=48)
+    req = mb.encode_command([0.5] * 8, [-0.25] * 8, 0x3107, slave=48)  # the ambiguous SEQ range
+    reader = mb.ModbusFrameReader(slaves={48}, strict_map=strict_map)
+    assert reader.feed(echo) == [] and reader.flush() == [echo]
+    reader = mb.ModbusFrameReader(slaves={48}, strict_map=strict_map)
+    assert reader.feed(echo, 0.0) == [] and reader.poll(0.002) == [echo]  # t3.5 = 1.75 ms
+    rng = random.Random(5)
+    stream = (echo + req) * 20 + echo
+    reader = mb.ModbusFrameReader(slaves={48}, strict_map=strict_map)
+    got: list[bytes] = []
+    pos = 0
+    while pos < len(stream):
+        n = rng.randint(1, 90)
+        got += reader.feed(stream[pos : pos + n])
+        pos += n
+    got += reader.flush()
+    assert got == [echo, req] * 20 + [echo]
+    assert reader.stats["garbage_bytes"] == reader.stats["truncated"] == reader.stats["bad_crc"] == 0

@@ -420,13 +420,22 @@ class ModbusFrameReader:
         self.stats["gaps"] += 1
         self._scan(out, final=True)
 
-    def _frame_length(self, buf: bytearray, i: int) -> tuple[str, int]:
+    def _frame_length(self, buf: bytearray, i: int, final: bool = False) -> tuple[str, int]:
         """Classify a candidate at ``buf[i]``.
 
         Returns ``(kind, length)``; kind is 'no' (not a plausible header),
         'more' (need ``length`` bytes but fewer are buffered; length 0 = too few
         bytes to tell whether the header is plausible), 'bad_crc' (complete, CRC wrong), or a frame kind
         'request' / 'response' / 'exception' with its length.
+
+        With ``role='both'`` an 8-byte echo whose CRC is valid can also be the start of a
+        request: for some slave / count pairs (slave 48 with 8 joints, ...) the echo's CRC
+        low byte equals the request's byte count, and the request's SEQ high byte is then
+        the echo's CRC high byte for 256 of the 65536 SEQ values.  Such a candidate is
+        a request if its whole length is there with a valid CRC, an echo once the NJ
+        register (``strict_map``) or the request's CRC rules the request out, and waits for
+        more bytes otherwise; ``final`` (no more bytes will come for it: a gap, flush, or a
+        valid frame found later) makes it the echo.
         """
         avail = len(buf) - i
         if avail < 1:
@@ -463,18 +472,30 @@ class ModbusFrameReader:
             req_ok = req_ok and map_ok
         if not (resp_ok or req_ok):
             return "no", 0
+        resp_valid = False
         if resp_ok:
             if avail < RESPONSE_LENGTH:
                 return "more", RESPONSE_LENGTH
             kind, n = self._crc_kind(buf, i, RESPONSE_LENGTH, "response")
-            if kind == "response" or not req_ok:
+            if not req_ok:
                 return kind, n
+            resp_valid = kind == "response"
         # request interpretation
         if avail < 7:
             return "more", 7
         if buf[i + 6] != 2 * count:
+            if resp_valid:
+                return "response", RESPONSE_LENGTH
             return ("bad_crc", RESPONSE_LENGTH) if resp_ok else ("no", 0)
         length = REQUEST_OVERHEAD + 2 * count
+        if resp_valid:  # an echo, or a request whose byte count and SEQ high byte look like its CRC
+            n_joints = (count - REG_JOINT_BASE) // REGS_PER_JOINT
+            if self.strict_map and avail >= 11 and struct.unpack_from(">H", buf, i + 9)[0] != n_joints:
+                return "response", RESPONSE_LENGTH
+            if avail < length:
+                return ("response", RESPONSE_LENGTH) if final else ("more", length)
+            kind, n = self._crc_kind(buf, i, length, "request")
+            return (kind, n) if kind == "request" else ("response", RESPONSE_LENGTH)
         if avail < length:
             return "more", length
         return self._crc_kind(buf, i, length, "request")
@@ -502,6 +523,15 @@ class ModbusFrameReader:
         buf = self._buf
         while buf:
             kind, length = self._frame_length(buf, 0)
+            if kind == "more" and (final or self._later_frame(buf, 0)):
+                # nothing more will come for this candidate: an echo that could also have begun a
+                # request is an echo now (_frame_length), anything else was cut off
+                kind, length = self._frame_length(buf, 0, final=True)
+                if kind == "more":
+                    if length > 0:  # a plausible header, cut off
+                        self.stats["truncated"] += 1
+                    self._drop(1)
+                    continue
             if kind in ("request", "response", "exception"):
                 out.append(bytes(buf[:length]))
                 del buf[:length]
@@ -512,13 +542,8 @@ class ModbusFrameReader:
             elif kind == "bad_crc":
                 self.stats["truncated" if self._later_frame_within(buf, length) else "bad_crc"] += 1
                 self._drop(1)
-            else:  # "more"
-                if final or self._later_frame(buf, 0):
-                    if length > 0:  # a plausible header, cut off
-                        self.stats["truncated"] += 1
-                    self._drop(1)
-                else:
-                    return
+            else:  # "more": wait for the rest
+                return
 
     def _later_frame_within(self, buf: bytearray, length: int) -> bool:
         """True if a valid frame starts inside the first ``length`` bytes (after byte 0).
