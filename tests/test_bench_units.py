@@ -214,3 +214,43 @@ def test_the_plant_closes_its_rs485_input_at_the_end_of_the_run():
     r, s = plant.reader.stats, plant.stats
     assert (r["requests"], r["truncated"], r["garbage_bytes"], plant.reader.pending) == (2, 1, 40, 0)
     assert (s["commands_applied"], s["commands_rejected"], s["commands_unapplied"]) == (1, 0, 1)
+
+
+def test_the_can_log_keeps_the_type_of_a_foreign_frame(law, tmp_path):
+    """can.log replays the frames the bus carried: an extended frame 0x00000101 and a remote frame
+    0x101 (rejected by the controller as bad_frame) were logged as JointState_1 data frames
+    (``101#DEADBEEF...`` and ``101#``), which python-can and cantools then read as joint 1."""
+    import can
+
+    from lce_ctrl.bench.canlog import CanLog
+    from lce_ctrl.bench.harness import Captures, Harness
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.core import make_core
+    from lce_ctrl.transports.can_bus import CanLink, open_bus
+    from lce_ctrl.transports.serial_link import open_pty_pair
+
+    rx = open_bus(CanLink("virtual", "test-canlog-types"))
+    rs_m, rs_s, _ = open_pty_pair("rs485")
+    sci_m, sci_s, _ = open_pty_pair("sci")
+    caps = Captures(*(open(tmp_path / n, "wb") for n in ("a", "b", "c")))
+    log = CanLog(tmp_path / "can.log", "vcan0")
+    try:
+        h = Harness(law, make_core("casadi64", law), load_scenario("fig12"), rx, rs_m, sci_m, log, caps,
+                    FaultProfile())
+        fid, data = encode_joint_state(0, 0.5, 0.0)
+        sent = [can.Message(arbitration_id=fid, data=data, is_extended_id=False),
+                can.Message(arbitration_id=fid, data=data, is_extended_id=True),
+                can.Message(arbitration_id=fid, is_remote_frame=True, dlc=8, is_extended_id=False)]
+        for msg in sent:
+            h._on_frame(0.0, msg)
+        log.close()
+        assert h.asm.stats["accepted"] == 1 and h.asm.stats["bad_frame"] == 2
+        back = list(can.CanutilsLogReader(str(tmp_path / "can.log")))
+        assert [(m.arbitration_id, m.is_extended_id, m.is_remote_frame) for m in back] == [
+            (fid, False, False), (fid, True, False), (fid, False, True)]
+        assert bytes(back[0].data) == bytes(back[1].data) == data
+    finally:
+        rx.shutdown()
+        caps.close()
+        for end in (rs_m, rs_s, sci_m, sci_s):
+            end.close()

@@ -20,8 +20,11 @@ class CanLog:
         self._fh = open(path, "w", buffering=1)
         self.lines = 0
 
-    def write(self, t: float, arbitration_id: int, data: bytes) -> None:
-        self._fh.write(candump_line(t, self.channel, arbitration_id, data) + "\n")
+    def write(self, t: float, arbitration_id: int, data: bytes, *, extended: bool = False, remote: bool = False,
+              error: bool = False) -> None:
+        """One frame; its type (extended, remote, error) is kept, so the log replays the frame the bus carried."""
+        self._fh.write(candump_line(t, self.channel, arbitration_id, data, extended=extended, remote=remote,
+                                    error=error) + "\n")
         self.lines += 1
 
     def close(self) -> None:

@@ -142,7 +142,8 @@ class Harness:
         self.bus_stats["rx_frames"] += 1
         key = f"0x{fid:03X}"
         self.bus_stats["rx_by_id"][key] = self.bus_stats["rx_by_id"].get(key, 0) + 1
-        self.canlog.write(t_log, fid, bytes(msg.data))
+        self.canlog.write(t_log, fid, bytes(msg.data), extended=bool(msg.is_extended_id),
+                          remote=bool(msg.is_remote_frame), error=bool(msg.is_error_frame))
         if self.fw is not None:
             self.fw.can_rx(t_log, fid, bytes(msg.data), extended=bool(msg.is_extended_id),
                            remote=bool(msg.is_remote_frame), error=bool(msg.is_error_frame))

@@ -280,15 +280,36 @@ def decode_frame(arbitration_id: int, data: bytes | bytearray) -> JointState | N
     )
 
 
+#: candump's error-frame flag and class (``linux/can/error.h``), as python-can writes error frames
+CAN_ERR_FLAG: int = 0x20000000
+CAN_ERR_BUSERROR: int = 0x00000080
+
+
 def candump_line(
-    timestamp: float, channel: str, arbitration_id: int, data: bytes | bytearray
+    timestamp: float,
+    channel: str,
+    arbitration_id: int,
+    data: bytes | bytearray,
+    *,
+    extended: bool | None = None,
+    remote: bool = False,
+    error: bool = False,
 ) -> str:
     """Format one frame as a candump ``-l`` log line, e.g. ``(0.000000) vcan0 101#0011...``.
 
-    This is the format ``python -m cantools decode`` and can-utils read.
+    This is the format ``python -m cantools decode`` and can-utils read.  The frame type is
+    in the identifier's width and the data field, as candump writes it: an extended frame
+    has 8 hex digits whatever its value (``00000101#...``: not JointState_1), a remote frame
+    ``#R``, an error frame python-can's ``20000080#``.  ``extended=None``: extended if the
+    identifier does not fit 11 bits.
     """
-    width = 3 if arbitration_id <= 0x7FF else 8
-    return f"({timestamp:.6f}) {channel} {arbitration_id:0{width}X}#{bytes(data).hex().upper()}"
+    if error:
+        return f"({timestamp:.6f}) {channel} {CAN_ERR_FLAG | CAN_ERR_BUSERROR:08X}#{bytes(data).hex().upper()}"
+    if extended is None:
+        extended = arbitration_id > 0x7FF
+    width = 8 if extended else 3
+    payload = "R" if remote else bytes(data).hex().upper()
+    return f"({timestamp:.6f}) {channel} {arbitration_id:0{width}X}#{payload}"
 
 
 @dataclass(frozen=True)
