@@ -86,3 +86,61 @@ def test_a_timed_out_pyserial_write_is_counted_not_raised(monkeypatch):
         assert (link.tx_bytes, link.tx_overflow) == (0, 3)
     finally:
         link.close()
+
+
+def test_a_link_closed_at_the_other_end_is_one_clear_error():
+    """Writing a pty whose other end was closed raised a bare OSError (Errno 5); pyserial's
+    SerialException for a port that went away likewise: both are LinkClosed naming the link."""
+    import serial
+
+    from lce_ctrl.transports.serial_link import LinkClosed
+
+    m, s, path = open_pty_pair("sci")
+    m.close()
+    try:
+        with pytest.raises(LinkClosed, match=r"sci \(/dev/pts/\d+\): the other end closed the link \(3 bytes"):
+            s.write(b"abc")
+        assert s.read(0.0) == b""  # reading a closed link finds nothing (as before)
+    finally:
+        s.close()
+    link = PySerialLink("loop://")
+    try:
+        def gone(*args: object) -> bytes:
+            raise serial.SerialException("device reports readiness to read but returned no data")
+
+        link.port.write = gone  # type: ignore[method-assign]
+        link.port.read = gone  # type: ignore[method-assign]
+        with pytest.raises(LinkClosed, match="loop://: device reports readiness"):
+            link.write(b"\x01")
+        with pytest.raises(LinkClosed, match="loop://: device reports readiness"):
+            link.read(0.0)
+    finally:
+        link.close()
+
+
+def test_a_standalone_emulator_whose_controller_closed_the_link_stops_with_one_line(tmp_path, capsys):
+    """lce-bench vision on a pty: the controller closes its end; the emulator stops (status 1) with one
+    line naming the link and writes its statistics, instead of an OSError traceback."""
+    import json
+    import threading
+
+    from lce_ctrl.cli.bench import main as bench_main
+
+    m, s, path = open_pty_pair("sci")
+    res: dict = {}
+    stats = tmp_path / "vision.json"
+    th = threading.Thread(target=lambda: res.setdefault("rc", bench_main(
+        ["vision", "--scenario", "fig12", "--link", "virtual", "--channel", "test-vision-closed", "--sci", path,
+         "--stats", str(stats)])))
+    th.start()
+    try:
+        assert m.read(20.0)  # the first packet came
+    finally:
+        m.close()
+        th.join(10)
+        s.close()
+    assert res.get("rc") == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [f"lce-bench vision: stopped: sci ({path}): the other end closed the link "
+                                        "(60 bytes not written)"], err
+    assert json.loads(stats.read_text())["vision"]["packets_sent"] >= 1

@@ -17,6 +17,7 @@ from __future__ import annotations
 import heapq
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ import numpy as np
 from ..protocols.can_feedback import DriveStatus, encode_joint_state
 from ..protocols.errors import DecodeError
 from ..protocols.modbus_rtu import DEFAULT_SLAVE, ModbusFrameReader, decode_command, encode_response
-from ..transports.serial_link import ByteLink, link_stats
+from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout, link_stats
 from .drive_model import DriveModel, DriveParams
 from .faults import CanFaultInjector, FaultProfile, in_windows
 
@@ -204,6 +205,9 @@ def plant_main(args: Any) -> int:
             return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
     except KeyboardInterrupt:
         code = 130
+    except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
+        print(f"lce-bench plant: stopped: {exc}", file=sys.stderr)
+        code = 1
     finally:
         try:
             if args.stats and plant is not None:
@@ -220,11 +224,11 @@ def _finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: flo
     The same end of run as the in-process bench (:meth:`PlantEmulator.finish`), so that the
     plant's counters agree across links; bytes that do not come within a second are left out.
     """
-    from ..transports.serial_link import LinkTimeout
-
     data = b""
     try:
         data = rs485.read_until_total(total, timeout=1.0)
     except LinkTimeout:
         data = rs485.read(0.0)
+    except LinkClosed:
+        pass
     plant.finish(data, t_sent)

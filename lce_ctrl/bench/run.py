@@ -35,7 +35,7 @@ from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
-from ..transports.serial_link import LinkTimeout, link_stats, open_pty_pair
+from ..transports.serial_link import LinkClosed, LinkTimeout, link_stats, open_pty_pair
 from . import sync
 from .canlog import CanLog
 from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
@@ -305,7 +305,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         loop_wall = time.perf_counter() - t_loop0
     except KeyboardInterrupt:
         aborted = f"{INTERRUPTED} (Ctrl-C or SIGTERM)"
-    except (BenchStalled, EmulatorDied, LinkTimeout) as exc:
+    except (BenchStalled, EmulatorDied, LinkTimeout, LinkClosed) as exc:
         aborted = f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # still leave a complete run folder, then re-raise below
         aborted = f"{type(exc).__name__}: {exc}"

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ import numpy as np
 
 from ..config.scenario import Scenario
 from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, VisionFrame, encode_vision
-from ..transports.serial_link import ByteLink, link_stats
+from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout, link_stats
 from .faults import FaultProfile, SerialFaultInjector, in_windows
 
 EPS = 1e-9
@@ -155,6 +156,9 @@ def vision_main(args: Any) -> int:
             return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
     except KeyboardInterrupt:
         code = 130
+    except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
+        print(f"lce-bench vision: stopped: {exc}", file=sys.stderr)
+        code = 1
     finally:
         try:
             if args.stats and cam is not None:

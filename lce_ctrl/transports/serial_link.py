@@ -46,6 +46,15 @@ class LinkTimeout(RuntimeError):
     """The expected bytes did not arrive in time (the other end stopped)."""
 
 
+class LinkClosed(RuntimeError):
+    """The link cannot be written or read any more: the other end closed it, or the port went away.
+
+    Raised instead of the bare ``OSError: [Errno 5] Input/output error`` (a pty whose other
+    end was closed) or pyserial's ``SerialException`` (an unplugged adapter), so that an
+    emulator stops with one line naming the link and a bench run records it in ``aborted``.
+    """
+
+
 class _Counting:
     name: str
     tx_bytes: int
@@ -91,6 +100,11 @@ class FdLink(_Counting):
                     return
                 select.select([], [self.fd], [], 0.01)
                 continue
+            except OSError as exc:
+                if exc.errno == errno.EIO:
+                    raise LinkClosed(f"{self.name}: the other end closed the link ({len(view)} bytes not "
+                                     "written)") from None
+                raise
             self.tx_bytes += n
             view = view[n:]
 
@@ -153,15 +167,20 @@ class PySerialLink(_Counting):
         except serial.SerialTimeoutException:
             self.tx_overflow += len(data)
             return
+        except serial.SerialException as exc:  # the port went away (an unplugged adapter)
+            raise LinkClosed(f"{self.name}: {' '.join(str(exc).split())}") from None
         self.tx_bytes += len(data)
 
     def read(self, timeout: float = 0.0) -> bytes:
-        data = self.port.read(self.port.in_waiting or 1) if timeout <= 0 else b""
-        if timeout > 0:
-            self.port.timeout = timeout
-            data = self.port.read(1)
-            self.port.timeout = 0
-            data += self.port.read(self.port.in_waiting)
+        try:
+            data = self.port.read(self.port.in_waiting or 1) if timeout <= 0 else b""
+            if timeout > 0:
+                self.port.timeout = timeout
+                data = self.port.read(1)
+                self.port.timeout = 0
+                data += self.port.read(self.port.in_waiting)
+        except serial.SerialException as exc:  # the port went away (an unplugged adapter)
+            raise LinkClosed(f"{self.name}: {' '.join(str(exc).split())}") from None
         self.rx_bytes += len(data)
         return data
 
