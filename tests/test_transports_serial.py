@@ -44,3 +44,103 @@ def test_pyserial_url():
     link.write(b"abc")
     assert link.read_until_total(3, timeout=1.0) == b"abc"
     link.close()
+
+
+def test_bytes_dropped_by_a_full_pty_are_counted_and_reported():
+    """A writer whose reader stopped drops after 0.5 s: every byte is written or counted, and the
+    emulator's statistics carry the count (it was counted on the link object and reported nowhere)."""
+    from lce_ctrl.bench.vision import VisionEmulator
+    from lce_ctrl.config import load_scenario
+
+    m, s, _ = open_pty_pair("sci")
+    try:
+        cam = VisionEmulator(load_scenario("fig12"), s)
+        chunk = bytes(4096)
+        n = 0
+        while not s.tx_overflow:  # nobody reads the master end
+            s.write(chunk)
+            n += len(chunk)
+            assert n < 1 << 24
+        assert s.tx_bytes + s.tx_overflow == n and s.tx_overflow > 0
+        written, dropped = s.tx_bytes, s.tx_overflow
+        cam.advance(0.02)  # a packet into the full pty: dropped, counted
+        st = cam.all_stats()
+        assert st["vision"]["packets_sent"] == 1 and st["vision"]["bytes_sent"] == 60  # 3 obstacles
+        assert st["sci_link"] == {"tx_bytes": written, "rx_bytes": 0, "tx_overflow": dropped + 60}
+    finally:
+        m.close()
+        s.close()
+
+
+def test_a_timed_out_pyserial_write_is_counted_not_raised(monkeypatch):
+    """A pyserial port that cannot take a write (write_timeout) drops it and counts it like a pty does."""
+    import serial
+
+    link = PySerialLink("loop://")
+    try:
+        def timeout(data: bytes) -> int:
+            raise serial.SerialTimeoutException("Write timeout")
+
+        monkeypatch.setattr(link.port, "write", timeout)
+        link.write(b"\x01\x10\x00")
+        assert (link.tx_bytes, link.tx_overflow) == (0, 3)
+    finally:
+        link.close()
+
+
+def test_a_link_closed_at_the_other_end_is_one_clear_error():
+    """Writing a pty whose other end was closed raised a bare OSError (Errno 5); pyserial's
+    SerialException for a port that went away likewise: both are LinkClosed naming the link."""
+    import serial
+
+    from lce_ctrl.transports.serial_link import LinkClosed
+
+    m, s, path = open_pty_pair("sci")
+    m.close()
+    try:
+        with pytest.raises(LinkClosed, match=r"sci \(/dev/pts/\d+\): the other end closed the link \(3 bytes"):
+            s.write(b"abc")
+        assert s.read(0.0) == b""  # reading a closed link finds nothing (as before)
+    finally:
+        s.close()
+    link = PySerialLink("loop://")
+    try:
+        def gone(*args: object) -> bytes:
+            raise serial.SerialException("device reports readiness to read but returned no data")
+
+        link.port.write = gone  # type: ignore[method-assign]
+        link.port.read = gone  # type: ignore[method-assign]
+        with pytest.raises(LinkClosed, match="loop://: device reports readiness"):
+            link.write(b"\x01")
+        with pytest.raises(LinkClosed, match="loop://: device reports readiness"):
+            link.read(0.0)
+    finally:
+        link.close()
+
+
+def test_a_standalone_emulator_whose_controller_closed_the_link_stops_with_one_line(tmp_path, capsys):
+    """lce-bench vision on a pty: the controller closes its end; the emulator stops (status 1) with one
+    line naming the link and writes its statistics, instead of an OSError traceback."""
+    import json
+    import threading
+
+    from lce_ctrl.cli.bench import main as bench_main
+
+    m, s, path = open_pty_pair("sci")
+    res: dict = {}
+    stats = tmp_path / "vision.json"
+    th = threading.Thread(target=lambda: res.setdefault("rc", bench_main(
+        ["vision", "--scenario", "fig12", "--link", "virtual", "--channel", "test-vision-closed", "--sci", path,
+         "--stats", str(stats)])))
+    th.start()
+    try:
+        assert m.read(20.0)  # the first packet came
+    finally:
+        m.close()
+        th.join(10)
+        s.close()
+    assert res.get("rc") == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [f"lce-bench vision: stopped: sci ({path}): the other end closed the link "
+                                        "(60 bytes not written)"], err
+    assert json.loads(stats.read_text())["vision"]["packets_sent"] >= 1

@@ -35,7 +35,7 @@ from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
-from ..transports.serial_link import LinkTimeout, open_pty_pair
+from ..transports.serial_link import LinkClosed, LinkTimeout, link_stats, open_pty_pair
 from . import sync
 from .canlog import CanLog
 from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
@@ -305,7 +305,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         loop_wall = time.perf_counter() - t_loop0
     except KeyboardInterrupt:
         aborted = f"{INTERRUPTED} (Ctrl-C or SIGTERM)"
-    except (BenchStalled, EmulatorDied, LinkTimeout) as exc:
+    except (BenchStalled, EmulatorDied, LinkTimeout, LinkClosed) as exc:
         aborted = f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # still leave a complete run folder, then re-raise below
         aborted = f"{type(exc).__name__}: {exc}"
@@ -325,8 +325,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             if loop_wall == 0.0:
                 loop_wall = time.perf_counter() - t_wall0
             if processes:
-                try:
-                    bus.send(sync.sync_message(sync.STOP_STEP, 0))
+                try:  # (with the RS485 total: the plant takes the last command before its statistics)
+                    bus.send(sync.sync_message(sync.STOP_STEP, rs485_m.tx_bytes))
                 except Exception:
                     pass
                 child_codes = children.stop()
@@ -339,6 +339,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                             pass
             else:
                 if plant is not None:
+                    _finish_plant(plant, rs485_m, rs485_s, (len(harness.rows) - 1) * dt)
                     emu_stats["plant"] = plant.all_stats()
                 if cam is not None:
                     emu_stats["vision"] = cam.all_stats()
@@ -353,7 +354,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "core_note": core_note, "faults": opt.faults.name, "fault_profile": opt.faults.as_dict(),
                     "processes": processes, "udp_port": link.port if link.link == "udp" else None,
                     "bench_time_s": len(harness.rows) * dt, "loop_wall_s": loop_wall,
-                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source}
+                    "children_exit": child_codes, "scheduler": timing_policy, "config": cfg.source,
+                    # the controller's ends (the emulators report theirs: rs485_link, sci_link)
+                    "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
             metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
@@ -390,6 +393,24 @@ class _StepGate:
             self.in_step = False
         if self.pending:
             raise KeyboardInterrupt
+
+
+def _finish_plant(plant: PlantEmulator, rs485_m: Any, rs485_s: Any, t_sent: float) -> None:
+    """In-process end of run: the plant takes the harness's last RS485 bytes and closes its input.
+
+    The last command is written at the last tick, after the plant was advanced: without
+    this it never reached the plant's reader (nor did the noise injected before it), as the
+    emulator process does at the STOP frame (``plant._finish_input``).  Never raises: the
+    run folder is written whatever the links' state.
+    """
+    try:
+        data = rs485_s.read_until_total(rs485_m.tx_bytes, timeout=1.0)
+    except Exception:
+        data = b""
+    try:
+        plant.finish(data, t_sent)
+    except Exception:
+        pass
 
 
 def _shutdown(bus: Any) -> None:

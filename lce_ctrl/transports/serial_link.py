@@ -10,7 +10,8 @@ Every link has the same small interface (:class:`ByteLink`): ``write(bytes)``,
 ``read(timeout)`` returning what is available (waiting up to ``timeout`` for the
 first byte), ``read_until_total(total, timeout)`` for the lockstep clock (the writer
 tells the reader how many bytes it has written so far), ``close()``, and the
-counters ``tx_bytes`` / ``rx_bytes``.
+counters ``tx_bytes`` / ``rx_bytes`` / ``tx_overflow`` (bytes dropped because the other
+end stopped reading; :func:`link_stats` gives all three for a run's metrics).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class ByteLink(Protocol):
     name: str
     tx_bytes: int
     rx_bytes: int
+    tx_overflow: int
 
     def write(self, data: bytes) -> None: ...
 
@@ -44,10 +46,20 @@ class LinkTimeout(RuntimeError):
     """The expected bytes did not arrive in time (the other end stopped)."""
 
 
+class LinkClosed(RuntimeError):
+    """The link cannot be written or read any more: the other end closed it, or the port went away.
+
+    Raised instead of the bare ``OSError: [Errno 5] Input/output error`` (a pty whose other
+    end was closed) or pyserial's ``SerialException`` (an unplugged adapter), so that an
+    emulator stops with one line naming the link and a bench run records it in ``aborted``.
+    """
+
+
 class _Counting:
     name: str
     tx_bytes: int
     rx_bytes: int
+    tx_overflow: int
 
     def read(self, timeout: float = 0.0) -> bytes:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -88,6 +100,11 @@ class FdLink(_Counting):
                     return
                 select.select([], [self.fd], [], 0.01)
                 continue
+            except OSError as exc:
+                if exc.errno == errno.EIO:
+                    raise LinkClosed(f"{self.name}: the other end closed the link ({len(view)} bytes not "
+                                     "written)") from None
+                raise
             self.tx_bytes += n
             view = view[n:]
 
@@ -136,23 +153,44 @@ class PySerialLink(_Counting):
             self.port.rs485_mode = RS485Settings()
             self.rs485 = True
         self.tx_bytes = self.rx_bytes = 0
+        self.tx_overflow = 0
 
     def write(self, data: bytes) -> None:
-        self.port.write(data)
+        """Write ``data``; a write that times out (1 s: the port cannot take it) is dropped and counted.
+
+        pyserial does not say how much of a timed-out write went out: its whole length is
+        counted in ``tx_overflow`` (as :class:`FdLink` counts what it drops), instead of a
+        ``SerialTimeoutException`` ending the emulator with a traceback.
+        """
+        try:
+            self.port.write(data)
+        except serial.SerialTimeoutException:
+            self.tx_overflow += len(data)
+            return
+        except serial.SerialException as exc:  # the port went away (an unplugged adapter)
+            raise LinkClosed(f"{self.name}: {' '.join(str(exc).split())}") from None
         self.tx_bytes += len(data)
 
     def read(self, timeout: float = 0.0) -> bytes:
-        data = self.port.read(self.port.in_waiting or 1) if timeout <= 0 else b""
-        if timeout > 0:
-            self.port.timeout = timeout
-            data = self.port.read(1)
-            self.port.timeout = 0
-            data += self.port.read(self.port.in_waiting)
+        try:
+            data = self.port.read(self.port.in_waiting or 1) if timeout <= 0 else b""
+            if timeout > 0:
+                self.port.timeout = timeout
+                data = self.port.read(1)
+                self.port.timeout = 0
+                data += self.port.read(self.port.in_waiting)
+        except serial.SerialException as exc:  # the port went away (an unplugged adapter)
+            raise LinkClosed(f"{self.name}: {' '.join(str(exc).split())}") from None
         self.rx_bytes += len(data)
         return data
 
     def close(self) -> None:
         self.port.close()
+
+
+def link_stats(link: ByteLink) -> dict[str, int]:
+    """A link's counters for a run's metrics: bytes written, bytes read, bytes dropped on write."""
+    return {"tx_bytes": link.tx_bytes, "rx_bytes": link.rx_bytes, "tx_overflow": link.tx_overflow}
 
 
 def is_pty_path(path: str) -> bool:
