@@ -16,18 +16,35 @@ import sys
 import tempfile
 from pathlib import Path
 
-from lce_ctrl.bench.faults import load_profile
-from lce_ctrl.bench.run import BenchOptions, run_bench
-from lce_ctrl.transports.can_bus import resolve_link
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from lce_ctrl.bench.faults import load_profile  # noqa: E402
+from lce_ctrl.bench.run import BenchOptions, run_bench  # noqa: E402
+from lce_ctrl.codegen import CodegenError  # noqa: E402
+from lce_ctrl.config import ConfigError  # noqa: E402
+from lce_ctrl.core import CORE_NAMES  # noqa: E402
+from lce_ctrl.core.cbuild import CoreBuildError  # noqa: E402
+from lce_ctrl.transports.can_bus import LINKS, LinkError, resolve_link  # noqa: E402
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="fig12")
-    ap.add_argument("--link", default="virtual")
-    ap.add_argument("--core", default=None)
+    ap.add_argument("--link", default="virtual", choices=[name for name in LINKS if name != "direct"],
+                    help="a bus link (the bench has no loop to time on direct; default virtual)")
+    ap.add_argument("--core", default=None, choices=CORE_NAMES)
     ap.add_argument("--realtime", type=float, default=0.0, help="also run this many seconds on the wall clock")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    if not 0.0 <= a.realtime <= 3600.0:  # NaN fails too
+        ap.error(f"--realtime must be 0 .. 3600 s (got {a.realtime})")
+    try:
+        return _run(a)
+    except (ConfigError, LinkError, CodegenError, CoreBuildError) as exc:
+        print(f"bench_lockstep: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(a: argparse.Namespace) -> int:
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         m = run_bench(BenchOptions(a.scenario, resolve_link(a.link), "lockstep", load_profile(None),
