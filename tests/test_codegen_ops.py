@@ -94,3 +94,29 @@ def test_every_operation_is_bit_exact_on_special_values(toy):
     cols = [k for k in range(n_out) if k != 34]  # 1e39 * b: inf in float32, finite in double
     close = np.isclose(yo[:, cols], yd[:, cols], rtol=1e-5, atol=1e-4) | (np.isnan(yd[:, cols]) & np.isnan(yo[:, cols]))
     assert close.all(), np.argwhere(~close)[:5]
+
+
+def test_ties_and_signed_zeros_mean_what_c99_says(toy):
+    """Equal operands (where random inputs never land): <= and == are true, < and != false,
+    if_else(a > b, c, d) takes d, and fmin / fmax return the second operand of a tie
+    (so the sign of zero follows b). Checked on the C, the batch replay and the single step
+    against hand-written values, so the ops table cannot be wrong in all three the same way."""
+    _, prog, lib, _ = toy
+    # (a, b): a == b in every row; c = 7, d = 9 pick the branch of if_else(a > b, c, d)
+    ab = [(1.5, 1.5), (-2.0, -2.0), (0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (3e38, 3e38)]
+    u = np.array([[a, b, 7.0, 9.0] for a, b in ab], np.float32)
+    x = np.ones((len(ab), 2), np.float32)
+    n_out = prog.out_sizes[0]
+    yc = np.empty((len(ab), n_out), np.float32)
+    xn = np.empty((len(ab), 2), np.float32)
+    lib.lce_core_step_batch(len(ab), u.ctypes.data, x.ctypes.data, yc.ctypes.data, xn.ctypes.data)
+    rep = Replay32(prog)
+    yb, _ = rep.batch(u, x)
+    ys = np.array([rep.step(u[i], x[i])[0] for i in range(len(ab))])
+    for y in (yc, yb, ys):
+        assert np.all(y[:, 8] == 0) and np.all(y[:, 9] == 1)    # a < b, a <= b
+        assert np.all(y[:, 10] == 1) and np.all(y[:, 11] == 0)  # a == b, a != b
+        assert np.all(y[:, 15] == 9)                            # if_else(a > b, c, d)
+        for col in (18, 19):                                    # fmin, fmax: b on a tie
+            assert np.array_equal(y[:, col], u[:, 1])
+            assert np.array_equal(np.signbit(y[:, col]), np.signbit(u[:, 1])), col
