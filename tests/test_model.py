@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from lce_ctrl.model.attitude import planar_attitude_error, rotation_attitude_error
 from lce_ctrl.model.chain import PlanarChain
@@ -106,3 +107,39 @@ def test_attitude_error_planar_and_rotation_forms_agree():
         assert np.isclose(float(fp(phi_e, phi_t)), want)
         if abs(want) > 1e-9:
             assert np.allclose(np.array(fr(phi_e, phi_t)).ravel(), [0, 0, want], atol=1e-9)
+
+
+def _rot(axis: int, x: float) -> np.ndarray:
+    """Rotation by x about base axis 0 (x), 1 (y) or 2 (z)."""
+    c, s = np.cos(x), np.sin(x)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
+
+
+def test_rotation_attitude_error_about_every_axis_in_the_base_frame():
+    """eq (6)-(7) off the plane: the error is R_E (f psi), so a target turned by psi about the
+    EE's own y axis, with the EE turned 0.2 about z, gives psi (-sin 0.2, cos 0.2, 0)."""
+    re, rt = ca.SX.sym("re", 3, 3), ca.SX.sym("rt", 3, 3)
+    fr = ca.Function("fr", [re, rt], [rotation_attitude_error(re, rt)])
+    ev = lambda a, b: np.array(fr(a, b)).ravel()  # noqa: E731
+    np.testing.assert_allclose(ev(np.eye(3), _rot(0, 0.3)), [0.3, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(ev(np.eye(3), _rot(1, -0.7)), [0, -0.7, 0], atol=1e-12)
+    r_e = _rot(2, 0.2)
+    np.testing.assert_allclose(ev(r_e, r_e @ _rot(1, 0.4)), [-0.4 * np.sin(0.2), 0.4 * np.cos(0.2), 0],
+                               atol=1e-12)
+    r_e = _rot(0, 1.1)  # EE tilted about x: a turn about its own z is about base (0, -sin, cos)
+    np.testing.assert_allclose(ev(r_e, r_e @ _rot(2, 0.5)), [0, -0.5 * np.sin(1.1), 0.5 * np.cos(1.1)],
+                               atol=1e-12)
+    np.testing.assert_allclose(ev(np.eye(3), _rot(2, 1e-4)), [0, 0, 1e-4], rtol=1e-9, atol=1e-16)
+    np.testing.assert_allclose(ev(r_e, r_e), [0, 0, 0], atol=1e-12)
+
+
+def test_wrap_pi_one_step_each_way():
+    from lce_ctrl.model.attitude import wrap_pi
+    a = ca.SX.sym("a")
+    f = ca.Function("w", [a], [wrap_pi(a)])
+    for x, want in [(4.0, 4.0 - 2 * np.pi), (-4.0, 2 * np.pi - 4.0), (1.0, 1.0), (-3.0, -3.0),
+                    (2 * np.pi - 0.1, -0.1), (-2 * np.pi + 0.1, 0.1), (np.pi, np.pi), (-np.pi, -np.pi)]:
+        assert float(f(x)) == pytest.approx(want, abs=1e-12), x
