@@ -191,3 +191,31 @@ def test_late_feedback_is_waited_for_and_an_outage_still_holds(law, tmp_path):
             link_end.close()
         caps.close()
         h.canlog.close()
+
+
+def test_watchdog_limits_are_more_than_and_a_missing_joint_holds():
+    """'silent for more than' (fw_app.c: age > limit): an age equal to a limit is not a fault.
+    Limits and times are binary fractions, so the ages are exact."""
+    from lce_ctrl.bench.watchdog import FLAG_BITS
+
+    bit = {k: 1 << v for k, v in FLAG_BITS.items()}
+    p = WatchdogParams(feedback_outage_s=0.25, feedback_timeout_s=0.5, vision_timeout_s=0.5)
+    t = 2.0
+    at = judge(p, t, [1.75] * 7, [False] * 7, 1.5, False)  # every age exactly at its limit
+    assert not at.hold and at.flags == bit["feedback_stale"] | bit["vision_stale"]
+    past = judge(p, t, [1.75 - 2**-20] * 7, [False] * 7, 1.5, True)
+    assert past.hold and past.flags == bit["feedback_stale"] | bit["feedback_outage"] | bit["hold"]
+    one = judge(p, t, [1.5] + [t] * 6, [True] * 7, t, True)
+    assert not one.hold and one.flags == 0
+    one = judge(p, t, [1.5 - 2**-20] + [t] * 6, [True] * 7, t, True)
+    assert one.flags == bit["feedback_timeout"] | bit["hold"]
+    vis = judge(p, t, [t] * 7, [True] * 7, 1.5 - 2**-20, True)
+    assert vis.flags == bit["vision_timeout"] | bit["hold"]
+    # one joint that never reported: no feedback yet, hold (the others' ages do not matter)
+    some = judge(p, t, [None] + [t] * 6, [True] * 7, t, True)
+    assert some.hold and some.flags == bit["no_feedback_yet"] | bit["hold"]
+    none = judge(p, t, [t] * 7, [True] * 7, None, False)
+    assert none.hold and none.flags == bit["no_vision_yet"] | bit["hold"]
+    # data received at bench time 0 is data (not "none yet")
+    assert judge(p, 0.0, [0.0] * 7, [True] * 7, 0.0, True) == judge(p, t, [t] * 7, [True] * 7, t, True)
+    assert not judge(p, 0.0, [0.0] * 7, [True] * 7, 0.0, True).hold
