@@ -116,3 +116,31 @@ def test_the_review_cases(fw):
             fw.task()
             est.update(f, k * 0.02)
         assert _bits(fw.app_vision_estimate()["velocity"]) == _bits(est.object_velocity)
+
+
+def test_wrap_at_exactly_three_pi_takes_one_turn_and_beyond_two():
+    """fw_app.c: ``k = d > 9.42477796f ? 2 : 1``: an attitude difference of exactly float32(3 pi)
+    is wrapped by one turn (to about +pi), one ULP more by two (to about -pi); mirrored below."""
+    three_pi = F32(np.array([0x4116CBE4], np.uint32).view(F32)[0])
+    up = np.nextafter(three_pi, F32(np.inf))
+    assert wrap_pi_f32(three_pi) == pytest.approx(np.pi, abs=1e-6)
+    assert wrap_pi_f32(up) == pytest.approx(-np.pi, abs=2e-6)
+    assert wrap_pi_f32(-three_pi) == pytest.approx(-np.pi, abs=1e-6)
+    assert wrap_pi_f32(-up) == pytest.approx(np.pi, abs=2e-6)
+
+
+def test_an_attitude_jump_of_exactly_three_pi_matches_the_firmware(fw):
+    # phi 2 pi (float32) and 2 pi - 3 pi: the float32 difference is exactly float32(3 pi)
+    two_pi = float(np.array([0x40C90FDB], np.uint32).view(F32)[0])
+    other = _f(F32(two_pi) - F32(np.array([0x4116CBE4], np.uint32).view(F32)[0]))
+    for a, b in ((other, two_pi), (two_pi, other)):
+        fw.app_init(max_obstacles=4)
+        est = VisionEstimate()
+        for k, f in enumerate((VisionFrame(0, 0, 0.0, 0.0, a, ()), VisionFrame(1, 20000, 0.0, 0.0, b, ()))):
+            fw.sci_push(encode_vision(f))
+            fw.set_time_us(k * 20000)
+            fw.task()
+            est.update(f, k * 0.02)
+        # +3 pi wraps to about +pi (rate +pi / 20 ms), -3 pi to about -pi
+        assert est.object_velocity[2] == pytest.approx(np.sign(b - a) * np.pi / 0.02, rel=1e-6)
+        assert _bits(fw.app_vision_estimate()["velocity"]) == _bits(est.object_velocity)
