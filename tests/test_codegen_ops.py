@@ -120,3 +120,32 @@ def test_ties_and_signed_zeros_mean_what_c99_says(toy):
         for col in (18, 19):                                    # fmin, fmax: b on a tie
             assert np.array_equal(y[:, col], u[:, 1])
             assert np.array_equal(np.signbit(y[:, col]), np.signbit(u[:, 1])), col
+
+
+def test_a_state_read_after_the_next_state_is_written_still_sees_the_old_state():
+    """next_state = (x1 * u0, x0 - u1): CasADi reads x0 only after writing next_state[0], so
+    with state_next == state (in place) only the step's copy of the state keeps x0; and a
+    -inf constant (its own literal form). Hand values: u = (3, 0.5), x = (7, -2)."""
+    from lce_ctrl.core.cbuild import CoreBuildError, build_library
+    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
+
+    u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 2)
+    f = ca.Function("swapish", [u, x], [ca.vertcat(2 * u[0], u[0] * (-ca.inf)),
+                                        ca.vertcat(x[1] * u[0], x[0] - u[1])],
+                    ["inputs", "state"], ["outputs", "next_state"])
+    prog = Program.from_function(f)
+    srcs = {"lce_core.c": emit_source(prog, "swapish", ca.__version__),
+            "lce_core.h": emit_header(prog, layouts(prog), "swapish"), BATCH_SHIM_NAME: BATCH_SHIM}
+    srcs.update(runtime_sources())
+    try:
+        lib = load_library(build_library(srcs), {"sizes": {"inputs": 2, "state": 2, "outputs": 2,
+                                                           "work": prog.n_work}, "config_digest": "swapish"})
+    except CoreBuildError as exc:
+        pytest.skip(str(exc))
+    uu = np.array([3.0, 0.5], np.float32)
+    st = np.array([7.0, -2.0], np.float32)
+    out = np.empty(2, np.float32)
+    lib.lce_core_step(uu.ctypes.data, st.ctypes.data, out.ctypes.data, st.ctypes.data)
+    assert out.tolist() == [6.0, -np.inf] and st.tolist() == [-6.0, 6.5]
+    y, xn = Replay32(prog).step(uu, np.array([7.0, -2.0], np.float32))
+    assert y.tolist() == [6.0, -np.inf] and xn.tolist() == [-6.0, 6.5]
