@@ -123,6 +123,22 @@ def test_non_sx_and_sparse_functions_are_refused():
 
 
 
+def test_an_output_not_written_exactly_once_is_a_codegen_error():
+    """The instruction-list check behind from_function: element 0 written twice, element 1
+    never (a CasADi function cannot produce this, so the list is built by hand)."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = (Instr("const", 0, value=1.0), Instr("output", -1, args=(0,), port=0, nz=0),
+              Instr("output", -1, args=(0,), port=0, nz=0), Instr("output", -1, args=(0,), port=1, nz=0))
+    prog = Program("p", 1, instrs, ("i",), (1,), ("y", "z"), (2, 1))
+    with pytest.raises(CodegenError, match=r"output 'y' elements \[0, 1\] are not written exactly once"):
+        prog._check_outputs("function 'p'")
+    ok = Program("p", 1, instrs[:2] + instrs[3:] + (Instr("output", -1, args=(0,), port=0, nz=1),),
+                 ("i",), (1,), ("y", "z"), (2, 1))
+    ok._check_outputs("function 'p'")
+
+
+
 def test_a_step_without_the_state_port_is_a_codegen_error():
     from types import SimpleNamespace
 
