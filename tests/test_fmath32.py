@@ -283,6 +283,17 @@ ULP_BOUNDS = {"sqrt": 1.0, "tanh": 2.0, "exp": 1.5, "atan2": 3.0, "floor": 0.0,
               "fabs": 0.0, "sign": 0.0, "fmin": 0.0, "fmax": 0.0}
 
 
+def test_the_ulp_measure_itself():
+    """The accuracy tests below are only as good as tools/fmath_accuracy.ulp_error: hand values
+    (the float32 spacing at 1, 1.5, 2, -3, 0 and in the subnormal range)."""
+    for ref, ulp in ((1.0, 2.0**-23), (1.5, 2.0**-23), (2.0, 2.0**-22), (-3.0, 2.0**-22),
+                     (0.0, 2.0**-149), (2.0**-130, 2.0**-149), (2.0**-126, 2.0**-149), (2.0**127, 2.0**104)):
+        assert acc.ulp32(np.array([ref]))[0] == ulp, ref
+    assert acc.ulp_error(np.array([1 + 2.0**-23], F32), np.array([1.0]))[0] == 1.0
+    assert acc.ulp_error(np.array([1.0], F32), np.array([1.0 + 2.0**-24]))[0] == 0.5
+    assert acc.ulp_error(np.array([-2.0], F32), np.array([-2.0 - 3 * 2.0**-22]))[0] == 3.0
+
+
 def test_accuracy_vs_float64():
     rng = np.random.default_rng(2024)
     for name, (args, ref, _desc) in acc.domains(rng, 1_000_000).items():
