@@ -25,6 +25,17 @@ def test_winding_number_counts_turns_with_sign():
     assert winding_number(STRAIGHT, np.array([150.0, 10.0])) == 0  # a straight arm encloses nothing
 
 
+def test_winding_number_rounds_a_sum_of_angles_just_short_of_a_turn():
+    # a regular 11-gon around its centre: the 11 angles add up to one ULP less than 2 pi
+    a = np.linspace(0.0, 2 * np.pi, 11, endpoint=False)
+    poly = np.c_[np.cos(a), np.sin(a)]
+    assert winding_number(poly, np.zeros(2)) == 1
+    assert winding_number(poly[::-1], np.zeros(2)) == -1
+    twice = np.vstack([poly, poly])  # the same loop walked twice
+    assert winding_number(twice, np.zeros(2)) == 2
+
+
+
 def test_contact_with_two_obstacles_near_is_a_squeeze():
     obstacles = [(np.array([150.0, 20.0]), 15.0), (np.array([150.0, -40.0]), 15.0)]  # clearances 5 and 25 mm
     assert failures.contact_kind(STRAIGHT, obstacles, 0, t_s=3.0) == ("squeeze", 2, False)
