@@ -126,3 +126,12 @@ def test_metrics_errors_exactly_at_the_tolerances_are_outside(law, rows):
     assert m["t_converge_attitude_s"] == pytest.approx(6 * DT)
     assert m["t_converge_s"] == pytest.approx(7 * DT)
     assert m["t_first_reach_s"] == pytest.approx(1 * DT)
+
+
+def test_metrics_non_finite_values_are_null_not_nan(law, rows):
+    rows[-1]["err"] = (np.nan, 0.0, np.inf)
+    rows[-1]["ee"] = (np.nan, 0.0, 0.0)
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["final_position_error_mm"] is None and m["final_attitude_error_rad"] is None
+    assert m["path_length_mm"] is None and m["converged"] is False
+    assert m["nonfinite"] == 2 + 3
