@@ -537,6 +537,19 @@ def test_the_cycle_budget_of_a_tiny_period_is_not_a_crash(gen):
     assert "of 1 cycles" in over_budget_message(m)
 
 
+def test_a_step_exactly_at_its_budgets_fits(gen):
+    """'may take 2%', 'at most 8 KB': 60,000 cycles of a 20 ms period and 8192 bytes fit, one more does not."""
+    m = json.loads(json.dumps(gen.manifest))
+    m["cycles"].update(cpu_hz=150_000_000, period_s=0.02, cycles_per_step=60_000)
+    m["bytes"]["work_plus_state"] = 8192
+    assert over_budget_message(m) is None
+    m["cycles"]["cycles_per_step"] = 60_001
+    assert "60,001 of 60,000 cycles" in over_budget_message(m) and "bytes" not in over_budget_message(m)
+    m["cycles"]["cycles_per_step"], m["bytes"]["work_plus_state"] = 60_000, 8193
+    assert "8,193 of 8,192 bytes" in over_budget_message(m)
+
+
+
 def test_core_from_folder_refuses_another_law_of_the_same_config(law, cfg, tmp_path):
     """Same config digest and layouts, another arm avoider: not the law's core."""
     from lce_ctrl.codegen import write_files
