@@ -123,6 +123,22 @@ def test_non_sx_and_sparse_functions_are_refused():
 
 
 
+def test_an_output_not_written_exactly_once_is_a_codegen_error():
+    """The instruction-list check behind from_function: element 0 written twice, element 1
+    never (a CasADi function cannot produce this, so the list is built by hand)."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = (Instr("const", 0, value=1.0), Instr("output", -1, args=(0,), port=0, nz=0),
+              Instr("output", -1, args=(0,), port=0, nz=0), Instr("output", -1, args=(0,), port=1, nz=0))
+    prog = Program("p", 1, instrs, ("i",), (1,), ("y", "z"), (2, 1))
+    with pytest.raises(CodegenError, match=r"output 'y' elements \[0, 1\] are not written exactly once"):
+        prog._check_outputs("function 'p'")
+    ok = Program("p", 1, instrs[:2] + instrs[3:] + (Instr("output", -1, args=(0,), port=0, nz=1),),
+                 ("i",), (1,), ("y", "z"), (2, 1))
+    ok._check_outputs("function 'p'")
+
+
+
 def test_a_step_without_the_state_port_is_a_codegen_error():
     from types import SimpleNamespace
 
@@ -519,6 +535,19 @@ def test_the_cycle_budget_of_a_tiny_period_is_not_a_crash(gen):
     items = {i.name: i for i in budget_items(m)}
     assert items["estimated C28x cycles per step"].limit == 1
     assert "of 1 cycles" in over_budget_message(m)
+
+
+def test_a_step_exactly_at_its_budgets_fits(gen):
+    """'may take 2%', 'at most 8 KB': 60,000 cycles of a 20 ms period and 8192 bytes fit, one more does not."""
+    m = json.loads(json.dumps(gen.manifest))
+    m["cycles"].update(cpu_hz=150_000_000, period_s=0.02, cycles_per_step=60_000)
+    m["bytes"]["work_plus_state"] = 8192
+    assert over_budget_message(m) is None
+    m["cycles"]["cycles_per_step"] = 60_001
+    assert "60,001 of 60,000 cycles" in over_budget_message(m) and "bytes" not in over_budget_message(m)
+    m["cycles"]["cycles_per_step"], m["bytes"]["work_plus_state"] = 60_000, 8193
+    assert "8,193 of 8,192 bytes" in over_budget_message(m)
+
 
 
 def test_core_from_folder_refuses_another_law_of_the_same_config(law, cfg, tmp_path):

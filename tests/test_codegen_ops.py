@@ -94,3 +94,58 @@ def test_every_operation_is_bit_exact_on_special_values(toy):
     cols = [k for k in range(n_out) if k != 34]  # 1e39 * b: inf in float32, finite in double
     close = np.isclose(yo[:, cols], yd[:, cols], rtol=1e-5, atol=1e-4) | (np.isnan(yd[:, cols]) & np.isnan(yo[:, cols]))
     assert close.all(), np.argwhere(~close)[:5]
+
+
+def test_ties_and_signed_zeros_mean_what_c99_says(toy):
+    """Equal operands (where random inputs never land): <= and == are true, < and != false,
+    if_else(a > b, c, d) takes d, and fmin / fmax return the second operand of a tie
+    (so the sign of zero follows b). Checked on the C, the batch replay and the single step
+    against hand-written values, so the ops table cannot be wrong in all three the same way."""
+    _, prog, lib, _ = toy
+    # (a, b): a == b in every row; c = 7, d = 9 pick the branch of if_else(a > b, c, d)
+    ab = [(1.5, 1.5), (-2.0, -2.0), (0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (3e38, 3e38)]
+    u = np.array([[a, b, 7.0, 9.0] for a, b in ab], np.float32)
+    x = np.ones((len(ab), 2), np.float32)
+    n_out = prog.out_sizes[0]
+    yc = np.empty((len(ab), n_out), np.float32)
+    xn = np.empty((len(ab), 2), np.float32)
+    lib.lce_core_step_batch(len(ab), u.ctypes.data, x.ctypes.data, yc.ctypes.data, xn.ctypes.data)
+    rep = Replay32(prog)
+    yb, _ = rep.batch(u, x)
+    ys = np.array([rep.step(u[i], x[i])[0] for i in range(len(ab))])
+    for y in (yc, yb, ys):
+        assert np.all(y[:, 8] == 0) and np.all(y[:, 9] == 1)    # a < b, a <= b
+        assert np.all(y[:, 10] == 1) and np.all(y[:, 11] == 0)  # a == b, a != b
+        assert np.all(y[:, 15] == 9)                            # if_else(a > b, c, d)
+        for col in (18, 19):                                    # fmin, fmax: b on a tie
+            assert np.array_equal(y[:, col], u[:, 1])
+            assert np.array_equal(np.signbit(y[:, col]), np.signbit(u[:, 1])), col
+
+
+def test_a_state_read_after_the_next_state_is_written_still_sees_the_old_state():
+    """next_state = (x1 * u0, x0 - u1): CasADi reads x0 only after writing next_state[0], so
+    with state_next == state (in place) only the step's copy of the state keeps x0; and a
+    -inf constant (its own literal form). Hand values: u = (3, 0.5), x = (7, -2)."""
+    from lce_ctrl.core.cbuild import CoreBuildError, build_library
+    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
+
+    u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 2)
+    f = ca.Function("swapish", [u, x], [ca.vertcat(2 * u[0], u[0] * (-ca.inf)),
+                                        ca.vertcat(x[1] * u[0], x[0] - u[1])],
+                    ["inputs", "state"], ["outputs", "next_state"])
+    prog = Program.from_function(f)
+    srcs = {"lce_core.c": emit_source(prog, "swapish", ca.__version__),
+            "lce_core.h": emit_header(prog, layouts(prog), "swapish"), BATCH_SHIM_NAME: BATCH_SHIM}
+    srcs.update(runtime_sources())
+    try:
+        lib = load_library(build_library(srcs), {"sizes": {"inputs": 2, "state": 2, "outputs": 2,
+                                                           "work": prog.n_work}, "config_digest": "swapish"})
+    except CoreBuildError as exc:
+        pytest.skip(str(exc))
+    uu = np.array([3.0, 0.5], np.float32)
+    st = np.array([7.0, -2.0], np.float32)
+    out = np.empty(2, np.float32)
+    lib.lce_core_step(uu.ctypes.data, st.ctypes.data, out.ctypes.data, st.ctypes.data)
+    assert out.tolist() == [6.0, -np.inf] and st.tolist() == [-6.0, 6.5]
+    y, xn = Replay32(prog).step(uu, np.array([7.0, -2.0], np.float32))
+    assert y.tolist() == [6.0, -np.inf] and xn.tolist() == [-6.0, 6.5]
