@@ -117,3 +117,31 @@ def test_the_parsers_take_the_same_octets_the_same_way_on_the_m4f():
     assert m4 == FirmwareLib().fuzz(3000, seed=11)
     assert m4["modbus_accepted"] > 100 and m4["vision_accepted"] > 1000 and m4["can_accepted"] > 10000
     assert m4["vision_violations"] == m4["modbus_violations"] == m4["can_violations"] == m4["resync_lost"] == 0
+
+
+@needs_m4
+def test_lce_codegen_verify_m4_checks_the_folder_it_wrote(tmp_path, capsys):
+    from lce_ctrl.cli.codegen import main as codegen_main
+
+    assert codegen_main(["--out", str(tmp_path / "gen"), "--verify-m4"]) == 0
+    assert "--verify-m4: the Cortex-M4F computes the host's bits (20 vectors, 0 ULP)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("outcome, status, needle", [
+    (qemu_m4.M4SelftestResult(20, 3, 7, 1, 2), 1, "3 of 20 self-test vectors give other bits on the Cortex-M4F"),
+    (M4ToolMissing("qemu-system-arm not installed (Debian: apt-get install qemu-system-arm)"), 2,
+     "--verify-m4: qemu-system-arm not installed"),
+])
+def test_lce_codegen_verify_m4_reports_other_bits_and_missing_tools(tmp_path, capsys, monkeypatch, outcome,
+                                                                    status, needle):
+    from lce_ctrl.cli.codegen import verify_on_m4
+
+    def fake(folder):
+        assert folder == tmp_path
+        if isinstance(outcome, Exception):
+            raise outcome
+        return outcome
+
+    monkeypatch.setattr(qemu_m4, "run_selftest_on_m4", fake)
+    assert verify_on_m4(tmp_path) == status
+    assert needle in capsys.readouterr().err

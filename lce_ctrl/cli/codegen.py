@@ -14,6 +14,11 @@ against the target's budgets (2% of the control period: 60,000 cycles at 20 ms;
 8 KB; ``codegen/budget.py``). A
 step over budget is still written, with a warning; ``--fail-over-budget`` makes
 it an error (status 2, nothing written), for scripts and CI.
+
+``--verify-m4`` then runs the written folder's self-test on QEMU's emulated
+Cortex-M4F (``lce_ctrl/firmware/qemu_m4.py``; needs arm-none-eabi-gcc and
+qemu-system-arm): status 1 when a vector gives other bits than the host's
+reference, 2 when the tools are missing.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--quiet", action="store_true", help="print nothing on success")
     ap.add_argument("--fail-over-budget", action="store_true",
                     help="exit with status 2 and write nothing when the step exceeds the target's cycle or memory budget")
+    ap.add_argument("--verify-m4", action="store_true",
+                    help="after writing, run the self-test on QEMU's emulated Cortex-M4F (status 1 on other bits)")
     return ap
 
 
@@ -64,6 +71,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lce-codegen: {out}: {len(written)} of {len(gen.files)} files written "
               f"({m['sizes']['instructions']} instructions; "
               + "; ".join(item.describe() for item in budget_items(m)) + ")")
+    return verify_on_m4(out, quiet=args.quiet) if args.verify_m4 else 0
+
+
+def verify_on_m4(out: Path, quiet: bool = False) -> int:
+    """The folder's self-test on the emulated Cortex-M4F: 0 same bits, 1 other bits, 2 it could not run."""
+    from ..firmware.qemu_m4 import M4RunError, M4ToolMissing, run_selftest_on_m4
+
+    try:
+        r = run_selftest_on_m4(out)
+    except (M4ToolMissing, M4RunError) as exc:
+        print(f"lce-codegen: error: --verify-m4: {exc}", file=sys.stderr)
+        return 2
+    if r.failed:
+        print(f"lce-codegen: --verify-m4: {r.failed} of {r.vectors} self-test vectors give other bits on the "
+              f"Cortex-M4F (worst {r.worst_ulp} ULP, vector {r.worst_vector}, word {r.worst_word})", file=sys.stderr)
+        return 1
+    if not quiet:
+        print(f"lce-codegen: --verify-m4: the Cortex-M4F computes the host's bits ({r.vectors} vectors, 0 ULP)")
     return 0
 
 
