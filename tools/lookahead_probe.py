@@ -22,12 +22,18 @@ EE in 8 directions (same attitude), and the object with the arm gains x0 / x3.
 It runs every scene twice, plain and supervised, on the C core (one per
 worker process), and prints both rates and which scenes the supervisor fixes
 or breaks.
-Measured (200 scenes, seed 0, 2 cores, ~90 s per run; plain LCE on the C core
-82.5 %, collisions 13.0 %, as on the suite's casadi64 core):
+Measured (200 scenes, seed 0, 2 cores) with the current law (eq (24)'s blend on
+the circle; plain LCE on the C core 82.0 %, collisions 14.0 %, as on the
+suite's casadi64 core), ~4.5 min per run on a loaded machine:
 
     settings                             success  collisions  fixed  broken
-    default (0.5 s, every 0.1 s, 15 mm)   85.0 %      7.0 %      6      1
-    --oracle (true obstacle future)       86.5 %      5.0 %      8      0
+    default (0.5 s, every 0.1 s, 15 mm)   85.5 %      6.5 %      8      1
+    --oracle (true obstacle future)       86.0 %      5.0 %      8      0
+
+and with the law before that fix (plain 82.5 %, collisions 13.0 %):
+
+    default                               85.0 %      7.0 %      6      1
+    --oracle                              86.5 %      5.0 %      8      0
     --horizon 15 (0.3 s)                  85.5 %      6.5 %      6      0
     --safe-mm 25                          85.5 %      7.0 %     13      7
     --stuck-mm 10 (also when no progress) 86.0 %      7.0 %     10      3
