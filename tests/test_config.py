@@ -37,7 +37,10 @@ def test_default_reproduces_paper_parameters(cfg):
     [
         ("dt_s = 0.02", "dt_s = 0.0", "control.dt_s", "> 0.0"),
         ("dt_s = 0.02", "dt_s = -1", "control.dt_s", "> 0.0"),
-        ("link_lengths_mm = [118.0,", "link_lengths_mm = [-118.0,", "robot.link_lengths_mm[0]", "> 0.0"),
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [-118.0,", "robot.link_lengths_mm[0]", ">= 0.001"),
+        # the law divides by a squared link length: 1e300 overflowed, 1e-300 divided by 0 (tracebacks)
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [1e300,", "robot.link_lengths_mm[0]", "<= 1000000.0"),
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [1e-300,", "robot.link_lengths_mm[0]", ">= 0.001"),
         ("joint_min_deg = [-170.0,", "joint_min_deg = [175.0,", "robot.joint_min_deg[0]", "joint_min_deg < joint_max_deg"),
         ("alpha = [400, 280, 2]", "alpha = [400, 280]", "neuron.alpha", "3 values"),
         ("theta1 = 0.6", "theta1 = 0.6\ntheta9 = 1.0", "ee_avoid.theta9", "one of"),

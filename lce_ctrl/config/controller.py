@@ -32,12 +32,18 @@ def _n_joints(v: dict[str, Any]) -> int:
     return len(v["link_lengths_mm"])
 
 
+#: The shortest and longest link a robot file may give (mm).
+LINK_MIN_MM = 1e-3
+LINK_MAX_MM = 1e6
+
 ROBOT_KEYS = {
     "name": Key("str", default="robot"),
     "kind": Key("str", default="planar", choices=("planar",),
                 doc="'planar' (N = 3, M = 2); spatial chains come later"),
-    "link_lengths_mm": Key("vector", required=True, low=0.0, strict=True,
-                           doc="a list of positive link lengths in mm"),
+    # bounded both ways: the law divides by a link's squared length, which overflowed (1e300 mm) or was
+    # 0 (1e-300 mm) while the law was built, a traceback; a micrometre to a kilometre runs
+    "link_lengths_mm": Key("vector", required=True, low=LINK_MIN_MM, high=LINK_MAX_MM,
+                           doc=f"a list of link lengths in mm (each {LINK_MIN_MM:g} to {LINK_MAX_MM:g})"),
     "joint_min_deg": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=-360.0, high=360.0),
     "joint_max_deg": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=-360.0, high=360.0),
     "joint_speed_max_deg_s": Key("vector", required=True, length=_n_joints, length_of="robot.link_lengths_mm", low=0.0, strict=True),
