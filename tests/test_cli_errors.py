@@ -410,3 +410,33 @@ def test_an_emulator_alone_refuses_what_the_bench_refuses(tmp_path, capsys, comm
     p = tmp_path / "s.toml"
     p.write_text(_OWN + scene if scene else _OWN.replace("20.0, 20.0]", "20.0, 20.0, 0.0, 0.0]"))
     _one_line_error(capsys, [command, "--scenario", str(p), "--link", "virtual", port, "loop://"], *needles)
+
+
+@pytest.mark.parametrize("argv,needles", [
+    (["run", "fig8", "--link", "direct", "--duration", "0.1", "--out", ""], ("--out", "found ''", "empty")),
+    (["run", "fig8", "--duration", "0.1", "--out", " "], ("--out", "found ' '", "empty")),
+    (["compare", "fig8", "--out", ""], ("--out", "found ''", "empty")),
+    (["compare", "all", "--results", ""], ("--results", "found ''", "empty")),
+])
+def test_an_empty_output_path_is_refused_before_any_work(tmp_path, capsys, monkeypatch, argv, needles):
+    # e.g. --out "$OUT" with OUT unset: run / compare wrote to the default runs/... folder instead and
+    # compare all --results '' ran the whole suite and wrote no page, all with status 0
+    import lce_ctrl.compare.results as results
+    import lce_ctrl.sim.runner as runner
+
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("ran with an empty path"))
+    monkeypatch.setattr(runner, "simulate", lambda *a, **k: pytest.fail("ran with an empty path"))
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(capsys, argv, *needles)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_codegen_refuses_an_empty_output_folder(tmp_path, capsys, monkeypatch):
+    # lce-codegen --out '' wrote its seven files into the current folder (Path('') is '.'), status 0
+    from lce_ctrl.cli.codegen import main as codegen_main
+
+    monkeypatch.chdir(tmp_path)
+    assert codegen_main(["--out", ""]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "empty" in err, err
+    assert list(tmp_path.iterdir()) == []

@@ -17,7 +17,7 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
-from .outdir import clear_run_files, prepare_out
+from .outdir import clear_run_files, prepare_out, refuse_blank
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
@@ -180,6 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        refuse_blank(getattr(args, "out", None), "--out", "a folder path")  # run and compare
+        refuse_blank(getattr(args, "results", None), "--results", "a file path for the results page")
         status = int(args.func(args))
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not at exit
         return status

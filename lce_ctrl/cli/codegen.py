@@ -30,6 +30,7 @@ from pathlib import Path
 from ..codegen import CodegenError, generate, write_files
 from ..codegen.budget import budget_items, over_budget_message
 from ..config import ConfigError, load_controller
+from .outdir import refuse_blank
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        refuse_blank(args.out, "--out", "the output folder")  # Path("") is the current folder
         from ..law.default import build_paper_law
 
         cfg = load_controller(args.config)  # a non-UTF-8 file is a ConfigError (config/schema.py)

@@ -33,6 +33,17 @@ def clear_run_files(path: Path, option: str = "--out") -> None:
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
 
 
+def refuse_blank(value: str | None, option: str, what: str) -> None:
+    """ConfigError if a path option was given but is empty or blank (``--out "$OUT"`` with OUT unset).
+
+    Left alone, ``Path("")`` is the current folder: ``lce-codegen --out ''`` wrote
+    its seven files there, ``run`` / ``compare --out ''`` fell back to the default
+    folder and ``compare all --results ''`` wrote no page, each with status 0.
+    """
+    if value is not None and not value.strip():
+        raise ConfigError("(command line)", option, value, f"{what} (the path is empty: an unset variable?)")
+
+
 def prepare_out(path: Path, option: str = "--out") -> Path:
     """Create ``path`` (and its parents) as a folder; ConfigError naming ``option`` if it cannot be one."""
     if path.exists() and not path.is_dir():
