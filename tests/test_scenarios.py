@@ -112,3 +112,15 @@ def test_run_command_writes_a_complete_run_folder(tmp_path):
     for png in ("errors.png", "path.png", "joints.png"):
         assert (out / png).stat().st_size > 5000
     assert "errors.png" in (out / "report.md").read_text()
+
+
+def test_a_run_held_at_every_step_by_a_non_finite_input_is_not_converged(law):
+    # fig12 with arm gains beyond float32: the guard flags every input non-finite and reports a zero pose
+    # error as a placeholder; the metrics read it as an error of 0 ("converged" in 0 s, 0.000 mm, tracked)
+    sc = dataclasses.replace(load_scenario("fig12"), arm_gains=(1e300, 74.0, 38.0), duration_s=19.0)
+    m = simulate(law, make_core("casadi64", law), sc, progress=False).metrics
+    assert m["fault_steps"] == m["steps"]  # (the premise: every step was held)
+    assert m["converged"] is False and m["t_converge_s"] is None and m["t_first_reach_s"] is None
+    assert m["final_position_error_mm"] is None and m["final_attitude_error_rad"] is None
+    assert m["tracked"] is False and m["max_position_error_after_stop_mm"] is None
+    json.dumps(m, allow_nan=False)  # no NaN leaks into metrics.json

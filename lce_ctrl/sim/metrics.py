@@ -39,10 +39,23 @@ def _held_from(ok: np.ndarray) -> int | None:
     return 0 if len(bad) == 0 else int(bad[-1] + 1)
 
 
+def pose_errors(rec: Recorder) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step: the pose error (steps x 3), |position error| and |attitude error|, NaN where unknown.
+
+    A step with a non-finite input (``nonfinite_input``: e.g. a scenario value beyond
+    float32, which the guard counts as infinite) reports a zero pose error, a
+    placeholder: counted as an error of 0, a run the guard held at every step was
+    "converged" in 0 s with a final error of 0.000 mm. Such steps are NaN here, so
+    they are never within a tolerance and a final error there is null.
+    """
+    err = rec.output("pose_error").astype(float)
+    flags = rec.output("fault_flags")[:, 0].astype(int)
+    err[(flags & (1 << FAULT_BITS["nonfinite_input"])) != 0] = np.nan
+    return err, np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])
+
+
 def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, Any]:
-    err = rec.output("pose_error")
-    pos = np.hypot(err[:, 0], err[:, 1])
-    att = np.abs(err[:, 2])
+    err, pos, att = pose_errors(rec)
     t = np.asarray(rec.t)
     i_both = _held_from((pos < POS_TOL_MM) & (att < ATT_TOL_RAD))
     i_pos = _held_from(pos < POS_TOL_MM)

@@ -16,7 +16,7 @@ from ..config.scenario import Scenario
 from ..core import Core
 from ..law.step import Law
 from .inputs import pack_inputs
-from .metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics
+from .metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics, pose_errors
 from .record import Recorder
 from .world import World
 
@@ -37,6 +37,11 @@ def arm_gains_for(cfg: ControllerConfig, scenario: Scenario) -> np.ndarray:
     return gains
 
 
+def _known(v: float) -> float | None:
+    """``v``, or None when it is NaN (an error a non-finite input left unknown: JSON has no NaN)."""
+    return None if np.isnan(v) else v
+
+
 def tracking_metrics(rec: Recorder, scenario: Scenario) -> dict[str, Any]:
     """For scenarios whose object stops: how well the EE follows it.
 
@@ -49,11 +54,10 @@ def tracking_metrics(rec: Recorder, scenario: Scenario) -> dict[str, Any]:
     if scenario.object_stops_at_s is None:
         return {}
     t = np.asarray(rec.t)
-    err = rec.output("pose_error")
-    pos = np.hypot(err[:, 0], err[:, 1])
+    err, pos, _ = pose_errors(rec)  # NaN where a non-finite input left the error unknown
     bound = scenario.tracking_bound_mm if scenario.tracking_bound_mm is not None else POS_TOL_MM
     after = t >= scenario.object_stops_at_s + 3.0
-    worst = float(np.max(pos[after])) if np.any(after) else None
+    worst = _known(float(np.max(pos[after]))) if np.any(after) else None
     obj = np.asarray(rec.object_pose)
     moved = np.flatnonzero(np.any(obj != obj[0], axis=1)) if len(obj) else np.array([], dtype=int)
     reached = np.flatnonzero((pos < POS_TOL_MM) & (np.abs(err[:, 2]) < ATT_TOL_RAD))
@@ -61,7 +65,7 @@ def tracking_metrics(rec: Recorder, scenario: Scenario) -> dict[str, Any]:
     if len(moved) and len(reached):
         start = t[max(int(moved[0]), int(reached[0]))]
         window = (t >= start) & (t < scenario.object_stops_at_s)
-        while_moving = float(np.max(pos[window])) if np.any(window) else None
+        while_moving = _known(float(np.max(pos[window]))) if np.any(window) else None
     return {
         "object_stops_at_s": scenario.object_stops_at_s,
         "tracking_bound_mm": bound,
