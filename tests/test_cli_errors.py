@@ -440,3 +440,20 @@ def test_codegen_refuses_an_empty_output_folder(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--out" in err and "empty" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("old,new,needles", [
+    ("arm_gains = [38.0, 74.0, 38.0]", "arm_gains = [1e300, 74.0, 38.0]", ("scenario.arm_gains[0]", "1e+300")),
+    ("[0.0, 275.1, 235.25, 1.535],", "[0.0, 275.1, 235.25, 1e300],", ("key 'object'", "phi = 1e+300 rad at t = 0 s")),
+    ("orbit_radius_mm = 25.0", "orbit_radius_mm = 1e300", ("obstacles[1]", "x = 1e+300 mm at t = 0 s")),
+    ("position_mm = [60.0, -160.0]", "position_mm = [60.0, -160.0]\nradius_mm = 1e300",
+     ("obstacles[2].radius_mm", "1e+300")),
+    ("velocity = [2.0, -1.0]", "velocity = [1e39, -1.0]", ("obstacles[2]", "velocity x = 1e+39 mm/s at t = 0.02 s")),
+])
+def test_a_scenario_value_beyond_float32_is_refused_before_the_run(tmp_path, capsys, old, new, needles):
+    # the guard counts such an input as infinite and held the arm at every step: the direct run went to the
+    # end doing nothing and reported "converged in 0 s, final error 0.000 mm"
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", _scenario(tmp_path, old, new), "--link", "direct", "--duration", "0.2",
+                             "--out", str(out)], *needles, "float32")
+    assert not out.exists()

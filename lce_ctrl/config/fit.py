@@ -50,6 +50,50 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
     if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
                           f"a time before the end of the run ({end_s:g} s)")
+    check_float32_inputs(scenario, run_s, cfg.dt_s)
+
+
+#: The largest float32 (the C core's inputs are float32; the guard counts anything larger as infinite).
+FLT_MAX = 3.4028234663852886e38
+
+
+def check_float32_inputs(scenario: Scenario, run_s: float, dt_s: float) -> None:
+    """Every number the law will be given must be a finite float32: refuse the scenario otherwise.
+
+    The law's non-finite guard treats a larger input as infinite and holds the arm
+    at every such step, so a scenario with an arm gain, a radius or a position
+    (or a velocity, the step's position difference over dT) beyond float32 ran to
+    the end doing nothing (and its metrics claimed convergence). Checked on every
+    control step of the run, positions and velocities as ``sim/world.py`` forms them.
+    """
+    import numpy as np
+
+    file = scenario.source
+    where = "what the float32 law takes as input"
+    for i, g in enumerate(scenario.arm_gains or ()):
+        if g > FLT_MAX:
+            raise ConfigError(file, f"scenario.arm_gains[{i}]", g, f"a gain <= {FLT_MAX:.6g} ({where})")
+    for i, ob in enumerate(scenario.obstacles):
+        if ob.radius_mm > FLT_MAX:
+            raise ConfigError(file, f"obstacles[{i}].radius_mm", ob.radius_mm, f"a radius <= {FLT_MAX:.6g} mm ({where})")
+    steps = int(round(run_s / dt_s))
+    tracks = [("object", scenario.object, ("x", "y", "phi"))]
+    tracks += [(f"obstacles[{i}]", ob.trajectory, ("x", "y")) for i, ob in enumerate(scenario.obstacles)]
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is what is looked for
+        for k0 in range(0, steps + 1, 100_000):  # in chunks: an hour-long run has 180,000 steps
+            ts = np.arange(max(k0 - 1, 0), min(steps + 1, k0 + 100_000)) * dt_s  # one step back for the velocity
+            for key, traj, names in tracks:
+                p = traj.at_many(ts)[:, :len(names)]
+                v = np.diff(p, axis=0) / dt_s
+                for what, arr, t0, unit in (("", p, 0, "mm"), ("velocity ", v, 1, "mm/s")):
+                    bad = np.argwhere(~(np.abs(arr) <= FLT_MAX))
+                    if bad.size:
+                        row, col = bad[0]
+                        u = "rad" if names[col] == "phi" else "mm"
+                        u = u + "/s" if what else u
+                        raise ConfigError(file, key, f"{what}{names[col]} = {arr[row, col]:.6g} {u} at t = "
+                                          f"{ts[row + t0]:g} s",
+                                          f"|{what}{names[col]}| <= {FLT_MAX:.6g} {u} over the whole run ({where})")
 
 
 def check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
