@@ -457,3 +457,59 @@ def test_a_scenario_value_beyond_float32_is_refused_before_the_run(tmp_path, cap
     _one_line_error(capsys, ["run", _scenario(tmp_path, old, new), "--link", "direct", "--duration", "0.2",
                              "--out", str(out)], *needles, "float32")
     assert not out.exists()
+
+
+def _interrupt_after_one_file(monkeypatch, module, name: str, written: str) -> None:
+    """Make ``module.name`` (a writer taking the folder second) write one file into it, then get Ctrl-C."""
+    def writer(*a, **k):
+        (a[1] / written).write_text("half")
+        raise KeyboardInterrupt
+    monkeypatch.setattr(module, name, writer)
+
+
+@pytest.mark.parametrize("reused", [False, True])
+def test_ctrl_c_while_a_direct_run_writes_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch, reused):
+    # Ctrl-C during the run left an empty folder; during the plots, some new files beside none of the
+    # earlier run's (already deleted)
+    import lce_ctrl.sim.runner as runner
+
+    out = tmp_path / "r"
+    if reused:
+        out.mkdir()
+        (out / "metrics.json").write_text("earlier run")
+        (out / "notes.txt").write_text("mine")
+    _interrupt_after_one_file(monkeypatch, runner, "write_run_folder", "states.csv")
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
+    if reused:
+        assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt"]
+        assert (out / "metrics.json").read_text() == "earlier run"
+    else:
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("reused", [False, True])
+def test_ctrl_c_while_compare_writes_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch, reused):
+    # compare fig9 interrupted while plotting left errors.png alone in its folder
+    import lce_ctrl.compare.run as crun
+
+    out = tmp_path / "c"
+    if reused:
+        out.mkdir()
+        (out / "comparison.json").write_text("earlier")
+    _interrupt_after_one_file(monkeypatch, crun, "run_experiment", "errors.png")
+    assert bench_main(["compare", "fig8", "--quiet", "--out", str(out)]) == 130
+    if reused:
+        assert [p.name for p in out.iterdir()] == ["comparison.json"]
+    else:
+        assert not out.exists()
+
+
+def test_a_direct_run_into_a_reused_folder_replaces_its_run_files(tmp_path):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "bench.csv").write_text("earlier bench run")
+    (out / "notes.txt").write_text("mine")
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["errors.png", "joints.png", "metrics.json", "notes.txt", "path.png", "report.md", "states.csv"]
+

@@ -17,7 +17,7 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
-from .outdir import clear_run_files, prepare_out, refuse_blank
+from .outdir import clear_run_files, refuse_blank, staged_out
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
@@ -46,11 +46,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     law = build_paper_law(cfg)
     core = make_core(args.core, law)
-    out = prepare_out(Path(args.out) if args.out else _default_out(scenario.name, args.core))
-    result = simulate(law, core, scenario, progress=not args.quiet)
-    clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
-    write_run_folder(result, out, scenario, {"core": args.core, "link": link.link,
-                                             "config": cfg.source, "wall_s": round(result.wall_s, 3)})
+    out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
+    # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
+    # leaves the folder as it was, or none
+    with staged_out(out, clear_run_files) as stage:
+        result = simulate(law, core, scenario, progress=not args.quiet)
+        write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
+                                                   "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "

@@ -11,7 +11,13 @@ run's captures with another's results; any other file in it is left alone.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import shutil
+import signal
+import tempfile
 from pathlib import Path
+from typing import Callable, Iterator
 
 from ..config import ConfigError
 
@@ -54,3 +60,62 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
         raise ConfigError("(command line)", option, str(path),
                           f"a folder that can be created ({exc.strerror or exc})") from None
     return path
+
+
+@contextlib.contextmanager
+def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out") -> Iterator[Path]:
+    """Prepare the folder ``path`` and yield a fresh staging folder inside it to write the results into.
+
+    Only when the body ends normally are the earlier run's files removed (``clear``)
+    and the new ones moved in, with SIGINT / SIGTERM held back meanwhile. On Ctrl-C
+    or an error the staging folder goes, and so does ``path`` if this call made it:
+    an interrupted run left an empty folder, or, interrupted while writing its
+    plots, a folder of some new files whose earlier run's files were already deleted.
+    """
+    existed = path.is_dir()
+    prepare_out(path, option)
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=path))
+    except OSError as exc:
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder that can be written ({exc.strerror or exc})") from None
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage if existed else path, ignore_errors=True)
+        raise
+    held = _hold_signals()
+    try:
+        clear(path)
+        _move_into(stage, path)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+        _release_signals(held)
+
+
+def _move_into(src: Path, dst: Path) -> None:
+    """Move everything in ``src`` into ``dst`` (same file system: renames), merging subfolders."""
+    for item in src.iterdir():
+        target = dst / item.name
+        if item.is_dir() and target.is_dir():
+            _move_into(item, target)
+        else:
+            os.replace(item, target)
+
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _hold_signals() -> bool:
+    """Block SIGINT / SIGTERM in this thread (they stay pending); True if they were blocked here."""
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
+        return False
+    return True
+
+
+def _release_signals(held: bool) -> None:
+    """Unblock what :func:`_hold_signals` blocked: a pending Ctrl-C is raised now, the results moved."""
+    if held:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)

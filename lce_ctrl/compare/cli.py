@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli.outdir import prepare_out
+from ..cli.outdir import prepare_out, staged_out
 from ..config import ConfigError
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
@@ -115,6 +115,8 @@ def _command_line(args: argparse.Namespace, out: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .run import clear_compare_files
+
     _check_options(args)
     _check_config(args)
     if args.results:
@@ -138,8 +140,9 @@ def run(args: argparse.Namespace) -> int:
 
         if args.scene < 0:
             raise ConfigError("(command line)", "--scene", args.scene, "a scene index, 0 or more")
-        out = prepare_out(Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}")
-        doc = replay_scene(args.scene, seed=args.seed, out=out, config=args.config, progress=progress)
+        out = Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}"
+        with staged_out(out, clear_compare_files) as stage:  # Ctrl-C leaves the folder as it was, or none
+            doc = replay_scene(args.scene, seed=args.seed, out=stage, config=args.config, progress=progress)
         print(doc["markdown"].split("\n![")[0].rstrip())
         print(f"random scene {args.scene} -> {out}")
         return 0
@@ -171,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
     from ..sim.runner import fmt_metric
     from .run import run_experiment
 
-    doc = run_experiment(name, prepare_out(out), config=args.config, progress=progress)
+    with staged_out(out, clear_compare_files) as stage:  # Ctrl-C leaves the folder as it was, or none
+        doc = run_experiment(name, stage, config=args.config, progress=progress)
     for r in doc["rows"]:
         print(f"{r['method']}: converged={r['converged']} t_converge_s={fmt_metric(r['t_converge_s'])} "
               f"collisions={r['collisions']}")
