@@ -513,3 +513,15 @@ def test_a_direct_run_into_a_reused_folder_replaces_its_run_files(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert names == ["errors.png", "joints.png", "metrics.json", "notes.txt", "path.png", "report.md", "states.csv"]
 
+
+def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
+    # Ctrl-C while the law was built (the first second of a bench run) left an empty run folder
+    import lce_ctrl.law.default as default
+
+    def interrupted(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(default, "build_paper_law", interrupted)
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
+    assert not out.exists()

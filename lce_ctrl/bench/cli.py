@@ -120,8 +120,10 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
 
     try:
         m = run_bench(opt)
-    except (ConfigError, LinkError, CoreBuildError, CodegenError):
-        if not existed:  # nothing ran (a bad option, or no compiler): leave no half-made run folder
+    except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt):
+        # nothing ran (a bad option, no compiler, or Ctrl-C while the law or the links were being set
+        # up: once the loop runs, run_bench writes the folder itself): leave no half-made run folder
+        if not existed:
             shutil.rmtree(out, ignore_errors=True)
         raise
     b = m["bench"]
