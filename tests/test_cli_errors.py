@@ -525,3 +525,24 @@ def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, mon
     out = tmp_path / "r"
     assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
     assert not out.exists()
+
+
+@pytest.mark.parametrize("link,module,writer", [("direct", "lce_ctrl.sim.runner", "write_run_folder"),
+                                                ("virtual", "lce_ctrl.bench.report", "write_bench_folder")])
+def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tmp_path, capsys, monkeypatch,
+                                                                               link, module, writer):
+    # a full disk ended in an OSError traceback (the bench also left its captures without metrics)
+    import errno
+    import importlib
+
+    def full(out: Path) -> None:
+        (out / "states.csv").write_text("half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(importlib.import_module(module), writer,  # the run folder: 2nd / 1st argument
+                        (lambda result, out, *a, **k: full(out)) if link == "direct" else (lambda out, *a, **k: full(out)))
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err == "lce-bench: error: cannot read or write a file: No space left on device"
+    assert not out.exists()

@@ -120,9 +120,10 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
 
     try:
         m = run_bench(opt)
-    except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt):
+    except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt, OSError):
         # nothing ran (a bad option, no compiler, or Ctrl-C while the law or the links were being set
-        # up: once the loop runs, run_bench writes the folder itself): leave no half-made run folder
+        # up: once the loop runs, run_bench writes the folder itself), or the folder could not be
+        # written (OSError: a full disk): leave no half-made run folder
         if not existed:
             shutil.rmtree(out, ignore_errors=True)
         raise

@@ -210,6 +210,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lce-bench: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the disk filled up, a file vanished or became unwritable during the work
+        # (a run folder this command created is removed: run_bench's caller and staged_out see to it)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"lce-bench: error: cannot read or write a file{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
