@@ -546,3 +546,45 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tm
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err == "lce-bench: error: cannot read or write a file: No space left on device"
     assert not out.exists()
+
+
+def test_a_results_page_that_cannot_be_written_keeps_the_earlier_one_whole(tmp_path, capsys, monkeypatch):
+    # compare all --results wrote with Path.write_text, which truncates first: a full disk at the end of
+    # the suite left docs/results.md empty (and a traceback)
+    import errno
+    import io
+    import os
+
+    import lce_ctrl.compare.results as results
+
+    page = tmp_path / "results.md"
+    page.write_text("the earlier page\n")
+    monkeypatch.setattr(results, "run_all", lambda out, **k: "the new page\n")
+    real_open = io.open
+
+    def full_disk_open(file, *a, **k):  # any file opened by name in the page's folder: the disk is full
+        fh = real_open(file, *a, **k)
+        name = os.readlink(f"/proc/self/fd/{file}") if isinstance(file, int) else file
+        if Path(name).parent == tmp_path:
+            fh.write = lambda data: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device"))
+        return fh
+
+    monkeypatch.setattr(io, "open", full_disk_open)
+    status = bench_main(["compare", "all", "--quiet", "--out", str(tmp_path / "c"), "--results", str(page)])
+    monkeypatch.setattr(io, "open", real_open)
+    err = capsys.readouterr().err.strip()
+    assert status == 1 and len(err.splitlines()) == 1, err
+    assert "not written (No space left on device)" in err and "unchanged" in err
+    assert page.read_text() == "the earlier page\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "results.md"]  # no temporary file left
+
+
+def test_a_results_page_is_written_with_the_earlier_ones_permissions(tmp_path, monkeypatch):
+    import lce_ctrl.compare.results as results
+
+    page = tmp_path / "results.md"
+    page.write_text("old\n")
+    page.chmod(0o640)
+    monkeypatch.setattr(results, "run_all", lambda out, **k: "the new page\n")
+    assert bench_main(["compare", "all", "--quiet", "--out", str(tmp_path / "c"), "--results", str(page)]) == 0
+    assert page.read_text() == "the new page\n" and (page.stat().st_mode & 0o777) == 0o640

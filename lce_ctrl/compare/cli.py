@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -98,6 +101,33 @@ def _check_results(path: str) -> None:
         p.unlink()
 
 
+def _write_page(path: Path, text: str) -> None:
+    """Write the results page through a temporary file beside it and ``os.replace``.
+
+    ``Path.write_text`` truncates first: a full disk at the end of a 5-minute
+    ``compare all --results docs/results.md`` left the committed page empty or cut.
+    The page keeps the earlier page's permissions (a new one gets the umask's).
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        if path.exists():
+            mode = stat.S_IMODE(path.stat().st_mode)
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 def _command_line(args: argparse.Namespace, out: Path) -> str:
     """``lce-bench compare all ...`` with the options that change the page (for its header)."""
     import shlex
@@ -131,7 +161,12 @@ def run(args: argparse.Namespace) -> int:
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                        progress=progress, command=_command_line(args, out))
         if args.results:
-            Path(args.results).write_text(page)
+            try:
+                _write_page(Path(args.results), page)
+            except OSError as exc:  # e.g. a full disk: say where the work is and that the old page is whole
+                print(f"lce-bench: error: {args.results}: not written ({exc.strerror or exc}); an earlier page there "
+                      f"is unchanged, the experiments are in {out}", file=sys.stderr)
+                return 1
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
     out = Path(args.out) if args.out else Path("runs") / f"compare-{name}-{stamp}"
