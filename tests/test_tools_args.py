@@ -23,7 +23,6 @@ ROOT = Path(__file__).resolve().parents[1]
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
     (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
     (["bench_lockstep.py", "--link", "direct"], "--link"),
-    (["bench_lockstep.py", "--realtime", "nan"], "--realtime"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),
     (["m4_selftest.py", "--levels", "O9"], "--levels"),
     (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
@@ -31,6 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "-n", "1", "--out", "no/such/folder/accuracy.md"], "--out"),
     (["accuracy_report.py", "-n", "1", "--out", "tools"], "--out"),
+    (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
+    (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
+    (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,

@@ -30,6 +30,7 @@ that schedule better but grow the code do not help.
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 import statistics
 import sys
@@ -90,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
     ap.add_argument("--flags", action="store_true", help="time the C step built with other host compiler flags")
     args = ap.parse_args(argv)
-    if args.rounds < 1 or not args.seconds > 0:
-        ap.error(f"--rounds must be 1 or more and --seconds above 0 (got {args.rounds}, {args.seconds})")
+    if args.rounds < 1 or not 0 < args.seconds < math.inf:  # inf: each timing loop ran for ever
+        ap.error(f"--rounds must be 1 or more and --seconds a finite time above 0 (got {args.rounds}, {args.seconds})")
     try:
         cfg = load_controller(args.config)
     except ConfigError as exc:

@@ -21,8 +21,9 @@ import tempfile
 from pathlib import Path
 
 from lce_ctrl.bench.faults import load_profile
-from lce_ctrl.bench.run import LATE_FEEDBACK_GRACE_S, BenchOptions, run_bench
-from lce_ctrl.transports.can_bus import resolve_link
+from lce_ctrl.bench.run import LATE_FEEDBACK_GRACE_S, BenchOptions, check_options, run_bench
+from lce_ctrl.config import ConfigError
+from lce_ctrl.transports.can_bus import LinkError, resolve_link
 
 
 def main() -> int:
@@ -33,6 +34,11 @@ def main() -> int:
     a = ap.parse_args()
     if a.pairs < 1:
         ap.error(f"--pairs must be 1 or more (got {a.pairs})")
+    try:  # a bad --scenario or --duration before the first run (was a ConfigError traceback)
+        check_options(BenchOptions(a.scenario, resolve_link("udp", env={}), "realtime", load_profile(None),
+                                   out=Path("unused"), duration_s=a.duration))
+    except (ConfigError, LinkError) as exc:
+        ap.error(str(exc))
     totals: dict[float, list[int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.pairs):
