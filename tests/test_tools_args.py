@@ -33,6 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
     (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
     (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
+    (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
+    (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
+    (["vcan_check.py", "--out", ""], "--out ''"),
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,

@@ -387,6 +387,16 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"runs/vcan-check-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     if args.guest_phase:
         return guest_phase(out, args.core)
+    from lce_ctrl.core import CORE_NAMES  # (after the venv switch above: this python has the package)
+
+    # before the SocketCAN probes and the reference run: a bad --core only showed in the JSON report of a
+    # failed virtual run (status 1), an --out that is a file was a FileExistsError traceback
+    if args.core is not None and args.core not in CORE_NAMES:
+        ap.error(f"--core {args.core!r}: choose one of {', '.join(CORE_NAMES)}")
+    if args.out is not None and not args.out.strip():
+        ap.error("--out '': an empty path (an unset variable?); give a folder")
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out {args.out}: is a file; give a folder")
 
     t0 = time.monotonic()
     times: dict = {}
@@ -402,7 +412,10 @@ def main(argv: list[str] | None = None) -> int:
     if mode is None:
         print(f"vcan_check: SocketCAN cannot run here: native: {why_native}; tools/vcan-guest: {why_guest}")
         return SKIP
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"--out {out}: cannot create the folder ({exc.strerror or exc})")
     report: dict = {"mode": mode, "items": {}, "times_s": times}
 
     # 1. the reference: lockstep virtual run of the same scenario (builds the C core on the host)
