@@ -588,3 +588,17 @@ def test_a_results_page_is_written_with_the_earlier_ones_permissions(tmp_path, m
     monkeypatch.setattr(results, "run_all", lambda out, **k: "the new page\n")
     assert bench_main(["compare", "all", "--quiet", "--out", str(tmp_path / "c"), "--results", str(page)]) == 0
     assert page.read_text() == "the new page\n" and (page.stat().st_mode & 0o777) == 0o640
+
+
+def test_a_udp_group_on_no_such_interface_is_exactly_one_line(tmp_path):
+    # python-can's __del__ of the half-made bus added "UdpMulticastBus was not properly shut down" at exit
+    import os
+
+    env = dict(os.environ, CAN_CHANNEL="ff15::1%nosuchif")
+    r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig8", "--link", "udp", "--quiet",
+                        "--duration", "0.1", "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "udp channel 'ff15::1%nosuchif'" in lines[0], r.stderr
+    assert not (tmp_path / "r").exists()

@@ -128,6 +128,24 @@ def _check_udp_group(channel: str) -> None:
         raise LinkError(f"udp channel '{channel}': not a multicast address; {_UDP_CHANNEL_HINT}")
 
 
+def _close_half_made_bus(exc: BaseException) -> None:
+    """Shut down the bus whose ``__init__`` raised ``exc`` (found in the traceback's frames).
+
+    python-can's ``BusABC.__del__`` logs "UdpMulticastBus was not properly shut down"
+    for such a half-made object when it is collected, a second stderr line after the
+    one-line LinkError (``CAN_CHANNEL='ff15::1%nosuchif' lce-bench run fig8 --link udp``).
+    """
+    tb = exc.__traceback__
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, can.BusABC):
+            try:
+                obj.shutdown()  # marks it shut down first, then releases what its __init__ opened
+            except Exception:  # (parts its __init__ never made)
+                obj._is_shutdown = True
+        tb = tb.tb_next
+
+
 def open_bus(link: CanLink, **kwargs: object) -> can.BusABC:
     """Open the python-can bus of ``link`` (not for ``direct``)."""
     if link.link == "direct":
@@ -146,11 +164,13 @@ def open_bus(link: CanLink, **kwargs: object) -> can.BusABC:
         except can.CanInterfaceNotImplementedError as exc:
             raise LinkError(f"udp_multicast unavailable: {exc} (pip install msgpack)") from exc
         except (OSError, ValueError, can.CanError) as exc:
+            _close_half_made_bus(exc)
             raise LinkError(f"udp channel '{link.channel}' (port {link.port}) cannot be opened here ({exc}); "
                             f"{_UDP_CHANNEL_HINT}") from exc
     try:
         return can.Bus(interface="socketcan", channel=link.channel, **kwargs)
     except (OSError, can.CanError, AttributeError) as exc:
+        _close_half_made_bus(exc)
         raise LinkError(
             f"socketcan channel '{link.channel}' cannot be opened here ({exc}); this kernel may have no "
             "AF_CAN: run under tools/vcan-guest (docs/vcan-guest.md)") from exc
