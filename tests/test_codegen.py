@@ -598,3 +598,33 @@ def test_core_cache_without_a_home_folder_is_one_clear_message(monkeypatch, tmp_
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.setenv("LCE_CACHE", "~/lce-cache")  # unexpanded, as a .env file or a quoted YAML value gives it
     assert cache_root() == tmp_path / "lce-cache"
+
+
+def test_cli_a_write_failing_half_way_leaves_the_earlier_set_whole(tmp_path, capsys, monkeypatch):
+    # the files were replaced one by one: a full disk at the third left new and old files side by side
+    import errno
+
+    out = tmp_path / "gen"
+    assert codegen_main(["--out", str(out), "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for name in ("lce_core.c", "lce_core.h", "lce_math.c"):  # stale, so that they are all rewritten
+        (out / name).write_text(MARKER + "\nstale " + name + "\n")
+    stale = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_write_text = Path.write_text
+    calls = []
+
+    def full_disk_at_the_third(self, data, *a, **k):
+        calls.append(self.name)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write_text(self, data, *a, **k)
+
+    monkeypatch.setattr(Path, "write_text", full_disk_at_the_third)
+    assert codegen_main(["--out", str(out), "--quiet"]) == 2
+    monkeypatch.setattr(Path, "write_text", real_write_text)
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "No space left on device" in err and "nothing written" in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == stale  # no new file, no temporary file
+    assert codegen_main(["--out", str(out), "--quiet"]) == 0
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+

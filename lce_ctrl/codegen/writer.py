@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 from pathlib import Path
 
 from .emit_c import MARKER
@@ -45,22 +46,50 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
     except OSError as exc:
         raise CodegenError(f"{out}: cannot create the output folder ({exc.strerror or exc}); "
                            "choose another --out") from None
-    written = []
-    for name, text in files.items():
-        dest = out / name
-        tmp = out / f".{name}.tmp{os.getpid()}"
+    # all or nothing: every changed file goes to a temporary file first, and only when all are written
+    # do they replace the old ones (signals held meanwhile); a full disk or Ctrl-C half-way left a set of
+    # new and old files (lce_core.c of this law beside lce_core.h of the last one)
+    pending: list[tuple[str, Path, Path]] = []
+    try:
+        for name, text in files.items():
+            dest = out / name
+            try:
+                if dest.exists() and dest.read_bytes() == text.encode():  # bytes: a CRLF copy is rewritten
+                    continue
+                tmp = out / f".{name}.tmp{os.getpid()}"
+                pending.append((name, tmp, dest))
+                tmp.write_text(text, newline="\n")
+            except OSError as exc:
+                raise CodegenError(f"{dest}: cannot write it ({exc.strerror or exc}); nothing written: make "
+                                   f"{out} writable or choose another --out") from None
+        held = _hold_signals()
         try:
-            if dest.exists() and dest.read_bytes() == text.encode():  # bytes: a CRLF copy is rewritten
-                continue
-            tmp.write_text(text, newline="\n")
-            os.replace(tmp, dest)
-        except OSError as exc:
+            for _, tmp, dest in pending:
+                os.replace(tmp, dest)  # a rename in one folder: fails only if the folder itself went away
+        finally:
+            _release_signals(held)
+    finally:
+        for _, tmp, _ in pending:
             try:
                 tmp.unlink(missing_ok=True)
             except OSError:
                 pass
-            done = f" ({', '.join(written)} already written)" if written else ""
-            raise CodegenError(f"{dest}: cannot write it ({exc.strerror or exc}){done}; make {out} writable "
-                               "or choose another --out") from None
-        written.append(name)
-    return written
+    return [name for name, _, _ in pending]
+
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _hold_signals() -> bool:
+    """Block SIGINT / SIGTERM in this thread (they stay pending); True if they were blocked here."""
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    except (AttributeError, OSError, ValueError):
+        return False
+    return True
+
+
+def _release_signals(held: bool) -> None:
+    """Unblock what :func:`_hold_signals` blocked (a pending Ctrl-C is raised now, the files replaced)."""
+    if held:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
