@@ -628,3 +628,15 @@ def test_cli_a_write_failing_half_way_leaves_the_earlier_set_whole(tmp_path, cap
     assert codegen_main(["--out", str(out), "--quiet"]) == 0
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
+
+def test_cli_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
+    # Ctrl-C while the law was exported ended in a KeyboardInterrupt traceback
+    import lce_ctrl.cli.codegen as cli
+
+    def interrupted(law):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "generate", interrupted)
+    assert codegen_main(["--out", str(tmp_path / "gen")]) == 130
+    assert capsys.readouterr().err.strip() == "lce-codegen: interrupted"
+    assert not (tmp_path / "gen").exists()

@@ -66,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"lce-codegen: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # (write_files replaces the set of files all at once: none is half-new)
+        print("lce-codegen: interrupted", file=sys.stderr)
+        return 130
     if over is not None:
         print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
     if not args.quiet:
