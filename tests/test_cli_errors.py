@@ -602,3 +602,26 @@ def test_a_udp_group_on_no_such_interface_is_exactly_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "udp channel 'ff15::1%nosuchif'" in lines[0], r.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_sigterm_during_a_direct_run_leaves_no_folder(tmp_path):
+    # SIGTERM killed a direct run outright: its (staging) folder stayed behind
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig12", "--link", "direct", "--quiet",
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out.exists() and any(out.iterdir())) and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.02)
+        assert p.poll() is None, p.communicate()
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "lce-bench: interrupted", err
+    assert not out.exists()

@@ -67,8 +67,8 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     """Prepare the folder ``path`` and yield a fresh staging folder inside it to write the results into.
 
     Only when the body ends normally are the earlier run's files removed (``clear``)
-    and the new ones moved in, with SIGINT / SIGTERM held back meanwhile. On Ctrl-C
-    or an error the staging folder goes, and so does ``path`` if this call made it:
+    and the new ones moved in, with SIGINT / SIGTERM held back meanwhile. On Ctrl-C,
+    SIGTERM or an error the staging folder goes, and so does ``path`` if this call made it:
     an interrupted run left an empty folder, or, interrupted while writing its
     plots, a folder of some new files whose earlier run's files were already deleted.
     """
@@ -79,18 +79,41 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     except OSError as exc:
         raise ConfigError("(command line)", option, str(path),
                           f"a folder that can be written ({exc.strerror or exc})") from None
+    old_term = _sigterm_as_ctrl_c()  # (SIGTERM killed a direct run outright: its staging folder stayed)
     try:
-        yield stage
-    except BaseException:
-        shutil.rmtree(stage if existed else path, ignore_errors=True)
-        raise
-    held = _hold_signals()
-    try:
-        clear(path)
-        _move_into(stage, path)
+        try:
+            yield stage
+        except BaseException:
+            shutil.rmtree(stage if existed else path, ignore_errors=True)
+            raise
+        held = _hold_signals()
+        try:
+            clear(path)
+            _move_into(stage, path)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+            _release_signals(held)
     finally:
-        shutil.rmtree(stage, ignore_errors=True)
-        _release_signals(held)
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _sigterm_as_ctrl_c() -> object:
+    """Make SIGTERM raise KeyboardInterrupt, as Ctrl-C does (the bench and compare random do so too).
+
+    Only where SIGTERM has its default action (it would kill the process with no
+    clean-up) and on the main thread; returns the handler to restore, or None.
+    """
+    try:
+        if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+            return None
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:  # not the main thread
+        return None
 
 
 def _move_into(src: Path, dst: Path) -> None:
