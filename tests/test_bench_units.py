@@ -87,6 +87,17 @@ def test_profile_probabilities_of_one_draw_sum_to_at_most_one(tmp_path, text, ke
     assert load_profile(str(f)).sci_truncate == 0.5
 
 
+@pytest.mark.parametrize("section", ["sci", "rs485"])
+def test_a_noise_burst_longer_than_a_period_carries_is_refused(tmp_path, section):
+    # noise_bytes = 10**12 drew bursts of up to a terabyte before each packet: the bench run hung
+    f = tmp_path / "p.toml"
+    f.write_text(f"[{section}]\nnoise = 0.5\nnoise_bytes = 1000000000000\n")
+    with pytest.raises(ConfigError, match=rf"key '{section}.noise_bytes'.*an integer 1..1024"):
+        load_profile(str(f))
+    f.write_text(f"[{section}]\nnoise = 0.5\nnoise_bytes = 1024\n")
+    assert load_profile(str(f)).__dict__[f"{section}_noise_bytes"] == 1024
+
+
 def test_can_faults_are_each_counted_by_the_assembler():
     prof = FaultProfile("t", seed=5, can_drop=0.1, can_duplicate=0.05, can_corrupt=0.05)
     inj = CanFaultInjector(prof)

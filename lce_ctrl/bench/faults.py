@@ -37,6 +37,11 @@ from typing import Any
 from ..config.errors import ConfigError
 from ..config.schema import read_toml
 
+#: Longest noise burst a profile may ask for (bytes). A burst goes before every packet; the 1 Mbaud
+#: links carry about 1,800 bytes (11-bit characters) per 20 ms period. noise_bytes = 10**12 built
+#: bursts of up to a terabyte in memory: the run hung.
+NOISE_BYTES_MAX = 1024
+
 SECTIONS = {
     "can": ("drop", "duplicate", "corrupt", "delay", "delay_s"),
     "sci": ("corrupt", "truncate", "noise", "noise_bytes"),
@@ -122,8 +127,9 @@ def load_profile(spec: str | None) -> FaultProfile:
                     raise ConfigError(str(path), name, v, "a list of [t0, t1] windows with t0 < t1 (s)")
                 kw[f"{sub}_outages"] = tuple((float(a), float(b)) for a, b in v)
             elif sub == "noise_bytes":
-                if not isinstance(v, int) or v < 1:
-                    raise ConfigError(str(path), name, v, "an integer >= 1")
+                if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= NOISE_BYTES_MAX:
+                    raise ConfigError(str(path), name, v, f"an integer 1..{NOISE_BYTES_MAX} (a burst before each "
+                                      "packet, within the 20 ms period of a 1 Mbaud link)")
                 kw[f"{key}_{sub}"] = v
             elif sub == "delay_s":
                 if not isinstance(v, (int, float)) or not 0 < v < 0.02:
