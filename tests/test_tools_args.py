@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -76,3 +77,44 @@ def test_cycle_report_headline_follows_the_period():
     assert f"{c} estimated C28x cycles" in line20
     assert f"({c / 3_000_000 * 100:.2f} % of 20 ms at 150 MHz)" in line20
     assert f"({c / 1_500_000 * 100:.2f} % of 10 ms at 150 MHz)" in line10
+
+
+def _fuzzers(streams: str) -> list[int]:
+    """Pids of fw_fuzz processes started with ``streams`` (read from /proc: no pgrep needed)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        try:
+            argv = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if argv and argv[0].endswith(b"fw_fuzz") and streams.encode() in argv:
+            pids.append(int(d.name))
+    return pids
+
+
+def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
+    # SIGINT to the script was a KeyboardInterrupt traceback and its fuzzer processes ran on
+    import shutil
+    import signal
+    import time
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    streams = "4000000001"
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "fuzz_firmware.py"), "--streams", streams,
+                          "--seeds", "1", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_fuzzers(streams)) < 2 and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.05)
+        assert len(_fuzzers(streams)) == 2, p.poll()
+        p.send_signal(signal.SIGINT)  # to the script only, as kill -INT does
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for pid in _fuzzers(streams):
+            os.kill(pid, signal.SIGKILL)
+    assert p.returncode == 130 and err.strip() == "fuzz_firmware.py: interrupted", err
+    time.sleep(0.2)
+    assert _fuzzers(streams) == []

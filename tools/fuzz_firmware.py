@@ -27,24 +27,43 @@ def main() -> int:
     args = ap.parse_args()
     if not 1 <= args.streams < 2**32 or any(s < 0 for s in args.seeds):
         ap.error(f"--streams must be 1 .. 2**32 - 1 and seeds 0 or more (got {args.streams}, {args.seeds})")
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = pathlib.Path(tmp) / "fw_fuzz"
-        subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Werror", "-O1", "-g",
-                        "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-DFW_FUZZ_MAIN",
-                        "-Ifirmware/src", "-Ifirmware/host", "-o", str(exe),
-                        *[f"firmware/src/{n}" for n in ("fw_bytes.c", "fw_can.c", "fw_modbus.c", "fw_vision.c")],
-                        "firmware/host/fw_fuzz.c"], cwd=ROOT, check=True)
-        procs = [(s, subprocess.Popen([str(exe), str(args.streams), str(s)], stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True)) for s in args.seeds]
-        bad = 0
-        for seed, p in procs:
-            out, err = p.communicate()
-            print(f"seed {seed}: rc={p.returncode} {out.strip()}")
-            if p.returncode != 0 or err.strip():
-                bad += 1
-                print(err, file=sys.stderr)
-            else:
-                json.loads(out)
+    procs: list[tuple[int, subprocess.Popen]] = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            exe = pathlib.Path(tmp) / "fw_fuzz"
+            try:
+                subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Werror", "-O1",
+                                "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-DFW_FUZZ_MAIN",
+                                "-Ifirmware/src", "-Ifirmware/host", "-o", str(exe),
+                                *[f"firmware/src/{n}" for n in ("fw_bytes.c", "fw_can.c", "fw_modbus.c", "fw_vision.c")],
+                                "firmware/host/fw_fuzz.c"], cwd=ROOT, check=True)
+            except FileNotFoundError:  # (was a traceback)
+                print("fuzz_firmware.py: error: gcc not found (the fuzzer is built with gcc's ASan + UBSan)",
+                      file=sys.stderr)
+                return 2
+            except subprocess.CalledProcessError as exc:  # gcc printed why above
+                print(f"fuzz_firmware.py: error: building the fuzzer failed (gcc status {exc.returncode})",
+                      file=sys.stderr)
+                return 1
+            print(f"fuzzing {args.streams:,} streams per seed, seeds {args.seeds} ...", flush=True)
+            procs = [(s, subprocess.Popen([str(exe), str(args.streams), str(s)], stdout=subprocess.PIPE,
+                                          stderr=subprocess.PIPE, text=True)) for s in args.seeds]
+            bad = 0
+            for seed, p in procs:
+                out, err = p.communicate()
+                print(f"seed {seed}: rc={p.returncode} {out.strip()}", flush=True)
+                if p.returncode != 0 or err.strip():
+                    bad += 1
+                    print(err, file=sys.stderr)
+                else:
+                    json.loads(out)
+    except KeyboardInterrupt:  # a traceback, and a kill -INT of this script left the fuzzers running
+        for _, p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        print("fuzz_firmware.py: interrupted", file=sys.stderr)
+        return 130
     return 1 if bad else 0
 
 
