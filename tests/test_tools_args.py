@@ -118,3 +118,33 @@ def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
     assert p.returncode == 130 and err.strip() == "fuzz_firmware.py: interrupted", err
     time.sleep(0.2)
     assert _fuzzers(streams) == []
+
+
+@pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"]])
+def test_a_tool_writing_into_a_closed_pipe_stops_quietly(args):
+    # ``python tools/cycle_report.py | head -1`` ended in a BrokenPipeError traceback
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], cwd=ROOT, stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""
+
+
+def test_a_tool_interrupted_is_one_line_and_status_130():
+    # Ctrl-C in a tool was a KeyboardInterrupt traceback
+    import signal
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "cycle_report.py")], cwd=ROOT, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline()  # the manifest's histogram: the ablations (seconds of work) follow
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "cycle_report.py: interrupted", err

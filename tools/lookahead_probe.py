@@ -45,6 +45,7 @@ import argparse
 import math
 import multiprocessing as mp
 import pathlib
+import signal
 import sys
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -92,6 +93,7 @@ _W: dict[str, Any] = {}
 
 
 def _init(settings: Settings) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: one line, not one traceback per worker
     cfg = load_controller(None)
     law = build_paper_law(cfg)
     _W.update(cfg=cfg, law=law, core=make_core("c", law), links=np.asarray(cfg.link_lengths_mm), s=settings)
@@ -232,4 +234,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        status = main()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
+    except KeyboardInterrupt:  # Ctrl-C: one line and 128 + SIGINT, not a traceback
+        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as lce-bench does
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
+        sys.exit(141)
+    sys.exit(status)
