@@ -640,3 +640,19 @@ def test_cli_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
     assert codegen_main(["--out", str(tmp_path / "gen")]) == 130
     assert capsys.readouterr().err.strip() == "lce-codegen: interrupted"
     assert not (tmp_path / "gen").exists()
+
+
+def test_cli_output_into_a_closed_pipe_stops_quietly(tmp_path):
+    # ``lce-codegen --out DIR | head -0`` ended in a BrokenPipeError traceback (status 1)
+    import os
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.codegen", "--out", str(tmp_path / "gen")], stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""
+    assert sorted(x.name for x in (tmp_path / "gen").iterdir()) == sorted(FILES)

@@ -24,6 +24,7 @@ reference, 2 when the tools are missing.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -47,6 +48,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point; output into a closed pipe (``lce-codegen ... | head -0``) stops quietly with 141."""
+    try:
+        status = _main(argv)
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
+        return status
+    except BrokenPipeError:  # (the files are written by then: only the summary line is lost)
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):  # a stdout without a file descriptor (called in-process)
+            pass
+        return 141
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         refuse_blank(args.out, "--out", "the output folder")  # Path("") is the current folder
