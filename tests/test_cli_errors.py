@@ -625,3 +625,15 @@ def test_sigterm_during_a_direct_run_leaves_no_folder(tmp_path):
             p.kill()
     assert p.returncode == 130 and err.strip() == "lce-bench: interrupted", err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["compare", "random", "--seeds", "10000000000"], ["compare", "all", "--seeds", "100001"]])
+def test_compare_refuses_more_scenes_than_a_day_holds(tmp_path, capsys, monkeypatch, argv):
+    # --seeds 10**10 built a list of ten billion jobs before the first scene: it never started
+    import lce_ctrl.compare.random_suite as suite
+    import lce_ctrl.compare.results as results
+
+    monkeypatch.setattr(suite, "run_random", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("ran"))
+    _one_line_error(capsys, argv + ["--out", str(tmp_path / "c")], "--seeds", "at most 100,000")
+    assert not (tmp_path / "c").exists()

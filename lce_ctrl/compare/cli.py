@@ -35,6 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+#: Most scenes ``random`` / ``all`` may be asked for (about a day on 2 cores): --seeds 10**10 built a list of
+#: ten billion jobs (hundreds of GB) before the first scene and never started.
+MAX_SEEDS = 100_000
+
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
@@ -58,8 +62,9 @@ def _check_options(args: argparse.Namespace) -> None:
     args.seeds = 200 if args.seeds is None else args.seeds
     args.seed = 0 if args.seed is None else args.seed
     args.explain = "lce" if args.explain is None else args.explain
-    if args.seeds < 1:
-        raise ConfigError("(command line)", "--seeds", args.seeds, "a positive number of scenes")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise ConfigError("(command line)", "--seeds", args.seeds,
+                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 2-3 min on 2 cores)")
     if args.seed < 0:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
