@@ -92,7 +92,8 @@ def test_an_unsafe_layout_fails_before_calibrating(tmp_path, capsys, monkeypatch
     assert "cannot edit safely" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-3"], ["--rounds", "-1"], ["--seed", "-1"]])
+@pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-3"], ["--rounds", "-1"], ["--seed", "-1"],
+                                  ["--episodes", "99999999999999"]])  # drew them all first: it looked hung
 def test_bad_search_options_are_one_line_before_any_work(args, capsys, monkeypatch):
     import lce_ctrl.calibrate as cal
 

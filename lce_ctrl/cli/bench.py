@@ -82,6 +82,10 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
                           f"{use}")
 
 
+#: Most training episodes ``calibrate`` takes (about an hour with the default search on 2 cores).
+MAX_EPISODES = 1000
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..calibrate import calibrate, check_writable, neuron_table, neuron_table_spliced, write_neuron_table
 
@@ -90,6 +94,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    ("--seed", args.seed, 0, "a seed: 0 or more")):
         if value < low:
             raise ConfigError("(command line)", flag, value, what)
+    if args.episodes > MAX_EPISODES:  # all are drawn before the search, with no progress: it looked hung
+        raise ConfigError("(command line)", "--episodes", args.episodes,
+                          f"at most {MAX_EPISODES:,} training episodes (the default 6 take 20-30 s with --rounds 2)")
     if args.write is not None and not args.write.strip():  # e.g. --write "$OUT" with OUT unset: never a silent no-write
         raise ConfigError("(command line)", "--write", args.write, "the path of an existing controller TOML file")
     cfg = load_controller(args.config)
