@@ -383,3 +383,9 @@ def test_a_scenario_of_exactly_a_day_is_accepted(tmp_path):
     sc = load_scenario(str(p))
     assert sc.duration_s == 86400.0
     check_scenario_fits(sc, load_controller(), None)
+
+
+def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
+    # --config /dev/zero read for ever (a typo away from /dev/null)
+    with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
+        load_controller("/dev/zero")

@@ -177,13 +177,20 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
         return None
 
 
+#: Largest TOML file read (64 MiB: a logged trajectory of a million waypoints is about 40 MB).
+MAX_TOML_BYTES = 64 * 2**20
+
+
 def read_toml(path: str) -> dict[str, Any]:
     """Parse a TOML file (a leading UTF-8 byte order mark is skipped); errors become ConfigError with the line."""
     if not str(path).strip():  # "" would name no file in the message ("" is also the current folder to Path)
         raise ConfigError(repr(str(path)), "(file)", "an empty path", "the path of a TOML file (an unset variable?)")
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
+            raw = fh.read(MAX_TOML_BYTES + 1)  # bounded: --config /dev/zero read until memory ran out
+        if len(raw) > MAX_TOML_BYTES:
+            raise ConfigError(path, "(file)", f"more than {MAX_TOML_BYTES // 2**20} MiB",
+                              "a TOML config, scenario or fault profile (a few KB; is this the right file?)")
         # a UTF-8 byte order mark (Windows editors write one) is not TOML: tomllib would
         # report an "invalid statement" at line 1, column 1 of a file that looks right
         return tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
