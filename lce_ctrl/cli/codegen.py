@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):  # a stdout without a file descriptor (called in-process)
             pass
         return 141
+    except KeyboardInterrupt:  # anywhere, --verify-m4's QEMU run too (write_files replaces the files at once)
+        print("lce-codegen: interrupted", file=sys.stderr)
+        return 130
 
 
 def _main(argv: list[str] | None) -> int:
@@ -81,9 +84,6 @@ def _main(argv: list[str] | None) -> int:
     except OSError as exc:
         print(f"lce-codegen: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # (write_files replaces the set of files all at once: none is half-new)
-        print("lce-codegen: interrupted", file=sys.stderr)
-        return 130
     if over is not None:
         print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
     if not args.quiet:
