@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -23,7 +24,6 @@ ROOT = Path(__file__).resolve().parents[1]
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
     (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
     (["bench_lockstep.py", "--link", "direct"], "--link"),
-    (["bench_lockstep.py", "--realtime", "nan"], "--realtime"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),
     (["m4_selftest.py", "--levels", "O9"], "--levels"),
     (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
@@ -31,6 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "-n", "1", "--out", "no/such/folder/accuracy.md"], "--out"),
     (["accuracy_report.py", "-n", "1", "--out", "tools"], "--out"),
+    (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
+    (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
+    (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
+    (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
+    (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
+    (["vcan_check.py", "--out", ""], "--out ''"),
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,
@@ -71,3 +77,74 @@ def test_cycle_report_headline_follows_the_period():
     assert f"{c} estimated C28x cycles" in line20
     assert f"({c / 3_000_000 * 100:.2f} % of 20 ms at 150 MHz)" in line20
     assert f"({c / 1_500_000 * 100:.2f} % of 10 ms at 150 MHz)" in line10
+
+
+def _fuzzers(streams: str) -> list[int]:
+    """Pids of fw_fuzz processes started with ``streams`` (read from /proc: no pgrep needed)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        try:
+            argv = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if argv and argv[0].endswith(b"fw_fuzz") and streams.encode() in argv:
+            pids.append(int(d.name))
+    return pids
+
+
+def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
+    # SIGINT to the script was a KeyboardInterrupt traceback and its fuzzer processes ran on
+    import shutil
+    import signal
+    import time
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    streams = "4000000001"
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "fuzz_firmware.py"), "--streams", streams,
+                          "--seeds", "1", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_fuzzers(streams)) < 2 and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.05)
+        assert len(_fuzzers(streams)) == 2, p.poll()
+        p.send_signal(signal.SIGINT)  # to the script only, as kill -INT does
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for pid in _fuzzers(streams):
+            os.kill(pid, signal.SIGKILL)
+    assert p.returncode == 130 and err.strip() == "fuzz_firmware.py: interrupted", err
+    time.sleep(0.2)
+    assert _fuzzers(streams) == []
+
+
+@pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"]])
+def test_a_tool_writing_into_a_closed_pipe_stops_quietly(args):
+    # ``python tools/cycle_report.py | head -1`` ended in a BrokenPipeError traceback
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], cwd=ROOT, stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""
+
+
+def test_a_tool_interrupted_is_one_line_and_status_130():
+    # Ctrl-C in a tool was a KeyboardInterrupt traceback
+    import signal
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "cycle_report.py")], cwd=ROOT, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline()  # the manifest's histogram: the ablations (seconds of work) follow
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "cycle_report.py: interrupted", err

@@ -17,7 +17,7 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
-from .outdir import clear_run_files, prepare_out
+from .outdir import clear_run_files, refuse_blank, staged_out
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
@@ -46,11 +46,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     law = build_paper_law(cfg)
     core = make_core(args.core, law)
-    out = prepare_out(Path(args.out) if args.out else _default_out(scenario.name, args.core))
-    result = simulate(law, core, scenario, progress=not args.quiet)
-    clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
-    write_run_folder(result, out, scenario, {"core": args.core, "link": link.link,
-                                             "config": cfg.source, "wall_s": round(result.wall_s, 3)})
+    out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
+    # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
+    # leaves the folder as it was, or none
+    with staged_out(out, clear_run_files) as stage:
+        result = simulate(law, core, scenario, progress=not args.quiet)
+        write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
+                                                   "config": cfg.source, "wall_s": round(result.wall_s, 3)})
     m = result.metrics
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "
@@ -80,6 +82,10 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
                           f"{use}")
 
 
+#: Most training episodes ``calibrate`` takes (about an hour with the default search on 2 cores).
+MAX_EPISODES = 1000
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..calibrate import calibrate, check_writable, neuron_table, neuron_table_spliced, write_neuron_table
 
@@ -88,6 +94,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    ("--seed", args.seed, 0, "a seed: 0 or more")):
         if value < low:
             raise ConfigError("(command line)", flag, value, what)
+    if args.episodes > MAX_EPISODES:  # all are drawn before the search, with no progress: it looked hung
+        raise ConfigError("(command line)", "--episodes", args.episodes,
+                          f"at most {MAX_EPISODES:,} training episodes (the default 6 take 20-30 s with --rounds 2)")
     if args.write is not None and not args.write.strip():  # e.g. --write "$OUT" with OUT unset: never a silent no-write
         raise ConfigError("(command line)", "--write", args.write, "the path of an existing controller TOML file")
     cfg = load_controller(args.config)
@@ -180,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        refuse_blank(getattr(args, "out", None), "--out", "a folder path")  # run and compare
+        refuse_blank(getattr(args, "results", None), "--results", "a file path for the results page")
         status = int(args.func(args))
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not at exit
         return status
@@ -206,6 +217,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lce-bench: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the disk filled up, a file vanished or became unwritable during the work
+        # (a run folder this command created is removed: run_bench's caller and staged_out see to it)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"lce-bench: error: cannot read or write a file{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
