@@ -14,12 +14,12 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import signal
 import tempfile
 from pathlib import Path
 from typing import Callable, Iterator
 
 from ..config import ConfigError
+from ..interrupts import check_interrupt, interrupts_held, interrupts_raise
 
 #: every file ``lce-bench run`` writes into a run folder (direct and bench runs)
 RUN_FILES = ("metrics.json", "states.csv", "report.md", "errors.png", "path.png", "joints.png",
@@ -73,47 +73,32 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     plots, a folder of some new files whose earlier run's files were already deleted.
     """
     existed = path.is_dir()
-    prepare_out(path, option)
-    try:
-        stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=path))
-    except OSError as exc:
-        raise ConfigError("(command line)", option, str(path),
-                          f"a folder that can be written ({exc.strerror or exc})") from None
-    old_term = _sigterm_as_ctrl_c()  # (SIGTERM killed a direct run outright: its staging folder stayed)
-    try:
+    stage: Path | None = None
+    # SIGTERM as Ctrl-C (it killed a direct run outright: its staging folder stayed), installed before the
+    # first folder is made; and neither lost inside CasADi (interrupts.py): raised here before the move
+    with interrupts_raise():
         try:
+            prepare_out(path, option)
+            try:
+                stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=path))
+            except OSError as exc:
+                raise ConfigError("(command line)", option, str(path),
+                                  f"a folder that can be written ({exc.strerror or exc})") from None
             yield stage
+            check_interrupt()
         except BaseException:
-            shutil.rmtree(stage if existed else path, ignore_errors=True)
+            if not existed and path.is_dir():  # this call made it (prepare_out refuses a file)
+                shutil.rmtree(path, ignore_errors=True)
+            elif stage is not None:
+                shutil.rmtree(stage, ignore_errors=True)
             raise
-        held = _hold_signals()
-        try:
-            clear(path)
-            _move_into(stage, path)
-        finally:
-            shutil.rmtree(stage, ignore_errors=True)
-            _release_signals(held)
-    finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
-
-
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
-def _sigterm_as_ctrl_c() -> object:
-    """Make SIGTERM raise KeyboardInterrupt, as Ctrl-C does (the bench and compare random do so too).
-
-    Only where SIGTERM has its default action (it would kill the process with no
-    clean-up) and on the main thread; returns the handler to restore, or None.
-    """
-    try:
-        if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
-            return None
-        return signal.signal(signal.SIGTERM, _raise_interrupt)
-    except ValueError:  # not the main thread
-        return None
+        assert stage is not None
+        with interrupts_held():
+            try:
+                clear(path)
+                _move_into(stage, path)
+            finally:
+                shutil.rmtree(stage, ignore_errors=True)
 
 
 def _move_into(src: Path, dst: Path) -> None:
@@ -124,21 +109,3 @@ def _move_into(src: Path, dst: Path) -> None:
             _move_into(item, target)
         else:
             os.replace(item, target)
-
-
-_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-
-
-def _hold_signals() -> bool:
-    """Block SIGINT / SIGTERM in this thread (they stay pending); True if they were blocked here."""
-    try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-    except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
-        return False
-    return True
-
-
-def _release_signals(held: bool) -> None:
-    """Unblock what :func:`_hold_signals` blocked: a pending Ctrl-C is raised now, the results moved."""
-    if held:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)

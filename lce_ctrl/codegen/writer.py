@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 from pathlib import Path
 
+from ..interrupts import interrupts_held
 from .emit_c import MARKER
 from .errors import CodegenError
 from .manifest import GENERATOR
@@ -62,12 +62,9 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
             except OSError as exc:
                 raise CodegenError(f"{dest}: cannot write it ({exc.strerror or exc}); nothing written: make "
                                    f"{out} writable or choose another --out") from None
-        held = _hold_signals()
-        try:
+        with interrupts_held():
             for _, tmp, dest in pending:
                 os.replace(tmp, dest)  # a rename in one folder: fails only if the folder itself went away
-        finally:
-            _release_signals(held)
     finally:
         for _, tmp, _ in pending:
             try:
@@ -75,21 +72,3 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
             except OSError:
                 pass
     return [name for name, _, _ in pending]
-
-
-_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-
-
-def _hold_signals() -> bool:
-    """Block SIGINT / SIGTERM in this thread (they stay pending); True if they were blocked here."""
-    try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-    except (AttributeError, OSError, ValueError):
-        return False
-    return True
-
-
-def _release_signals(held: bool) -> None:
-    """Unblock what :func:`_hold_signals` blocked (a pending Ctrl-C is raised now, the files replaced)."""
-    if held:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)

@@ -14,6 +14,7 @@ from tqdm import tqdm
 from ..config.controller import ControllerConfig
 from ..config.scenario import Scenario
 from ..core import Core
+from ..interrupts import check_interrupt
 from ..law.step import Law
 from .inputs import pack_inputs
 from .metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics, pose_errors
@@ -103,6 +104,7 @@ def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True) ->
         obj = world.object_pose(t)
         u = pack_inputs(law.inputs, theta, obj, world.object_velocity(t), obs, gains, dtype=core.dtype)
         out, state = core.step(u, state)
+        check_interrupt()  # a Ctrl-C that CasADi's call swallowed (lce_ctrl/interrupts.py)
         rec.add(t, theta, out, obj, [(o.pos, o.radius) for o in obs])
         theta = out[law.outputs.slice("theta_cmd")].astype(core.dtype)
         bar.update(1)

@@ -1,0 +1,82 @@
+"""Ctrl-C and SIGTERM that are not lost, and held while a finished result is moved in.
+
+Two things go wrong with interrupts in a process that calls CasADi:
+
+* CasADi polls for interrupts inside its own calls and, now and then, drops the
+  KeyboardInterrupt it saw (measured: 3 of 40 SIGTERMs raised during a stream of
+  ``law.function`` calls never reached the caller). The handlers installed by
+  :func:`interrupts_raise` therefore also set a flag, and the loops that call
+  CasADi step by step (the simulator) look at it with :func:`check_interrupt`.
+* A result (a run folder, a set of generated files) is written aside, then moved
+  in by renames. An interrupt between two renames would leave half of the old
+  set and half of the new one, so :func:`interrupts_held` blocks the signals for
+  that moment: they stay pending and arrive as soon as the block ends.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Iterator
+from typing import Any
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_requested = False
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    global _requested
+    _requested = True  # kept even if the KeyboardInterrupt below is swallowed on its way up
+    raise KeyboardInterrupt
+
+
+def interrupt_requested() -> bool:
+    """True once a handler of :func:`interrupts_raise` ran inside its block (False outside any block)."""
+    return _requested
+
+
+def check_interrupt() -> None:
+    """Raise KeyboardInterrupt if an interrupt arrived and was lost on its way (e.g. inside CasADi)."""
+    if _requested:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interrupts_raise() -> Iterator[None]:
+    """For the ``with`` block: SIGTERM raises KeyboardInterrupt as Ctrl-C does, and both set the flag.
+
+    Only signals left at their default (SIGTERM's kills the process without
+    clean-up; SIGINT's raises KeyboardInterrupt) and only on the main thread;
+    the earlier handlers are restored afterwards. The flag is cleared on entry and on exit,
+    so :func:`check_interrupt` outside such a block never raises.
+    """
+    global _requested
+    _requested = False
+    old: dict[int, Any] = {}
+    try:
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            old[signal.SIGTERM] = signal.signal(signal.SIGTERM, _raise_interrupt)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            old[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)
+    except ValueError:  # not the main thread: signals go to the main thread's handlers
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        _requested = False
+
+
+@contextlib.contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Block SIGINT / SIGTERM in this thread for the ``with`` block (a no-op where the platform cannot)."""
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending Ctrl-C is raised here

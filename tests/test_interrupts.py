@@ -1,0 +1,64 @@
+"""Interrupts that CasADi swallows are not lost (lce_ctrl/interrupts.py)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from lce_ctrl.cli.outdir import staged_out
+from lce_ctrl.interrupts import check_interrupt, interrupt_requested, interrupts_raise
+
+
+def _swallowed_sigterm() -> None:
+    """What CasADi does now and then: the KeyboardInterrupt raised in its call never reaches the caller."""
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.5)  # the handler runs here
+        pytest.fail("SIGTERM did not raise KeyboardInterrupt")
+    except KeyboardInterrupt:
+        pass
+
+
+def test_a_swallowed_interrupt_is_raised_at_the_next_check():
+    with interrupts_raise():
+        check_interrupt()  # nothing yet
+        _swallowed_sigterm()
+        assert interrupt_requested()
+        with pytest.raises(KeyboardInterrupt):
+            check_interrupt()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
+    assert not interrupt_requested()
+    check_interrupt()  # outside a block it never raises
+
+
+def test_a_run_folder_is_not_moved_in_after_a_swallowed_interrupt(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        with staged_out(out, lambda p: None) as stage:
+            (stage / "metrics.json").write_text("{}")
+            _swallowed_sigterm()
+    assert not out.exists()
+
+
+def test_the_simulator_stops_at_the_step_after_a_swallowed_interrupt(law):
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.core import make_core
+    from lce_ctrl.sim.runner import simulate
+
+    core = make_core("casadi64", law)
+    steps = []
+    real_step = core.step
+
+    def step(u, x):
+        steps.append(1)
+        if len(steps) == 5:
+            _swallowed_sigterm()
+        return real_step(u, x)
+
+    core.step = step
+    with interrupts_raise(), pytest.raises(KeyboardInterrupt):
+        simulate(law, core, load_scenario("fig8"), progress=False)
+    assert len(steps) == 5
