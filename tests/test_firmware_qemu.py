@@ -117,3 +117,47 @@ def test_the_parsers_take_the_same_octets_the_same_way_on_the_m4f():
     assert m4 == FirmwareLib().fuzz(3000, seed=11)
     assert m4["modbus_accepted"] > 100 and m4["vision_accepted"] > 1000 and m4["can_accepted"] > 10000
     assert m4["vision_violations"] == m4["modbus_violations"] == m4["can_violations"] == m4["resync_lost"] == 0
+
+
+@pytest.fixture(scope="module")
+def app_runs():
+    """fig12 for 3 s (150 ticks) with --core firmware, fault-free and under `all` (outages moved
+    into the run), plus the fault-free recording with one SCI octet flipped: each recording's
+    digest from the bench run, from a host replay and from the emulated M4F (one build)."""
+    from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
+
+    recs = [record_bench_run("fig12", faults, duration_s=3.0) for faults in (None, "all")]
+    recs.append(recs[0].with_sci_octet_changed(1000))
+    return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
+
+
+@needs_m4
+def test_the_application_layer_gives_the_host_bytes_on_the_m4f(app_runs):
+    """fw_app.c end to end (receive path, decoders, estimate, watchdogs, core, Modbus) on both platforms."""
+    recs, host, m4 = app_runs
+    for rec, h, m in zip(recs[:2], host[:2], m4[:2]):
+        assert rec.ticks == 150 and rec.digest == h, f"{rec.label}: the recording misses some input"
+        assert m == h, f"{rec.label}: the M4F gives other bytes than the host"
+        assert m.ran >= 149 and m.tx_octets > 10000 and m.dropped == 0
+    fault_free, faulted = m4[0], m4[1]
+    assert fault_free.holds == 0 and fault_free.can_stats[1] == 1050 and fault_free.vision_stats[0] == 150
+    # the faults reached the decoders and the watchdogs: rejected frames, garbage octets, holds
+    assert faulted.holds > 0 and faulted.can_stats[4] + faulted.can_stats[6] > 0 and faulted.vision_stats[5] > 0
+
+
+@needs_m4
+def test_one_changed_input_octet_changes_the_digest(app_runs):
+    """So the equality above can fail: the flipped octet costs a vision packet, on both platforms alike."""
+    recs, host, m4 = app_runs
+    assert m4[2] == host[2] and m4[2].crc32 != m4[0].crc32
+    assert m4[2].vision_stats[2] == 1 and m4[2].vision_stats[0] == 149  # one bad CRC, one packet fewer
+
+
+def test_the_table_words_follow_m4_app_table_h():
+    from lce_ctrl.firmware.app_replay import OP_CAN, OP_SCI, OP_TASK, SCI_CHUNK_MAX, stream_words
+
+    words = stream_words([("can", 0x101, 1, 3, b"\x01\x02\x03"), ("sci", bytes(SCI_CHUNK_MAX + 1)),
+                          ("task", 0x12345678)])
+    assert words[:13] == [OP_CAN, 0, 0x101, 1, 3, 1, 2, 3, 0, 0, 0, 0, 0]
+    assert words[13:15] == [OP_SCI, SCI_CHUNK_MAX] and words[15 + SCI_CHUNK_MAX:17 + SCI_CHUNK_MAX] == [OP_SCI, 1]
+    assert words[-3:] == [OP_TASK, 0x1234, 0x5678] and len(words) == 13 + 2 * 2 + SCI_CHUNK_MAX + 1 + 3
