@@ -2,7 +2,7 @@
 """The generated core's self-test on an emulated Cortex-M4F (QEMU mps2-an386).
 
     python tools/m4_selftest.py [--dir firmware/generated] [--levels O2 Os ...] [--round-toward-zero]
-                                [--fuzz STREAMS [--seed N]]
+                                [--fuzz STREAMS [--seed N]] [--app [--app-seconds S] [--app-faults P ...]]
 
 Builds lce_core_selftest() with arm-none-eabi-gcc (-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
 -mfloat-abi=hard, the firmware's strict flags) and runs it under qemu-system-arm:
@@ -14,6 +14,11 @@ start-up code leaves RND32 clear does): the self-test must then fail.
 ``--fuzz STREAMS`` also runs the firmware's parser fuzz (firmware/host/fw_fuzz.c)
 on the M4F and in the host library and compares their 13 counters: the CAN,
 Modbus and vision codecs must take the same octets the same way on both.
+``--app`` records the firmware's inputs during ``lce-bench run fig12 --core firmware``
+(S seconds, fault-free and under ``all`` by default), plays them through the whole
+application layer (firmware/src + the host HAL) on the M4F (firmware/qemu/m4_app_main.c)
+and in the host library, and compares their digests (CRC-32 over every task's flags,
+RS485 octets and core input/output words; counts; decoder statistics).
 Use it on a folder written by ``lce-codegen --out DIR`` before flashing a board.
 """
 
@@ -39,10 +44,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fuzz", type=int, default=0, metavar="STREAMS",
                     help="also compare the parser fuzz's counters on the M4F and the host (e.g. 20000)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the fuzz streams (default 1)")
+    ap.add_argument("--app", action="store_true",
+                    help="also play a bench run's firmware inputs through fw_app on the M4F and the host")
+    ap.add_argument("--app-seconds", type=float, default=3.0, metavar="S",
+                    help="length of the recorded fig12 runs (default 3 s = 150 ticks)")
+    ap.add_argument("--app-faults", nargs="+", default=["none", "all"], metavar="PROFILE",
+                    help="fault profiles of the recorded runs (default: none all; 'all' with its outages "
+                         "moved into the first 3 s)")
     args = ap.parse_args(argv)
     for flag, value in (("--fuzz", args.fuzz), ("--seed", args.seed)):
         if not 0 <= value < 2 ** 32:
             ap.error(f"{flag} must be 0 .. 4294967295 (got {value})")
+    if not 0.1 <= args.app_seconds <= 60.0:
+        ap.error(f"--app-seconds must be 0.1 .. 60 (got {args.app_seconds:g})")
     fpscr = FPSCR_ROUND_TOWARD_ZERO if args.round_toward_zero else 0
     ok = True
     for opt in (f"-{level}" for level in args.levels):
@@ -73,6 +87,37 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             print(f"parser fuzz on the M4F: {bad} violations or lost packets ({m4})")
         ok = ok and not differ and not bad
+    if args.app:
+        code = _app(args.app_faults, args.app_seconds, [f"-{level}" for level in args.levels])
+        if code == 2:
+            return 2
+        ok = ok and code == 0
+    return 0 if ok else 1
+
+
+def _app(profiles: list[str], seconds: float, opts: list[str]) -> int:
+    """The application-layer comparison: 0 when every digest is equal, 1 when one differs, 2 on errors."""
+    from lce_ctrl.config.errors import ConfigError
+    from lce_ctrl.core.cbuild import CoreBuildError
+    from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
+
+    try:
+        recs = [record_bench_run("fig12", None if p == "none" else p, duration_s=seconds) for p in profiles]
+        host = [replay_on_host(r) for r in recs]
+        m4 = {opt: run_apps_on_m4(recs, opt=opt) for opt in opts}
+    except (M4ToolMissing, M4RunError, CoreBuildError, ConfigError) as exc:
+        print(f"m4_selftest: {exc}", file=sys.stderr)
+        return 2
+    ok = True
+    for k, (rec, h) in enumerate(zip(recs, host)):
+        for opt in opts:
+            d = m4[opt][k]
+            same = d == h and h == rec.digest
+            print(f"application, {rec.label}, Cortex-M4F {opt}: {d.ran} core steps, {d.holds} holds, "
+                  f"{d.tx_octets} RS485 octets, crc32 {d.crc32:08x}: "
+                  + ("the same digest on the M4F and the host" if same else
+                     f"DIFFERENT DIGEST (M4F {d}, host replay {h}, bench run {rec.digest})"))
+            ok = ok and same
     return 0 if ok else 1
 
 
