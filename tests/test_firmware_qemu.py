@@ -122,12 +122,14 @@ def test_the_parsers_take_the_same_octets_the_same_way_on_the_m4f():
 @pytest.fixture(scope="module")
 def app_runs():
     """fig12 for 3 s (150 ticks) with --core firmware, fault-free and under `all` (outages moved
-    into the run), plus the fault-free recording with one SCI octet flipped: each recording's
-    digest from the bench run, from a host replay and from the emulated M4F (one build)."""
+    into the run), plus the fault-free recording with one SCI octet flipped, and played with
+    the M4F's FPU flushing subnormals / rounding toward zero: each recording's digest from the
+    bench run, from a host replay (round to nearest) and from the emulated M4F (one build)."""
     from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
 
     recs = [record_bench_run("fig12", faults, duration_s=3.0) for faults in (None, "all")]
-    recs.append(recs[0].with_sci_octet_changed(1000))
+    recs += [recs[0].with_sci_octet_changed(1000), recs[0].with_fpscr_set(FPSCR_FLUSH_TO_ZERO, "flush to zero"),
+             recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero")]
     return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
 
 
@@ -151,6 +153,17 @@ def test_one_changed_input_octet_changes_the_digest(app_runs):
     recs, host, m4 = app_runs
     assert m4[2] == host[2] and m4[2].crc32 != m4[0].crc32
     assert m4[2].vision_stats[2] == 1 and m4[2].vision_stats[0] == 149  # one bad CRC, one packet fewer
+
+
+@needs_m4
+def test_the_application_flushing_subnormals_sends_the_same_bytes_rounding_toward_zero_does_not(app_runs):
+    """The C28x FPU flushes subnormals (no byte changes on this run) and rounds toward zero unless
+    its start-up code sets RND32 (other commands, the same decoder verdicts)."""
+    recs, host, m4 = app_runs
+    flushed, truncated = m4[3], m4[4]
+    assert flushed == host[0]
+    assert truncated.crc32 != host[0].crc32 and truncated.tx_octets == host[0].tx_octets
+    assert (truncated.can_stats, truncated.vision_stats) == (host[0].can_stats, host[0].vision_stats)
 
 
 def test_the_table_words_follow_m4_app_table_h():

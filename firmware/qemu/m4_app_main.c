@@ -11,7 +11,9 @@
  * K: CRC-32 (reflected, polynomial 0xEDB88320, as zlib's) over, per control task, its flags
  * (2 octets, little-endian), the RS485 octets it sent and, if it ran the core, the core's
  * input then output words (float32 bit patterns, 4 octets each, little-endian).
- * lce_ctrl/firmware/app_replay.py computes the same on the host.  Exit status 0, or 1 when
+ * lce_ctrl/firmware/app_replay.py computes the same on the host.  m4_app_params[5]: FPSCR bits
+ * set first (round toward zero, flush to zero: what a C28x would compute if its start-up code
+ * left RND32 clear, and how its FPU treats subnormals).  Exit status 0, or 1 when
  * the table does not fit this build (another joint or gain count, a malformed stream).
  */
 #include <stdint.h>
@@ -87,6 +89,12 @@ int main(void)
     }
     for (k = 0u; k < (uint16_t)FW_N_JOINTS; ++k) {
         park[k] = fw_f32_from_bits(m4_app_theta_park_bits[k]);
+    }
+    if (m4_app_params[5] != 0uL) {
+        uint32_t fpscr;
+        __asm__ volatile("vmrs %0, fpscr" : "=r"(fpscr));
+        fpscr |= m4_app_params[5];
+        __asm__ volatile("vmsr fpscr, %0" : : "r"(fpscr) : "memory");
     }
     fw_host_app_init(gains, park, m4_app_params[0], m4_app_params[1], m4_app_params[2],
                      (uint16_t)m4_app_params[3], (uint16_t)m4_app_params[4]);

@@ -21,8 +21,9 @@ extern const uint16_t m4_app_n_arm_gains;
 extern const uint16_t m4_app_n_joints;
 extern const uint32_t m4_app_arm_gains_bits[];
 extern const uint32_t m4_app_theta_park_bits[];
-/* feedback outage, feedback timeout, vision timeout [us], Modbus slave, max obstacles */
-extern const uint32_t m4_app_params[5];
+/* feedback outage, feedback timeout, vision timeout [us], Modbus slave, max obstacles, FPSCR bits
+ * ORed in before the run (0: the reset state, round to nearest, no flush to zero) */
+extern const uint32_t m4_app_params[6];
 extern const uint32_t m4_app_stream_len;
 extern const uint16_t m4_app_stream[];
 

@@ -103,10 +103,18 @@ class AppRecording:
     core_sources: dict[str, str]
     events: list[tuple] = field(default_factory=list)
     digest: AppDigest | None = None
+    #: FPSCR bits the M4F driver sets before the run (qemu_m4.FPSCR_*; the host replay ignores it)
+    fpscr_set: int = 0
 
     @property
     def ticks(self) -> int:
         return sum(1 for e in self.events if e[0] == "task")
+
+    def with_fpscr_set(self, bits: int, name: str) -> AppRecording:
+        """A copy that the M4F plays with ``bits`` ORed into its FPSCR (``name`` goes into the label)."""
+        if not 0 <= bits < 2 ** 32:
+            raise ValueError(f"bits must be a 32-bit mask, got {bits!r}")
+        return dataclasses.replace(self, label=f"{self.label}, FPU {name}", fpscr_set=bits, digest=None)
 
     def with_sci_octet_changed(self, index: int, xor: int = 0x01) -> AppRecording:
         """A copy whose ``index``-th SCI octet (counted over the whole run) is XORed with ``xor``
@@ -195,13 +203,14 @@ def _recording(rec_box: list) -> Iterator[None]:
         rec_box.append(state)
 
 
-def fault_profile(name: str | None):  # type: ignore[no-untyped-def]
-    """A built-in fault profile; for ``all``, its outage windows moved into the first 3 s
-    (feedback 1.0-1.2 s, vision 2.0-2.1 s) so that a short run meets them too."""
+def fault_profile(name: str | None, duration_s: float = 3.0):  # type: ignore[no-untyped-def]
+    """A built-in fault profile; for ``all`` in a run shorter than its outages' end (12.1 s),
+    its outage windows moved into the first 3 s (feedback 1.0-1.2 s, vision 2.0-2.1 s) so
+    that the run meets them too."""
     from ..bench.faults import load_profile
 
     p = load_profile(name)
-    if name == "all":
+    if name == "all" and duration_s < 12.2:
         p = dataclasses.replace(p, feedback_outages=((1.0, 1.2),), vision_outages=((2.0, 2.1),))
     return p
 
@@ -214,7 +223,7 @@ def record_bench_run(scenario: str = "fig12", faults: str | None = None, duratio
 
     box: list = []
     with tempfile.TemporaryDirectory(prefix="lce-app-rec-") as tmp, _recording(box):
-        m = run_bench(BenchOptions(scenario, resolve_link("virtual", env={}), "lockstep", fault_profile(faults),
+        m = run_bench(BenchOptions(scenario, resolve_link("virtual", env={}), "lockstep", fault_profile(faults, duration_s),
                                    faults_spec=faults, out=Path(tmp), core="firmware", duration_s=duration_s))
     st = box[0]
     if m.get("aborted") is not None or st["core"] is None:
@@ -230,7 +239,7 @@ def record_bench_run(scenario: str = "fig12", faults: str | None = None, duratio
     if gen.manifest["config_digest"] != core.lib.lce_core_config_digest().decode():
         raise M4RunError("the regenerated core is not the one the bench run used")
     sources = {k: v for k, v in gen.sources.items() if k.endswith((".c", ".h"))}
-    moved = " (outages moved to 1.0 s and 2.0 s)" if faults == "all" else ""
+    moved = " (outages moved to 1.0 s and 2.0 s)" if faults == "all" and duration_s < 12.2 else ""
     return AppRecording(f"{scenario}, faults {faults or 'none'}{moved}, {st['tasks']} ticks", st["config"], sources,
                         st["events"], digest)
 
@@ -312,8 +321,8 @@ def app_table_c(rec: AppRecording) -> str:
         rows(cfg.arm_gains_bits, "0x{:08X}uL", 4), "};",
         f"const uint32_t m4_app_theta_park_bits[{len(cfg.theta_park_bits)}] = {{",
         rows(cfg.theta_park_bits, "0x{:08X}uL", 4), "};",
-        f"const uint32_t m4_app_params[5] = {{{cfg.outage_us}uL, {cfg.timeout_us}uL, {cfg.vision_timeout_us}uL, "
-        f"{cfg.slave}uL, {cfg.max_obstacles}uL}};",
+        f"const uint32_t m4_app_params[6] = {{{cfg.outage_us}uL, {cfg.timeout_us}uL, {cfg.vision_timeout_us}uL, "
+        f"{cfg.slave}uL, {cfg.max_obstacles}uL, 0x{rec.fpscr_set:08X}uL}};",
         f"const uint32_t m4_app_stream_len = {len(words)}uL;",
         f"const uint16_t m4_app_stream[{max(len(words), 1)}] = {{",
         rows(words or [0], "{}u", 16), "};", ""])
