@@ -26,6 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_lockstep.py", "--realtime", "nan"], "--realtime"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),
     (["m4_selftest.py", "--levels", "O9"], "--levels"),
+    (["m4_selftest.py", "--app", "--app-seconds", "0"], "--app-seconds"),
+    (["m4_selftest.py", "--app", "--app-faults", "no_such_profile"], "--app-faults"),
     (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["bench_cores.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),

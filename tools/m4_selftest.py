@@ -10,7 +10,7 @@ one line per optimisation level with the self-test's verdict (vectors whose bits
 differ from the host's float32 reference). Exit 0 when every level passes, 1 when
 one fails, 2 when a tool is missing or the folder is not an lce-codegen output.
 ``--round-toward-zero`` sets the FPU to round toward zero first (what a C28x whose
-start-up code leaves RND32 clear does): the self-test must then fail.
+start-up code leaves RND32 clear does): the self-test (and ``--app``) must then fail.
 ``--fuzz STREAMS`` also runs the firmware's parser fuzz (firmware/host/fw_fuzz.c)
 on the M4F and in the host library and compares their 13 counters: the CAN,
 Modbus and vision codecs must take the same octets the same way on both.
@@ -18,7 +18,8 @@ Modbus and vision codecs must take the same octets the same way on both.
 (S seconds, fault-free and under ``all`` by default), plays them through the whole
 application layer (firmware/src + the host HAL) on the M4F (firmware/qemu/m4_app_main.c)
 and in the host library, and compares their digests (CRC-32 over every task's flags,
-RS485 octets and core input/output words; counts; decoder statistics).
+RS485 octets and core input/output words; counts; decoder statistics). It runs the
+core the bench generates from the default law, not the one in --dir.
 Use it on a folder written by ``lce-codegen --out DIR`` before flashing a board.
 """
 
@@ -57,6 +58,14 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag} must be 0 .. 4294967295 (got {value})")
     if not 0.1 <= args.app_seconds <= 60.0:
         ap.error(f"--app-seconds must be 0.1 .. 60 (got {args.app_seconds:g})")
+    from lce_ctrl.bench.faults import load_profile
+    from lce_ctrl.config.errors import ConfigError
+
+    for name in args.app_faults:
+        try:
+            load_profile(name)
+        except ConfigError as exc:
+            ap.error(f"--app-faults: {exc}")
     fpscr = FPSCR_ROUND_TOWARD_ZERO if args.round_toward_zero else 0
     ok = True
     for opt in (f"-{level}" for level in args.levels):
@@ -88,15 +97,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"parser fuzz on the M4F: {bad} violations or lost packets ({m4})")
         ok = ok and not differ and not bad
     if args.app:
-        code = _app(args.app_faults, args.app_seconds, [f"-{level}" for level in args.levels])
+        code = _app(args.app_faults, args.app_seconds, [f"-{level}" for level in args.levels], fpscr)
         if code == 2:
             return 2
         ok = ok and code == 0
     return 0 if ok else 1
 
 
-def _app(profiles: list[str], seconds: float, opts: list[str]) -> int:
-    """The application-layer comparison: 0 when every digest is equal, 1 when one differs, 2 on errors."""
+def _app(profiles: list[str], seconds: float, opts: list[str], fpscr: int) -> int:
+    """The application-layer comparison: 0 when every digest is equal, 1 when one differs, 2 on errors.
+
+    ``fpscr``: FPSCR bits the M4F sets first (--round-toward-zero); the host stays round to nearest."""
     from lce_ctrl.config.errors import ConfigError
     from lce_ctrl.core.cbuild import CoreBuildError
     from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
@@ -104,7 +115,8 @@ def _app(profiles: list[str], seconds: float, opts: list[str]) -> int:
     try:
         recs = [record_bench_run("fig12", None if p == "none" else p, duration_s=seconds) for p in profiles]
         host = [replay_on_host(r) for r in recs]
-        m4 = {opt: run_apps_on_m4(recs, opt=opt) for opt in opts}
+        played = [r.with_fpscr_set(fpscr, "round toward zero") if fpscr else r for r in recs]
+        m4 = {opt: run_apps_on_m4(played, opt=opt) for opt in opts}
     except (M4ToolMissing, M4RunError, CoreBuildError, ConfigError) as exc:
         print(f"m4_selftest: {exc}", file=sys.stderr)
         return 2
