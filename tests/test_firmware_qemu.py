@@ -83,9 +83,12 @@ def test_missing_tools_name_their_debian_packages(monkeypatch):
 @needs_m4
 def test_the_tool_reports_each_level_and_exits_1_on_different_bits():
     tool = [sys.executable, str(ROOT / "tools" / "m4_selftest.py"), "--levels", "O1"]
-    ok = subprocess.run([*tool, "--fuzz", "500"], capture_output=True, text=True, timeout=300)
+    ok = subprocess.run([*tool, "--fuzz", "500", "--app", "--app-seconds", "0.5", "--app-faults", "none"],
+                        capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0 and "Cortex-M4F -O1: 20 vectors, 0 failed" in ok.stdout, ok.stderr
     assert "parser fuzz, 500 streams (seed 1): the same 13 counters on the M4F and the host" in ok.stdout
+    assert ("application, fig12, faults none, 25 ticks, Cortex-M4F -O1: 25 core steps, 0 holds, 1725 RS485 octets"
+            in ok.stdout and "the same digest on the M4F and the host" in ok.stdout), ok.stdout
     bad = subprocess.run([*tool, "--round-toward-zero"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 1 and "DIFFERENT BITS" in bad.stdout, bad.stderr
 
@@ -125,9 +128,12 @@ def app_runs():
     into the run), plus the fault-free recording with one SCI octet flipped, and played with
     the M4F's FPU flushing subnormals / rounding toward zero: each recording's digest from the
     bench run, from a host replay (round to nearest) and from the emulated M4F (one build)."""
+    import dataclasses
+
     from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
 
-    recs = [record_bench_run("fig12", faults, duration_s=3.0) for faults in (None, "all")]
+    recs = [dataclasses.replace(record_bench_run("fig12", faults, duration_s=3.0), trace=True)
+            for faults in (None, "all")]
     recs += [recs[0].with_sci_octet_changed(1000), recs[0].with_fpscr_set(FPSCR_FLUSH_TO_ZERO, "flush to zero"),
              recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero")]
     return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
@@ -151,7 +157,12 @@ def test_the_application_layer_gives_the_host_bytes_on_the_m4f(app_runs):
 def test_one_changed_input_octet_changes_the_digest(app_runs):
     """So the equality above can fail: the flipped octet costs a vision packet, on both platforms alike."""
     recs, host, m4 = app_runs
+    from lce_ctrl.firmware.app_replay import task_differences
+
     assert m4[2] == host[2] and m4[2].crc32 != m4[0].crc32
+    assert task_differences(m4[0], recs[0].digest) == {"first": None, "tx": 0, "inputs": 0, "outputs": 0}
+    # octet 1000 is in the 17th 60-octet packet, which task 16 receives: it and the next differ
+    assert task_differences(m4[2], host[0])["first"] == 16 and task_differences(m4[2], host[2])["first"] is None
     assert m4[2].vision_stats[2] == 1 and m4[2].vision_stats[0] == 149  # one bad CRC, one packet fewer
 
 
@@ -159,10 +170,13 @@ def test_one_changed_input_octet_changes_the_digest(app_runs):
 def test_the_application_flushing_subnormals_sends_the_same_bytes_rounding_toward_zero_does_not(app_runs):
     """The C28x FPU flushes subnormals (no byte changes on this run) and rounds toward zero unless
     its start-up code sets RND32 (other commands, the same decoder verdicts)."""
+    from lce_ctrl.firmware.app_replay import task_differences
+
     recs, host, m4 = app_runs
     flushed, truncated = m4[3], m4[4]
     assert flushed == host[0]
     assert truncated.crc32 != host[0].crc32 and truncated.tx_octets == host[0].tx_octets
+    assert task_differences(truncated, host[0])["tx"] == 150  # every command frame
     assert (truncated.can_stats, truncated.vision_stats) == (host[0].can_stats, host[0].vision_stats)
 
 

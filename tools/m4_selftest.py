@@ -26,6 +26,7 @@ Use it on a folder written by ``lce-codegen --out DIR`` before flashing a board.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import pathlib
 import sys
 
@@ -104,13 +105,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if ok else 1
 
 
+def _differing(m4, host, bench) -> str:  # type: ignore[no-untyped-def]
+    """The digest fields (task traces aside) that differ: M4F, host replay, bench run."""
+    names = [f.name for f in dataclasses.fields(m4) if f.compare]
+    return "; ".join(f"{n} M4F {getattr(m4, n)} host {getattr(host, n)} bench {getattr(bench, n)}" for n in names
+                     if len({repr(getattr(x, n)) for x in (m4, host, bench)}) > 1)
+
+
 def _app(profiles: list[str], seconds: float, opts: list[str], fpscr: int) -> int:
     """The application-layer comparison: 0 when every digest is equal, 1 when one differs, 2 on errors.
 
     ``fpscr``: FPSCR bits the M4F sets first (--round-toward-zero); the host stays round to nearest."""
     from lce_ctrl.config.errors import ConfigError
     from lce_ctrl.core.cbuild import CoreBuildError
-    from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
+    from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4, task_differences
 
     try:
         recs = [record_bench_run("fig12", None if p == "none" else p, duration_s=seconds) for p in profiles]
@@ -128,7 +136,13 @@ def _app(profiles: list[str], seconds: float, opts: list[str], fpscr: int) -> in
             print(f"application, {rec.label}, Cortex-M4F {opt}: {d.ran} core steps, {d.holds} holds, "
                   f"{d.tx_octets} RS485 octets, crc32 {d.crc32:08x}: "
                   + ("the same digest on the M4F and the host" if same else
-                     f"DIFFERENT DIGEST (M4F {d}, host replay {h}, bench run {rec.digest})"))
+                     "DIFFERENT DIGEST: " + _differing(d, h, rec.digest)))
+            if not same:  # where do they part? once more with a line per task
+                try:
+                    traced = run_apps_on_m4([dataclasses.replace(played[k], trace=True)], opt=opt)[0]
+                    print(f"  tasks that differ from the host replay: {task_differences(traced, h)}")
+                except (M4RunError, ValueError) as exc:
+                    print(f"  (no per-task trace: {exc})")
             ok = ok and same
     return 0 if ok else 1
 

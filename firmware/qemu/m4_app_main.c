@@ -8,6 +8,10 @@
  *   LCE_APP_CAN s0 .. s12       (the CAN assembler's statistics, fw_can.h order)
  *   LCE_APP_VISION v0 .. v6     (the vision parser's statistics, fw_vision.h order)
  *
+ * and, before them, with m4_app_params[6] != 0, one line per task (to find where two
+ * platforms part):  LCE_APP_T a b c  (CRC-32 of its flags and RS485 octets, of its core
+ * inputs, of its core outputs; the empty input's CRC, 0, when the core did not run).
+ *
  * K: CRC-32 (reflected, polynomial 0xEDB88320, as zlib's) over, per control task, its flags
  * (2 octets, little-endian), the RS485 octets it sent and, if it ran the core, the core's
  * input then output words (float32 bit patterns, 4 octets each, little-endian).
@@ -73,6 +77,7 @@ int main(void)
     static uint32_t can_stats[FW_CAN_N_STATS];
     static uint32_t vis_stats[FW_VIS_N_STATS];
     uint16_t data[8];
+    uint32_t trace[3];
     uint32_t crc = 0xFFFFFFFFuL;
     uint32_t tasks = 0uL;
     uint32_t ran = 0uL;
@@ -103,24 +108,40 @@ int main(void)
         if (op == M4_APP_OP_TASK && i + 3uL <= m4_app_stream_len) {
             const fw_status_t *s;
             uint16_t n;
+            uint32_t t_tx;
+            uint32_t t_in;
+            uint32_t t_out;
             fw_host_set_time_us(((uint32_t)m4_app_stream[i + 1uL] << 16) | (uint32_t)m4_app_stream[i + 2uL]);
             i += 3uL;
             fw_host_task();
             s = fw_app_status();
             n = fw_host_rs485_take(tx, M4_APP_TX_MAX);
+            t_tx = crc32_octet(0xFFFFFFFFuL, (uint16_t)(s->flags & 0xFFu));
+            t_tx = crc32_octet(t_tx, (uint16_t)((s->flags >> 8) & 0xFFu));
+            t_in = 0xFFFFFFFFuL;
+            t_out = 0xFFFFFFFFuL;
             crc = crc32_octet(crc, (uint16_t)(s->flags & 0xFFu));
             crc = crc32_octet(crc, (uint16_t)((s->flags >> 8) & 0xFFu));
             for (k = 0u; k < n; ++k) {
                 crc = crc32_octet(crc, tx[k]);
+                t_tx = crc32_octet(t_tx, tx[k]);
             }
             if (s->ran_core != 0u) {
                 for (k = 0u; k < (uint16_t)LCE_CORE_N_INPUTS; ++k) {
                     crc = crc32_word(crc, fw_f32_bits(fw_app_inputs()[k]));
+                    t_in = crc32_word(t_in, fw_f32_bits(fw_app_inputs()[k]));
                 }
                 for (k = 0u; k < (uint16_t)LCE_CORE_N_OUTPUTS; ++k) {
                     crc = crc32_word(crc, fw_f32_bits(fw_app_outputs()[k]));
+                    t_out = crc32_word(t_out, fw_f32_bits(fw_app_outputs()[k]));
                 }
                 ran += 1uL;
+            }
+            if (m4_app_params[6] != 0uL) {
+                trace[0] = t_tx ^ 0xFFFFFFFFuL;
+                trace[1] = t_in ^ 0xFFFFFFFFuL;
+                trace[2] = t_out ^ 0xFFFFFFFFuL;
+                write_line("LCE_APP_T", trace, 3u);
             }
             tasks += 1uL;
             tx_octets += (uint32_t)n;

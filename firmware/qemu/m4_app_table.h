@@ -22,8 +22,9 @@ extern const uint16_t m4_app_n_joints;
 extern const uint32_t m4_app_arm_gains_bits[];
 extern const uint32_t m4_app_theta_park_bits[];
 /* feedback outage, feedback timeout, vision timeout [us], Modbus slave, max obstacles, FPSCR bits
- * ORed in before the run (0: the reset state, round to nearest, no flush to zero) */
-extern const uint32_t m4_app_params[6];
+ * ORed in before the run (0: the reset state, round to nearest, no flush to zero), per-task
+ * trace lines (0: none) */
+extern const uint32_t m4_app_params[7];
 extern const uint32_t m4_app_stream_len;
 extern const uint16_t m4_app_stream[];
 

@@ -87,6 +87,9 @@ class AppDigest:
     crc32: int
     can_stats: tuple[int, ...]
     vision_stats: tuple[int, ...]
+    #: per task: CRC-32 of its flags + RS485 octets, of its core inputs, of its outputs (0, 0 if the
+    #: core did not run); from the M4F only for a recording with ``trace``; not part of equality
+    task_crcs: tuple[tuple[int, int, int], ...] = field(default=(), compare=False)
 
 
 @dataclass
@@ -105,6 +108,8 @@ class AppRecording:
     digest: AppDigest | None = None
     #: FPSCR bits the M4F driver sets before the run (qemu_m4.FPSCR_*; the host replay ignores it)
     fpscr_set: int = 0
+    #: the M4F driver prints each task's CRCs (AppDigest.task_crcs): slower, to find where runs part
+    trace: bool = False
 
     @property
     def ticks(self) -> int:
@@ -143,14 +148,14 @@ class _Crc:
 
     def __init__(self) -> None:
         self.crc = 0
+        self.tasks: list[tuple[int, int, int]] = []
 
     def task(self, flags: int, tx: bytes, ran: bool, inputs: np.ndarray, outputs: np.ndarray) -> None:
-        c = zlib.crc32((flags & 0xFFFF).to_bytes(2, "little"), self.crc)
-        c = zlib.crc32(tx, c)
-        if ran:
-            c = zlib.crc32(np.ascontiguousarray(inputs, "<f4").tobytes(), c)
-            c = zlib.crc32(np.ascontiguousarray(outputs, "<f4").tobytes(), c)
-        self.crc = c
+        head = (flags & 0xFFFF).to_bytes(2, "little") + bytes(tx)
+        ins = np.ascontiguousarray(inputs, "<f4").tobytes() if ran else b""
+        outs = np.ascontiguousarray(outputs, "<f4").tobytes() if ran else b""
+        self.crc = zlib.crc32(head + ins + outs, self.crc)
+        self.tasks.append((zlib.crc32(head), zlib.crc32(ins), zlib.crc32(outs)))
 
 
 def _counts(events: list[tuple]) -> tuple[int, int]:
@@ -234,7 +239,7 @@ def record_bench_run(scenario: str = "fig12", faults: str | None = None, duratio
     digest = AppDigest(st["tasks"], st["ran"], core.status()["holds"], st["tx"], can_n, sci_n, stats["rx_dropped"],
                        st["crc"].crc,
                        tuple(stats["can_feedback"][k] for k in CAN_STAT_KEYS),
-                       tuple(stats["vision"][k] for k in VISION_STAT_KEYS))
+                       tuple(stats["vision"][k] for k in VISION_STAT_KEYS), tuple(st["crc"].tasks))
     gen = generate(core.law)  # the sources FirmwareCore built (it checks the same digest)
     if gen.manifest["config_digest"] != core.lib.lce_core_config_digest().decode():
         raise M4RunError("the regenerated core is not the one the bench run used")
@@ -282,7 +287,7 @@ def replay_on_host(rec: AppRecording) -> AppDigest:
     can_n, sci_n = _counts(rec.events)
     lib.fw_host_status(p(w8), p(c8))
     return AppDigest(tasks, ran, int(c8[1]), tx_octets, can_n, sci_n, int(lib.fw_host_dropped()), crc.crc,
-                     tuple(int(v) for v in can), tuple(int(v) for v in vis))
+                     tuple(int(v) for v in can), tuple(int(v) for v in vis), tuple(crc.tasks))
 
 
 def stream_words(events: list[tuple]) -> list[int]:
@@ -321,8 +326,8 @@ def app_table_c(rec: AppRecording) -> str:
         rows(cfg.arm_gains_bits, "0x{:08X}uL", 4), "};",
         f"const uint32_t m4_app_theta_park_bits[{len(cfg.theta_park_bits)}] = {{",
         rows(cfg.theta_park_bits, "0x{:08X}uL", 4), "};",
-        f"const uint32_t m4_app_params[6] = {{{cfg.outage_us}uL, {cfg.timeout_us}uL, {cfg.vision_timeout_us}uL, "
-        f"{cfg.slave}uL, {cfg.max_obstacles}uL, 0x{rec.fpscr_set:08X}uL}};",
+        f"const uint32_t m4_app_params[7] = {{{cfg.outage_us}uL, {cfg.timeout_us}uL, {cfg.vision_timeout_us}uL, "
+        f"{cfg.slave}uL, {cfg.max_obstacles}uL, 0x{rec.fpscr_set:08X}uL, {int(rec.trace)}uL}};",
         f"const uint32_t m4_app_stream_len = {len(words)}uL;",
         f"const uint16_t m4_app_stream[{max(len(words), 1)}] = {{",
         rows(words or [0], "{}u", 16), "};", ""])
@@ -334,9 +339,20 @@ def parse_app_output(text: str) -> AppDigest | None:
     if any(v is None for v in m.values()):
         return None
     a = [int(g) for g in m["app"].groups()]  # type: ignore[union-attr]
+    trace = tuple((int(x), int(y), int(z)) for x, y, z in re.findall(r"LCE_APP_T (\d+) (\d+) (\d+)", text))
     return AppDigest(*a,
                      tuple(int(v) for v in m["can"].group(1).split()),  # type: ignore[union-attr]
-                     tuple(int(v) for v in m["vision"].group(1).split()))  # type: ignore[union-attr]
+                     tuple(int(v) for v in m["vision"].group(1).split()), trace)  # type: ignore[union-attr]
+
+
+def task_differences(a: AppDigest, b: AppDigest) -> dict[str, int | None]:
+    """Where two traced runs part: the first task that differs (None: none) and, per part
+    (flags + RS485 octets, core inputs, core outputs), the number of tasks that differ."""
+    if len(a.task_crcs) != len(b.task_crcs) or not a.task_crcs:
+        raise ValueError(f"need two traces of the same length, got {len(a.task_crcs)} and {len(b.task_crcs)} tasks")
+    diff = [tuple(x != y for x, y in zip(ta, tb)) for ta, tb in zip(a.task_crcs, b.task_crcs)]
+    first = next((k for k, d in enumerate(diff) if any(d)), None)
+    return {"first": first, **{name: sum(d[i] for d in diff) for i, name in enumerate(("tx", "inputs", "outputs"))}}
 
 
 def run_apps_on_m4(recs: list[AppRecording], *, opt: str = "-O2", timeout_s: float = 120.0) -> list[AppDigest]:
