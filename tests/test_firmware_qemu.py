@@ -126,8 +126,9 @@ def test_the_parsers_take_the_same_octets_the_same_way_on_the_m4f():
 def app_runs():
     """fig12 for 3 s (150 ticks) with --core firmware, fault-free and under `all` (outages moved
     into the run), plus the fault-free recording with one SCI octet flipped, and played with
-    the M4F's FPU flushing subnormals / rounding toward zero: each recording's digest from the
-    bench run, from a host replay (round to nearest) and from the emulated M4F (one build)."""
+    the M4F's FPU flushing subnormals / rounding toward zero, and the faulted one with the 32-bit
+    clock wrapping mid-run: each recording's digest from the bench run, from a host replay
+    (round to nearest) and from the emulated M4F (one build)."""
     import dataclasses
 
     from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
@@ -135,7 +136,8 @@ def app_runs():
     recs = [dataclasses.replace(record_bench_run("fig12", faults, duration_s=3.0), trace=True)
             for faults in (None, "all")]
     recs += [recs[0].with_sci_octet_changed(1000), recs[0].with_fpscr_set(FPSCR_FLUSH_TO_ZERO, "flush to zero"),
-             recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero")]
+             recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero"),
+             recs[1].with_clock_offset(2 ** 32 - 55 * 20000 - 7)]  # wraps in tick 56, inside the outage
     return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
 
 
@@ -188,3 +190,13 @@ def test_the_table_words_follow_m4_app_table_h():
     assert words[:13] == [OP_CAN, 0, 0x101, 1, 3, 1, 2, 3, 0, 0, 0, 0, 0]
     assert words[13:15] == [OP_SCI, SCI_CHUNK_MAX] and words[15 + SCI_CHUNK_MAX:17 + SCI_CHUNK_MAX] == [OP_SCI, 1]
     assert words[-3:] == [OP_TASK, 0x1234, 0x5678] and len(words) == 13 + 2 * 2 + SCI_CHUNK_MAX + 1 + 3
+
+
+@needs_m4
+def test_the_clock_wrapping_during_a_feedback_outage_changes_no_byte(app_runs):
+    """The firmware uses only differences of its 32-bit microsecond clock: shifted so that it wraps
+    inside the feedback outage, the faulted run gives the same digest, on both platforms."""
+    recs, host, m4 = app_runs
+    times = [e[1] for e in recs[5].events if e[0] == "task"]
+    assert times[56] < times[55] and m4[1].holds > 0
+    assert m4[5] == host[5] == recs[1].digest

@@ -121,6 +121,13 @@ class AppRecording:
             raise ValueError(f"bits must be a 32-bit mask, got {bits!r}")
         return dataclasses.replace(self, label=f"{self.label}, FPU {name}", fpscr_set=bits, digest=None)
 
+    def with_clock_offset(self, offset_us: int) -> AppRecording:
+        """A copy whose task times are shifted by ``offset_us`` modulo 2^32 (the firmware uses only
+        differences of its 32-bit clock, so its digest must not change, across the wrap too)."""
+        events = [("task", (e[1] + offset_us) % 2 ** 32) if e[0] == "task" else e for e in self.events]
+        return dataclasses.replace(self, label=f"{self.label}, clock + {offset_us % 2 ** 32} us", events=events,
+                                   digest=None)
+
     def with_sci_octet_changed(self, index: int, xor: int = 0x01) -> AppRecording:
         """A copy whose ``index``-th SCI octet (counted over the whole run) is XORed with ``xor``
         (the digest of the original does not apply to it: ``digest`` is None)."""
