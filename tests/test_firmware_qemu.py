@@ -200,3 +200,25 @@ def test_the_clock_wrapping_during_a_feedback_outage_changes_no_byte(app_runs):
     times = [e[1] for e in recs[5].events if e[0] == "task"]
     assert times[56] < times[55] and m4[1].holds > 0
     assert m4[5] == host[5] == recs[1].digest
+
+
+def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
+    """No double, malloc, uint8_t or long long in m4_app_main.c, m4_app_table.h or a generated table
+    (in comments neither), so the same scan as for firmware/src holds for them."""
+    import re
+
+    from lce_ctrl.firmware.app_replay import AppConfig, AppRecording, app_table_c
+
+    rec = AppRecording("a hand-made recording", AppConfig((0x3F800000,) * 4, (0,) * 7, 10000, 50000, 50000, 1, 4),
+                       {}, [("can", 0x101, 0, 8, bytes(range(8))), ("sci", b"\xa5\x5a"), ("task", 20000)])
+    texts = {p.name: p.read_text() for p in (qemu_m4.HARNESS_DIR / "m4_app_main.c", qemu_m4.HARNESS_DIR /
+                                             "m4_app_table.h")}
+    texts["m4_app_table.c"] = app_table_c(rec)
+    for name, text in texts.items():
+        m = re.search(r"\b(double|malloc|u?int8_t|long\s+long)\b", text)
+        assert m is None, f"{name}: {m.group(0)!r}"
+    table = texts["m4_app_table.c"]
+    # CAN 0x101 (dlc 8, octets 0..7), SCI A5 5A, the task at 20000 us
+    words = "2u, 0u, 257u, 0u, 8u, 0u, 1u, 2u, 3u, 4u, 5u, 6u, 7u, 3u, 2u, 165u,\n    90u, 1u, 0u, 20000u,\n};"
+    assert "const uint16_t m4_app_stream[20] = {\n    " + words in table
+    assert "m4_app_params[7] = {10000uL, 50000uL, 50000uL, 1uL, 4uL, 0x00000000uL, 0uL};" in table

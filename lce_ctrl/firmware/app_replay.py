@@ -14,12 +14,16 @@ gave the firmware.
    core ran, its input and output words; counts; the final decoder statistics).
 2. :func:`replay_on_host` plays the recording through the host library again (the same
    digest, or the recording misses something); :func:`app_table_c` writes it as a C
-   table of ``uint16_t`` words; :func:`run_app_on_m4` builds ``firmware/qemu/m4_app_main.c``
+   table of ``uint16_t`` words; :func:`run_apps_on_m4` builds ``firmware/qemu/m4_app_main.c``
    with that table, ``firmware/src``, the host HAL (``firmware/host/fw_hal_host.c``, plain
    C99) and the run's generated core for the M4F, runs it under QEMU and parses the same
    digest, computed in C.
 
-The two must be equal: the application gives the same bytes on both platforms.
+The two must be equal: the application gives the same bytes on both platforms.  Variants
+of a recording (:meth:`AppRecording.with_sci_octet_changed`, ``with_clock_offset``,
+``with_fpscr_set``) show that the comparison can fail and what the C28x's FPU modes would
+change; with ``trace`` the M4F reports every task's CRCs and :func:`task_differences` finds
+the first task at which two runs part.
 """
 
 from __future__ import annotations
@@ -235,8 +239,9 @@ def record_bench_run(scenario: str = "fig12", faults: str | None = None, duratio
 
     box: list = []
     with tempfile.TemporaryDirectory(prefix="lce-app-rec-") as tmp, _recording(box):
-        m = run_bench(BenchOptions(scenario, resolve_link("virtual", env={}), "lockstep", fault_profile(faults, duration_s),
-                                   faults_spec=faults, out=Path(tmp), core="firmware", duration_s=duration_s))
+        profile = fault_profile(faults, duration_s)
+        m = run_bench(BenchOptions(scenario, resolve_link("virtual", env={}), "lockstep", profile, faults_spec=faults,
+                                   out=Path(tmp), core="firmware", duration_s=duration_s))
     st = box[0]
     if m.get("aborted") is not None or st["core"] is None:
         raise M4RunError(f"the bench run {scenario} ({faults or 'none'}) did not complete: {m.get('aborted')}")
