@@ -410,3 +410,230 @@ def test_an_emulator_alone_refuses_what_the_bench_refuses(tmp_path, capsys, comm
     p = tmp_path / "s.toml"
     p.write_text(_OWN + scene if scene else _OWN.replace("20.0, 20.0]", "20.0, 20.0, 0.0, 0.0]"))
     _one_line_error(capsys, [command, "--scenario", str(p), "--link", "virtual", port, "loop://"], *needles)
+
+
+@pytest.mark.parametrize("argv,needles", [
+    (["run", "fig8", "--link", "direct", "--duration", "0.1", "--out", ""], ("--out", "found ''", "empty")),
+    (["run", "fig8", "--duration", "0.1", "--out", " "], ("--out", "found ' '", "empty")),
+    (["compare", "fig8", "--out", ""], ("--out", "found ''", "empty")),
+    (["compare", "all", "--results", ""], ("--results", "found ''", "empty")),
+])
+def test_an_empty_output_path_is_refused_before_any_work(tmp_path, capsys, monkeypatch, argv, needles):
+    # e.g. --out "$OUT" with OUT unset: run / compare wrote to the default runs/... folder instead and
+    # compare all --results '' ran the whole suite and wrote no page, all with status 0
+    import lce_ctrl.compare.results as results
+    import lce_ctrl.sim.runner as runner
+
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("ran with an empty path"))
+    monkeypatch.setattr(runner, "simulate", lambda *a, **k: pytest.fail("ran with an empty path"))
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(capsys, argv, *needles)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_codegen_refuses_an_empty_output_folder(tmp_path, capsys, monkeypatch):
+    # lce-codegen --out '' wrote its seven files into the current folder (Path('') is '.'), status 0
+    from lce_ctrl.cli.codegen import main as codegen_main
+
+    monkeypatch.chdir(tmp_path)
+    assert codegen_main(["--out", ""]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "empty" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("old,new,needles", [
+    ("arm_gains = [38.0, 74.0, 38.0]", "arm_gains = [1e300, 74.0, 38.0]", ("scenario.arm_gains[0]", "1e+300")),
+    ("[0.0, 275.1, 235.25, 1.535],", "[0.0, 275.1, 235.25, 1e300],", ("key 'object'", "phi = 1e+300 rad at t = 0 s")),
+    ("orbit_radius_mm = 25.0", "orbit_radius_mm = 1e300", ("obstacles[1]", "x = 1e+300 mm at t = 0 s")),
+    ("position_mm = [60.0, -160.0]", "position_mm = [60.0, -160.0]\nradius_mm = 1e300",
+     ("obstacles[2].radius_mm", "1e+300")),
+    ("velocity = [2.0, -1.0]", "velocity = [1e39, -1.0]", ("obstacles[2]", "velocity x = 1e+39 mm/s at t = 0.02 s")),
+])
+def test_a_scenario_value_beyond_float32_is_refused_before_the_run(tmp_path, capsys, old, new, needles):
+    # the guard counts such an input as infinite and held the arm at every step: the direct run went to the
+    # end doing nothing and reported "converged in 0 s, final error 0.000 mm"
+    out = tmp_path / "r"
+    _one_line_error(capsys, ["run", _scenario(tmp_path, old, new), "--link", "direct", "--duration", "0.2",
+                             "--out", str(out)], *needles, "float32")
+    assert not out.exists()
+
+
+def _interrupt_after_one_file(monkeypatch, module, name: str, written: str) -> None:
+    """Make ``module.name`` (a writer taking the folder second) write one file into it, then get Ctrl-C."""
+    def writer(*a, **k):
+        (a[1] / written).write_text("half")
+        raise KeyboardInterrupt
+    monkeypatch.setattr(module, name, writer)
+
+
+@pytest.mark.parametrize("reused", [False, True])
+def test_ctrl_c_while_a_direct_run_writes_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch, reused):
+    # Ctrl-C during the run left an empty folder; during the plots, some new files beside none of the
+    # earlier run's (already deleted)
+    import lce_ctrl.sim.runner as runner
+
+    out = tmp_path / "r"
+    if reused:
+        out.mkdir()
+        (out / "metrics.json").write_text("earlier run")
+        (out / "notes.txt").write_text("mine")
+    _interrupt_after_one_file(monkeypatch, runner, "write_run_folder", "states.csv")
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
+    if reused:
+        assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt"]
+        assert (out / "metrics.json").read_text() == "earlier run"
+    else:
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("reused", [False, True])
+def test_ctrl_c_while_compare_writes_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch, reused):
+    # compare fig9 interrupted while plotting left errors.png alone in its folder
+    import lce_ctrl.compare.run as crun
+
+    out = tmp_path / "c"
+    if reused:
+        out.mkdir()
+        (out / "comparison.json").write_text("earlier")
+    _interrupt_after_one_file(monkeypatch, crun, "run_experiment", "errors.png")
+    assert bench_main(["compare", "fig8", "--quiet", "--out", str(out)]) == 130
+    if reused:
+        assert [p.name for p in out.iterdir()] == ["comparison.json"]
+    else:
+        assert not out.exists()
+
+
+def test_a_direct_run_into_a_reused_folder_replaces_its_run_files(tmp_path):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "bench.csv").write_text("earlier bench run")
+    (out / "notes.txt").write_text("mine")
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["errors.png", "joints.png", "metrics.json", "notes.txt", "path.png", "report.md", "states.csv"]
+
+
+def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
+    # Ctrl-C while the law was built (the first second of a bench run) left an empty run folder
+    import lce_ctrl.law.default as default
+
+    def interrupted(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(default, "build_paper_law", interrupted)
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("link,module,writer", [("direct", "lce_ctrl.sim.runner", "write_run_folder"),
+                                                ("virtual", "lce_ctrl.bench.report", "write_bench_folder")])
+def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tmp_path, capsys, monkeypatch,
+                                                                               link, module, writer):
+    # a full disk ended in an OSError traceback (the bench also left its captures without metrics)
+    import errno
+    import importlib
+
+    def full(out: Path) -> None:
+        (out / "states.csv").write_text("half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(importlib.import_module(module), writer,  # the run folder: 2nd / 1st argument
+                        (lambda result, out, *a, **k: full(out)) if link == "direct" else (lambda out, *a, **k: full(out)))
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err == "lce-bench: error: cannot read or write a file: No space left on device"
+    assert not out.exists()
+
+
+def test_a_results_page_that_cannot_be_written_keeps_the_earlier_one_whole(tmp_path, capsys, monkeypatch):
+    # compare all --results wrote with Path.write_text, which truncates first: a full disk at the end of
+    # the suite left docs/results.md empty (and a traceback)
+    import errno
+    import io
+    import os
+
+    import lce_ctrl.compare.results as results
+
+    page = tmp_path / "results.md"
+    page.write_text("the earlier page\n")
+    monkeypatch.setattr(results, "run_all", lambda out, **k: "the new page\n")
+    real_open = io.open
+
+    def full_disk_open(file, *a, **k):  # any file opened by name in the page's folder: the disk is full
+        fh = real_open(file, *a, **k)
+        name = os.readlink(f"/proc/self/fd/{file}") if isinstance(file, int) else file
+        if Path(name).parent == tmp_path:
+            fh.write = lambda data: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device"))
+        return fh
+
+    monkeypatch.setattr(io, "open", full_disk_open)
+    status = bench_main(["compare", "all", "--quiet", "--out", str(tmp_path / "c"), "--results", str(page)])
+    monkeypatch.setattr(io, "open", real_open)
+    err = capsys.readouterr().err.strip()
+    assert status == 1 and len(err.splitlines()) == 1, err
+    assert "not written (No space left on device)" in err and "unchanged" in err
+    assert page.read_text() == "the earlier page\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "results.md"]  # no temporary file left
+
+
+def test_a_results_page_is_written_with_the_earlier_ones_permissions(tmp_path, monkeypatch):
+    import lce_ctrl.compare.results as results
+
+    page = tmp_path / "results.md"
+    page.write_text("old\n")
+    page.chmod(0o640)
+    monkeypatch.setattr(results, "run_all", lambda out, **k: "the new page\n")
+    assert bench_main(["compare", "all", "--quiet", "--out", str(tmp_path / "c"), "--results", str(page)]) == 0
+    assert page.read_text() == "the new page\n" and (page.stat().st_mode & 0o777) == 0o640
+
+
+def test_a_udp_group_on_no_such_interface_is_exactly_one_line(tmp_path):
+    # python-can's __del__ of the half-made bus added "UdpMulticastBus was not properly shut down" at exit
+    import os
+
+    env = dict(os.environ, CAN_CHANNEL="ff15::1%nosuchif")
+    r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig8", "--link", "udp", "--quiet",
+                        "--duration", "0.1", "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "udp channel 'ff15::1%nosuchif'" in lines[0], r.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_sigterm_during_a_direct_run_leaves_no_folder(tmp_path):
+    # SIGTERM killed a direct run outright: its (staging) folder stayed behind
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig12", "--link", "direct", "--quiet",
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out.exists() and any(out.iterdir())) and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.02)
+        assert p.poll() is None, p.communicate()
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "lce-bench: interrupted", err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["compare", "random", "--seeds", "10000000000"], ["compare", "all", "--seeds", "100001"]])
+def test_compare_refuses_more_scenes_than_a_day_holds(tmp_path, capsys, monkeypatch, argv):
+    # --seeds 10**10 built a list of ten billion jobs before the first scene: it never started
+    import lce_ctrl.compare.random_suite as suite
+    import lce_ctrl.compare.results as results
+
+    monkeypatch.setattr(suite, "run_random", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("ran"))
+    _one_line_error(capsys, argv + ["--out", str(tmp_path / "c")], "--seeds", "at most 100,000")
+    assert not (tmp_path / "c").exists()

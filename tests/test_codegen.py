@@ -598,3 +598,61 @@ def test_core_cache_without_a_home_folder_is_one_clear_message(monkeypatch, tmp_
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.setenv("LCE_CACHE", "~/lce-cache")  # unexpanded, as a .env file or a quoted YAML value gives it
     assert cache_root() == tmp_path / "lce-cache"
+
+
+def test_cli_a_write_failing_half_way_leaves_the_earlier_set_whole(tmp_path, capsys, monkeypatch):
+    # the files were replaced one by one: a full disk at the third left new and old files side by side
+    import errno
+
+    out = tmp_path / "gen"
+    assert codegen_main(["--out", str(out), "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for name in ("lce_core.c", "lce_core.h", "lce_math.c"):  # stale, so that they are all rewritten
+        (out / name).write_text(MARKER + "\nstale " + name + "\n")
+    stale = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_write_text = Path.write_text
+    calls = []
+
+    def full_disk_at_the_third(self, data, *a, **k):
+        calls.append(self.name)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write_text(self, data, *a, **k)
+
+    monkeypatch.setattr(Path, "write_text", full_disk_at_the_third)
+    assert codegen_main(["--out", str(out), "--quiet"]) == 2
+    monkeypatch.setattr(Path, "write_text", real_write_text)
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "No space left on device" in err and "nothing written" in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == stale  # no new file, no temporary file
+    assert codegen_main(["--out", str(out), "--quiet"]) == 0
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_cli_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
+    # Ctrl-C while the law was exported ended in a KeyboardInterrupt traceback
+    import lce_ctrl.cli.codegen as cli
+
+    def interrupted(law):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "generate", interrupted)
+    assert codegen_main(["--out", str(tmp_path / "gen")]) == 130
+    assert capsys.readouterr().err.strip() == "lce-codegen: interrupted"
+    assert not (tmp_path / "gen").exists()
+
+
+def test_cli_output_into_a_closed_pipe_stops_quietly(tmp_path):
+    # ``lce-codegen --out DIR | head -0`` ended in a BrokenPipeError traceback (status 1)
+    import os
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.codegen", "--out", str(tmp_path / "gen")], stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""
+    assert sorted(x.name for x in (tmp_path / "gen").iterdir()) == sorted(FILES)

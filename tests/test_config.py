@@ -37,7 +37,10 @@ def test_default_reproduces_paper_parameters(cfg):
     [
         ("dt_s = 0.02", "dt_s = 0.0", "control.dt_s", "> 0.0"),
         ("dt_s = 0.02", "dt_s = -1", "control.dt_s", "> 0.0"),
-        ("link_lengths_mm = [118.0,", "link_lengths_mm = [-118.0,", "robot.link_lengths_mm[0]", "> 0.0"),
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [-118.0,", "robot.link_lengths_mm[0]", ">= 0.001"),
+        # the law divides by a squared link length: 1e300 overflowed, 1e-300 divided by 0 (tracebacks)
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [1e300,", "robot.link_lengths_mm[0]", "<= 1000000.0"),
+        ("link_lengths_mm = [118.0,", "link_lengths_mm = [1e-300,", "robot.link_lengths_mm[0]", ">= 0.001"),
         ("joint_min_deg = [-170.0,", "joint_min_deg = [175.0,", "robot.joint_min_deg[0]", "joint_min_deg < joint_max_deg"),
         ("alpha = [400, 280, 2]", "alpha = [400, 280]", "neuron.alpha", "3 values"),
         ("theta1 = 0.6", "theta1 = 0.6\ntheta9 = 1.0", "ee_avoid.theta9", "one of"),
@@ -380,3 +383,9 @@ def test_a_scenario_of_exactly_a_day_is_accepted(tmp_path):
     sc = load_scenario(str(p))
     assert sc.duration_s == 86400.0
     check_scenario_fits(sc, load_controller(), None)
+
+
+def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
+    # --config /dev/zero read for ever (a typo away from /dev/null)
+    with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
+        load_controller("/dev/zero")

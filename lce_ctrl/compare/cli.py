@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from ..cli.outdir import prepare_out
+from ..cli.outdir import prepare_out, staged_out
 from ..config import ConfigError
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
@@ -32,6 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+#: Most scenes ``random`` / ``all`` may be asked for (about a day on 2 cores): --seeds 10**10 built a list of
+#: ten billion jobs (hundreds of GB) before the first scene and never started.
+MAX_SEEDS = 100_000
+
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
@@ -55,8 +62,9 @@ def _check_options(args: argparse.Namespace) -> None:
     args.seeds = 200 if args.seeds is None else args.seeds
     args.seed = 0 if args.seed is None else args.seed
     args.explain = "lce" if args.explain is None else args.explain
-    if args.seeds < 1:
-        raise ConfigError("(command line)", "--seeds", args.seeds, "a positive number of scenes")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise ConfigError("(command line)", "--seeds", args.seeds,
+                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 2-3 min on 2 cores)")
     if args.seed < 0:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
@@ -98,6 +106,33 @@ def _check_results(path: str) -> None:
         p.unlink()
 
 
+def _write_page(path: Path, text: str) -> None:
+    """Write the results page through a temporary file beside it and ``os.replace``.
+
+    ``Path.write_text`` truncates first: a full disk at the end of a 5-minute
+    ``compare all --results docs/results.md`` left the committed page empty or cut.
+    The page keeps the earlier page's permissions (a new one gets the umask's).
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        if path.exists():
+            mode = stat.S_IMODE(path.stat().st_mode)
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 def _command_line(args: argparse.Namespace, out: Path) -> str:
     """``lce-bench compare all ...`` with the options that change the page (for its header)."""
     import shlex
@@ -115,6 +150,8 @@ def _command_line(args: argparse.Namespace, out: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .run import clear_compare_files
+
     _check_options(args)
     _check_config(args)
     if args.results:
@@ -129,7 +166,12 @@ def run(args: argparse.Namespace) -> int:
         page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                        progress=progress, command=_command_line(args, out))
         if args.results:
-            Path(args.results).write_text(page)
+            try:
+                _write_page(Path(args.results), page)
+            except OSError as exc:  # e.g. a full disk: say where the work is and that the old page is whole
+                print(f"lce-bench: error: {args.results}: not written ({exc.strerror or exc}); an earlier page there "
+                      f"is unchanged, the experiments are in {out}", file=sys.stderr)
+                return 1
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
     out = Path(args.out) if args.out else Path("runs") / f"compare-{name}-{stamp}"
@@ -138,8 +180,9 @@ def run(args: argparse.Namespace) -> int:
 
         if args.scene < 0:
             raise ConfigError("(command line)", "--scene", args.scene, "a scene index, 0 or more")
-        out = prepare_out(Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}")
-        doc = replay_scene(args.scene, seed=args.seed, out=out, config=args.config, progress=progress)
+        out = Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}"
+        with staged_out(out, clear_compare_files) as stage:  # Ctrl-C leaves the folder as it was, or none
+            doc = replay_scene(args.scene, seed=args.seed, out=stage, config=args.config, progress=progress)
         print(doc["markdown"].split("\n![")[0].rstrip())
         print(f"random scene {args.scene} -> {out}")
         return 0
@@ -171,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
     from ..sim.runner import fmt_metric
     from .run import run_experiment
 
-    doc = run_experiment(name, prepare_out(out), config=args.config, progress=progress)
+    with staged_out(out, clear_compare_files) as stage:  # Ctrl-C leaves the folder as it was, or none
+        doc = run_experiment(name, stage, config=args.config, progress=progress)
     for r in doc["rows"]:
         print(f"{r['method']}: converged={r['converged']} t_converge_s={fmt_metric(r['t_converge_s'])} "
               f"collisions={r['collisions']}")
