@@ -83,9 +83,12 @@ def test_missing_tools_name_their_debian_packages(monkeypatch):
 @needs_m4
 def test_the_tool_reports_each_level_and_exits_1_on_different_bits():
     tool = [sys.executable, str(ROOT / "tools" / "m4_selftest.py"), "--levels", "O1"]
-    ok = subprocess.run([*tool, "--fuzz", "500"], capture_output=True, text=True, timeout=300)
+    ok = subprocess.run([*tool, "--fuzz", "500", "--app", "--app-seconds", "0.5", "--app-faults", "none"],
+                        capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0 and "Cortex-M4F -O1: 20 vectors, 0 failed" in ok.stdout, ok.stderr
     assert "parser fuzz, 500 streams (seed 1): the same 13 counters on the M4F and the host" in ok.stdout
+    assert ("application, fig12, faults none, 25 ticks, Cortex-M4F -O1: 25 core steps, 0 holds, 1725 RS485 octets"
+            in ok.stdout and "the same digest on the M4F and the host" in ok.stdout), ok.stdout
     bad = subprocess.run([*tool, "--round-toward-zero"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 1 and "DIFFERENT BITS" in bad.stdout, bad.stderr
 
@@ -145,3 +148,105 @@ def test_lce_codegen_verify_m4_reports_other_bits_and_missing_tools(tmp_path, ca
     monkeypatch.setattr(qemu_m4, "run_selftest_on_m4", fake)
     assert verify_on_m4(tmp_path) == status
     assert needle in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def app_runs():
+    """fig12 for 3 s (150 ticks) with --core firmware, fault-free and under `all` (outages moved
+    into the run), plus the fault-free recording with one SCI octet flipped, and played with
+    the M4F's FPU flushing subnormals / rounding toward zero, and the faulted one with the 32-bit
+    clock wrapping mid-run: each recording's digest from the bench run, from a host replay
+    (round to nearest) and from the emulated M4F (one build)."""
+    import dataclasses
+
+    from lce_ctrl.firmware.app_replay import record_bench_run, replay_on_host, run_apps_on_m4
+
+    recs = [dataclasses.replace(record_bench_run("fig12", faults, duration_s=3.0), trace=True)
+            for faults in (None, "all")]
+    recs += [recs[0].with_sci_octet_changed(1000), recs[0].with_fpscr_set(FPSCR_FLUSH_TO_ZERO, "flush to zero"),
+             recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero"),
+             recs[1].with_clock_offset(2 ** 32 - 55 * 20000 - 7)]  # wraps in tick 56, inside the outage
+    return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
+
+
+@needs_m4
+def test_the_application_layer_gives_the_host_bytes_on_the_m4f(app_runs):
+    """fw_app.c end to end (receive path, decoders, estimate, watchdogs, core, Modbus) on both platforms."""
+    recs, host, m4 = app_runs
+    for rec, h, m in zip(recs[:2], host[:2], m4[:2]):
+        assert rec.ticks == 150 and rec.digest == h, f"{rec.label}: the recording misses some input"
+        assert m == h, f"{rec.label}: the M4F gives other bytes than the host"
+        assert m.ran >= 149 and m.tx_octets > 10000 and m.dropped == 0
+    fault_free, faulted = m4[0], m4[1]
+    assert fault_free.holds == 0 and fault_free.can_stats[1] == 1050 and fault_free.vision_stats[0] == 150
+    # the faults reached the decoders and the watchdogs: rejected frames, garbage octets, holds
+    assert faulted.holds > 0 and faulted.can_stats[4] + faulted.can_stats[6] > 0 and faulted.vision_stats[5] > 0
+
+
+@needs_m4
+def test_one_changed_input_octet_changes_the_digest(app_runs):
+    """So the equality above can fail: the flipped octet costs a vision packet, on both platforms alike."""
+    recs, host, m4 = app_runs
+    from lce_ctrl.firmware.app_replay import task_differences
+
+    assert m4[2] == host[2] and m4[2].crc32 != m4[0].crc32
+    assert task_differences(m4[0], recs[0].digest) == {"first": None, "tx": 0, "inputs": 0, "outputs": 0}
+    # octet 1000 is in the 17th 60-octet packet, which task 16 receives: it and the next differ
+    assert task_differences(m4[2], host[0])["first"] == 16 and task_differences(m4[2], host[2])["first"] is None
+    assert m4[2].vision_stats[2] == 1 and m4[2].vision_stats[0] == 149  # one bad CRC, one packet fewer
+
+
+@needs_m4
+def test_the_application_flushing_subnormals_sends_the_same_bytes_rounding_toward_zero_does_not(app_runs):
+    """The C28x FPU flushes subnormals (no byte changes on this run) and rounds toward zero unless
+    its start-up code sets RND32 (other commands, the same decoder verdicts)."""
+    from lce_ctrl.firmware.app_replay import task_differences
+
+    recs, host, m4 = app_runs
+    flushed, truncated = m4[3], m4[4]
+    assert flushed == host[0]
+    assert truncated.crc32 != host[0].crc32 and truncated.tx_octets == host[0].tx_octets
+    assert task_differences(truncated, host[0])["tx"] == 150  # every command frame
+    assert (truncated.can_stats, truncated.vision_stats) == (host[0].can_stats, host[0].vision_stats)
+
+
+def test_the_table_words_follow_m4_app_table_h():
+    from lce_ctrl.firmware.app_replay import OP_CAN, OP_SCI, OP_TASK, SCI_CHUNK_MAX, stream_words
+
+    words = stream_words([("can", 0x101, 1, 3, b"\x01\x02\x03"), ("sci", bytes(SCI_CHUNK_MAX + 1)),
+                          ("task", 0x12345678)])
+    assert words[:13] == [OP_CAN, 0, 0x101, 1, 3, 1, 2, 3, 0, 0, 0, 0, 0]
+    assert words[13:15] == [OP_SCI, SCI_CHUNK_MAX] and words[15 + SCI_CHUNK_MAX:17 + SCI_CHUNK_MAX] == [OP_SCI, 1]
+    assert words[-3:] == [OP_TASK, 0x1234, 0x5678] and len(words) == 13 + 2 * 2 + SCI_CHUNK_MAX + 1 + 3
+
+
+@needs_m4
+def test_the_clock_wrapping_during_a_feedback_outage_changes_no_byte(app_runs):
+    """The firmware uses only differences of its 32-bit microsecond clock: shifted so that it wraps
+    inside the feedback outage, the faulted run gives the same digest, on both platforms."""
+    recs, host, m4 = app_runs
+    times = [e[1] for e in recs[5].events if e[0] == "task"]
+    assert times[56] < times[55] and m4[1].holds > 0
+    assert m4[5] == host[5] == recs[1].digest
+
+
+def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
+    """No double, malloc, uint8_t or long long in m4_app_main.c, m4_app_table.h or a generated table
+    (in comments neither), so the same scan as for firmware/src holds for them."""
+    import re
+
+    from lce_ctrl.firmware.app_replay import AppConfig, AppRecording, app_table_c
+
+    rec = AppRecording("a hand-made recording", AppConfig((0x3F800000,) * 4, (0,) * 7, 10000, 50000, 50000, 1, 4),
+                       {}, [("can", 0x101, 0, 8, bytes(range(8))), ("sci", b"\xa5\x5a"), ("task", 20000)])
+    texts = {p.name: p.read_text() for p in (qemu_m4.HARNESS_DIR / "m4_app_main.c", qemu_m4.HARNESS_DIR /
+                                             "m4_app_table.h")}
+    texts["m4_app_table.c"] = app_table_c(rec)
+    for name, text in texts.items():
+        m = re.search(r"\b(double|malloc|u?int8_t|long\s+long)\b", text)
+        assert m is None, f"{name}: {m.group(0)!r}"
+    table = texts["m4_app_table.c"]
+    # CAN 0x101 (dlc 8, octets 0..7), SCI A5 5A, the task at 20000 us
+    words = "2u, 0u, 257u, 0u, 8u, 0u, 1u, 2u, 3u, 4u, 5u, 6u, 7u, 3u, 2u, 165u,\n    90u, 1u, 0u, 20000u,\n};"
+    assert "const uint16_t m4_app_stream[20] = {\n    " + words in table
+    assert "m4_app_params[7] = {10000uL, 50000uL, 50000uL, 1uL, 4uL, 0x00000000uL, 0uL};" in table
