@@ -54,7 +54,7 @@ J1 = [0.0, 0.0, 0.001, 0.003, 0.006, 0.006, 0.006, 0.006]
 J2 = [0.0, -0.01, -0.01, -0.01, -0.01, -0.01, -0.01, -0.01]
 EE = [(0, 0, 0), (3, 4, 1), (3, 4, 2), (6, 8, 3), (6, 8, 3), (6, 8, 3), (6, 8, 3), (6, 8, 3)]
 CLEAR = [[50, 20], [10], [], [0.0, 5], [-1.5, 3], [-0.5], [2], [7]]
-FLAGS = [_bit("joint_speed_limited"), _bit("nonfinite_input"), _bit("clearance_limited", "hold_requested"),
+FLAGS = [_bit("joint_speed_limited"), _bit("nonfinite_output"), _bit("clearance_limited", "hold_requested"),
          _bit("not_initialised"), _bit("ee_speed_limited"), _bit("joint_position_limited"), 0.0, 0.0]
 
 
@@ -91,7 +91,7 @@ def test_metrics_from_hand_built_rows(law, rows):
     assert m["max_joint_jerk_rad_s3"] == pytest.approx(2500.0)
     assert m["first_step_dx"] == [1.5, -2.0, 0.25]
     assert m["nonfinite"] == 2
-    assert m["fault_steps"] == 3    # nonfinite_input, hold_requested (with a limit), not_initialised
+    assert m["fault_steps"] == 3    # nonfinite_output, hold_requested (with a limit), not_initialised
     assert m["limited_steps"] == 4  # joint speed, clearance (with hold), EE speed, joint position
 
 
@@ -135,3 +135,13 @@ def test_metrics_non_finite_values_are_null_not_nan(law, rows):
     assert m["final_position_error_mm"] is None and m["final_attitude_error_rad"] is None
     assert m["path_length_mm"] is None and m["converged"] is False
     assert m["nonfinite"] == 2 + 3
+
+
+def test_metrics_a_step_with_a_non_finite_input_has_an_unknown_error(law, rows):
+    """The law reports a zero pose error when its input is non-finite: a placeholder, never a reach."""
+    rows[1]["flags"] = _bit("nonfinite_input")  # step 1 is within both tolerances
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["t_first_reach_s"] == pytest.approx(5 * DT)  # step 4's attitude error 0.02 is on the boundary
+    rows[-1]["flags"] = _bit("nonfinite_input")
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["converged"] is False and m["final_position_error_mm"] is None
