@@ -132,65 +132,167 @@ def test_serial_faults_are_each_counted_by_the_parsers():
     assert n == 300 and reader.stats["garbage_bytes"] == rs.injected["rs485_noise_bytes"] > 0
 
 
+class _BenchTime:
+    """A bench clock that moves only when the bus waits: the wait's arithmetic, not the scheduler's."""
+
+    def __init__(self, t: float = 0.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class _ScheduledBus:
+    """A CAN bus on a :class:`_BenchTime`: each frame arrives at its bench time; ``recv(timeout)``
+    returns a frame due within the timeout at its arrival, else advances the clock by the timeout."""
+
+    def __init__(self, clock: _BenchTime) -> None:
+        self.clock = clock
+        self.due: list[tuple[float, object]] = []
+
+    def arrive(self, t: float, msg: object) -> None:
+        self.due.append((t, msg))
+        self.due.sort(key=lambda d: d[0])
+
+    def recv(self, timeout: float | None = None) -> object | None:
+        timeout = 0.0 if timeout is None else timeout
+        if self.due and self.due[0][0] <= self.clock.t + timeout:
+            t, msg = self.due.pop(0)
+            self.clock.t = max(self.clock.t, t)
+            return msg
+        self.clock.t += timeout
+        return None
+
+    def shutdown(self) -> None:
+        pass
+
+
+def _late_feedback_harness(law, tmp_path, bus):
+    from lce_ctrl.bench.canlog import CanLog
+    from lce_ctrl.bench.harness import Captures, Harness
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.core import make_core
+    from lce_ctrl.transports.serial_link import open_pty_pair
+
+    links = [*open_pty_pair("rs485")[:2], *open_pty_pair("sci")[:2]]
+    caps = Captures(*(open(tmp_path / n, "wb") for n in ("a", "b", "c")))
+    sc = load_scenario("fig12")
+    h = Harness(law, make_core("casadi64", law), sc, bus, links[0], links[2], CanLog(tmp_path / "can.log", "vcan0"),
+                caps, FaultProfile())
+
+    def close() -> None:
+        for link_end in links:
+            link_end.close()
+        caps.close()
+        h.canlog.close()
+
+    return h, sc, close
+
+
+def _joint_frames(h, sc, counter: int) -> list:
+    import can
+
+    return [can.Message(arbitration_id=fid, data=data, is_extended_id=False)
+            for fid, data in (encode_joint_state(j, sc.theta0_rad[j], 0.0, counter=counter) for j in range(h.n))]
+
+
 def test_late_feedback_is_waited_for_and_an_outage_still_holds(law, tmp_path):
-    """Realtime over processes: frames 3 ms after the tick are not an outage; none at all still are."""
+    """Realtime over processes: frames 3 ms after the tick are not an outage; none at all still are.
+
+    On bench time that moves only while the harness waits on the bus (it was the wall clock, and a
+    loaded machine woke the late sender after the 10 ms limit, or the harness after the 9 ms bound)."""
+    from lce_ctrl.bench.watchdog import FLAG_BITS
+
+    clock = _BenchTime()
+    bus = _ScheduledBus(clock)
+    h, sc, close = _late_feedback_harness(law, tmp_path, bus)
+    outage = 1 << FLAG_BITS["feedback_outage"]
+    try:
+        for msg in _joint_frames(h, sc, 0):  # tick 0: on time
+            bus.arrive(0.0, msg)
+        h.drain_can(clock())
+        assert h.wait_late_feedback(clock, 0.005) == 0.0 and clock() == 0.0
+        h.tick(0.0)
+        assert h.rows[-1][3] == h.n
+        clock.t = 0.02  # tick 1: the batch 3 ms late, its frames 0.1 ms apart
+        for j, msg in enumerate(_joint_frames(h, sc, 1)):
+            bus.arrive(0.023 + 1e-4 * j, msg)
+        h.drain_can(clock())
+        waited = h.wait_late_feedback(clock, 0.02 + 0.010)
+        h.tick(0.02)
+        # waited for the whole batch (its last frame), not for the first frame nor for the limit
+        assert waited == pytest.approx(0.003 + 6e-4, abs=1e-9) and not bus.due
+        assert h.rows[-1][3] == h.n and not h.rows[-1][2] & outage
+        clock.t = 0.04  # tick 2: nothing comes (an outage): waits the grace, then holds
+        h.drain_can(clock())
+        waited = h.wait_late_feedback(clock, 0.04 + 0.005)
+        h.tick(0.04)
+        assert waited == pytest.approx(0.005, abs=1e-9)
+        assert h.rows[-1][3] == 0 and h.rows[-1][2] & outage and h.rows[-1][1] == 1
+        assert h.late_feedback["waits"] == 2 and h.late_feedback["recovered"] == 1
+        assert h.late_feedback["wait_ms_max"] == pytest.approx(5.0, abs=1e-6)
+    finally:
+        close()
+
+
+def test_late_feedback_sent_by_another_thread_is_taken_as_it_arrives(law, tmp_path):
+    """The same wait on the wall clock and a real bus (python-can virtual): another thread sends the
+    batch 3 ms after the harness began to wait. The limit is far (1 s): a loaded machine can delay
+    either thread by tens of ms, but a wait that did not wait, or returned only at its limit, fails."""
     import threading
     import time
 
-    import can
-
-    from lce_ctrl.bench.canlog import CanLog
-    from lce_ctrl.bench.harness import Captures, Harness
-    from lce_ctrl.bench.watchdog import FLAG_BITS
-    from lce_ctrl.config import load_scenario
-    from lce_ctrl.core import make_core
     from lce_ctrl.transports.can_bus import CanLink, open_bus
-    from lce_ctrl.transports.serial_link import open_pty_pair
 
     link = CanLink("virtual", "test-late-feedback")
     rx, tx = open_bus(link), open_bus(link)
-    rs_m, rs_s, _ = open_pty_pair("rs485")
-    sci_m, sci_s, _ = open_pty_pair("sci")
-    caps = Captures(*(open(tmp_path / n, "wb") for n in ("a", "b", "c")))
-    sc = load_scenario("fig12")
-    h = Harness(law, make_core("casadi64", law), sc, rx, rs_m, sci_m, CanLog(tmp_path / "can.log", "vcan0"),
-                caps, FaultProfile())
+    waiting = threading.Event()
+
+    class _Watched:  # the harness's bus: says when the harness blocks on it (a wait, not a drain)
+        def recv(self, timeout: float | None = None):
+            if timeout:
+                waiting.set()
+            return rx.recv(timeout)
+
+    h, sc, close = _late_feedback_harness(law, tmp_path, _Watched())
     epoch = time.monotonic()
+    limit = 1.0
 
     def now() -> float:
         return time.monotonic() - epoch
 
-    def send(counter: int, delay: float = 0.0) -> None:
-        time.sleep(delay)
-        for j in range(h.n):
-            fid, data = encode_joint_state(j, sc.theta0_rad[j], 0.0, counter=counter)
-            tx.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+    def send(counter: int) -> None:
+        for msg in _joint_frames(h, sc, counter):
+            tx.send(msg)
 
-    outage = 1 << FLAG_BITS["feedback_outage"]
+    def send_late() -> None:
+        if waiting.wait(10):
+            time.sleep(0.003)
+            send(1)
+
+    late = threading.Thread(target=send_late)
     try:
-        send(0)  # tick 0: on time
+        send(0)
         h.drain_can(now())
-        assert h.wait_late_feedback(now, now() + 0.005) == 0.0
         h.tick(0.0)
-        late = threading.Thread(target=send, args=(1, 0.003))  # tick 1: 3 ms late
+        assert not waiting.is_set()
         late.start()
         h.drain_can(now())
-        waited = h.wait_late_feedback(now, now() + 0.010)
-        late.join()
+        t_wait = now()
+        waited = h.wait_late_feedback(now, t_wait + limit)
+        done = now()
+        late.join(10)
         h.tick(0.02)
-        assert 0.002 < waited < 0.009 and h.rows[-1][3] == h.n and not h.rows[-1][2] & outage
-        h.drain_can(now())  # tick 2: nothing comes (an outage): waits the grace, then holds
-        waited = h.wait_late_feedback(now, now() + 0.005)
-        h.tick(0.04)
-        assert 0.004 < waited < 0.02 and h.rows[-1][2] & outage and h.rows[-1][1] == 1
-        assert h.late_feedback["waits"] == 2 and h.late_feedback["recovered"] == 1
+        assert h.rows[-1][3] == h.n and h.late_feedback["waits"] == 1 and h.late_feedback["recovered"] == 1
+        # sent 3 ms after the wait began, so it waited at least that; and it returned with the batch
+        assert waited >= 0.003 and done < t_wait + 0.5 * limit
     finally:
+        waiting.set()
+        if late.ident is not None:
+            late.join(10)
         rx.shutdown()
         tx.shutdown()
-        for link_end in (rs_m, rs_s, sci_m, sci_s):
-            link_end.close()
-        caps.close()
-        h.canlog.close()
+        close()
 
 
 def test_the_plant_closes_its_rs485_input_at_the_end_of_the_run():
