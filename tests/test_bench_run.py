@@ -344,14 +344,69 @@ def _realtime(out: Path, link: str, **kw) -> dict:
                                   core="casadi64", **kw))
 
 
+def _record_epochs(monkeypatch) -> dict:
+    """What a realtime run chose, and when (time.monotonic()): every RealtimeClock's epoch (the
+    loop's is the last), the EPOCH frames sent (epoch, time sent), and when the emulator processes
+    had all said hello."""
+    import time
+
+    import lce_ctrl.bench.run as bench_run
+    from lce_ctrl.bench import sync
+
+    rec: dict = {"clocks": [], "sent": [], "ready": []}
+
+    class Clock(bench_run.RealtimeClock):
+        def __init__(self, epoch: float | None = None) -> None:
+            super().__init__(epoch)
+            rec["clocks"].append(self.epoch)
+
+    hellos, epoch_message = bench_run._wait_hellos, sync.epoch_message
+
+    def wait_hellos(*args, **kw) -> None:
+        hellos(*args, **kw)
+        rec["ready"].append(time.monotonic())
+
+    def recorded_epoch_message(epoch: float):
+        rec["sent"].append((epoch, time.monotonic()))
+        return epoch_message(epoch)
+
+    monkeypatch.setattr(bench_run, "RealtimeClock", Clock)
+    monkeypatch.setattr(bench_run, "_wait_hellos", wait_hellos)
+    monkeypatch.setattr(sync, "epoch_message", recorded_epoch_message)
+    return rec
+
+
 def test_realtime_starts_on_time_however_long_the_emulator_processes_take_to_start(tmp_path, monkeypatch):
     """The epoch was fixed 2 s after starting the processes: a slower start began the run late, the
-    first ticks back to back (about 1 s late here), counted as jitter, deadline misses and holds."""
+    first ticks back to back (about 1 s late here), counted as jitter, deadline misses and holds.
+
+    The epoch's choice is checked on the clock readings the run made (whatever the load); the
+    lateness it causes with a wrong choice (>= 1 s: the plant starts 3 s late) against 400 ms. The
+    plant's first feedback is planned 0.75-1.5 ms before t = 0 and tick 0 waits 5 ms more for it:
+    a plant process descheduled for longer at the start (3 of 8 runs at load 6 on 2 cores) misses
+    tick 0, so the drives may report at tick 1 (49 steps); a statistical miss gets one more run."""
+    from lce_ctrl.bench.run import EPOCH_MARGIN_PROCESSES_S
+
     monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
-    m = _realtime(tmp_path, "udp", duration_s=1.0, plant_args=["--start-delay", "3"], ack_timeout_s=5.0)
-    lt = m["bench"]["loop_timing"]
-    assert m["aborted"] is None and m["steps"] == 50 and m["bench"]["children_exit"] == {"plant": 0, "vision": 0}
-    assert lt["ticks"] == 50 and lt["jitter_ms_max"] < 400, lt
+    rec = _record_epochs(monkeypatch)
+    for attempt in (1, 2):
+        for v in rec.values():
+            v.clear()
+        m = _realtime(tmp_path / f"run{attempt}", "udp", duration_s=1.0, plant_args=["--start-delay", "3"],
+                      ack_timeout_s=5.0)
+        lt, wd = m["bench"]["loop_timing"], m["bench"]["watchdog"]
+        assert m["aborted"] is None and m["bench"]["children_exit"] == {"plant": 0, "vision": 0}
+        # every tick ran, and every tick from the drives' first report on was recorded
+        assert lt["ticks"] == 50 and m["steps"] == 50 - wd["steps_before_first_feedback"], (lt, wd)
+        # t = 0 chosen once both processes had started, and sent to them well before it (their first
+        # events are 2-4 ms before t = 0)
+        (ready,), ((epoch, t_sent),) = rec["ready"], rec["sent"]
+        assert epoch == rec["clocks"][-1] and ready <= t_sent and epoch - t_sent >= 0.1, rec
+        assert epoch >= ready + EPOCH_MARGIN_PROCESSES_S
+        if lt["jitter_ms_max"] < 400 and wd["steps_before_first_feedback"] <= 1:
+            break
+    else:
+        pytest.fail(f"late in two runs: {lt}, {wd}")
 
 
 def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypatch):
@@ -359,16 +414,22 @@ def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypat
     import time
 
     import lce_ctrl.bench.run as bench_run
+    from lce_ctrl.bench.run import EPOCH_MARGIN_S
+
+    ready: list[float] = []
 
     def slow_priority() -> str:
         time.sleep(0.3)
+        ready.append(time.monotonic())
         return "SCHED_OTHER"
 
     monkeypatch.setattr(bench_run, "try_realtime_priority", slow_priority)
+    rec = _record_epochs(monkeypatch)
     m = _realtime(tmp_path, "virtual", duration_s=0.3)
     lt = m["bench"]["loop_timing"]
+    # t = 0 chosen after the setup (an epoch chosen before it is >= 250 ms late here, whatever the load)
+    assert len(ready) == 1 and rec["clocks"][-1] >= ready[0] + EPOCH_MARGIN_S and not rec["sent"], rec
     assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt
-
 
 
 def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, monkeypatch):
