@@ -340,20 +340,22 @@ def test_at_many_is_at_for_every_motion(tmp_path):
 
 
 def test_an_hour_long_scenario_loads_and_fits_quickly(tmp_path):
-    # the object's speed check called at() 360,000 times (7 s); the vision range check would add as many
+    # the object's speed check called at() 360,000 times (7 s); the vision range check would add as many.
+    # Timed in this process's CPU seconds (about 0.1 s here): the wall clock also counts the time a
+    # loaded machine gives to other processes
     import time
 
     from lce_ctrl.config.fit import check_scenario_fits, check_vision_range
 
     fig12 = Path(default_controller_path()).parent / "scenarios" / "fig12.toml"
     p = _write(tmp_path, fig12.read_text().replace("duration_s = 20.0", "duration_s = 3600.0", 1), "hour.toml")
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sc = load_scenario(str(p))
     cfg = load_controller()
     check_scenario_fits(sc, cfg)  # the simulator sends no vision packets: any range runs there
     with pytest.raises(ConfigError, match=r"obstacles\[2\]'.*x = 2000.04 mm at t = 970.02 s"):  # 2 mm/s drift
         check_vision_range(sc, sc.duration_s, cfg.dt_s)  # the bench's check
-    assert time.perf_counter() - t0 < 3.0
+    assert time.process_time() - t0 < 3.0
 
 
 def test_table2_file_is_the_papers_table_ii_and_section_iv_b():
