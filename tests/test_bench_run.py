@@ -419,7 +419,7 @@ def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypat
     ready: list[float] = []
 
     def slow_priority() -> str:
-        time.sleep(0.3)
+        time.sleep(1.0)
         ready.append(time.monotonic())
         return "SCHED_OTHER"
 
@@ -427,9 +427,11 @@ def test_realtime_in_process_epoch_is_chosen_after_the_setup(tmp_path, monkeypat
     rec = _record_epochs(monkeypatch)
     m = _realtime(tmp_path, "virtual", duration_s=0.3)
     lt = m["bench"]["loop_timing"]
-    # t = 0 chosen after the setup (an epoch chosen before it is >= 250 ms late here, whatever the load)
+    # t = 0 chosen after the setup, on the run's own clock readings, whatever the load
     assert len(ready) == 1 and rec["clocks"][-1] >= ready[0] + EPOCH_MARGIN_S and not rec["sent"], rec
-    assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 150, lt
+    # an epoch chosen before the 1 s setup makes the first tick >= 950 ms late; a loaded host (the
+    # process stopped 0.1 s in every 0.4 s) made ticks up to 200 ms late
+    assert m["aborted"] is None and lt["ticks"] == 15 and lt["jitter_ms_max"] < 500, lt
 
 
 def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, monkeypatch):
