@@ -16,9 +16,11 @@ Two things go wrong with interrupts in a process that calls CasADi:
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
-from collections.abc import Iterator
-from typing import Any
+import sys
+from collections.abc import Callable, Iterator
+from typing import Any, NoReturn
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _requested = False
@@ -80,3 +82,26 @@ def interrupts_held() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending Ctrl-C is raised here
+
+
+def run_tool(main: Callable[[], int]) -> NoReturn:
+    """Run a ``tools/`` script's ``main`` and exit as a Unix tool does.
+
+    Ctrl-C or SIGTERM: one line ``NAME: interrupted`` and status 130 (128 + SIGINT),
+    also when CasADi swallowed the KeyboardInterrupt on its way (the flag of
+    :func:`interrupts_raise` is looked at when ``main`` returns); output into a
+    closed pipe (``| head``): quiet, status 141 (128 + SIGPIPE); else ``main``'s status.
+    """
+    name = sys.argv[0].rsplit("/", 1)[-1]
+    try:
+        with interrupts_raise():
+            status = main()
+            check_interrupt()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
+        sys.exit(141)
+    sys.exit(status)

@@ -62,3 +62,51 @@ def test_the_simulator_stops_at_the_step_after_a_swallowed_interrupt(law):
     with interrupts_raise(), pytest.raises(KeyboardInterrupt):
         simulate(law, core, load_scenario("fig8"), progress=False)
     assert len(steps) == 5
+
+
+def _swallowed_sigint() -> None:
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.5)
+        pytest.fail("SIGINT did not raise KeyboardInterrupt")
+    except KeyboardInterrupt:
+        pass
+
+
+def test_a_tool_whose_ctrl_c_was_swallowed_exits_130(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = tmp_path / "tool.py"
+    script.write_text(
+        "import os, signal, sys, time\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})\n"
+        "from lce_ctrl.interrupts import run_tool\n"
+        "def main():\n"
+        "    try:\n"
+        "        os.kill(os.getpid(), signal.SIGINT); time.sleep(0.5)\n"
+        "    except KeyboardInterrupt:\n"
+        "        pass  # as CasADi now and then does\n"
+        "    print('finished anyway')\n"
+        "    return 0\n"
+        "run_tool(main)\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 130 and r.stderr.strip() == "tool.py: interrupted", (r.returncode, r.stderr)
+
+
+def test_lce_codegen_writes_nothing_after_a_ctrl_c_swallowed_while_building(tmp_path, monkeypatch, capsys):
+    import lce_ctrl.law.default as default
+    from lce_ctrl.cli.codegen import main as codegen_main
+
+    real = default.build_step
+
+    def build_and_swallow(cfg, modules):
+        law = real(cfg, modules)
+        _swallowed_sigint()
+        return law
+
+    monkeypatch.setattr(default, "build_step", build_and_swallow)
+    assert codegen_main(["--out", str(tmp_path / "gen")]) == 130
+    assert "lce-codegen: interrupted" in capsys.readouterr().err
+    assert not (tmp_path / "gen").exists() or not any((tmp_path / "gen").iterdir())

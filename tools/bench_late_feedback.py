@@ -16,13 +16,13 @@ hold ticks, the ticks that waited, and the jitter (which includes the waits).
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
 from lce_ctrl.bench.faults import load_profile
 from lce_ctrl.bench.run import LATE_FEEDBACK_GRACE_S, BenchOptions, check_options, run_bench
 from lce_ctrl.config import ConfigError
+from lce_ctrl.interrupts import run_tool
 from lce_ctrl.transports.can_bus import LinkError, resolve_link
 
 
@@ -62,15 +62,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    try:
-        status = main()
-        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
-    except KeyboardInterrupt:  # Ctrl-C: one line and 128 + SIGINT, not a traceback
-        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as lce-bench does
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
-        sys.exit(141)
-    sys.exit(status)
+    run_tool(main)  # Ctrl-C: one line and 130 (a KeyboardInterrupt lost inside CasADi too); | head: quiet 141

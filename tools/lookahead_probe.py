@@ -71,6 +71,7 @@ from lce_ctrl.sim.metrics import compute_metrics  # noqa: E402
 from lce_ctrl.sim.record import Recorder  # noqa: E402
 from lce_ctrl.sim.runner import arm_gains_for  # noqa: E402
 from lce_ctrl.sim.world import World  # noqa: E402
+from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 RADII_MM = (80.0, 160.0)
 GAIN_SCALES = (0.0, 3.0)
@@ -240,15 +241,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        status = main()
-        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
-    except KeyboardInterrupt:  # Ctrl-C: one line and 128 + SIGINT, not a traceback
-        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as lce-bench does
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
-        sys.exit(141)
-    sys.exit(status)
+    run_tool(main)  # Ctrl-C: one line and 130 (a KeyboardInterrupt lost inside CasADi too); | head: quiet 141

@@ -487,15 +487,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        status = main()
-        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
-    except KeyboardInterrupt:  # Ctrl-C: one line and 128 + SIGINT, not a traceback
-        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as lce-bench does
-        import os
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from lce_ctrl.interrupts import run_tool
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
-        sys.exit(141)
-    sys.exit(status)
+    run_tool(main)  # Ctrl-C: one line and 130 (a KeyboardInterrupt lost inside CasADi too); | head: quiet 141

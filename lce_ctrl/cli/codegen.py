@@ -31,6 +31,7 @@ from pathlib import Path
 from ..codegen import CodegenError, generate, write_files
 from ..codegen.budget import budget_items, over_budget_message
 from ..config import ConfigError, load_controller
+from ..interrupts import check_interrupt, interrupts_raise
 from .outdir import refuse_blank
 
 
@@ -50,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; output into a closed pipe (``lce-codegen ... | head -0``) stops quietly with 141."""
     try:
-        status = _main(argv)
+        with interrupts_raise():  # a Ctrl-C that CasADi swallows while building is raised before the write
+            status = _main(argv)
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
         return status
     except BrokenPipeError:  # (the files are written by then: only the summary line is lost)
@@ -77,6 +79,7 @@ def _main(argv: list[str] | None) -> int:
         if over is not None and args.fail_over_budget:
             raise CodegenError(f"{cfg.source}: {over} (nothing written: --fail-over-budget)")
         out = Path(args.out)
+        check_interrupt()
         written = write_files(out, gen.files)
     except (ConfigError, CodegenError) as exc:
         print(f"lce-codegen: error: {exc}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..config.controller import ControllerConfig
+from ..interrupts import check_interrupt
 from .avoiders.arm_lce import LCEArmAvoider
 from .avoiders.ee_lce import LCEEndEffectorAvoider
 from .limits.clearance_scale import ClearanceScale
@@ -25,4 +26,11 @@ def paper_modules(cfg: ControllerConfig) -> LawModules:
 
 
 def build_paper_law(cfg: ControllerConfig) -> Law:
-    return build_step(cfg, paper_modules(cfg))
+    """The paper's law for ``cfg`` (:func:`paper_modules` composed by :func:`build_step`).
+
+    Building it takes CasADi seconds, inside which a Ctrl-C can be swallowed: it is
+    raised here once the law is built (``lce_ctrl/interrupts.py``).
+    """
+    law = build_step(cfg, paper_modules(cfg))
+    check_interrupt()
+    return law
