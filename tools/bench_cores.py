@@ -17,6 +17,10 @@ law with parts of the clearance limit switched off: where the C step's time goes
 (the sequential null-space pass per obstacle and the 28 sequential evade updates
 are the longest dependency chains). The variants are for measurement only.
 
+``--math`` times each of the own float32 math functions (sqrt, sin, cos, atan2,
+tanh, exp: built from + - * / for the same bits everywhere) in a C loop and
+prints what the law's calls of them take of the C step.
+
 ``--flags`` compiles the same generated C with other host flags (-O2, -O1,
 -march=native) and prints, side by side, the machine-code size of
 ``lce_core_step`` and its step time, and checks that every build gives the same
@@ -91,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=0.3)
     ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
     ap.add_argument("--flags", action="store_true", help="time the C step built with other host compiler flags")
+    ap.add_argument("--math", action="store_true", help="time the own math functions and their share of the step")
     args = ap.parse_args(argv)
     if args.rounds < 1 or not 0 < args.seconds < math.inf:  # inf: each timing loop ran for ever
         ap.error(f"--rounds must be 1 or more and --seconds a finite time above 0 (got {args.rounds}, {args.seconds})")
@@ -101,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.flags:
             return flag_sweep(cfg, args.rounds, args.seconds)
+        if args.math:
+            return math_share(cfg, args.rounds, args.seconds)
         if args.ablate:
             return ablate(cfg, args.rounds, args.seconds)
         return cores(cfg, args.rounds, args.seconds)
@@ -173,6 +180,74 @@ def ablate(cfg, rounds: int, seconds: float) -> int:
     for name, (law, *_rest) in runs.items():
         mc, mf = statistics.median(c_t[name]), statistics.median(f_t[name])
         print(f"  {name:20s} {law.function.n_instructions():12d} {mc * 1e6:9.2f} us {mf * 1e6:9.1f} us {mf / mc:6.1f}x")
+    return 0
+
+
+#: --math: the own float32 math functions timed one by one (ops name -> C call on x)
+MATH_CALLS = {"sqrt": "lce_sqrtf(x)", "sin": "lce_sinf(x)", "cos": "lce_cosf(x)", "atan2": "lce_atan2f(x, 0.7f)",
+              "tanh": "lce_tanhf(x)", "exp": "lce_expf(x)"}
+MATH_SHIM = """\
+/* Host-only timing loop over one lce_math function (tools/bench_cores.py --math). */
+#include <stdint.h>
+#include "lce_math.h"
+
+float lce_bench_math(uint32_t which, uint32_t n, float x0);
+
+float lce_bench_math(uint32_t which, uint32_t n, float x0)
+{{
+    float acc = 0.0f;
+    float x = x0;
+    uint32_t i;
+    for (i = 0u; i < n; ++i) {{
+        float v;
+        switch (which) {{
+{cases}
+        default: v = x * 1.0001f; break; /* the loop alone */
+        }}
+        acc += v;
+        x += 1e-7f;
+    }}
+    return acc;
+}}
+"""
+
+
+def math_share(cfg, rounds: int, seconds: float) -> int:
+    """ns per call of each own math function, and what the law's calls of them take of the C step."""
+    import ctypes
+
+    from lce_ctrl.codegen import generate
+    from lce_ctrl.core.cbuild import build_library
+
+    law = build_paper_law(cfg)
+    gen = generate(law)
+    counts = gen.program.op_counts()
+    cases = "\n".join(f"        case {k}u: v = {call}; break;" for k, call in enumerate(MATH_CALLS.values()))
+    srcs = {n: gen.sources[n] for n in ("lce_math.c", "lce_math.h")}
+    srcs["lce_bench_math.c"] = MATH_SHIM.format(cases=cases)
+    lib = ctypes.CDLL(str(build_library(srcs)))
+    lib.lce_bench_math.argtypes = [ctypes.c_uint32, ctypes.c_uint32, ctypes.c_float]
+    lib.lce_bench_math.restype = ctypes.c_float
+    c = make_core("c", law)
+    u, x = sample(law)
+    n = 20000
+    names = list(MATH_CALLS) + ["(loop)"]
+    times: dict[str, list[float]] = {k: [] for k in names + ["step"]}
+    for _ in range(rounds):
+        for k, name in enumerate(names):
+            times[name].append(per_call(lambda: lib.lce_bench_math(k, n, 0.37), seconds) / n)
+        times["step"].append(per_call(lambda: c.step_repeat(u, x, 2000), seconds) / 2000)
+    loop, step = statistics.median(times["(loop)"]), statistics.median(times["step"])
+    print(f"own math functions, timed in a C loop (minus the loop alone); medians of {rounds} rounds")
+    print(f"  {'function':8s} {'ns per call':>11s} {'calls per step':>14s} {'us per step':>11s}")
+    total = 0.0
+    for name in MATH_CALLS:
+        each = max(statistics.median(times[name]) - loop, 0.0)
+        k = counts.get(name, 0)
+        total += k * each
+        print(f"  {name:8s} {each * 1e9:11.1f} {k:14d} {k * each * 1e6:11.2f}")
+    print(f"  all: {total * 1e6:.2f} us of the C step's {step * 1e6:.2f} us ({total / step * 100:.0f} %); "
+          f"with free math the step would be {(step - total) * 1e6:.2f} us")
     return 0
 
 
