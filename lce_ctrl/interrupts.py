@@ -72,11 +72,12 @@ def interrupts_raise() -> Iterator[None]:
 def interrupts_held() -> Iterator[None]:
     """Block SIGINT / SIGTERM in this thread for the ``with`` block (a no-op where the platform cannot)."""
     try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        before = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
     except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
         yield
         return
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending Ctrl-C is raised here
+        # the mask as it was (an unblock would also release a block made before, e.g. an outer hold's)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a pending Ctrl-C is raised here
