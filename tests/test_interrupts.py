@@ -62,3 +62,37 @@ def test_the_simulator_stops_at_the_step_after_a_swallowed_interrupt(law):
     with interrupts_raise(), pytest.raises(KeyboardInterrupt):
         simulate(law, core, load_scenario("fig8"), progress=False)
     assert len(steps) == 5
+
+
+def test_an_interrupt_just_before_the_hold_leaves_no_staging_folder(tmp_path, monkeypatch):
+    import contextlib
+
+    from lce_ctrl.cli import outdir
+
+    @contextlib.contextmanager
+    def signal_before_the_mask():
+        raise KeyboardInterrupt  # a SIGTERM that landed after the last check, before the block took effect
+        yield
+
+    monkeypatch.setattr(outdir, "interrupts_held", signal_before_the_mask)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.json").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with outdir.staged_out(out, lambda p: None) as stage:
+            (stage / "metrics.json").write_text("{}")
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]  # no .partial-* left
+    assert (out / "metrics.json").read_text() == "old"
+
+
+def test_a_hold_leaves_an_earlier_block_in_place():
+    from lce_ctrl.interrupts import interrupts_held
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        with interrupts_held():
+            pass
+        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())  # was unblocked
+        assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})

@@ -76,7 +76,7 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     stage: Path | None = None
     # SIGTERM as Ctrl-C (it killed a direct run outright: its staging folder stayed), installed before the
     # first folder is made; and neither lost inside CasADi (interrupts.py): raised here before the move
-    with interrupts_raise():
+    with interrupts_raise(), contextlib.ExitStack() as held:
         try:
             prepare_out(path, option)
             try:
@@ -85,6 +85,9 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
                 raise ConfigError("(command line)", option, str(path),
                                   f"a folder that can be written ({exc.strerror or exc})") from None
             yield stage
+            # held before the last check: a signal between the check and the hold raised outside
+            # this handler and left the staging folder (and a folder this call made)
+            held.enter_context(interrupts_held())
             check_interrupt()
         except BaseException:
             if not existed and path.is_dir():  # this call made it (prepare_out refuses a file)
@@ -93,12 +96,11 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
                 shutil.rmtree(stage, ignore_errors=True)
             raise
         assert stage is not None
-        with interrupts_held():
-            try:
-                clear(path)
-                _move_into(stage, path)
-            finally:
-                shutil.rmtree(stage, ignore_errors=True)
+        try:
+            clear(path)
+            _move_into(stage, path)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
 
 
 def _move_into(src: Path, dst: Path) -> None:
