@@ -122,7 +122,10 @@ def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
     assert _fuzzers(streams) == []
 
 
-@pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"]])
+@pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"],
+                                  pytest.param(["m4_selftest.py", "--levels", "O0", "O0"], marks=pytest.mark.skipif(
+                                      not all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm"))),
+                                      reason="needs arm-none-eabi-gcc and qemu-system-arm"))])
 def test_a_tool_writing_into_a_closed_pipe_stops_quietly(args):
     # ``python tools/cycle_report.py | head -1`` ended in a BrokenPipeError traceback
     r, w = os.pipe()
@@ -150,3 +153,22 @@ def test_a_tool_interrupted_is_one_line_and_status_130():
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130 and err.strip() == "cycle_report.py: interrupted", err
+
+
+@pytest.mark.skipif(not all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm"))),
+                    reason="needs arm-none-eabi-gcc and qemu-system-arm")
+def test_m4_selftest_interrupted_is_one_line_and_status_130():
+    # Ctrl-C during m4_selftest.py was a KeyboardInterrupt traceback (the other tools had the handler)
+    import signal
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "m4_selftest.py"), "--levels", "O0", "O0", "O0"],
+                         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline()  # the first level's verdict: the next build is under way
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "m4_selftest.py: interrupted", err

@@ -148,4 +148,15 @@ def _app(profiles: list[str], seconds: float, opts: list[str], fpscr: int) -> in
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        status = main()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
+    except KeyboardInterrupt:  # Ctrl-C (during a QEMU run too): one line and 128 + SIGINT, not a traceback
+        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as the other tools do
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
+        sys.exit(141)
+    sys.exit(status)
