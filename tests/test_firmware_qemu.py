@@ -250,3 +250,14 @@ def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
     words = "2u, 0u, 257u, 0u, 8u, 0u, 1u, 2u, 3u, 4u, 5u, 6u, 7u, 3u, 2u, 165u,\n    90u, 1u, 0u, 20000u,\n};"
     assert "const uint16_t m4_app_stream[20] = {\n    " + words in table
     assert "m4_app_params[7] = {10000uL, 50000uL, 50000uL, 1uL, 4uL, 0x00000000uL, 0uL};" in table
+
+
+@pytest.mark.parametrize("index, xor", [(-1, 0x01), (0, 0x100), (0, 0)])
+def test_a_changed_octet_that_would_change_nothing_is_refused(index, xor):
+    # index -1 or xor 0x100 returned a copy with the same octets, labelled 'SCI octet -1 ^ 0x01'
+    from lce_ctrl.firmware.app_replay import AppConfig, AppRecording
+
+    rec = AppRecording("hand-made", AppConfig((), (), 0, 0, 0, 1, 4), {}, [("sci", b"abc"), ("task", 5)])
+    with pytest.raises(ValueError):
+        rec.with_sci_octet_changed(index, xor)
+    assert rec.with_sci_octet_changed(2, 0x80).events[0] == ("sci", b"ab\xe3")

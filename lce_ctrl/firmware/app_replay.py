@@ -135,6 +135,8 @@ class AppRecording:
     def with_sci_octet_changed(self, index: int, xor: int = 0x01) -> AppRecording:
         """A copy whose ``index``-th SCI octet (counted over the whole run) is XORed with ``xor``
         (the digest of the original does not apply to it: ``digest`` is None)."""
+        if index < 0 or not 0 < xor < 0x100:  # either left every octet as it was, the label saying otherwise
+            raise ValueError(f"index must be 0 or more and xor 1 .. 0xFF, got {index}, {xor!r}")
         events, seen = [], 0
         for e in self.events:
             if e[0] == "sci" and seen <= index < seen + len(e[1]):
