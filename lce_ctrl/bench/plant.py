@@ -227,8 +227,8 @@ def _finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: flo
     data = b""
     try:
         data = rs485.read_until_total(total, timeout=1.0)
-    except LinkTimeout:
-        data = rs485.read(0.0)
+    except LinkTimeout as exc:  # what did come is kept (it was read, and counted in rx_bytes)
+        data = exc.data + rs485.read(0.0)
     except LinkClosed:
         pass
     plant.finish(data, t_sent)

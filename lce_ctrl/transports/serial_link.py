@@ -43,7 +43,14 @@ class ByteLink(Protocol):
 
 
 class LinkTimeout(RuntimeError):
-    """The expected bytes did not arrive in time (the other end stopped)."""
+    """The expected bytes did not arrive in time (the other end stopped).
+
+    ``data``: the bytes that were read before the wait ran out (already counted in ``rx_bytes``).
+    """
+
+    def __init__(self, message: str, data: bytes = b"") -> None:
+        super().__init__(message)
+        self.data = data
 
 
 class LinkClosed(RuntimeError):
@@ -72,7 +79,7 @@ class _Counting:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise LinkTimeout(f"{self.name}: {len(out)} bytes read, waited for "
-                                  f"{(total - self.rx_bytes) % (1 << 32)} more for {timeout} s")
+                                  f"{(total - self.rx_bytes) % (1 << 32)} more for {timeout} s", bytes(out))
             out += self.read(min(left, 0.05))
         return bytes(out)
 
