@@ -309,4 +309,9 @@ def test_the_note_names_the_config_and_survives_quotes_in_its_path(tmp_path, cap
     assert bench_main(["calibrate", "--config", str(path), "--episodes", "1", "--rounds", "0",
                        "--write", str(path)]) == 0
     note = load_controller(path).neuron.calibrated_by
-    assert note.startswith(f"lce-bench calibrate --config {path} --episodes 1 --seed 2026 --rounds 0 (mean cost ")
+    import shlex
+
+    command = note.split(" (mean cost ")[0]
+    assert shlex.split(command) == ["lce-bench", "calibrate", "--config", str(path), "--episodes", "1", "--seed",
+                                    "2026", "--rounds", "0"]  # pasted into a shell, it redoes the search
+    assert note.startswith("lce-bench calibrate --config '") and "(mean cost " in note

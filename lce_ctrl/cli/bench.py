@@ -9,6 +9,7 @@ import argparse
 import dataclasses
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -112,7 +113,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not math.isfinite(cost):  # nothing learned: never write such a table
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
                           "a finite training cost (every training episode failed: check the start values)")
-    config_arg = f" --config {args.config}" if args.config else ""  # the note is the command that redoes it
+    # the note is the command that redoes it: a path with a space or a quote is quoted as a shell needs it
+    config_arg = f" --config {shlex.quote(args.config)}" if args.config else ""
     note = (f"lce-bench calibrate{config_arg} --episodes {args.episodes} --seed {args.seed} --rounds {args.rounds} "
             f"(mean cost {cost:.3f} s)").encode("utf-8", "replace").decode("utf-8")  # a non-UTF-8 path: still text
     if args.write is not None:
