@@ -169,3 +169,23 @@ def test_the_plant_keeps_the_last_bytes_that_came_when_the_rest_did_not():
     finally:
         m.close()
         s.close()
+
+
+def test_the_in_process_plant_keeps_the_last_bytes_that_came_when_the_rest_did_not():
+    from lce_ctrl.bench.run import _finish_plant
+
+    m, s, _ = open_pty_pair("t")
+    got = []
+
+    class Plant:
+        def finish(self, data, t_sent):
+            got.append(data)
+
+    try:
+        m.write(b"z" * 7)
+        m.tx_bytes += 3  # three bytes the harness counted that never reach the plant's end
+        _finish_plant(Plant(), m, s, 0.0)
+        assert got == [b"z" * 7]
+    finally:
+        m.close()
+        s.close()

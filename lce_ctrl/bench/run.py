@@ -405,6 +405,8 @@ def _finish_plant(plant: PlantEmulator, rs485_m: Any, rs485_s: Any, t_sent: floa
     """
     try:
         data = rs485_s.read_until_total(rs485_m.tx_bytes, timeout=1.0)
+    except LinkTimeout as exc:  # what did come is kept (read, and counted in rx_bytes)
+        data = exc.data
     except Exception:
         data = b""
     try:
