@@ -96,3 +96,15 @@ def test_a_hold_leaves_an_earlier_block_in_place():
         assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
     finally:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def test_an_interrupted_run_into_a_new_nested_folder_leaves_none_of_it(tmp_path):
+    # --out runs/new/a: the interrupted run removed a but left runs/new behind
+    out = tmp_path / "runs" / "new" / "a"
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "keep.txt").write_text("other")
+    with pytest.raises(KeyboardInterrupt):
+        with staged_out(out, lambda p: None) as stage:
+            (stage / "metrics.json").write_text("{}")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]

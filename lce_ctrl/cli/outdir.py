@@ -73,6 +73,9 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     plots, a folder of some new files whose earlier run's files were already deleted.
     """
     existed = path.is_dir()
+    # the folders prepare_out will make above ``path`` (``--out runs/new/a``: runs/new), removed again
+    # on failure if still empty
+    made_above = [p for p in path.absolute().parents if not p.exists()]
     stage: Path | None = None
     # SIGTERM as Ctrl-C (it killed a direct run outright: its staging folder stayed), installed before the
     # first folder is made; and neither lost inside CasADi (interrupts.py): raised here before the move
@@ -92,6 +95,9 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
         except BaseException:
             if not existed and path.is_dir():  # this call made it (prepare_out refuses a file)
                 shutil.rmtree(path, ignore_errors=True)
+                for parent in made_above:  # innermost first
+                    with contextlib.suppress(OSError):
+                        parent.rmdir()  # only if empty (nothing else was put there meanwhile)
             elif stage is not None:
                 shutil.rmtree(stage, ignore_errors=True)
             raise
