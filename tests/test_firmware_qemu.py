@@ -261,3 +261,30 @@ def test_a_changed_octet_that_would_change_nothing_is_refused(index, xor):
     with pytest.raises(ValueError):
         rec.with_sci_octet_changed(index, xor)
     assert rec.with_sci_octet_changed(2, 0x80).events[0] == ("sci", b"ab\xe3")
+
+
+@needs_m4
+def test_lce_codegen_verify_m4_stopped_by_sigterm_is_one_line_and_leaves_no_build_folder(tmp_path):
+    # SIGTERM killed it outright (status 143): the M4F build folder stayed in $TMPDIR
+    import os
+    import signal
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp), PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.codegen", "--out", str(tmp_path / "gen"), "--verify-m4"],
+                         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "files written" in p.stdout.readline()  # the Cortex-M4F build starts now (seconds)
+        import time
+
+        deadline = time.monotonic() + 30
+        while not any(tmp.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and err.strip() == "lce-codegen: interrupted", err
+    assert list(tmp.iterdir()) == []

@@ -49,8 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; output into a closed pipe (``lce-codegen ... | head -0``) stops quietly with 141."""
+    from ..interrupts import interrupts_raise
+
     try:
-        status = _main(argv)
+        # SIGTERM as Ctrl-C: it killed the command outright, leaving --verify-m4's build folder in $TMPDIR
+        # (and its compiler running) or, while writing, the .NAME.tmpPID files in --out
+        with interrupts_raise():
+            status = _main(argv)
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
         return status
     except BrokenPipeError:  # (the files are written by then: only the summary line is lost)

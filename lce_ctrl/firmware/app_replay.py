@@ -42,7 +42,7 @@ import numpy as np
 
 from .binding import CAN_STAT_KEYS, VISION_STAT_KEYS
 from .build import FIRMWARE_DIR
-from .qemu_m4 import ARM_CC, HARNESS_DIR, M4_FLAGS, QEMU, QEMU_ARGS, M4RunError, M4ToolMissing, missing_tools
+from .qemu_m4 import ARM_CC, HARNESS_DIR, M4_FLAGS, QEMU, QEMU_ARGS, M4RunError, M4ToolMissing, missing_tools, run_tool
 
 #: stream operations of the C table (firmware/qemu/m4_app_table.h)
 OP_TASK, OP_CAN, OP_SCI = 1, 2, 3
@@ -401,8 +401,7 @@ def run_apps_on_m4(recs: list[AppRecording], *, opt: str = "-O2", timeout_s: flo
             _check_cc(cc + ["-T", str(HARNESS_DIR / "m4_qemu.ld"), *(str(o) for o in objects), str(table),
                             "-lgcc", "-o", str(elf)], f"the Cortex-M4F link of {rec.label}")
             try:
-                r = subprocess.run([QEMU, *QEMU_ARGS, "-kernel", str(elf)], capture_output=True, text=True,
-                                   timeout=timeout_s, stdin=subprocess.DEVNULL)
+                r = run_tool([QEMU, *QEMU_ARGS, "-kernel", str(elf)], timeout_s)
             except subprocess.TimeoutExpired:
                 raise M4RunError(f"{QEMU} did not finish the application ({rec.label}) in {timeout_s:g} s") from None
             text = r.stdout + "\n" + r.stderr  # semihosting writes to QEMU's stderr
@@ -420,6 +419,6 @@ def run_app_on_m4(rec: AppRecording, *, opt: str = "-O2", timeout_s: float = 120
 
 
 def _check_cc(cmd: list[str], what: str) -> None:
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    r = run_tool(cmd)
     if r.returncode != 0 or r.stderr.strip():
         raise M4RunError(f"{what} failed:\n{r.stderr.strip()}")

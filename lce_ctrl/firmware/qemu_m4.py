@@ -22,6 +22,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,6 +104,40 @@ def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt
     return result
 
 
+def run_tool(cmd: list[str], timeout_s: float | None = None) -> subprocess.CompletedProcess:
+    """``subprocess.run`` (output captured, no stdin) that, when interrupted, asks the tool to stop first.
+
+    ``subprocess.run`` kills only its child, with SIGKILL, on Ctrl-C / SIGTERM: gcc's driver then
+    left its temporary ``cc*.s`` / ``cc*.o`` files in $TMPDIR and its cc1 / as running. The tool
+    runs in a process group of its own, which gets SIGTERM (gcc removes its files), then SIGKILL.
+    """
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                          text=True, start_new_session=True) as p:
+        try:
+            out, err = p.communicate(timeout=timeout_s)
+        except BaseException:
+            _stop_group(p)
+            raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+
+
+def _stop_group(p: subprocess.Popen) -> None:
+    """SIGTERM to ``p``'s process group, SIGKILL if it is still there 2 s later; back when it is gone."""
+    import os
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        deadline = time.monotonic() + 2.0
+        try:
+            os.killpg(p.pid, sig)
+            while time.monotonic() < deadline:
+                p.poll()  # reaps the leader: a zombie would keep the group alive
+                os.killpg(p.pid, 0)
+                time.sleep(0.01)
+        except ProcessLookupError:  # the whole group has ended
+            return
+
+
 def _build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[str], opt: str, timeout_s: float,
                    what: str) -> tuple[int, str]:
     """Link ``sources`` with the bare-metal start-up for mps2-an386 and run them: (exit status, output)."""
@@ -111,12 +146,11 @@ def _build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[
         cmd = [ARM_CC, *M4_FLAGS, opt, "-T", str(HARNESS_DIR / "m4_qemu.ld"),
                *(f"-I{d}" for d in include_dirs), f"-I{HARNESS_DIR}", *(f"-D{d}" for d in defines),
                *(str(f) for f in sources), "-lgcc", "-o", str(elf)]
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        r = run_tool(cmd)
         if r.returncode != 0 or r.stderr.strip():
             raise M4RunError(f"the Cortex-M4F build of {what} failed:\n{r.stderr.strip()}")
         try:
-            r = subprocess.run([QEMU, *QEMU_ARGS, "-kernel", str(elf)], capture_output=True, text=True,
-                               timeout=timeout_s, stdin=subprocess.DEVNULL)
+            r = run_tool([QEMU, *QEMU_ARGS, "-kernel", str(elf)], timeout_s)
         except subprocess.TimeoutExpired:
             raise M4RunError(f"{QEMU} did not finish {what} in {timeout_s:g} s") from None
     return r.returncode, r.stdout + "\n" + r.stderr  # semihosting writes to QEMU's stderr
