@@ -172,3 +172,36 @@ def test_m4_selftest_interrupted_is_one_line_and_status_130():
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130 and err.strip() == "m4_selftest.py: interrupted", err
+
+
+def test_fuzz_firmware_interrupted_while_starting_its_fuzzers_stops_those_started(monkeypatch, capsys):
+    # the fuzzers were started in one list comprehension: a Ctrl-C at the second left the first running
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fuzz_firmware_tool", ROOT / "tools" / "fuzz_firmware.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    started = []
+
+    class Fuzzer:
+        def __init__(self, cmd, **kw):
+            if started:
+                raise KeyboardInterrupt  # Ctrl-C while the second one starts
+            self.killed = False
+            started.append(self)
+
+        def poll(self):
+            return 0 if self.killed else None
+
+        def kill(self):
+            self.killed = True
+
+        def wait(self):
+            return 0
+
+    monkeypatch.setattr(tool.subprocess, "run", lambda *a, **k: None)  # the build
+    monkeypatch.setattr(tool.subprocess, "Popen", Fuzzer)
+    monkeypatch.setattr(sys, "argv", ["fuzz_firmware.py", "--streams", "10", "--seeds", "1", "2"])
+    assert tool.main() == 130
+    assert len(started) == 1 and started[0].killed
+    assert capsys.readouterr().err.strip() == "fuzz_firmware.py: interrupted"

@@ -46,8 +46,9 @@ def main() -> int:
                       file=sys.stderr)
                 return 1
             print(f"fuzzing {args.streams:,} streams per seed, seeds {args.seeds} ...", flush=True)
-            procs = [(s, subprocess.Popen([str(exe), str(args.streams), str(s)], stdout=subprocess.PIPE,
-                                          stderr=subprocess.PIPE, text=True)) for s in args.seeds]
+            for s in args.seeds:  # one by one: a Ctrl-C while they start must still find those started
+                procs.append((s, subprocess.Popen([str(exe), str(args.streams), str(s)], stdout=subprocess.PIPE,
+                                                  stderr=subprocess.PIPE, text=True)))
             bad = 0
             for seed, p in procs:
                 out, err = p.communicate()
