@@ -110,3 +110,49 @@ def test_lce_codegen_writes_nothing_after_a_ctrl_c_swallowed_while_building(tmp_
     assert codegen_main(["--out", str(tmp_path / "gen")]) == 130
     assert "lce-codegen: interrupted" in capsys.readouterr().err
     assert not (tmp_path / "gen").exists() or not any((tmp_path / "gen").iterdir())
+
+
+def test_an_interrupt_just_before_the_hold_leaves_no_staging_folder(tmp_path, monkeypatch):
+    import contextlib
+
+    from lce_ctrl.cli import outdir
+
+    @contextlib.contextmanager
+    def signal_before_the_mask():
+        raise KeyboardInterrupt  # a SIGTERM that landed after the last check, before the block took effect
+        yield
+
+    monkeypatch.setattr(outdir, "interrupts_held", signal_before_the_mask)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.json").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with outdir.staged_out(out, lambda p: None) as stage:
+            (stage / "metrics.json").write_text("{}")
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]  # no .partial-* left
+    assert (out / "metrics.json").read_text() == "old"
+
+
+def test_a_hold_leaves_an_earlier_block_in_place():
+    from lce_ctrl.interrupts import interrupts_held
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        with interrupts_held():
+            pass
+        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())  # was unblocked
+        assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def test_an_interrupted_run_into_a_new_nested_folder_leaves_none_of_it(tmp_path):
+    # --out runs/new/a: the interrupted run removed a but left runs/new behind
+    out = tmp_path / "runs" / "new" / "a"
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "keep.txt").write_text("other")
+    with pytest.raises(KeyboardInterrupt):
+        with staged_out(out, lambda p: None) as stage:
+            (stage / "metrics.json").write_text("{}")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]

@@ -51,7 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; output into a closed pipe (``lce-codegen ... | head -0``) stops quietly with 141."""
     try:
-        with interrupts_raise():  # a Ctrl-C that CasADi swallows while building is raised before the write
+        # SIGTERM as Ctrl-C (it killed the command outright, leaving --verify-m4's build folder in $TMPDIR and
+        # its compiler running, or the .NAME.tmpPID files in --out); a Ctrl-C CasADi swallows while building
+        # is raised before the write
+        with interrupts_raise():
             status = _main(argv)
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
         return status
