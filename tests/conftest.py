@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -24,3 +26,31 @@ def cfg():
 @pytest.fixture(scope="session")
 def law(cfg):
     return build_paper_law(cfg)
+
+
+def _signal_state() -> tuple:
+    return (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
+            frozenset(signal.pthread_sigmask(signal.SIG_BLOCK, [])))
+
+
+#: as the session started (a fixture of wider scope that changes them is caught too)
+_SIGNALS_AT_START = _signal_state()
+
+
+@pytest.fixture(autouse=True)
+def _signals_left_as_found():
+    """After every test, SIGINT / SIGTERM handlers and the signal mask are as the session started.
+
+    They are inherited by every process a later test starts: a test that left SIGINT
+    ignored (the lookahead probe's worker set-up, run in-process by a module fixture)
+    made the Ctrl-C tests of other tools, run later in the same session, see their
+    tool run on to the end.
+    """
+    yield
+    after = _signal_state()
+    if after != _SIGNALS_AT_START:
+        signal.signal(signal.SIGINT, _SIGNALS_AT_START[0])
+        signal.signal(signal.SIGTERM, _SIGNALS_AT_START[1])
+        signal.pthread_sigmask(signal.SIG_SETMASK, _SIGNALS_AT_START[2])
+        pytest.fail(f"this test or its fixtures changed the process's signal handlers or mask: "
+                    f"{_SIGNALS_AT_START} -> {after}")

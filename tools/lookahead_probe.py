@@ -99,8 +99,14 @@ class Settings:
 _W: dict[str, Any] = {}
 
 
+def _worker_init(settings: Settings) -> None:
+    """A pool worker's start: Ctrl-C is the parent's (one line, not one traceback per worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init(settings)
+
+
 def _init(settings: Settings) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: one line, not one traceback per worker
+    """The law, the C core and the settings of this process (a worker, or a test calling ``_run``)."""
     cfg = load_controller(None)
     law = build_paper_law(cfg)
     _W.update(cfg=cfg, law=law, core=make_core("c", law), links=np.asarray(cfg.link_lengths_mm), s=settings)
@@ -221,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle, a.stuck_mm)
     jobs = [(i, sup) for i in range(a.seeds) for sup in (False, True)]
     rows: dict[tuple[int, bool], dict[str, Any]] = {}
-    with mp.Pool(a.workers, initializer=_init, initargs=(settings,)) as pool:
+    with mp.Pool(a.workers, initializer=_worker_init, initargs=(settings,)) as pool:
         for index, sup, r in tqdm(pool.imap_unordered(_run, jobs), total=len(jobs), unit="run"):
             rows[(index, sup)] = r
     n = a.seeds
