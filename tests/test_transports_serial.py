@@ -149,7 +149,7 @@ def test_a_standalone_emulator_whose_controller_closed_the_link_stops_with_one_l
 def test_the_plant_keeps_the_last_bytes_that_came_when_the_rest_did_not():
     # at STOP the plant waited for the harness's total; on a timeout the bytes read meanwhile were
     # thrown away (counted in rx_bytes, never given to the plant's reader)
-    from lce_ctrl.bench.plant import _finish_input
+    from lce_ctrl.bench.plant import finish_input
 
     m, s, _ = open_pty_pair("t")
     got = []
@@ -164,7 +164,7 @@ def test_the_plant_keeps_the_last_bytes_that_came_when_the_rest_did_not():
             s.read_until_total(11, timeout=0.1)
         assert exc.value.data == b"x" * 10
         m.write(b"y" * 10)
-        _finish_input(Plant(), s, 30, 0.0)  # 10 bytes never come
+        finish_input(Plant(), s, 30, 0.0)  # 10 bytes never come
         assert got == [b"y" * 10] and s.rx_bytes == 20
     finally:
         m.close()

@@ -182,7 +182,7 @@ def plant_main(args: Any) -> int:
                     return 3
                 step, total = s
                 if step == sync.STOP_STEP:
-                    _finish_input(plant, rs485, total, last_step * dt)
+                    finish_input(plant, rs485, total, last_step * dt)
                     break
                 if args.die_at_step is not None and step >= args.die_at_step:
                     os._exit(9)  # test hook: a crashed drive chain
@@ -200,7 +200,7 @@ def plant_main(args: Any) -> int:
             if epoch is None:
                 return code
             def stop(total: int) -> None:
-                _finish_input(plant, rs485, total, plant.t)
+                finish_input(plant, rs485, total, plant.t)
 
             return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
     except KeyboardInterrupt:
@@ -218,17 +218,19 @@ def plant_main(args: Any) -> int:
     return code
 
 
-def _finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: float) -> None:
-    """At the harness's STOP: read its RS485 bytes up to ``total`` (what it wrote) and close the input.
+def finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: float) -> None:
+    """End of run: read the harness's RS485 bytes up to ``total`` (what it wrote) and close the input.
 
-    The same end of run as the in-process bench (:meth:`PlantEmulator.finish`), so that the
-    plant's counters agree across links; bytes that do not come within a second are left out.
+    At the STOP frame in the emulator process, and at the last tick of the in-process
+    bench (``run._finish_plant``), so that the plant's counters agree across links: the
+    last command is written after the plant's last advance. Bytes that do not come within
+    a second are left out; what did come is kept (it was read, and counted in rx_bytes).
     """
     data = b""
     try:
         data = rs485.read_until_total(total, timeout=1.0)
-    except LinkTimeout as exc:  # what did come is kept (it was read, and counted in rx_bytes)
+    except LinkTimeout as exc:
         data = exc.data + rs485.read(0.0)
-    except LinkClosed:
+    except (LinkClosed, OSError):
         pass
     plant.finish(data, t_sent)

@@ -42,7 +42,7 @@ from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_
 from .drive_model import DriveParams
 from .faults import FaultProfile
 from .harness import BenchStalled, Captures, Harness
-from .plant import PlantEmulator
+from .plant import PlantEmulator, finish_input
 from .vision import VisionEmulator, VisionParams
 
 
@@ -396,21 +396,10 @@ class _StepGate:
 
 
 def _finish_plant(plant: PlantEmulator, rs485_m: Any, rs485_s: Any, t_sent: float) -> None:
-    """In-process end of run: the plant takes the harness's last RS485 bytes and closes its input.
-
-    The last command is written at the last tick, after the plant was advanced: without
-    this it never reached the plant's reader (nor did the noise injected before it), as the
-    emulator process does at the STOP frame (``plant._finish_input``).  Never raises: the
-    run folder is written whatever the links' state.
-    """
+    """In-process end of run (:func:`plant.finish_input` up to what the harness wrote). Never raises:
+    the run folder is written whatever the links' state."""
     try:
-        data = rs485_s.read_until_total(rs485_m.tx_bytes, timeout=1.0)
-    except LinkTimeout as exc:  # what did come is kept (read, and counted in rx_bytes)
-        data = exc.data
-    except Exception:
-        data = b""
-    try:
-        plant.finish(data, t_sent)
+        finish_input(plant, rs485_s, rs485_m.tx_bytes, t_sent)
     except Exception:
         pass
 
