@@ -138,40 +138,32 @@ def test_a_tool_writing_into_a_closed_pipe_stops_quietly(args):
     assert p.returncode == 141 and p.stderr == ""
 
 
-def test_a_tool_interrupted_is_one_line_and_status_130():
+_M4_TOOLS = all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm")))
+
+
+@pytest.mark.parametrize("args", [
+    # the first line is the manifest's histogram: the ablations (seconds of work) follow
+    ["cycle_report.py"],
+    # the first line is the first level's verdict: the next build is under way (m4_selftest.py had no
+    # handler when the other tools had it)
+    pytest.param(["m4_selftest.py", "--levels", "O0", "O0", "O0"],
+                 marks=pytest.mark.skipif(not _M4_TOOLS, reason="needs arm-none-eabi-gcc and qemu-system-arm")),
+])
+def test_a_tool_interrupted_is_one_line_and_status_130(args):
     # Ctrl-C in a tool was a KeyboardInterrupt traceback
     import signal
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "cycle_report.py")], cwd=ROOT, env=env,
+    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert p.stdout.readline()  # the manifest's histogram: the ablations (seconds of work) follow
+        assert p.stdout.readline()  # the tool is under way
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 130 and err.strip() == "cycle_report.py: interrupted", err
-
-
-@pytest.mark.skipif(not all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm"))),
-                    reason="needs arm-none-eabi-gcc and qemu-system-arm")
-def test_m4_selftest_interrupted_is_one_line_and_status_130():
-    # Ctrl-C during m4_selftest.py was a KeyboardInterrupt traceback (the other tools had the handler)
-    import signal
-
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, str(ROOT / "tools" / "m4_selftest.py"), "--levels", "O0", "O0", "O0"],
-                         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert p.stdout.readline()  # the first level's verdict: the next build is under way
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    assert p.returncode == 130 and err.strip() == "m4_selftest.py: interrupted", err
+    assert p.returncode == 130 and err.strip() == f"{args[0]}: interrupted", err
 
 
 def test_fuzz_firmware_interrupted_while_starting_its_fuzzers_stops_those_started(monkeypatch, capsys):

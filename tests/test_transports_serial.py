@@ -146,25 +146,31 @@ def test_a_standalone_emulator_whose_controller_closed_the_link_stops_with_one_l
     assert json.loads(stats.read_text())["vision"]["packets_sent"] >= 1
 
 
+class _FinishedPlant:
+    """Stands in for PlantEmulator at the end of a run: keeps what ``finish`` was given."""
+
+    def __init__(self) -> None:
+        self.got: list[bytes] = []
+
+    def finish(self, data: bytes, t_sent: float) -> None:
+        self.got.append(data)
+
+
 def test_the_plant_keeps_the_last_bytes_that_came_when_the_rest_did_not():
     # at STOP the plant waited for the harness's total; on a timeout the bytes read meanwhile were
     # thrown away (counted in rx_bytes, never given to the plant's reader)
     from lce_ctrl.bench.plant import finish_input
 
     m, s, _ = open_pty_pair("t")
-    got = []
-
-    class Plant:
-        def finish(self, data, t_sent):
-            got.append(data)
-
+    plant = _FinishedPlant()
+    got = plant.got
     try:
         m.write(b"x" * 10)
         with pytest.raises(LinkTimeout) as exc:
             s.read_until_total(11, timeout=0.1)
         assert exc.value.data == b"x" * 10
         m.write(b"y" * 10)
-        finish_input(Plant(), s, 30, 0.0)  # 10 bytes never come
+        finish_input(plant, s, 30, 0.0)  # 10 bytes never come
         assert got == [b"y" * 10] and s.rx_bytes == 20
     finally:
         m.close()
@@ -175,16 +181,12 @@ def test_the_in_process_plant_keeps_the_last_bytes_that_came_when_the_rest_did_n
     from lce_ctrl.bench.run import _finish_plant
 
     m, s, _ = open_pty_pair("t")
-    got = []
-
-    class Plant:
-        def finish(self, data, t_sent):
-            got.append(data)
-
+    plant = _FinishedPlant()
+    got = plant.got
     try:
         m.write(b"z" * 7)
         m.tx_bytes += 3  # three bytes the harness counted that never reach the plant's end
-        _finish_plant(Plant(), m, s, 0.0)
+        _finish_plant(plant, m, s, 0.0)
         assert got == [b"z" * 7]
     finally:
         m.close()
