@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import collections
 import ctypes
-import importlib.util
 import pathlib
 import re
 import shutil
@@ -18,6 +17,7 @@ import numpy as np
 import pytest
 
 from lce_ctrl.reference import fmath32 as fm
+from toolkit import load_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RUNTIME = ROOT / "codegen" / "runtime"
@@ -31,15 +31,7 @@ WARN = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion
         "-Wmissing-prototypes", "-Werror", "-ffp-contract=off", "-fno-fast-math"]
 
 
-def _spec_accuracy():
-    spec = importlib.util.spec_from_file_location("fmath_accuracy",
-                                                  ROOT / "tools" / "fmath_accuracy.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-acc = _spec_accuracy()
+acc = load_tool("fmath_accuracy")
 
 
 # --------------------------------------------------------------- C build

@@ -2,22 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-import pathlib
-import sys
-
 import pytest
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+from toolkit import load_tool
 
 
 @pytest.fixture(scope="module")
 def probe():
-    spec = importlib.util.spec_from_file_location("lookahead_probe", ROOT / "tools" / "lookahead_probe.py")
-    mod = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    sys.modules[spec.name] = mod  # dataclasses look their module up while the file runs
-    spec.loader.exec_module(mod)
+    mod = load_tool("lookahead_probe")
     mod._init(mod.Settings(horizon=25, every=5, safe_mm=15.0, oracle=False, stuck_mm=0.0))
     return mod
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from toolkit import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,16 +59,12 @@ def test_bench_cores_without_a_compiler_is_one_line():
 
 def test_cycle_report_headline_follows_the_period():
     """The share of the period is of the config's dt_s: a 10 ms step has twice the share of a 20 ms one."""
-    import importlib.util
-
     import casadi as ca
 
     from lce_ctrl.codegen import cost
     from lce_ctrl.codegen.program import Program
 
-    spec = importlib.util.spec_from_file_location("cycle_report", ROOT / "tools" / "cycle_report.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_tool("cycle_report")
     u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 1)
     y = u[0] * u[1] + x
     for _ in range(300):  # enough cycles for the share to show in two decimals
@@ -168,11 +165,8 @@ def test_a_tool_interrupted_is_one_line_and_status_130(args):
 
 def test_fuzz_firmware_interrupted_while_starting_its_fuzzers_stops_those_started(monkeypatch, capsys):
     # the fuzzers were started in one list comprehension: a Ctrl-C at the second left the first running
-    import importlib.util
 
-    spec = importlib.util.spec_from_file_location("fuzz_firmware_tool", ROOT / "tools" / "fuzz_firmware.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("fuzz_firmware", "fuzz_firmware_tool")
     started = []
 
     class Fuzzer:
