@@ -28,20 +28,21 @@ import numpy as np
 from ..sim.geometry import points_segments_distance
 
 
-def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, float]],
+def hold_configurations(goal: np.ndarray, obstacles: list[tuple[np.ndarray, float]],
                         link_lengths: np.ndarray, joint_min: np.ndarray, joint_max: np.ndarray,
-                        rng: np.random.Generator, samples: int = 4000) -> float:
-    """Largest clearance (mm) a static configuration reaching ``goal`` keeps from ``obstacles``.
+                        rng: np.random.Generator, samples: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """The sampled static configurations that reach ``goal``, and the clearance (mm) each keeps.
 
-    ``obstacles``: (positions K x 2 over the hold window, radius) per obstacle.
-    Returns ``-inf`` when no sampled configuration reaches the goal within the
-    joint limits, ``+inf`` when it is reachable and there are no obstacles.
+    Returns (joint angles N x s in rad, clearance N): the configurations within
+    the joint limits (N may be 0), and per configuration the smallest distance
+    of any link to any obstacle surface over ``obstacles``' positions
+    (+inf without obstacles).
     """
     links = np.asarray(link_lengths, float)
     lo, hi = np.asarray(joint_min, float), np.asarray(joint_max, float)
     s = len(links)
     if s < 3:
-        raise ValueError(f"best_hold_clearance needs a chain of at least 3 links (got {s})")
+        raise ValueError(f"hold_configurations needs a chain of at least 3 links (got {s})")
     x, y, phi = (float(v) for v in goal[:3])
     free = s - 3
     th = rng.uniform(lo[:free], hi[:free], size=(samples, free))
@@ -54,7 +55,7 @@ def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, floa
     d = wrist - joints[:, free]
     r = np.linalg.norm(d, axis=1)
     reach = (r <= l1 + l2) & (r >= abs(l1 - l2))
-    best = -np.inf
+    configs, clearances = [np.zeros((0, s))], [np.zeros(0)]
     for elbow in (1.0, -1.0):
         cos_a = np.clip((r ** 2 + l1 ** 2 - l2 ** 2) / (2 * l1 * np.maximum(r, 1e-9)), -1.0, 1.0)
         h1 = np.arctan2(d[:, 1], d[:, 0]) + elbow * np.arccos(cos_a)
@@ -74,5 +75,21 @@ def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, floa
         for positions, radius in obstacles:
             for k in range(s):
                 clear = np.minimum(clear, points_segments_distance(positions, q[:, k], q[:, k + 1]).min(axis=1) - radius)
-        best = max(best, float(clear.max()))
-    return best
+        configs.append(rel[ok])
+        clearances.append(clear)
+    return np.concatenate(configs), np.concatenate(clearances)
+
+
+def best_hold_clearance(goal: np.ndarray, obstacles: list[tuple[np.ndarray, float]],
+                        link_lengths: np.ndarray, joint_min: np.ndarray, joint_max: np.ndarray,
+                        rng: np.random.Generator, samples: int = 4000) -> float:
+    """Largest clearance (mm) a static configuration reaching ``goal`` keeps from ``obstacles``.
+
+    ``obstacles``: (positions K x 2 over the hold window, radius) per obstacle.
+    Returns ``-inf`` when no sampled configuration reaches the goal within the
+    joint limits, ``+inf`` when it is reachable and there are no obstacles.
+    """
+    if len(link_lengths) < 3:
+        raise ValueError(f"best_hold_clearance needs a chain of at least 3 links (got {len(link_lengths)})")
+    _, clear = hold_configurations(goal, obstacles, link_lengths, joint_min, joint_max, rng, samples)
+    return float(clear.max()) if clear.size else -np.inf
