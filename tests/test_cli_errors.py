@@ -637,3 +637,13 @@ def test_compare_refuses_more_scenes_than_a_day_holds(tmp_path, capsys, monkeypa
     monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("ran"))
     _one_line_error(capsys, argv + ["--out", str(tmp_path / "c")], "--seeds", "at most 100,000")
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("delay", ["nan", "inf", "-1", "1e9"])
+def test_the_plant_start_delay_hook_takes_only_a_sane_delay(capsys, monkeypatch, delay):
+    """The plant's hidden --start-delay test hook went to time.sleep: nan was a ValueError traceback, 1e9 a hang."""
+    import lce_ctrl.bench.plant
+
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)  # refused before it starts
+    _one_line_error(capsys, ["plant", "--scenario", "fig12", "--link", "virtual", "--rs485", "loop://",
+                             f"--start-delay={delay}"], "--start-delay", "between 0 and 60 s")

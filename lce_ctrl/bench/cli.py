@@ -83,6 +83,9 @@ def _guard(fn):  # type: ignore[no-untyped-def]
                                   "a file path in an existing folder (the statistics are written there on exit)")
         import time
 
+        delay = getattr(args, "start_delay", 0.0)  # the plant's test hook (a process slow to start)
+        if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
+            raise ConfigError("(command line)", "--start-delay", delay, "a delay between 0 and 60 s")
         if args.epoch is not None:
             # the emulator runs every event from bench t = 0 to now at once: an epoch long past (--epoch 0,
             # i.e. the boot) flooded the bus with the feedback of the whole uptime, NaN without end
