@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -207,6 +208,28 @@ def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypa
     assert "of 2 scenes" in (tmp_path / "failures-lce.md").read_text()
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupt_swallowed_inside_a_scene_still_stops_the_suite(tmp_path, monkeypatch, sig):
+    """CasADi drops a KeyboardInterrupt now and then (lce_ctrl/interrupts.py); with --workers 1 the
+    scenes run in this process, so the dropped SIGTERM or Ctrl-C ran the suite to its end with exit 0."""
+
+    from lce_ctrl.compare import random_suite
+
+    real = random_suite._run_scene
+
+    def swallowed_at_scene_1(job):
+        if job[1] == 1:
+            try:
+                os.kill(os.getpid(), sig)
+            except KeyboardInterrupt:
+                pass  # what CasADi's call does now and then
+        return real(job)
+
+    monkeypatch.setattr(random_suite, "_run_scene", swallowed_at_scene_1)
+    doc = run_random(4, seed=0, methods=("none",), out=tmp_path, workers=1, progress=False)
+    assert doc["aborted"] == "interrupted after 1 of 4 scenes" and doc["scenes_done"] == 1
+
+
 def _process_group(pgid: int) -> list[int]:
     """PIDs in process group ``pgid``, from /proc (what ``pgrep -g`` prints, without needing procps)."""
     pids = []
@@ -224,7 +247,6 @@ def _process_group(pgid: int) -> list[int]:
 def test_ctrl_c_during_the_suite_keeps_the_finished_scenes_and_leaves_no_worker(tmp_path):
     import os
     import re
-    import signal
     import threading
     import time
 
@@ -351,7 +373,6 @@ def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_
 
 
 def test_a_scene_that_raises_leaves_the_callers_signal_handlers(monkeypatch):
-    import signal
 
     from lce_ctrl.compare import random_suite
 

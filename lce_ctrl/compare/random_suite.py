@@ -64,6 +64,7 @@ from tqdm import tqdm
 from ..config import ConfigError, load_controller
 from ..config.controller import ControllerConfig
 from ..config.scenario import ObstacleSpec, Scenario, Trajectory
+from ..interrupts import interrupts_raise
 from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
 from .holdable import best_hold_clearance
@@ -285,40 +286,39 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress)
     scenes: list[dict[str, Any]] = []
     aborted = None
-    # Ctrl-C or SIGTERM: stop, keep the scenes that are done and write them (nothing finished is lost)
+    # Ctrl-C or SIGTERM: stop, keep the scenes that are done and write them (nothing finished is lost).
+    # interrupts_raise: SIGTERM raises as Ctrl-C does, and one that CasADi swallowed inside a scene
+    # run in this process (--workers 1) is raised by the simulator's next step (check_interrupt)
     on_main = threading.current_thread() is threading.main_thread()
-    old_int, old_term = (signal.getsignal(signal.SIGINT), signal.signal(signal.SIGTERM, _interrupt)) if on_main \
+    old_int, old_term = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) if on_main \
         else (None, None)
     try:
-        try:
-            if workers == 1:
-                _init_worker(config, methods, explain, images)
-                for j in jobs:
-                    scenes.append(_run_scene(j))
-                    bar.update(1)
-            else:
-                ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-                with ctx.Pool(workers, initializer=_init_pool_worker,
-                              initargs=(config, methods, explain, images)) as pool:
-                    for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
-                        scenes.append(res)
+        with interrupts_raise():
+            try:
+                if workers == 1:
+                    _init_worker(config, methods, explain, images)
+                    for j in jobs:
+                        scenes.append(_run_scene(j))
                         bar.update(1)
-        except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
-            aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
-        finally:
-            bar.close()
-            if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
-                signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
+                else:
+                    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+                    with ctx.Pool(workers, initializer=_init_pool_worker,
+                                  initargs=(config, methods, explain, images)) as pool:
+                        for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
+                            scenes.append(res)
+                            bar.update(1)
+            except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
+                aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
+            finally:
+                bar.close()
+                if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)
+                    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
     finally:   # also when a scene raised: the caller gets its own handlers back
         if on_main:
             signal.signal(signal.SIGINT, signal.SIG_DFL if old_int is None else old_int)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
-
-
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
 
 
 def _finish(scenes: list[dict[str, Any]], seeds: int, seed: int, workers: int, methods: tuple[str, ...],
