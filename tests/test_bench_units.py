@@ -362,6 +362,7 @@ def test_the_can_log_keeps_the_type_of_a_foreign_frame(law, tmp_path):
         assert [(m.arbitration_id, m.is_extended_id, m.is_remote_frame) for m in back] == [
             (fid, False, False), (fid, True, False), (fid, False, True)]
         assert bytes(back[0].data) == bytes(back[1].data) == data
+        assert back[2].dlc == 8  # the remote frame's requested length (``101#R8``)
     finally:
         rx.shutdown()
         caps.close()

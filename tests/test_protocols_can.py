@@ -204,11 +204,14 @@ def test_candump_lines_keep_the_frame_type(tmp_path: Path) -> None:
              cf.candump_line(0.1, "vcan0", 0x101, b"\x01\x02", extended=True),
              cf.candump_line(0.2, "vcan0", 0x101, b"", remote=True),
              cf.candump_line(0.3, "vcan0", 0x101, bytes(8), error=True),
-             cf.candump_line(0.4, "vcan0", 0x12345, b"")]
+             cf.candump_line(0.4, "vcan0", 0x12345, b""),
+             cf.candump_line(0.5, "vcan0", 0x102, b"", remote=True, dlc=8)]
     assert [ln.split()[2] for ln in lines] == ["101#0102", "00000101#0102", "101#R", "20000080#" + "00" * 8,
-                                               "00012345#"]
+                                               "00012345#", "102#R8"]
     path = tmp_path / "x.log"
     path.write_text("\n".join(lines) + "\n")
     back = list(can.CanutilsLogReader(str(path)))
     assert [(m.is_extended_id, m.is_remote_frame, m.is_error_frame) for m in back] == [
-        (False, False, False), (True, False, False), (False, True, False), (True, False, True), (True, False, False)]
+        (False, False, False), (True, False, False), (False, True, False), (True, False, True), (True, False, False),
+        (False, True, False)]
+    assert back[-1].dlc == 8 and back[2].dlc == 0  # a remote frame's requested length survives the log

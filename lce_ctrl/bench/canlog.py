@@ -21,10 +21,10 @@ class CanLog:
         self.lines = 0
 
     def write(self, t: float, arbitration_id: int, data: bytes, *, extended: bool = False, remote: bool = False,
-              error: bool = False) -> None:
-        """One frame; its type (extended, remote, error) is kept, so the log replays the frame the bus carried."""
+              error: bool = False, dlc: int = 0) -> None:
+        """One frame; its type (extended, remote with its DLC, error) is kept, so the log replays the frame the bus carried."""
         self._fh.write(candump_line(t, self.channel, arbitration_id, data, extended=extended, remote=remote,
-                                    error=error) + "\n")
+                                    error=error, dlc=dlc) + "\n")
         self.lines += 1
 
     def close(self) -> None:

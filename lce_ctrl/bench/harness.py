@@ -143,7 +143,7 @@ class Harness:
         key = f"0x{fid:03X}"
         self.bus_stats["rx_by_id"][key] = self.bus_stats["rx_by_id"].get(key, 0) + 1
         self.canlog.write(t_log, fid, bytes(msg.data), extended=bool(msg.is_extended_id),
-                          remote=bool(msg.is_remote_frame), error=bool(msg.is_error_frame))
+                          remote=bool(msg.is_remote_frame), error=bool(msg.is_error_frame), dlc=int(msg.dlc))
         if self.fw is not None:
             self.fw.can_rx(t_log, fid, bytes(msg.data), extended=bool(msg.is_extended_id),
                            remote=bool(msg.is_remote_frame), error=bool(msg.is_error_frame))

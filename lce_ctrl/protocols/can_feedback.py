@@ -294,21 +294,23 @@ def candump_line(
     extended: bool | None = None,
     remote: bool = False,
     error: bool = False,
+    dlc: int = 0,
 ) -> str:
     """Format one frame as a candump ``-l`` log line, e.g. ``(0.000000) vcan0 101#0011...``.
 
     This is the format ``python -m cantools decode`` and can-utils read.  The frame type is
     in the identifier's width and the data field, as candump writes it: an extended frame
     has 8 hex digits whatever its value (``00000101#...``: not JointState_1), a remote frame
-    ``#R``, an error frame python-can's ``20000080#``.  ``extended=None``: extended if the
-    identifier does not fit 11 bits.
+    ``#R`` followed by its requested length ``dlc`` when that is 1-8 (``#R8``, as can-utils
+    writes it; a remote frame carries no data), an error frame python-can's ``20000080#``.
+    ``extended=None``: extended if the identifier does not fit 11 bits.
     """
     if error:
         return f"({timestamp:.6f}) {channel} {CAN_ERR_FLAG | CAN_ERR_BUSERROR:08X}#{bytes(data).hex().upper()}"
     if extended is None:
         extended = arbitration_id > 0x7FF
     width = 8 if extended else 3
-    payload = "R" if remote else bytes(data).hex().upper()
+    payload = ("R" + (f"{dlc:X}" if 0 < dlc <= 8 else "")) if remote else bytes(data).hex().upper()
     return f"({timestamp:.6f}) {channel} {arbitration_id:0{width}X}#{payload}"
 
 
