@@ -15,10 +15,7 @@ Runs in-process (driven by :meth:`PlantEmulator.advance`) or as its own process
 from __future__ import annotations
 
 import heapq
-import json
 import os
-import sys
-from pathlib import Path
 from typing import Any
 
 import can
@@ -148,9 +145,10 @@ def plant_main(args: Any) -> int:
     """``lce-bench plant``: the plant emulator as its own process."""
     from ..config import load_scenario
     from .run import check_bench_joints
-    from ..transports.can_bus import open_bus, resolve_link
+    from ..transports.can_bus import resolve_link
     from ..transports.serial_link import open_serial_option
     from . import sync
+    from .emulator_process import serve_emulator
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
@@ -158,17 +156,13 @@ def plant_main(args: Any) -> int:
     link = resolve_link(args.link, args.channel, args.udp_port)
     faults = load_profile(args.faults)
     rs485 = open_serial_option(args.rs485, "--rs485", "rs485", rs485=True)  # the port first: the likelier mistake
-    try:
-        bus = open_bus(link)
-    except BaseException:
-        rs485.close()
-        raise
     dt = args.dt
-    plant = None
     ppid = os.getppid()
-    code = 0
-    try:
+    made: list[PlantEmulator] = []
+
+    def run(bus: can.BusABC) -> int:
         plant = PlantEmulator(np.array(scenario.theta0_rad), bus, rs485, DriveParams(), faults, t_start=-dt, dt=dt)
+        made.append(plant)
         if args.start_delay:
             import time
 
@@ -183,7 +177,7 @@ def plant_main(args: Any) -> int:
                 step, total = s
                 if step == sync.STOP_STEP:
                     finish_input(plant, rs485, total, last_step * dt)
-                    break
+                    return 0
                 if args.die_at_step is not None and step >= args.die_at_step:
                     os._exit(9)  # test hook: a crashed drive chain
                 data = rs485.read_until_total(total, timeout=5.0)
@@ -191,31 +185,20 @@ def plant_main(args: Any) -> int:
                 plant.advance(step * dt)
                 last_step = step
                 bus.send(sync.ack_message(sync.NODE_PLANT, sync.KIND_ACK, step, plant.frames_sent, rs485.tx_bytes))
-        else:
-            def advance(now: float) -> None:
-                plant.receive(rs485.read(0.0), now - plant.wire_s)
-                plant.advance(now)
 
-            epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
-            if epoch is None:
-                return code
-            def stop(total: int) -> None:
-                finish_input(plant, rs485, total, plant.t)
+        def advance(now: float) -> None:
+            plant.receive(rs485.read(0.0), now - plant.wire_s)
+            plant.advance(now)
 
-            return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
-    except KeyboardInterrupt:
-        code = 130
-    except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
-        print(f"lce-bench plant: stopped: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        try:
-            if args.stats and plant is not None:
-                Path(args.stats).write_text(json.dumps(plant.all_stats(), indent=2, sort_keys=True))
-        finally:
-            bus.shutdown()
-            rs485.close()
-    return code
+        def stop(total: int) -> None:
+            finish_input(plant, rs485, total, plant.t)
+
+        epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
+        if epoch is None:
+            return code
+        return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
+
+    return serve_emulator("plant", link, rs485, args.stats, run, lambda: made[0].all_stats() if made else None)
 
 
 def finish_input(plant: PlantEmulator, rs485: ByteLink, total: int, t_sent: float) -> None:

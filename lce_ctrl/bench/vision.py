@@ -12,19 +12,17 @@ vision outages.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 
 from ..config.scenario import Scenario
 from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, VisionFrame, encode_vision
-from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout, link_stats
+from ..transports.serial_link import ByteLink, link_stats
 from .faults import FaultProfile, SerialFaultInjector, in_windows
 
 EPS = 1e-9
@@ -116,9 +114,10 @@ def vision_main(args: Any) -> int:
     """``lce-bench vision``: the vision emulator as its own process."""
     from ..config import load_scenario
     from ..config.fit import check_vision_range
-    from ..transports.can_bus import open_bus, resolve_link
+    from ..transports.can_bus import resolve_link
     from ..transports.serial_link import open_serial_option
     from . import sync
+    from .emulator_process import serve_emulator
     from .faults import load_profile
 
     scenario = load_scenario(args.scenario)
@@ -128,17 +127,13 @@ def vision_main(args: Any) -> int:
     link = resolve_link(args.link, args.channel, args.udp_port)
     faults = load_profile(args.faults)
     sci = open_serial_option(args.sci, "--sci", "sci")  # the port first: the likelier mistake
-    try:
-        bus = open_bus(link)
-    except BaseException:
-        sci.close()
-        raise
     dt = args.dt
-    cam = None
     ppid = os.getppid()
-    code = 0
-    try:
+    made: list[VisionEmulator] = []
+
+    def run(bus: can.BusABC) -> int:
         cam = VisionEmulator(scenario, sci, VisionParams(), faults, t_start=-dt)
+        made.append(cam)
         bus.send(sync.ack_message(sync.NODE_VISION, sync.KIND_HELLO, 0, 0, 0))
         if args.clock == "lockstep":
             while True:
@@ -146,24 +141,12 @@ def vision_main(args: Any) -> int:
                 if s is None:
                     return 3
                 if s[0] == sync.STOP_STEP:
-                    break
+                    return 0
                 cam.advance(s[0] * dt)
                 bus.send(sync.ack_message(sync.NODE_VISION, sync.KIND_ACK, s[0], 0, sci.tx_bytes))
-        else:
-            epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
-            if epoch is None:
-                return code
-            return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
-    except KeyboardInterrupt:
-        code = 130
-    except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
-        print(f"lce-bench vision: stopped: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        try:
-            if args.stats and cam is not None:
-                Path(args.stats).write_text(json.dumps(cam.all_stats(), indent=2, sort_keys=True))
-        finally:
-            bus.shutdown()
-            sci.close()
-    return code
+        epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
+        if epoch is None:
+            return code
+        return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
+
+    return serve_emulator("vision", link, sci, args.stats, run, lambda: made[0].all_stats() if made else None)

@@ -1,0 +1,54 @@
+"""An emulator as its own process: open its links, run it, end with a status and its statistics.
+
+``lce-bench plant`` and ``lce-bench vision`` differ in what they emulate and share
+everything around it: the serial port is opened before the bus (the likelier
+mistake is reported first, and a bus that fails to open closes the port again),
+Ctrl-C ends with 130, a link that the other end closed or let time out ends with
+one line and status 1 (not a traceback), and the statistics are written on every
+way out, before the links are closed.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+
+from ..transports.can_bus import CanLink, open_bus
+from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout
+
+
+def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | None,
+                   body: Callable[[can.BusABC], int], stats: Callable[[], dict[str, Any] | None]) -> int:
+    """Run ``body(bus)`` on a bus opened on ``link``; its status, 130 on Ctrl-C, 1 on a lost link.
+
+    ``port``: the emulator's serial link, already open (closed here on every way out).
+    ``stats``: the statistics to write to ``stats_path`` at the end (None: the emulator
+    was never made, nothing is written).
+    """
+    try:
+        bus = open_bus(link)
+    except BaseException:
+        port.close()
+        raise
+    code = 0
+    try:
+        code = body(bus)
+    except KeyboardInterrupt:
+        code = 130
+    except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
+        print(f"lce-bench {name}: stopped: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        try:
+            data = stats() if stats_path else None
+            if data is not None:
+                Path(stats_path).write_text(json.dumps(data, indent=2, sort_keys=True))  # type: ignore[arg-type]
+        finally:
+            bus.shutdown()
+            port.close()
+    return code
