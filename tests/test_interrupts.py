@@ -156,3 +156,100 @@ def test_an_interrupted_run_into_a_new_nested_folder_leaves_none_of_it(tmp_path)
             (stage / "metrics.json").write_text("{}")
             raise KeyboardInterrupt
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_hold_stays_pending_and_arrives_when_it_ends(sig):
+    """The renames inside a hold are never cut in two: the signal waits, then raises at the hold's end.
+
+    Sent to this thread (``pthread_kill``), so no other thread of the test process can take it.
+    """
+    import threading
+
+    from lce_ctrl.interrupts import interrupts_held
+
+    body_finished = False
+    with interrupts_raise(), pytest.raises(KeyboardInterrupt):
+        with interrupts_held():
+            signal.pthread_kill(threading.get_ident(), sig)
+            assert sig in signal.sigpending()  # held, not delivered
+            body_finished = True
+    assert body_finished
+    assert sig not in signal.sigpending()  # delivered once the hold ended
+
+
+def _custom_handler(signum: int, frame: object) -> None:
+    """A handler a program installed itself (never called: the test sends no signal)."""
+
+
+@pytest.mark.parametrize("sig, handler", [(signal.SIGINT, signal.SIG_IGN), (signal.SIGINT, _custom_handler),
+                                          (signal.SIGTERM, signal.SIG_IGN), (signal.SIGTERM, _custom_handler)])
+def test_a_handler_the_program_set_itself_is_left_in_place(sig, handler):
+    """Only default handlers are replaced: a pool worker that ignores SIGINT (the parent handles
+    Ctrl-C) or a program with its own SIGTERM handler keeps it inside the block."""
+    old = signal.signal(sig, handler)
+    try:
+        with interrupts_raise():
+            assert signal.getsignal(sig) is handler
+        assert signal.getsignal(sig) is handler
+    finally:
+        signal.signal(sig, old)
+
+
+def test_a_block_on_another_thread_runs_and_changes_no_handler():
+    """Python installs handlers only on the main thread: elsewhere the block is run as it is."""
+    import threading
+
+    seen: list[object] = []
+
+    def worker() -> None:
+        try:
+            with interrupts_raise():
+                seen.append(signal.getsignal(signal.SIGTERM))
+        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
+            seen.append(exc)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [signal.SIG_DFL]
+
+
+def _tool_script(tmp_path, body: str):
+    """A tools/-style script whose ``main`` is ``body`` (indented), run through ``run_tool``."""
+    from pathlib import Path
+
+    script = tmp_path / "tool.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})\n"
+        "from lce_ctrl.interrupts import run_tool\n"
+        "def main():\n" + "".join(f"    {line}\n" for line in body.splitlines()) +
+        "run_tool(main)\n")
+    return script
+
+
+def test_a_tool_exits_with_the_status_its_main_returns(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(_tool_script(tmp_path, "print('done')\nreturn 3"))],
+                       capture_output=True, text=True, timeout=60)
+    assert (r.returncode, r.stdout, r.stderr) == (3, "done\n", "")
+
+
+def test_a_tool_whose_short_output_goes_into_a_closed_pipe_stops_quietly(tmp_path):
+    """One short line stays in the buffer until the flush: ``tool | head -0`` must still be quiet, status 141
+    (the interpreter's last flush printed 'Exception ignored ... BrokenPipeError' and exited 120)."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a pipe's stdout is block-buffered
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, str(_tool_script(tmp_path, "print('one line')\nreturn 0"))],
+                           stdout=w, stderr=subprocess.PIPE, text=True, env=env, timeout=60)
+    finally:
+        os.close(w)
+    assert (p.returncode, p.stderr) == (141, "")
