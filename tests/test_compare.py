@@ -113,6 +113,117 @@ def test_best_hold_clearance_on_hand_cases(cfg):
     assert 0.0 < around < far
 
 
+#: a 3-link chain whose last two joints' triangle is 3-4-5: links 80 and 60 reach the wrist (100, 0) of the
+#: goal (150, 0, 0) with the elbow at (64, 48) (elbow +1: joint angles 36.87, -90, 53.13 deg) or (64, -48);
+#: no joint is sampled (s - 3 = 0), so each case has exactly these two configurations
+_LINKS3 = np.array([80.0, 60.0, 50.0])
+_GOAL3 = np.array([150.0, 0.0, 0.0])
+_OPEN = np.full(3, -np.pi), np.full(3, np.pi)
+
+
+@pytest.mark.parametrize("positions, expected", [
+    # on the upper elbow: the lower configuration keeps 60 mm (to the link (64, -48)-(100, 0) and the last link)
+    ([[64.0, 48.0]], 55.0),
+    # on the upper elbow, then on the lower one during the hold: no configuration clears both moments
+    ([[64.0, 48.0], [64.0, -48.0]], -5.0),
+    # on the lower configuration's first link: the upper one is 38.4 mm away (from its first link)
+    ([[32.0, -24.0]], 33.4),
+    # 10 mm beside the last link, which both configurations share (wrist (100, 0) to goal (150, 0))
+    ([[125.0, 10.0]], 5.0),
+])
+def test_best_hold_clearance_of_a_three_link_arm_by_hand(positions, expected):
+    """Both elbow solutions, every link, and the worst moment of the hold count (hand-computed distances)."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    best = best_hold_clearance(_GOAL3, [(np.array(positions), 5.0)], _LINKS3, *_OPEN, np.random.default_rng(0), 10)
+    assert best == pytest.approx(expected, abs=1e-9)
+
+
+def test_best_hold_clearance_keeps_only_configurations_within_the_joint_limits():
+    """Joint 1 at most 0 leaves only the lower elbow (-36.87 deg), which the obstacle sits on; without the
+    limit the upper one would keep 55 mm."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    lo, hi = np.full(3, -np.pi), np.array([0.0, np.pi, np.pi])
+    obstacle = (np.array([[64.0, -48.0]]), 5.0)
+    best = best_hold_clearance(_GOAL3, [obstacle], _LINKS3, lo, hi, np.random.default_rng(0), 10)
+    assert best == pytest.approx(-5.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("pinned_first_link", [False, True])
+@pytest.mark.parametrize("last_joint, expected", [
+    # only the upper elbow's last joint (143.13 deg) is over 90 deg: the obstacle is on that elbow
+    ((np.pi / 2, np.pi), -5.0),
+    # only the lower one's (36.87 deg) is under: it keeps 36 mm from the obstacle, to its last link
+    ((0.0, np.pi / 2), 31.0),
+])
+def test_best_hold_clearance_the_last_joint_turns_the_wrist_link_to_the_goals_attitude(pinned_first_link,
+                                                                                        last_joint, expected):
+    """The goal faces +y (pi / 2) from the wrist (100, 0): the last joint is pi / 2 minus the heading of the
+    link elbow -> wrist (-53.13 deg upper, 53.13 deg lower), and its limits pick the configuration.  Also with a
+    first link of 40 mm pinned at 0 before the chain (the sampled joints' branch), all moved 40 mm along x."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    shift = 40.0 if pinned_first_link else 0.0
+    links = np.r_[[shift] if pinned_first_link else [], _LINKS3]
+    lo, hi = np.full(len(links), -np.pi), np.full(len(links), np.pi)
+    lo[-1], hi[-1] = last_joint
+    if pinned_first_link:
+        lo[0] = hi[0] = 0.0
+    goal = np.array([100.0 + shift, 50.0, np.pi / 2])
+    obstacle = (np.array([[64.0 + shift, 48.0]]), 5.0)
+    best = best_hold_clearance(goal, [obstacle], links, lo, hi, np.random.default_rng(0), 10)
+    assert best == pytest.approx(expected, abs=1e-9)
+
+
+def test_best_hold_clearance_wraps_joint_angles_into_the_limits():
+    """The goal mirrored to (-150, 0) facing pi: the elbow +1 solution's joints are 216.87, -90, 53.13 deg
+    and the other's 143.13, -270, 306.87 deg, i.e. -143.13 and 90, -53.13: all within +-pi once wrapped."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    goal = np.array([-150.0, 0.0, np.pi])
+    assert best_hold_clearance(goal, [], _LINKS3, *_OPEN, np.random.default_rng(0), 10) == np.inf
+    # on the elbow at (-64, -48) (the +1 solution): the other, elbow at (-64, 48), keeps 55 mm as above
+    obstacle = (np.array([[-64.0, -48.0]]), 5.0)
+    best = best_hold_clearance(goal, [obstacle], _LINKS3, *_OPEN, np.random.default_rng(0), 10)
+    assert best == pytest.approx(55.0, abs=1e-9)
+
+
+def test_best_hold_clearance_a_wrist_nearer_than_the_two_links_difference_is_out_of_reach():
+    """Links 80 and 60 cannot fold to reach a wrist 10 mm from their base (closer than 80 - 60)."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    goal = np.array([60.0, 0.0, 0.0])  # wrist (10, 0)
+    assert best_hold_clearance(goal, [], _LINKS3, *_OPEN, np.random.default_rng(0), 10) == -np.inf
+
+
+@pytest.mark.parametrize("first_links, first_joints, base", [
+    ([40.0], [0.0], (40.0, 0.0)),
+    # joint angles are relative: pi / 2 then -pi / 2 is up 40 mm, then along x 40 mm
+    ([40.0, 40.0], [np.pi / 2, -np.pi / 2], (40.0, 40.0)),
+])
+def test_best_hold_clearance_places_the_sampled_joints_along_their_links(first_links, first_joints, base):
+    """Chains whose sampled joints are pinned by their limits: their links put the 3-4-5 triangle's base at
+    ``base``, so the obstacle on its upper elbow (base + (64, 48)) leaves the lower configuration 55 mm."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    links = np.r_[first_links, _LINKS3]
+    lo, hi = np.r_[first_joints, _OPEN[0]], np.r_[first_joints, _OPEN[1]]
+    bx, by = base
+    goal = np.array([bx + 150.0, by, 0.0])
+    best = best_hold_clearance(goal, [(np.array([[bx + 64.0, by + 48.0]]), 5.0)], links, lo, hi,
+                               np.random.default_rng(0), 10)
+    assert best == pytest.approx(55.0, abs=1e-9)
+
+
+def test_best_hold_clearance_refuses_a_chain_of_two_links():
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    with pytest.raises(ValueError, match="at least 3 links"):
+        best_hold_clearance(np.array([100.0, 0.0, 0.0]), [], np.array([60.0, 50.0]), np.full(2, -np.pi),
+                            np.full(2, np.pi), np.random.default_rng(0), 10)
+
+
 def test_random_scenes_with_joint_limits_have_a_holdable_goal(cfg):
     from lce_ctrl.compare.holdable import best_hold_clearance
     from lce_ctrl.compare.random_suite import DURATION_S, HOLD_CLEARANCE_MM, SAMPLE_DT
