@@ -11,6 +11,9 @@ Two things go wrong with interrupts in a process that calls CasADi:
   in by renames. An interrupt between two renames would leave half of the old
   set and half of the new one, so :func:`interrupts_held` blocks the signals for
   that moment: they stay pending and arrive as soon as the block ends.
+* A child process that must be stopped on an interrupt is lost if the KeyboardInterrupt is
+  raised while ``subprocess.Popen`` starts it; :class:`DeferredInterrupts` raises it once
+  the caller has the process.
 """
 
 from __future__ import annotations
@@ -83,6 +86,42 @@ def interrupts_held() -> Iterator[None]:
     finally:
         # the mask as it was (an unblock would also release a block made before, e.g. an outer hold's)
         signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a pending Ctrl-C is raised here
+
+
+class DeferredInterrupts:
+    """From creation until :meth:`deliver`, a SIGINT / SIGTERM is noted instead of raised.
+
+    For starting a child process that must be stopped on Ctrl-C: a KeyboardInterrupt raised
+    inside ``subprocess.Popen(...)`` (it waits there for the child's exec) loses the child, which
+    then runs on unattended. Blocking the signals (:func:`interrupts_held`) will not do there: the
+    child inherits the blocked mask. Only handlers that are Python functions are replaced
+    (``SIG_DFL`` / ``SIG_IGN`` keep their effect), and only on the main thread, the one Python
+    runs handlers on.
+    """
+
+    def __init__(self) -> None:
+        self._old: dict[int, Any] = {}
+        self._noted: list[int] = []
+        with interrupts_held():  # a signal during the swap waits for it: never half swapped
+            for sig in sorted(_SIGNALS):
+                if callable(signal.getsignal(sig)):
+                    try:
+                        self._old[sig] = signal.signal(sig, self._note)
+                    except ValueError:  # not the main thread: signals go to the main thread's handlers
+                        break
+
+    def _note(self, signum: int, frame: object) -> None:
+        self._noted.append(signum)
+
+    def deliver(self) -> None:
+        """Put the handlers back and run the first noted signal's (KeyboardInterrupt for Ctrl-C); again: a no-op."""
+        with interrupts_held():
+            old, self._old = self._old, {}
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+            noted, self._noted = self._noted, []
+        if noted:
+            old[noted[0]](noted[0], None)
 
 
 def run_tool(main: Callable[[], int]) -> NoReturn:

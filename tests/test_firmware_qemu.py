@@ -288,3 +288,35 @@ def test_lce_codegen_verify_m4_stopped_by_sigterm_is_one_line_and_leaves_no_buil
             p.kill()
     assert p.returncode == 130 and err.strip() == "lce-codegen: interrupted", err
     assert list(tmp.iterdir()) == []
+
+
+def test_an_interrupt_while_a_tool_starts_stops_the_tool():
+    """A Ctrl-C that lands while ``Popen`` waits for the tool's exec (here: raised there on purpose) was
+    raised inside ``Popen``, before run_tool had the process: the tool (gcc under lce-codegen --verify-m4,
+    a SIGTERM landing just as its build started) ran on, unattended, with its temporary files."""
+    import os
+    import signal
+
+    started: list[int] = []
+    real = subprocess.Popen._execute_child
+
+    def exec_then_ctrl_c(self, *a, **kw):
+        real(self, *a, **kw)
+        started.append(self.pid)
+        signal.raise_signal(signal.SIGINT)  # its handler runs here, inside Popen(...)
+
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(subprocess.Popen, "_execute_child", exec_then_ctrl_c)
+            with pytest.raises(KeyboardInterrupt):
+                qemu_m4.run_tool(["sleep", "60"])
+        assert started
+        with pytest.raises(ProcessLookupError):  # stopped, and reaped
+            os.killpg(started[0], 0)
+    finally:
+        for pid in started:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass

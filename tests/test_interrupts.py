@@ -253,3 +253,66 @@ def test_a_tool_whose_short_output_goes_into_a_closed_pipe_stops_quietly(tmp_pat
     finally:
         os.close(w)
     assert (p.returncode, p.stderr) == (141, "")
+
+
+def test_deferred_interrupts_note_a_ctrl_c_and_raise_it_when_delivered():
+    """What run_tool needs around Popen: the Ctrl-C is not raised while the child starts, but right after."""
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    with interrupts_raise():  # SIGTERM raises KeyboardInterrupt too: both are deferred
+        handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+        deferred = DeferredInterrupts()
+        signal.raise_signal(signal.SIGTERM)
+        signal.raise_signal(signal.SIGINT)
+        noted_only = True  # reached: neither raised
+        with pytest.raises(KeyboardInterrupt):
+            deferred.deliver()
+        assert noted_only and (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers
+        assert interrupt_requested()  # interrupts_raise's handler ran (the first noted: SIGTERM)
+        deferred.deliver()  # once only
+
+
+def test_deferred_interrupts_leave_default_and_ignored_signals_as_they_are():
+    """SIGTERM at SIG_DFL still ends the process, SIGINT at SIG_IGN is still ignored: only Python handlers
+    are deferred (nothing is sent here)."""
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        deferred = DeferredInterrupts()
+        assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == (signal.SIG_IGN, signal.SIG_DFL)
+        deferred.deliver()
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def test_deferred_interrupts_without_a_signal_deliver_nothing():
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    deferred = DeferredInterrupts()
+    assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler  # deferred
+    deferred.deliver()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_deferred_interrupts_on_another_thread_change_no_handler():
+    """run_tool on a worker thread: Python runs handlers on the main thread only, so there is nothing to defer."""
+    import threading
+
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    seen: list[object] = []
+
+    def worker() -> None:
+        try:
+            deferred = DeferredInterrupts()
+            seen.append(signal.getsignal(signal.SIGINT))
+            deferred.deliver()
+        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
+            seen.append(exc)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [signal.default_int_handler]

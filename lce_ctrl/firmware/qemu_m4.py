@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..interrupts import DeferredInterrupts
 from .build import FIRMWARE_DIR
 
 HARNESS_DIR = FIRMWARE_DIR / "qemu"
@@ -110,10 +111,19 @@ def run_tool(cmd: list[str], timeout_s: float | None = None) -> subprocess.Compl
     ``subprocess.run`` kills only its child, with SIGKILL, on Ctrl-C / SIGTERM: gcc's driver then
     left its temporary ``cc*.s`` / ``cc*.o`` files in $TMPDIR and its cc1 / as running. The tool
     runs in a process group of its own, which gets SIGTERM (gcc removes its files), then SIGKILL.
+    An interrupt while the tool starts is raised once it has started (raised inside ``Popen``, it
+    left the tool running on, unattended).
     """
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                          text=True, start_new_session=True) as p:
+    deferred = DeferredInterrupts()
+    try:
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                             text=True, start_new_session=True)
+    except BaseException:
+        deferred.deliver()
+        raise
+    with p:
         try:
+            deferred.deliver()  # the interrupt noted meanwhile, if any: raised here, where the tool is stopped
             out, err = p.communicate(timeout=timeout_s)
         except BaseException:
             _stop_group(p)
