@@ -290,6 +290,141 @@ def test_lce_codegen_verify_m4_stopped_by_sigterm_is_one_line_and_leaves_no_buil
     assert list(tmp.iterdir()) == []
 
 
+@pytest.fixture
+def no_m4_build(monkeypatch):
+    """The M4F drivers with the tools 'installed' and no build or QEMU run: ``_build_and_run`` fails the test."""
+    monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
+
+    def no_build(*args, **kw):
+        pytest.fail("the options should have been refused before any build")
+
+    monkeypatch.setattr(qemu_m4, "_build_and_run", no_build)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: run_selftest_on_m4(opt="-Ofast"),  # fast-math: other bits than the host's are expected
+    lambda: run_selftest_on_m4(fpscr_set=-1),
+    lambda: run_selftest_on_m4(fpscr_set=2 ** 32),
+    lambda: qemu_m4.run_fuzz_on_m4(-1),
+    lambda: qemu_m4.run_fuzz_on_m4(2 ** 32),
+    lambda: qemu_m4.run_fuzz_on_m4(10, seed=-1),
+    lambda: qemu_m4.run_fuzz_on_m4(10, seed=2 ** 32),  # the C driver's seed is a uint32_t
+    lambda: qemu_m4.run_fuzz_on_m4(10, opt="-Ofast"),
+], ids=["selftest -Ofast", "fpscr -1", "fpscr 2**32", "streams -1", "streams 2**32", "seed -1", "seed 2**32",
+        "fuzz -Ofast"])
+def test_the_m4_runs_refuse_options_outside_what_the_c_driver_takes(no_m4_build, call):
+    with pytest.raises(ValueError):
+        call()
+
+
+def _selftest_line(failed: int) -> str:
+    return f"LCE_SELFTEST vectors=20 failed={failed} worst_ulp={7 if failed else 0} worst_vector=3 worst_word=4\n"
+
+
+@pytest.mark.parametrize("rc, failed, ok", [(0, 0, True), (1, 3, True), (1, 0, False), (0, 3, False), (2, 3, False)])
+def test_a_selftest_whose_exit_status_disagrees_with_its_line_is_an_error(monkeypatch, rc, failed, ok):
+    """The program exits 1 exactly when it saw failed vectors: any other pairing (a fault after the line,
+    a line from something else) is no verdict."""
+    monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
+    monkeypatch.setattr(qemu_m4, "_build_and_run", lambda *a: (rc, "semihosting\n" + _selftest_line(failed)))
+    if ok:
+        assert run_selftest_on_m4() == qemu_m4.M4SelftestResult(20, failed, 7 if failed else 0, 3, 4)
+    else:
+        with pytest.raises(M4RunError, match=f"exited with {rc}"):
+            run_selftest_on_m4()
+
+
+@pytest.mark.parametrize("rc, ok", [(0, True), (1, True), (3, False)])
+def test_fuzz_counters_from_a_run_that_crashed_are_an_error(monkeypatch, rc, ok):
+    from lce_ctrl.firmware.binding import FUZZ_KEYS
+
+    monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
+    line = "LCE_FUZZ " + " ".join(str(10 + k) for k in range(len(FUZZ_KEYS)))
+    monkeypatch.setattr(qemu_m4, "_build_and_run", lambda *a: (rc, line + "\n"))
+    if ok:
+        assert qemu_m4.run_fuzz_on_m4(5) == {k: 10 + i for i, k in enumerate(FUZZ_KEYS)}
+    else:
+        with pytest.raises(M4RunError, match="exited with 3"):
+            qemu_m4.run_fuzz_on_m4(5)
+
+
+def _fake_tools(monkeypatch, compiler_stderr: str = "", qemu_timeout: bool = False) -> list:
+    """qemu_m4.run_tool replaced: the compiler 'succeeds' with ``compiler_stderr``; QEMU times out or
+    prints a passing self-test. Returns the list of (program, timeout) calls."""
+    calls: list = []
+
+    def fake(cmd, timeout_s=None):
+        calls.append((cmd[0], timeout_s))
+        if cmd[0] == qemu_m4.ARM_CC:
+            return subprocess.CompletedProcess(cmd, 0, "", compiler_stderr)
+        if qemu_timeout:
+            raise subprocess.TimeoutExpired(cmd, timeout_s)
+        return subprocess.CompletedProcess(cmd, 0, "", _selftest_line(0))
+
+    monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
+    monkeypatch.setattr(qemu_m4, "run_tool", fake)
+    return calls
+
+
+def test_an_m4_build_that_warns_is_an_error(monkeypatch):
+    """As the firmware's strict build: a warning (here the linker's, which -Werror does not cover) fails it."""
+    calls = _fake_tools(monkeypatch, compiler_stderr="ld: warning: program.elf has a LOAD segment with RWX permissions")
+    with pytest.raises(M4RunError, match="RWX permissions"):
+        run_selftest_on_m4()
+    assert [c[0] for c in calls] == [qemu_m4.ARM_CC]  # QEMU not run
+
+
+def test_a_qemu_run_past_its_timeout_is_one_clear_error(monkeypatch):
+    calls = _fake_tools(monkeypatch, qemu_timeout=True)
+    with pytest.raises(M4RunError, match="did not finish the self-test of .* in 7 s"):
+        run_selftest_on_m4(timeout_s=7.0)
+    assert calls == [(qemu_m4.ARM_CC, None), (qemu_m4.QEMU, 7.0)]
+
+
+def test_run_tool_stops_a_tool_past_its_timeout():
+    """A hung QEMU is stopped at the timeout (``sleep 20``, 0.2 s): not waited for, not left running."""
+    import os
+
+    started: list[int] = []
+    real = subprocess.Popen.__init__
+
+    def note_pid(self, *a, **kw):
+        real(self, *a, **kw)
+        started.append(self.pid)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(subprocess.Popen, "__init__", note_pid)
+        with pytest.raises(subprocess.TimeoutExpired):
+            qemu_m4.run_tool(["sleep", "20"], timeout_s=0.2)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(started[0], 0)
+
+
+def test_stopping_a_tool_that_ends_on_sigterm_sends_it_no_sigkill(monkeypatch):
+    """Its group is gone once the leader is reaped: _stop_group returns then, without the SIGKILL meant for
+    a tool that ignores SIGTERM (an unreaped zombie leader keeps the group there: 2 s, then a SIGKILL)."""
+    import os
+    import signal
+
+    sent: list[int] = []
+    real_killpg = os.killpg
+
+    def killpg(pgid, sig):
+        sent.append(sig)
+        real_killpg(pgid, sig)
+
+    p = subprocess.Popen(["sleep", "60"], start_new_session=True)
+    monkeypatch.setattr(os, "killpg", killpg)
+    try:
+        qemu_m4._stop_group(p)
+    finally:
+        monkeypatch.undo()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == -signal.SIGTERM and signal.SIGKILL not in sent, sent
+
+
 def test_an_interrupt_while_a_tool_starts_stops_the_tool():
     """A Ctrl-C that lands while ``Popen`` waits for the tool's exec (here: raised there on purpose) was
     raised inside ``Popen``, before run_tool had the process: the tool (gcc under lce-codegen --verify-m4,
@@ -320,3 +455,65 @@ def test_an_interrupt_while_a_tool_starts_stops_the_tool():
                 os.waitpid(pid, 0)
             except (ProcessLookupError, ChildProcessError):
                 pass
+
+
+def test_run_tool_of_a_program_that_cannot_start_leaves_ctrl_c_working(tmp_path):
+    """Popen's own error (no such program) comes through, and the deferred Ctrl-C handler is put back."""
+    import signal
+
+    with pytest.raises(FileNotFoundError):
+        qemu_m4.run_tool([str(tmp_path / "no-such-tool")])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_folder_without_the_generated_headers_is_one_clear_error(tmp_path):
+    for name in qemu_m4.CORE_FILES:
+        (tmp_path / name).write_text("/* a .c file without its header */\n")
+    with pytest.raises(M4RunError, match=r"no lce_core\.h, lce_math\.h, lce_core_selftest\.h .*lce-codegen --out"):
+        run_selftest_on_m4(tmp_path)
+
+
+def _input_words(selftest_c: str, label_prefix: str) -> list[float]:
+    """The inputs and states of the vectors whose label starts with ``label_prefix``, as floats."""
+    import re
+
+    import numpy as np
+
+    values: list[float] = []
+    for table in ("lce_selftest_in", "lce_selftest_state"):
+        body = selftest_c[selftest_c.index(f"{table}["):]
+        body = body[:body.index("};")]
+        for label, words in re.findall(r"/\* ([^*]*) \*/\s*((?:0x[0-9A-F]{8}UL,\s*)+)", body):
+            if label.startswith(label_prefix):
+                bits = np.array([int(w, 16) for w in re.findall(r"0x([0-9A-F]{8})UL", words)], np.uint32)
+                values += bits.view(np.float32).astype(float).tolist()
+    return values
+
+
+def test_many_vectors_include_wild_magnitudes_unless_told_not_to(law):
+    """The emulated M4F's random vectors have, by default, a tenth with magnitudes up to 1e30 (a plausible
+    state stays under 1e4): the shipped self-test's plausible rows alone would leave the extremes untested."""
+    from lce_ctrl.firmware.qemu_m4 import many_vector_sources
+
+    wild = _input_words(many_vector_sources(law, 40)["lce_core_selftest.c"], "random ")
+    tame = _input_words(many_vector_sources(law, 40, wild_fraction=0.0)["lce_core_selftest.c"], "random ")
+    assert len(wild) == len(tame) > 40
+    assert max(abs(v) for v in wild if v == v) > 1e20
+    assert max(abs(v) for v in tame if v == v) < 1e6
+
+
+def test_run_many_vectors_on_m4_runs_its_folder_with_the_options_given(law, monkeypatch):
+    """The folder holds the n random vectors and every edge case; opt, FPSCR bits and timeout go through."""
+    seen: dict = {}
+
+    def fake(folder, **kw):
+        header = (Path(folder) / "lce_core_selftest.h").read_text()
+        seen.update(kw, n=int(header.split("#define LCE_CORE_SELFTEST_N_VECTORS ")[1].split()[0]))
+        return qemu_m4.M4SelftestResult(seen["n"], 0, 0, 0, 0)
+
+    monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
+    monkeypatch.setattr(qemu_m4, "run_selftest_on_m4", fake)
+    r = run_many_vectors_on_m4(law, 5, opt="-O1", fpscr_set=FPSCR_ROUND_TOWARD_ZERO, timeout_s=9.0)
+    assert seen == {"opt": "-O1", "fpscr_set": FPSCR_ROUND_TOWARD_ZERO, "timeout_s": 9.0,
+                    "n": 5 + len(edge_cases(law)[2])}
+    assert r.vectors == seen["n"]
