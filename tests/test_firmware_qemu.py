@@ -155,7 +155,7 @@ def app_runs():
     """fig12 for 3 s (150 ticks) with --core firmware, fault-free and under `all` (outages moved
     into the run), plus the fault-free recording with one SCI octet flipped, and played with
     the M4F's FPU flushing subnormals / rounding toward zero, and the faulted one with the 32-bit
-    clock wrapping mid-run: each recording's digest from the bench run, from a host replay
+    clock wrapping mid-run, and with a feedback timeout other than the vision timeout: each recording's digest from the bench run, from a host replay
     (round to nearest) and from the emulated M4F (one build)."""
     import dataclasses
 
@@ -165,7 +165,9 @@ def app_runs():
             for faults in (None, "all")]
     recs += [recs[0].with_sci_octet_changed(1000), recs[0].with_fpscr_set(FPSCR_FLUSH_TO_ZERO, "flush to zero"),
              recs[0].with_fpscr_set(FPSCR_ROUND_TOWARD_ZERO, "round toward zero"),
-             recs[1].with_clock_offset(2 ** 32 - 55 * 20000 - 7)]  # wraps in tick 56, inside the outage
+             recs[1].with_clock_offset(2 ** 32 - 55 * 20000 - 7),  # wraps in tick 56, inside the outage
+             dataclasses.replace(recs[1], label=recs[1].label + ", timeouts 30 / 90 ms", digest=None,
+                                 config=dataclasses.replace(recs[1].config, timeout_us=30000, vision_timeout_us=90000))]
     return recs, [replay_on_host(r) for r in recs], run_apps_on_m4(recs)
 
 
@@ -230,6 +232,15 @@ def test_the_clock_wrapping_during_a_feedback_outage_changes_no_byte(app_runs):
     assert m4[5] == host[5] == recs[1].digest
 
 
+@needs_m4
+def test_the_watchdog_times_reach_the_m4f_and_the_host_replay_in_the_same_order(app_runs):
+    """The bench's feedback and vision timeouts are equal (50 ms), so their order in the C table and in the
+    host replay's fw_host_app_init call could not show: at 30 and 90 ms the faulted run holds otherwise,
+    and both platforms still give one digest."""
+    recs, host, m4 = app_runs
+    assert m4[6] == host[6] and m4[6].crc32 != m4[1].crc32 and m4[6].holds != m4[1].holds
+
+
 def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
     """No double, malloc, uint8_t or long long in m4_app_main.c, m4_app_table.h or a generated table
     (in comments neither), so the same scan as for firmware/src holds for them."""
@@ -237,7 +248,7 @@ def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
 
     from lce_ctrl.firmware.app_replay import AppConfig, AppRecording, app_table_c
 
-    rec = AppRecording("a hand-made recording", AppConfig((0x3F800000,) * 4, (0,) * 7, 10000, 50000, 50000, 1, 4),
+    rec = AppRecording("a hand-made recording", AppConfig((0x3F800000,) * 4, (0,) * 7, 10000, 50000, 70000, 1, 4),
                        {}, [("can", 0x101, 0, 8, bytes(range(8))), ("sci", b"\xa5\x5a"), ("task", 20000)])
     texts = {p.name: p.read_text() for p in (qemu_m4.HARNESS_DIR / "m4_app_main.c", qemu_m4.HARNESS_DIR /
                                              "m4_app_table.h")}
@@ -249,12 +260,16 @@ def test_the_app_driver_and_its_generated_table_follow_the_firmware_c_rules():
     # CAN 0x101 (dlc 8, octets 0..7), SCI A5 5A, the task at 20000 us
     words = "2u, 0u, 257u, 0u, 8u, 0u, 1u, 2u, 3u, 4u, 5u, 6u, 7u, 3u, 2u, 165u,\n    90u, 1u, 0u, 20000u,\n};"
     assert "const uint16_t m4_app_stream[20] = {\n    " + words in table
-    assert "m4_app_params[7] = {10000uL, 50000uL, 50000uL, 1uL, 4uL, 0x00000000uL, 0uL};" in table
+    # outage, feedback timeout, vision timeout (distinct: the bench's two timeouts are equal), slave, obstacles
+    assert "m4_app_params[7] = {10000uL, 50000uL, 70000uL, 1uL, 4uL, 0x00000000uL, 0uL};" in table
+    assert "m4_app_arm_gains_bits[4] = {\n    0x3F800000uL, 0x3F800000uL, 0x3F800000uL, 0x3F800000uL,\n};" in table
+    assert "m4_app_n_joints = 7u;" in table and "m4_app_theta_park_bits[7] = {\n    0x00000000uL," in table
 
 
-@pytest.mark.parametrize("index, xor", [(-1, 0x01), (0, 0x100), (0, 0)])
+@pytest.mark.parametrize("index, xor", [(-1, 0x01), (0, 0x100), (0, 0), (3, 0x01)])
 def test_a_changed_octet_that_would_change_nothing_is_refused(index, xor):
-    # index -1 or xor 0x100 returned a copy with the same octets, labelled 'SCI octet -1 ^ 0x01'
+    # index -1 or xor 0x100 returned a copy with the same octets, labelled 'SCI octet -1 ^ 0x01' (index 3:
+    # the recording has octets 0 .. 2)
     from lce_ctrl.firmware.app_replay import AppConfig, AppRecording
 
     rec = AppRecording("hand-made", AppConfig((), (), 0, 0, 0, 1, 4), {}, [("sci", b"abc"), ("task", 5)])
@@ -517,3 +532,153 @@ def test_run_many_vectors_on_m4_runs_its_folder_with_the_options_given(law, monk
     assert seen == {"opt": "-O1", "fpscr_set": FPSCR_ROUND_TOWARD_ZERO, "timeout_s": 9.0,
                     "n": 5 + len(edge_cases(law)[2])}
     assert r.vectors == seen["n"]
+
+
+def _hand_recording(events: list[tuple], core_sources: dict[str, str] | None = None):
+    from lce_ctrl.firmware.app_replay import AppConfig, AppRecording
+
+    return AppRecording("hand-made", AppConfig((), (), 0, 0, 0, 1, 4), core_sources or {}, events)
+
+
+def test_the_changed_octet_is_counted_over_the_whole_run():
+    rec = _hand_recording([("sci", b"abc"), ("task", 5), ("sci", b"de")])
+    changed = rec.with_sci_octet_changed(3)  # the first octet of the second chunk: d ^ 0x01 = e
+    assert changed.events == [("sci", b"abc"), ("task", 5), ("sci", b"ee")] and changed.digest is None
+    assert changed.label == "hand-made, SCI octet 3 ^ 0x01"
+    with pytest.raises(ValueError, match="5 SCI octets, no index 5"):
+        rec.with_sci_octet_changed(5)
+
+
+@pytest.mark.parametrize("bits", [-1, 2 ** 32])
+def test_an_fpscr_mask_wider_than_32_bits_is_refused(bits):
+    with pytest.raises(ValueError, match="32-bit mask"):
+        _hand_recording([]).with_fpscr_set(bits, "too wide")
+    rec = _hand_recording([]).with_fpscr_set(2 ** 32 - 1, "every bit")
+    assert (rec.fpscr_set, rec.label, rec.digest) == (2 ** 32 - 1, "hand-made, FPU every bit", None)
+
+
+def test_the_fault_profile_all_is_moved_into_a_short_run():
+    """The outages of `all` start at 10 s and 12 s: a 3 s run would meet none of them."""
+    from lce_ctrl.bench.faults import load_profile
+    from lce_ctrl.firmware.app_replay import fault_profile
+
+    short = fault_profile("all", 3.0)
+    assert (short.feedback_outages, short.vision_outages) == (((1.0, 1.2),), ((2.0, 2.1),))
+    assert fault_profile("all", 13.0) == load_profile("all") and fault_profile(None, 3.0) == load_profile(None)
+    assert fault_profile("feedback_outage_200ms", 3.0) == load_profile("feedback_outage_200ms")  # only `all`
+
+
+def test_the_recorder_keeps_what_the_firmware_was_given(monkeypatch):
+    """FirmwareCore's entry points (stubbed here: no library) are recorded as the binding passes them on:
+    the flags as binding.FLAG_*, the full length as the DLC with at most 8 octets, seconds rounded to us,
+    and each task's CRC-32 over flags (2 octets, little-endian), RS485 octets, inputs and outputs."""
+    import struct
+    import types
+    import zlib
+
+    import numpy as np
+
+    from lce_ctrl.firmware.app_replay import AppConfig, _recording
+    from lce_ctrl.firmware.binding import FLAG_ERR, FLAG_EXT, FLAG_RTR, FirmwareCore
+
+    task = types.SimpleNamespace(flags=0x0102, tx=b"\x01\x02", ran=True, inputs=np.array([1.0], np.float32),
+                                 outputs=np.array([2.0], np.float32))
+    for name in ("attach", "can_rx", "sci_rx"):
+        monkeypatch.setattr(FirmwareCore, name, lambda self, *a, **kw: None)
+    monkeypatch.setattr(FirmwareCore, "control_task", lambda self, t: task)
+    core = object.__new__(FirmwareCore)
+    box: list = []
+    with _recording(box):
+        core.attach([1.0] * 4, [0.0] * 7, 0.0157, 0.05, 0.1, 4)  # 0.0157 s * 1e6 = 15699.999999999998
+        core.can_rx(0.0, 0x101, bytes(range(9)), remote=True, error=True)
+        core.can_rx(0.0, 0x1ABCDEF, b"\x07", extended=True)
+        core.sci_rx(0.0, b"")
+        core.sci_rx(0.0, b"\xa5")
+        core.control_task(0.0200004)
+    st = box[0]
+    assert st["config"] == AppConfig((0x3F800000,) * 4, (0,) * 7, 15700, 50000, 100000, 1, 4)
+    assert st["events"] == [("can", 0x101, FLAG_RTR | FLAG_ERR, 9, bytes(range(8))),
+                            ("can", 0x1ABCDEF, FLAG_EXT, 1, b"\x07"), ("sci", b"\xa5"), ("task", 20000)]
+    assert st["crc"].crc == zlib.crc32(b"\x02\x01" + b"\x01\x02" + struct.pack("<ff", 1.0, 2.0))
+    assert (st["tasks"], st["ran"], st["tx"], st["core"]) == (1, 1, 2, core)
+
+
+def test_record_bench_run_refuses_a_run_that_did_not_complete(monkeypatch):
+    from lce_ctrl.bench import run as bench_run
+    from lce_ctrl.firmware.app_replay import record_bench_run
+    from lce_ctrl.firmware.binding import FirmwareCore
+
+    monkeypatch.setattr(FirmwareCore, "attach", lambda self, *a, **kw: None)
+
+    def aborted(opts):
+        FirmwareCore.attach(object.__new__(FirmwareCore), [1.0] * 4, [0.0] * 7, 0.01, 0.05, 0.05, 4)
+        return {"aborted": "the plant stopped answering"}
+
+    monkeypatch.setattr(bench_run, "run_bench", aborted)
+    with pytest.raises(M4RunError, match=r"fig12 \(none\) did not complete: the plant stopped answering"):
+        record_bench_run("fig12", None, 0.5)
+
+
+def _app_lines(trace: str = "") -> str:
+    return ("boot\nLCE_APP tasks=3 ran=2 holds=1 tx_octets=140 can_frames=21 sci_octets=120 dropped=0 crc32=12345\n"
+            + trace + "LCE_APP_CAN " + " ".join(str(k) for k in range(13)) + "\n"
+            "LCE_APP_VISION 7 6 5 4 3 2 1\n")
+
+
+def test_the_m4_drivers_digest_lines_are_parsed_field_by_field():
+    from lce_ctrl.firmware.app_replay import AppDigest, parse_app_output
+
+    d = parse_app_output(_app_lines("LCE_APP_T 1 2 3\nLCE_APP_T 4 0 0\n"))
+    assert d == AppDigest(3, 2, 1, 140, 21, 120, 0, 12345, tuple(range(13)), (7, 6, 5, 4, 3, 2, 1))
+    assert d.task_crcs == ((1, 2, 3), (4, 0, 0))
+    assert parse_app_output(_app_lines()).task_crcs == ()
+    assert parse_app_output(_app_lines().replace("LCE_APP_VISION", "LCE_APP_VISON")) is None  # one line missing
+
+
+def test_task_differences_finds_the_first_task_and_counts_each_part():
+    from lce_ctrl.firmware.app_replay import AppDigest, task_differences
+
+    def digest(*tasks):
+        return AppDigest(len(tasks), 0, 0, 0, 0, 0, 0, 0, (), (), tuple(tasks))
+
+    a = digest((1, 1, 1), (2, 2, 2), (3, 3, 3), (4, 4, 4))
+    b = digest((1, 1, 1), (2, 9, 2), (3, 9, 9), (9, 4, 4))  # task 1: inputs; 2: inputs, outputs; 3: tx
+    assert task_differences(a, b) == {"first": 1, "tx": 1, "inputs": 2, "outputs": 1}
+    assert task_differences(a, a) == {"first": None, "tx": 0, "inputs": 0, "outputs": 0}
+    for other in (digest((1, 1, 1)), digest()):
+        with pytest.raises(ValueError, match="two traces of the same length"):
+            task_differences(other, digest() if other.task_crcs else other)
+
+
+def test_run_apps_on_m4_refuses_recordings_of_two_cores_and_an_unknown_level(monkeypatch):
+    from lce_ctrl.firmware import app_replay
+
+    monkeypatch.setattr(app_replay, "missing_tools", lambda: None)
+    monkeypatch.setattr(app_replay, "run_tool", lambda *a, **kw: pytest.fail("nothing should be built"))
+    one, other = _hand_recording([], {"lce_core.c": "/* one */"}), _hand_recording([], {"lce_core.c": "/* other */"})
+    with pytest.raises(ValueError, match="different cores"):
+        app_replay.run_apps_on_m4([one, other])
+    with pytest.raises(ValueError, match="opt must be one of"):
+        app_replay.run_apps_on_m4([one], opt="-Ofast")
+
+
+@pytest.mark.parametrize("compiler_stderr, qemu_rc, needle", [
+    ("m4_app_main.c:1: warning: something -Werror does not cover", 0, "build of m4_start.c failed"),
+    ("", 1, "exited with 1 without the application's digest"),  # the lines came, the status says otherwise
+])
+def test_run_apps_on_m4_refuses_a_warning_build_and_a_failed_run(monkeypatch, compiler_stderr, qemu_rc, needle):
+    from lce_ctrl.firmware import app_replay
+
+    def fake(cmd, timeout_s=None):
+        if cmd[0] == app_replay.ARM_CC:
+            return subprocess.CompletedProcess(cmd, 0, "", compiler_stderr)
+        return subprocess.CompletedProcess(cmd, qemu_rc, "", _app_lines())
+
+    monkeypatch.setattr(app_replay, "missing_tools", lambda: None)
+    monkeypatch.setattr(app_replay, "run_tool", fake)
+    rec = _hand_recording([("task", 20000)], {"lce_core.c": "", "lce_math.c": ""})
+    with pytest.raises(M4RunError, match=needle):
+        app_replay.run_app_on_m4(rec)
+    monkeypatch.setattr(app_replay, "run_tool", lambda cmd, timeout_s=None: subprocess.CompletedProcess(
+        cmd, 0, "", "" if cmd[0] == app_replay.ARM_CC else _app_lines()))
+    assert app_replay.run_app_on_m4(rec).crc32 == 12345  # the same, clean and with status 0
