@@ -571,7 +571,8 @@ def test_the_fault_profile_all_is_moved_into_a_short_run():
 def test_the_recorder_keeps_what_the_firmware_was_given(monkeypatch):
     """FirmwareCore's entry points (stubbed here: no library) are recorded as the binding passes them on:
     the flags as binding.FLAG_*, the full length as the DLC with at most 8 octets, seconds rounded to us,
-    and each task's CRC-32 over flags (2 octets, little-endian), RS485 octets, inputs and outputs."""
+    and each task's CRC-32 over flags (2 octets, little-endian), RS485 octets and, if the core ran, its
+    inputs and outputs."""
     import struct
     import types
     import zlib
@@ -581,26 +582,33 @@ def test_the_recorder_keeps_what_the_firmware_was_given(monkeypatch):
     from lce_ctrl.firmware.app_replay import AppConfig, _recording
     from lce_ctrl.firmware.binding import FLAG_ERR, FLAG_EXT, FLAG_RTR, FirmwareCore
 
-    task = types.SimpleNamespace(flags=0x0102, tx=b"\x01\x02", ran=True, inputs=np.array([1.0], np.float32),
-                                 outputs=np.array([2.0], np.float32))
+    f32 = lambda v: np.array([v], np.float32)  # noqa: E731
+    tasks = iter([types.SimpleNamespace(flags=0x0003, tx=b"", ran=False, inputs=f32(5.0), outputs=f32(6.0)),
+                  types.SimpleNamespace(flags=0x0102, tx=b"\x01\x02", ran=True, inputs=f32(1.0), outputs=f32(2.0))])
     for name in ("attach", "can_rx", "sci_rx"):
         monkeypatch.setattr(FirmwareCore, name, lambda self, *a, **kw: None)
-    monkeypatch.setattr(FirmwareCore, "control_task", lambda self, t: task)
+    monkeypatch.setattr(FirmwareCore, "control_task", lambda self, t: next(tasks))
     core = object.__new__(FirmwareCore)
     box: list = []
     with _recording(box):
         core.attach([1.0] * 4, [0.0] * 7, 0.0157, 0.05, 0.1, 4)  # 0.0157 s * 1e6 = 15699.999999999998
-        core.can_rx(0.0, 0x101, bytes(range(9)), remote=True, error=True)
+        core.can_rx(0.0, 0x101, bytes(range(9)), remote=True)
+        core.can_rx(0.0, 0x102, b"", error=True)
         core.can_rx(0.0, 0x1ABCDEF, b"\x07", extended=True)
         core.sci_rx(0.0, b"")
         core.sci_rx(0.0, b"\xa5")
         core.control_task(0.0200004)
+        core.control_task(0.04)
     st = box[0]
     assert st["config"] == AppConfig((0x3F800000,) * 4, (0,) * 7, 15700, 50000, 100000, 1, 4)
-    assert st["events"] == [("can", 0x101, FLAG_RTR | FLAG_ERR, 9, bytes(range(8))),
-                            ("can", 0x1ABCDEF, FLAG_EXT, 1, b"\x07"), ("sci", b"\xa5"), ("task", 20000)]
-    assert st["crc"].crc == zlib.crc32(b"\x02\x01" + b"\x01\x02" + struct.pack("<ff", 1.0, 2.0))
-    assert (st["tasks"], st["ran"], st["tx"], st["core"]) == (1, 1, 2, core)
+    assert st["events"] == [("can", 0x101, FLAG_RTR, 9, bytes(range(8))), ("can", 0x102, FLAG_ERR, 0, b""),
+                            ("can", 0x1ABCDEF, FLAG_EXT, 1, b"\x07"), ("sci", b"\xa5"), ("task", 20000),
+                            ("task", 40000)]
+    first, ins, outs = b"\x03\x00", struct.pack("<f", 1.0), struct.pack("<f", 2.0)
+    second = b"\x02\x01" + b"\x01\x02"
+    assert st["crc"].crc == zlib.crc32(first + second + ins + outs)
+    assert st["crc"].tasks == [(zlib.crc32(first), 0, 0), (zlib.crc32(second), zlib.crc32(ins), zlib.crc32(outs))]
+    assert (st["tasks"], st["ran"], st["tx"], st["core"]) == (2, 1, 2, core)
 
 
 def test_record_bench_run_refuses_a_run_that_did_not_complete(monkeypatch):
