@@ -156,3 +156,163 @@ def test_an_interrupted_run_into_a_new_nested_folder_leaves_none_of_it(tmp_path)
             (stage / "metrics.json").write_text("{}")
             raise KeyboardInterrupt
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_hold_stays_pending_and_arrives_when_it_ends(sig):
+    """The renames inside a hold are never cut in two: the signal waits, then raises at the hold's end.
+
+    Sent to this thread (``pthread_kill``), so no other thread of the test process can take it.
+    """
+    import threading
+
+    from lce_ctrl.interrupts import interrupts_held
+
+    body_finished = False
+    with interrupts_raise(), pytest.raises(KeyboardInterrupt):
+        with interrupts_held():
+            signal.pthread_kill(threading.get_ident(), sig)
+            assert sig in signal.sigpending()  # held, not delivered
+            body_finished = True
+    assert body_finished
+    assert sig not in signal.sigpending()  # delivered once the hold ended
+
+
+def _custom_handler(signum: int, frame: object) -> None:
+    """A handler a program installed itself (never called: the test sends no signal)."""
+
+
+@pytest.mark.parametrize("sig, handler", [(signal.SIGINT, signal.SIG_IGN), (signal.SIGINT, _custom_handler),
+                                          (signal.SIGTERM, signal.SIG_IGN), (signal.SIGTERM, _custom_handler)])
+def test_a_handler_the_program_set_itself_is_left_in_place(sig, handler):
+    """Only default handlers are replaced: a pool worker that ignores SIGINT (the parent handles
+    Ctrl-C) or a program with its own SIGTERM handler keeps it inside the block."""
+    old = signal.signal(sig, handler)
+    try:
+        with interrupts_raise():
+            assert signal.getsignal(sig) is handler
+        assert signal.getsignal(sig) is handler
+    finally:
+        signal.signal(sig, old)
+
+
+def test_a_block_on_another_thread_runs_and_changes_no_handler():
+    """Python installs handlers only on the main thread: elsewhere the block is run as it is."""
+    import threading
+
+    seen: list[object] = []
+
+    def worker() -> None:
+        try:
+            with interrupts_raise():
+                seen.append(signal.getsignal(signal.SIGTERM))
+        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
+            seen.append(exc)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [signal.SIG_DFL]
+
+
+def _tool_script(tmp_path, body: str):
+    """A tools/-style script whose ``main`` is ``body`` (indented), run through ``run_tool``."""
+    from pathlib import Path
+
+    script = tmp_path / "tool.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})\n"
+        "from lce_ctrl.interrupts import run_tool\n"
+        "def main():\n" + "".join(f"    {line}\n" for line in body.splitlines()) +
+        "run_tool(main)\n")
+    return script
+
+
+def test_a_tool_exits_with_the_status_its_main_returns(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(_tool_script(tmp_path, "print('done')\nreturn 3"))],
+                       capture_output=True, text=True, timeout=60)
+    assert (r.returncode, r.stdout, r.stderr) == (3, "done\n", "")
+
+
+def test_a_tool_whose_short_output_goes_into_a_closed_pipe_stops_quietly(tmp_path):
+    """One short line stays in the buffer until the flush: ``tool | head -0`` must still be quiet, status 141
+    (the interpreter's last flush printed 'Exception ignored ... BrokenPipeError' and exited 120)."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a pipe's stdout is block-buffered
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, str(_tool_script(tmp_path, "print('one line')\nreturn 0"))],
+                           stdout=w, stderr=subprocess.PIPE, text=True, env=env, timeout=60)
+    finally:
+        os.close(w)
+    assert (p.returncode, p.stderr) == (141, "")
+
+
+def test_deferred_interrupts_note_a_ctrl_c_and_raise_it_when_delivered():
+    """What run_tool needs around Popen: the Ctrl-C is not raised while the child starts, but right after."""
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    with interrupts_raise():  # SIGTERM raises KeyboardInterrupt too: both are deferred
+        handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+        deferred = DeferredInterrupts()
+        signal.raise_signal(signal.SIGTERM)
+        signal.raise_signal(signal.SIGINT)
+        noted_only = True  # reached: neither raised
+        with pytest.raises(KeyboardInterrupt):
+            deferred.deliver()
+        assert noted_only and (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers
+        assert interrupt_requested()  # interrupts_raise's handler ran (the first noted: SIGTERM)
+        deferred.deliver()  # once only
+
+
+def test_deferred_interrupts_leave_default_and_ignored_signals_as_they_are():
+    """SIGTERM at SIG_DFL still ends the process, SIGINT at SIG_IGN is still ignored: only Python handlers
+    are deferred (nothing is sent here)."""
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        deferred = DeferredInterrupts()
+        assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == (signal.SIG_IGN, signal.SIG_DFL)
+        deferred.deliver()
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def test_deferred_interrupts_without_a_signal_deliver_nothing():
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    deferred = DeferredInterrupts()
+    assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler  # deferred
+    deferred.deliver()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_deferred_interrupts_on_another_thread_change_no_handler():
+    """run_tool on a worker thread: Python runs handlers on the main thread only, so there is nothing to defer."""
+    import threading
+
+    from lce_ctrl.interrupts import DeferredInterrupts
+
+    seen: list[object] = []
+
+    def worker() -> None:
+        try:
+            deferred = DeferredInterrupts()
+            seen.append(signal.getsignal(signal.SIGINT))
+            deferred.deliver()
+        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
+            seen.append(exc)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [signal.default_int_handler]
