@@ -27,6 +27,7 @@ from typing import Any, NoReturn
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _requested = False
+_depth = 0  # how many interrupts_raise blocks are open
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
@@ -52,11 +53,15 @@ def interrupts_raise() -> Iterator[None]:
 
     Only signals left at their default (SIGTERM's kills the process without
     clean-up; SIGINT's raises KeyboardInterrupt) and only on the main thread;
-    the earlier handlers are restored afterwards. The flag is cleared on entry and on exit,
-    so :func:`check_interrupt` outside such a block never raises.
+    the earlier handlers are restored afterwards. The flag is cleared when the
+    outermost block starts and ends, so :func:`check_interrupt` outside any
+    block never raises, and an interrupt noted in an outer block is still
+    there after an inner one (a tool's whole run around a suite's own block).
     """
-    global _requested
-    _requested = False
+    global _requested, _depth
+    if _depth == 0:
+        _requested = False
+    _depth += 1
     old: dict[int, Any] = {}
     try:
         if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
@@ -70,7 +75,9 @@ def interrupts_raise() -> Iterator[None]:
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-        _requested = False
+        _depth -= 1
+        if _depth == 0:
+            _requested = False
 
 
 @contextlib.contextmanager

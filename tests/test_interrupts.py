@@ -34,6 +34,20 @@ def test_a_swallowed_interrupt_is_raised_at_the_next_check():
     check_interrupt()  # outside a block it never raises
 
 
+def test_an_interrupt_noted_in_an_outer_block_survives_an_inner_one():
+    """``compare all`` runs the random suite's own block inside its own: the inner block cleared the
+    flag on entry and exit, so a Ctrl-C swallowed before it was lost for the outer one."""
+    with interrupts_raise():
+        _swallowed_sigterm()
+        with interrupts_raise():
+            assert interrupt_requested()
+        assert interrupt_requested()
+        with pytest.raises(KeyboardInterrupt):
+            check_interrupt()
+    assert not interrupt_requested()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
 def test_a_run_folder_is_not_moved_in_after_a_swallowed_interrupt(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
@@ -316,3 +330,28 @@ def test_deferred_interrupts_on_another_thread_change_no_handler():
     t.start()
     t.join()
     assert seen == [signal.default_int_handler]
+
+
+def test_compare_all_stops_after_a_ctrl_c_swallowed_in_an_experiment(tmp_path, monkeypatch, capsys):
+    """``compare all`` ran outside any block: a Ctrl-C that CasADi dropped during fig8 was lost, and
+    every experiment and the random suite ran on to a results page and exit 0."""
+    from lce_ctrl.cli.bench import main as bench_main
+    from lce_ctrl.compare import results
+
+    real = results.run_experiment
+    ran: list[str] = []
+
+    def swallowed_in_the_first(name, *args, **kwargs):
+        ran.append(name)
+        if len(ran) == 1:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.5)  # the handler runs here
+            except KeyboardInterrupt:
+                pass  # what CasADi's call does now and then
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(results, "run_experiment", swallowed_in_the_first)
+    assert bench_main(["compare", "all", "--out", str(tmp_path / "all"), "--seeds", "2", "--quiet"]) == 130
+    assert len(ran) == 1  # stopped in the first experiment
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..cli.outdir import prepare_out, staged_out
 from ..config import ConfigError
+from ..interrupts import check_interrupt, interrupts_raise
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
 CHOICES = ("fig8", "fig9", "fig9_onpath", "fig10", "fig11", "fig12", "random", "all")
@@ -163,8 +164,10 @@ def run(args: argparse.Namespace) -> int:
         from .results import run_all
 
         out = prepare_out(Path(args.out or "runs/compare"))
-        page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
-                       progress=progress, command=_command_line(args, out))
+        with interrupts_raise():  # a Ctrl-C that CasADi swallowed in an experiment stops the run (interrupts.py)
+            page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
+                           progress=progress, command=_command_line(args, out))
+            check_interrupt()
         if args.results:
             try:
                 _write_page(Path(args.results), page)
