@@ -210,23 +210,31 @@ def test_a_handler_the_program_set_itself_is_left_in_place(sig, handler):
         signal.signal(sig, old)
 
 
-def test_a_block_on_another_thread_runs_and_changes_no_handler():
-    """Python installs handlers only on the main thread: elsewhere the block is run as it is."""
+def _on_another_thread(body) -> object:
+    """What ``body()`` returns when run on a thread that is not the main one (or what it raised)."""
     import threading
 
     seen: list[object] = []
 
     def worker() -> None:
         try:
-            with interrupts_raise():
-                seen.append(signal.getsignal(signal.SIGTERM))
-        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
+            seen.append(body())
+        except BaseException as exc:  # noqa: BLE001  (reported by the caller's assertion)
             seen.append(exc)
 
     t = threading.Thread(target=worker)
     t.start()
     t.join()
-    assert seen == [signal.SIG_DFL]
+    return seen[0]
+
+
+def test_a_block_on_another_thread_runs_and_changes_no_handler():
+    """Python installs handlers only on the main thread: elsewhere the block is run as it is."""
+    def body() -> object:
+        with interrupts_raise():
+            return signal.getsignal(signal.SIGTERM)
+
+    assert _on_another_thread(body) is signal.SIG_DFL
 
 
 def _tool_script(tmp_path, body: str):
@@ -312,24 +320,15 @@ def test_deferred_interrupts_without_a_signal_deliver_nothing():
 
 def test_deferred_interrupts_on_another_thread_change_no_handler():
     """run_tool on a worker thread: Python runs handlers on the main thread only, so there is nothing to defer."""
-    import threading
-
     from lce_ctrl.interrupts import DeferredInterrupts
 
-    seen: list[object] = []
+    def body() -> object:
+        deferred = DeferredInterrupts()
+        handler = signal.getsignal(signal.SIGINT)
+        deferred.deliver()
+        return handler
 
-    def worker() -> None:
-        try:
-            deferred = DeferredInterrupts()
-            seen.append(signal.getsignal(signal.SIGINT))
-            deferred.deliver()
-        except BaseException as exc:  # noqa: BLE001  (reported by the assertion below)
-            seen.append(exc)
-
-    t = threading.Thread(target=worker)
-    t.start()
-    t.join()
-    assert seen == [signal.default_int_handler]
+    assert _on_another_thread(body) is signal.default_int_handler
 
 
 def test_compare_all_stops_after_a_ctrl_c_swallowed_in_an_experiment(tmp_path, monkeypatch, capsys):
