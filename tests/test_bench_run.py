@@ -441,6 +441,8 @@ def test_a_realtime_run_leaves_the_garbage_collector_as_it_found_it(tmp_path, mo
     monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
     m = _realtime(tmp_path, "virtual", duration_s=0.1)
     assert m["aborted"] is None and gc.isenabled() and gc.get_freeze_count() == 0
+    # no emulator totals under realtime: foreign frames are not counted, and the report says so (not 0)
+    assert m["bench"]["bus_stats"]["rx_foreign_frames"] is None and m["bench"]["bus_stats"]["rx_frames"] > 0
     gc.disable()  # a caller that runs with the collector off keeps it off
     try:
         m = _realtime(tmp_path / "again", "virtual", duration_s=0.1)

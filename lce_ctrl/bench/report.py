@@ -67,7 +67,9 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
         **info,
         "injected_faults": _injected(harness, emu),
         "parser_stats": harness.parser_stats(),
-        "bus_stats": harness.bus_stats,
+        # foreign frames are told apart by the emulator's frame totals, which only the lockstep clock
+        # exchanges: under realtime the count is not known (null), not 0
+        "bus_stats": {**harness.bus_stats, **({"rx_foreign_frames": None} if info["clock"] == "realtime" else {})},
         "emulators": emu,
         "loop_timing": timing_summary,
         "watchdog": {"hold_steps": harness.holds, "steps_before_first_feedback": harness.no_feedback_ticks,
