@@ -57,6 +57,13 @@ def test_joints_at_limit_uses_one_degree_band():
     assert failures.joints_at_limit(theta, lo, hi) == [1]
 
 
+def test_the_four_pictures_cover_the_time_before_an_early_contact():
+    # a contact at step 14 (0.28 s) drew three of its four pictures at t = 0
+    assert failures.snapshot_steps(100, 45) == [55, 70, 85, 100]  # 0.9, 0.6, 0.3 s before and the contact
+    assert failures.snapshot_steps(14, 45) == [0, 5, 9, 14]
+    assert failures.snapshot_steps(300, 150) == [150, 200, 250, 300]  # a stall's last 3 s
+
+
 def test_tally_counts_kinds_and_categories():
     cases = [{"kind": "collision", "category": "squeeze", "hooked": True, "t_s": 0.4},
              {"kind": "collision", "category": "open", "hooked": False, "t_s": 3.0},

@@ -102,9 +102,19 @@ def classify(rec: Recorder, scene: Scenario) -> dict[str, Any]:
             "reached_once": bool(ok.any()), "joints_at_limit": limits, "nearest_clearance_mm": nearest}
 
 
+def snapshot_steps(k_end: int, span: int) -> list[int]:
+    """Four steps evenly over the ``span`` steps up to ``k_end``, or from step 0 when the run is shorter.
+
+    A contact 0.28 s into the run drew three of its four pictures at t = 0 (each clamped to the
+    start); the pictures then cover the time there was.
+    """
+    first = max(0, k_end - span)
+    return [int(round(first + (k_end - first) * i / 3)) for i in range(4)]
+
+
 def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, title: str) -> None:
-    """Four snapshots before the contact (0.9 s, 0.6 s, 0.3 s, 0) or over the last 3 s of a stall;
-    top row the whole workspace, bottom row zoomed on the contact (or on the EE)."""
+    """Four snapshots before the contact (0.9 s, 0.6 s, 0.3 s, 0) or over the last 3 s of a stall
+    (:func:`snapshot_steps`); top row the whole workspace, bottom row zoomed on the contact (or on the EE)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -113,8 +123,7 @@ def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, 
     links = np.asarray(rec.law.cfg.link_lengths_mm)
     dt = rec.law.cfg.dt_s
     k_end = case["step"]
-    span = (45, 30, 15, 0) if case["kind"] == "collision" else (150, 100, 50, 0)
-    ks = [max(0, k_end - d) for d in span]
+    ks = snapshot_steps(k_end, 45 if case["kind"] == "collision" else 150)
     if case["kind"] == "collision":
         focus = rec.obstacles[k_end][case["obstacle"] - 1][0]
     else:
