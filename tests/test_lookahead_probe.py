@@ -35,3 +35,26 @@ def test_bad_arguments_are_rejected(probe, capsys, argv, needle):
     with pytest.raises(SystemExit):
         probe.main(argv)
     assert needle in capsys.readouterr().err
+
+
+def test_joint_escapes_move_each_joint_alone_both_ways_within_the_speed_limits(probe):
+    import numpy as np
+
+    vmax = np.array([1.0, 2.0, 3.0])
+    escapes = probe.joint_escapes(vmax, fraction=0.5, n_random=2)
+    rates = np.array([c.joint_velocity for c in escapes])
+    assert rates.shape == (3 * 2 + 2, 3)
+    assert np.array_equal(rates[:6], [[0.5, 0, 0], [-0.5, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.5], [0, 0, -1.5]])
+    assert np.all(np.abs(rates) <= 0.5 * vmax + 1e-12)  # the random ones too: unit directions scaled per joint
+
+
+def test_an_escape_step_moves_the_joints_by_rate_times_dt_and_stops_at_the_limits(probe):
+    import numpy as np
+
+    cfg = probe._W["cfg"]
+    n = cfg.n_joints
+    cand = probe.Candidate("up", joint_velocity=tuple([1.0] * n))
+    theta = np.zeros(n, dtype=np.float32)
+    assert np.allclose(probe._escape_step(theta, cand), cfg.dt_s, atol=1e-7)
+    near = np.asarray(cfg.joint_max_rad, dtype=np.float32) - np.float32(1e-3)
+    assert np.allclose(probe._escape_step(near, cand), np.asarray(cfg.joint_max_rad), atol=1e-6)

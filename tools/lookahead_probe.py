@@ -29,8 +29,12 @@ suite's casadi64 core), ~4.5 min per run on a loaded machine:
     settings                             success  collisions  fixed  broken
     default (0.5 s, every 0.1 s, 15 mm)   85.5 %      6.5 %      8      1
     --oracle (true obstacle future)       86.0 %      5.0 %      8      0
+    --joint-escapes                       83.0 %      7.0 %      7      5
 
-and with the law before that fix (plain 82.5 %, collisions 13.0 %):
+(``--joint-escapes``: the candidates also include commanding joint rates
+directly instead of the law's step, each joint alone both ways and 6 random
+directions at half the speed limits; it fixes 53, 85, 118, 133, 176, 192, 195
+and breaks 30, 36, 89, 111, 156) and with the law before that fix (plain 82.5 %, collisions 13.0 %):
 
     default                               85.0 %      7.0 %      6      1
     --oracle                              86.5 %      5.0 %      8      0
@@ -75,6 +79,7 @@ from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 RADII_MM = (80.0, 160.0)
 GAIN_SCALES = (0.0, 3.0)
+ESCAPE_SPEED_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,8 @@ class Candidate:
     target: np.ndarray | None = None
     hold: bool = False
     gain_scale: float = 1.0
+    #: a joint-space escape: these joint rates (rad/s) are commanded instead of the law's step
+    joint_velocity: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -94,6 +101,7 @@ class Settings:
     safe_mm: float
     oracle: bool
     stuck_mm: float
+    joint_escapes: bool = False
 
 
 _W: dict[str, Any] = {}
@@ -109,7 +117,8 @@ def _init(settings: Settings) -> None:
     """The law, the C core and the settings of this process (a worker, or a test calling ``_run``)."""
     cfg = load_controller(None)
     law = build_paper_law(cfg)
-    _W.update(cfg=cfg, law=law, core=make_core("c", law), links=np.asarray(cfg.link_lengths_mm), s=settings)
+    _W.update(cfg=cfg, law=law, core=make_core("c", law), links=np.asarray(cfg.link_lengths_mm), s=settings,
+              escapes=joint_escapes(np.asarray(cfg.joint_speed_max_rad_s)))
 
 
 def _candidates(theta: np.ndarray) -> list[Candidate]:
@@ -121,7 +130,31 @@ def _candidates(theta: np.ndarray) -> list[Candidate]:
             d = np.array([math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)])
             out.append(Candidate(f"ee+{r:.0f}@{45 * k}", np.array([*(ee + r * d), att])))
     out += [Candidate(f"gains x{g:g}", gain_scale=g) for g in GAIN_SCALES]
+    if _W["s"].joint_escapes:
+        out += _W["escapes"]
     return out
+
+
+def joint_escapes(vmax: np.ndarray, fraction: float = ESCAPE_SPEED_FRACTION, n_random: int = 6,
+                  seed: int = 0) -> list[Candidate]:
+    """Joint-space escapes: each joint alone both ways, and ``n_random`` fixed random directions,
+    at ``fraction`` of the joint speed limits (a unit direction d gives the rates fraction vmax d)."""
+    n = len(vmax)
+    dirs = [sign * np.eye(n)[i] for i in range(n) for sign in (1.0, -1.0)]
+    rng = np.random.default_rng(seed)
+    for _ in range(n_random):
+        d = rng.normal(size=n)
+        dirs.append(d / np.linalg.norm(d))
+    return [Candidate(f"joints {k}", joint_velocity=tuple(float(v) for v in fraction * vmax * d))
+            for k, d in enumerate(dirs)]
+
+
+def _escape_step(theta: np.ndarray, cand: Candidate) -> np.ndarray:
+    """The joint angles one step of a joint-space escape reaches (within the joint limits)."""
+    cfg = _W["cfg"]
+    v = np.asarray(cand.joint_velocity, float)
+    th = theta.astype(float) + v * cfg.dt_s
+    return np.clip(th, cfg.joint_min_rad, cfg.joint_max_rad).astype(np.float32)
 
 
 def _inputs(theta: np.ndarray, cand: Candidate, obj: Callable[[float], np.ndarray], obj_vel: np.ndarray,
@@ -152,7 +185,8 @@ def _rollout(theta: np.ndarray, state: np.ndarray, t: float, cand: Candidate, wo
     th, st, worst = theta.copy(), state.copy(), math.inf
     for h in range(s.horizon):
         out, st = core.step(_inputs(th, cand, obj, vel0, obstacles_at(h), gains, t + h * dt), st)
-        th = out[law.outputs.slice("theta_cmd")].astype(np.float32)
+        th = _escape_step(th, cand) if cand.joint_velocity is not None else \
+            out[law.outputs.slice("theta_cmd")].astype(np.float32)
         # the pose this step commands is reached at t + (h + 1) dt: check it against the obstacles then
         joints = joint_positions(_W["links"], th.astype(float))
         worst = min([worst] + [arm_clearance(joints, np.asarray(o.pos, float), o.radius) for o in obstacles_at(h + 1)])
@@ -199,7 +233,8 @@ def _run(job: tuple[int, bool]) -> tuple[int, bool, dict[str, Any]]:
         obj = world.object_pose(t)
         out, state = core.step(_inputs(theta, cand, world.object_pose, world.object_velocity(t), obs, gains, t), state)
         rec.add(t, theta, out, obj, [(o.pos, o.radius) for o in obs])
-        theta = out[law.outputs.slice("theta_cmd")].astype(np.float32)
+        theta = _escape_step(theta, cand) if cand.joint_velocity is not None else \
+            out[law.outputs.slice("theta_cmd")].astype(np.float32)
     m = compute_metrics(rec, sc.name, dt)
     return index, supervised, {"success": bool(m["converged"]) and int(m["collisions"]) == 0,
                                "collision": int(m["collisions"]) > 0, "converged": bool(m["converged"]),
@@ -216,6 +251,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stuck-mm", type=float, default=0.0,
                     help="also try the candidates when the plain law is safe but gets less than this much "
                          "closer to the object over the horizon (0: off)")
+    ap.add_argument("--joint-escapes", action="store_true",
+                    help="also try joint-space escapes (each joint alone both ways and 6 random directions at "
+                         "half the joint speed limits), commanded instead of the law's step")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
     a = ap.parse_args(argv)
     for option, value in (("--seeds", a.seeds), ("--horizon", a.horizon), ("--every", a.every), ("--workers", a.workers)):
@@ -224,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     for option, value in (("--safe-mm", a.safe_mm), ("--stuck-mm", a.stuck_mm)):
         if not (math.isfinite(value) and value >= 0):
             ap.error(f"{option} must be a distance of 0 mm or more (got {value})")
-    settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle, a.stuck_mm)
+    settings = Settings(a.horizon, a.every, a.safe_mm, a.oracle, a.stuck_mm, a.joint_escapes)
     jobs = [(i, sup) for i in range(a.seeds) for sup in (False, True)]
     rows: dict[tuple[int, bool], dict[str, Any]] = {}
     with mp.Pool(a.workers, initializer=_worker_init, initargs=(settings,)) as pool:
@@ -233,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     n = a.seeds
     print(f"{n} scenes, horizon {a.horizon} steps, decision every {a.every}, safe {a.safe_mm:g} mm, "
           f"{'oracle' if a.oracle else 'constant-velocity'} prediction"
-          + (f", stuck below {a.stuck_mm:g} mm of progress" if a.stuck_mm > 0 else ""))
+          + (f", stuck below {a.stuck_mm:g} mm of progress" if a.stuck_mm > 0 else "")
+          + (", joint-space escapes" if a.joint_escapes else ""))
     for sup, label in ((False, "plain LCE (C core)"), (True, "LCE + lookahead")):
         rs = [rows[(i, sup)] for i in range(n)]
         print(f"  {label:20s} success {100 * sum(r['success'] for r in rs) / n:5.1f} %   "
