@@ -77,3 +77,23 @@ def test_the_stuck_gate_turns_the_pull_on_only_without_progress(probe, law):
         core.step(u, x)  # the same measured angles every step: no progress
     assert gains[:6] == [0.0] * 6  # the first window is still filling
     assert gains[6:] and all(g == 0.05 for g in gains[6:])
+
+
+def test_a_pool_worker_takes_the_pools_sigterm_as_the_end_not_a_traceback(probe, monkeypatch):
+    """run_tool's block gives SIGTERM a handler that raises KeyboardInterrupt, and fork hands it to the pool's
+    workers: the pool's terminate() at the end of every run (SIGTERM to each worker) printed a
+    KeyboardInterrupt traceback per worker, also after a run that went well."""
+    import signal
+
+    from lce_ctrl.interrupts import interrupts_raise
+
+    monkeypatch.setattr(probe, "_init", lambda *args: None)  # the handlers only (no law is built)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        with interrupts_raise():  # as under run_tool, when the pool forks its workers
+            probe._worker_init(0.05, "near", 1.0)
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # Ctrl-C is the parent's
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])

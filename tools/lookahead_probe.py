@@ -100,8 +100,11 @@ _W: dict[str, Any] = {}
 
 
 def _worker_init(settings: Settings) -> None:
-    """A pool worker's start: Ctrl-C is the parent's (one line, not one traceback per worker)."""
+    """A pool worker's start: Ctrl-C is the parent's (one line, not one traceback per worker), and the
+    pool's SIGTERM ends the worker (fork handed it run_tool's handler, which raises KeyboardInterrupt:
+    a traceback per worker at the end of every run, when the pool terminates its workers)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _init(settings)
 
 
