@@ -59,25 +59,32 @@ def interrupts_raise() -> Iterator[None]:
     there after an inner one (a tool's whole run around a suite's own block).
     """
     global _requested, _depth
-    if _depth == 0:
-        _requested = False
-    _depth += 1
     old: dict[int, Any] = {}
+    counted = False
     try:
-        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-            old[signal.SIGTERM] = signal.signal(signal.SIGTERM, _raise_interrupt)
-        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            old[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)
-    except ValueError:  # not the main thread: signals go to the main thread's handlers
-        pass
-    try:
+        # the set-up inside the try, and held: a signal right after a handler went in is raised once the
+        # set-up is whole, and the finally below undoes it (raised before the try, it left the handler
+        # installed and the block counted as open for good)
+        with interrupts_held():
+            if _depth == 0:
+                _requested = False
+            _depth += 1
+            counted = True
+            try:
+                for sig, default in ((signal.SIGTERM, signal.SIG_DFL), (signal.SIGINT, signal.default_int_handler)):
+                    if signal.getsignal(sig) is default:
+                        old[sig] = default  # noted before the swap: restored even if a signal cuts in
+                        signal.signal(sig, _raise_interrupt)
+            except ValueError:  # not the main thread: signals go to the main thread's handlers
+                old.clear()
         yield
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-        _depth -= 1
-        if _depth == 0:
-            _requested = False
+        if counted:
+            _depth -= 1
+            if _depth == 0:
+                _requested = False
 
 
 @contextlib.contextmanager

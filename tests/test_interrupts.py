@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import signal
 import time
 
@@ -355,3 +356,38 @@ def test_compare_all_stops_after_a_ctrl_c_swallowed_in_an_experiment(tmp_path, m
     assert bench_main(["compare", "all", "--out", str(tmp_path / "all"), "--seeds", "2", "--quiet"]) == 130
     assert len(ran) == 1  # stopped in the first experiment
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_a_block_sets_up_leaves_no_handler_and_no_open_block(monkeypatch, sig):
+    """A SIGTERM right after its handler went in (or a Ctrl-C right after SIGINT's) raised out of the
+    block's set-up, before its ``try``: the handler stayed installed for good, and the block stayed
+    counted as open, so an outermost block no longer cleared the flag at its end (check_interrupt
+    raised outside any block)."""
+    import lce_ctrl.interrupts as interrupts
+
+    real = signal.signal
+
+    def a_signal_right_after_the_install(signum, handler):
+        previous = real(signum, handler)
+        if signum == sig and handler is interrupts._raise_interrupt:
+            signal.pthread_kill(threading.get_ident(), sig)  # arrives as soon as its handler is in
+        return previous
+
+    monkeypatch.setattr(signal, "signal", a_signal_right_after_the_install)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts_raise():
+                pytest.fail("the block's body ran")
+        monkeypatch.undo()
+        assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == (
+            signal.default_int_handler, signal.SIG_DFL)
+        with interrupts_raise():
+            _swallowed_sigterm()
+        assert not interrupt_requested()
+        check_interrupt()  # outside any block
+    finally:  # whatever the outcome, leave the process as the other tests expect it
+        monkeypatch.undo()
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        interrupts._depth, interrupts._requested = 0, False
