@@ -550,3 +550,39 @@ def test_a_robot_the_fig8_tuning_refuses_is_one_line_before_any_folder(tmp_path,
     err = capsys.readouterr().err
     assert "not the same sign on x" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_second_ctrl_c_while_the_suite_stops_does_not_lose_the_finished_scenes(tmp_path, monkeypatch):
+    """The handlers were set to ignore only after the progress bar closed: a second Ctrl-C in that close
+    (tqdm takes a lock and writes) raised out of run_random, and the finished scenes were never written."""
+    import threading
+
+    from lce_ctrl.compare import random_suite
+
+    real = random_suite._run_scene
+
+    def ctrl_c_at_scene_1(job):
+        if job[1] == 1:
+            raise KeyboardInterrupt
+        return real(job)
+
+    class Bar:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def update(self, n):
+            pass
+
+        def close(self):
+            signal.pthread_kill(threading.get_ident(), signal.SIGINT)  # the second Ctrl-C
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_1)
+    monkeypatch.setattr(random_suite, "tqdm", Bar)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        doc = run_random(3, seed=0, methods=("none",), out=tmp_path, workers=1, progress=False)
+    except KeyboardInterrupt:
+        pytest.fail("the second Ctrl-C threw away the scene that had finished")
+    assert doc["aborted"] == "interrupted after 1 of 3 scenes"
+    assert [s["index"] for s in json.loads((tmp_path / "comparison.json").read_text())["scenes"]] == [0]
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before

@@ -295,25 +295,28 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     try:
         with interrupts_raise():
             try:
-                if workers == 1:
-                    _init_worker(config, methods, explain, images)
-                    for j in jobs:
-                        scenes.append(_run_scene(j))
-                        bar.update(1)
-                else:
-                    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-                    with ctx.Pool(workers, initializer=_init_pool_worker,
-                                  initargs=(config, methods, explain, images)) as pool:
-                        for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
-                            scenes.append(res)
+                try:
+                    if workers == 1:
+                        _init_worker(config, methods, explain, images)
+                        for j in jobs:
+                            scenes.append(_run_scene(j))
                             bar.update(1)
+                    else:
+                        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+                        with ctx.Pool(workers, initializer=_init_pool_worker,
+                                      initargs=(config, methods, explain, images)) as pool:
+                            for res in pool.imap_unordered(_run_scene, jobs, chunksize=2):
+                                scenes.append(res)
+                                bar.update(1)
+                finally:
+                    # first thing on the way out: a second Ctrl-C / SIGTERM must not cut the writing of what
+                    # is done (ignored only after the bar's close, one there raised out of run_random)
+                    if on_main:
+                        signal.signal(signal.SIGINT, signal.SIG_IGN)
+                        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+                    bar.close()
             except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
                 aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
-            finally:
-                bar.close()
-                if on_main:  # a second Ctrl-C / SIGTERM must not cut the writing of what is done
-                    signal.signal(signal.SIGINT, signal.SIG_IGN)
-                    signal.signal(signal.SIGTERM, signal.SIG_IGN)
             return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
     finally:   # also when a scene raised: the caller gets its own handlers back
         if on_main:
