@@ -97,3 +97,29 @@ def test_a_pool_worker_takes_the_pools_sigterm_as_the_end_not_a_traceback(probe,
     finally:
         signal.signal(signal.SIGINT, before[0])
         signal.signal(signal.SIGTERM, before[1])
+
+
+def test_the_stuck_gate_leaves_the_pull_off_while_the_ee_comes_nearer(probe, law):
+    """The gate's other half: an error that falls by more than 5 mm per window never turns the pull on
+    (the test above holds the error still, so a gate that ignored progress passed it too)."""
+    core = probe.ParamCore(probe._W["law"], np.zeros(law.cfg.n_joints), 0.05, stuck_s=0.1, dt_s=0.02)
+    gains = []
+    inner = core.law.function
+
+    def record(u, x, p):
+        gains.append(float(p[-1]))
+        return inner(u, x, p)
+
+    core.law = type("L", (), {"function": staticmethod(record), "outputs": law.outputs})()
+    theta = np.radians([10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0])
+    ee = joint_positions(np.asarray(law.cfg.link_lengths_mm), theta)[-1]
+    far = np.array([100.0, -300.0])
+    x = np.zeros(law.state.size)
+    for k in range(12):  # the object comes 3 mm nearer the EE every step: 15 mm per window of 5
+        u = np.zeros(law.inputs.size)
+        u[law.inputs.slice("theta_meas")] = theta
+        obj = far + (ee - far) * (3.0 * k / np.linalg.norm(ee - far))
+        u[law.inputs.slice("object_pose")] = (*obj, 0.0)
+        core.step(u, x)
+    assert np.all(np.diff(core.errors) < -2.0)  # the error does fall
+    assert gains == [0.0] * 12
