@@ -17,6 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_cores.py", "--rounds", "0"], "--rounds"),
     (["bench_cores.py", "--seconds", "0"], "--seconds"),
     (["fmath_accuracy.py", "-n", "0"], "-n"),
+    (["fmath_accuracy.py", "-n", "1", "--seed", "-1"], "--seed"),         # numpy's ValueError traceback
+    (["fmath_accuracy.py", "-n", "99999999999999"], "-n must be 1 .."),   # a MemoryError traceback
     (["accuracy_report.py", "-n", "-3"], "-n"),
     (["size_report.py", "--levels", "Oz3"], "--levels"),
     (["size_report.py", "--dir", "no/such/folder"], "--dir"),

@@ -86,13 +86,20 @@ def domains(rng: np.random.Generator, n: int) -> dict[str, tuple]:
     return out
 
 
+#: the largest -n: about 4 GB of arrays (200 bytes per sample)
+MAX_N = 20_000_000
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("-n", type=int, default=2_000_000, help="samples per function")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-n", type=int, default=2_000_000,
+                    help=f"samples per function, 1 .. {MAX_N:,} (default 2,000,000; about 200 bytes each)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random batch, 0 or more (default 0)")
     a = ap.parse_args(argv)
-    if a.n < 1:
-        ap.error(f"-n must be 1 or more (got {a.n})")
+    if not 1 <= a.n <= MAX_N:  # a huge -n was a numpy MemoryError traceback
+        ap.error(f"-n must be 1 .. {MAX_N:,} (got {a.n})")
+    if a.seed < 0:  # numpy's "expected non-negative integer" traceback
+        ap.error(f"--seed must be 0 or more (got {a.seed})")
     rng = np.random.default_rng(a.seed)
     print(f"{'function':8s} {'max ULP':>9s} {'ULP|r|>1e-3':>11s} {'max abs err':>12s}"
           f"  domain (n={a.n})")
