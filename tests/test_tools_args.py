@@ -36,6 +36,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "-n", "1", "--out", "no/such/folder/accuracy.md"], "--out"),
     (["accuracy_report.py", "-n", "1", "--out", "tools"], "--out"),
+    (["accuracy_report.py", "-n", "1", "--out", "/proc/accuracy.md"], "--out /proc/accuracy.md: cannot write"),
+    (["accuracy_report.py", "-n", "1", "--seed", "-1"], "--seed"),        # numpy's ValueError traceback
+    (["accuracy_report.py", "-n", "99999999999999"], "-n must be 1 .."),  # a MemoryError traceback
     (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
     (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
     (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
@@ -193,3 +196,33 @@ def test_fuzz_firmware_interrupted_while_starting_its_fuzzers_stops_those_starte
     assert tool.main() == 130
     assert len(started) == 1 and started[0].killed
     assert capsys.readouterr().err.strip() == "fuzz_firmware.py: interrupted"
+
+
+def test_accuracy_report_a_failed_write_keeps_the_earlier_report(tmp_path, monkeypatch, capsys):
+    # the report was written in place: a write that failed half-way (disk full) left half a report
+    import dataclasses
+    import errno
+
+    tool = load_tool("accuracy_report", "accuracy_report_tool")
+    real_load = tool.load_scenario
+    monkeypatch.setattr(tool, "load_scenario", lambda name: dataclasses.replace(real_load(name), duration_s=0.1))
+    real_write = Path.write_text
+
+    def half_then_full(self, text, *a, **k):
+        real_write(self, text[:100], *a, **k)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "accuracy.md"
+    out.write_text("the earlier report\n")
+    monkeypatch.setattr(Path, "write_text", half_then_full)
+    with pytest.raises(OSError):
+        tool.main(["-n", "1", "--out", str(out)])
+    monkeypatch.undo()
+    assert out.read_text() == "the earlier report\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["accuracy.md"]  # no temporary file left
+    tool.main(["-n", "1", "--out", str(out)])  # and a good run replaces it whole, with a plain file's mode
+    assert out.read_text().startswith("# Float32 versus float64")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["accuracy.md"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask

@@ -19,8 +19,10 @@ The C core is not needed: ref32 is bit-identical to it (tests/test_bitexact.py).
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
+import tempfile
 
 import numpy as np
 
@@ -79,16 +81,23 @@ def table(rows: list[tuple]) -> list[str]:
     return out
 
 
+#: the largest -n: about 6 GB (6 KB per sample)
+MAX_N = 1_000_000
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("-n", type=int, default=100_000)
-    ap.add_argument("--seed", type=int, default=2026)
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"))
+    ap.add_argument("-n", type=int, default=100_000,
+                    help=f"samples of the random batch, 1 .. {MAX_N:,} (default 100,000; about 6 KB each)")
+    ap.add_argument("--seed", type=int, default=2026, help="seed of the random batch, 0 or more (default 2026)")
+    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7_table2)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"),
+                    help="the Markdown report to write (default docs/accuracy.md)")
     args = ap.parse_args(argv)
-    if args.n < 1:
-        ap.error(f"-n must be 1 or more (got {args.n})")
+    if not 1 <= args.n <= MAX_N:  # a huge -n was a numpy MemoryError traceback
+        ap.error(f"-n must be 1 .. {MAX_N:,} (got {args.n})")
+    if args.seed < 0:  # numpy's "expected non-negative integer" traceback
+        ap.error(f"--seed must be 0 or more (got {args.seed})")
     out = pathlib.Path(args.out)
     if out.is_dir() or not out.parent.is_dir():  # checked now: the report takes a while
         ap.error(f"--out {args.out}: " + ("is a folder; give a file name" if out.is_dir()
@@ -97,6 +106,19 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_controller(args.config)
     except ConfigError as exc:
         ap.error(f"--config: {exc}")
+    try:  # the report is written aside and moved in: an unwritable folder shows now, not after the runs
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    except OSError as exc:  # (was an OSError traceback once the report was done)
+        ap.error(f"--out {args.out}: cannot write into its folder ({exc.strerror or exc})")
+    os.close(fd)
+    tmp = pathlib.Path(tmp_name)
+    try:
+        return _report(args, cfg, out, tmp)
+    finally:
+        tmp.unlink(missing_ok=True)  # a fault or Ctrl-C before the move: no stray temporary file
+
+
+def _report(args: argparse.Namespace, cfg, out: pathlib.Path, tmp: pathlib.Path) -> int:
     law = build_paper_law(cfg)
     ref = make_core("ref32", law)
     fl = law.outputs.slice("fault_flags")
@@ -165,7 +187,11 @@ def main(argv: list[str] | None = None) -> int:
                f"final position error: float32 {m32.get('final_position_error_mm'):.4g} mm, "
                f"float64 {m64.get('final_position_error_mm'):.4g} mm.", ""]
     text = "\n".join(md) + "\n"
-    out.write_text(text)
+    tmp.write_text(text)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600: the mode a plain write would give
+    os.replace(tmp, out)  # whole or not at all (a fault or Ctrl-C while writing left half a report)
     print(text)
     return 0
 
