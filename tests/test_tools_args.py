@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
     (["size_report.py", "--levels", "Oz3"], "--levels"),
     (["size_report.py", "--dir", "no/such/folder"], "--dir"),
     (["fuzz_firmware.py", "--streams", "-5"], "--streams"),
+    (["fuzz_firmware.py", "--streams", "1", "--seeds", "4294967296"], "seeds 0 .. 2**32 - 1"),  # a failed run, 1
     (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
     (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
@@ -125,6 +126,9 @@ def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
 
 
 @pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"],
+                                  pytest.param(["fuzz_firmware.py", "--streams", "1", "--seeds", "1"],
+                                               marks=pytest.mark.skipif(__import__("shutil").which("gcc") is None,
+                                                                        reason="needs gcc")),
                                   pytest.param(["m4_selftest.py", "--levels", "O0", "O0"], marks=pytest.mark.skipif(
                                       not all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm"))),
                                       reason="needs arm-none-eabi-gcc and qemu-system-arm"))])
@@ -226,3 +230,48 @@ def test_accuracy_report_a_failed_write_keeps_the_earlier_report(tmp_path, monke
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_fuzz_firmware_into_a_closed_pipe_stops_its_fuzzers(monkeypatch):
+    # ``fuzz_firmware.py | head -2``: a BrokenPipeError traceback after the first seed's line, and the
+    # other seeds' fuzzers ran on
+    tool = load_tool("fuzz_firmware", "fuzz_firmware_tool")
+    started = []
+
+    class Fuzzer:
+        def __init__(self, cmd, **kw):
+            self.killed, self.returncode = False, None
+            started.append(self)
+
+        def poll(self):
+            return self.returncode
+
+        def communicate(self):
+            self.returncode = 0
+            return '{"streams": 10}', ""
+
+        def kill(self):
+            self.killed, self.returncode = True, -9
+
+        def wait(self):
+            return self.returncode
+
+    class ClosedAfterOneLine:
+        lines = 0
+
+        def write(self, text):
+            if self.lines >= 1:
+                raise BrokenPipeError(32, "Broken pipe")
+            self.lines += text.count("\n")
+            return len(text)
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(tool.subprocess, "run", lambda *a, **k: None)  # the build
+    monkeypatch.setattr(tool.subprocess, "Popen", Fuzzer)
+    monkeypatch.setattr(sys, "argv", ["fuzz_firmware.py", "--streams", "10", "--seeds", "1", "2", "3"])
+    monkeypatch.setattr(sys, "stdout", ClosedAfterOneLine())
+    with pytest.raises(BrokenPipeError):  # the "seed 1" line: __main__ turns it into a quiet 141
+        tool.main()
+    assert len(started) == 3 and not started[0].killed and started[1].killed and started[2].killed

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -22,11 +23,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--streams", type=int, default=20_000_000)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--streams", type=int, default=20_000_000,
+                    help="random streams per seed, 1 .. 2**32 - 1 (default 20,000,000)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2],
+                    help="one fuzzer process per seed, each 0 .. 2**32 - 1 (default: 1 2)")
     args = ap.parse_args()
-    if not 1 <= args.streams < 2**32 or any(s < 0 for s in args.seeds):
-        ap.error(f"--streams must be 1 .. 2**32 - 1 and seeds 0 or more (got {args.streams}, {args.seeds})")
+    # a seed of 2**32 or more was refused by the fuzzer itself, after the build, and counted as a failed run
+    if not 1 <= args.streams < 2**32 or any(not 0 <= s < 2**32 for s in args.seeds):
+        ap.error(f"--streams must be 1 .. 2**32 - 1 and seeds 0 .. 2**32 - 1 (got {args.streams}, {args.seeds})")
     procs: list[tuple[int, subprocess.Popen]] = []
     try:
         with tempfile.TemporaryDirectory() as tmp:
@@ -59,14 +63,21 @@ def main() -> int:
                 else:
                     json.loads(out)
     except KeyboardInterrupt:  # a traceback, and a kill -INT of this script left the fuzzers running
+        print("fuzz_firmware.py: interrupted", file=sys.stderr)
+        return 130
+    finally:  # also on the way out of a closed pipe (| head), which left the other fuzzers running
         for _, p in procs:
             if p.poll() is None:
                 p.kill()
                 p.wait()
-        print("fuzz_firmware.py: interrupted", file=sys.stderr)
-        return 130
     return 1 if bad else 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        status = main()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
+    except BrokenPipeError:  # | head: quiet, 128 + SIGPIPE, as the other tools (was a traceback and status 1)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
+        sys.exit(141)
+    sys.exit(status)
