@@ -43,6 +43,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
     (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
     (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "inf"], "--stuck-s"),  # OverflowError
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "nan"], "--stuck-s"),  # ran, pull always on
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "-1"], "--stuck-s"),
     (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
     (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
     (["vcan_check.py", "--out", ""], "--out ''"),

@@ -186,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--seeds and --workers must be at least 1")
     if not (math.isfinite(a.gain) and 0 <= a.gain <= 1):
         ap.error(f"--gain must be between 0 and 1 (got {a.gain})")
+    # inf was an OverflowError traceback from every worker; nan and below 0 silently meant "always"
+    if not (math.isfinite(a.stuck_s) and 0 <= a.stuck_s <= DURATION_S):
+        ap.error(f"--stuck-s must be 0 .. {DURATION_S:g} s, the scene's length (got {a.stuck_s})")
     jobs = [(i, p) for i in range(a.seeds) for p in (False, True)]
     rows: dict[tuple[int, bool], dict[str, Any]] = {}
     with mp.Pool(a.workers, initializer=_worker_init, initargs=(a.gain, a.pick, a.stuck_s)) as pool:
