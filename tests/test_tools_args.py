@@ -41,6 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (["accuracy_report.py", "-n", "1", "--seed", "-1"], "--seed"),        # numpy's ValueError traceback
     (["accuracy_report.py", "-n", "99999999999999"], "-n must be 1 .."),  # a MemoryError traceback
     (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
+    (["bench_cores.py", "--seconds", "1e300"], "--seconds"),               # as good as for ever
+    (["bench_cores.py", "--rounds", "99999999999999999999"], "--rounds"),
     (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
     (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
     (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "inf"], "--stuck-s"),  # OverflowError
@@ -278,3 +280,23 @@ def test_fuzz_firmware_into_a_closed_pipe_stops_its_fuzzers(monkeypatch):
     with pytest.raises(BrokenPipeError):  # the "seed 1" line: __main__ turns it into a quiet 141
         tool.main()
     assert len(started) == 3 and not started[0].killed and started[1].killed and started[2].killed
+
+
+def test_bench_cores_timing_loop_stops_on_an_interrupt_casadi_swallowed():
+    # CasADi drops a KeyboardInterrupt now and then (lce_ctrl/interrupts.py); the timing loop did not look
+    # at the flag, so a Ctrl-C while it ran CasADi was lost until the end of every round
+    from lce_ctrl import interrupts
+
+    tool = load_tool("bench_cores", "bench_cores_tool")
+    calls = 0
+
+    def swallowed() -> None:  # a call into which a Ctrl-C came and was dropped
+        nonlocal calls
+        calls += 1
+        interrupts._requested = True
+        if calls > 10_000:
+            raise RuntimeError("per_call went on after the interrupt")
+
+    with interrupts.interrupts_raise(), pytest.raises(KeyboardInterrupt):
+        tool.per_call(swallowed, 1e9)
+    assert calls == 50

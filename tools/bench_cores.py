@@ -34,7 +34,6 @@ that schedule better but grow the code do not help.
 from __future__ import annotations
 
 import argparse
-import math
 import pathlib
 import statistics
 import sys
@@ -51,7 +50,7 @@ from lce_ctrl.core.cbuild import CoreBuildError  # noqa: E402
 from lce_ctrl.law.default import build_paper_law, paper_modules  # noqa: E402
 from lce_ctrl.law.limits.clearance_scale import ClearanceScale  # noqa: E402
 from lce_ctrl.law.step import build_step  # noqa: E402
-from lce_ctrl.interrupts import run_tool  # noqa: E402
+from lce_ctrl.interrupts import check_interrupt, run_tool  # noqa: E402
 
 #: --ablate: ClearanceScale options per variant (the shipped law is "full")
 ABLATIONS = {"full": {}, "no evade": {"evade": False}, "no null-space pass": {"null_first": False},
@@ -83,22 +82,30 @@ def per_call(fn, seconds: float) -> float:
         for _ in range(50):
             fn()
         n += 50
+        check_interrupt()  # a Ctrl-C that CasADi swallowed in fn (the loop went on to the end of every round)
         dt = time.perf_counter() - t0
         if dt >= seconds:
             return dt / n
 
 
+#: the largest --rounds and --seconds (the default run times 5 loops per round: 1000 x 5 x 60 s is 3.5 days)
+MAX_ROUNDS, MAX_SECONDS = 1000, 60.0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--rounds", type=int, default=7)
-    ap.add_argument("--seconds", type=float, default=0.3)
+    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7_table2)")
+    ap.add_argument("--rounds", type=int, default=7, help=f"interleaved rounds, 1 .. {MAX_ROUNDS} (default 7)")
+    ap.add_argument("--seconds", type=float, default=0.3,
+                    help=f"time per core and round, above 0 and at most {MAX_SECONDS:g} s (default 0.3)")
     ap.add_argument("--ablate", action="store_true", help="time the law without parts of the clearance limit")
     ap.add_argument("--flags", action="store_true", help="time the C step built with other host compiler flags")
     ap.add_argument("--math", action="store_true", help="time the own math functions and their share of the step")
     args = ap.parse_args(argv)
-    if args.rounds < 1 or not 0 < args.seconds < math.inf:  # inf: each timing loop ran for ever
-        ap.error(f"--rounds must be 1 or more and --seconds a finite time above 0 (got {args.rounds}, {args.seconds})")
+    # inf: each timing loop ran for ever (and 1e300 as good as for ever, silently: the medians come at the end)
+    if not 1 <= args.rounds <= MAX_ROUNDS or not 0 < args.seconds <= MAX_SECONDS:
+        ap.error(f"--rounds must be 1 .. {MAX_ROUNDS} and --seconds above 0 and at most {MAX_SECONDS:g} "
+                 f"(got {args.rounds}, {args.seconds})")
     try:
         cfg = load_controller(args.config)
     except ConfigError as exc:
