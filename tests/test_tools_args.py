@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
     (["fuzz_firmware.py", "--streams", "1", "--seeds", "4294967296"], "seeds 0 .. 2**32 - 1"),  # a failed run, 1
     (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
+    (["size_report.py", "--dir", ""], "--dir ''"),  # reported a core generated now instead
     (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
     (["bench_lockstep.py", "--link", "direct"], "--link"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),

@@ -94,7 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     bad = [lv for lv in args.levels if not re.fullmatch(r"-?(O[0-3sgz]?|Ofast)", lv)]
     if bad:
         ap.error(f"--levels: {', '.join(bad)} is not a gcc optimisation level (O0-O3, Os, Og, Oz, Ofast)")
-    if args.dir:
+    if args.dir is not None:  # (an empty --dir reported a core generated now, as if none was given)
+        if not args.dir.strip():
+            ap.error("--dir '': an empty path (an unset variable?); give an lce-codegen output folder")
         if not pathlib.Path(args.dir).is_dir():
             ap.error(f"--dir {args.dir}: no such folder (lce-codegen --out DIR writes one)")
         return report(pathlib.Path(args.dir), opts)
