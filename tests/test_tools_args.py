@@ -301,3 +301,17 @@ def test_bench_cores_timing_loop_stops_on_an_interrupt_casadi_swallowed():
     with interrupts.interrupts_raise(), pytest.raises(KeyboardInterrupt):
         tool.per_call(swallowed, 1e9)
     assert calls == 50
+
+
+@pytest.mark.parametrize("tool", sorted(p.name for p in (ROOT / "tools").glob("*.py")))
+def test_help_describes_every_option(tool):
+    # --scenario, --pairs, --core, --config, --workers, --mode ... were listed in --help with no word on them
+    import re
+
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / tool), "--help"], capture_output=True, text=True,
+                       cwd=ROOT, timeout=60)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stdout.split("\noptions:\n", 1)[1].splitlines()
+    bare = [ln.strip() for k, ln in enumerate(lines) if ln.startswith("  -") and not re.search(r"\S {2,}\S", ln)
+            and not (k + 1 < len(lines) and lines[k + 1].startswith(" " * 6))]
+    assert bare == [], f"{tool} --help: no description for {bare}"

@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-n", type=int, default=100_000,
                     help=f"samples of the random batch, 1 .. {MAX_N:,} (default 100,000; about 6 KB each)")
     ap.add_argument("--seed", type=int, default=2026, help="seed of the random batch, 0 or more (default 2026)")
-    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7_table2)")
+    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7.toml)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"),
                     help="the Markdown report to write (default docs/accuracy.md)")
     args = ap.parse_args(argv)

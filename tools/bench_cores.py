@@ -94,7 +94,7 @@ MAX_ROUNDS, MAX_SECONDS = 1000, 60.0
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7_table2)")
+    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7.toml)")
     ap.add_argument("--rounds", type=int, default=7, help=f"interleaved rounds, 1 .. {MAX_ROUNDS} (default 7)")
     ap.add_argument("--seconds", type=float, default=0.3,
                     help=f"time per core and round, above 0 and at most {MAX_SECONDS:g} s (default 0.3)")

@@ -28,8 +28,8 @@ from lce_ctrl.transports.can_bus import LinkError, resolve_link
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default="fig12")
-    ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--scenario", default="fig12", help="a shipped scenario or a scenario TOML file (default fig12)")
+    ap.add_argument("--pairs", type=int, default=3, help="pairs of runs, grace 0 and the default grace (default 3)")
     ap.add_argument("--duration", type=float, default=20.0, help="bench seconds per run")
     a = ap.parse_args()
     if a.pairs < 1:

@@ -30,10 +30,11 @@ from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default="fig12")
+    ap.add_argument("--scenario", default="fig12", help="a shipped scenario or a scenario TOML file (default fig12)")
     ap.add_argument("--link", default="virtual", choices=[name for name in LINKS if name != "direct"],
                     help="a bus link (the bench has no loop to time on direct; default virtual)")
-    ap.add_argument("--core", default=None, choices=CORE_NAMES)
+    ap.add_argument("--core", default=None, choices=CORE_NAMES,
+                    help="the core in the loop (default: c, casadi64 if c is unavailable)")
     ap.add_argument("--realtime", type=float, default=0.0, help="also run this many seconds on the wall clock")
     a = ap.parse_args(argv)
     if not 0.0 <= a.realtime <= 3600.0:  # NaN fails too

@@ -92,7 +92,7 @@ def headline(prog: Program, dt_s: float) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=None)
+    ap.add_argument("--config", default=None, help="controller TOML file (default: the shipped planar7.toml)")
     args = ap.parse_args(argv)
     try:
         cfg = load_controller(args.config)

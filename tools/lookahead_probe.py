@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--joint-escapes", action="store_true",
                     help="also try joint-space escapes (each joint alone both ways and 6 random directions at "
                          "half the joint speed limits), commanded instead of the law's step")
-    ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
+    ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2)")
     a = ap.parse_args(argv)
     for option, value in (("--seeds", a.seeds), ("--horizon", a.horizon), ("--every", a.every), ("--workers", a.workers)):
         if value < 1:

@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pick", choices=("clear", "near"), default="near", help="which goal configuration")
     ap.add_argument("--stuck-s", type=float, default=0.0,
                     help="pull only while the EE has made no progress for this long (0: always)")
-    ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
+    ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2)")
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.workers < 1:
         ap.error("--seeds and --workers must be at least 1")

@@ -373,7 +373,8 @@ def _states_diff(a: Path, b: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=None, help="check folder (default runs/vcan-check-<time>)")
-    ap.add_argument("--mode", default="auto", choices=("auto", "native", "guest"))
+    ap.add_argument("--mode", default="auto", choices=("auto", "native", "guest"),
+                    help="where SocketCAN runs: native vcan0, a tools/vcan-guest boot, or auto (native if it can)")
     ap.add_argument("--core", default=None, help="core of both runs (default: the virtual run's default, c)")
     ap.add_argument("--guest-phase", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
