@@ -52,6 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
     (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
     (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
     (["vcan_check.py", "--out", ""], "--out ''"),
+    (["vcan_check.py", "--mode", "native", "--out", "README.md/check"], "README.md is a file"),  # 77, or late
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,

@@ -398,6 +398,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--out '': an empty path (an unset variable?); give a folder")
     if out.exists() and not out.is_dir():
         ap.error(f"--out {args.out}: is a file; give a folder")
+    # a file on the way (README.md/x) was found only when the folder was made: after the SocketCAN probes,
+    # and where SocketCAN cannot run, reported as that (77) instead
+    above = next(p for p in out.parents if p.exists())
+    if not above.is_dir():
+        ap.error(f"--out {args.out}: {above} is a file; give a folder")
 
     t0 = time.monotonic()
     times: dict = {}
