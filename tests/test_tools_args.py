@@ -17,12 +17,16 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_cores.py", "--rounds", "0"], "--rounds"),
     (["bench_cores.py", "--seconds", "0"], "--seconds"),
     (["fmath_accuracy.py", "-n", "0"], "-n"),
+    (["fmath_accuracy.py", "-n", "1", "--seed", "-1"], "--seed"),         # numpy's ValueError traceback
+    (["fmath_accuracy.py", "-n", "99999999999999"], "-n must be 1 .."),   # a MemoryError traceback
     (["accuracy_report.py", "-n", "-3"], "-n"),
     (["size_report.py", "--levels", "Oz3"], "--levels"),
     (["size_report.py", "--dir", "no/such/folder"], "--dir"),
     (["fuzz_firmware.py", "--streams", "-5"], "--streams"),
+    (["fuzz_firmware.py", "--streams", "1", "--seeds", "4294967296"], "seeds 0 .. 2**32 - 1"),  # a failed run, 1
     (["bench_late_feedback.py", "--pairs", "0"], "--pairs"),
     (["size_report.py", "--dir", "tools"], "lce_core.c"),
+    (["size_report.py", "--dir", ""], "--dir ''"),  # reported a core generated now instead
     (["m4_selftest.py", "--dir", "tools"], "lce_core.c"),
     (["bench_lockstep.py", "--link", "direct"], "--link"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),
@@ -34,12 +38,21 @@ ROOT = Path(__file__).resolve().parents[1]
     (["accuracy_report.py", "--config", "no/such/robot.toml"], "--config"),
     (["accuracy_report.py", "-n", "1", "--out", "no/such/folder/accuracy.md"], "--out"),
     (["accuracy_report.py", "-n", "1", "--out", "tools"], "--out"),
+    (["accuracy_report.py", "-n", "1", "--out", "/proc/accuracy.md"], "--out /proc/accuracy.md: cannot write"),
+    (["accuracy_report.py", "-n", "1", "--seed", "-1"], "--seed"),        # numpy's ValueError traceback
+    (["accuracy_report.py", "-n", "99999999999999"], "-n must be 1 .."),  # a MemoryError traceback
     (["bench_cores.py", "--seconds", "inf"], "--seconds"),                 # each timing loop ran for ever
+    (["bench_cores.py", "--seconds", "1e300"], "--seconds"),               # as good as for ever
+    (["bench_cores.py", "--rounds", "99999999999999999999"], "--rounds"),
     (["bench_late_feedback.py", "--duration", "nan"], "--duration"),       # ConfigError tracebacks
     (["bench_late_feedback.py", "--scenario", "fig99"], "fig99"),
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "inf"], "--stuck-s"),  # OverflowError
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "nan"], "--stuck-s"),  # ran, pull always on
+    (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "-1"], "--stuck-s"),
     (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
     (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
     (["vcan_check.py", "--out", ""], "--out ''"),
+    (["vcan_check.py", "--mode", "native", "--out", "README.md/check"], "README.md is a file"),  # 77, or late
 ])
 def test_bad_arguments_are_one_line(args, needle):
     r = subprocess.run([sys.executable, str(ROOT / "tools" / args[0]), *args[1:]], capture_output=True, text=True,
@@ -120,6 +133,9 @@ def test_fuzz_firmware_interrupted_is_one_line_and_stops_its_fuzzers():
 
 
 @pytest.mark.parametrize("args", [["cycle_report.py"], ["fmath_accuracy.py", "-n", "1000"],
+                                  pytest.param(["fuzz_firmware.py", "--streams", "1", "--seeds", "1"],
+                                               marks=pytest.mark.skipif(__import__("shutil").which("gcc") is None,
+                                                                        reason="needs gcc")),
                                   pytest.param(["m4_selftest.py", "--levels", "O0", "O0"], marks=pytest.mark.skipif(
                                       not all(map(__import__("shutil").which, ("arm-none-eabi-gcc", "qemu-system-arm"))),
                                       reason="needs arm-none-eabi-gcc and qemu-system-arm"))])
@@ -191,3 +207,112 @@ def test_fuzz_firmware_interrupted_while_starting_its_fuzzers_stops_those_starte
     assert tool.main() == 130
     assert len(started) == 1 and started[0].killed
     assert capsys.readouterr().err.strip() == "fuzz_firmware.py: interrupted"
+
+
+def test_accuracy_report_a_failed_write_keeps_the_earlier_report(tmp_path, monkeypatch, capsys):
+    # the report was written in place: a write that failed half-way (disk full) left half a report
+    import dataclasses
+    import errno
+
+    tool = load_tool("accuracy_report", "accuracy_report_tool")
+    real_load = tool.load_scenario
+    monkeypatch.setattr(tool, "load_scenario", lambda name: dataclasses.replace(real_load(name), duration_s=0.1))
+    real_write = Path.write_text
+
+    def half_then_full(self, text, *a, **k):
+        real_write(self, text[:100], *a, **k)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "accuracy.md"
+    out.write_text("the earlier report\n")
+    monkeypatch.setattr(Path, "write_text", half_then_full)
+    with pytest.raises(OSError):
+        tool.main(["-n", "1", "--out", str(out)])
+    monkeypatch.undo()
+    assert out.read_text() == "the earlier report\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["accuracy.md"]  # no temporary file left
+    tool.main(["-n", "1", "--out", str(out)])  # and a good run replaces it whole, with a plain file's mode
+    assert out.read_text().startswith("# Float32 versus float64")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["accuracy.md"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_fuzz_firmware_into_a_closed_pipe_stops_its_fuzzers(monkeypatch):
+    # ``fuzz_firmware.py | head -2``: a BrokenPipeError traceback after the first seed's line, and the
+    # other seeds' fuzzers ran on
+    tool = load_tool("fuzz_firmware", "fuzz_firmware_tool")
+    started = []
+
+    class Fuzzer:
+        def __init__(self, cmd, **kw):
+            self.killed, self.returncode = False, None
+            started.append(self)
+
+        def poll(self):
+            return self.returncode
+
+        def communicate(self):
+            self.returncode = 0
+            return '{"streams": 10}', ""
+
+        def kill(self):
+            self.killed, self.returncode = True, -9
+
+        def wait(self):
+            return self.returncode
+
+    class ClosedAfterOneLine:
+        lines = 0
+
+        def write(self, text):
+            if self.lines >= 1:
+                raise BrokenPipeError(32, "Broken pipe")
+            self.lines += text.count("\n")
+            return len(text)
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(tool.subprocess, "run", lambda *a, **k: None)  # the build
+    monkeypatch.setattr(tool.subprocess, "Popen", Fuzzer)
+    monkeypatch.setattr(sys, "argv", ["fuzz_firmware.py", "--streams", "10", "--seeds", "1", "2", "3"])
+    monkeypatch.setattr(sys, "stdout", ClosedAfterOneLine())
+    with pytest.raises(BrokenPipeError):  # the "seed 1" line: __main__ turns it into a quiet 141
+        tool.main()
+    assert len(started) == 3 and not started[0].killed and started[1].killed and started[2].killed
+
+
+def test_bench_cores_timing_loop_stops_on_an_interrupt_casadi_swallowed():
+    # CasADi drops a KeyboardInterrupt now and then (lce_ctrl/interrupts.py); the timing loop did not look
+    # at the flag, so a Ctrl-C while it ran CasADi was lost until the end of every round
+    from lce_ctrl import interrupts
+
+    tool = load_tool("bench_cores", "bench_cores_tool")
+    calls = 0
+
+    def swallowed() -> None:  # a call into which a Ctrl-C came and was dropped
+        nonlocal calls
+        calls += 1
+        interrupts._requested = True
+        if calls > 10_000:
+            raise RuntimeError("per_call went on after the interrupt")
+
+    with interrupts.interrupts_raise(), pytest.raises(KeyboardInterrupt):
+        tool.per_call(swallowed, 1e9)
+    assert calls == 50
+
+
+@pytest.mark.parametrize("tool", sorted(p.name for p in (ROOT / "tools").glob("*.py")))
+def test_help_describes_every_option(tool):
+    # --scenario, --pairs, --core, --config, --workers, --mode ... were listed in --help with no word on them
+    import re
+
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / tool), "--help"], capture_output=True, text=True,
+                       cwd=ROOT, timeout=60)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stdout.split("\noptions:\n", 1)[1].splitlines()
+    bare = [ln.strip() for k, ln in enumerate(lines) if ln.startswith("  -") and not re.search(r"\S {2,}\S", ln)
+            and not (k + 1 < len(lines) and lines[k + 1].startswith(" " * 6))]
+    assert bare == [], f"{tool} --help: no description for {bare}"

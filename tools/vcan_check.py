@@ -373,7 +373,8 @@ def _states_diff(a: Path, b: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=None, help="check folder (default runs/vcan-check-<time>)")
-    ap.add_argument("--mode", default="auto", choices=("auto", "native", "guest"))
+    ap.add_argument("--mode", default="auto", choices=("auto", "native", "guest"),
+                    help="where SocketCAN runs: native vcan0, a tools/vcan-guest boot, or auto (native if it can)")
     ap.add_argument("--core", default=None, help="core of both runs (default: the virtual run's default, c)")
     ap.add_argument("--guest-phase", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -397,6 +398,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--out '': an empty path (an unset variable?); give a folder")
     if out.exists() and not out.is_dir():
         ap.error(f"--out {args.out}: is a file; give a folder")
+    # a file on the way (README.md/x) was found only when the folder was made: after the SocketCAN probes,
+    # and where SocketCAN cannot run, reported as that (77) instead
+    above = next(p for p in out.parents if p.exists())
+    if not above.is_dir():
+        ap.error(f"--out {args.out}: {above} is a file; give a folder")
 
     t0 = time.monotonic()
     times: dict = {}
