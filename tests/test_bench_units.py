@@ -396,3 +396,33 @@ def test_watchdog_limits_are_more_than_and_a_missing_joint_holds():
     # data received at bench time 0 is data (not "none yet")
     assert judge(p, 0.0, [0.0] * 7, [True] * 7, 0.0, True) == judge(p, t, [t] * 7, [True] * 7, t, True)
     assert not judge(p, 0.0, [0.0] * 7, [True] * 7, 0.0, True).hold
+
+
+def test_a_standalone_emulator_stopped_by_sigterm_writes_its_statistics(tmp_path):
+    """``lce-bench plant / vision --stats FILE`` under ``timeout`` or a service manager: SIGTERM's default
+    action killed the process before FILE was written. It now ends as Ctrl-C does (130, statistics written).
+    The emulator body sends the signal itself, so it arrives while the emulator runs."""
+    import subprocess
+    import sys
+
+    stats = tmp_path / "stats.json"
+    code = f"""
+import os, signal, sys, time
+from lce_ctrl.bench.emulator_process import serve_emulator
+from lce_ctrl.transports.can_bus import resolve_link
+
+class Port:
+    def close(self):
+        pass
+
+def body(bus):
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(30)
+    return 0
+
+sys.exit(serve_emulator("plant", resolve_link("virtual", "sigterm-test"), Port(), {str(stats)!r}, body,
+                        lambda: {{"frames_sent": 3}}))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert stats.exists() and '"frames_sent": 3' in stats.read_text()

@@ -3,7 +3,7 @@
 ``lce-bench plant`` and ``lce-bench vision`` differ in what they emulate and share
 everything around it: the serial port is opened before the bus (the likelier
 mistake is reported first, and a bus that fails to open closes the port again),
-Ctrl-C ends with 130, a link that the other end closed or let time out ends with
+Ctrl-C or SIGTERM ends with 130, a link that the other end closed or let time out ends with
 one line and status 1 (not a traceback), and the statistics are written on every
 way out, before the links are closed.
 """
@@ -18,13 +18,14 @@ from typing import Any
 
 import can
 
+from ..interrupts import interrupts_held, interrupts_raise
 from ..transports.can_bus import CanLink, open_bus
 from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout
 
 
 def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | None,
                    body: Callable[[can.BusABC], int], stats: Callable[[], dict[str, Any] | None]) -> int:
-    """Run ``body(bus)`` on a bus opened on ``link``; its status, 130 on Ctrl-C, 1 on a lost link.
+    """Run ``body(bus)`` on a bus opened on ``link``; its status, 130 on Ctrl-C or SIGTERM, 1 on a lost link.
 
     ``port``: the emulator's serial link, already open (closed here on every way out).
     ``stats``: the statistics to write to ``stats_path`` at the end (None: the emulator
@@ -37,18 +38,22 @@ def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | N
         raise
     code = 0
     try:
-        code = body(bus)
+        # SIGTERM (``timeout``, a service manager, ``lce-bench run`` stopping a stuck emulator) ends it as
+        # Ctrl-C does: its default action killed the process before the statistics were written
+        with interrupts_raise():
+            code = body(bus)
     except KeyboardInterrupt:
         code = 130
     except (LinkClosed, LinkTimeout) as exc:  # the other end went away: one line, not a traceback
         print(f"lce-bench {name}: stopped: {exc}", file=sys.stderr)
         code = 1
     finally:
-        try:
-            data = stats() if stats_path else None
-            if data is not None:
-                Path(stats_path).write_text(json.dumps(data, indent=2, sort_keys=True))  # type: ignore[arg-type]
-        finally:
-            bus.shutdown()
-            port.close()
+        with interrupts_held():  # a second Ctrl-C / SIGTERM waits until the statistics are written
+            try:
+                data = stats() if stats_path else None
+                if data is not None:
+                    Path(stats_path).write_text(json.dumps(data, indent=2, sort_keys=True))  # type: ignore[arg-type]
+            finally:
+                bus.shutdown()
+                port.close()
     return code
