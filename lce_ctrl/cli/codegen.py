@@ -11,7 +11,7 @@ exits with status 2; other files in the output folder are left alone.
 
 The summary line gives the step's estimated C28x cycles and static memory
 against the target's budgets (2% of the control period: 60,000 cycles at 20 ms;
-8 KB; ``codegen/budget.py``). A
+8 KB; ``lce_ctrl/codegen/budget.py``). A
 step over budget is still written, with a warning; ``--fail-over-budget`` makes
 it an error (status 2, nothing written), for scripts and CI.
 
