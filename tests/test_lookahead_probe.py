@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from toolkit import load_tool
+from toolkit import assert_pool_worker_signals, load_tool
 
 
 @pytest.fixture(scope="module")
@@ -64,17 +64,5 @@ def test_a_pool_worker_takes_the_pools_sigterm_as_the_end_not_a_traceback(probe,
     """run_tool's block gives SIGTERM a handler that raises KeyboardInterrupt, and fork hands it to the pool's
     workers: the pool's terminate() at the end of every run (SIGTERM to each worker) printed a
     KeyboardInterrupt traceback per worker, also after a run that went well."""
-    import signal
-
-    from lce_ctrl.interrupts import interrupts_raise
-
     monkeypatch.setattr(probe, "_init", lambda *args: None)  # the handlers only (no law is built)
-    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
-    try:
-        with interrupts_raise():  # as under run_tool, when the pool forks its workers
-            probe._worker_init(probe._W["s"])
-            assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # Ctrl-C is the parent's
-    finally:
-        signal.signal(signal.SIGINT, before[0])
-        signal.signal(signal.SIGTERM, before[1])
+    assert_pool_worker_signals(lambda: probe._worker_init(probe._W["s"]))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from toolkit import load_tool
+from toolkit import assert_pool_worker_signals, load_tool
 
 from lce_ctrl.compare.random_suite import random_scene
 from lce_ctrl.sim.geometry import joint_positions
@@ -59,9 +59,10 @@ def test_the_pull_moves_the_arm_toward_the_goal_posture_without_moving_the_ee(pr
     assert np.linalg.norm(moved - ee) < 0.1 * np.linalg.norm(unprojected - ee)
 
 
-def test_the_stuck_gate_turns_the_pull_on_only_without_progress(probe, law):
+def _gain_recording_core(probe, law):
+    """A stuck-gated core (window 0.1 s) and the list of the pull gains it passes the law, step by step."""
     core = probe.ParamCore(probe._W["law"], np.zeros(law.cfg.n_joints), 0.05, stuck_s=0.1, dt_s=0.02)
-    gains = []
+    gains: list[float] = []
     inner = core.law.function
 
     def record(u, x, p):
@@ -69,6 +70,11 @@ def test_the_stuck_gate_turns_the_pull_on_only_without_progress(probe, law):
         return inner(u, x, p)
 
     core.law = type("L", (), {"function": staticmethod(record), "outputs": law.outputs})()
+    return core, gains
+
+
+def test_the_stuck_gate_turns_the_pull_on_only_without_progress(probe, law):
+    core, gains = _gain_recording_core(probe, law)
     u = np.zeros(law.inputs.size)
     u[law.inputs.slice("theta_meas")] = np.radians([10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0])
     u[law.inputs.slice("object_pose")] = (100.0, -300.0, 0.0)  # far: the error stays above 4 mm
@@ -81,36 +87,15 @@ def test_the_stuck_gate_turns_the_pull_on_only_without_progress(probe, law):
 
 def test_a_pool_worker_takes_the_pools_sigterm_as_the_end_not_a_traceback(probe, monkeypatch):
     """run_tool's block gives SIGTERM a handler that raises KeyboardInterrupt, and fork hands it to the pool's
-    workers: the pool's terminate() at the end of every run (SIGTERM to each worker) printed a
-    KeyboardInterrupt traceback per worker, also after a run that went well."""
-    import signal
-
-    from lce_ctrl.interrupts import interrupts_raise
-
+    workers: the pool's terminate() at the end of every run printed a traceback per worker."""
     monkeypatch.setattr(probe, "_init", lambda *args: None)  # the handlers only (no law is built)
-    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
-    try:
-        with interrupts_raise():  # as under run_tool, when the pool forks its workers
-            probe._worker_init(0.05, "near", 1.0)
-            assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # Ctrl-C is the parent's
-    finally:
-        signal.signal(signal.SIGINT, before[0])
-        signal.signal(signal.SIGTERM, before[1])
+    assert_pool_worker_signals(lambda: probe._worker_init(0.05, "near", 1.0))
 
 
 def test_the_stuck_gate_leaves_the_pull_off_while_the_ee_comes_nearer(probe, law):
     """The gate's other half: an error that falls by more than 5 mm per window never turns the pull on
     (the test above holds the error still, so a gate that ignored progress passed it too)."""
-    core = probe.ParamCore(probe._W["law"], np.zeros(law.cfg.n_joints), 0.05, stuck_s=0.1, dt_s=0.02)
-    gains = []
-    inner = core.law.function
-
-    def record(u, x, p):
-        gains.append(float(p[-1]))
-        return inner(u, x, p)
-
-    core.law = type("L", (), {"function": staticmethod(record), "outputs": law.outputs})()
+    core, gains = _gain_recording_core(probe, law)
     theta = np.radians([10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0])
     ee = joint_positions(np.asarray(law.cfg.link_lengths_mm), theta)[-1]
     far = np.array([100.0, -300.0])
