@@ -197,8 +197,13 @@ def test_manifest_contents_and_budgets(gen, law, cfg):
     m = gen.manifest
     assert m["config_digest"] == cfg.digest()
     assert m["casadi_version"] == ca.__version__
+    fused = Program.from_function(law.function)
     assert m["sizes"] == {"inputs": law.inputs.size, "state": law.state.size, "outputs": law.outputs.size,
-                          "work": law.function.sz_w(), "instructions": law.function.n_instructions()}
+                          "work": fused.n_work, "instructions": len(fused.instrs),
+                          "casadi_instructions": law.function.n_instructions()}
+    # the fused selects (codegen/fuse.py) save two or three instructions each
+    assert m["sizes"]["instructions"] <= law.function.n_instructions() - 2 * m["op_counts"]["select"]
+    assert m["sizes"]["work"] <= law.function.sz_w()
     assert m["layouts"]["state"] == law.state.to_json()
     assert sum(m["op_counts"].values()) == m["sizes"]["instructions"]
     cyc = m["cycles"]

@@ -7,11 +7,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lce_ctrl.codegen.emit_c import emit_header, emit_source
-from lce_ctrl.codegen.generate import runtime_sources
 from lce_ctrl.codegen.ops import BY_NAME
 from lce_ctrl.codegen.program import Program
 from lce_ctrl.reference.replay32 import Replay32
+
+from toolkit import build_program_core
 
 
 def toy_function() -> ca.Function:
@@ -29,30 +29,12 @@ def toy_function() -> ca.Function:
                        ["outputs", "next_state"])
 
 
-def layouts(prog: Program) -> dict:
-    def lay(n: int) -> list[dict]:
-        return [{"name": "v", "offset": 0, "size": n, "unit": "1", "doc": "all"}]
-
-    return {"inputs": lay(prog.in_sizes[0]), "state": lay(prog.in_sizes[1]), "outputs": lay(prog.out_sizes[0])}
-
-
 @pytest.fixture(scope="module")
 def toy():
-    from lce_ctrl.core.cbuild import CoreBuildError, build_library
-    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
-
     f = toy_function()
     prog = Program.from_function(f)
-    srcs = {"lce_core.c": emit_source(prog, "toy", ca.__version__),
-            "lce_core.h": emit_header(prog, layouts(prog), "toy"), BATCH_SHIM_NAME: BATCH_SHIM}
-    srcs.update(runtime_sources())
-    try:
-        lib_path = build_library(srcs)
-    except CoreBuildError as exc:
-        pytest.skip(str(exc))
-    manifest = {"sizes": {"inputs": 4, "state": 2, "outputs": prog.out_sizes[0], "work": prog.n_work},
-                "config_digest": "toy"}
-    return f, prog, load_library(lib_path, manifest), srcs
+    lib, srcs = build_program_core(prog, "toy")
+    return f, prog, lib, srcs
 
 
 def test_toy_uses_every_operation(toy):
@@ -126,22 +108,12 @@ def test_a_state_read_after_the_next_state_is_written_still_sees_the_old_state()
     """next_state = (x1 * u0, x0 - u1): CasADi reads x0 only after writing next_state[0], so
     with state_next == state (in place) only the step's copy of the state keeps x0; and a
     -inf constant (its own literal form). Hand values: u = (3, 0.5), x = (7, -2)."""
-    from lce_ctrl.core.cbuild import CoreBuildError, build_library
-    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
-
     u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 2)
     f = ca.Function("swapish", [u, x], [ca.vertcat(2 * u[0], u[0] * (-ca.inf)),
                                         ca.vertcat(x[1] * u[0], x[0] - u[1])],
                     ["inputs", "state"], ["outputs", "next_state"])
     prog = Program.from_function(f)
-    srcs = {"lce_core.c": emit_source(prog, "swapish", ca.__version__),
-            "lce_core.h": emit_header(prog, layouts(prog), "swapish"), BATCH_SHIM_NAME: BATCH_SHIM}
-    srcs.update(runtime_sources())
-    try:
-        lib = load_library(build_library(srcs), {"sizes": {"inputs": 2, "state": 2, "outputs": 2,
-                                                           "work": prog.n_work}, "config_digest": "swapish"})
-    except CoreBuildError as exc:
-        pytest.skip(str(exc))
+    lib, _ = build_program_core(prog, "swapish")
     uu = np.array([3.0, 0.5], np.float32)
     st = np.array([7.0, -2.0], np.float32)
     out = np.empty(2, np.float32)

@@ -91,6 +91,27 @@ def test_cycle_report_headline_follows_the_period():
     assert f"({c / 1_500_000 * 100:.2f} % of 10 ms at 150 MHz)" in line10
 
 
+def test_cycle_report_says_what_fusing_if_else_saved():
+    """Two if_else: one fused (3 instructions fewer: not, two if_else_zero and the add become one
+    select), one kept because its first if_else_zero is read again."""
+    import types
+
+    import casadi as ca
+
+    from lce_ctrl.codegen import cost
+    from lce_ctrl.codegen.program import Program
+
+    mod = load_tool("cycle_report")
+    u, x = ca.SX.sym("u", 4), ca.SX.sym("x", 1)
+    kept = ca.if_else(u[0], u[1], u[2])
+    f = ca.Function("f", [u, x], [ca.vertcat(ca.if_else(u[3], u[1], u[2]), kept, kept.dep(0) + u[3]), x])
+    line = mod.fusion_line(types.SimpleNamespace(function=f), Program.from_function(f))
+    one = (cost.instruction_cycles("not") + 2 * cost.instruction_cycles("if_else_zero")
+           + cost.instruction_cycles("add") - cost.instruction_cycles("select"))
+    assert line.startswith("if_else(c, a, b): 1 of CasADi's 2 "), line
+    assert f"3 instructions and {one} cycles fewer; if_else_zero sums left: 1 " in line, line
+
+
 def _fuzzers(streams: str) -> list[int]:
     """Pids of fw_fuzz processes started with ``streams`` (read from /proc: no pgrep needed)."""
     pids = []

@@ -1,4 +1,4 @@
-"""Loading a script of ``tools/`` as a module, so tests can call its functions."""
+"""Shared test helpers: a ``tools/`` script as a module, a program's C core built for a test."""
 
 from __future__ import annotations
 
@@ -40,3 +40,36 @@ def assert_pool_worker_signals(worker_init: Callable[[], None]) -> None:
     finally:
         signal.signal(signal.SIGINT, before[0])
         signal.signal(signal.SIGTERM, before[1])
+
+
+def program_layouts(prog) -> dict:
+    """One field per port of ``prog`` (a :class:`lce_ctrl.codegen.program.Program`): enough for a header."""
+    def lay(n: int) -> list[dict]:
+        return [{"name": "v", "offset": 0, "size": n, "unit": "1", "doc": "all"}]
+
+    return {"inputs": lay(prog.in_sizes[0]), "state": lay(prog.in_sizes[1]), "outputs": lay(prog.out_sizes[0])}
+
+
+def build_program_core(prog, digest: str):
+    """``prog`` exported to C, compiled with the strict host flags and loaded (the test skips without gcc).
+
+    Returns ``(library, sources)``.
+    """
+    import casadi as ca
+    import pytest
+
+    from lce_ctrl.codegen.emit_c import emit_header, emit_source
+    from lce_ctrl.codegen.generate import runtime_sources
+    from lce_ctrl.core.cbuild import CoreBuildError, build_library
+    from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
+
+    srcs = {"lce_core.c": emit_source(prog, digest, ca.__version__),
+            "lce_core.h": emit_header(prog, program_layouts(prog), digest), BATCH_SHIM_NAME: BATCH_SHIM}
+    srcs.update(runtime_sources())
+    try:
+        path = build_library(srcs)
+    except CoreBuildError as exc:
+        pytest.skip(str(exc))
+    sizes = {"inputs": prog.in_sizes[0], "state": prog.in_sizes[1], "outputs": prog.out_sizes[0],
+             "work": prog.n_work}
+    return load_library(path, {"sizes": sizes, "config_digest": digest}), srcs

@@ -7,7 +7,8 @@ Prints the manifest's per-operation histogram, then an ablation per law part:
 the step is rebuilt with one part replaced by a trivial stand-in (the law
 modules are not modified: the stand-ins are patched in for this process only)
 and the cycle difference is that part's cost. Also the scaling with obstacle
-slots and critical points, and what the if_else pattern costs.
+slots and critical points, and what fusing CasADi's if_else patterns into
+selects saved (``lce_ctrl/codegen/fuse.py``).
 """
 
 from __future__ import annotations
@@ -83,6 +84,16 @@ def if_else_patterns(prog: Program) -> int:
     return n
 
 
+def fusion_line(law, fused: Program) -> str:
+    """What fusing the if_else patterns saved, against CasADi's own list."""
+    raw = Program.from_function(law.function, fuse=False)
+    saved = cost.estimate(raw)["cycles_per_step"] - cost.estimate(fused)["cycles_per_step"]
+    return (f"if_else(c, a, b): {fused.op_counts().get('select', 0)} of CasADi's {if_else_patterns(raw)} "
+            f"(not + 2 if_else_zero + add) fused into one select each, {len(raw.instrs) - len(fused.instrs)} "
+            f"instructions and {saved} cycles fewer; if_else_zero sums left: {if_else_patterns(fused)} "
+            "(a part read elsewhere, or two different conditions)")
+
+
 def headline(prog: Program, dt_s: float) -> str:
     """The report's first line: size, estimated cycles, and their share of the config's period ``dt_s``."""
     est = cost.estimate(prog, dt_s)
@@ -107,9 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     for op, v in list(est["by_op"].items())[:12]:
         print(f"  {op:14s} {v['count']:6d} x {v['cycles_each']:4d} = {v['cycles']:7d}  ({v['cycles'] / total * 100:4.1f} %)")
     print("\nby primitive:", ", ".join(f"{p} {v['cycles']}" for p, v in est["by_primitive"].items()))
-    n_if = if_else_patterns(prog)
-    print(f"\nif_else(c, a, b) patterns (not + 2 if_else_zero + add): {n_if}; a fused select would save about "
-          f"{n_if * (2 * cost.instruction_cycles('if_else_zero') + cost.instruction_cycles('add') - 7)} cycles")
+    print("\n" + fusion_line(law, prog))
     print("\nablation (cycles the part costs):")
     for label, patch in ablations():
         with contextlib.ExitStack() as st:

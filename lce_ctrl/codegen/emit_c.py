@@ -1,7 +1,8 @@
 """C99 text of the step: ``lce_core.c`` and ``lce_core.h`` from a :class:`Program`.
 
-One C statement per instruction, in the instruction list's order, on a static
-float work vector of ``sz_w`` slots (CasADi's register allocation). Every slot
+One C statement per instruction of the program (CasADi's list with its
+``if_else`` patterns fused into selects, ``fuse.py``), in its order, on a static
+float work vector of ``n_work`` slots (``fuse.py``'s register allocation). Every slot
 is written ``LCE_W(k)``: by default that macro is the static array ``lce_w[k]``
 (what the firmware compiles); a host-only unity build (``ctypes_core``) may
 define ``LCE_W`` and ``LCE_CORE_WORK_LOCALS`` before including the file to keep
@@ -138,9 +139,8 @@ def _statement(ins) -> str:
     if ins.op == "output":
         return f"{_PORT_OUT[ins.port]}[{ins.nz}] = {w(ins.args[0])};"
     spec = BY_NAME[ins.op]
-    a = w(ins.args[0])
-    b = w(ins.args[1]) if spec.arity == 2 else ""
-    return f"{w(ins.out)} = {spec.c.format(a=a, b=b)};"
+    a, b, c = (*(w(k) for k in ins.args), "", "")[:3]
+    return f"{w(ins.out)} = {spec.c.format(a=a, b=b, c=c)};"
 
 
 def check_step_ports(prog: Program) -> None:
@@ -169,8 +169,8 @@ def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
         "/*",
         f" * lce_core.c - the control step '{prog.name}' as float32 C99 (CasADi {casadi_version}).",
         " *",
-        f" * {len(prog.instrs)} statements, one per CasADi instruction and in its order, on a",
-        f" * static work vector of {prog.n_work} floats (CasADi's register allocation).",
+        f" * {len(prog.instrs)} statements, one per instruction of CasADi's list (each if_else",
+        f" * fused into one select) and in its order, on a static work vector of {prog.n_work} floats.",
         " * lce_ctrl/reference/replay32.py replays the same list in numpy float32 and",
         " * agrees bit for bit. Compile with -std=c99 -ffp-contract=off -fno-fast-math",
         " * (FMA contraction breaks the agreement). Float only, no libm, no heap, no",

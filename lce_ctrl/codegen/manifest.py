@@ -39,7 +39,9 @@ def build_manifest(law, prog: Program, sources: dict[str, str]) -> dict:
         "robot": {"joints": law.cfg.n_joints, "critical_points": law.cfg.n_critical_points,
                   "obstacle_slots": law.cfg.max_obstacles, "dt_s": law.cfg.dt_s},
         "sizes": {"inputs": n_in, "state": n_state, "outputs": n_out, "work": prog.n_work,
-                  "instructions": len(prog.instrs)},
+                  "instructions": len(prog.instrs),
+                  # CasADi's own list, before its if_else patterns were fused into selects (fuse.py)
+                  "casadi_instructions": int(law.function.n_instructions())},
         "bytes": {
             "float": FLOAT_BYTES,
             "inputs": n_in * FLOAT_BYTES,

@@ -4,7 +4,8 @@ the float32 replay (``lce_ctrl.reference.replay32``) and the cost model.
 Each CasADi opcode maps to one :class:`OpSpec` with three renderings of the
 same float32 operation sequence:
 
-- ``c``: a C99 expression on work-vector elements (``{a}``, ``{b}``);
+- ``c``: a C99 expression on work-vector elements (``{a}``, ``{b}``, and ``{c}``
+  for the three-operand ``select``);
 - ``np_array``: a numpy expression on float32 arrays (vectorised replay);
 - ``np_scalar``: the same on ``np.float32`` scalars (the fast single step),
   or ``None`` when the op is one of the heavier ``lce_math`` functions, which
@@ -99,10 +100,14 @@ _SPECS = [
     _math("tanh", "OP_TANH", 1),
     _math("exp", "OP_EXP", 1),
     _math("atan2", "OP_ATAN2", 2),  # CasADi's atan2(y, x): a = y, b = x
+    # Not a CasADi opcode: codegen/fuse.py's one instruction for CasADi's if_else(a, b, c)
+    # (!a, two if_else_zero and their sum); the + 0 turns -0 into +0 as that sum does.
+    OpSpec("select", "", 3, "{a} ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",
+           "({b} + ZERO) if {a} else ({c} + ZERO)", primitives={"cmp": 1, "select": 1, "add": 1}),
 ]
 
 #: CasADi opcode (int) -> spec, for the arithmetic ops
-BY_CODE: dict[int, OpSpec] = {int(getattr(ca, s.casadi)): s for s in _SPECS}
+BY_CODE: dict[int, OpSpec] = {int(getattr(ca, s.casadi)): s for s in _SPECS if s.casadi}
 #: short name -> spec
 BY_NAME: dict[str, OpSpec] = {s.name: s for s in _SPECS}
 
@@ -116,4 +121,4 @@ CASADI_NAMES: dict[int, str] = {int(v): k for k, v in vars(ca).items()
 
 
 def supported_names() -> list[str]:
-    return ["OP_CONST", "OP_INPUT", "OP_OUTPUT"] + [s.casadi for s in _SPECS]
+    return ["OP_CONST", "OP_INPUT", "OP_OUTPUT"] + [s.casadi for s in _SPECS if s.casadi]

@@ -2,9 +2,12 @@
 
 ``Program.from_function`` reads ``n_instructions`` / ``instruction_id`` /
 ``instruction_input`` / ``instruction_output`` / ``instruction_constant`` of an
-SX Function once and checks that everything in it can be exported. The C
-emitter and the float32 replay both walk this same list, in this order, with
-CasADi's own register allocation (``sz_w`` work slots).
+SX Function once and checks that everything in it can be exported. By
+default each CasADi ``if_else`` (four instructions) is then fused into one
+``select`` with the same bits (``fuse.py``), on freshly allocated work slots;
+``fuse=False`` keeps CasADi's own list and register allocation (``sz_w``
+slots). The C emitter, the float32 replay and the cost model all walk the
+program this returns, in its order.
 """
 
 from __future__ import annotations
@@ -46,8 +49,11 @@ class Program:
     out_sizes: tuple[int, ...]
 
     @classmethod
-    def from_function(cls, f: ca.Function) -> "Program":
-        """Read and validate ``f``; unsupported content raises :class:`CodegenError`."""
+    def from_function(cls, f: ca.Function, fuse: bool = True) -> "Program":
+        """Read and validate ``f``; unsupported content raises :class:`CodegenError`.
+
+        ``fuse``: fuse CasADi's ``if_else`` patterns into ``select`` (see the module docstring).
+        """
         where = f"function '{f.name()}'"
         if not f.is_a("SXFunction"):
             raise CodegenError(f"{where}: only CasADi SX functions can be exported (got {f.class_name()}); "
@@ -85,6 +91,10 @@ class Program:
                    tuple(f.name_in(i) for i in range(f.n_in())), tuple(f.nnz_in(i) for i in range(f.n_in())),
                    tuple(f.name_out(i) for i in range(f.n_out())), tuple(f.nnz_out(i) for i in range(f.n_out())))
         prog._check_outputs(where)
+        if fuse:
+            from .fuse import fuse_selects  # fuse builds on Program
+
+            return fuse_selects(prog)
         return prog
 
     def _check_outputs(self, where: str) -> None:

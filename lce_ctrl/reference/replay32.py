@@ -1,12 +1,15 @@
 """Float32 replay of the CasADi instruction list, bit-identical to the generated C.
 
+The list replayed is the program the C is generated from: CasADi's, with each
+``if_else`` fused into one select of the same bits (``codegen/fuse.py``).
+
 The :class:`lce_ctrl.codegen.program.Program` is compiled once into two
 straight-line Python functions that perform, instruction by instruction, the
 float32 operations of ``lce_core.c`` (the renderings in ``codegen/ops.py``;
 math through ``fmath32``, the twin of ``lce_math.c``):
 
 - ``batch``: on float32 arrays (one column per sample), vectorised over a batch,
-  with CasADi's register allocation (``sz_w`` live arrays at most);
+  with the program's register allocation (``n_work`` live arrays at most);
 - ``step``: one sample on ``np.float32`` scalars (what the closed loop uses). The
   instructions are renamed into single assignments, so the heavier math calls
   (sqrt, sin, cos, tanh, exp, atan2, floor) that do not depend on each other
@@ -55,7 +58,8 @@ def _const_names(prog: Program) -> tuple[dict[float, str], dict[str, object]]:
 
 
 def _render(spec_expr: str, args: list[str]) -> str:
-    return spec_expr.format(a=args[0], b=args[1] if len(args) > 1 else "")
+    a, b, c = (*args, "", "")[:3]
+    return spec_expr.format(a=a, b=b, c=c)
 
 
 def array_source(prog: Program, consts: dict[float, str]) -> str:

@@ -1,0 +1,113 @@
+"""One select for CasADi's ``if_else``: the same bits in two instructions fewer.
+
+CasADi has no three-operand select: ``if_else(c, a, b)`` becomes four
+instructions, ``n = !c``, ``x = if_else_zero(c, a)``, ``y = if_else_zero(n, b)``,
+``r = x + y``. :func:`fuse_selects` rewrites each such ``r`` whose ``x`` and
+``y`` have no other reader into one ``select`` instruction,
+
+    r = c ? (a + 0.0f) : (b + 0.0f)
+
+which is the same float32 value as the four: with ``c`` true (any non-zero
+value, NaN included) ``x + y`` is ``a + 0``, else ``0 + b``. The ``+ 0.0f`` is
+kept because it is not a no-op: it turns -0 into +0, as the sum does (and IEEE
+addition is commutative, so ``0 + b`` and ``b + 0`` are the same bits). A
+``!c`` that only fused selects read is dropped too.
+
+The rewritten list is no longer CasADi's, so its work slots are allocated
+here again (a linear scan: a slot is reused after the last read of its value),
+in the same instruction order. The C emitter, the float32 replay and the cost
+model all walk the fused program, so C and replay still agree bit for bit; the
+tests also compare the fused against the unfused program.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import Counter
+from dataclasses import dataclass, replace
+
+from .program import Instr, Program
+
+
+@dataclass(frozen=True)
+class _Node:
+    ins: Instr
+    args: tuple[int, ...]  # node ids (outputs: the value written)
+
+
+def _ssa(prog: Program) -> list[_Node]:
+    slot_node: dict[int, int] = {}
+    nodes: list[_Node] = []
+    for ins in prog.instrs:
+        nodes.append(_Node(ins, tuple(slot_node[a] for a in ins.args)))
+        if ins.op != "output":
+            slot_node[ins.out] = len(nodes) - 1
+    return nodes
+
+
+def fuse_selects(prog: Program) -> Program:
+    """``prog`` with every fusable ``if_else`` pattern as one ``select`` (see the module docstring)."""
+    nodes = _ssa(prog)
+    uses = Counter(a for nd in nodes for a in nd.args)
+    for i, nd in enumerate(nodes):
+        if nd.ins.op != "add":
+            continue
+        x, y = nd.args
+        if uses[x] != 1 or uses[y] != 1 or x == y:
+            continue
+        nx, ny = nodes[x], nodes[y]
+        if nx.ins.op != "if_else_zero" or ny.ins.op != "if_else_zero":
+            continue
+        cx, cy = nx.args[0], ny.args[0]
+        if nodes[cy].ins.op == "not" and nodes[cy].args[0] == cx:
+            cond, then, other, negation = cx, nx.args[1], ny.args[1], cy
+        elif nodes[cx].ins.op == "not" and nodes[cx].args[0] == cy:
+            cond, then, other, negation = cy, ny.args[1], nx.args[1], cx
+        else:
+            continue
+        nodes[i] = _Node(Instr("select", -1), (cond, then, other))
+        for dead in (x, y):
+            nodes[dead] = _Node(Instr("dead", -1), ())
+        uses[x] = uses[y] = 0
+        uses[nx.args[0]] -= 1
+        uses[ny.args[0]] -= 1
+        uses[nx.args[1]] -= 1
+        uses[ny.args[1]] -= 1
+        uses.update((cond, then, other))
+        if uses[negation] == 0:
+            uses[nodes[negation].args[0]] -= 1
+            nodes[negation] = _Node(Instr("dead", -1), ())
+    return _reallocate(prog, nodes)
+
+
+def _reallocate(prog: Program, nodes: list[_Node]) -> Program:
+    """The live nodes as instructions, in order, on freshly allocated work slots."""
+    last: dict[int, int] = {}
+    for i, nd in enumerate(nodes):
+        for a in nd.args:
+            last[a] = i
+    free: list[int] = []
+    n_work = 0
+    slot: dict[int, int] = {}
+    out: list[Instr] = []
+    for i, nd in enumerate(nodes):
+        if nd.ins.op == "dead":
+            continue
+        args = tuple(slot[a] for a in nd.args)
+        for a in set(nd.args):  # operands read for the last time: their slots are free for this result
+            if last[a] == i:
+                heapq.heappush(free, slot[a])
+        if nd.ins.op == "output":
+            out.append(replace(nd.ins, args=args))
+            continue
+        if i not in last:  # a value nobody reads (CasADi lists none; kept so that nothing is lost)
+            last[i] = i
+        if free:
+            s = heapq.heappop(free)
+        else:
+            s, n_work = n_work, n_work + 1
+        slot[i] = s
+        out.append(replace(nd.ins, out=s, args=args))
+        if last[i] == i:
+            heapq.heappush(free, s)
+    return replace(prog, n_work=n_work, instrs=tuple(out))

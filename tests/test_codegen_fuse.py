@@ -1,0 +1,88 @@
+"""CasADi's if_else fused into one select (codegen/fuse.py): fewer instructions, the same bits."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from lce_ctrl.codegen.fuse import fuse_selects
+from lce_ctrl.codegen.program import Program
+from lce_ctrl.reference.replay32 import Replay32
+
+from toolkit import build_program_core
+
+
+def step_of(outputs: list[ca.SX], u: ca.SX, x: ca.SX) -> ca.Function:
+    return ca.Function("f", [u, x], [ca.vertcat(*outputs), x], ["inputs", "state"], ["outputs", "next_state"])
+
+
+def test_one_if_else_becomes_one_select_of_the_same_operands():
+    u, x = ca.SX.sym("u", 3), ca.SX.sym("x", 1)
+    f = step_of([ca.if_else(u[0], u[1], u[2])], u, x)
+    raw, fused = Program.from_function(f, fuse=False), Program.from_function(f)
+    assert raw.op_counts()["if_else_zero"] == 2 and raw.op_counts()["not"] == 1
+    ops = [i.op for i in fused.instrs if i.op not in ("input", "output")]
+    assert ops == ["select"]
+    assert len(raw.instrs) - len(fused.instrs) == 3  # not, two if_else_zero and the add: one select
+    sel = next(i for i in fused.instrs if i.op == "select")
+    loads = {i.out: i.nz for i in fused.instrs if i.op == "input" and i.port == 0}
+    assert [loads[a] for a in sel.args] == [0, 1, 2]  # condition, then, else
+
+
+def test_a_value_read_elsewhere_is_not_fused_and_a_shared_negation_stays():
+    u, x = ca.SX.sym("u", 4), ca.SX.sym("x", 1)
+    c, a, b = u[0], u[1], u[2]
+    t = ca.if_else(c, a, b)          # if_else_zero(c, a) + if_else_zero(!c, b)
+    then_part = t.dep(0)             # if_else_zero(c, a), read again below: t stays four instructions
+    t2 = ca.if_else(c, b, u[3])      # a second if_else on c: fused
+    negation = t2.dep(1).dep(0)      # its !c, read by an output as well: kept
+    f = step_of([t, then_part + u[3], t2, negation], u, x)
+    fused = Program.from_function(f)
+    counts = fused.op_counts()
+    assert counts["select"] == 1
+    assert counts["if_else_zero"] == 2 and counts["add"] == 2 and counts["not"] == 2  # t stays; t2's !c is read
+
+
+def test_the_select_keeps_the_sums_signed_zero_and_nan_rules():
+    """CasADi's sum gives +0 for a -0 branch (-0 + 0 = +0) and takes the first branch for a
+    NaN condition (NaN is true, !NaN is 0). Hand-written rows, on C, batch and single step."""
+    u, x = ca.SX.sym("u", 3), ca.SX.sym("x", 1)
+    prog = Program.from_function(step_of([ca.if_else(u[0], u[1], u[2])], u, x))
+    lib, _ = build_program_core(prog, "fuse")
+    nan, inf = np.float32(np.nan), np.float32(np.inf)
+    rows = [  # c, a, b -> expected
+        (1.0, -0.0, 5.0, 0.0), (0.0, 5.0, -0.0, 0.0), (-0.0, 5.0, 7.0, 7.0), (nan, 3.0, 7.0, 3.0),
+        (1.0, -inf, 7.0, -inf), (0.0, 3.0, nan, nan), (2.5, 1e-45, 7.0, 1e-45), (0.0, 3.0, -2.0, -2.0)]
+    uu = np.array([r[:3] for r in rows], np.float32)
+    xx = np.zeros((len(rows), 1), np.float32)
+    want = np.array([r[3] for r in rows], np.float32)
+    yc = np.empty((len(rows), 1), np.float32)
+    xn = np.empty((len(rows), 1), np.float32)
+    lib.lce_core_step_batch(len(rows), uu.ctypes.data, xx.ctypes.data, yc.ctypes.data, xn.ctypes.data)
+    rep = Replay32(prog)
+    yb, _ = rep.batch(uu, xx)
+    ys = np.array([rep.step(uu[i], xx[i])[0] for i in range(len(rows))])
+    for y in (yc[:, 0], yb[:, 0], ys[:, 0]):
+        same = (y.view(np.uint32) == want.view(np.uint32)) | (np.isnan(y) & np.isnan(want))
+        assert same.all(), (y, want)
+
+
+def test_the_law_fused_and_unfused_give_the_same_bits_on_fewer_instructions_and_slots(law):
+    raw = Program.from_function(law.function, fuse=False)
+    fused = fuse_selects(raw)
+    assert fused == Program.from_function(law.function)
+    assert raw.op_counts()["not"] > 0 and fused.op_counts()["select"] > 200
+    assert len(fused.instrs) <= len(raw.instrs) - 2 * fused.op_counts()["select"]
+    assert fused.n_work <= raw.n_work
+    rng = np.random.default_rng(11)
+    n = 4000
+    u = rng.normal(0.0, 300.0, (n, raw.in_sizes[0])).astype(np.float32)
+    x = rng.normal(0.0, 3.0, (n, raw.in_sizes[1])).astype(np.float32)
+    x[::2, 0] = 1.0                      # initialised: the law's main path
+    u[::7] = 0.0
+    u[::11, 13:37] = -0.0                # obstacle slots of signed zeros
+    u[::13, 3] = np.nan                  # a NaN input: the hold path
+    x[::17, 5] = np.inf
+    for a, b in zip(Replay32(raw).batch(u, x), Replay32(fused).batch(u, x)):
+        same = (a.view(np.uint32) == b.view(np.uint32)) | (np.isnan(a) & np.isnan(b))
+        assert same.all(), np.argwhere(~same)[:5]
