@@ -1,4 +1,5 @@
-"""CasADi's if_else fused into one select (codegen/fuse.py): fewer instructions, the same bits."""
+"""CasADi's if_else fused into one select, fmin / fmax of a constant without their NaN test
+(codegen/fuse.py): fewer instructions and cycles, the same bits."""
 
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ def test_the_law_fused_and_unfused_give_the_same_bits_on_fewer_instructions_and_
     fused = fuse_selects(raw)
     assert fused == Program.from_function(law.function)
     assert raw.op_counts()["not"] > 0 and fused.op_counts()["select"] > 200
+    assert fused.op_counts()["fmax_const"] > 200 and fused.op_counts()["fmin_const"] > 50
     assert len(fused.instrs) <= len(raw.instrs) - 2 * fused.op_counts()["select"]
     assert fused.n_work <= raw.n_work
     rng = np.random.default_rng(11)
@@ -86,3 +88,31 @@ def test_the_law_fused_and_unfused_give_the_same_bits_on_fewer_instructions_and_
     for a, b in zip(Replay32(raw).batch(u, x), Replay32(fused).batch(u, x)):
         same = (a.view(np.uint32) == b.view(np.uint32)) | (np.isnan(a) & np.isnan(b))
         assert same.all(), np.argwhere(~same)[:5]
+
+
+def test_fmin_fmax_of_a_constant_drop_only_the_nan_test_the_constant_cannot_fail():
+    """fmax(a, 1) and fmin(a, 0): a NaN a gives the constant, a tie gives the constant (so -0 against
+    +0 gives +0); fmax(a, NaN) keeps the NaN test and gives a. Hand-written rows, C, batch and step."""
+    u, x = ca.SX.sym("u", 1), ca.SX.sym("x", 1)
+    a = u[0]
+    f = step_of([ca.fmax(a, 1.0), ca.fmin(a, 0.0), ca.fmax(a, ca.SX(np.nan))], u, x)
+    prog = Program.from_function(f)
+    counts = prog.op_counts()
+    assert counts["fmax_const"] == 1 and counts["fmin_const"] == 1 and counts["fmax"] == 1
+    lib, _ = build_program_core(prog, "fconst")
+    nan = np.nan
+    rows = [  # a -> fmax(a, 1), fmin(a, 0), fmax(a, NaN)
+        (nan, 1.0, 0.0, nan), (1.0, 1.0, 0.0, 1.0), (3.0, 3.0, 0.0, 3.0), (-5.0, 1.0, -5.0, -5.0),
+        (0.0, 1.0, 0.0, 0.0), (-0.0, 1.0, 0.0, -0.0), (np.inf, np.inf, 0.0, np.inf), (-np.inf, 1.0, -np.inf, -np.inf)]
+    uu = np.array([[r[0]] for r in rows], np.float32)
+    xx = np.zeros((len(rows), 1), np.float32)
+    want = np.array([r[1:] for r in rows], np.float32)
+    yc = np.empty((len(rows), 3), np.float32)
+    xn = np.empty((len(rows), 1), np.float32)
+    lib.lce_core_step_batch(len(rows), uu.ctypes.data, xx.ctypes.data, yc.ctypes.data, xn.ctypes.data)
+    rep = Replay32(prog)
+    yb, _ = rep.batch(uu, xx)
+    ys = np.array([rep.step(uu[i], xx[i])[0] for i in range(len(rows))])
+    for y in (yc, yb, ys):
+        same = (y.view(np.uint32) == want.view(np.uint32)) | (np.isnan(y) & np.isnan(want))
+        assert same.all(), (y, want)

@@ -23,7 +23,8 @@ def toy_function() -> ca.Function:
             ca.if_else(c, a, 0), ca.fabs(a), ca.fmin(a, b), ca.fmax(a, b), ca.sign(a), ca.floor(a),
             ca.sqrt(a), ca.sin(a), ca.cos(b), ca.tanh(a), ca.exp(b), ca.atan2(a, b),
             a + ca.inf, b - ca.inf, c * np.nan, ca.SX(0.1) * d, ca.SX(-0.0) + d, ca.SX(1e-40) * a,
-            ca.SX(1e39) * b, ca.sqrt(ca.fabs(c)) * ca.tanh(ca.sin(d)) + ca.atan2(x[0], x[1])]
+            ca.SX(1e39) * b, ca.sqrt(ca.fabs(c)) * ca.tanh(ca.sin(d)) + ca.atan2(x[0], x[1]),
+            ca.fmin(a, 0.5), ca.fmax(b, -2.0)]  # fmin / fmax of a constant: fuse.py's _const forms
     y = ca.vertcat(*outs)
     return ca.Function("toy", [u, x], [y, ca.vertcat(x[1] + a, x[0] * b)], ["inputs", "state"],
                        ["outputs", "next_state"])

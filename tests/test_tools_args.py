@@ -110,6 +110,12 @@ def test_cycle_report_says_what_fusing_if_else_saved():
            + cost.instruction_cycles("add") - cost.instruction_cycles("select"))
     assert line.startswith("if_else(c, a, b): 1 of CasADi's 2 "), line
     assert f"3 instructions and {one} cycles fewer; if_else_zero sums left: 1 " in line, line
+    assert line.endswith("fmin / fmax of a constant that is not NaN: 0 of 0 without the NaN test, 0 cycles fewer")
+    g = ca.Function("g", [u, x], [ca.vertcat(ca.fmax(u[0], 2.0), ca.fmin(u[1], u[2])), x])
+    line = mod.fusion_line(types.SimpleNamespace(function=g), Program.from_function(g))
+    each = cost.instruction_cycles("fmax") - cost.instruction_cycles("fmax_const")
+    assert line.endswith(f"of a constant that is not NaN: 1 of 2 without the NaN test, {each} cycles fewer"), line
+    assert "0 instructions and 0 cycles fewer" in line, line
 
 
 def _fuzzers(streams: str) -> list[int]:

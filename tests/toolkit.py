@@ -51,7 +51,8 @@ def program_layouts(prog) -> dict:
 
 
 def build_program_core(prog, digest: str):
-    """``prog`` exported to C, compiled with the strict host flags and loaded (the test skips without gcc).
+    """``prog`` exported to C, compiled with the strict host flags and loaded (the test skips without a
+    compiler; a compile error fails it).
 
     Returns ``(library, sources)``.
     """
@@ -60,16 +61,17 @@ def build_program_core(prog, digest: str):
 
     from lce_ctrl.codegen.emit_c import emit_header, emit_source
     from lce_ctrl.codegen.generate import runtime_sources
-    from lce_ctrl.core.cbuild import CoreBuildError, build_library
+    from lce_ctrl.core.cbuild import CoreBuildError, build_library, find_compiler
     from lce_ctrl.core.ctypes_core import BATCH_SHIM, BATCH_SHIM_NAME, load_library
 
     srcs = {"lce_core.c": emit_source(prog, digest, ca.__version__),
             "lce_core.h": emit_header(prog, program_layouts(prog), digest), BATCH_SHIM_NAME: BATCH_SHIM}
     srcs.update(runtime_sources())
     try:
-        path = build_library(srcs)
-    except CoreBuildError as exc:
+        find_compiler()
+    except CoreBuildError as exc:  # no compiler: skip; a build that fails is a failure
         pytest.skip(str(exc))
+    path = build_library(srcs)
     sizes = {"inputs": prog.in_sizes[0], "state": prog.in_sizes[1], "outputs": prog.out_sizes[0],
              "work": prog.n_work}
     return load_library(path, {"sizes": sizes, "config_digest": digest}), srcs

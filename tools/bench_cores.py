@@ -44,6 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
+from lce_ctrl.codegen.program import Program  # noqa: E402
 from lce_ctrl.config import ConfigError, load_controller  # noqa: E402
 from lce_ctrl.core import make_core  # noqa: E402
 from lce_ctrl.core.cbuild import CoreBuildError  # noqa: E402
@@ -153,7 +154,9 @@ def cores(cfg, rounds: int, seconds: float) -> int:
             else:
                 res[name].append(per_call(fn, seconds))
     med = {k: statistics.median(v) for k, v in res.items()}
-    print(f"{law.function.n_instructions()} instructions per step; medians of {rounds} rounds")
+    n_c = len(Program.from_function(f).instrs)
+    print(f"{f.n_instructions()} CasADi instructions per step ({n_c} C statements after fusing if_else); "
+          f"medians of {rounds} rounds")
     for k, v in med.items():
         spread = (max(res[k]) - min(res[k])) / med[k] * 100
         print(f"  {k:32s} {v * 1e6:10.2f} us   (spread {spread:4.0f} %)")

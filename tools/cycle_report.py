@@ -8,7 +8,8 @@ the step is rebuilt with one part replaced by a trivial stand-in (the law
 modules are not modified: the stand-ins are patched in for this process only)
 and the cycle difference is that part's cost. Also the scaling with obstacle
 slots and critical points, and what fusing CasADi's if_else patterns into
-selects saved (``lce_ctrl/codegen/fuse.py``).
+selects and dropping the NaN test of fmin / fmax of a constant saved
+(``lce_ctrl/codegen/fuse.py``).
 """
 
 from __future__ import annotations
@@ -85,13 +86,20 @@ def if_else_patterns(prog: Program) -> int:
 
 
 def fusion_line(law, fused: Program) -> str:
-    """What fusing the if_else patterns saved, against CasADi's own list."""
+    """What ``codegen/fuse.py``'s two rewrites saved, against CasADi's own list (two lines)."""
     raw = Program.from_function(law.function, fuse=False)
     saved = cost.estimate(raw)["cycles_per_step"] - cost.estimate(fused)["cycles_per_step"]
-    return (f"if_else(c, a, b): {fused.op_counts().get('select', 0)} of CasADi's {if_else_patterns(raw)} "
+    counts, raw_counts = fused.op_counts(), raw.op_counts()
+    n_const = {op: counts.get(f"{op}_const", 0) for op in ("fmin", "fmax")}
+    const_saved = sum(n * (cost.instruction_cycles(op) - cost.instruction_cycles(f"{op}_const"))
+                      for op, n in n_const.items())
+    n_minmax = raw_counts.get("fmin", 0) + raw_counts.get("fmax", 0)
+    return (f"if_else(c, a, b): {counts.get('select', 0)} of CasADi's {if_else_patterns(raw)} "
             f"(not + 2 if_else_zero + add) fused into one select each, {len(raw.instrs) - len(fused.instrs)} "
-            f"instructions and {saved} cycles fewer; if_else_zero sums left: {if_else_patterns(fused)} "
-            "(a part read elsewhere, or two different conditions)")
+            f"instructions and {saved - const_saved} cycles fewer; if_else_zero sums left: "
+            f"{if_else_patterns(fused)} (a part read elsewhere, or two different conditions)\n"
+            f"fmin / fmax of a constant that is not NaN: {sum(n_const.values())} of {n_minmax} without the NaN "
+            f"test, {const_saved} cycles fewer")
 
 
 def headline(prog: Program, dt_s: float) -> str:

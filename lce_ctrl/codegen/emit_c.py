@@ -162,7 +162,7 @@ def emit_source(prog: Program, digest: str, casadi_version: str) -> str:
     consts = [i.value for i in prog.instrs if i.op == "const"]
     with np.errstate(over="ignore"):
         c32 = [np.float32(v) for v in consts]
-    need_inf = any(math.isinf(v) or math.isnan(v) for v in c32)
+    need_inf = any(math.isinf(v) for v in c32)  # lce_core_nan_ is spelled without it
     need_nan = any(math.isnan(v) for v in c32)
     lines = [
         MARKER,

@@ -1,9 +1,10 @@
-"""One select for CasADi's ``if_else``: the same bits in two instructions fewer.
+"""Fewer instructions, the same bits: two rewrites of CasADi's instruction list.
 
-CasADi has no three-operand select: ``if_else(c, a, b)`` becomes four
-instructions, ``n = !c``, ``x = if_else_zero(c, a)``, ``y = if_else_zero(n, b)``,
-``r = x + y``. :func:`fuse_selects` rewrites each such ``r`` whose ``x`` and
-``y`` have no other reader into one ``select`` instruction,
+**One select for CasADi's ``if_else``.** CasADi has no three-operand select:
+``if_else(c, a, b)`` becomes four instructions, ``n = !c``,
+``x = if_else_zero(c, a)``, ``y = if_else_zero(n, b)``, ``r = x + y``.
+:func:`fuse_selects` rewrites each such ``r`` whose ``x`` and ``y`` have no
+other reader into one ``select`` instruction,
 
     r = c ? (a + 0.0f) : (b + 0.0f)
 
@@ -13,16 +14,23 @@ kept because it is not a no-op: it turns -0 into +0, as the sum does (and IEEE
 addition is commutative, so ``0 + b`` and ``b + 0`` are the same bits). A
 ``!c`` that only fused selects read is dropped too.
 
+**fmin / fmax of a constant.** C99's fmin(a, b) and fmax(a, b) ignore a NaN
+operand: ``lce_math`` spells fmax as ``b >= b ? (a > b ? a : b) : a``. When
+``b`` is a constant that is not NaN, ``b >= b`` is always true, and
+``fmax_const`` is ``a > b ? a : b`` (``fmin_const`` likewise with ``<``): the
+same result for every ``a``, NaN included (``NaN > b`` is false: ``b``).
+
 The rewritten list is no longer CasADi's, so its work slots are allocated
 here again (a linear scan: a slot is reused after the last read of its value),
 in the same instruction order. The C emitter, the float32 replay and the cost
-model all walk the fused program, so C and replay still agree bit for bit; the
-tests also compare the fused against the unfused program.
+model all walk the rewritten program, so C and replay still agree bit for
+bit; the tests also compare the rewritten against CasADi's program.
 """
 
 from __future__ import annotations
 
 import heapq
+import math
 from collections import Counter
 from dataclasses import dataclass, replace
 
@@ -46,7 +54,8 @@ def _ssa(prog: Program) -> list[_Node]:
 
 
 def fuse_selects(prog: Program) -> Program:
-    """``prog`` with every fusable ``if_else`` pattern as one ``select`` (see the module docstring)."""
+    """``prog`` with every fusable ``if_else`` pattern as one ``select`` and fmin / fmax of a constant
+    in their ``_const`` form (see the module docstring)."""
     nodes = _ssa(prog)
     uses = Counter(a for nd in nodes for a in nd.args)
     for i, nd in enumerate(nodes):
@@ -77,7 +86,21 @@ def fuse_selects(prog: Program) -> Program:
         if uses[negation] == 0:
             uses[nodes[negation].args[0]] -= 1
             nodes[negation] = _Node(Instr("dead", -1), ())
+    _constant_bounds(nodes)
     return _reallocate(prog, nodes)
+
+
+#: fmin / fmax -> the form for a second operand that is a constant, not NaN
+_CONST_FORM = {"fmin": "fmin_const", "fmax": "fmax_const"}
+
+
+def _constant_bounds(nodes: list[_Node]) -> None:
+    """fmin / fmax whose second operand is a constant that is not NaN: their ``_const`` form, in place."""
+    for i, nd in enumerate(nodes):
+        if nd.ins.op in _CONST_FORM:
+            b = nodes[nd.args[1]].ins
+            if b.op == "const" and not math.isnan(b.value):
+                nodes[i] = _Node(replace(nd.ins, op=_CONST_FORM[nd.ins.op]), nd.args)
 
 
 def _reallocate(prog: Program, nodes: list[_Node]) -> Program:

@@ -100,6 +100,12 @@ _SPECS = [
     _math("tanh", "OP_TANH", 1),
     _math("exp", "OP_EXP", 1),
     _math("atan2", "OP_ATAN2", 2),  # CasADi's atan2(y, x): a = y, b = x
+    # Not CasADi opcodes: codegen/fuse.py's fmin / fmax of a constant b that is not NaN, whose
+    # `b >= b` test (C99's "NaN operands are ignored") is always true: the same bits without it.
+    OpSpec("fmin_const", "", 2, "({a} < {b}) ? {a} : {b}", "where({a} < {b}, {a}, {b})",
+           "({a} if {a} < {b} else {b})", primitives={"cmp": 1, "select": 1}),
+    OpSpec("fmax_const", "", 2, "({a} > {b}) ? {a} : {b}", "where({a} > {b}, {a}, {b})",
+           "({a} if {a} > {b} else {b})", primitives={"cmp": 1, "select": 1}),
     # Not a CasADi opcode: codegen/fuse.py's one instruction for CasADi's if_else(a, b, c)
     # (!a, two if_else_zero and their sum); the + 0 turns -0 into +0 as that sum does.
     OpSpec("select", "", 3, "{a} ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",
