@@ -290,3 +290,22 @@ def test_reader_both_an_echo_that_could_begin_a_request_is_resolved(strict_map: 
     got += reader.flush()
     assert got == [echo, req] * 20 + [echo]
     assert reader.stats["garbage_bytes"] == reader.stats["truncated"] == reader.stats["bad_crc"] == 0
+
+
+def _framed(hex_body: str) -> bytes:
+    """A frame from its hex body plus the CRC as pymodbus computes it (an independent CRC, as sent)."""
+    body = bytes.fromhex(hex_body)
+    return body + FramerRTU.compute_CRC(body).to_bytes(2, "big")
+
+
+def test_an_exception_from_another_slave_is_not_this_slaves_exception() -> None:
+    """decode_response(slave=1) refused a normal response from slave 5 but passed slave 5's exception
+    response on as ModbusExceptionResponse, as if slave 1 had answered with it."""
+    with pytest.raises(ModbusExceptionResponse) as info:
+        mb.decode_response(_framed("01 90 04"), slave=1)
+    assert (info.value.slave, info.value.code) == (1, 4)
+    with pytest.raises(FieldError, match="exception response from slave 5 .*expected slave 1") as field:
+        mb.decode_response(_framed("05 90 04"), slave=1)
+    assert not isinstance(field.value, ModbusExceptionResponse)
+    with pytest.raises(ModbusExceptionResponse):  # without slave= any slave's exception is reported
+        mb.decode_response(_framed("05 90 04"))

@@ -271,6 +271,9 @@ def encode_exception(code: int, slave: int = DEFAULT_SLAVE) -> bytes:
 def decode_response(frame: bytes | bytearray, *, slave: int | None = None) -> WriteResponse:
     """Decode a slave's answer to a 0x10 request.
 
+    ``slave`` (if given) applies to both kinds of answer: an exception response from
+    another slave is a :class:`FieldError`, like a normal response from another slave.
+
     Raises:
         ModbusExceptionResponse: the slave answered with function 0x90.
         LengthError, CrcError, FieldError: the frame is not a valid answer.
@@ -278,6 +281,10 @@ def decode_response(frame: bytes | bytearray, *, slave: int | None = None) -> Wr
     frame = bytes(frame)
     if len(frame) == EXCEPTION_LENGTH and frame[1:2] == bytes((FUNC_WRITE_MULTIPLE | EXCEPTION_BIT,)):
         _check_crc(frame, "exception response")
+        if slave is not None and frame[0] != slave:
+            raise FieldError(
+                f"exception response from slave {frame[0]} (code {frame[2]}), expected slave {slave}"
+            )
         raise ModbusExceptionResponse(
             f"slave {frame[0]} answered function 0x10 with exception code {frame[2]}",
             slave=frame[0],
