@@ -292,10 +292,47 @@ def test_reader_both_an_echo_that_could_begin_a_request_is_resolved(strict_map: 
     assert reader.stats["garbage_bytes"] == reader.stats["truncated"] == reader.stats["bad_crc"] == 0
 
 
+# -- review-proto: edges the tests above left open (mutation review) ----------------------------------
+
+
 def _framed(hex_body: str) -> bytes:
     """A frame from its hex body plus the CRC as pymodbus computes it (an independent CRC, as sent)."""
     body = bytes.fromhex(hex_body)
     return body + FramerRTU.compute_CRC(body).to_bytes(2, "big")
+
+
+def test_framed_helper_agrees_with_the_spec_example() -> None:
+    """The helper's CRC is the one of the classic example (read holding registers: CRC 84 0A on the wire)."""
+    assert _framed("010300000001")[-2:] == bytes.fromhex("840A")
+
+
+def test_decode_command_rejects_inconsistent_lengths_and_counts() -> None:
+    """A valid CRC does not make a frame valid: length, 2 + 4n registers and 1..8 joints are all checked."""
+    good = _cmd()  # 7 joints: 30 registers, 60 data bytes, 69 bytes in all
+    longer = good[:-2] + b"\x00\x00"
+    longer += FramerRTU.compute_CRC(longer).to_bytes(2, "big")
+    with pytest.raises(LengthError, match="frame length 71: expected byte count 60 and frame length 69"):
+        mb.decode_command(longer)
+    with pytest.raises(FieldError, match=r"register count 7, expected 2 \+ 4n"):
+        mb.decode_command(_framed("01 10 0000 0007 0E 0001 0001" + "00" * 10))
+    with pytest.raises(FieldError, match=r"NJ register = 9 with 38 registers \(room for 9 joints\)"):
+        mb.decode_command(_framed("01 10 0000 0026 4C 0000 0009" + "00" * 72))
+    with pytest.raises(FieldError, match=r"room for 0 joints"):
+        mb.decode_command(_framed("01 10 0000 0002 04 0000 0000"))
+    one = mb.decode_command(_framed("01 10 0000 0006 0C 0007 0001 3F800000 C0000000"))
+    assert one == mb.Command(slave=1, seq=7, theta_d=(1.0,), theta_dot_d=(-2.0,))
+
+
+def test_decode_response_checks_crc_function_and_slave() -> None:
+    """Exception CRC, response function code and answering slave are each checked."""
+    assert mb.decode_response(_framed("01 10 0000 001E"), slave=1) == mb.WriteResponse(slave=1, address=0, count=30)
+    exc = _framed("01 90 02")
+    with pytest.raises(CrcError, match="exception response"):
+        mb.decode_response(exc[:-1] + bytes([exc[-1] ^ 0x01]))
+    with pytest.raises(FieldError, match="response function 0x03, expected 0x10"):
+        mb.decode_response(_framed("01 03 0000 001E"))
+    with pytest.raises(FieldError, match="response from slave 1, expected 2"):
+        mb.decode_response(_framed("01 10 0000 001E"), slave=2)
 
 
 def test_an_exception_from_another_slave_is_not_this_slaves_exception() -> None:
@@ -309,3 +346,78 @@ def test_an_exception_from_another_slave_is_not_this_slaves_exception() -> None:
     assert not isinstance(field.value, ModbusExceptionResponse)
     with pytest.raises(ModbusExceptionResponse):  # without slave= any slave's exception is reported
         mb.decode_response(_framed("05 90 04"))
+
+
+def test_encode_response_and_exception_ranges() -> None:
+    """Responses: slave 1..247 (a broadcast gets none), count 1..123, exception code 1..255."""
+    assert mb.encode_response(0, 123) == _framed("01 10 0000 007B")
+    assert mb.encode_exception(1, slave=247) == _framed("F7 90 01")
+    assert mb.encode_exception(255) == _framed("01 90 FF")
+    for args in ((0, 0), (0, 124), (-1, 30), (0x10000, 30)):
+        with pytest.raises(EncodeError, match="expected 0..65535 and 1..123"):
+            mb.encode_response(*args)
+    for slave in (0, 248):
+        with pytest.raises(EncodeError, match=f"slave address {slave} out of range: expected 1..247"):
+            mb.encode_response(0, 30, slave=slave)
+        with pytest.raises(EncodeError, match="expected 1..247"):
+            mb.encode_exception(2, slave=slave)
+    for code in (0, 256):
+        with pytest.raises(EncodeError, match="expected 1..255"):
+            mb.encode_exception(code)
+
+
+def test_encode_command_slave_range() -> None:
+    """A request may go to 0 (broadcast) .. 247; 248..255 are reserved."""
+    assert mb.encode_command([1.0], [-2.0], 0x1234, slave=0)[:1] == b"\x00"
+    assert mb.encode_command([1.0], [-2.0], 0x1234, slave=247) == _framed(
+        "F7 10 0000 0006 0C 1234 0001 3F800000 C0000000")
+    for slave in (-1, 248, 255):
+        with pytest.raises(EncodeError, match="expected 0..247"):
+            mb.encode_command([1.0], [-2.0], 0, slave=slave)
+
+
+def test_gap_at_19200_baud_is_still_three_and_a_half_characters() -> None:
+    """The spec's fixed 1.75 ms applies *above* 19200 baud; at 19200 t3.5 = 38.5 bits = 2.005 ms."""
+    assert mb.rtu_gap_seconds(19200) == pytest.approx(38.5 / 19200)
+    assert mb.rtu_gap_seconds(19201) == 1.75e-3
+
+
+def test_reader_refuses_answers_from_addresses_that_cannot_answer() -> None:
+    """A CRC-valid echo from 0 (broadcasts get no answer) or 248 (reserved) is garbage, the next is kept."""
+    good = _framed("01 10 0000 001E")
+    reader = mb.ModbusFrameReader(role="response")
+    got = reader.feed(_framed("00 10 0000 001E") + _framed("F8 10 0000 001E") + good) + reader.flush()
+    assert got == [good]
+    assert reader.stats["garbage_bytes"] == 16 and reader.stats["responses"] == 1
+
+
+def test_reader_role_response_keeps_answers_and_drops_requests() -> None:
+    """role='response' (the harness's echo reader): echoes and exceptions are frames, a request is not."""
+    req, echo, exc = _cmd(), _framed("01 10 0000 001E"), _framed("01 90 04")
+    reader = mb.ModbusFrameReader(role="response", slaves={1})
+    got = reader.feed(req + echo + exc) + reader.flush()
+    assert got == [echo, exc]
+    assert (reader.stats["requests"], reader.stats["responses"], reader.stats["exceptions"]) == (0, 1, 1)
+    assert reader.stats["garbage_bytes"] == len(req)
+
+
+def test_reader_request_register_count_limit_without_strict_map() -> None:
+    """Function 0x10 writes at most 123 registers: a CRC-valid 124-register request is no frame."""
+    ok = _framed("01 10 0000 007B F6" + "00" * 246)
+    too_many = _framed("01 10 0000 007C F8" + "00" * 248)
+    reader = mb.ModbusFrameReader(role="request", strict_map=False)
+    assert reader.feed(too_many) + reader.flush() == []
+    assert reader.stats["frames_ok"] == 0 and reader.stats["garbage_bytes"] == len(too_many)
+    assert reader.feed(ok) == [ok]
+
+
+def test_reader_a_silence_of_exactly_t35_ends_the_segment() -> None:
+    """'At least' t3.5: a silence equal to the gap separates two halves (they are not glued into a frame)."""
+    a = _cmd()
+    reader = mb.ModbusFrameReader(gap_s=0.5)
+    assert reader.feed(a[:40], 0.0) == []
+    assert reader.feed(a[40:], 0.5) + reader.flush() == []
+    assert reader.stats["frames_ok"] == 0 and reader.stats["gaps"] == 1 and reader.stats["truncated"] == 1
+    reader = mb.ModbusFrameReader(gap_s=0.5)
+    assert reader.feed(a[:40], 0.0) == []
+    assert reader.poll(0.5) == [] and reader.pending == 0 and reader.stats["gaps"] == 1
