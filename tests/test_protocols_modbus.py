@@ -421,3 +421,14 @@ def test_reader_a_silence_of_exactly_t35_ends_the_segment() -> None:
     reader = mb.ModbusFrameReader(gap_s=0.5)
     assert reader.feed(a[:40], 0.0) == []
     assert reader.poll(0.5) == [] and reader.pending == 0 and reader.stats["gaps"] == 1
+
+
+@pytest.mark.parametrize("baudrate, bits", [(0, 11), (-9600, 11), (9600, 0)])
+def test_a_baud_rate_that_is_not_positive_is_a_clear_error(baudrate: int, bits: int) -> None:
+    """rtu_gap_seconds(0) was a ZeroDivisionError, and a negative rate a negative gap that made every
+    byte end a segment (every frame lost, silently); ModbusFrameReader(baudrate=0) likewise."""
+    with pytest.raises(ValueError, match="expected both > 0"):
+        mb.rtu_gap_seconds(baudrate, bits)
+    if bits == 11:
+        with pytest.raises(ValueError, match="expected both > 0"):
+            mb.ModbusFrameReader(baudrate=baudrate)

@@ -309,7 +309,12 @@ def rtu_gap_seconds(baudrate: int, bits_per_char: int = 11) -> float:
     """Inter-frame silence t3.5 per the Modbus serial-line spec.
 
     3.5 character times up to 19200 baud; a fixed 1.75 ms above (spec section 2.5.1.1).
+
+    Raises:
+        ValueError: ``baudrate`` or ``bits_per_char`` not positive.
     """
+    if baudrate <= 0 or bits_per_char <= 0:
+        raise ValueError(f"baudrate {baudrate}, bits_per_char {bits_per_char}: expected both > 0")
     if baudrate <= 19200:
         return 3.5 * bits_per_char / baudrate
     return 1.75e-3
