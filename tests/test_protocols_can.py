@@ -215,3 +215,74 @@ def test_candump_lines_keep_the_frame_type(tmp_path: Path) -> None:
         (False, False, False), (True, False, False), (False, True, False), (True, False, True), (True, False, False),
         (False, True, False)]
     assert back[-1].dlc == 8 and back[2].dlc == 0  # a remote frame's requested length survives the log
+
+
+# -- review-proto: edges the tests above left open (mutation review) ----------------------------------
+
+
+def test_decode_a_hand_built_frame_ignores_the_reserved_bits() -> None:
+    """Raw -1 / -1, status byte 0xFF and counter byte 0xF3: bits 51..55 and 60..63 are reserved, ignored."""
+    s = cf.decode_frame(0x108, bytes.fromhex("FFFFFFFF FFFF FF F3"))
+    assert s is not None
+    assert (s.joint, s.position_raw, s.velocity_raw, s.counter) == (7, -1, -1, 3)
+    assert s.status == DriveStatus.ENABLED | DriveStatus.FAULT | DriveStatus.LIMIT
+    assert s.position == pytest.approx(-1e-6, abs=1e-15) and s.velocity == pytest.approx(-1e-3, abs=1e-15)
+    s = cf.decode_frame(0x101, bytes.fromhex("40420F00 E803 02 00"))  # 1000000 urad, 1000 mrad/s, fault only
+    assert s is not None and (s.position, s.velocity, s.status) == (pytest.approx(1.0), pytest.approx(1.0),
+                                                                     DriveStatus.FAULT)
+
+
+def test_only_the_eight_jointstate_ids_are_decoded() -> None:
+    """0x101..0x108 are JointState_1..8; 0x100 and 0x109 are other traffic (None), whatever their length."""
+    assert [cf.joint_index(i) for i in (0x100, 0x101, 0x108, 0x109)] == [None, 0, 7, None]
+    assert cf.decode_frame(0x109, bytes(8)) is None
+    assert cf.decode_frame(0x109, bytes(3)) is None
+    assert cf.arbitration_id(7) == 0x108
+    with pytest.raises(EncodeError, match="expected 0..7"):
+        cf.arbitration_id(-1)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 9])
+def test_decode_rejects_every_length_but_8(n: int) -> None:
+    """A JointState id with more data bytes than 8 is as wrong as one with fewer."""
+    with pytest.raises(LengthError, match=f"has {n} data bytes, expected 8"):
+        cf.decode_frame(0x101, bytes(n))
+
+
+def test_assembler_a_single_lost_frame_is_a_skip() -> None:
+    """d = 2 (one frame lost) is a skip of 1; the counter wraps 15 -> 0 without a skip."""
+    asm = FeedbackAssembler(n_joints=1)
+    for counter in (14, 15, 0):  # normal, across the wrap
+        assert asm.feed(*cf.encode_joint_state(0, 0.0, 0.0, DriveStatus.ENABLED, counter)) is not None
+    assert asm.stats["skipped"] == 0
+    v = asm.feed(*cf.encode_joint_state(0, 0.25, 0.0, DriveStatus.ENABLED, 2))  # 1 never came
+    assert v is not None and v.position == (pytest.approx(0.25),)  # the data is accepted
+    assert (asm.stats["skipped"], asm.stats["missed_frames"]) == (1, 1)
+    assert asm.feed(*cf.encode_joint_state(0, 0.0, 0.0, DriveStatus.ENABLED, 1)) is not None  # d = 15
+    assert (asm.stats["skipped"], asm.stats["missed_frames"]) == (2, 15)
+
+
+def test_assembler_remote_and_error_frames_are_bad_frames() -> None:
+    """A remote or error frame on a JointState id is a bad frame, never data (nor a bad length)."""
+    asm = FeedbackAssembler(n_joints=1)
+    asm.feed_message(can.Message(arbitration_id=0x101, is_extended_id=False, is_remote_frame=True, dlc=8))
+    err = can.Message(arbitration_id=0x101, is_extended_id=False, is_error_frame=True,
+                      data=cf.encode_joint_state(0, 1.0, 0.0)[1])
+    assert asm.feed_message(err) is None
+    assert asm.feed_message(can.Message(arbitration_id=0x7FF, is_extended_id=False, is_remote_frame=True)) is None
+    assert (asm.stats["bad_frame"], asm.stats["ignored_id"], asm.stats["bad_length"]) == (2, 1, 0)
+    assert asm.stats["accepted"] == 0 and asm.snapshot() is None
+
+
+@pytest.mark.parametrize("n", [0, -1, 9])
+def test_assembler_joint_count_is_the_dbcs(n: int) -> None:
+    with pytest.raises(ValueError, match="expected 1..8"):
+        FeedbackAssembler(n_joints=n)
+    assert FeedbackAssembler(n_joints=8).n_joints == 8
+
+
+def test_candump_id_width_at_the_11_bit_limit() -> None:
+    """0x7FF is the largest standard identifier (3 digits); 0x800 needs an extended one (8 digits)."""
+    assert cf.candump_line(1.5, "vcan0", 0x7FF, b"\xab").split()[1:] == ["vcan0", "7FF#AB"]
+    assert cf.candump_line(1.5, "vcan0", 0x800, b"").split()[2] == "00000800#"
+    assert cf.candump_line(1.5, "can1", 0x101, b"", extended=False).startswith("(1.500000) can1 101#")
