@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import binascii
 import random
 import struct
 
@@ -215,3 +216,100 @@ def test_random_garbage_accounting() -> None:
     assert parser.stats["frames_ok"] == 300
     assert parser.stats["garbage_bytes"] + sum(map(len, pkts)) + parser.pending == len(stream)
     assert parser.pending == 0
+
+
+# -- review-proto: edges the tests above left open (mutation review) ----------------------------------
+
+
+def _packet(body: bytes) -> bytes:
+    """Sync + body + CRC-16/CCITT-FALSE from the standard library (binascii.crc_hqx, init 0xFFFF)."""
+    return vp.SYNC + body + binascii.crc_hqx(body, 0xFFFF).to_bytes(2, "little")
+
+
+#: a hand-built packet: SEQ 0xFFFF, T_US 0xFFFFFFFF, pose (-2000, 2000, -2*pi as float32), no obstacles
+_EDGE = _packet(bytes([19]) + bytes.fromhex("FFFF FFFFFFFF 00 00 FA C4 00 00 FA 44 DB 0F C9 C0 00"))
+
+
+def test_hand_built_packet_at_the_limits_decodes() -> None:
+    """|x|, |y| = 2000 and |phi| = float32(2*pi) are inside the limits ('<='), at both signs."""
+    assert binascii.crc_hqx(b"123456789", 0xFFFF) == 0x29B1  # the oracle is CCITT-FALSE
+    assert vp.decode_vision(_EDGE) == VisionFrame(0xFFFF, 0xFFFFFFFF, -2000.0, 2000.0, -vp.PHI_LIMIT_RAD)
+    assert vp.encode_vision(VisionFrame(0xFFFF, 0xFFFFFFFF, -2000.0, 2000.0, -vp.PHI_LIMIT_RAD)) == _EDGE
+
+
+@pytest.mark.parametrize("packet", [b"", b"\xa5", b"\xa5\x5a", b"\xa5\x5a\x13", _EDGE[:-1][:23]])
+def test_decode_a_packet_shorter_than_the_shortest_is_a_length_error(packet: bytes) -> None:
+    with pytest.raises(LengthError, match=f"packet of {len(packet)} bytes .*expected >= 24 bytes starting a55a"):
+        vp.decode_vision(packet)
+
+
+@pytest.mark.parametrize("sync", [b"\x5a\xa5", b"\xa5\x00", b"\x00\x5a"])
+def test_decode_a_packet_without_the_sync_pair_is_a_length_error(sync: bytes) -> None:
+    """The CRC does not cover the sync bytes: a packet with a wrong pair must still be refused."""
+    with pytest.raises(LengthError, match="starting a55a"):
+        vp.decode_vision(sync + _EDGE[2:])
+
+
+def test_decode_a_len_that_is_no_19_plus_12n_says_so() -> None:
+    pkt = vp.encode_vision(_frame())  # LEN 43
+    with pytest.raises(LengthError, match=r"LEN = 20, expected 19 \+ 12n with n = 0..19"):
+        vp.decode_vision(pkt[:2] + b"\x14" + pkt[3:])
+    with pytest.raises(LengthError, match=r"LEN = 7, expected 19 \+ 12n"):
+        vp.decode_vision(pkt[:2] + b"\x07" + pkt[3:])
+
+
+@pytest.mark.parametrize(
+    "frame, msg",
+    [
+        (VisionFrame(0, 0, -2000.5, 0.0, 0.0), "x = -2000.5"),
+        (VisionFrame(0, 0, 0.0, -2500.0, 0.0), "y = -2500"),
+        (VisionFrame(0, 0, 0.0, 0.0, -6.3), "phi = -6.3"),
+        (VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(-2001.0, 0.0, 1.0),)), r"obstacle\[0\].x = -2001"),
+        (VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(0.0, 1.0, 1.0), Obstacle(0.0, -2001.0, 1.0))), r"obstacle\[1\].y"),
+    ],
+)
+def test_negative_values_beyond_the_limits_are_refused(frame: VisionFrame, msg: str) -> None:
+    """The limits are on |value|: encode refuses, and decode of the same packet sent anyway refuses."""
+    with pytest.raises(EncodeError, match=msg):
+        vp.encode_vision(frame)
+    with pytest.raises(FieldError, match=msg):
+        vp.decode_vision(vp.encode_vision(frame, validate=False))
+
+
+@pytest.mark.parametrize(
+    "frame, msg",
+    [
+        (VisionFrame(70000, 0, 0.0, 0.0, 0.0), "seq 70000, expected 0..65535"),
+        (VisionFrame(-1, 0, 0.0, 0.0, 0.0), "seq -1, expected 0..65535"),
+        (VisionFrame(0, 1 << 32, 0.0, 0.0, 0.0), r"timestamp_us 4294967296, expected 0..2\*\*32-1"),
+        (VisionFrame(0, -1, 0.0, 0.0, 0.0), r"timestamp_us -1, expected 0..2\*\*32-1"),
+        (VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(0.0, 0.0, 1.0),) * 20), "the LEN byte allows at most 19"),
+    ],
+)
+def test_wire_limits_hold_without_validation(frame: VisionFrame, msg: str) -> None:
+    """validate=False skips only the range checks: what the wire cannot carry is named as such."""
+    with pytest.raises(EncodeError, match=msg):
+        vp.encode_vision(frame, validate=False)
+
+
+def test_parser_seq_wraps_without_a_gap() -> None:
+    """SEQ 65535 -> 0 is the next packet; 0 -> 2 is one gap."""
+    parser = VisionParser()
+    got = parser.feed(b"".join(vp.encode_vision(VisionFrame(s, 0, 0.0, 0.0, 0.0)) for s in (65534, 65535, 0, 2)))
+    assert [f.seq for f in got] == [65534, 65535, 0, 2]
+    assert parser.stats["seq_gaps"] == 1
+
+
+def test_parser_a_packet_cut_after_its_sync_pair_is_truncated() -> None:
+    """Cut after 2 bytes, the 'LEN' byte is the next packet's 0xA5: truncated, not bad_length."""
+    good = vp.encode_vision(_frame(1))
+    parser = VisionParser()
+    assert parser.feed(vp.SYNC + good) == [vp.decode_vision(good)]
+    assert (parser.stats["truncated"], parser.stats["bad_length"], parser.stats["garbage_bytes"]) == (1, 0, 2)
+
+
+@pytest.mark.parametrize("n", [-1, 20])
+def test_parser_max_obstacles_is_within_what_the_wire_carries(n: int) -> None:
+    with pytest.raises(ValueError, match="expected 0..19"):
+        VisionParser(max_obstacles=n)
+    assert VisionParser(max_obstacles=19).max_obstacles == 19
