@@ -105,3 +105,35 @@ def test_a_chosen_udp_port_is_kept_even_if_it_is_python_cans_default():
     assert unset.port != 43113 and 20000 <= unset.port < 60000  # not chosen: private
     fixed = CanLink("udp", "ff15::1", 47000)  # a link built with a port (tests, tools) keeps it
     assert run_link(fixed) == fixed
+
+
+# -- review-proto: edges the tests above left open (mutation review) ----------------------------------
+
+
+def test_an_explicit_hop_limit_of_zero_is_accepted():
+    """hop_limit=0 given by the caller is what open_bus passes anyway (not a duplicate keyword)."""
+    bus = open_bus(CanLink("udp", UDP_DEFAULT_GROUP, private_udp_port()), hop_limit=0)
+    try:
+        assert bus._multicast._socket.getsockopt(socket.IPPROTO_IPV6, socket.IPV6_MULTICAST_HOPS) == 0
+    finally:
+        bus.shutdown()
+
+
+def test_the_direct_link_has_no_bus():
+    with pytest.raises(LinkError, match="link 'direct' has no bus"):
+        open_bus(CanLink("direct", ""))
+
+
+def test_an_explicit_channel_wins_over_the_environment():
+    assert resolve_link("socketcan", "vcan7", env={"CAN_CHANNEL": "vcan3"}).channel == "vcan7"
+    assert resolve_link("virtual", env={"CAN_CHANNEL": "bench-x"}).channel == "bench-x"
+    assert resolve_link("udp", env={}).channel == UDP_DEFAULT_GROUP
+    assert resolve_link("none", env={}) == CanLink("direct", "")
+
+
+def test_log_channel_names():
+    """candump logs of the python-can buses say vcan0; a SocketCAN run keeps its own channel name."""
+    assert CanLink("virtual", "lce-bench").log_channel() == "vcan0"
+    assert CanLink("udp", UDP_DEFAULT_GROUP).log_channel() == "vcan0"
+    assert CanLink("socketcan", "can1").log_channel() == "can1"
+    assert CanLink("socketcan", "").log_channel() == "can0"

@@ -191,3 +191,45 @@ def test_the_in_process_plant_keeps_the_last_bytes_that_came_when_the_rest_did_n
     finally:
         m.close()
         s.close()
+
+
+# -- review-proto: edges the tests above left open (mutation review) ----------------------------------
+
+
+def test_read_until_a_total_already_reached_returns_at_once():
+    """A total at or behind rx_bytes (mod 2**32) needs nothing more: no wait, no LinkTimeout."""
+    import time
+
+    m, s, _ = open_pty_pair("t")
+    try:
+        m.write(b"abcde")
+        assert s.read_until_total(5, timeout=2.0) == b"abcde"
+        t0 = time.monotonic()
+        assert s.read_until_total(5, timeout=0.5) == b"" and s.read_until_total(3, timeout=0.5) == b""
+        assert time.monotonic() - t0 < 0.25
+        s.rx_bytes = (1 << 32) - 2  # the writer's count has wrapped to 1: 3 bytes to go
+        m.write(b"xyz")
+        assert s.read_until_total(1, timeout=2.0) == b"xyz"
+    finally:
+        m.close()
+        s.close()
+
+
+def test_reading_a_pty_whose_other_end_closed_finds_nothing():
+    """The master end of a pty whose slave is closed reads EIO: that is 'nothing', not an OSError."""
+    m, s, _ = open_pty_pair("t")
+    s.close()
+    try:
+        assert m.read(0.0) == b"" and m.read(0.05) == b"" and m.rx_bytes == 0
+    finally:
+        m.close()
+
+
+def test_pyserial_link_counts_both_ways():
+    link = PySerialLink("loop://")
+    try:
+        link.write(b"\x01\x10\x00")
+        assert link.read_until_total(3, timeout=1.0) == b"\x01\x10\x00"
+        assert (link.tx_bytes, link.rx_bytes, link.tx_overflow) == (3, 3, 0)
+    finally:
+        link.close()
