@@ -286,3 +286,9 @@ def test_candump_id_width_at_the_11_bit_limit() -> None:
     assert cf.candump_line(1.5, "vcan0", 0x7FF, b"\xab").split()[1:] == ["vcan0", "7FF#AB"]
     assert cf.candump_line(1.5, "vcan0", 0x800, b"").split()[2] == "00000800#"
     assert cf.candump_line(1.5, "can1", 0x101, b"", extended=False).startswith("(1.500000) can1 101#")
+
+
+@pytest.mark.parametrize("position, velocity, name", [(float("inf"), 0.0, "position"), (0.0, float("-inf"), "velocity")])
+def test_encode_names_an_infinity_as_not_finite(position: float, velocity: float, name: str) -> None:
+    with pytest.raises(EncodeError, match=f"joint 2: {name} is -?inf, expected a finite number"):
+        cf.encode_joint_state(2, position, velocity)

@@ -432,3 +432,12 @@ def test_a_baud_rate_that_is_not_positive_is_a_clear_error(baudrate: int, bits: 
     if bits == 11:
         with pytest.raises(ValueError, match="expected both > 0"):
             mb.ModbusFrameReader(baudrate=baudrate)
+
+
+def test_decode_command_refuses_infinities_too() -> None:
+    """Not only NaN: +-inf in any value is refused, and the message names which value."""
+    good = _cmd(2)  # values at offsets 11, 15 (joint 0), 19, 23 (joint 1)
+    for offset, name, word in ((23, r"theta_dot_d\[1\]", "7F800000"), (19, r"theta_d\[1\]", "FF800000")):
+        body = good[:offset] + bytes.fromhex(word) + good[offset + 4 : -2]
+        with pytest.raises(FieldError, match=f"{name} is -?inf: expected a finite number"):
+            mb.decode_command(body + FramerRTU.compute_CRC(body).to_bytes(2, "big"))

@@ -313,3 +313,13 @@ def test_parser_max_obstacles_is_within_what_the_wire_carries(n: int) -> None:
     with pytest.raises(ValueError, match="expected 0..19"):
         VisionParser(max_obstacles=n)
     assert VisionParser(max_obstacles=19).max_obstacles == 19
+
+
+@pytest.mark.parametrize("frame, msg", [(VisionFrame(0, 0, 0.0, float("-inf"), 0.0), "y is -inf"),
+                                        (VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(0.0, 0.0, float("inf")),)),
+                                         r"obstacle\[0\].radius is inf")])
+def test_infinities_are_named_as_not_finite(frame: VisionFrame, msg: str) -> None:
+    with pytest.raises(EncodeError, match=f"{msg}, expected a finite number"):
+        vp.encode_vision(frame)
+    with pytest.raises(FieldError, match=f"{msg}, expected a finite number"):
+        vp.decode_vision(vp.encode_vision(frame, validate=False))

@@ -233,3 +233,15 @@ def test_pyserial_link_counts_both_ways():
         assert (link.tx_bytes, link.rx_bytes, link.tx_overflow) == (3, 3, 0)
     finally:
         link.close()
+
+
+def test_a_port_that_cannot_be_opened_is_one_line_naming_the_option(tmp_path):
+    from lce_ctrl.transports.can_bus import LinkError
+    from lce_ctrl.transports.serial_link import open_serial_option
+
+    missing = str(tmp_path / "ttyNONE")
+    with pytest.raises(LinkError, match=f"--sci '{missing}' cannot be opened .*give a serial port") as e:
+        open_serial_option(missing, "--sci", "sci")
+    assert "\n" not in str(e.value)
+    with pytest.raises(LinkError, match="--rs485 'nosuch://x' cannot be opened"):
+        open_serial_option("nosuch://x", "--rs485", "rs485", rs485=True)
