@@ -441,3 +441,28 @@ def test_decode_command_refuses_infinities_too() -> None:
         body = good[:offset] + bytes.fromhex(word) + good[offset + 4 : -2]
         with pytest.raises(FieldError, match=f"{name} is -?inf: expected a finite number"):
             mb.decode_command(body + FramerRTU.compute_CRC(body).to_bytes(2, "big"))
+
+
+def test_encode_command_refuses_infinities() -> None:
+    for th, dth in (([float("inf")], [0.0]), ([0.0, 0.0], [0.0, float("-inf")])):
+        with pytest.raises(EncodeError, match="expected a finite number"):
+            mb.encode_command(th, dth, 0)
+
+
+def test_reader_request_role_counts_a_header_cut_after_six_bytes() -> None:
+    """role='request': 6 bytes of a plausible request header at the end of the stream are a truncated frame."""
+    reader = mb.ModbusFrameReader(role="request")
+    assert reader.feed(_cmd(7, 1)[:6]) == [] and reader.pending == 6
+    assert reader.flush() == []
+    assert (reader.stats["truncated"], reader.stats["garbage_bytes"], reader.pending) == (1, 6, 0)
+
+
+def test_reader_an_ambiguous_echo_is_returned_as_soon_as_nj_rules_the_request_out() -> None:
+    """Slave 48's 8-joint echo could begin a request; 3 bytes of the next frame (its NJ position) settle
+    it: the echo comes at once, not after the 77 bytes a request would have."""
+    echo = mb.encode_response(0, 34, slave=48)
+    nxt = mb.encode_command([0.5] * 8, [-0.25] * 8, 9, slave=48)
+    reader = mb.ModbusFrameReader(slaves={48})
+    assert reader.feed(echo) == []  # could still be a request
+    assert reader.feed(nxt[:3]) == [echo]
+    assert reader.feed(nxt[3:]) == [nxt]

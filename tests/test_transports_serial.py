@@ -245,3 +245,27 @@ def test_a_port_that_cannot_be_opened_is_one_line_naming_the_option(tmp_path):
     assert "\n" not in str(e.value)
     with pytest.raises(LinkError, match="--rs485 'nosuch://x' cannot be opened"):
         open_serial_option("nosuch://x", "--rs485", "rs485", rs485=True)
+
+
+def test_read_until_total_waits_for_exactly_its_timeout(monkeypatch):
+    """On a fake clock that only the reads advance: the wait ends after `timeout` s, keeping what came."""
+    from lce_ctrl.transports import serial_link
+
+    clock = [100.0]
+    waits: list[float] = []
+
+    class Slow(serial_link._Counting):
+        name, tx_bytes, rx_bytes, tx_overflow = "slow", 0, 0, 0
+
+        def read(self, timeout: float = 0.0) -> bytes:
+            waits.append(timeout)
+            clock[0] += timeout
+            data = b"x" if len(waits) == 1 else b""
+            self.rx_bytes += len(data)
+            return data
+
+    monkeypatch.setattr(serial_link.time, "monotonic", lambda: clock[0])
+    with pytest.raises(LinkTimeout, match="slow: 1 bytes read, waited for 2 more for 1.0 s") as e:
+        Slow().read_until_total(3, timeout=1.0)
+    assert e.value.data == b"x"
+    assert sum(waits) == pytest.approx(1.0) and max(waits) == pytest.approx(0.05)
