@@ -271,6 +271,9 @@ def encode_exception(code: int, slave: int = DEFAULT_SLAVE) -> bytes:
 def decode_response(frame: bytes | bytearray, *, slave: int | None = None) -> WriteResponse:
     """Decode a slave's answer to a 0x10 request.
 
+    ``slave`` (if given) applies to both kinds of answer: an exception response from
+    another slave is a :class:`FieldError`, like a normal response from another slave.
+
     Raises:
         ModbusExceptionResponse: the slave answered with function 0x90.
         LengthError, CrcError, FieldError: the frame is not a valid answer.
@@ -278,6 +281,10 @@ def decode_response(frame: bytes | bytearray, *, slave: int | None = None) -> Wr
     frame = bytes(frame)
     if len(frame) == EXCEPTION_LENGTH and frame[1:2] == bytes((FUNC_WRITE_MULTIPLE | EXCEPTION_BIT,)):
         _check_crc(frame, "exception response")
+        if slave is not None and frame[0] != slave:
+            raise FieldError(
+                f"exception response from slave {frame[0]} (code {frame[2]}), expected slave {slave}"
+            )
         raise ModbusExceptionResponse(
             f"slave {frame[0]} answered function 0x10 with exception code {frame[2]}",
             slave=frame[0],
@@ -302,7 +309,12 @@ def rtu_gap_seconds(baudrate: int, bits_per_char: int = 11) -> float:
     """Inter-frame silence t3.5 per the Modbus serial-line spec.
 
     3.5 character times up to 19200 baud; a fixed 1.75 ms above (spec section 2.5.1.1).
+
+    Raises:
+        ValueError: ``baudrate`` or ``bits_per_char`` not positive.
     """
+    if baudrate <= 0 or bits_per_char <= 0:
+        raise ValueError(f"baudrate {baudrate}, bits_per_char {bits_per_char}: expected both > 0")
     if baudrate <= 19200:
         return 3.5 * bits_per_char / baudrate
     return 1.75e-3
