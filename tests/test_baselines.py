@@ -232,3 +232,152 @@ def test_registry_builds_every_combination_branch_free(cfg):
             assert _one_sx_graph_without_calls(law.function), (e, a)
     with pytest.raises(ValueError, match="unknown planner"):
         build_law(cfg, planner="nope")
+
+
+# ---------------------------------------------------------------- cases added by the mutation review
+# Each expected number is worked out by hand from the module's docstring (shown in the comments).
+
+def test_fixed_clamping_attitude_inside_the_clamp_keeps_the_feedforward(base):
+    # e = (3, -4, 0.02), dX_obj = (1, -0.5, 0.01): w_pos = (4, -4.5), |w_pos| = 6.02 < 10 + 1.118,
+    # w_phi = 0.03 < 0.05 + 0.01: both inside their clamps, so dX = w = e + dX_obj
+    dx = plan(base, FixedClampingPlanner(10.0, 0.05), e=np.array([3.0, -4.0, 0.02]))["dx"]
+    assert np.allclose(dx, [4.0, -4.5, 0.03], rtol=1e-12)
+
+
+def test_fixed_clamping_tuning_of_a_negative_attitude_step():
+    from lce_ctrl.law.planners.fixed_clamping import clamp_mag
+    from lce_ctrl.law.planners.fixed_clamping import first_step_tuning as fc
+
+    # e0 = (-100, 50, -0.5), dX0 = (-20, 10, -0.03): dX0_pos is parallel to e0_pos, so
+    # D_pos = |dX0_pos| = sqrt(400 + 100) = 22.3607; D_phi = |dX0_phi| = 0.03 (a magnitude, never negative)
+    t = fc(np.array([-100.0, 50.0, -0.5]), np.array([-20.0, 10.0, -0.03]), 0.02)
+    assert math.isclose(t["d_pos_mm"], math.sqrt(500.0), rel_tol=1e-12)
+    assert math.isclose(t["d_att_rad"], 0.03, rel_tol=1e-12)
+    # and the first attitude step is then ClampMag(-0.5, 0.03) = -0.03, toward the target
+    assert math.isclose(float(clamp_mag(ca.DM(-0.5), ca.DM(t["d_att_rad"]))), -0.03, rel_tol=1e-12)
+
+
+def test_classical_pid_first_step_tuning_gains():
+    from lce_ctrl.law.planners.classical_pid import first_step_tuning as pid
+
+    # mu = dX0 / e0 = (0.2, 0.2, 0.06); T_i = 2 s, T_d = dT = 0.02 s:
+    # K_p = mu / (1 + 0.02 / 2) = mu / 1.01, K_i = K_p 0.02 / 2 = K_p / 100, K_d = K_p T_d / dT = K_p
+    g = pid(np.array([-100.0, 50.0, 0.5]), np.array([-20.0, 10.0, 0.03]), 0.02)
+    kp = np.array([0.2, 0.2, 0.06]) / 1.01
+    assert np.allclose(g["kp"], kp, rtol=1e-12)
+    assert np.allclose(g["ki"], kp / 100, rtol=1e-12)
+    assert np.allclose(g["kd"], kp, rtol=1e-12)
+    g = pid(np.array([-100.0, 50.0, 0.5]), np.array([-20.0, 10.0, 0.03]), 0.02, t_i=1.0, t_d=0.04)
+    kp = np.array([0.2, 0.2, 0.06]) / 1.02                 # 1 + 0.02 / 1
+    assert np.allclose(g["ki"], kp * 0.02, rtol=1e-12) and np.allclose(g["kd"], 2 * kp, rtol=1e-12)
+
+
+def test_classical_pid_state_is_the_sum_and_the_last_error(base):
+    p = ClassicalPIDPlanner([0.05] * 3, [0.001] * 3, [0.05] * 3, feedforward=False)
+    s_prev, e_prev = np.array([-500.0, 100.0, 2.0]), np.array([-125.0, 36.0, 0.45])
+    out = plan(base, p, state=state_with(base, initialised=1.0, pid_integral=s_prev, pid_error_prev=e_prev))
+    assert np.allclose(out["state:pid_integral"], [-620.0, 135.0, 2.4], rtol=1e-12)   # S(p-1) + e(p)
+    assert np.allclose(out["state:pid_error_prev"], E, rtol=1e-12)                    # e(p) for the next step
+
+
+def _with_stale_slot(law, u, slot, pos, radius=20.0):
+    """An empty slot (valid = 0) that still carries an obstacle's position: it must be ignored."""
+    base_i = law.inputs["obstacles"].offset + 6 * slot
+    u = u.copy()
+    u[base_i:base_i + 6] = [pos[0], pos[1], 0.0, 0.0, radius, 0.0]
+    return u
+
+
+def test_apf_ee_sums_every_obstacle_in_range_and_keeps_the_attitude(base, cfg):
+    av = APFEndEffectorAvoider()                            # DEFAULTS: rho0 100, eta 1.4e5, rho_min 1
+    ee = _ee(cfg)
+    # obstacle 1: centre at ee + (30, 40) (50 mm), radius 20: rho = 30, n = (-0.6, -0.8),
+    #   |dx| = 1.4e5 (1/30 - 1/100) / 30^2 = 1.4e5 * 0.0233333 / 900 = 3.62963 mm
+    # obstacle 2: centre at ee + (-70, 0), radius 20: rho = 50, n = (1, 0),
+    #   |dx| = 1.4e5 (1/50 - 1/100) / 50^2 = 0.56 mm
+    obs = [(ee + [30.0, 40.0], (0, 0), 20.0), (ee + [-70.0, 0.0], (0, 0), 20.0)]
+    dx = ca.DM([-5.0, 3.0, 0.01])
+    obj = (150.0, 350.0, 1.5)
+    fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, dx)})
+    u = _with_stale_slot(base, inputs(base, TH0, obj=obj, obstacles=obs), 2, ee + [10.0, 0.0])
+    out = fn(u, state_with(base, initialised=1.0))
+    p1 = 1.4e5 * (1 / 30 - 1 / 100) / 900
+    assert math.isclose(p1, 3.6296296296296, rel_tol=1e-12)
+    expected = [-5.0 - 0.6 * p1 + 0.56, 3.0 - 0.8 * p1]
+    assert np.allclose(out["dx"][:2], expected, rtol=1e-9)
+    assert out["dx"][2] == 0.01                                                   # attitude step untouched
+    assert math.isclose(out["diag:d_ee"][0], 30.0, rel_tol=1e-9)                 # the nearest surface
+    # plain error (eq 6-7): X_obj - X, attitude 1.5 - 60 deg = 0.452802 rad (sum of Theta0 = 60 deg)
+    assert np.allclose(out["e"], [obj[0] - ee[0], obj[1] - ee[1], 1.5 - math.radians(60.0)], rtol=1e-12)
+
+
+def test_apf_and_cosine_defaults_are_the_documented_tuning(cfg):
+    from lce_ctrl.law.avoiders import apf, cosine_curve
+
+    # APF: rho0 = 100, rho_min = 1, eta such that the push at rho = 20 is the EE step limit 14 mm:
+    # eta = 14 / ((1/20 - 1/100) / 20^2) = 14 / (0.04 / 400) = 1.4e5
+    assert apf.DEFAULTS == {"rho0_mm": 100.0, "eta_mm4": 1.4e5, "rho_min_mm": 1.0}
+    assert math.isclose(1.4e5 * (1 / 20 - 1 / 100) / 400, cfg.ee_speed_max_mm_s * cfg.dt_s, rel_tol=1e-12)
+    # cosine curve: [80, 100] mm, v_push = 2 mm per step; LCE's theta(d) there is 0.018 and 0.982
+    assert cosine_curve.DEFAULTS == {"d_min_mm": 80.0, "d_max_mm": 100.0, "v_push_mm": 2.0}
+    theta = [0.5 * (math.tanh(0.2 * (d - 90.0)) + 1) for d in (80.0, 100.0)]   # 0.5 (1 -+ tanh 2)
+    assert round(theta[0], 3) == 0.018 and round(theta[1], 3) == 0.982
+    built = ARM_AVOIDERS["cosine"](cfg)
+    assert (built.d_min, built.d_max, built.v_push) == (80.0, 100.0, 2.0)
+    built = EE_AVOIDERS["apf"](cfg)
+    assert (built.rho0, built.eta, built.rho_min) == (100.0, 1.4e5, 1.0)
+
+
+def test_lrcm_cone_widens_by_beta_out(base, cfg):
+    av = LRCMEndEffectorAvoider(rho0_mm=100.0, rho1_mm=40.0, beta_out_rad=0.2)
+    ee = _ee(cfg)
+    obs = ee + np.array([-50.0, 0.0])                       # rho = 30 < rho1: g = 1, n = (1, 0)
+    obj = (ee[0] - 200.0, ee[1] + 80.0, 1.5)                # tangent t = +y
+    fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM([-10.0, 0.0, 0.02]))})
+    out = fn(inputs(base, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]), state_with(base, initialised=1.0))
+    # psi_min = pi/2 + 0.2; w' = 10 (cos(psi_min) (-n) + sin(psi_min) t) = 10 (sin 0.2, cos 0.2)
+    assert np.allclose(out["dx"], [10 * math.sin(0.2), 10 * math.cos(0.2), 0.02], rtol=1e-12)
+
+
+def test_lrcm_a_tangential_step_is_on_the_cone_not_inside_it(base, cfg):
+    av = LRCMEndEffectorAvoider(rho0_mm=100.0, rho1_mm=40.0)
+    ee = _ee(cfg)
+    obs = ee + np.array([-50.0, 0.0])                       # g = 1: psi_min = pi/2
+    obj = (ee[0] - 200.0, ee[1] + 80.0, 1.5)                # the object's side is +y
+    # a step along -t (tangential, away from the object's side): psi = atan2(10, 0) = pi/2 = psi_min,
+    # not inside the cone ("psi < psi_min"), so it is left alone rather than flipped to +t
+    fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM([0.0, -10.0, 0.0]))})
+    out = fn(inputs(base, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]), state_with(base, initialised=1.0))
+    assert np.allclose(out["dx"], [0.0, -10.0, 0.0], atol=1e-12)
+
+
+def test_avoider_ranges_must_not_be_empty(cfg):
+    with pytest.raises(ValueError, match="d_max"):
+        CosineCurveArmAvoider(cfg.point_dls_lambda_mm2, 1.0, 80.0, 80.0)
+    with pytest.raises(ValueError, match="rho0"):
+        LRCMEndEffectorAvoider(rho0_mm=40.0, rho1_mm=40.0)
+
+
+def test_select_min_keeps_the_first_of_equal_keys():
+    from lce_ctrl.law.avoiders.select import select_min
+
+    k, p = select_min([ca.DM(3.0), ca.DM(1.0), ca.DM(1.0), ca.DM(2.0)],
+                      [ca.DM(10.0), ca.DM(20.0), ca.DM(30.0), ca.DM(40.0)])
+    assert float(k) == 1.0 and float(p) == 20.0             # the earlier of the two 1's
+
+
+def test_no_avoidance_reports_plain_error_and_surface_distances(base, cfg):
+    ee, arm = NoEEAvoider(), NoArmAvoider()
+    pts = joint_positions(np.array(cfg.link_lengths_mm), TH0)
+    cp = pts[2] + 0.6 * (pts[3] - pts[2])                   # link 3's critical point t = 0.6
+    side = np.array([-(pts[3] - pts[2])[1], (pts[3] - pts[2])[0]])
+    side /= np.linalg.norm(side)
+    obs = cp - 45.0 * side                                  # 45 mm off that point, radius 15: 30 mm surface
+    obj = (150.0, 350.0, -3.0)
+    fn = module_function(base, lambda ctx: {"e": ee.target_error(ctx), "z": arm.null_motion(ctx, ca.DM.ones(7))})
+    out = fn(inputs(base, TH0, obj=obj, obstacles=[(obs, (0, 0), 15.0)]), state_with(base, initialised=1.0))
+    # attitude error wrap(-3 - 60 deg) = -4.04720 + 2 pi = 2.23599 rad (eq 6-7, wrapped)
+    assert np.allclose(out["e"], [obj[0] - pts[-1][0], obj[1] - pts[-1][1], -3.0 - math.radians(60) + 2 * math.pi],
+                       rtol=1e-12)
+    assert math.isclose(out["diag:d_arm"][0], 30.0, rel_tol=1e-9) and np.all(out["diag:d_arm"][1:] == 1e6)
+    assert math.isclose(out["diag:d_ee"][0], np.linalg.norm(pts[-1] - obs) - 15.0, rel_tol=1e-12)

@@ -312,3 +312,82 @@ def test_neuron_pid_norm_normalisation_and_feedforward(law):
     out2 = _plan(law, planner, e_next, st2)
     dx2, *_ = _neuron_step(p, e_next, w1, v1, x1, e, e1)
     assert np.allclose(out2["dx"], dx2 + OBJ_VEL * DT, rtol=1e-12, atol=1e-15)
+
+
+# ---------------------------------------------------------------- cases added by the mutation review
+
+def _stale_slot(law, u, slot, pos, radius=20.0):
+    """An empty slot (valid = 0) that still carries a position next to the arm: it must be ignored."""
+    i = law.inputs["obstacles"].offset + 6 * slot
+    u = u.copy()
+    u[i:i + 6] = [pos[0], pos[1], 0.0, 0.0, radius, 0.0]
+    return u
+
+
+def _off_link(pts, link, t, dist, sign=1.0):
+    """(critical point at fraction t of ``link``, obstacle centre ``dist`` mm off it, unit n from centre to point)."""
+    point = pts[link] + t * (pts[link + 1] - pts[link])
+    side = perp(pts[link + 1] - pts[link])
+    side = sign * side / np.linalg.norm(side)
+    obs = point + dist * side
+    return point, obs, (point - obs) / dist
+
+
+def test_apf_arm_push_size_on_the_nearest_critical_point(law, links):
+    """APF arm module (apf's docstring): z = k J_o* dx_rep, dx_rep = min(eta (1/rho - 1/rho0) / rho^2, s_max) n,
+    rho = centre distance - radius, k = K_1 gain_scale; an empty slot contributes nothing."""
+    from lce_ctrl.law.avoiders.apf import APFArmAvoider
+
+    cfg = law.cfg
+    av = APFArmAvoider(cfg.point_dls_lambda_mm2, cfg.arm_gain_scale)       # DEFAULTS: rho0 100, eta 1.4e5
+    pts = fk(links, TH0)
+    point, obs, n = _off_link(pts, 2, 0.6, 50.0)                          # link 3, t = 0.6; radius 20: rho = 30
+    nearest = min(critical_points(pts), key=lambda c: np.sum((c[0] - obs) ** 2))
+    assert nearest[1:] == (2, 3)
+    u = inputs(law, TH0, obstacles=[(obs, (0.0, 0.0), 20.0)])
+    u = _stale_slot(law, u, 1, _off_link(pts, 4, 0.4, 30.0)[1])          # next to link 5, but empty
+    fn = module_function(law, lambda ctx: {"z": av.null_motion(ctx, ca.DM.zeros(7))})
+    out = fn(u, state_with(law, initialised=1.0))
+    push = 1.4e5 * (1 / 30 - 1 / 100) / 30 ** 2                          # 3.62963 mm < 14 mm
+    z = cfg.arm_gains[0] * cfg.arm_gain_scale * dls(point_jac(pts, point, 2), cfg.point_dls_lambda_mm2) @ (push * n)
+    assert np.allclose(out["z"], z, rtol=1e-9, atol=1e-15)
+    assert np.isclose(out["diag:d_arm"][0], 30.0, rtol=1e-9) and np.all(out["diag:d_arm"][1:] == 1e6)
+
+
+def test_cosine_arm_ignores_an_empty_slot(law, links):
+    """Cosine curve: k_j = K_j gain_scale valid_j, so an empty slot next to the arm adds nothing
+    (same obstacle as the hand case above: d = 85 mm, g = 0.5 (1 + cos(pi/4)))."""
+    cfg = law.cfg
+    av = CosineCurveArmAvoider(cfg.point_dls_lambda_mm2, cfg.arm_gain_scale, 80.0, 100.0, 2.0)
+    pts = fk(links, TH0)
+    point, obs, n = _off_link(pts, 3, 0.4, 105.0, sign=-1.0)
+    u = _stale_slot(law, inputs(law, TH0, obstacles=[(obs, (0.0, 0.0), 20.0)]), 2, _off_link(pts, 1, 0.6, 30.0)[1])
+    fn = module_function(law, lambda ctx: {"z": av.null_motion(ctx, ca.DM.zeros(7))})
+    out = fn(u, state_with(law, initialised=1.0))
+    g = 0.5 * (1 + math.cos(math.pi / 4))
+    z = cfg.arm_gains[0] * cfg.arm_gain_scale * dls(point_jac(pts, point, 3), cfg.point_dls_lambda_mm2) @ (g * 2.0 * n)
+    assert np.allclose(out["z"], z, rtol=1e-9, atol=1e-15)
+    assert np.all(out["diag:vartheta"][1:] == 1.0) and np.all(out["diag:d_arm"][1:] == 1e6)
+
+
+def test_lce_ee_magnitude_is_capped_at_the_ee_step_limit(law, links):
+    """Remark 2 (ee_lce's docstring): m = sqrt(f) |dX| + (1 - sqrt(f)) max(|dx_meas|, |dX|), capped at
+    v_max dT = 14 mm; close to the obstacle a fast measured motion (30 mm/step) would exceed it."""
+    cfg = law.cfg
+    av = LCEEndEffectorAvoider(cfg.theta1, cfg.d0_mm, cfg.degenerate_tolerance, cfg.seed)
+    ee = fk(links, TH0)[-1]
+    obs = ee + np.array([-50.0, 0.0])                            # radius 20: d = 30, f = 0.5 (tanh(-6) + 1)
+    obj = np.array([ee[0] - 300.0, ee[1] + 100.0, 1.0])
+    step = np.array([-6.0, 2.0, 0.01])
+    prev = ee - np.array([30.0, 0.0])
+    fn = module_function(law, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM(step))})
+    out = fn(inputs(law, TH0, obj=obj, obstacles=[(obs, (0.0, 0.0), 20.0)]),
+             state_with(law, initialised=1.0, ee_pos_prev=prev))
+    f = 0.5 * (math.tanh(cfg.theta1 * (30.0 - cfg.d0_mm)) + 1)
+    sf = math.sqrt(f)
+    m_plan = float(np.linalg.norm(step[:2]))
+    assert sf * m_plan + (1 - sf) * 30.0 > 14.0                 # uncapped it would be about 29.9 mm
+    # T_obs = (-50, 0), T_obj = (-300, 100): c = -50 * 100 = -5000 < 0, u_c = -perp((-1, 0)) = (0, 1)
+    u_c = np.array([0.0, 1.0])
+    dx = 14.0 * (sf * step[:2] / m_plan + math.sqrt(1 - f) * u_c)
+    assert np.allclose(out["dx"][:2], dx, rtol=1e-9)
