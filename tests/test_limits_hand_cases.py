@@ -1,0 +1,177 @@
+"""The safety layer's limits on hand-computed cases (modules evaluated in isolation).
+
+Every expected number is worked out by hand from the limit's docstring (shown in the
+comments), with the shipped config: dT = 0.02 s, v_max = 0.7 m/s (14 mm per step),
+joint speed limits 150 deg/s (joint 1) and 180 deg/s, joint limits +-170 deg (joint 1)
+and +-150 deg.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from lce_ctrl.law.limits.clearance_scale import ClearanceScale
+from lce_ctrl.law.limits.ee_speed import EESpeedLimit
+from lce_ctrl.law.limits.joint_limit_margin import joint_limit_margin
+from lce_ctrl.law.limits.joint_position import JointPositionLimit
+from lce_ctrl.law.limits.joint_speed import JointSpeedLimit
+from lce_ctrl.law.limits.nonfinite_guard import all_finite
+from lawkit import inputs, module_function, state_with
+
+TH0 = np.radians([-10, 10, 10, 10, 0, 20, 20])
+
+
+def _limit(law, lim, value, theta=TH0, obstacles=(), scratch=None):
+    """Apply ``lim`` to the constant ``value``; the result, its flags and diagnostics."""
+    def build(ctx):
+        if scratch:
+            ctx.scratch.update(scratch)
+        out = {"out": lim.apply(ctx, ca.DM(value))}
+        out.update({f"flag:{k}": v for k, v in ctx.flags.items()})
+        return out
+    return module_function(law, build)(inputs(law, theta, obstacles=obstacles), state_with(law, initialised=1.0))
+
+
+def test_config_is_the_one_the_numbers_below_assume(cfg):
+    assert cfg.dt_s == 0.02 and cfg.ee_speed_max_mm_s == 700.0
+    assert np.allclose(np.degrees(cfg.joint_speed_max_rad_s), [150] + [180] * 6)
+    assert np.allclose(np.degrees(cfg.joint_max_rad), [170] + [150] * 6)
+    assert np.allclose(np.degrees(cfg.joint_min_rad), [-170] + [-150] * 6)
+
+
+def test_ee_speed_limit_scales_the_position_part_only(law):
+    # |(30, -40)| = 50 mm > 14 mm: scaled by 14 / 50 = 0.28 -> (8.4, -11.2); the attitude step is kept
+    r = _limit(law, EESpeedLimit(), [30.0, -40.0, 0.5])
+    assert np.allclose(r["out"], [8.4, -11.2, 0.5], rtol=1e-12) and r["flag:ee_speed_limited"][0] == 1
+    # exactly at the limit (14, 0): "at most v_max dT", so unchanged and not flagged
+    r = _limit(law, EESpeedLimit(), [14.0, 0.0, -0.3])
+    assert np.array_equal(r["out"], [14.0, 0.0, -0.3]) and r["flag:ee_speed_limited"][0] == 0
+    # 15 mm (0.75 m/s): scaled to 14
+    r = _limit(law, EESpeedLimit(), [0.0, 15.0, 2.0])
+    assert np.allclose(r["out"], [0.0, 14.0, 2.0], rtol=1e-12) and r["flag:ee_speed_limited"][0] == 1
+
+
+def test_joint_speed_limit_keeps_the_direction(law):
+    lim = JointSpeedLimit()
+    # joint limits per step: 150 deg/s * 0.02 = 3 deg (joint 1), 180 deg/s * 0.02 = 3.6 deg
+    small = np.radians([1.0, -2.0, 0.5, 0, 0, 0, 3.0])        # ratio max(1/3, 2/3.6, ..., 3/3.6) = 0.833 < 1
+    r = _limit(law, lim, small)
+    assert np.allclose(r["out"], small, rtol=1e-12)             # not scaled up toward the limit
+    assert r["diag:speed_scale"][0] == 1 and r["flag:joint_speed_limited"][0] == 0
+    fast = np.radians([1.5, -7.2, 0, 0, 0, 0, 1.0])            # joint 2 at 7.2 / 3.6 = 2x its limit
+    r = _limit(law, lim, fast)
+    assert np.allclose(r["out"], fast / 2, rtol=1e-12)
+    assert math.isclose(r["diag:speed_scale"][0], 0.5, rel_tol=1e-12) and r["flag:joint_speed_limited"][0] == 1
+    at = np.radians([3.0, 0, 0, 0, 0, 0, 0])                   # joint 1 exactly at 3 deg per step: not limited
+    r = _limit(law, lim, at)
+    assert np.allclose(r["out"], at, rtol=1e-12) and r["flag:joint_speed_limited"][0] == 0
+    # a scaling the clearance limit applied earlier (0.8) is part of the reported total: 0.8 * 0.5
+    r = _limit(law, lim, fast, scratch={"speed_scale_before_evade": 0.8})
+    assert math.isclose(r["diag:speed_scale"][0], 0.4, rel_tol=1e-12)
+
+
+def test_joint_position_limit_at_the_lower_limit(law, cfg):
+    lim = JointPositionLimit()
+    th = TH0.copy()
+    th[2] = math.radians(-149.9)                               # 0.1 deg above joint 3's -150 deg
+    step = np.radians([0.5, 0, -1.0, 0, 0, 0, 0])
+    r = _limit(law, lim, step, theta=th)
+    expected = step.copy()
+    expected[2] = math.radians(-150.0) - th[2]                 # clamped: only -0.1 deg remains
+    assert np.allclose(r["out"], expected, rtol=1e-9, atol=1e-15)
+    assert r["flag:joint_position_limited"][0] == 1
+    # measured 5 deg below the limit: back toward it, at most its speed limit, 3.6 deg per step
+    th[2] = math.radians(-155.0)
+    r = _limit(law, lim, np.zeros(7), theta=th)
+    assert math.isclose(r["out"][2], math.radians(3.6), rel_tol=1e-12)
+    assert np.all(np.delete(r["out"], 2) == 0) and r["flag:joint_position_limited"][0] == 1
+    # inside the limits, a step that stays inside: unchanged, not flagged
+    r = _limit(law, lim, step, theta=TH0)
+    assert np.allclose(r["out"], step, rtol=1e-12) and r["flag:joint_position_limited"][0] == 0
+
+
+def test_joint_limit_margin_band_and_gain_are_20_deg_and_a_fifth(law):
+    # b = 20 deg, g = 0.2 per step (the module's docstring):
+    # joint 2 at 140 deg, 10 deg into the band below +150: z = -0.2 * 10 deg = -2 deg
+    # joint 3 at -145 deg, 15 deg into the band above -150: z = +0.2 * 15 deg = +3 deg
+    # joint 4 at 129 deg (1 deg outside the band, which starts at 130): 0
+    th = np.radians([0.0, 140.0, -145.0, 129.0, 0.0, 0.0, 0.0])
+    fn = module_function(law, lambda ctx: {"z": joint_limit_margin(ctx)})
+    z = fn(inputs(law, th), state_with(law, initialised=1.0))["z"]
+    assert np.allclose(z, np.radians([0.0, -2.0, 3.0, 0.0, 0.0, 0.0, 0.0]), rtol=1e-9, atol=1e-15)
+
+
+def test_all_finite_in_double():
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [all_finite(x)])
+    flt_max = 3.4028234663852886e38
+    # sum of 1e-30 x_i against FLT_MAX: in double "finite" reaches |x| <= FLT_MAX / 1e-30 = 3.4e68
+    assert float(f([flt_max, -flt_max])) == 1.0
+    assert float(f([3.0e68, 0.0])) == 1.0
+    assert float(f([1.0e69, 0.0])) == 0.0                      # 1e39 > FLT_MAX: held, as documented
+    assert float(f([np.nan, 0.0])) == 0.0 and float(f([np.inf, 1.0])) == 0.0 and float(f([-np.inf, 1.0])) == 0.0
+
+
+# ---------------------------------------------------------------- clearance limit
+
+# Stretched arm (Theta = 0, along +x); obstacle centre c = (60, 30), radius 10: link 1's closest point
+# p = (60, 0), rel = p - c = (0, -30), q = 900. q_m = (10 + 5)^2 = 225, q_g = (10 + 25)^2 = 1225,
+# ramp = 14 * 35 / (1225 - 225) = 0.49, a_max = (900 - 225) * 0.49 = 330.75. Joint 1's
+# w = (c - p_0) x rel = (60, 30) x (0, -30) = -1800, so a rate of joint 1 of x rad per step approaches
+# at -(w x) = 1800 x. Link 2 (from (118, 0)): q = 58^2 + 30^2 = 4264 > q_g, not limited.
+CENTRE, RADIUS = (60.0, 30.0), 10.0
+SCALING_ONLY = dict(evade=False, null_first=False, speed_first=False, position_first=False)
+
+
+def _split(law, lim, task, avoid, obstacles, theta=np.zeros(7)):
+    def build(ctx):
+        out = {"out": lim.apply_split(ctx, ca.DM(task), ca.DM(avoid))}
+        out.update({f"flag:{k}": v for k, v in ctx.flags.items()})
+        return out
+    return module_function(law, build)(inputs(law, theta, obstacles=obstacles), state_with(law, initialised=1.0))
+
+
+def _j1(x):
+    v = np.zeros(7)
+    v[0] = x
+    return v
+
+
+@pytest.mark.parametrize("task, avoid, expected", [
+    (0.25, 0.0, 0.735 * 0.25),            # a_t = 450 > a_max: s_t = 330.75 / 450 = 0.735
+    (0.0, 0.25, 0.735 * 0.25),            # a_v = 450 > a_max: s_v = 330.75 / 450 = 0.735
+    (0.25, 0.1, 0.335 * 0.25 + 0.1),      # a_v = 180 <= a_max: s_v = 1, s_t = (330.75 - 180) / 450 = 0.335
+    (-0.25, 0.0, -0.25),                  # moving away (a_t < 0): unchanged
+    (0.1, 0.0, 0.1),                      # a_t = 180 <= a_max: unchanged
+])
+def test_clearance_scaling_of_the_task_and_the_avoidance_parts(law, task, avoid, expected):
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(task), _j1(avoid), [(CENTRE, (0.0, 0.0), RADIUS)])
+    assert np.allclose(r["out"], _j1(expected), rtol=1e-9, atol=1e-15)
+    assert r["flag:clearance_limited"][0] == (1 if not math.isclose(expected, task + avoid) else 0)
+
+
+def test_clearance_limit_ignores_an_empty_slot(law):
+    # the moving obstacle of the evade case below, approached by the task and the avoidance part
+    # (0.02 rad each, 2.3 deg in all: within joint 1's 3 deg per step): in an empty slot, nothing acts
+    i = law.inputs["obstacles"].offset
+    fn = module_function(law, lambda ctx: {"out": ClearanceScale().apply_split(ctx, ca.DM(_j1(0.02)), ca.DM(_j1(0.02)))})
+    u = inputs(law, np.zeros(7))
+    u[i:i + 6] = [CENTRE[0], CENTRE[1], 0.0, -500.0, RADIUS, 0.0]       # stale data, valid = 0
+    out = fn(u, state_with(law, initialised=1.0))["out"]
+    assert np.allclose(out, _j1(0.04), rtol=1e-12, atol=1e-15)
+    u[i + 5] = 1.0                                                       # the same slot valid: it acts
+    assert not np.allclose(fn(u, state_with(law, initialised=1.0))["out"], _j1(0.04))
+
+
+def test_clearance_evade_moves_the_link_away_from_a_moving_obstacle(law):
+    # the obstacle comes down at 500 mm/s (10 mm per step): a_o = (0, -10) . (0, -30) = 300; the margins
+    # grow by 0.1 s * 500 mm/s = 50 mm: q_m = 65^2 = 4225 > q = 900, so a_max = 0 on link 1. Nothing
+    # to scale (the arm is still); the evade moves link 1 by w e / |w|^2 = -1800 * 300 / 1800^2 = -1/6 rad
+    # (link 2 is corrected first, -284.5 / 3540 rad, which link 1's correction then completes to -1/6).
+    lim = ClearanceScale(null_first=False, speed_first=False, position_first=False)
+    r = _split(law, lim, np.zeros(7), np.zeros(7), [(CENTRE, (0.0, -500.0), RADIUS)])
+    assert np.allclose(r["out"], _j1(-1 / 6), rtol=1e-9, atol=1e-15)
