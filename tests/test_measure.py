@@ -96,3 +96,11 @@ def test_row_peaks_are_magnitudes_from_rest(law):
     assert row["peak_joint_accel_rad_s2"] == pytest.approx(50.0)
     assert row["peak_joint_jerk_rad_s3"] == pytest.approx(2500.0)
     assert row["success"] is False  # no metrics: not converged
+
+
+def test_path_deviation_is_measured_to_where_the_object_ends(law):
+    # the object moves from (10, 0) to (0, 10): the segment is (0, 0) -> (0, 10), its last pose;
+    # EE at (0, 0), (3, 4), (0, 10): 3 mm off that segment (it would be 4 mm off (0, 0) -> (10, 0))
+    r = _result(law, [_th(0)] * 3, ee=[(0, 0, 0), (3, 4, 0), (0, 10, 0)])
+    r.recorder.object_pose[:] = [np.array([10.0, 0.0, 0.0]), np.array([5.0, 5.0, 0.0]), np.array([0.0, 10.0, 0.0])]
+    assert row_for(r, None, law)["path_deviation_mm"] == pytest.approx(3.0)
