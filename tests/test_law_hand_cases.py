@@ -391,3 +391,48 @@ def test_lce_ee_magnitude_is_capped_at_the_ee_step_limit(law, links):
     u_c = np.array([0.0, 1.0])
     dx = 14.0 * (sf * step[:2] / m_plan + math.sqrt(1 - f) * u_c)
     assert np.allclose(out["dx"][:2], dx, rtol=1e-9)
+
+
+def test_neuron_pid_learning_rates_are_per_input(law):
+    """Eq (9): w_hj is updated with its own eta_hj (P, I and D rows differ here; the shipped
+    config has equal rows, which would hide a mix-up), checked against the numpy step above."""
+    import dataclasses
+
+    p = dataclasses.replace(law.cfg.neuron, eta_p=(0.3, 0.2, 0.05), eta_i=(0.01, 0.02, 0.03), eta_d=(0.6, 0.5, 0.4))
+    planner = NeuronPIDPlanner(p, feedforward=False)
+    w = np.array([0.05, 0.04, 0.03, 0.02, 0.01, 0.06, 0.07, 0.08, 0.09])
+    v_prev = np.array([0.4, -0.3, 0.2])
+    x_prev = np.array([0.5, -0.4, 0.3, -0.2, 0.1, 0.6, -0.5, 0.4, -0.3])
+    e, e1, e2 = np.array([-120.0, 35.0, 0.3]), np.array([-125.0, 36.0, 0.32]), np.array([-131.0, 37.5, 0.35])
+    st = state_with(law, initialised=1.0, neuron_w=w, neuron_v=v_prev, neuron_x=x_prev, error_prev=e1, error_prev2=e2)
+    out = _plan(law, planner, e, st)
+    dx, w1, *_ = _neuron_step(p, e, w, v_prev, x_prev, e1, e2)
+    assert np.allclose(out["state:neuron_w"], w1, rtol=1e-12)
+    assert np.allclose(out["dx"], dx, rtol=1e-12, atol=1e-15)
+
+
+def test_classical_pid_first_step_ignores_a_stale_state(base):
+    """initialised = 0 (a reset): S(-1) = 0 and e(p-1) = e(p) whatever the state holds,
+    so the first step is (K_p + K_i) e0 (classical_pid's docstring)."""
+    kp, ki, kd = np.array([0.05, 0.04, 0.06]), np.array([0.001, 0.002, 0.003]), np.array([0.05, 0.04, 0.06])
+    p = ClassicalPIDPlanner(kp, ki, kd, feedforward=False)
+    stale = state_with(base, initialised=0.0, pid_integral=[900.0, -50.0, 3.0], pid_error_prev=[10.0, 10.0, 1.0])
+    out = _plan(base, p, E, stale)
+    # (0.051, 0.042, 0.063) * (-120, 35, 0.4) = (-6.12, 1.47, 0.0252)
+    assert np.allclose(out["dx"], [-6.12, 1.47, 0.0252], rtol=1e-12)
+    assert np.allclose(out["state:pid_integral"], E, rtol=1e-12)
+
+
+def test_apf_arm_push_is_capped_at_the_ee_step_limit(law, links):
+    """dx_rep = min(eta (1/r - 1/rho0) / r^2, s_max) n: at rho = 5 mm the uncapped push is
+    1.4e5 (1/5 - 1/100) / 25 = 1064 mm; it is capped at s_max = v_max dT = 14 mm."""
+    from lce_ctrl.law.avoiders.apf import APFArmAvoider
+
+    cfg = law.cfg
+    av = APFArmAvoider(cfg.point_dls_lambda_mm2, cfg.arm_gain_scale)
+    pts = fk(links, TH0)
+    point, obs, n = _off_link(pts, 2, 0.6, 25.0)                          # radius 20: rho = 5
+    fn = module_function(law, lambda ctx: {"z": av.null_motion(ctx, ca.DM.zeros(7))})
+    out = fn(inputs(law, TH0, obstacles=[(obs, (0.0, 0.0), 20.0)]), state_with(law, initialised=1.0))
+    z = cfg.arm_gains[0] * cfg.arm_gain_scale * dls(point_jac(pts, point, 2), cfg.point_dls_lambda_mm2) @ (14.0 * n)
+    assert np.allclose(out["z"], z, rtol=1e-9, atol=1e-15)

@@ -145,3 +145,15 @@ def test_metrics_a_step_with_a_non_finite_input_has_an_unknown_error(law, rows):
     rows[-1]["flags"] = _bit("nonfinite_input")
     m = compute_metrics(_record(law, rows), "hand", DT)
     assert m["converged"] is False and m["final_position_error_mm"] is None
+
+
+def test_metrics_accel_and_jerk_start_from_the_first_commanded_speed(law, rows):
+    """Unlike compare/measure.py's peaks "from rest", metrics.json differences the speeds it has:
+    joint 1 at a constant 2 rad/s (0.04 rad per step) has accel 0 and jerk 0, not 100 and 5000."""
+    for k, r in enumerate(rows):
+        r["theta"] = _theta(0.04 * k, 0.0)
+    rows[-1]["cmd"] = _theta(0.04 * len(rows), 0.0)
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["max_joint_speed_rad_s"] == pytest.approx(2.0)
+    assert m["max_joint_accel_rad_s2"] == pytest.approx(0.0, abs=1e-9)
+    assert m["max_joint_jerk_rad_s3"] == pytest.approx(0.0, abs=1e-6)
