@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import casadi as ca
 import numpy as np
@@ -408,3 +409,25 @@ def test_clearance_limit_checks_the_motion_after_the_position_clamp(law):
         fn = module_function(law, lambda ctx, lim=lim: {"out": lim.apply_split(ctx, ca.DM(task), ca.DM.zeros(7))})
         out = fn(inputs(law, th, obstacles=[far]), state_with(law, initialised=1.0))["out"]
         assert np.isclose(out[1], expected_j2, atol=1e-12) and np.isclose(out[0], 0.01)
+
+
+@pytest.mark.parametrize("sin_angle, side", [(0.12, 1.0), (0.08, -1.0)])
+def test_ee_avoider_degenerate_tolerance_is_on_the_sine_of_the_angle(law, sin_angle, side):
+    """(23-b) is used when |T_obs x T_obj| > tol |T_obs| |T_obj| (tol = 0.1, |sin| of the angle):
+    T_obs = (-50, 0), T_obj = 300 (-cos a, -sin a) gives c = (-50)(-300 sin a) = 15000 sin a > 0, side +1;
+    at |sin a| = 0.08 < 0.1 the case is degenerate and the previous side (-1) is kept (23-d)."""
+    cfg = law.cfg
+    av = LCEEndEffectorAvoider(cfg.theta1, cfg.d0_mm, cfg.degenerate_tolerance, cfg.seed)
+    assert cfg.degenerate_tolerance == 0.1
+    ee = joint_positions(np.array(cfg.link_lengths_mm), TH0)[-1]
+    obs = ee + np.array([-50.0, 0.0])
+    cos_angle = math.sqrt(1 - sin_angle ** 2)
+    obj = (ee[0] - 300.0 * cos_angle, ee[1] - 300.0 * sin_angle, 1.5)
+    # the arm-aware shadow (the ray from the obstacle away from the base) is inactive, the object being
+    # nearer the base than the obstacle (|obj| = 283 < |obs| = 528 mm), and the arm does not enclose the
+    # obstacle, so eq (23) alone picks the side
+    assert np.linalg.norm(obj[:2]) < np.linalg.norm(obs)
+    fn = module_function(law, lambda ctx: {"e": av.target_error(ctx)})
+    out = fn(inputs(law, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]),
+             state_with(law, initialised=1.0, ee_cross_prev=-1.0, ee_rng=100.0))
+    assert out["state:ee_cross_prev"][0] == side
