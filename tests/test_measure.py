@@ -104,3 +104,20 @@ def test_path_deviation_is_measured_to_where_the_object_ends(law):
     r = _result(law, [_th(0)] * 3, ee=[(0, 0, 0), (3, 4, 0), (0, 10, 0)])
     r.recorder.object_pose[:] = [np.array([10.0, 0.0, 0.0]), np.array([5.0, 5.0, 0.0]), np.array([0.0, 10.0, 0.0])]
     assert row_for(r, None, law)["path_deviation_mm"] == pytest.approx(3.0)
+
+
+def test_row_ee_clearance_and_deviation_skip_the_placeholder_pose_of_a_non_finite_input(law):
+    """On a step with a non-finite input the law reports the EE pose as (0, 0, 0), a placeholder:
+    it is no EE position. EE (20, 0), placeholder, (20, 6); obstacle (r 5) at (0, 0), object (20, 10):
+    EE clearance min(20, 20.9) - 5 = 15 mm (not 0 - 5 at the placeholder); deviation from the segment
+    (20, 0) -> (20, 10): 0 (not 20)."""
+    from lce_ctrl.law.context import FAULT_BITS
+
+    ee = [(20, 0, 0), (0, 0, 0), (20, 6, 0)]
+    obstacles = [[(np.array([0.0, 0.0]), 5.0)]] * 3
+    r = _result(law, [_th(0)] * 3, ee=ee, obstacles=obstacles, clear=[[30.0]] * 3)
+    r.recorder.outputs[1][law.outputs.slice("fault_flags")] = 1 << FAULT_BITS["nonfinite_input"]
+    r.recorder.object_pose[:] = [np.array([20.0, 10.0, 0.0])] * 3
+    row = row_for(r, None, law)
+    assert row["min_ee_clearance_per_obstacle_mm"] == pytest.approx([15.0])
+    assert row["path_deviation_mm"] == pytest.approx(0.0)

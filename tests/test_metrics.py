@@ -157,3 +157,14 @@ def test_metrics_accel_and_jerk_start_from_the_first_commanded_speed(law, rows):
     assert m["max_joint_speed_rad_s"] == pytest.approx(2.0)
     assert m["max_joint_accel_rad_s2"] == pytest.approx(0.0, abs=1e-9)
     assert m["max_joint_jerk_rad_s3"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_metrics_path_length_skips_the_placeholder_pose_of_a_non_finite_input(law, rows):
+    """On a step with a non-finite input the law reports the EE pose as (0, 0, 0), a placeholder
+    (the pose error there is unknown too): the path runs from the last known pose to the next one.
+    EE: (0,0) (3,4) (3,4) (6,8) [step 4: placeholder (0,0)] (6,8) (6,8) (6,8): 5 + 0 + 5 + 0 + 0 = 10 mm
+    (counted as a position, the placeholder added 10 + 10 = 20 mm: a jump to the base and back)."""
+    rows[4]["flags"] = _bit("nonfinite_input")
+    rows[4]["ee"] = (0.0, 0.0, 0.0)
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["path_length_mm"] == pytest.approx(10.0)

@@ -6,6 +6,10 @@ acceleration and jerk *from rest*: the arm is at rest before the first step
 commanded speed counts. ``metrics.json``'s ``max_joint_accel_rad_s2`` starts
 from the first commanded speed and so does not see the start, which is where
 the paper's gentle first step matters.
+
+The EE clearance per obstacle and the path deviation use only the steps whose EE
+pose is known (``sim.metrics.pose_known``): a step with a non-finite input reports
+the placeholder pose (0, 0, 0), which is no EE position (null if no step is known).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from ..config.scenario import Scenario
 from ..core import make_core
 from ..law.step import Law
 from ..sim.geometry import joint_positions
+from ..sim.metrics import pose_known
 from ..sim.runner import RunResult, simulate
 
 TABLE_KEYS = ("converged", "t_converge_s", "t_converge_attitude_s", "path_length_mm", "min_clearance_mm",
@@ -57,6 +62,7 @@ def row_for(result: RunResult, scenario: Scenario, law: Law) -> dict[str, Any]:
     dt = law.cfg.dt_s
     _, qdd, qddd = joint_derivatives_from_rest(result, dt)
     rec = result.recorder
+    known = pose_known(rec)  # a step with a non-finite input reports a placeholder pose (0, 0, 0)
     ee = rec.output("ee_pose")
     row = {k: m.get(k) for k in ("converged", "t_converge_s", "t_converge_position_s", "t_converge_attitude_s",
                                  "path_length_mm", "min_clearance_mm", "collisions", "max_joint_speed_rad_s",
@@ -66,14 +72,15 @@ def row_for(result: RunResult, scenario: Scenario, law: Law) -> dict[str, Any]:
                                  "max_tracking_error_while_moving_mm", "tracking_bound_mm")}
     row["peak_joint_accel_rad_s2"] = float(np.max(np.abs(qdd)))
     row["peak_joint_jerk_rad_s3"] = float(np.max(np.abs(qddd)))
-    row["path_deviation_mm"] = path_deviation_mm(ee, np.asarray(rec.object_pose)[-1])
+    row["path_deviation_mm"] = path_deviation_mm(ee[known], np.asarray(rec.object_pose)[-1]) if known.any() else None
     if rec.obstacles and rec.obstacles[0]:
         clear = np.array(rec.clearance)
         row["min_clearance_per_obstacle_mm"] = [float(v) for v in clear.min(axis=0)]
         ee_clear = []
         for j in range(len(rec.obstacles[0])):
-            pos = np.array([o[j][0] for o in rec.obstacles])
-            ee_clear.append(float(np.min(np.linalg.norm(ee[:, :2] - pos, axis=1)) - rec.obstacles[0][j][1]))
+            pos = np.array([o[j][0] for o in rec.obstacles])[known]
+            dist = np.linalg.norm(ee[known, :2] - pos, axis=1)
+            ee_clear.append(float(np.min(dist)) - rec.obstacles[0][j][1] if len(dist) else None)
         row["min_ee_clearance_per_obstacle_mm"] = ee_clear
     row["success"] = bool(m.get("converged")) and int(m.get("collisions") or 0) == 0
     return row

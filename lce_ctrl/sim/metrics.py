@@ -39,6 +39,17 @@ def _held_from(ok: np.ndarray) -> int | None:
     return 0 if len(bad) == 0 else int(bad[-1] + 1)
 
 
+def pose_known(rec: Recorder) -> np.ndarray:
+    """Per step: True where the law's reported pose and pose error are real values.
+
+    A step with a non-finite input (``nonfinite_input``) reports both as zeros, a
+    placeholder: the EE at (0, 0, 0), the base. Counted as a position, it added a jump to
+    the base and back to the path length and a clearance measured at the base.
+    """
+    flags = rec.output("fault_flags")[:, 0].astype(int)
+    return (flags & (1 << FAULT_BITS["nonfinite_input"])) == 0
+
+
 def pose_errors(rec: Recorder) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per step: the pose error (steps x 3), |position error| and |attitude error|, NaN where unknown.
 
@@ -49,8 +60,7 @@ def pose_errors(rec: Recorder) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     they are never within a tolerance and a final error there is null.
     """
     err = rec.output("pose_error").astype(float)
-    flags = rec.output("fault_flags")[:, 0].astype(int)
-    err[(flags & (1 << FAULT_BITS["nonfinite_input"])) != 0] = np.nan
+    err[~pose_known(rec)] = np.nan
     return err, np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])
 
 
@@ -63,6 +73,7 @@ def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, A
     reach = np.flatnonzero((pos < POS_TOL_MM) & (att < ATT_TOL_RAD))
     i_reach = int(reach[0]) if len(reach) else None  # first step within both tolerances (not held)
     ee = rec.output("ee_pose")
+    ee_known = ee[pose_known(rec)]  # the path joins the known poses (a placeholder is no position)
     theta = np.asarray(rec.theta)
     cmd = rec.output("theta_cmd")
     traj = np.vstack([theta, cmd[-1:]])  # angles reached step by step (ideal plant: the commands)
@@ -95,7 +106,7 @@ def compute_metrics(rec: Recorder, scenario_name: str, dt: float) -> dict[str, A
         "max_position_error_after_stop_mm": None,
         "min_clearance_mm": fin(min_clear) if min_clear is not None else None,
         "collisions": collisions,
-        "path_length_mm": fin(float(np.sum(np.linalg.norm(np.diff(ee[:, :2], axis=0), axis=1)))),
+        "path_length_mm": fin(float(np.sum(np.linalg.norm(np.diff(ee_known[:, :2], axis=0), axis=1)))),
         "max_joint_speed_rad_s": fin(float(np.max(np.abs(qd)))) if len(qd) else 0.0,
         "max_joint_accel_rad_s2": fin(float(np.max(np.abs(qdd)))) if len(qdd) else 0.0,
         "max_joint_jerk_rad_s3": fin(float(np.max(np.abs(qddd)))) if len(qddd) else 0.0,
