@@ -527,6 +527,32 @@ def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, mon
     assert not out.exists()
 
 
+_SIGTERM_WHILE_THE_LAW_IS_BUILT = """
+import os, signal, sys
+import lce_ctrl.law.default as default
+from lce_ctrl.cli.bench import main
+
+signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a shell or a service manager starts it
+
+def build(cfg):  # the first second or two of a bench run
+    os.kill(os.getpid(), signal.SIGTERM)
+    raise AssertionError("SIGTERM did not stop the run")
+
+default.build_paper_law = build
+sys.exit(main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", sys.argv[1]]))
+"""
+
+
+def test_sigterm_before_the_bench_loop_leaves_no_run_folder(tmp_path):
+    # at its default, SIGTERM killed a bench run still building its law (status 143): its empty run
+    # folder stayed behind
+    out = tmp_path / "r"
+    r = subprocess.run([sys.executable, "-c", _SIGTERM_WHILE_THE_LAW_IS_BUILT, str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("link,module,writer", [("direct", "lce_ctrl.sim.runner", "write_run_folder"),
                                                 ("virtual", "lce_ctrl.bench.report", "write_bench_folder")])
 def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tmp_path, capsys, monkeypatch,

@@ -116,20 +116,24 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
     check_options(opt)  # before the run folder exists
-    existed = out.exists()
-    prepare_out(out)
     from ..codegen import CodegenError
     from ..core.cbuild import CoreBuildError
+    from ..interrupts import interrupts_raise
 
-    try:
-        m = run_bench(opt)
-    except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt, OSError):
-        # nothing ran (a bad option, no compiler, or Ctrl-C while the law or the links were being set
-        # up: once the loop runs, run_bench writes the folder itself), or the folder could not be
-        # written (OSError: a full disk): leave no half-made run folder
-        if not existed:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+    # SIGTERM as Ctrl-C from before the folder is made: at its default it killed a run still building its
+    # law (the first second or two) and left an empty run folder (run_bench's own handler comes later)
+    with interrupts_raise():
+        existed = out.exists()
+        try:
+            prepare_out(out)
+            m = run_bench(opt)
+        except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt, OSError):
+            # nothing ran (a bad option, no compiler, or Ctrl-C / SIGTERM while the law or the links were
+            # being set up: once the loop runs, run_bench writes the folder itself), or the folder could
+            # not be written (OSError: a full disk): leave no half-made run folder
+            if not existed:
+                shutil.rmtree(out, ignore_errors=True)
+            raise
     b = m["bench"]
     lt = b["loop_timing"]
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"

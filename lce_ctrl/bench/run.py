@@ -36,6 +36,7 @@ from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkClosed, LinkTimeout, link_stats, open_pty_pair
+from .. import interrupts
 from . import sync
 from .canlog import CanLog
 from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
@@ -178,6 +179,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     cfg, scenario = check_options(opt)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
+    interrupts.check_interrupt()  # a Ctrl-C / SIGTERM that CasADi swallowed while the law was built
     dt = cfg.dt_s
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
@@ -221,7 +223,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     gate = _StepGate()
     try:
         signal.signal(signal.SIGTERM, gate.handler)
-        if old_handlers[signal.SIGINT] is signal.default_int_handler:  # (an ignored SIGINT stays ignored)
+        # Python's default, or interrupts_raise's (lce-bench run's, from before the law is built); an
+        # ignored SIGINT stays ignored
+        if old_handlers[signal.SIGINT] in (signal.default_int_handler, interrupts._raise_interrupt):
             signal.signal(signal.SIGINT, gate.handler)
     except ValueError:  # not the main thread (a tool's worker): signals go to the main thread anyway
         pass
