@@ -231,8 +231,12 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
                          # child would inherit that: restore the default so Python raises KeyboardInterrupt
                          preexec_fn=_default_sigint)
     deadline = time.monotonic() + 30
-    while not (tmp_path / "can.log").exists() or (tmp_path / "can.log").stat().st_size < 2000:
-        assert time.monotonic() < deadline
+
+    def logged() -> int:  # the run writes into a staging folder inside --out until it ends
+        return max((p.stat().st_size for p in tmp_path.glob(".partial-*/can.log")), default=0)
+
+    while logged() < 2000:
+        assert time.monotonic() < deadline and p.poll() is None
         time.sleep(0.1)
     p.send_signal(signal.SIGINT)
     # the run reacts by writing metrics.json first; the rest of the folder (plots) can take longer than
@@ -261,7 +265,7 @@ out = Path(sys.argv[1])
 plot, seen = report._plot_bench, {}
 
 def plot_with_signals(h, path, title):  # bench.png comes after metrics.json: signal in the middle
-    seen["metrics_before_plots"] = "bench" in json.loads((out / "metrics.json").read_text())
+    seen["metrics_before_plots"] = "bench" in json.loads((path.parent / "metrics.json").read_text())  # (staged)
     os.kill(os.getpid(), signal.SIGINT)
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(0.05)

@@ -527,6 +527,49 @@ def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, mon
     assert not out.exists()
 
 
+def _earlier_bench_run(out: Path) -> dict[str, bytes]:
+    """A reused --out: an earlier run's files and one of the user's, with their contents."""
+    out.mkdir()
+    files = {"metrics.json": b"earlier run", "can.log": b"earlier frames", "states.csv": b"earlier states",
+             "notes.txt": b"mine"}
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    return files
+
+
+def _folder(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in out.iterdir()}  # (a staging folder would show as a directory)
+
+
+@pytest.mark.parametrize("where", ["plots", "flush"])
+@pytest.mark.parametrize("reused", [False, True])
+def test_a_full_disk_leaves_a_bench_run_folder_as_it_was(tmp_path, capsys, monkeypatch, where, reused):
+    # the earlier run's files were deleted up front, then a full disk cut the new ones short: a folder with
+    # a truncated states.csv, no report.md and a metrics.json saying the run was complete (aborted: null);
+    # a disk full at the captures' last flush left the staging folder too
+    import errno
+
+    import lce_ctrl.bench.report as report
+    from lce_ctrl.bench.canlog import CanLog
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")  # as a buffered flush reports it: no file name
+
+    if where == "plots":
+        monkeypatch.setattr(report, "_plot_bench", full)
+    else:
+        monkeypatch.setattr(CanLog, "close", full)
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out) if reused else None
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == f"lce-bench: error: cannot read or write a file {out} (the run folder): No space left on device"
+    if reused:
+        assert _folder(out) == before
+    else:
+        assert not out.exists()
+
+
 _SIGTERM_WHILE_THE_LAW_IS_BUILT = """
 import os, signal, sys
 import lce_ctrl.law.default as default
@@ -570,7 +613,8 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tm
     out = tmp_path / "r"
     assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and err == "lce-bench: error: cannot read or write a file: No space left on device"
+    where = "" if link == "direct" else f" {out} (the run folder)"  # (the bench names its folder)
+    assert len(err.splitlines()) == 1 and err == f"lce-bench: error: cannot read or write a file{where}: No space left on device"
     assert not out.exists()
 
 

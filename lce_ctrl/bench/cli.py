@@ -127,10 +127,16 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
         try:
             prepare_out(out)
             m = run_bench(opt)
-        except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt, OSError):
+        except OSError as exc:
+            # a full disk shows when a buffered file is flushed, without a file name: name the folder
+            if not existed:
+                shutil.rmtree(out, ignore_errors=True)
+            if exc.filename is None:
+                raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
+            raise
+        except (ConfigError, LinkError, CoreBuildError, CodegenError, KeyboardInterrupt):
             # nothing ran (a bad option, no compiler, or Ctrl-C / SIGTERM while the law or the links were
-            # being set up: once the loop runs, run_bench writes the folder itself), or the folder could
-            # not be written (OSError: a full disk): leave no half-made run folder
+            # being set up: once the loop runs, run_bench writes the folder itself): leave no run folder
             if not existed:
                 shutil.rmtree(out, ignore_errors=True)
             raise

@@ -14,7 +14,9 @@ the core runs, so a few ms of process lateness is not taken for a feedback outag
 
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
-``"aborted": reason`` in metrics.json (null for a complete run).
+``"aborted": reason`` in metrics.json (null for a complete run).  The files are written
+into a staging folder inside it and moved in at the end, in place of an earlier run's: a
+file that cannot be written (a full disk) leaves the folder as it was.
 """
 
 from __future__ import annotations
@@ -22,15 +24,17 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import clear_run_files
+from ..cli.outdir import clear_run_files, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
@@ -203,10 +207,17 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.callback(sci_m.close)
         setup.callback(sci_s.close)
         out.mkdir(parents=True, exist_ok=True)
-        clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
-        canlog = CanLog(out / "can.log", link.log_channel())
+        # the run's files are written aside and moved in at the end, in place of an earlier run's (never
+        # mixed with them); a folder that cannot take them (a full disk) is left as it was
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+        except OSError as exc:
+            raise ConfigError("(command line)", "--out", str(out),
+                              f"a folder that can be written ({exc.strerror or exc})") from None
+        setup.callback(shutil.rmtree, stage, True)
+        canlog = CanLog(stage / "can.log", link.log_channel())
         setup.callback(canlog.close)
-        captures = Captures(*(setup.enter_context(open(out / name, "wb"))
+        captures = Captures(*(setup.enter_context(open(stage / name, "wb"))
                               for name in ("rs485_tx.bin", "rs485_rx.bin", "sci_rx.bin")))
         harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
         setup.pop_all()
@@ -244,9 +255,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             # realtime: the epoch is sent once both have started (below), however long that took
             epoch_args = ["--epoch-from-bus"] if opt.clock == "realtime" else []
             children.start("plant", ["plant", *common, *epoch_args, "--rs485", rs485_path,
-                                     "--stats", str(out / "plant_stats.json"), *opt.plant_args], out)
+                                     "--stats", str(stage / "plant_stats.json"), *opt.plant_args], stage)
             children.start("vision", ["vision", *common, *epoch_args, "--sci", sci_path,
-                                      "--stats", str(out / "vision_stats.json")], out)
+                                      "--stats", str(stage / "vision_stats.json")], stage)
             _wait_hellos(harness, children, timeout=30.0)
         else:
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
@@ -318,6 +329,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
         # the emulators and writing take a few seconds): both are ignored until it is written
         _ignore_signals(old_handlers)
+        moving = False
         try:
             if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
                 if gc_was_enabled:
@@ -335,7 +347,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     pass
                 child_codes = children.stop()
                 for name in ("plant", "vision"):
-                    p = out / f"{name}_stats.json"
+                    p = stage / f"{name}_stats.json"
                     if p.exists():
                         try:
                             emu_stats[name] = json.loads(p.read_text())
@@ -363,8 +375,14 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
-            metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+            metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted)
+            moving = True
+            clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)
+            move_into(stage, out)
+            stage.rmdir()
         finally:
+            if not moving:  # a file that could not be written or flushed (a full disk): the folder stays as it was
+                shutil.rmtree(stage, ignore_errors=True)
             _restore_signals(old_handlers)
     return metrics
 

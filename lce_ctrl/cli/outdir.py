@@ -104,16 +104,16 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
         assert stage is not None
         try:
             clear(path)
-            _move_into(stage, path)
+            move_into(stage, path)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _move_into(src: Path, dst: Path) -> None:
+def move_into(src: Path, dst: Path) -> None:
     """Move everything in ``src`` into ``dst`` (same file system: renames), merging subfolders."""
     for item in src.iterdir():
         target = dst / item.name
         if item.is_dir() and target.is_dir():
-            _move_into(item, target)
+            move_into(item, target)
         else:
             os.replace(item, target)
