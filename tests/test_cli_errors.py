@@ -570,6 +570,22 @@ def test_a_full_disk_leaves_a_bench_run_folder_as_it_was(tmp_path, capsys, monke
         assert not out.exists()
 
 
+def test_a_second_bench_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
+    # two runs into one --out at once replaced each other's files as they went; both said they wrote it
+    from lce_ctrl.cli.outdir import lock_out
+
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out)
+    with lock_out(out):  # the first run, still going
+        _one_line_error(capsys, ["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out",
+                                 str(out)], "'--out'", str(out), "another lce-bench run is using this one")
+        assert _folder(out) == before
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    after = _folder(out)  # once it is free: this run's files in place of the earlier run's
+    assert after["notes.txt"] == b"mine" and after["metrics.json"] != before["metrics.json"]
+    assert "bench.csv" in after and not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
 _SIGTERM_WHILE_THE_LAW_IS_BUILT = """
 import os, signal, sys
 import lce_ctrl.law.default as default

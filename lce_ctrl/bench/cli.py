@@ -11,7 +11,7 @@ import math
 import shutil
 from pathlib import Path
 
-from ..cli.outdir import prepare_out
+from ..cli.outdir import FolderBusy, prepare_out
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -127,6 +127,8 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
         try:
             prepare_out(out)
             m = run_bench(opt)
+        except FolderBusy:  # another run is writing into it (and may have made it): its folder, left alone
+            raise
         except OSError as exc:
             # a full disk shows when a buffered file is flushed, without a file name: name the folder
             if not existed:

@@ -16,7 +16,8 @@ Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), th
 emulators are stopped, every file is flushed and the run folder is written with
 ``"aborted": reason`` in metrics.json (null for a complete run).  The files are written
 into a staging folder inside it and moved in at the end, in place of an earlier run's: a
-file that cannot be written (a full disk) leaves the folder as it was.
+file that cannot be written (a full disk) leaves the folder as it was.  The folder is
+locked for the run (:func:`~lce_ctrl.cli.outdir.lock_out`): a second run into it is refused.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import clear_run_files, move_into
+from ..cli.outdir import clear_run_files, lock_out, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
@@ -207,6 +208,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.callback(sci_m.close)
         setup.callback(sci_s.close)
         out.mkdir(parents=True, exist_ok=True)
+        out_lock = contextlib.ExitStack()  # held until the folder is written (another run into it: FolderBusy)
+        out_lock.enter_context(lock_out(out))
+        setup.callback(out_lock.close)
         # the run's files are written aside and moved in at the end, in place of an earlier run's (never
         # mixed with them); a folder that cannot take them (a full disk) is left as it was
         try:
@@ -383,6 +387,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         finally:
             if not moving:  # a file that could not be written or flushed (a full disk): the folder stays as it was
                 shutil.rmtree(stage, ignore_errors=True)
+            out_lock.close()
             _restore_signals(old_handlers)
     return metrics
 

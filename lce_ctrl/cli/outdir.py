@@ -12,6 +12,7 @@ run's captures with another's results; any other file in it is left alone.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import shutil
 import tempfile
@@ -37,6 +38,34 @@ def clear_run_files(path: Path, option: str = "--out") -> None:
         except OSError as exc:
             raise ConfigError("(command line)", option, str(path),
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
+
+
+class FolderBusy(ConfigError):
+    """Another run is writing into the folder (:func:`lock_out`): the folder is that run's, leave it alone."""
+
+
+@contextlib.contextmanager
+def lock_out(path: Path, option: str = "--out") -> Iterator[None]:
+    """Hold an exclusive lock on the folder ``path`` for the block; FolderBusy if another run holds it.
+
+    Two runs into one ``--out`` at once replaced each other's files as they went: the folder
+    ended with one run's captures beside the other's results, and both said they had written
+    it. The lock is on the folder itself (``flock`` on its descriptor: nothing is left in it,
+    and a run that dies releases it); where the file system cannot lock, the run goes on.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderBusy("(command line)", option, str(path),
+                             "a folder no other run is writing into (another lce-bench run is using this one: "
+                             "wait for it to end, or choose another folder)") from None
+        except OSError:  # no locks on this file system
+            pass
+        yield
+    finally:
+        os.close(fd)  # (releases the lock)
 
 
 def refuse_blank(value: str | None, option: str, what: str) -> None:
