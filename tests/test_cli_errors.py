@@ -586,6 +586,21 @@ def test_a_second_bench_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
     assert "bench.csv" in after and not [p for p in out.iterdir() if p.name.startswith(".")]
 
 
+def test_an_earlier_run_file_that_cannot_be_replaced_is_found_before_the_bench_run(tmp_path, capsys, monkeypatch):
+    # replaced only at the end (the run is written aside), it was found after the run: exit 2 with the
+    # results left in a hidden staging folder
+    import lce_ctrl.bench.run as bench_run
+
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out)
+    (out / "bench.csv").mkdir()  # not a file: cannot be replaced by one
+    monkeypatch.setattr(bench_run, "Harness", lambda *a, **k: pytest.fail("ran"))
+    _one_line_error(capsys, ["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)],
+                    "'--out'", "earlier run files can be replaced (bench.csv: a folder, not a file)")
+    assert sorted(p.name for p in out.iterdir()) == sorted([*before, "bench.csv"])
+    assert all((out / name).read_bytes() == data for name, data in before.items())
+
+
 _SIGTERM_WHILE_THE_LAW_IS_BUILT = """
 import os, signal, sys
 import lce_ctrl.law.default as default

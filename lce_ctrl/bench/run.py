@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import clear_run_files, lock_out, move_into
+from ..cli.outdir import check_replaceable, clear_run_files, lock_out, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
@@ -211,6 +211,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         out_lock = contextlib.ExitStack()  # held until the folder is written (another run into it: FolderBusy)
         out_lock.enter_context(lock_out(out))
         setup.callback(out_lock.close)
+        check_replaceable(out)  # (they are replaced at the end: a file that cannot be is found now)
         # the run's files are written aside and moved in at the end, in place of an earlier run's (never
         # mixed with them); a folder that cannot take them (a full disk) is left as it was
         try:

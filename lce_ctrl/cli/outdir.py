@@ -68,6 +68,30 @@ def lock_out(path: Path, option: str = "--out") -> Iterator[None]:
         os.close(fd)  # (releases the lock)
 
 
+def check_replaceable(path: Path, option: str = "--out") -> None:
+    """ConfigError unless every earlier run file in ``path`` (:data:`RUN_FILES`) could be replaced.
+
+    For a run that replaces them only at its end (written aside first): a file it cannot remove (an
+    immutable one, a sticky folder of another user) is found before the run, not after it. Each is
+    renamed away and back (the same permission as removing it), with signals held in between.
+    """
+    for name in RUN_FILES:
+        f = path / name
+        if not os.path.lexists(f):
+            continue
+        if f.is_dir() and not f.is_symlink():
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder whose earlier run files can be replaced ({name}: a folder, not a file)")
+        probe = path / f".{name}.replace-check"
+        try:
+            with interrupts_held():
+                os.rename(f, probe)
+                os.rename(probe, f)
+        except OSError as exc:
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
+
+
 def refuse_blank(value: str | None, option: str, what: str) -> None:
     """ConfigError if a path option was given but is empty or blank (``--out "$OUT"`` with OUT unset).
 
