@@ -426,3 +426,22 @@ sys.exit(serve_emulator("plant", resolve_link("virtual", "sigterm-test"), Port()
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 130, (r.returncode, r.stderr)
     assert stats.exists() and '"frames_sent": 3' in stats.read_text()
+
+
+def test_a_stalled_lockstep_names_the_emulator_that_stopped_answering():
+    # "no ACK for step 3 from node(s) [1]": the node numbers of the SYNC/ACK frames meant nothing to a user
+    from types import SimpleNamespace
+
+    from lce_ctrl.bench import sync
+    from lce_ctrl.bench.harness import BenchStalled, Harness
+
+    class SilentBus:
+        def recv(self, timeout: float = 0.0) -> None:
+            return None
+
+    fake = SimpleNamespace(acks=[sync.Ack(sync.NODE_VISION, sync.KIND_ACK, 3, 0, 0)], bus=SilentBus(), dt=0.02)
+    with pytest.raises(BenchStalled) as err:
+        Harness.wait_acks(fake, 3, {sync.NODE_PLANT, sync.NODE_VISION}, timeout=0.01)  # type: ignore[arg-type]
+    msg = str(err.value)
+    assert "step 3 from the plant emulator within 0.01 s" in msg and "plant.stderr" in msg, msg
+    assert "vision" not in msg and "[1]" not in msg, msg

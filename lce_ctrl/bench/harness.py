@@ -240,8 +240,10 @@ class Harness:
                 alive()
             left = deadline - time.monotonic()
             if left <= 0:
-                raise BenchStalled(f"no ACK for step {step} from node(s) {sorted(nodes - set(got))} "
-                                   f"within {timeout} s")
+                missing = nodes - set(got)
+                raise BenchStalled(f"no answer (ACK) to step {step} from {sync.node_names(missing)} within "
+                                   f"{timeout} s: stopped or stuck (see "
+                                   f"{', '.join(sync.NODE_NAMES.get(n, str(n)) + '.stderr' for n in sorted(missing))})")
             msg = self.bus.recv(min(left, 0.05))
             if msg is not None:
                 self._on_frame(step * self.dt, msg)

@@ -467,7 +467,8 @@ def _wait_hellos(harness: Harness, children: _Children, timeout: float) -> None:
             return
         children.check()
         if time.monotonic() > deadline:
-            raise BenchStalled(f"emulator(s) {sorted(need - got)} did not start within {timeout} s")
+            raise BenchStalled(f"{sync.node_names(need - got)} did not start within {timeout} s (no HELLO frame; "
+                               f"see {', '.join(sync.NODE_NAMES[n] + '.stderr' for n in sorted(need - got))})")
         msg = harness.bus.recv(0.05)
         if msg is not None:
             harness._on_frame(0.0, msg)
