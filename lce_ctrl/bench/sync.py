@@ -40,6 +40,7 @@ EPOCH_ID = 0x082
 BENCH_IDS = frozenset((SYNC_ID, ACK_ID, EPOCH_ID))
 STOP_STEP = 0xFFFFFFFF
 NODE_PLANT, NODE_VISION = 1, 2
+KIND_ACK, KIND_HELLO, KIND_ERROR = 0, 1, 2
 NODE_NAMES = {NODE_PLANT: "plant", NODE_VISION: "vision"}
 
 
@@ -47,7 +48,6 @@ def node_names(nodes: set[int]) -> str:
     """``{1, 2}`` -> "the plant and vision emulators", for messages (the node numbers mean nothing to a user)."""
     names = [NODE_NAMES.get(n, f"node {n}") for n in sorted(nodes)]
     return f"the {' and '.join(names)} emulator{'s' if len(names) > 1 else ''}"
-KIND_ACK, KIND_HELLO, KIND_ERROR = 0, 1, 2
 
 
 @dataclass(frozen=True)

@@ -53,7 +53,11 @@ def lock_out(path: Path, option: str = "--out") -> Iterator[None]:
     it. The lock is on the folder itself (``flock`` on its descriptor: nothing is left in it,
     and a run that dies releases it); where the file system cannot lock, the run goes on.
     """
-    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:  # a folder that cannot be opened for reading (writing into it is checked next): no lock
+        yield
+        return
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
