@@ -644,8 +644,8 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tm
     out = tmp_path / "r"
     assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip()
-    where = "" if link == "direct" else f" {out} (the run folder)"  # (the bench names its folder)
-    assert len(err.splitlines()) == 1 and err == f"lce-bench: error: cannot read or write a file{where}: No space left on device"
+    # (a buffered file's flush has no file name: the message names the folder)
+    assert err == f"lce-bench: error: cannot read or write a file {out} (the run folder): No space left on device"
     assert not out.exists()
 
 

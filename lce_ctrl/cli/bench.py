@@ -50,10 +50,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
     # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
     # leaves the folder as it was, or none
-    with staged_out(out, clear_run_files) as stage:
-        result = simulate(law, core, scenario, progress=not args.quiet)
-        write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
-                                                   "config": cfg.source, "wall_s": round(result.wall_s, 3)})
+    try:
+        with staged_out(out, clear_run_files) as stage:
+            result = simulate(law, core, scenario, progress=not args.quiet)
+            write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
+                                                       "config": cfg.source, "wall_s": round(result.wall_s, 3)})
+    except OSError as exc:  # a full disk shows when a buffered file is flushed, without a file name: name the folder
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
+        raise
     m = result.metrics
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "
