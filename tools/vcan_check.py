@@ -187,11 +187,15 @@ def guest_phase(out: Path, core: str) -> int:
         bench_out = open(out / "socketcan.out", "w")
         bench = subprocess.Popen(cmd, stdout=bench_out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  env=env)
-        canlog = run_dir / "can.log"
         injected_at = None
         while bench.poll() is None:
-            if injected_at is None and canlog.exists():
-                lines = canlog.read_bytes().count(b"\n")
+            # until the run ends its files are in a staging folder inside its folder (moved in at the end)
+            canlog = next(iter(sorted(run_dir.glob(".partial-*/can.log"))), None)
+            if injected_at is None and canlog is not None and canlog.exists():
+                try:
+                    lines = canlog.read_bytes().count(b"\n")
+                except FileNotFoundError:  # moved in meanwhile: the run is ending
+                    lines = 0
                 if lines > 0:
                     info["times_s"].setdefault("first_frames", round(time.monotonic() - t0, 2))
                 if lines >= INJECT_AFTER_STEPS * JOINTS:
