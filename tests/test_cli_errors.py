@@ -527,6 +527,106 @@ def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, mon
     assert not out.exists()
 
 
+def _earlier_bench_run(out: Path) -> dict[str, bytes]:
+    """A reused --out: an earlier run's files and one of the user's, with their contents."""
+    out.mkdir()
+    files = {"metrics.json": b"earlier run", "can.log": b"earlier frames", "states.csv": b"earlier states",
+             "notes.txt": b"mine"}
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    return files
+
+
+def _folder(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in out.iterdir()}  # (a staging folder would show as a directory)
+
+
+@pytest.mark.parametrize("where", ["plots", "flush"])
+@pytest.mark.parametrize("reused", [False, True])
+def test_a_full_disk_leaves_a_bench_run_folder_as_it_was(tmp_path, capsys, monkeypatch, where, reused):
+    # the earlier run's files were deleted up front, then a full disk cut the new ones short: a folder with
+    # a truncated states.csv, no report.md and a metrics.json saying the run was complete (aborted: null);
+    # a disk full at the captures' last flush left the staging folder too
+    import errno
+
+    import lce_ctrl.bench.report as report
+    from lce_ctrl.bench.canlog import CanLog
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")  # as a buffered flush reports it: no file name
+
+    if where == "plots":
+        monkeypatch.setattr(report, "_plot_bench", full)
+    else:
+        monkeypatch.setattr(CanLog, "close", full)
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out) if reused else None
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == f"lce-bench: error: cannot read or write a file {out} (the run folder): No space left on device"
+    if reused:
+        assert _folder(out) == before
+    else:
+        assert not out.exists()
+
+
+def test_a_second_bench_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
+    # two runs into one --out at once replaced each other's files as they went; both said they wrote it
+    from lce_ctrl.cli.outdir import lock_out
+
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out)
+    with lock_out(out):  # the first run, still going
+        _one_line_error(capsys, ["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out",
+                                 str(out)], "'--out'", str(out), "another lce-bench run is using this one")
+        assert _folder(out) == before
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    after = _folder(out)  # once it is free: this run's files in place of the earlier run's
+    assert after["notes.txt"] == b"mine" and after["metrics.json"] != before["metrics.json"]
+    assert "bench.csv" in after and not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_an_earlier_run_file_that_cannot_be_replaced_is_found_before_the_bench_run(tmp_path, capsys, monkeypatch):
+    # replaced only at the end (the run is written aside), it was found after the run: exit 2 with the
+    # results left in a hidden staging folder
+    import lce_ctrl.bench.run as bench_run
+
+    out = tmp_path / "r"
+    before = _earlier_bench_run(out)
+    (out / "bench.csv").mkdir()  # not a file: cannot be replaced by one
+    monkeypatch.setattr(bench_run, "Harness", lambda *a, **k: pytest.fail("ran"))
+    _one_line_error(capsys, ["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out)],
+                    "'--out'", "earlier run files can be replaced (bench.csv: a folder, not a file)")
+    assert sorted(p.name for p in out.iterdir()) == sorted([*before, "bench.csv"])
+    assert all((out / name).read_bytes() == data for name, data in before.items())
+
+
+_SIGTERM_WHILE_THE_LAW_IS_BUILT = """
+import os, signal, sys
+import lce_ctrl.law.default as default
+from lce_ctrl.cli.bench import main
+
+signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a shell or a service manager starts it
+
+def build(cfg):  # the first second or two of a bench run
+    os.kill(os.getpid(), signal.SIGTERM)
+    raise AssertionError("SIGTERM did not stop the run")
+
+default.build_paper_law = build
+sys.exit(main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", sys.argv[1]]))
+"""
+
+
+def test_sigterm_before_the_bench_loop_leaves_no_run_folder(tmp_path):
+    # at its default, SIGTERM killed a bench run still building its law (status 143): its empty run
+    # folder stayed behind
+    out = tmp_path / "r"
+    r = subprocess.run([sys.executable, "-c", _SIGTERM_WHILE_THE_LAW_IS_BUILT, str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("link,module,writer", [("direct", "lce_ctrl.sim.runner", "write_run_folder"),
                                                 ("virtual", "lce_ctrl.bench.report", "write_bench_folder")])
 def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tmp_path, capsys, monkeypatch,
@@ -544,7 +644,8 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_half_made_folder(tm
     out = tmp_path / "r"
     assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and err == "lce-bench: error: cannot read or write a file: No space left on device"
+    # (a buffered file's flush has no file name: the message names the folder)
+    assert err == f"lce-bench: error: cannot read or write a file {out} (the run folder): No space left on device"
     assert not out.exists()
 
 

@@ -14,7 +14,10 @@ the core runs, so a few ms of process lateness is not taken for a feedback outag
 
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
-``"aborted": reason`` in metrics.json (null for a complete run).
+``"aborted": reason`` in metrics.json (null for a complete run).  The files are written
+into a staging folder inside it and moved in at the end, in place of an earlier run's: a
+file that cannot be written (a full disk) leaves the folder as it was.  The folder is
+locked for the run (:func:`~lce_ctrl.cli.outdir.lock_out`): a second run into it is refused.
 """
 
 from __future__ import annotations
@@ -22,20 +25,23 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import clear_run_files
+from ..cli.outdir import check_replaceable, clear_run_files, lock_out, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkClosed, LinkTimeout, link_stats, open_pty_pair
+from .. import interrupts
 from . import sync
 from .canlog import CanLog
 from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_priority, try_realtime_priority
@@ -178,6 +184,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     cfg, scenario = check_options(opt)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
+    interrupts.check_interrupt()  # a Ctrl-C / SIGTERM that CasADi swallowed while the law was built
     dt = cfg.dt_s
     duration = opt.duration_s if opt.duration_s is not None else scenario.duration_s
     steps = int(round(duration / dt))
@@ -201,10 +208,21 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.callback(sci_m.close)
         setup.callback(sci_s.close)
         out.mkdir(parents=True, exist_ok=True)
-        clear_run_files(out)  # a reused --out: never mix an earlier run's files with this one's
-        canlog = CanLog(out / "can.log", link.log_channel())
+        out_lock = contextlib.ExitStack()  # held until the folder is written (another run into it: FolderBusy)
+        out_lock.enter_context(lock_out(out))
+        setup.callback(out_lock.close)
+        check_replaceable(out)  # (they are replaced at the end: a file that cannot be is found now)
+        # the run's files are written aside and moved in at the end, in place of an earlier run's (never
+        # mixed with them); a folder that cannot take them (a full disk) is left as it was
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+        except OSError as exc:
+            raise ConfigError("(command line)", "--out", str(out),
+                              f"a folder that can be written ({exc.strerror or exc})") from None
+        setup.callback(shutil.rmtree, stage, True)
+        canlog = CanLog(stage / "can.log", link.log_channel())
         setup.callback(canlog.close)
-        captures = Captures(*(setup.enter_context(open(out / name, "wb"))
+        captures = Captures(*(setup.enter_context(open(stage / name, "wb"))
                               for name in ("rs485_tx.bin", "rs485_rx.bin", "sci_rx.bin")))
         harness = Harness(law, core, scenario, bus, rs485_m, sci_m, canlog, captures, opt.faults)
         setup.pop_all()
@@ -221,7 +239,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     gate = _StepGate()
     try:
         signal.signal(signal.SIGTERM, gate.handler)
-        if old_handlers[signal.SIGINT] is signal.default_int_handler:  # (an ignored SIGINT stays ignored)
+        # Python's default, or interrupts_raise's (lce-bench run's, from before the law is built); an
+        # ignored SIGINT stays ignored
+        if old_handlers[signal.SIGINT] in (signal.default_int_handler, interrupts._raise_interrupt):
             signal.signal(signal.SIGINT, gate.handler)
     except ValueError:  # not the main thread (a tool's worker): signals go to the main thread anyway
         pass
@@ -240,9 +260,9 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             # realtime: the epoch is sent once both have started (below), however long that took
             epoch_args = ["--epoch-from-bus"] if opt.clock == "realtime" else []
             children.start("plant", ["plant", *common, *epoch_args, "--rs485", rs485_path,
-                                     "--stats", str(out / "plant_stats.json"), *opt.plant_args], out)
+                                     "--stats", str(stage / "plant_stats.json"), *opt.plant_args], stage)
             children.start("vision", ["vision", *common, *epoch_args, "--sci", sci_path,
-                                      "--stats", str(out / "vision_stats.json")], out)
+                                      "--stats", str(stage / "vision_stats.json")], stage)
             _wait_hellos(harness, children, timeout=30.0)
         else:
             plant = PlantEmulator(scenario.theta0_rad, plant_bus, rs485_s, DriveParams(), opt.faults,
@@ -314,6 +334,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
         # the emulators and writing take a few seconds): both are ignored until it is written
         _ignore_signals(old_handlers)
+        moving = False
         try:
             if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
                 if gc_was_enabled:
@@ -331,7 +352,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     pass
                 child_codes = children.stop()
                 for name in ("plant", "vision"):
-                    p = out / f"{name}_stats.json"
+                    p = stage / f"{name}_stats.json"
                     if p.exists():
                         try:
                             emu_stats[name] = json.loads(p.read_text())
@@ -359,8 +380,15 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
-            metrics = write_bench_folder(out, harness, scenario, info, emu_stats, timing, aborted)
+            metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted)
+            moving = True
+            clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)
+            move_into(stage, out)
+            stage.rmdir()
         finally:
+            if not moving:  # a file that could not be written or flushed (a full disk): the folder stays as it was
+                shutil.rmtree(stage, ignore_errors=True)
+            out_lock.close()
             _restore_signals(old_handlers)
     return metrics
 
@@ -439,7 +467,8 @@ def _wait_hellos(harness: Harness, children: _Children, timeout: float) -> None:
             return
         children.check()
         if time.monotonic() > deadline:
-            raise BenchStalled(f"emulator(s) {sorted(need - got)} did not start within {timeout} s")
+            raise BenchStalled(f"{sync.node_names(need - got)} did not start within {timeout} s (no HELLO frame; "
+                               f"see {', '.join(sync.NODE_NAMES[n] + '.stderr' for n in sorted(need - got))})")
         msg = harness.bus.recv(0.05)
         if msg is not None:
             harness._on_frame(0.0, msg)

@@ -12,6 +12,7 @@ run's captures with another's results; any other file in it is left alone.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import shutil
 import tempfile
@@ -34,6 +35,62 @@ def clear_run_files(path: Path, option: str = "--out") -> None:
             (path / name).unlink()
         except FileNotFoundError:
             pass
+        except OSError as exc:
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
+
+
+class FolderBusy(ConfigError):
+    """Another run is writing into the folder (:func:`lock_out`): the folder is that run's, leave it alone."""
+
+
+@contextlib.contextmanager
+def lock_out(path: Path, option: str = "--out") -> Iterator[None]:
+    """Hold an exclusive lock on the folder ``path`` for the block; FolderBusy if another run holds it.
+
+    Two runs into one ``--out`` at once replaced each other's files as they went: the folder
+    ended with one run's captures beside the other's results, and both said they had written
+    it. The lock is on the folder itself (``flock`` on its descriptor: nothing is left in it,
+    and a run that dies releases it); where the file system cannot lock, the run goes on.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:  # a folder that cannot be opened for reading (writing into it is checked next): no lock
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderBusy("(command line)", option, str(path),
+                             "a folder no other run is writing into (another lce-bench run is using this one: "
+                             "wait for it to end, or choose another folder)") from None
+        except OSError:  # no locks on this file system
+            pass
+        yield
+    finally:
+        os.close(fd)  # (releases the lock)
+
+
+def check_replaceable(path: Path, option: str = "--out") -> None:
+    """ConfigError unless every earlier run file in ``path`` (:data:`RUN_FILES`) could be replaced.
+
+    For a run that replaces them only at its end (written aside first): a file it cannot remove (an
+    immutable one, a sticky folder of another user) is found before the run, not after it. Each is
+    renamed away and back (the same permission as removing it), with signals held in between.
+    """
+    for name in RUN_FILES:
+        f = path / name
+        if not os.path.lexists(f):
+            continue
+        if f.is_dir() and not f.is_symlink():
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder whose earlier run files can be replaced ({name}: a folder, not a file)")
+        probe = path / f".{name}.replace-check"
+        try:
+            with interrupts_held():
+                os.rename(f, probe)
+                os.rename(probe, f)
         except OSError as exc:
             raise ConfigError("(command line)", option, str(path),
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
@@ -104,16 +161,16 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
         assert stage is not None
         try:
             clear(path)
-            _move_into(stage, path)
+            move_into(stage, path)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _move_into(src: Path, dst: Path) -> None:
+def move_into(src: Path, dst: Path) -> None:
     """Move everything in ``src`` into ``dst`` (same file system: renames), merging subfolders."""
     for item in src.iterdir():
         target = dst / item.name
         if item.is_dir() and target.is_dir():
-            _move_into(item, target)
+            move_into(item, target)
         else:
             os.replace(item, target)
