@@ -19,6 +19,7 @@ from lce_ctrl.law.limits.ee_speed import EESpeedLimit
 from lce_ctrl.law.limits.joint_limit_margin import joint_limit_margin
 from lce_ctrl.law.limits.joint_position import JointPositionLimit
 from lce_ctrl.law.limits.joint_speed import JointSpeedLimit
+from lce_ctrl.sim.geometry import joint_positions
 from lce_ctrl.law.limits.nonfinite_guard import all_finite
 from lawkit import inputs, module_function, state_with
 
@@ -175,3 +176,52 @@ def test_clearance_evade_moves_the_link_away_from_a_moving_obstacle(law):
     lim = ClearanceScale(null_first=False, speed_first=False, position_first=False)
     r = _split(law, lim, np.zeros(7), np.zeros(7), [(CENTRE, (0.0, -500.0), RADIUS)])
     assert np.allclose(r["out"], _j1(-1 / 6), rtol=1e-9, atol=1e-15)
+
+
+def _first_order_excess(law, th, dtheta, centre, vel, radius):
+    """Per link, how far the step's approach rate exceeds the allowed one, from the module docstring:
+    a = -(w . dTheta) + (c_dot dT) . (p - c) against a_max (margins grown by 0.1 s of the speed)."""
+    cfg = law.cfg
+    links = np.array(cfg.link_lengths_mm)
+    pts = joint_positions(links, th)
+    c, v = np.asarray(centre), np.asarray(vel)
+    extra = 0.1 * np.hypot(*v)
+    q_m, q_g = (radius + 5 + extra) ** 2, (radius + 25 + extra) ** 2
+    ramp = cfg.ee_speed_max_mm_s * cfg.dt_s * (radius + 25 + extra) / (q_g - q_m)
+    out = []
+    for m in range(len(links)):
+        a, ab = pts[m], pts[m + 1] - pts[m]
+        rel = a + min(max(np.dot(c - a, ab) / links[m] ** 2, 0.0), 1.0) * ab - c
+        q = rel @ rel
+        w = np.array([(c - pts[i])[0] * rel[1] - (c - pts[i])[1] * rel[0] for i in range(m + 1)])
+        allowed = max(q - q_m, 0.0) * ramp if q < q_g else 1e9
+        out.append(max(-w @ dtheta[:m + 1] + np.dot(v * cfg.dt_s, rel) - allowed, 0.0))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 15.0])
+def test_clearance_evade_passes_meet_the_elbow_links_together(law, heading_deg):
+    """Joint 5 at 90 deg, an obstacle (radius 15) 35 mm from the elbow along the corner's bisector,
+    coming in at 300 mm/s: one pass corrects link 5, then link 4's correction (joints 1-4) swings
+    link 5 back in, further than it was before the evade; each further pass (cyclic projections)
+    halves what is left (first order)."""
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, 0.0, 0.0, 0.0, 90.0, 0.0, 0.0])
+    bis = np.array([-1.0, 1.0]) / np.sqrt(2.0)                 # into the inner corner at joint 5
+    centre = joint_positions(links, th)[4] + 35.0 * bis
+    ang = np.arctan2(-bis[1], -bis[0]) + np.radians(heading_deg)
+    vel = 300.0 * np.array([np.cos(ang), np.sin(ang)])
+    before = _first_order_excess(law, th, np.zeros(7), centre, vel, 15.0).max()
+    left = {}
+    for passes in (1, 3):
+        lim = ClearanceScale(null_first=False, speed_first=False, position_first=False, evade_passes=passes)
+        r = _split(law, lim, np.zeros(7), np.zeros(7), [(tuple(centre), tuple(vel), 15.0)], theta=th)
+        left[passes] = _first_order_excess(law, th, np.array(r["out"]).ravel(), centre, vel, 15.0).max()
+    assert left[1] > before > 0                                 # one pass: worse than no evade
+    assert left[3] < 0.35 * left[1]
+
+
+@pytest.mark.parametrize("passes", [0, 11, -1])
+def test_clearance_evade_passes_out_of_range_is_refused(passes):
+    with pytest.raises(ValueError, match="evade_passes must be 1 .. 10"):
+        ClearanceScale(evade_passes=passes)

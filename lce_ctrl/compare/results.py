@@ -97,6 +97,9 @@ RANDOM_NOTES = [
     "| constraints checked after the position clamp (collisions become stalls) | 82.5 | 75.0 | 76.5 |",
     "| eq (24)'s attitude blend taken on the circle (no jump when one of the two errors crosses +-pi; "
     "4 scenes change, 53 now collides) | 82.0 | 75.0 | 76.5 |",
+    "| the clearance evade in three passes (cyclic projections: a proximal link's correction no "
+    "longer swings a distal link back in; collisions 14.0 -> 10.5 %, most become stalls) "
+    "| 83.0 | 77.5 | 78.0 |",
     "",
 ]
 #: the suite RANDOM_NOTES were measured on (seeds, base seed)

@@ -44,7 +44,13 @@ moves the link away, and the next step has room (the link slides).
 Evade (``evade``, after the scaling): an obstacle that moves into a link is
 not fixed by slowing the arm, so each link whose total approach still exceeds
 a_max is moved away by the smallest joint change, dTheta += w_f e / |w_f|^2
-(a velocity damper, one pass, links from the EE toward the base). Two rules
+(a velocity damper, links from the EE toward the base). Each such correction
+is the projection onto one link's constraint, and a proximal link's moves the
+distal links too (in an elbow's inner corner it swings the next link back in,
+further than before the evade), so the pass runs ``evade_passes`` times
+(cyclic projections; 3: measured on the randomized suite, collisions 14.0 %
+with one pass, 12.5 % with two, 10.5 % with three and with five; each pass
+costs about 2,700 C28x cycles). Two rules
 keep that evade whole, both measured on the randomized suite (docs/results.md):
 
 - ``speed_first``: the joint speed limit (same rule as ``JointSpeedLimit``) is
@@ -80,8 +86,11 @@ class ClearanceScale(NoState):
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
                  null_first: bool = True, null_rel: float = 1e-2,
                  speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1,
-                 position_first: bool = True) -> None:
+                 position_first: bool = True, evade_passes: int = 3) -> None:
+        if evade and not 1 <= evade_passes <= 10:
+            raise ValueError(f"evade_passes must be 1 .. 10, got {evade_passes}")
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
+        self.evade_passes = evade_passes
         self.null_first, self.null_rel = null_first, null_rel
         self.speed_first, self.limit_eps = speed_first, limit_eps_rad
         self.margin_time, self.position_first = margin_time_s, position_first
@@ -155,7 +164,7 @@ class ClearanceScale(NoState):
             ctx.scratch["speed_scale_before_evade"] = pre_scale
         if self.evade:
             # what scaling cannot fix is an obstacle moving into the arm: move the link
-            # away by the smallest joint change (velocity damper, one pass)
+            # away by the smallest joint change (velocity damper, evade_passes passes)
             # a joint at a position limit cannot take part (the clamp would undo it)
             free = [(ctx.theta[i] + dtheta[i] < hi - self.limit_eps) * (ctx.theta[i] + dtheta[i] > lo + self.limit_eps)
                     for i, (lo, hi) in enumerate(zip(ctx.cfg.joint_min_rad, ctx.cfg.joint_max_rad))]
@@ -163,12 +172,18 @@ class ClearanceScale(NoState):
             # correction carries the distal links along rigidly, while a distal link's uses
             # the proximal joints too and would undo the proximal one (an obstacle in an
             # elbow's inner corner); measured: +3 points on the randomized suite
+            # each correction is the projection onto one pair's constraint, and a proximal
+            # link's can push a distal link back in: repeating the pass (cyclic projections)
+            # meets more constraints together; w_free and its norm are the same in every pass
+            pairs = []
             for ob, m, w, rel, allowed, _, a_o in reversed(geo):
-                a_all = -ca.dot(w, dtheta[0:m + 1]) + a_o
-                excess = ca.fmax(a_all - allowed, 0) * ob.valid
                 w_free = ca.vertcat(*[w[i] * free[i] for i in range(m + 1)])
-                corr = w_free * (excess / ca.fmax(ca.sumsqr(w_free), 1e-9))
-                dtheta = ca.vertcat(dtheta[0:m + 1] + corr, dtheta[m + 1:])
+                pairs.append((m, w, allowed, a_o, w_free, ob.valid / ca.fmax(ca.sumsqr(w_free), 1e-9)))
+            for _ in range(self.evade_passes):
+                for m, w, allowed, a_o, w_free, gain in pairs:
+                    a_all = -ca.dot(w, dtheta[0:m + 1]) + a_o
+                    corr = w_free * (ca.fmax(a_all - allowed, 0) * gain)
+                    dtheta = ca.vertcat(dtheta[0:m + 1] + corr, dtheta[m + 1:])
         return dtheta
 
     def apply(self, ctx: StepContext, dtheta: ca.SX) -> ca.SX:
