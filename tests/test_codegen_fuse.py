@@ -10,7 +10,13 @@ from lce_ctrl.codegen.fuse import fuse_selects
 from lce_ctrl.codegen.program import Program
 from lce_ctrl.reference.replay32 import Replay32
 
-from toolkit import build_program_core
+from toolkit import build_program_core, outputs_three_ways
+
+
+def assert_same_bits(y: np.ndarray, want: np.ndarray) -> None:
+    """The same float32 bits, any NaN matching any NaN."""
+    same = (y.view(np.uint32) == want.view(np.uint32)) | (np.isnan(y) & np.isnan(want))
+    assert same.all(), (np.argwhere(~same)[:5], y[~same][:5], want[~same][:5])
 
 
 def step_of(outputs: list[ca.SX], u: ca.SX, x: ca.SX) -> ca.Function:
@@ -56,16 +62,9 @@ def test_the_select_keeps_the_sums_signed_zero_and_nan_rules():
         (1.0, -inf, 7.0, -inf), (0.0, 3.0, nan, nan), (2.5, 1e-45, 7.0, 1e-45), (0.0, 3.0, -2.0, -2.0)]
     uu = np.array([r[:3] for r in rows], np.float32)
     xx = np.zeros((len(rows), 1), np.float32)
-    want = np.array([r[3] for r in rows], np.float32)
-    yc = np.empty((len(rows), 1), np.float32)
-    xn = np.empty((len(rows), 1), np.float32)
-    lib.lce_core_step_batch(len(rows), uu.ctypes.data, xx.ctypes.data, yc.ctypes.data, xn.ctypes.data)
-    rep = Replay32(prog)
-    yb, _ = rep.batch(uu, xx)
-    ys = np.array([rep.step(uu[i], xx[i])[0] for i in range(len(rows))])
-    for y in (yc[:, 0], yb[:, 0], ys[:, 0]):
-        same = (y.view(np.uint32) == want.view(np.uint32)) | (np.isnan(y) & np.isnan(want))
-        assert same.all(), (y, want)
+    want = np.array([r[3:] for r in rows], np.float32)
+    for y in outputs_three_ways(prog, lib, uu, xx):
+        assert_same_bits(y, want)
 
 
 def test_the_law_fused_and_unfused_give_the_same_bits_on_fewer_instructions_and_slots(law):
@@ -86,8 +85,7 @@ def test_the_law_fused_and_unfused_give_the_same_bits_on_fewer_instructions_and_
     u[::13, 3] = np.nan                  # a NaN input: the hold path
     x[::17, 5] = np.inf
     for a, b in zip(Replay32(raw).batch(u, x), Replay32(fused).batch(u, x)):
-        same = (a.view(np.uint32) == b.view(np.uint32)) | (np.isnan(a) & np.isnan(b))
-        assert same.all(), np.argwhere(~same)[:5]
+        assert_same_bits(a, b)
 
 
 def test_fmin_fmax_of_a_constant_drop_only_the_nan_test_the_constant_cannot_fail():
@@ -107,12 +105,5 @@ def test_fmin_fmax_of_a_constant_drop_only_the_nan_test_the_constant_cannot_fail
     uu = np.array([[r[0]] for r in rows], np.float32)
     xx = np.zeros((len(rows), 1), np.float32)
     want = np.array([r[1:] for r in rows], np.float32)
-    yc = np.empty((len(rows), 3), np.float32)
-    xn = np.empty((len(rows), 1), np.float32)
-    lib.lce_core_step_batch(len(rows), uu.ctypes.data, xx.ctypes.data, yc.ctypes.data, xn.ctypes.data)
-    rep = Replay32(prog)
-    yb, _ = rep.batch(uu, xx)
-    ys = np.array([rep.step(uu[i], xx[i])[0] for i in range(len(rows))])
-    for y in (yc, yb, ys):
-        same = (y.view(np.uint32) == want.view(np.uint32)) | (np.isnan(y) & np.isnan(want))
-        assert same.all(), (y, want)
+    for y in outputs_three_ways(prog, lib, uu, xx):
+        assert_same_bits(y, want)

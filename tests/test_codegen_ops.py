@@ -11,7 +11,7 @@ from lce_ctrl.codegen.ops import BY_NAME
 from lce_ctrl.codegen.program import Program
 from lce_ctrl.reference.replay32 import Replay32
 
-from toolkit import build_program_core
+from toolkit import build_program_core, outputs_three_ways
 
 
 def toy_function() -> ca.Function:
@@ -89,14 +89,7 @@ def test_ties_and_signed_zeros_mean_what_c99_says(toy):
     ab = [(1.5, 1.5), (-2.0, -2.0), (0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (3e38, 3e38)]
     u = np.array([[a, b, 7.0, 9.0] for a, b in ab], np.float32)
     x = np.ones((len(ab), 2), np.float32)
-    n_out = prog.out_sizes[0]
-    yc = np.empty((len(ab), n_out), np.float32)
-    xn = np.empty((len(ab), 2), np.float32)
-    lib.lce_core_step_batch(len(ab), u.ctypes.data, x.ctypes.data, yc.ctypes.data, xn.ctypes.data)
-    rep = Replay32(prog)
-    yb, _ = rep.batch(u, x)
-    ys = np.array([rep.step(u[i], x[i])[0] for i in range(len(ab))])
-    for y in (yc, yb, ys):
+    for y in outputs_three_ways(prog, lib, u, x):
         assert np.all(y[:, 8] == 0) and np.all(y[:, 9] == 1)    # a < b, a <= b
         assert np.all(y[:, 10] == 1) and np.all(y[:, 11] == 0)  # a == b, a != b
         assert np.all(y[:, 15] == 9)                            # if_else(a > b, c, d)

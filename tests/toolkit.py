@@ -75,3 +75,21 @@ def build_program_core(prog, digest: str):
     sizes = {"inputs": prog.in_sizes[0], "state": prog.in_sizes[1], "outputs": prog.out_sizes[0],
              "work": prog.n_work}
     return load_library(path, {"sizes": sizes, "config_digest": digest}), srcs
+
+
+def outputs_three_ways(prog, lib, u, x) -> tuple:
+    """The outputs (port 0) of ``prog`` for the rows of ``u``, ``x``: from its C ``lib`` (one batch
+    call), the float32 replay's batch and its single step, so a test can check all three."""
+    import numpy as np
+
+    from lce_ctrl.reference.replay32 import Replay32
+
+    u, x = np.asarray(u, np.float32), np.asarray(x, np.float32)
+    n = len(u)
+    yc = np.empty((n, prog.out_sizes[0]), np.float32)
+    xn = np.empty((n, prog.in_sizes[1]), np.float32)
+    lib.lce_core_step_batch(n, u.ctypes.data, x.ctypes.data, yc.ctypes.data, xn.ctypes.data)
+    rep = Replay32(prog)
+    yb, _ = rep.batch(u, x)
+    ys = np.array([rep.step(u[i], x[i])[0] for i in range(n)])
+    return yc, yb, ys
