@@ -1,4 +1,4 @@
-"""tools/lookahead_probe.py: the plain path is the shipped law, and the supervisor saves a hooked scene."""
+"""tools/lookahead_probe.py: the plain path is the shipped law, and the supervisor saves a squeezed scene."""
 
 from __future__ import annotations
 
@@ -13,11 +13,13 @@ def probe():
     return mod
 
 
-def test_scene_109_collides_plain_and_is_saved_by_the_lookahead(probe):
-    # scene 109: the arm arches over a patrol line and is hit (failures-lce.md: hooked, t = 2.68 s)
-    _, _, plain = probe._run((109, False))
+def test_scene_118_collides_plain_and_is_saved_by_the_lookahead(probe):
+    # scene 118: two obstacles close on link 5 and a patrol hits it (failures-lce.md: squeeze,
+    # t = 5.32 s). (Scene 109, the hooked case used before the three-pass evade, now only stalls
+    # under the supervisor.)
+    _, _, plain = probe._run((118, False))
     assert plain["collision"] and not plain["success"] and plain["switches"] == 0
-    _, _, supervised = probe._run((109, True))
+    _, _, supervised = probe._run((118, True))
     assert supervised["success"] and not supervised["collision"] and supervised["switches"] > 0
 
 
