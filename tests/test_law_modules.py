@@ -398,14 +398,16 @@ def test_joint_limit_margin_pulls_back_inside_the_band_only(law):
 def test_clearance_limit_checks_the_motion_after_the_position_clamp(law):
     """A task that pushes joint 2 past its +150 deg limit: with ``position_first`` the clearance
     limit cuts that share before it checks the links (the later clamp then changes nothing), so
-    what it approved is what the arm does."""
+    what it approved is what the arm does. ``clamp_before_evade`` clamps the shaped motion again
+    before the evade (the avoidance part can push through a limit too), so only with both off
+    does the push reach the output."""
     from lce_ctrl.law.limits.clearance_scale import ClearanceScale
 
     th = np.radians([0.0, 150.0, -60.0, 0.0, 0.0, 0.0, 0.0])
     task = np.array([0.01, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
     far = ((600.0, 600.0), (0.0, 0.0), 15.0)
-    for first, expected_j2 in ((True, 0.0), (False, 0.05)):
-        lim = ClearanceScale(position_first=first)
+    for first, clamp, expected_j2 in ((True, False, 0.0), (False, False, 0.05), (False, True, 0.0)):
+        lim = ClearanceScale(position_first=first, clamp_before_evade=clamp)
         fn = module_function(law, lambda ctx, lim=lim: {"out": lim.apply_split(ctx, ca.DM(task), ca.DM.zeros(7))})
         out = fn(inputs(law, th, obstacles=[far]), state_with(law, initialised=1.0))["out"]
         assert np.isclose(out[1], expected_j2, atol=1e-12) and np.isclose(out[0], 0.01)

@@ -225,3 +225,29 @@ def test_clearance_evade_passes_meet_the_elbow_links_together(law, heading_deg):
 def test_clearance_evade_passes_out_of_range_is_refused(passes):
     with pytest.raises(ValueError, match="evade_passes must be 1 .. 10"):
         ClearanceScale(evade_passes=passes)
+
+
+def test_clearance_evade_counts_on_the_clamped_motion_only(law):
+    """Joint 2 at its lower limit (-150 deg) and the avoidance part driving it further out
+    (-0.05 rad): the later position clamp cuts that, so the evade must not count on it. An
+    obstacle (radius 15) 30 mm beside link 3's middle comes in at 300 mm/s. Checked on the
+    clamped step with the docstring's first-order rates: without the clamp before the evade,
+    the evade trusts joint 2's push, does nothing, and link 3 approaches 180 mm^2 per step
+    over its allowed rate; with it, the other joints move link 3 away."""
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, -150.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    pts = joint_positions(links, th)
+    ab = pts[3] - pts[2]
+    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
+    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
+    avoid = np.zeros(7)
+    avoid[1] = -0.05
+    excess = {}
+    for clamp_first in (False, True):
+        lim = ClearanceScale(null_first=False, speed_first=False, position_first=False, clamp_before_evade=clamp_first)
+        out = np.array(_split(law, lim, np.zeros(7), avoid, [(tuple(centre), tuple(vel), 15.0)], theta=th)["out"]).ravel()
+        step = np.clip(th + out, law.cfg.joint_min_rad, law.cfg.joint_max_rad) - th
+        assert step[1] == 0.0                                    # the clamp holds joint 2 at its limit
+        excess[clamp_first] = _first_order_excess(law, th, step, centre, vel, 15.0)
+    assert excess[False][2] > 150.0
+    assert excess[True].max() < 0.05 * excess[False][2]

@@ -58,7 +58,13 @@ keep that evade whole, both measured on the randomized suite (docs/results.md):
   avoidance motion elsewhere on the arm no longer scales the evade down (the
   later joint speed limit then only acts if the evade alone is too fast);
 - a joint at its position limit (within ``limit_eps_rad``, moving outward or
-  not at all) is left out of w_f: the clamp would undo its share.
+  not at all) is left out of w_f: the clamp would undo its share;
+- ``clamp_before_evade``: the shaped motion is clamped into the joint limits
+  before the evade, so the constraints are evaluated on the motion the arm will
+  make. The ``position_first`` cut below is taken from t only, and with
+  s_t != s_v part of v's push through a limit comes back; the evade then
+  counted on a joint motion the later clamp cut (measured: a link ran into a
+  slow obstacle at 75 mm^2 per step over its allowed rate).
 
 ``position_first``: before anything else, the share of (t + v) that the joint
 position clamp would cut is cut from t, so every constraint above is checked
@@ -86,7 +92,7 @@ class ClearanceScale(NoState):
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
                  null_first: bool = True, null_rel: float = 1e-2,
                  speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1,
-                 position_first: bool = True, evade_passes: int = 3) -> None:
+                 position_first: bool = True, evade_passes: int = 3, clamp_before_evade: bool = True) -> None:
         if evade and not 1 <= evade_passes <= 10:
             raise ValueError(f"evade_passes must be 1 .. 10, got {evade_passes}")
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
@@ -94,6 +100,7 @@ class ClearanceScale(NoState):
         self.null_first, self.null_rel = null_first, null_rel
         self.speed_first, self.limit_eps = speed_first, limit_eps_rad
         self.margin_time, self.position_first = margin_time_s, position_first
+        self.clamp_before_evade = clamp_before_evade
 
     def apply_split(self, ctx: StepContext, task: ca.SX, avoid: ca.SX) -> ca.SX:
         vmax = ctx.cfg.ee_speed_max_mm_s * ctx.dt
@@ -162,6 +169,14 @@ class ClearanceScale(NoState):
             dtheta = dtheta * pre_scale
             ctx.flag("joint_speed_limited", ratio > 1)
             ctx.scratch["speed_scale_before_evade"] = pre_scale
+        if self.evade and self.clamp_before_evade:
+            # the evade's constraints must hold for the motion the arm will make: the
+            # position clamp comes later and would cut a joint driven past its limit (the
+            # position_first cut is taken from the task part only, and s_t != s_v brings
+            # back part of the avoidance part's push through a limit); measured on the
+            # randomized suite (scene 192: link 5 ran into a slow obstacle at 75 mm^2 per
+            # step over its allowed rate while joint 3 sat at its limit)
+            dtheta = clamped_step(ctx, dtheta)
         if self.evade:
             # what scaling cannot fix is an obstacle moving into the arm: move the link
             # away by the smallest joint change (velocity damper, evade_passes passes)
