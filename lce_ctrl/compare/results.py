@@ -100,6 +100,8 @@ RANDOM_NOTES = [
     "| the clearance evade in three passes (cyclic projections: a proximal link's correction no "
     "longer swings a distal link back in; collisions 14.0 -> 10.5 %, most become stalls) "
     "| 83.0 | 77.5 | 78.0 |",
+    "| the evade counts on the clamped motion only (a joint driven past its limit by the avoidance "
+    "part no longer stands in for the correction; scene 192 no longer collides) | 83.5 | 77.5 | 78.0 |",
     "",
 ]
 #: the suite RANDOM_NOTES were measured on (seeds, base seed)
