@@ -748,3 +748,35 @@ def test_the_plant_start_delay_hook_takes_only_a_sane_delay(capsys, monkeypatch,
     monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)  # refused before it starts
     _one_line_error(capsys, ["plant", "--scenario", "fig12", "--link", "virtual", "--rs485", "loop://",
                              f"--start-delay={delay}"], "--start-delay", "between 0 and 60 s")
+
+
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path, capsys, link):
+    # kill -9 (or a power cut) leaves the run's hidden staging folder: they piled up, one per killed run.
+    # The next run holds the folder's lock, so any staging folder then is a dead run's.
+    out = tmp_path / "r"
+    stale = out / ".partial-killed1"
+    stale.mkdir(parents=True)
+    (stale / "can.log").write_text("half a run")
+    (out / ".partial-killed2").mkdir()
+    (out / ".partialnot").mkdir()            # not a staging folder (no '-'): left alone
+    assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "removed 2 staging folder(s) of an earlier run that was killed" in err
+    assert ".partial-killed1, .partial-killed2" in err
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".partialnot"]
+    assert (out / "metrics.json").is_file()
+
+
+def test_a_live_runs_staging_folder_is_left_alone(tmp_path, capsys):
+    # a run that is still going holds the lock: the second run is refused and touches nothing of it
+    from lce_ctrl.cli.outdir import lock_out
+
+    out = tmp_path / "r"
+    live = out / ".partial-live"
+    live.mkdir(parents=True)
+    with lock_out(out) as locked:
+        assert locked
+        _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out",
+                                 str(out)], "'--out'", "another lce-bench run is using this one")
+        assert live.is_dir()

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import check_replaceable, clear_run_files, lock_out, move_into
+from ..cli.outdir import STAGE_PREFIX, check_replaceable, clear_run_files, locked_for_run, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range
 from ..core import make_core
@@ -209,13 +209,13 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.callback(sci_s.close)
         out.mkdir(parents=True, exist_ok=True)
         out_lock = contextlib.ExitStack()  # held until the folder is written (another run into it: FolderBusy)
-        out_lock.enter_context(lock_out(out))
+        locked_for_run(out, out_lock)
         setup.callback(out_lock.close)
         check_replaceable(out)  # (they are replaced at the end: a file that cannot be is found now)
         # the run's files are written aside and moved in at the end, in place of an earlier run's (never
         # mixed with them); a folder that cannot take them (a full disk) is left as it was
         try:
-            stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+            stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
         except OSError as exc:
             raise ConfigError("(command line)", "--out", str(out),
                               f"a folder that can be written ({exc.strerror or exc})") from None

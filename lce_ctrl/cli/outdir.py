@@ -7,6 +7,9 @@ work, so a path that is a file or cannot be created is a one-line
 A run folder given again (``--out`` of an earlier run) is reused: the files a
 run writes (:data:`RUN_FILES`) are removed first, so the folder never mixes one
 run's captures with another's results; any other file in it is left alone.
+A run writes into a staging folder inside it, locks the folder meanwhile
+(:func:`lock_out`), and removes the staging folders that killed runs left
+(:func:`remove_stale_stages`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import contextlib
 import fcntl
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import Callable, Iterator
@@ -45,31 +49,66 @@ class FolderBusy(ConfigError):
 
 
 @contextlib.contextmanager
-def lock_out(path: Path, option: str = "--out") -> Iterator[None]:
+def lock_out(path: Path, option: str = "--out") -> Iterator[bool]:
     """Hold an exclusive lock on the folder ``path`` for the block; FolderBusy if another run holds it.
 
     Two runs into one ``--out`` at once replaced each other's files as they went: the folder
     ended with one run's captures beside the other's results, and both said they had written
     it. The lock is on the folder itself (``flock`` on its descriptor: nothing is left in it,
     and a run that dies releases it); where the file system cannot lock, the run goes on.
+    Yields whether the lock is held: only then is every staging folder in ``path`` a dead run's
+    (:func:`remove_stale_stages`).
     """
     try:
         fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
     except OSError:  # a folder that cannot be opened for reading (writing into it is checked next): no lock
-        yield
+        yield False
         return
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            locked = True
         except BlockingIOError:
             raise FolderBusy("(command line)", option, str(path),
                              "a folder no other run is writing into (another lce-bench run is using this one: "
                              "wait for it to end, or choose another folder)") from None
         except OSError:  # no locks on this file system
-            pass
-        yield
+            locked = False
+        yield locked
     finally:
         os.close(fd)  # (releases the lock)
+
+
+#: the prefix of a run's staging folder inside its run folder (moved in and removed at the end)
+STAGE_PREFIX = ".partial-"
+
+
+def remove_stale_stages(path: Path) -> list[str]:
+    """Remove the staging folders a killed run left in ``path``; their names, for one line of notice.
+
+    Call it only with :func:`lock_out` held (it yielded True): a live run holds the lock
+    for as long as its staging folder exists, so every one found then is a dead run's
+    (kill -9, a power cut), whose files never reached the folder. Without the lock they
+    piled up, hidden, one per killed run.
+    """
+    removed = []
+    for item in sorted(path.glob(STAGE_PREFIX + "*")):
+        if item.is_dir() and not item.is_symlink():
+            shutil.rmtree(item, ignore_errors=True)
+            removed.append(item.name)
+    return removed
+
+
+def locked_for_run(path: Path, stack: contextlib.ExitStack, option: str = "--out") -> None:
+    """Lock the folder ``path`` for the rest of ``stack`` and clear the staging folders of killed runs.
+
+    The notice goes to stderr: a run folder that a killed run left is the user's to know about.
+    """
+    if stack.enter_context(lock_out(path, option)):
+        removed = remove_stale_stages(path)
+        if removed:
+            print(f"lce-bench: removed {len(removed)} staging folder(s) of an earlier run that was killed "
+                  f"before it finished, in {path}: {', '.join(removed)}", file=sys.stderr)
 
 
 def check_replaceable(path: Path, option: str = "--out") -> None:
@@ -139,8 +178,9 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     with interrupts_raise(), contextlib.ExitStack() as held:
         try:
             prepare_out(path, option)
+            locked_for_run(path, held, option)  # (a second run into it meanwhile: FolderBusy)
             try:
-                stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=path))
+                stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=path))
             except OSError as exc:
                 raise ConfigError("(command line)", option, str(path),
                                   f"a folder that can be written ({exc.strerror or exc})") from None
