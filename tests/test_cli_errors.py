@@ -707,7 +707,6 @@ def test_a_udp_group_on_no_such_interface_is_exactly_one_line(tmp_path):
 
 def test_sigterm_during_a_direct_run_leaves_no_folder(tmp_path):
     # SIGTERM killed a direct run outright: its (staging) folder stayed behind
-    import os
     import signal
     import time
 
@@ -780,3 +779,30 @@ def test_a_live_runs_staging_folder_is_left_alone(tmp_path, capsys):
         _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out",
                                  str(out)], "'--out'", "another lce-bench run is using this one")
         assert live.is_dir()
+
+
+def test_a_default_run_folder_is_never_an_earlier_runs(tmp_path):
+    # two runs started in the same second without --out got the same folder
+    from lce_ctrl.cli.outdir import default_run_folder
+
+    now = 1800000000.0
+    first = default_run_folder("fig8-casadi64", tmp_path, now)
+    assert first.parent == tmp_path and first.name.startswith("fig8-casadi64-20")
+    first.mkdir()
+    second = default_run_folder("fig8-casadi64", tmp_path, now)
+    assert second.name == first.name + "-2"
+    second.mkdir()
+    (tmp_path / (first.name + "-3")).write_text("a file takes the name too")
+    assert default_run_folder("fig8-casadi64", tmp_path, now).name == first.name + "-4"
+
+
+def test_two_direct_runs_in_one_second_without_out_get_two_folders(tmp_path, monkeypatch):
+    import lce_ctrl.cli.outdir as outdir
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(outdir.time, "time", lambda: 1800000000.0)   # the same second for both
+    for _ in range(2):
+        assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet"]) == 0
+    folders = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert len(folders) == 2 and folders[1] == folders[0] + "-2"
+    assert all((tmp_path / "runs" / f / "metrics.json").is_file() for f in folders)

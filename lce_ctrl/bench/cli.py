@@ -102,16 +102,14 @@ def _guard(fn):  # type: ignore[no-untyped-def]
 
 
 def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-untyped-def]
-    import time
-
+    from ..cli.outdir import default_run_folder
     from ..sim.runner import fmt_metric
     from .faults import load_profile
     from .run import INTERRUPTED, INTERRUPTED_STATUS, BenchOptions, check_options, run_bench
 
     faults = load_profile(args.faults)
     core_tag = args.core or "c"
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-{link.link}-{core_tag}-" \
-        f"{time.strftime('%Y%m%d-%H%M%S')}"
+    out = Path(args.out) if args.out else default_run_folder(f"{Path(args.scenario).stem}-{link.link}-{core_tag}")
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)

@@ -11,21 +11,19 @@ import math
 import os
 import shlex
 import sys
-import time
 from pathlib import Path
 
 from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits
-from .outdir import clear_run_files, refuse_blank, staged_out
+from .outdir import clear_run_files, default_run_folder, refuse_blank, staged_out
 from ..core import CORE_NAMES
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
 
 def _default_out(scenario: str, core: str) -> Path:
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{scenario}-{core}-{stamp}"
+    return default_run_folder(f"{scenario}-{core}")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

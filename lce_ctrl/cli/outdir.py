@@ -20,6 +20,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -133,6 +134,21 @@ def check_replaceable(path: Path, option: str = "--out") -> None:
         except OSError as exc:
             raise ConfigError("(command line)", option, str(path),
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
+
+
+def default_run_folder(name: str, root: Path = Path("runs"), now: float | None = None) -> Path:
+    """``root/name-YYYYmmdd-HHMMSS``: the folder of a run given no ``--out``, never an earlier run's.
+
+    Two runs started in the same second got the same folder (the second was refused as busy,
+    or replaced the first's files once it had ended): a name taken already gets ``-2``, ``-3``, ...
+    """
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
+    base = root / f"{name}-{stamp}"
+    folder, n = base, 1
+    while os.path.lexists(folder):
+        n += 1
+        folder = base.with_name(f"{base.name}-{n}")
+    return folder
 
 
 def refuse_blank(value: str | None, option: str, what: str) -> None:

@@ -7,10 +7,9 @@ import os
 import stat
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from ..cli.outdir import prepare_out, staged_out
+from ..cli.outdir import default_run_folder, prepare_out, staged_out
 from ..config import ConfigError
 from ..interrupts import check_interrupt, interrupts_raise
 
@@ -158,7 +157,6 @@ def run(args: argparse.Namespace) -> int:
     if args.results:
         _check_results(args.results)
     name = args.experiment
-    stamp = time.strftime("%Y%m%d-%H%M%S")
     progress = not args.quiet
     if name == "all":
         from .results import run_all
@@ -177,13 +175,13 @@ def run(args: argparse.Namespace) -> int:
                 return 1
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
-    out = Path(args.out) if args.out else Path("runs") / f"compare-{name}-{stamp}"
+    out = Path(args.out) if args.out else default_run_folder(f"compare-{name}")
     if name == "random" and args.scene is not None:
         from .replay import replay_scene
 
         if args.scene < 0:
             raise ConfigError("(command line)", "--scene", args.scene, "a scene index, 0 or more")
-        out = Path(args.out) if args.out else Path("runs") / f"compare-random-scene{args.scene}-{stamp}"
+        out = Path(args.out) if args.out else default_run_folder(f"compare-random-scene{args.scene}")
         with staged_out(out, clear_compare_files) as stage:  # Ctrl-C leaves the folder as it was, or none
             doc = replay_scene(args.scene, seed=args.seed, out=stage, config=args.config, progress=progress)
         print(doc["markdown"].split("\n![")[0].rstrip())
