@@ -28,6 +28,15 @@ def law(cfg):
     return build_paper_law(cfg)
 
 
+# Many tests check what Ctrl-C does (in this process and in tools started from it). A shell
+# starts a background job (`bash .ci/run &`, nohup) with SIGINT ignored, and an ignored SIGINT
+# is inherited through exec: the tools then rightly leave it ignored, and those tests failed
+# (15 of them, "SIG_IGN is not default_int_handler", exit 0 instead of 130). The suite takes
+# Python's own handler back, so it checks the same thing however it was started.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def _signal_state() -> tuple:
     return (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
             frozenset(signal.pthread_sigmask(signal.SIG_BLOCK, [])))
