@@ -96,7 +96,8 @@ def remove_stale_stages(path: Path) -> list[str]:
     for item in sorted(path.glob(STAGE_PREFIX + "*")):
         if item.is_dir() and not item.is_symlink():
             shutil.rmtree(item, ignore_errors=True)
-            removed.append(item.name)
+            if not os.path.lexists(item):  # (one that cannot be removed stays, and is not named)
+                removed.append(item.name)
     return removed
 
 
