@@ -388,3 +388,51 @@ def test_vision_packets_of_every_length_are_accepted(fw):
     assert [len(c.obstacles) for c in got] == list(range(20)) * 2
     assert all(_same(c, f) for c, f in zip(got, frames * 2))
     assert fw.vis_stats()["frames_ok"] == 40 and fw.vis_stats()["garbage_bytes"] == 3
+
+
+def test_decoders_read_only_the_octet_of_each_word(fw, monkeypatch):
+    """An octet is a uint16_t word read as word & 0xFF (fw_bytes.h; on the C28x the SCI receive
+    buffer SCIRXBUF keeps its error flags in bits 14..15): words with bits above the octet set
+    give every decoder the verdicts and values of the plain octets, which are Python's."""
+    from lce_ctrl.firmware import binding
+    from lce_ctrl.protocols.modbus_rtu import encode_exception
+
+    cmd = encode_command([1.5, -2.25, 3.0e-3], [0.5, -7.0, 1.0e4], 0xBEEF, 17)
+    bad_crc = cmd[:-1] + bytes([cmd[-1] ^ 0x40])
+    frames = [cmd, bad_crc, encode_command([0.0], [-1.0], 1, 247)]
+    responses = [encode_response(0x0102, 30, 9), encode_exception(4, 9), encode_response(0, 1, 1)[:-1] + b"\x00"]
+    packets = [VisionFrame(7, 123456, 10.5, -20.25, 0.75, (Obstacle(1.0, 2.0, 30.0),)),
+               VisionFrame(8, 143456, 11.5, -21.25, -0.5, ())]
+    stream = b"\x13\xa5" + b"".join(encode_vision(f) for f in packets) + b"\xa5\x5a\x13\x00"
+
+    def results():
+        fw.vis_reset(4)
+        got = fw.vis_feed(stream)
+        vis = ([(c.seq, c.timestamp_us, bits(c.x), bits(c.y), bits(c.phi), c.obstacles) for c in got],
+               fw.vis_stats())
+        mb = []
+        for f in frames:
+            kind, c = fw.mb_decode(f)
+            mb.append((kind, None if c is None else
+                       (c["slave"], c["seq"], [bits(v) for v in c["theta_d"]], [bits(v) for v in c["theta_dot_d"]])))
+        return vis, mb, [fw.mb_decode_response(r) for r in responses]
+
+    plain = results()
+    octets = binding._octets
+    monkeypatch.setattr(binding, "_octets", lambda d: octets(d) | ((np.arange(len(d), dtype=np.uint16)
+                                                                   * np.uint16(0x2B00) + np.uint16(0xC000)) & 0xFF00))
+    assert int(binding._octets(b"\x00\x01")[1]) == 0xEB01  # the words do carry other bits
+    assert results() == plain
+    # and the plain results are the Python codecs'
+    vis, mb, resp = plain
+    assert [r[0] for r in vis[0]] == [7, 8] and vis[1] == _py_stats(stream)
+    assert [k for k, _ in mb] == [_py_kind(f) for f in frames] == ["ok", "crc", "ok"]
+    assert mb[0][1][:2] == (17, 0xBEEF) and mb[0][1][2] == [bits(v) for v in decode_command(cmd).theta_d]
+    assert resp == [("ok", (9, 0x0102, 30, 0)), ("exception", (9, 0, 0, 4)), ("crc", (0, 0, 0, 0))]
+    assert [_py_response(r)[0] for r in responses] == ["ok", "exception", "crc"]
+
+
+def _py_stats(stream: bytes) -> dict:
+    p = VisionParser(max_obstacles=4)
+    p.feed(stream)
+    return p.stats
