@@ -63,6 +63,33 @@ def test_can_c_encoded_decodes_identically_in_python(fw, joint, praw, vraw, stat
         (joint, praw, vraw, status, counter)
 
 
+@SETTINGS
+@given(joint=st.integers(0, 7), data=st.binary(min_size=8, max_size=8))
+def test_can_reserved_bits_are_ignored_like_python(fw, joint, data):
+    """Any 8 data octets, the reserved bits too (byte 6 bits 3..7, byte 7 bits 4..7: "sent as 0,
+    ignored on receive", joint_feedback.dbc): the fields cantools decodes."""
+    py = decode_frame(0x101 + joint, data)
+    kind, c = fw.can_decode(0x101 + joint, data)
+    assert kind == "ok"
+    assert (c["joint"], c["position_raw"], c["velocity_raw"], c["status"], c["counter"]) == \
+        (py.joint, py.position_raw, py.velocity_raw, int(py.status), py.counter)
+
+
+def test_can_positions_below_2_24_are_the_harness_float32(fw):
+    """|raw| < 2^24 (|theta| < 16.7 rad, every joint angle), where (float)raw is exact: the position
+    is float32 of cantools' raw * 1e-6, as the division (float)raw / 1.0e6f gives it (the
+    multiplication by 1.0e-6f differs by one ULP for about 3 % of them, e.g. raw = -16753459;
+    the random test above draws |raw| < 2^24 rarely)."""
+    raws = list(range(-2**24 + 1, 2**24, 7919)) + [-16753459, -1, 0, 1, 2**24 - 1]
+    differ = 0
+    for raw in raws:
+        data = struct.pack("<ihBB", raw, 0, 1, 0)
+        kind, c = fw.can_decode(0x101, data)
+        ref = np.float32(decode_frame(0x101, data).position)
+        assert kind == "ok" and bits(c["position"]) == bits(ref), raw
+        differ += int(np.float32(np.float32(raw) * np.float32(1.0e-6)) != ref)
+    assert differ > 100  # the set does tell the two apart
+
 frames = st.lists(st.tuples(st.sampled_from([0x100, 0x101, 0x102, 0x103, 0x107, 0x108, 0x109, 0x200]),
                             st.integers(0, 15), st.sampled_from([8, 8, 8, 8, 7, 0]),
                             st.booleans()), max_size=60)
@@ -158,6 +185,32 @@ def test_modbus_mutated_frames_get_the_same_verdict(fw, n, seq, data):
     frame = bytes(frame[: data.draw(st.integers(0, len(frame)))]) if data.draw(st.booleans()) else bytes(frame)
     kind, _ = fw.mb_decode(frame)
     assert kind == _py_kind(frame)
+
+
+@SETTINGS
+@given(count=st.integers(0, 40), nbytes=st.one_of(st.none(), st.integers(0, 255)), nj=st.one_of(st.none(), st.integers(0, 12)),
+       extra=st.sampled_from([0, 0, 0, -2, -1, 1, 2, 4]), start=st.sampled_from([0, 0, 0, 1, 0x100]),
+       func=st.sampled_from([0x10, 0x10, 0x10, 0x03]), data=st.data())
+def test_modbus_headers_with_a_valid_crc_get_the_same_verdict(fw, count, nbytes, nj, extra, start, func, data):
+    """Frames built field by field, CRC always right: register counts that are not 2 + 4n, NJ = 0
+    or NJ != n, byte counts and frame lengths that disagree (also frames longer than the byte
+    count says): the verdict and the values of decode_command()."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    nb = 2 * count if nbytes is None else nbytes
+    n = max(0, (count - 2) // 4)
+    regs = [data.draw(st.integers(0, 0xFFFF)), n if nj is None else nj]
+    body = bytearray(struct.pack(">BBHHB", 1, func, start, count, nb & 0xFF))
+    body += struct.pack(">HH", *regs)
+    body += b"".join(struct.pack(">f", data.draw(f32)) for _ in range(max(0, (nb - 4) // 4)))
+    body = body[: max(7, 7 + nb + extra)] + bytes(max(0, 7 + nb + extra - len(body)))
+    frame = bytes(body) + struct.pack("<H", crc16_modbus(bytes(body)))
+    kind, c = fw.mb_decode(frame)
+    assert kind == _py_kind(frame)
+    if kind == "ok":
+        cmd = decode_command(frame)
+        assert (c["slave"], c["seq"], [bits(v) for v in c["theta_d"]]) == \
+            (cmd.slave, cmd.seq, [bits(v) for v in cmd.theta_d])
 
 
 # -- vision --------------------------------------------------------------------------------
@@ -436,3 +489,27 @@ def _py_stats(stream: bytes) -> dict:
     p = VisionParser(max_obstacles=4)
     p.feed(stream)
     return p.stats
+
+
+def test_modbus_exception_function_in_frames_of_other_lengths(fw):
+    """Function 0x90 with a valid CRC is an exception response only in a 5-octet frame; 4, 6, 7,
+    8 and 9 octets are a length error, or a field error at the response's 8 (as decode_response)."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    got, ref = [], []
+    for n in (4, 5, 6, 7, 8, 9):
+        body = bytes([3, 0x90] + [4 + k for k in range(n - 4)])
+        frame = body + struct.pack("<H", crc16_modbus(body))
+        got.append(fw.mb_decode_response(frame)[0])
+        ref.append(_py_response(frame)[0])
+    assert got == ref == ["length", "exception", "length", "length", "field", "length"]
+
+
+def test_modbus_command_without_joints_is_refused(fw):
+    """count = 2 (SEQ and NJ only), NJ = 0, byte count and length consistent, CRC right: no joint,
+    a field error for decode_command (1 <= n <= 8)."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    body = struct.pack(">BBHHBHH", 1, 0x10, 0, 2, 4, 0x1234, 0)
+    frame = body + struct.pack("<H", crc16_modbus(body))
+    assert fw.mb_decode(frame)[0] == _py_kind(frame) == "field"
