@@ -316,3 +316,35 @@ def test_config_slave_and_max_obstacles(fw):
         assert cmd.slave == 17 and cmd.seq == k
     est = fw.app_vision_estimate()
     assert len(est["obstacle_pos"]) == 4
+
+
+def _flags_after_silence(fw, silence_us: int) -> int:
+    """Three fault-free periods, then one task silence_us after the last frame and packet."""
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+    return task_at(fw, 2 * PERIOD_US + silence_us)["flags"]
+
+
+@pytest.mark.parametrize("silence_us", [9_999, 10_000, 10_001, 49_999, 50_000, 50_001])
+def test_watchdog_limits_are_strict_at_the_microsecond(fw, silence_us):
+    """An age equal to a limit is not past it (``age > limit``, watchdog.judge): 10 ms without a
+    frame is no outage yet, 10.001 ms is; 50 ms is no timeout yet, 50.001 ms is.  The reference is
+    the Python watchdog on exact (rational) times, so no float rounding decides at the limit."""
+    from fractions import Fraction
+
+    from lce_ctrl.bench.watchdog import WatchdogParams, judge
+
+    us = lambda v: Fraction(v, 1_000_000)  # noqa: E731
+    params = WatchdogParams(us(10_000), us(50_000), us(50_000))
+    t, last = us(2 * PERIOD_US + silence_us), us(2 * PERIOD_US)
+    py = judge(params, t, [last] * N, [False] * N, last, False).flags
+    assert _flags_after_silence(fw, silence_us) == py
+    expected = FEEDBACK_STALE | VISION_STALE
+    if silence_us > 10_000:
+        expected |= FEEDBACK_OUTAGE | HOLD
+    if silence_us > 50_000:
+        expected |= FEEDBACK_TIMEOUT | VISION_TIMEOUT
+    assert py == expected
