@@ -348,3 +348,19 @@ def test_watchdog_limits_are_strict_at_the_microsecond(fw, silence_us):
     if silence_us > 50_000:
         expected |= FEEDBACK_TIMEOUT | VISION_TIMEOUT
     assert py == expected
+
+
+def test_no_vision_yet_holds(fw):
+    """Every drive reports but no camera packet ever came: the core runs with hold (no_vision_yet
+    is not one of the two informational stale flags), as the Python watchdog says."""
+    fw.app_init()
+    flags = []
+    for k in range(3):
+        feed_joints(fw, k)
+        st = task_at(fw, k * PERIOD_US)
+        assert st["ran_core"] == 1
+        flags.append(st["flags"])
+    t = 2 * PERIOD_US * 1e-6
+    py = _python_flags(t, [t] * N, [True] * N, None, False)
+    assert flags == [py] * 3 == [NO_VISION_YET | HOLD] * 3
+    assert fw.app_status()["holds"] == 3

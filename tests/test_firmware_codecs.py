@@ -513,3 +513,18 @@ def test_modbus_command_without_joints_is_refused(fw):
     body = struct.pack(">BBHHBHH", 1, 0x10, 0, 2, 4, 0x1234, 0)
     frame = body + struct.pack("<H", crc16_modbus(body))
     assert fw.mb_decode(frame)[0] == _py_kind(frame) == "field"
+
+
+def test_vision_candidate_ending_where_a_good_packet_starts_is_not_truncated(fw):
+    """Behind a long candidate (LEN 247, cut short), a corrupted packet and a bad LEN that end
+    right where a good packet starts: those are bad_crc and bad_length, not truncated (the good
+    packet is not inside them: Python's _valid_after looks in [1, total) and [1, 3))."""
+    good = encode_vision(VisionFrame(5, 1000, 1.0, 2.0, 0.5, ()))
+    bad = bytearray(encode_vision(VisionFrame(9, 2000, 3.0, 4.0, 0.25, ())))
+    bad[-1] ^= 0xFF
+    cut = b"\xa5\x5a\xf7"
+    for stream, reason in ((cut + bytes(bad) + good, "bad_crc"), (cut + b"\xa5\x5a\x00" + good, "bad_length")):
+        got = _vision_like_python(fw, stream, 4)
+        assert len(got) == 1 and got[0].seq == 5
+        stats = fw.vis_stats()
+        assert (stats["truncated"], stats[reason]) == (1, 1), (reason, stats)
