@@ -364,3 +364,33 @@ def test_no_vision_yet_holds(fw):
     py = _python_flags(t, [t] * N, [True] * N, None, False)
     assert flags == [py] * 3 == [NO_VISION_YET | HOLD] * 3
     assert fw.app_status()["holds"] == 3
+
+
+def test_a_stale_joint_is_predicted_from_the_commands_since_its_measurement(fw):
+    """Joint 5 misses one frame: its core input is its last angle plus the motion commanded since
+    it was measured, pos + (last_cmd - ref_cmd) in float32 (Harness.tick), the commands read back
+    from the RS485 frames; the tasks before all drives reported count as no_feedback_tasks."""
+    import numpy as np
+
+    from lce_ctrl.protocols.modbus_rtu import decode_command
+
+    fw.app_init(theta_park=[0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7])
+    feed_joints(fw, 0, skip=(6,))
+    st = task_at(fw, 0)
+    assert st["ran_core"] == 0 and st["flags"] & NO_FEEDBACK_YET and st["no_feedback_tasks"] == 1
+    cmds = []
+    for k in range(1, 4):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["ran_core"] == 1
+        cmds.append(np.float32(decode_command(fw.rs485_take()).theta_d[4]))
+    feed_joints(fw, 4, skip=(4,))
+    feed_vision(fw, 4, 4 * PERIOD_US)
+    st = task_at(fw, 4 * PERIOD_US)
+    assert st["flags"] == FEEDBACK_STALE and st["no_feedback_tasks"] == 1
+    pos = np.float32(0.05)  # joint 5's frames: 0.01 * 5 rad, raw 50000
+    # measured in task 3, when the last command was task 2's; commanded since: task 3's
+    predicted = np.float32(pos + np.float32(cmds[2] - cmds[1]))
+    assert cmds[2] != cmds[1]  # the prediction does move the joint
+    assert fw.app_inputs()[4].view(np.uint32) == predicted.view(np.uint32)
+    assert fw.app_inputs()[3] == np.float32(0.04)  # a fresh joint: its angle

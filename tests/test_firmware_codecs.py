@@ -528,3 +528,20 @@ def test_vision_candidate_ending_where_a_good_packet_starts_is_not_truncated(fw)
         assert len(got) == 1 and got[0].seq == 5
         stats = fw.vis_stats()
         assert (stats["truncated"], stats[reason]) == (1, 1), (reason, stats)
+
+
+def test_vision_n_obs_that_disagrees_with_len_is_bad_length(fw):
+    """A CRC-valid packet whose N_OBS does not match its LEN is consumed whole as bad_length
+    (decode_vision's check), not read with N_OBS obstacles."""
+    from lce_ctrl.protocols.vision_packet import crc16_ccitt_false
+
+    def with_nobs(frame: VisionFrame, n_obs: int) -> bytes:
+        body = bytearray(encode_vision(frame)[2:-2])
+        body[19] = n_obs
+        return b"\xa5\x5a" + bytes(body) + struct.pack("<H", crc16_ccitt_false(bytes(body)))
+
+    one = VisionFrame(1, 1000, 1.0, 2.0, 0.5, (Obstacle(10.0, 20.0, 30.0),))
+    stream = with_nobs(VisionFrame(0, 0, 1.0, 2.0, 0.5, ()), 1) + with_nobs(one, 0) + encode_vision(one)
+    got = _vision_like_python(fw, stream, 4)
+    assert [c.seq for c in got] == [1] and fw.vis_stats()["bad_length"] == 2
+    assert fw.vis_stats()["garbage_bytes"] == 24 + 36
