@@ -394,3 +394,24 @@ def test_a_stale_joint_is_predicted_from_the_commands_since_its_measurement(fw):
     assert cmds[2] != cmds[1]  # the prediction does move the joint
     assert fw.app_inputs()[4].view(np.uint32) == predicted.view(np.uint32)
     assert fw.app_inputs()[3] == np.float32(0.04)  # a fresh joint: its angle
+
+
+def test_obstacle_slots_of_the_core_inputs(fw):
+    """Each obstacle of the last packet fills a slot (x, y, vx, vy, radius, valid = 1); the slots
+    of obstacles the last packet no longer has are zero again (pack_inputs: unused slots zero)."""
+    import numpy as np
+
+    base = 13  # LCE_CORE_IN_OBSTACLES_OFFSET, 6 words per slot
+    fw.app_init()
+    two = (Obstacle(100.0, 50.0, 20.0), Obstacle(-300.0, 250.0, 40.0))
+    slots = []
+    for k, obstacles in enumerate((two, two, two[:1])):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles)
+        assert task_at(fw, k * PERIOD_US)["ran_core"] == 1
+        slots.append(fw.app_inputs()[base: base + 24].reshape(4, 6).tolist())
+    zero = [0.0] * 6
+    assert slots[0] == [[100.0, 50.0, 0.0, 0.0, 20.0, 1.0], [-300.0, 250.0, 0.0, 0.0, 40.0, 1.0], zero, zero]
+    assert slots[1] == slots[0]  # the obstacles stood still
+    assert slots[2] == [[100.0, 50.0, 0.0, 0.0, 20.0, 1.0], zero, zero, zero]
+    assert np.all(fw.app_inputs()[base + 6:base + 24] == 0.0)
