@@ -415,3 +415,16 @@ def test_obstacle_slots_of_the_core_inputs(fw):
     assert slots[1] == slots[0]  # the obstacles stood still
     assert slots[2] == [[100.0, 50.0, 0.0, 0.0, 20.0, 1.0], zero, zero, zero]
     assert np.all(fw.app_inputs()[base + 6:base + 24] == 0.0)
+
+
+def test_max_obstacles_one_above_the_slots_is_clamped(fw):
+    """max_obstacles = FW_N_SLOTS + 1 = 5 is clamped to the 4 slots like any larger value:
+    a 5-obstacle packet is refused (out_of_range), a 4-obstacle one accepted."""
+    fw.app_init(max_obstacles=5)
+    obstacles = tuple(Obstacle(100.0 * j, 50.0, 20.0) for j in range(5))
+    for k, n in enumerate((5, 4)):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles[:n])
+        task_at(fw, k * PERIOD_US)
+    assert fw.app_status()["vision_frames"] == 1
+    assert len(fw.app_vision_estimate()["obstacle_pos"]) == 4
