@@ -545,3 +545,19 @@ def test_vision_n_obs_that_disagrees_with_len_is_bad_length(fw):
     got = _vision_like_python(fw, stream, 4)
     assert [c.seq for c in got] == [1] and fw.vis_stats()["bad_length"] == 2
     assert fw.vis_stats()["garbage_bytes"] == 24 + 36
+
+
+def test_vision_truncation_verdicts_need_a_real_packet_inside(fw):
+    """A candidate is truncated only by a complete CRC-valid *packet* inside it (Python's
+    _classify: sync pair, LEN, CRC): not by a CRC-valid span without SYNC1 (the CRC does not cover
+    the sync pair), but by a packet starting at a bad LEN byte (LEN = 0xA5) and by one ending at
+    the last octet of a longer candidate whose CRC is then wrong."""
+    good = encode_vision(VisionFrame(5, 1000, 1.0, 2.0, 0.5, ()))
+    cut = b"\xa5\x5a\xf7"
+    cases = [(cut + good[:1] + b"\x00" + good[2:], 0, 0),   # no SYNC1: the cut candidate waits
+             (cut + b"\xa5\x5a" + good, 1, 2),               # A5 5A [A5 5A 13 ...]: both truncated
+             (b"\xa5\x5a\x1f" + bytes(9) + good, 1, 1)]      # LEN 31 ends with the good packet
+    for stream, n_ok, truncated in cases:
+        got = _vision_like_python(fw, stream, 4)
+        assert len(got) == n_ok and fw.vis_stats()["truncated"] == truncated
+        assert fw.vis_stats()["bad_crc"] == fw.vis_stats()["bad_length"] == 0
