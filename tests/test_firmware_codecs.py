@@ -561,3 +561,13 @@ def test_vision_truncation_verdicts_need_a_real_packet_inside(fw):
         got = _vision_like_python(fw, stream, 4)
         assert len(got) == n_ok and fw.vis_stats()["truncated"] == truncated
         assert fw.vis_stats()["bad_crc"] == fw.vis_stats()["bad_length"] == 0
+
+
+def test_vision_rejected_packet_is_consumed_whole(fw):
+    """A CRC-valid packet out of range is consumed whole (decode_vision's verdict on a genuine
+    packet): the sync pattern A5 5A 13 inside its timestamp is not scanned as a candidate."""
+    far = encode_vision(VisionFrame(1, 0x00135AA5, 5000.0, 2.0, 0.5, ()), validate=False)
+    assert b"\xa5\x5a\x13" in far[3:]
+    got = _vision_like_python(fw, far + encode_vision(VisionFrame(2, 20000, 1.0, 2.0, 0.5, ())), 4)
+    assert [c.seq for c in got] == [2]
+    assert (fw.vis_stats()["out_of_range"], fw.vis_stats()["bad_crc"], fw.vis_stats()["truncated"]) == (1, 0, 0)
