@@ -316,3 +316,115 @@ def test_config_slave_and_max_obstacles(fw):
         assert cmd.slave == 17 and cmd.seq == k
     est = fw.app_vision_estimate()
     assert len(est["obstacle_pos"]) == 4
+
+
+def _flags_after_silence(fw, silence_us: int) -> int:
+    """Three fault-free periods, then one task silence_us after the last frame and packet."""
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+    return task_at(fw, 2 * PERIOD_US + silence_us)["flags"]
+
+
+@pytest.mark.parametrize("silence_us", [9_999, 10_000, 10_001, 49_999, 50_000, 50_001])
+def test_watchdog_limits_are_strict_at_the_microsecond(fw, silence_us):
+    """An age equal to a limit is not past it (``age > limit``, watchdog.judge): 10 ms without a
+    frame is no outage yet, 10.001 ms is; 50 ms is no timeout yet, 50.001 ms is.  The reference is
+    the Python watchdog on exact (rational) times, so no float rounding decides at the limit."""
+    from fractions import Fraction
+
+    from lce_ctrl.bench.watchdog import WatchdogParams, judge
+
+    us = lambda v: Fraction(v, 1_000_000)  # noqa: E731
+    params = WatchdogParams(us(10_000), us(50_000), us(50_000))
+    t, last = us(2 * PERIOD_US + silence_us), us(2 * PERIOD_US)
+    py = judge(params, t, [last] * N, [False] * N, last, False).flags
+    assert _flags_after_silence(fw, silence_us) == py
+    expected = FEEDBACK_STALE | VISION_STALE
+    if silence_us > 10_000:
+        expected |= FEEDBACK_OUTAGE | HOLD
+    if silence_us > 50_000:
+        expected |= FEEDBACK_TIMEOUT | VISION_TIMEOUT
+    assert py == expected
+
+
+def test_no_vision_yet_holds(fw):
+    """Every drive reports but no camera packet ever came: the core runs with hold (no_vision_yet
+    is not one of the two informational stale flags), as the Python watchdog says."""
+    fw.app_init()
+    flags = []
+    for k in range(3):
+        feed_joints(fw, k)
+        st = task_at(fw, k * PERIOD_US)
+        assert st["ran_core"] == 1
+        flags.append(st["flags"])
+    t = 2 * PERIOD_US * 1e-6
+    py = _python_flags(t, [t] * N, [True] * N, None, False)
+    assert flags == [py] * 3 == [NO_VISION_YET | HOLD] * 3
+    assert fw.app_status()["holds"] == 3
+
+
+def test_a_stale_joint_is_predicted_from_the_commands_since_its_measurement(fw):
+    """Joint 5 misses one frame: its core input is its last angle plus the motion commanded since
+    it was measured, pos + (last_cmd - ref_cmd) in float32 (Harness.tick), the commands read back
+    from the RS485 frames; the tasks before all drives reported count as no_feedback_tasks."""
+    import numpy as np
+
+    from lce_ctrl.protocols.modbus_rtu import decode_command
+
+    fw.app_init(theta_park=[0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7])
+    feed_joints(fw, 0, skip=(6,))
+    st = task_at(fw, 0)
+    assert st["ran_core"] == 0 and st["flags"] & NO_FEEDBACK_YET and st["no_feedback_tasks"] == 1
+    cmds = []
+    for k in range(1, 4):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["ran_core"] == 1
+        cmds.append(np.float32(decode_command(fw.rs485_take()).theta_d[4]))
+    feed_joints(fw, 4, skip=(4,))
+    feed_vision(fw, 4, 4 * PERIOD_US)
+    st = task_at(fw, 4 * PERIOD_US)
+    assert st["flags"] == FEEDBACK_STALE and st["no_feedback_tasks"] == 1
+    pos = np.float32(0.05)  # joint 5's frames: 0.01 * 5 rad, raw 50000
+    # measured in task 3, when the last command was task 2's; commanded since: task 3's
+    predicted = np.float32(pos + np.float32(cmds[2] - cmds[1]))
+    assert cmds[2] != cmds[1]  # the prediction does move the joint
+    assert fw.app_inputs()[4].view(np.uint32) == predicted.view(np.uint32)
+    assert fw.app_inputs()[3] == np.float32(0.04)  # a fresh joint: its angle
+
+
+def test_obstacle_slots_of_the_core_inputs(fw):
+    """Each obstacle of the last packet fills a slot (x, y, vx, vy, radius, valid = 1); the slots
+    of obstacles the last packet no longer has are zero again (pack_inputs: unused slots zero)."""
+    import numpy as np
+
+    base = 13  # LCE_CORE_IN_OBSTACLES_OFFSET, 6 words per slot
+    fw.app_init()
+    two = (Obstacle(100.0, 50.0, 20.0), Obstacle(-300.0, 250.0, 40.0))
+    slots = []
+    for k, obstacles in enumerate((two, two, two[:1])):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles)
+        assert task_at(fw, k * PERIOD_US)["ran_core"] == 1
+        slots.append(fw.app_inputs()[base: base + 24].reshape(4, 6).tolist())
+    zero = [0.0] * 6
+    assert slots[0] == [[100.0, 50.0, 0.0, 0.0, 20.0, 1.0], [-300.0, 250.0, 0.0, 0.0, 40.0, 1.0], zero, zero]
+    assert slots[1] == slots[0]  # the obstacles stood still
+    assert slots[2] == [[100.0, 50.0, 0.0, 0.0, 20.0, 1.0], zero, zero, zero]
+    assert np.all(fw.app_inputs()[base + 6:base + 24] == 0.0)
+
+
+def test_max_obstacles_one_above_the_slots_is_clamped(fw):
+    """max_obstacles = FW_N_SLOTS + 1 = 5 is clamped to the 4 slots like any larger value:
+    a 5-obstacle packet is refused (out_of_range), a 4-obstacle one accepted."""
+    fw.app_init(max_obstacles=5)
+    obstacles = tuple(Obstacle(100.0 * j, 50.0, 20.0) for j in range(5))
+    for k, n in enumerate((5, 4)):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US, obstacles=obstacles[:n])
+        task_at(fw, k * PERIOD_US)
+    assert fw.app_status()["vision_frames"] == 1
+    assert len(fw.app_vision_estimate()["obstacle_pos"]) == 4

@@ -63,6 +63,33 @@ def test_can_c_encoded_decodes_identically_in_python(fw, joint, praw, vraw, stat
         (joint, praw, vraw, status, counter)
 
 
+@SETTINGS
+@given(joint=st.integers(0, 7), data=st.binary(min_size=8, max_size=8))
+def test_can_reserved_bits_are_ignored_like_python(fw, joint, data):
+    """Any 8 data octets, the reserved bits too (byte 6 bits 3..7, byte 7 bits 4..7: "sent as 0,
+    ignored on receive", joint_feedback.dbc): the fields cantools decodes."""
+    py = decode_frame(0x101 + joint, data)
+    kind, c = fw.can_decode(0x101 + joint, data)
+    assert kind == "ok"
+    assert (c["joint"], c["position_raw"], c["velocity_raw"], c["status"], c["counter"]) == \
+        (py.joint, py.position_raw, py.velocity_raw, int(py.status), py.counter)
+
+
+def test_can_positions_below_2_24_are_the_harness_float32(fw):
+    """|raw| < 2^24 (|theta| < 16.7 rad, every joint angle), where (float)raw is exact: the position
+    is float32 of cantools' raw * 1e-6, as the division (float)raw / 1.0e6f gives it (the
+    multiplication by 1.0e-6f differs by one ULP for about 3 % of them, e.g. raw = -16753459;
+    the random test above draws |raw| < 2^24 rarely)."""
+    raws = list(range(-2**24 + 1, 2**24, 7919)) + [-16753459, -1, 0, 1, 2**24 - 1]
+    differ = 0
+    for raw in raws:
+        data = struct.pack("<ihBB", raw, 0, 1, 0)
+        kind, c = fw.can_decode(0x101, data)
+        ref = np.float32(decode_frame(0x101, data).position)
+        assert kind == "ok" and bits(c["position"]) == bits(ref), raw
+        differ += int(np.float32(np.float32(raw) * np.float32(1.0e-6)) != ref)
+    assert differ > 100  # the set does tell the two apart
+
 frames = st.lists(st.tuples(st.sampled_from([0x100, 0x101, 0x102, 0x103, 0x107, 0x108, 0x109, 0x200]),
                             st.integers(0, 15), st.sampled_from([8, 8, 8, 8, 7, 0]),
                             st.booleans()), max_size=60)
@@ -158,6 +185,32 @@ def test_modbus_mutated_frames_get_the_same_verdict(fw, n, seq, data):
     frame = bytes(frame[: data.draw(st.integers(0, len(frame)))]) if data.draw(st.booleans()) else bytes(frame)
     kind, _ = fw.mb_decode(frame)
     assert kind == _py_kind(frame)
+
+
+@SETTINGS
+@given(count=st.integers(0, 40), nbytes=st.one_of(st.none(), st.integers(0, 255)), nj=st.one_of(st.none(), st.integers(0, 12)),
+       extra=st.sampled_from([0, 0, 0, -2, -1, 1, 2, 4]), start=st.sampled_from([0, 0, 0, 1, 0x100]),
+       func=st.sampled_from([0x10, 0x10, 0x10, 0x03]), data=st.data())
+def test_modbus_headers_with_a_valid_crc_get_the_same_verdict(fw, count, nbytes, nj, extra, start, func, data):
+    """Frames built field by field, CRC always right: register counts that are not 2 + 4n, NJ = 0
+    or NJ != n, byte counts and frame lengths that disagree (also frames longer than the byte
+    count says): the verdict and the values of decode_command()."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    nb = 2 * count if nbytes is None else nbytes
+    n = max(0, (count - 2) // 4)
+    regs = [data.draw(st.integers(0, 0xFFFF)), n if nj is None else nj]
+    body = bytearray(struct.pack(">BBHHB", 1, func, start, count, nb & 0xFF))
+    body += struct.pack(">HH", *regs)
+    body += b"".join(struct.pack(">f", data.draw(f32)) for _ in range(max(0, (nb - 4) // 4)))
+    body = body[: max(7, 7 + nb + extra)] + bytes(max(0, 7 + nb + extra - len(body)))
+    frame = bytes(body) + struct.pack("<H", crc16_modbus(bytes(body)))
+    kind, c = fw.mb_decode(frame)
+    assert kind == _py_kind(frame)
+    if kind == "ok":
+        cmd = decode_command(frame)
+        assert (c["slave"], c["seq"], [bits(v) for v in c["theta_d"]]) == \
+            (cmd.slave, cmd.seq, [bits(v) for v in cmd.theta_d])
 
 
 # -- vision --------------------------------------------------------------------------------
@@ -388,3 +441,133 @@ def test_vision_packets_of_every_length_are_accepted(fw):
     assert [len(c.obstacles) for c in got] == list(range(20)) * 2
     assert all(_same(c, f) for c, f in zip(got, frames * 2))
     assert fw.vis_stats()["frames_ok"] == 40 and fw.vis_stats()["garbage_bytes"] == 3
+
+
+def test_decoders_read_only_the_octet_of_each_word(fw, monkeypatch):
+    """An octet is a uint16_t word read as word & 0xFF (fw_bytes.h; on the C28x the SCI receive
+    buffer SCIRXBUF keeps its error flags in bits 14..15): words with bits above the octet set
+    give every decoder the verdicts and values of the plain octets, which are Python's."""
+    from lce_ctrl.firmware import binding
+    from lce_ctrl.protocols.modbus_rtu import encode_exception
+
+    cmd = encode_command([1.5, -2.25, 3.0e-3], [0.5, -7.0, 1.0e4], 0xBEEF, 17)
+    bad_crc = cmd[:-1] + bytes([cmd[-1] ^ 0x40])
+    frames = [cmd, bad_crc, encode_command([0.0], [-1.0], 1, 247)]
+    responses = [encode_response(0x0102, 30, 9), encode_exception(4, 9), encode_response(0, 1, 1)[:-1] + b"\x00"]
+    packets = [VisionFrame(7, 123456, 10.5, -20.25, 0.75, (Obstacle(1.0, 2.0, 30.0),)),
+               VisionFrame(8, 143456, 11.5, -21.25, -0.5, ())]
+    stream = b"\x13\xa5" + b"".join(encode_vision(f) for f in packets) + b"\xa5\x5a\x13\x00"
+
+    def results():
+        fw.vis_reset(4)
+        got = fw.vis_feed(stream)
+        vis = ([(c.seq, c.timestamp_us, bits(c.x), bits(c.y), bits(c.phi), c.obstacles) for c in got],
+               fw.vis_stats())
+        mb = []
+        for f in frames:
+            kind, c = fw.mb_decode(f)
+            mb.append((kind, None if c is None else
+                       (c["slave"], c["seq"], [bits(v) for v in c["theta_d"]], [bits(v) for v in c["theta_dot_d"]])))
+        return vis, mb, [fw.mb_decode_response(r) for r in responses]
+
+    plain = results()
+    octets = binding._octets
+    monkeypatch.setattr(binding, "_octets", lambda d: octets(d) | ((np.arange(len(d), dtype=np.uint16)
+                                                                   * np.uint16(0x2B00) + np.uint16(0xC000)) & 0xFF00))
+    assert int(binding._octets(b"\x00\x01")[1]) == 0xEB01  # the words do carry other bits
+    assert results() == plain
+    # and the plain results are the Python codecs'
+    vis, mb, resp = plain
+    assert [r[0] for r in vis[0]] == [7, 8] and vis[1] == _py_stats(stream)
+    assert [k for k, _ in mb] == [_py_kind(f) for f in frames] == ["ok", "crc", "ok"]
+    assert mb[0][1][:2] == (17, 0xBEEF) and mb[0][1][2] == [bits(v) for v in decode_command(cmd).theta_d]
+    assert resp == [("ok", (9, 0x0102, 30, 0)), ("exception", (9, 0, 0, 4)), ("crc", (0, 0, 0, 0))]
+    assert [_py_response(r)[0] for r in responses] == ["ok", "exception", "crc"]
+
+
+def _py_stats(stream: bytes) -> dict:
+    p = VisionParser(max_obstacles=4)
+    p.feed(stream)
+    return p.stats
+
+
+def test_modbus_exception_function_in_frames_of_other_lengths(fw):
+    """Function 0x90 with a valid CRC is an exception response only in a 5-octet frame; 4, 6, 7,
+    8 and 9 octets are a length error, or a field error at the response's 8 (as decode_response)."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    got, ref = [], []
+    for n in (4, 5, 6, 7, 8, 9):
+        body = bytes([3, 0x90] + [4 + k for k in range(n - 4)])
+        frame = body + struct.pack("<H", crc16_modbus(body))
+        got.append(fw.mb_decode_response(frame)[0])
+        ref.append(_py_response(frame)[0])
+    assert got == ref == ["length", "exception", "length", "length", "field", "length"]
+
+
+def test_modbus_command_without_joints_is_refused(fw):
+    """count = 2 (SEQ and NJ only), NJ = 0, byte count and length consistent, CRC right: no joint,
+    a field error for decode_command (1 <= n <= 8)."""
+    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
+
+    body = struct.pack(">BBHHBHH", 1, 0x10, 0, 2, 4, 0x1234, 0)
+    frame = body + struct.pack("<H", crc16_modbus(body))
+    assert fw.mb_decode(frame)[0] == _py_kind(frame) == "field"
+
+
+def test_vision_candidate_ending_where_a_good_packet_starts_is_not_truncated(fw):
+    """Behind a long candidate (LEN 247, cut short), a corrupted packet and a bad LEN that end
+    right where a good packet starts: those are bad_crc and bad_length, not truncated (the good
+    packet is not inside them: Python's _valid_after looks in [1, total) and [1, 3))."""
+    good = encode_vision(VisionFrame(5, 1000, 1.0, 2.0, 0.5, ()))
+    bad = bytearray(encode_vision(VisionFrame(9, 2000, 3.0, 4.0, 0.25, ())))
+    bad[-1] ^= 0xFF
+    cut = b"\xa5\x5a\xf7"
+    for stream, reason in ((cut + bytes(bad) + good, "bad_crc"), (cut + b"\xa5\x5a\x00" + good, "bad_length")):
+        got = _vision_like_python(fw, stream, 4)
+        assert len(got) == 1 and got[0].seq == 5
+        stats = fw.vis_stats()
+        assert (stats["truncated"], stats[reason]) == (1, 1), (reason, stats)
+
+
+def test_vision_n_obs_that_disagrees_with_len_is_bad_length(fw):
+    """A CRC-valid packet whose N_OBS does not match its LEN is consumed whole as bad_length
+    (decode_vision's check), not read with N_OBS obstacles."""
+    from lce_ctrl.protocols.vision_packet import crc16_ccitt_false
+
+    def with_nobs(frame: VisionFrame, n_obs: int) -> bytes:
+        body = bytearray(encode_vision(frame)[2:-2])
+        body[19] = n_obs
+        return b"\xa5\x5a" + bytes(body) + struct.pack("<H", crc16_ccitt_false(bytes(body)))
+
+    one = VisionFrame(1, 1000, 1.0, 2.0, 0.5, (Obstacle(10.0, 20.0, 30.0),))
+    stream = with_nobs(VisionFrame(0, 0, 1.0, 2.0, 0.5, ()), 1) + with_nobs(one, 0) + encode_vision(one)
+    got = _vision_like_python(fw, stream, 4)
+    assert [c.seq for c in got] == [1] and fw.vis_stats()["bad_length"] == 2
+    assert fw.vis_stats()["garbage_bytes"] == 24 + 36
+
+
+def test_vision_truncation_verdicts_need_a_real_packet_inside(fw):
+    """A candidate is truncated only by a complete CRC-valid *packet* inside it (Python's
+    _classify: sync pair, LEN, CRC): not by a CRC-valid span without SYNC1 (the CRC does not cover
+    the sync pair), but by a packet starting at a bad LEN byte (LEN = 0xA5) and by one ending at
+    the last octet of a longer candidate whose CRC is then wrong."""
+    good = encode_vision(VisionFrame(5, 1000, 1.0, 2.0, 0.5, ()))
+    cut = b"\xa5\x5a\xf7"
+    cases = [(cut + good[:1] + b"\x00" + good[2:], 0, 0),   # no SYNC1: the cut candidate waits
+             (cut + b"\xa5\x5a" + good, 1, 2),               # A5 5A [A5 5A 13 ...]: both truncated
+             (b"\xa5\x5a\x1f" + bytes(9) + good, 1, 1)]      # LEN 31 ends with the good packet
+    for stream, n_ok, truncated in cases:
+        got = _vision_like_python(fw, stream, 4)
+        assert len(got) == n_ok and fw.vis_stats()["truncated"] == truncated
+        assert fw.vis_stats()["bad_crc"] == fw.vis_stats()["bad_length"] == 0
+
+
+def test_vision_rejected_packet_is_consumed_whole(fw):
+    """A CRC-valid packet out of range is consumed whole (decode_vision's verdict on a genuine
+    packet): the sync pattern A5 5A 13 inside its timestamp is not scanned as a candidate."""
+    far = encode_vision(VisionFrame(1, 0x00135AA5, 5000.0, 2.0, 0.5, ()), validate=False)
+    assert b"\xa5\x5a\x13" in far[3:]
+    got = _vision_like_python(fw, far + encode_vision(VisionFrame(2, 20000, 1.0, 2.0, 0.5, ())), 4)
+    assert [c.seq for c in got] == [2]
+    assert (fw.vis_stats()["out_of_range"], fw.vis_stats()["bad_crc"], fw.vis_stats()["truncated"]) == (1, 0, 0)
