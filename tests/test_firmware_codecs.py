@@ -10,7 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lce_ctrl.protocols.can_feedback import FeedbackAssembler, decode_frame, encode_joint_state
-from lce_ctrl.protocols.modbus_rtu import decode_command, decode_response, encode_command, encode_response
+from lce_ctrl.protocols.modbus_rtu import (crc16_modbus, decode_command, decode_response, encode_command,
+                                          encode_response)
 from lce_ctrl.protocols.errors import CrcError, EncodeError, FieldError, LengthError
 from lce_ctrl.protocols.vision_packet import Obstacle, VisionFrame, VisionParser, encode_vision
 
@@ -178,13 +179,16 @@ def test_modbus_mutated_frames_get_the_same_verdict(fw, n, seq, data):
         i = data.draw(st.integers(0, len(frame) - 1))
         frame[i] = data.draw(st.integers(0, 255))
     body = bytes(frame[:-2])
-    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
-
     if data.draw(st.booleans()):
-        frame = bytearray(body + struct.pack("<H", crc16_modbus(body)))
+        frame = bytearray(_with_crc(body))
     frame = bytes(frame[: data.draw(st.integers(0, len(frame)))]) if data.draw(st.booleans()) else bytes(frame)
     kind, _ = fw.mb_decode(frame)
     assert kind == _py_kind(frame)
+
+
+def _with_crc(body: bytes) -> bytes:
+    """A Modbus RTU frame: ``body`` and its CRC-16/MODBUS, low octet first."""
+    return bytes(body) + struct.pack("<H", crc16_modbus(bytes(body)))
 
 
 @SETTINGS
@@ -195,8 +199,6 @@ def test_modbus_headers_with_a_valid_crc_get_the_same_verdict(fw, count, nbytes,
     """Frames built field by field, CRC always right: register counts that are not 2 + 4n, NJ = 0
     or NJ != n, byte counts and frame lengths that disagree (also frames longer than the byte
     count says): the verdict and the values of decode_command()."""
-    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
-
     nb = 2 * count if nbytes is None else nbytes
     n = max(0, (count - 2) // 4)
     regs = [data.draw(st.integers(0, 0xFFFF)), n if nj is None else nj]
@@ -204,7 +206,7 @@ def test_modbus_headers_with_a_valid_crc_get_the_same_verdict(fw, count, nbytes,
     body += struct.pack(">HH", *regs)
     body += b"".join(struct.pack(">f", data.draw(f32)) for _ in range(max(0, (nb - 4) // 4)))
     body = body[: max(7, 7 + nb + extra)] + bytes(max(0, 7 + nb + extra - len(body)))
-    frame = bytes(body) + struct.pack("<H", crc16_modbus(bytes(body)))
+    frame = _with_crc(body)
     kind, c = fw.mb_decode(frame)
     assert kind == _py_kind(frame)
     if kind == "ok":
@@ -373,7 +375,7 @@ def _py_response(frame: bytes):
 def test_modbus_response_decode_matches_python(fw, kind, slave, code, address, count, junk, data):
     """fw_mb_decode_response against decode_response: echo, exception (slave and code), and
     mutated, re-CRC'd or cut frames get the same verdict and fields."""
-    from lce_ctrl.protocols.modbus_rtu import crc16_modbus, encode_exception
+    from lce_ctrl.protocols.modbus_rtu import encode_exception
 
     frame = bytearray({"echo": lambda: encode_response(address, count, slave),
                        "exception": lambda: encode_exception(code, slave), "bytes": lambda: junk}[kind]())
@@ -494,12 +496,10 @@ def _py_stats(stream: bytes) -> dict:
 def test_modbus_exception_function_in_frames_of_other_lengths(fw):
     """Function 0x90 with a valid CRC is an exception response only in a 5-octet frame; 4, 6, 7,
     8 and 9 octets are a length error, or a field error at the response's 8 (as decode_response)."""
-    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
-
     got, ref = [], []
     for n in (4, 5, 6, 7, 8, 9):
         body = bytes([3, 0x90] + [4 + k for k in range(n - 4)])
-        frame = body + struct.pack("<H", crc16_modbus(body))
+        frame = _with_crc(body)
         got.append(fw.mb_decode_response(frame)[0])
         ref.append(_py_response(frame)[0])
     assert got == ref == ["length", "exception", "length", "length", "field", "length"]
@@ -508,10 +508,8 @@ def test_modbus_exception_function_in_frames_of_other_lengths(fw):
 def test_modbus_command_without_joints_is_refused(fw):
     """count = 2 (SEQ and NJ only), NJ = 0, byte count and length consistent, CRC right: no joint,
     a field error for decode_command (1 <= n <= 8)."""
-    from lce_ctrl.protocols.modbus_rtu import crc16_modbus
-
     body = struct.pack(">BBHHBHH", 1, 0x10, 0, 2, 4, 0x1234, 0)
-    frame = body + struct.pack("<H", crc16_modbus(body))
+    frame = _with_crc(body)
     assert fw.mb_decode(frame)[0] == _py_kind(frame) == "field"
 
 
