@@ -256,6 +256,33 @@ def test_sqrt_perfect_squares_exact():
         assert np.array_equal(fm.sqrt(v * v), v)
 
 
+def every_binade():
+    """Each float32 binade's first and last value (subnormals included) and the power-of-two neighbours."""
+    e = np.arange(-149, 128, dtype=np.float64)
+    first = (2.0 ** e).astype(F32)
+    last = np.nextafter(np.append(first[1:], F32(np.inf)), F32(0))  # the largest value below the next binade
+    return np.unique(np.concatenate([first, last, np.nextafter(first, F32(np.inf))]))
+
+
+def test_sqrt_reduction_is_exact_on_every_binade():
+    """The paired range reduction (one multiply per level for m and s) lands every finite x > 0,
+    subnormals included, in [1/4, 1) with x = m s^2 exactly: pairing a level's step down with its
+    step up must never let one undo the other."""
+    x = every_binade()
+    with np.errstate(all="ignore"):
+        m, s = fm._sqrt_reduce(x)
+    assert np.all((m >= 0.25) & (m < 1.0)), x[~((m >= 0.25) & (m < 1.0))][:5]
+    mantissa, exponent = np.frexp(s.astype(np.float64))
+    assert np.all(mantissa == 0.5), "s must be a power of two"
+    assert np.array_equal(m.astype(np.float64) * s.astype(np.float64) ** 2, x.astype(np.float64))
+
+
+def test_sqrt_bit_exact_on_every_binade(clib):
+    x = every_binade()
+    ok, bad = bits_equal(fm.sqrt(x), clib["sqrt"](x))
+    assert ok, f"sqrt: mismatch for inputs {x[bad[:5]]}"
+
+
 def test_tanh_saturates_exactly():
     x = np.linspace(9.011, 50.0, 100001, dtype=F32)
     assert np.all(fm.tanh(x) == 1) and np.all(fm.tanh(-x) == -1)

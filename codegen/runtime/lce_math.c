@@ -64,25 +64,34 @@ float lce_sqrtf(float x)
 {
     float m = x;
     float s = 1.0f;
-    int c;
+    int dn, up;
     float y, hm, r, d;
 
-    /* Scale m = x * 4^-e into [1/4, 1) and s = 2^e (all exact). Down: */
-    c = m >= 0x1p+64f; m = c ? m * 0x1p-64f : m; s = c ? s * 0x1p+32f : s;
-    c = m >= 0x1p+32f; m = c ? m * 0x1p-32f : m; s = c ? s * 0x1p+16f : s;
-    c = m >= 0x1p+16f; m = c ? m * 0x1p-16f : m; s = c ? s * 0x1p+8f : s;
-    c = m >= 0x1p+8f;  m = c ? m * 0x1p-8f : m;  s = c ? s * 0x1p+4f : s;
-    c = m >= 0x1p+4f;  m = c ? m * 0x1p-4f : m;  s = c ? s * 0x1p+2f : s;
-    c = m >= 0x1p+2f;  m = c ? m * 0x1p-2f : m;  s = c ? s * 0x1p+1f : s;
-    c = m >= 0x1p+0f;  m = c ? m * 0x1p-2f : m;  s = c ? s * 0x1p+1f : s;
-    /* Up (denormals need the 4^32 step twice): */
-    c = m < 0x1p-64f;  m = c ? m * 0x1p+64f : m; s = c ? s * 0x1p-32f : s;
-    c = m < 0x1p-64f;  m = c ? m * 0x1p+64f : m; s = c ? s * 0x1p-32f : s;
-    c = m < 0x1p-32f;  m = c ? m * 0x1p+32f : m; s = c ? s * 0x1p-16f : s;
-    c = m < 0x1p-16f;  m = c ? m * 0x1p+16f : m; s = c ? s * 0x1p-8f : s;
-    c = m < 0x1p-8f;   m = c ? m * 0x1p+8f : m;  s = c ? s * 0x1p-4f : s;
-    c = m < 0x1p-4f;   m = c ? m * 0x1p+4f : m;  s = c ? s * 0x1p-2f : s;
-    c = m < 0x1p-2f;   m = c ? m * 0x1p+2f : m;  s = c ? s * 0x1p-1f : s;
+    /* Scale m = x * 4^-e into [1/4, 1) and s = 2^e (all exact): seven levels, each scaling
+     * down (m >= hi) or up (m < lo), never both; denormals need the 4^32 step up twice,
+     * the last step down takes [1, 4) to [1/4, 1). One multiply per level
+     * for m and one for s (a level's two steps used to take two each). */
+    dn = m >= 0x1p+64f; up = m < 0x1p-64f;
+    m = m * (dn ? 0x1p-64f : (up ? 0x1p+64f : 1.0f));
+    s = s * (dn ? 0x1p+32f : (up ? 0x1p-32f : 1.0f));
+    dn = m >= 0x1p+32f; up = m < 0x1p-64f;
+    m = m * (dn ? 0x1p-32f : (up ? 0x1p+64f : 1.0f));
+    s = s * (dn ? 0x1p+16f : (up ? 0x1p-32f : 1.0f));
+    dn = m >= 0x1p+16f; up = m < 0x1p-32f;
+    m = m * (dn ? 0x1p-16f : (up ? 0x1p+32f : 1.0f));
+    s = s * (dn ? 0x1p+8f : (up ? 0x1p-16f : 1.0f));
+    dn = m >= 0x1p+8f; up = m < 0x1p-16f;
+    m = m * (dn ? 0x1p-8f : (up ? 0x1p+16f : 1.0f));
+    s = s * (dn ? 0x1p+4f : (up ? 0x1p-8f : 1.0f));
+    dn = m >= 0x1p+4f; up = m < 0x1p-8f;
+    m = m * (dn ? 0x1p-4f : (up ? 0x1p+8f : 1.0f));
+    s = s * (dn ? 0x1p+2f : (up ? 0x1p-4f : 1.0f));
+    dn = m >= 0x1p+2f; up = m < 0x1p-4f;
+    m = m * (dn ? 0x1p-2f : (up ? 0x1p+4f : 1.0f));
+    s = s * (dn ? 0x1p+1f : (up ? 0x1p-2f : 1.0f));
+    dn = m >= 0x1p+0f; up = m < 0x1p-2f;
+    m = m * (dn ? 0x1p-2f : (up ? 0x1p+2f : 1.0f));
+    s = s * (dn ? 0x1p+1f : (up ? 0x1p-1f : 1.0f));
 
     /* y ~ 1/sqrt(m): cubic minimax guess (0.7 %), two Newton steps. */
     y = -0x1.380f5p+1f;

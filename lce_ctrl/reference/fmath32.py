@@ -135,24 +135,20 @@ def floor(x):
 
 
 # ----------------------------------------------------------------- sqrt
-# (compare op, threshold, factor on m, factor on s) in execution order
-_SQRT_STEPS = [
-    (">=", "0x1p+64", "0x1p-64", "0x1p+32"),
-    (">=", "0x1p+32", "0x1p-32", "0x1p+16"),
-    (">=", "0x1p+16", "0x1p-16", "0x1p+8"),
-    (">=", "0x1p+8", "0x1p-8", "0x1p+4"),
-    (">=", "0x1p+4", "0x1p-4", "0x1p+2"),
-    (">=", "0x1p+2", "0x1p-2", "0x1p+1"),
-    (">=", "0x1p+0", "0x1p-2", "0x1p+1"),
-    ("<", "0x1p-64", "0x1p+64", "0x1p-32"),
-    ("<", "0x1p-64", "0x1p+64", "0x1p-32"),
-    ("<", "0x1p-32", "0x1p+32", "0x1p-16"),
-    ("<", "0x1p-16", "0x1p+16", "0x1p-8"),
-    ("<", "0x1p-8", "0x1p+8", "0x1p-4"),
-    ("<", "0x1p-4", "0x1p+4", "0x1p-2"),
-    ("<", "0x1p-2", "0x1p+2", "0x1p-1"),
+# Range reduction m = x * 4^-e into [1/4, 1), s = 2^e, all exact: seven levels, each scaling
+# down (m >= hi) or up (m < lo), never both. (hi, factor on m, factor on s, lo, factor on m,
+# factor on s) in execution order; denormals need the 4^32 step up twice, the last step down
+# takes [1, 4) to [1/4, 1).
+_SQRT_LEVELS = [
+    ("0x1p+64", "0x1p-64", "0x1p+32", "0x1p-64", "0x1p+64", "0x1p-32"),
+    ("0x1p+32", "0x1p-32", "0x1p+16", "0x1p-64", "0x1p+64", "0x1p-32"),
+    ("0x1p+16", "0x1p-16", "0x1p+8", "0x1p-32", "0x1p+32", "0x1p-16"),
+    ("0x1p+8", "0x1p-8", "0x1p+4", "0x1p-16", "0x1p+16", "0x1p-8"),
+    ("0x1p+4", "0x1p-4", "0x1p+2", "0x1p-8", "0x1p+8", "0x1p-4"),
+    ("0x1p+2", "0x1p-2", "0x1p+1", "0x1p-4", "0x1p+4", "0x1p-2"),
+    ("0x1p+0", "0x1p-2", "0x1p+1", "0x1p-2", "0x1p+2", "0x1p-1"),
 ]
-_SQRT_STEPS = [(op, _h(t), _h(fm), _h(fs)) for op, t, fm, fs in _SQRT_STEPS]
+_SQRT_LEVELS = [tuple(_h(v) for v in level) for level in _SQRT_LEVELS]
 _RS3 = _h("-0x1.380f5p+1")
 _RS2 = _h("0x1.8ea862p+2")
 _RS1 = _h("-0x1.7a43aep+2")
@@ -160,15 +156,22 @@ _RS0 = _h("0x1.8e5f64p+1")
 _THREEHALF = _h("0x1.8p+0")
 
 
+def _sqrt_reduce(x):
+    """(m, s) with m = x / s^2 in [1/4, 1) and s a power of two, exactly, for finite x > 0."""
+    m = x
+    s = np.ones_like(x)
+    for hi, fm_hi, fs_hi, lo, fm_lo, fs_lo in _SQRT_LEVELS:
+        down = m >= hi
+        up = m < lo
+        m = m * _where(down, fm_hi, _where(up, fm_lo, _ONE))
+        s = s * _where(down, fs_hi, _where(up, fs_lo, _ONE))
+    return m, s
+
+
 @_vectorised
 def sqrt(x):
     """sqrt, <= 1 ULP; sqrt(+-0) = +-0, sqrt(x<0) = NaN, sqrt(+inf) = +inf."""
-    m = x
-    s = np.ones_like(x)
-    for op, t, fm, fs in _SQRT_STEPS:
-        c = (m >= t) if op == ">=" else (m < t)
-        m = _where(c, m * fm, m)
-        s = _where(c, s * fs, s)
+    m, s = _sqrt_reduce(x)
     y = _RS3
     y = y * m + _RS2
     y = y * m + _RS1
@@ -402,7 +405,7 @@ def atan2(y, x):
 #: primitive operations per call (add includes sub and unary minus); checked
 #: against an instrumented run of the numpy code by tests/test_fmath32.py.
 OP_COSTS: dict[str, dict[str, int]] = {
-    "sqrt": {"add": 7, "mul": 43, "div": 0, "cmp": 17, "select": 31},
+    "sqrt": {"add": 7, "mul": 29, "div": 0, "cmp": 17, "select": 31},
     "sin": {"add": 18, "mul": 15, "div": 0, "cmp": 6, "select": 6},
     "cos": {"add": 18, "mul": 15, "div": 0, "cmp": 6, "select": 6},
     "tanh": {"add": 24, "mul": 22, "div": 1, "cmp": 9, "select": 13},
