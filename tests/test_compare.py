@@ -461,12 +461,36 @@ def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, 
     monkeypatch.setattr(plots.plt, "close", figs.append)
     err = np.c_[np.linspace(100, 50, 20), np.zeros(20), np.linspace(0.5, 0.1, 20)]
     rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err)
-    runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec)) for i in range(6)]
+    runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec, metrics={})) for i in range(6)]
     plots.plot_errors(runs, tmp_path / "e.png", "same curves")
     for ax in figs[0].axes:
         looks = [(ln.get_linestyle(), ln.get_linewidth(), ln.get_color()) for ln in ax.get_lines()
                  if ln.get_label().startswith("m")]
         assert len(looks) == 6 and len({(s, w) for s, w, _ in looks}) == 6, looks
+
+
+def test_error_overlay_marks_each_convergence_time_on_the_log_axes(tmp_path, monkeypatch):
+    """The right-hand panels put a dot at (t_converge, tolerance) for each method that converged,
+    in its colour, and none for a method that never did."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare import plots
+
+    figs = []
+    monkeypatch.setattr(plots.plt, "close", figs.append)
+    err = np.c_[np.geomspace(100, 0.1, 50), np.zeros(50), np.geomspace(0.5, 1e-4, 50)]
+    rec = SimpleNamespace(t=list(np.arange(50) * 0.02), output=lambda name: err)
+    done = {"t_converge_position_s": 0.62, "t_converge_attitude_s": 0.84}
+    never = {"t_converge_position_s": None, "t_converge_attitude_s": None}
+    runs = [SimpleNamespace(label="fast", result=SimpleNamespace(recorder=rec, metrics=done)),
+            SimpleNamespace(label="stuck", result=SimpleNamespace(recorder=rec, metrics=never))]
+    plots.plot_errors(runs, tmp_path / "e.png", "dots")
+    assert (tmp_path / "e.png").stat().st_size > 0
+    log_axes = [ax for ax in figs[0].axes if ax.get_yscale() == "log"]
+    assert len(log_axes) == 2
+    for ax, (tc, tol) in zip(log_axes, [(0.62, 4.0), (0.84, 0.02)]):
+        dots = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
+        assert [(list(d.get_xdata()), list(d.get_ydata()), d.get_color()) for d in dots] == [([tc], [tol], "C0")]
 
 
 def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_path, monkeypatch, capsys):

@@ -30,21 +30,42 @@ def style(i: int) -> dict:
 
 
 def plot_errors(runs: Sequence[MethodRun], path: Path, title: str) -> None:
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    """Errors vs time: linear as in the paper (left), and on a log scale (right), where the order
+    in which the methods cross the tolerances shows; a dot marks each method's convergence time
+    (position, attitude: held to the end)."""
+    fig, axes = plt.subplots(2, 2, figsize=(12.5, 5.8), sharex=True)
+    (a1, l1), (a2, l2) = axes
     for i, r in enumerate(runs):
         t = np.asarray(r.result.recorder.t)
         err = r.result.recorder.output("pose_error")
-        a1.plot(t, np.hypot(err[:, 0], err[:, 1]), label=r.label, **style(i))
-        a2.plot(t, err[:, 2], label=r.label, **style(i))
+        pos, att = np.hypot(err[:, 0], err[:, 1]), err[:, 2]
+        a1.plot(t, pos, label=r.label, **style(i))
+        a2.plot(t, att, label=r.label, **style(i))
+        with np.errstate(divide="ignore", invalid="ignore"):  # log axes drop zeros, NaN gaps stay gaps
+            l1.plot(t, np.where(pos > 0, pos, np.nan), label=r.label, **style(i))
+            l2.plot(t, np.where(att != 0, np.abs(att), np.nan), label=r.label, **style(i))
+        for ax, key, tol in ((l1, "t_converge_position_s", POS_TOL_MM), (l2, "t_converge_attitude_s", ATT_TOL_RAD)):
+            tc = r.result.metrics.get(key)
+            if tc is not None and np.isfinite(tc):
+                ax.plot([tc], [tol], "o", color=f"C{i}", ms=6, mec="k", mew=0.6, zorder=5)
     a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
+    l1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
     a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
+    l2.axhline(ATT_TOL_RAD, color="k", ls=":", lw=1)
     a1.set_ylabel("(a) position error |e| (mm)")
     a2.set_ylabel("(b) attitude error (rad)")
+    l1.set_ylabel("|e| (mm), log")
+    l2.set_ylabel("|attitude error| (rad), log")
+    for ax, tol in ((l1, POS_TOL_MM), (l2, ATT_TOL_RAD)):
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=tol * 1e-4)  # below that it is rounding (1e-15 rad in double), not convergence
     a2.set_xlabel("time (s)")
+    l2.set_xlabel("time (s); dots: converged (held to the end)")
     a1.set_title(title)
+    l1.set_title("the same on a log scale: who crosses the tolerance when")
     a1.legend(fontsize=8, loc="upper right")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
