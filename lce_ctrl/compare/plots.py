@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..sim.geometry import joint_positions  # noqa: E402
+from ..sim.plots import positive_or_gap, style_log_error_axes  # noqa: E402
 from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM  # noqa: E402
 from .measure import MethodRun  # noqa: E402
 
@@ -41,24 +42,17 @@ def plot_errors(runs: Sequence[MethodRun], path: Path, title: str) -> None:
         pos, att = np.hypot(err[:, 0], err[:, 1]), err[:, 2]
         a1.plot(t, pos, label=r.label, **style(i))
         a2.plot(t, att, label=r.label, **style(i))
-        with np.errstate(divide="ignore", invalid="ignore"):  # log axes drop zeros, NaN gaps stay gaps
-            l1.plot(t, np.where(pos > 0, pos, np.nan), label=r.label, **style(i))
-            l2.plot(t, np.where(att != 0, np.abs(att), np.nan), label=r.label, **style(i))
+        l1.plot(t, positive_or_gap(pos), label=r.label, **style(i))
+        l2.plot(t, positive_or_gap(att), label=r.label, **style(i))
         for ax, key, tol in ((l1, "t_converge_position_s", POS_TOL_MM), (l2, "t_converge_attitude_s", ATT_TOL_RAD)):
             tc = r.result.metrics.get(key)
             if tc is not None and np.isfinite(tc):
                 ax.plot([tc], [tol], "o", color=f"C{i}", ms=6, mec="k", mew=0.6, zorder=5)
     a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
-    l1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
     a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
-    l2.axhline(ATT_TOL_RAD, color="k", ls=":", lw=1)
     a1.set_ylabel("(a) position error |e| (mm)")
     a2.set_ylabel("(b) attitude error (rad)")
-    l1.set_ylabel("|e| (mm), log")
-    l2.set_ylabel("|attitude error| (rad), log")
-    for ax, tol in ((l1, POS_TOL_MM), (l2, ATT_TOL_RAD)):
-        ax.set_yscale("log")
-        ax.set_ylim(bottom=tol * 1e-4)  # below that it is rounding (1e-15 rad in double), not convergence
+    style_log_error_axes(l1, l2)
     a2.set_xlabel("time (s)")
     l2.set_xlabel("time (s); dots: converged (held to the end)")
     a1.set_title(title)

@@ -15,13 +15,36 @@ from .metrics import ATT_TOL_RAD, POS_TOL_MM  # noqa: E402
 from .record import Recorder  # noqa: E402
 
 
+def style_log_error_axes(ax_pos, ax_att) -> None:
+    """Log-scale position / attitude error axes with the convergence tolerances (SPEC 4) drawn.
+
+    Errors far below the tolerance are rounding (down to 1e-15 rad in double), not convergence,
+    so the axes stop four decades below it."""
+    for ax, tol, what in ((ax_pos, POS_TOL_MM, "|position error| (mm), log"),
+                          (ax_att, ATT_TOL_RAD, "|attitude error| (rad), log")):
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=tol * 1e-4)
+        ax.axhline(tol, color="k", ls=":", lw=1)
+        ax.set_ylabel(what)
+
+
+def positive_or_gap(v: np.ndarray) -> np.ndarray:
+    """|v| with exact zeros as gaps (a log axis cannot draw 0)."""
+    a = np.abs(np.asarray(v, dtype=float))
+    return np.where(a > 0, a, np.nan)
+
+
 def plot_errors(rec: Recorder, path: Path, title: str) -> None:
+    """Errors vs time, linear (left) and on a log scale (right: the tracking error after the
+    first approach, far below the start's hundreds of mm, shows there); shaded: the object moves."""
     t = np.asarray(rec.t)
     err = rec.output("pose_error")
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    pos = np.hypot(err[:, 0], err[:, 1])
+    fig, axes = plt.subplots(2, 2, figsize=(12, 5.2), sharex=True)
+    (a1, l1), (a2, l2) = axes
     a1.plot(t, err[:, 0], label="x")
     a1.plot(t, err[:, 1], label="y")
-    a1.plot(t, np.hypot(err[:, 0], err[:, 1]), "k", lw=1.5, label="|position|")
+    a1.plot(t, pos, "k", lw=1.5, label="|position|")
     a1.axhspan(-POS_TOL_MM, POS_TOL_MM, color="g", alpha=0.15)
     a1.set_ylabel("position error (mm)")
     a1.legend(loc="upper right")
@@ -30,7 +53,19 @@ def plot_errors(rec: Recorder, path: Path, title: str) -> None:
     a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
     a2.set_ylabel("attitude error (rad)")
     a2.set_xlabel("time (s)")
-    for a in (a1, a2):
+    l1.plot(t, positive_or_gap(pos), "k", lw=1.2)
+    l2.plot(t, positive_or_gap(err[:, 2]), "C3", lw=1.2)
+    style_log_error_axes(l1, l2)
+    l1.set_title("the same on a log scale (dotted: the tolerance)")
+    obj = np.asarray(rec.object_pose)
+    moving = np.r_[False, np.any(obj[1:] != obj[:-1], axis=1)] if len(obj) > 1 else np.zeros(len(t), bool)
+    if moving.any():
+        for ax in (l1, l2):
+            ax.fill_between(t, 0, 1, where=moving, color="0.85", transform=ax.get_xaxis_transform(),
+                            label="object moving" if ax is l1 else None, zorder=0)
+        l1.legend(loc="upper right", fontsize=8)
+    l2.set_xlabel("time (s)")
+    for a in axes.ravel():
         a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
