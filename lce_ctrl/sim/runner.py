@@ -137,7 +137,10 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
     plots = write_plots(result.recorder, out, title)
     if metrics_json:
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    lines = [f"# Run: {scenario.name}", "", scenario.description, "", "| metric | value |", "|---|---|"]
+    from .summary import run_verdict
+
+    lines = [f"# Run: {scenario.name}", "", scenario.description, "", f"**{run_verdict(metrics)}**", "",
+             "| metric | value |", "|---|---|"]
     for k in sorted(metrics):
         lines.append(f"| {k} | {fmt_metric(metrics[k])} |")
     lines += [""] + [f"![{p}]({p})" for p in plots]

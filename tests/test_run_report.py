@@ -1,0 +1,85 @@
+"""The run folder's report: errors.png (linear panels as in the paper, and log panels where the tracking
+error after the first approach, far below the start's hundreds of mm, can be read) and the verdict
+line at the top of report.md."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from lce_ctrl.sim import plots
+
+
+def _recorder(n: int = 100, moving_from: int = 60) -> SimpleNamespace:
+    t = list(np.arange(n) * 0.02)
+    err = np.c_[np.geomspace(300, 0.2, n), np.zeros(n), np.geomspace(0.8, 1e-3, n)]
+    err[10, :] = 0.0  # an exact zero: a gap on the log axes, not a warning or -inf
+    obj = np.zeros((n, 3))
+    obj[moving_from:, 0] = np.arange(n - moving_from)  # the object moves from step moving_from on
+    return SimpleNamespace(t=t, output=lambda name: err, object_pose=list(obj))
+
+
+def test_errors_plot_has_log_panels_with_tolerances_and_the_moving_object_shaded(tmp_path, monkeypatch):
+    figs = []
+    monkeypatch.setattr(plots.plt, "close", figs.append)
+    plots.plot_errors(_recorder(), tmp_path / "errors.png", "demo")
+    assert (tmp_path / "errors.png").stat().st_size > 0
+    log_axes = [ax for ax in figs[0].axes if ax.get_yscale() == "log"]
+    assert len(log_axes) == 2
+    for ax, tol in zip(log_axes, (plots.POS_TOL_MM, plots.ATT_TOL_RAD)):
+        assert ax.get_ylim()[0] == tol * 1e-4
+        assert any(list(ln.get_ydata()) == [tol, tol] for ln in ax.get_lines())  # the tolerance line
+        curve = ax.get_lines()[0].get_ydata()
+        assert np.isnan(curve[10]) and np.all(curve[np.arange(len(curve)) != 10] > 0)
+        (band,) = ax.collections  # one band: the pose first changes at step 61 (1.22 s), then to the end
+        xs = np.concatenate([p.vertices[:, 0] for p in band.get_paths()])
+        assert np.isclose(xs.min(), 1.22) and np.isclose(xs.max(), 99 * 0.02)
+
+
+def test_no_band_for_a_static_object(tmp_path, monkeypatch):
+    figs = []
+    monkeypatch.setattr(plots.plt, "close", figs.append)
+    rec = _recorder(moving_from=100)
+    plots.plot_errors(rec, tmp_path / "errors.png", "static")
+    assert all(not ax.collections for ax in figs[0].axes if ax.get_yscale() == "log")
+
+
+# ------------------------------------------------------------------ report.md's verdict line
+def test_verdict_of_a_clean_tracking_run():
+    from lce_ctrl.sim.summary import run_verdict
+
+    m = {"converged": True, "t_converge_s": 1.46, "t_converge_position_s": 1.46, "t_converge_attitude_s": 1.22,
+         "max_tracking_error_while_moving_mm": 1.178, "tracking_bound_mm": 4.0, "collisions": 0,
+         "min_clearance_mm": 9.332, "fault_steps": 0, "hold_steps": 0, "limited_steps": 16, "steps": 1000}
+    assert run_verdict(m) == ("Converged at 1.46 s (position 1.46 s, attitude 1.22 s), tracked the moving object "
+                              "within 1.18 mm (bound 4 mm), no collision, minimum clearance 9.3 mm, no fault or "
+                              "hold step, a safety limit acted in 16 of 1000 steps.")
+
+
+def test_verdict_names_what_went_wrong():
+    from lce_ctrl.sim.summary import run_verdict
+
+    m = {"aborted": "EmulatorDied: the plant emulator exited", "steps": 212, "converged": False,
+         "t_first_reach_s": 2.3, "collisions": 3, "min_clearance_mm": -1.25, "fault_steps": 5, "hold_steps": 7,
+         "limited_steps": 0}
+    assert run_verdict(m) == ("Aborted (EmulatorDied: the plant emulator exited) after 212 steps, reached the "
+                              "object at 2.30 s but did not hold it to the end, **3 collision steps**, minimum "
+                              "clearance -1.2 mm, 7 hold steps (watchdogs), 5 fault steps (fault_flags).")
+    assert run_verdict({"converged": False, "final_position_error_mm": 158.4}) == (
+        "Did not reach the object (final error 158.4 mm).")
+
+
+def test_report_md_opens_with_the_verdict(tmp_path):
+    from lce_ctrl.config import load_controller, load_scenario
+    from lce_ctrl.core import make_core
+    from lce_ctrl.law.default import build_paper_law
+    from lce_ctrl.sim.runner import simulate, write_run_folder
+    from lce_ctrl.sim.summary import run_verdict
+
+    law = build_paper_law(load_controller())
+    scenario = load_scenario("fig8")
+    result = simulate(law, make_core("casadi64", law), scenario, progress=False)
+    write_run_folder(result, tmp_path, scenario, {})
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    assert lines[4] == f"**{run_verdict(result.metrics)}**" and lines[4].startswith("**Converged at ")
