@@ -555,3 +555,45 @@ def test_the_last_command_and_its_rs485_noise_reach_the_plant(tmp_path, link):
     sci = m["bench"]["emulators"]["vision"]["sci_link"]
     assert sci["tx_bytes"] == ends["sci"]["rx_bytes"] == len((run / "sci_rx.bin").read_bytes()) > 0
     assert sci["tx_overflow"] == ends["sci"]["tx_overflow"] == 0
+
+
+def _stop_vision_after_start(monkeypatch) -> None:
+    """SIGSTOP the vision emulator process once both emulators said hello (it is killed at the end)."""
+    import os
+    import signal
+
+    import lce_ctrl.bench.run as bench_run
+
+    hellos = bench_run._wait_hellos
+
+    def wait_hellos(harness, children, timeout) -> None:
+        hellos(harness, children, timeout)
+        os.kill(children.procs["vision"].pid, signal.SIGSTOP)
+
+    monkeypatch.setattr(bench_run, "_wait_hellos", wait_hellos)
+
+
+def test_an_emulator_that_does_not_stop_at_the_end_fails_the_run(tmp_path, monkeypatch):
+    """A vision emulator stopped (SIGSTOP) in a realtime run: the run held to its end without vision and
+    reported success (aborted null, status 0); its statistics were lost (killed at the end)."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    _stop_vision_after_start(monkeypatch)
+    m = _realtime(tmp_path, "udp", duration_s=1.0, ack_timeout_s=60.0)  # (no stall detected within the run)
+    assert m["bench"]["loop_timing"]["ticks"] == 50  # every tick ran
+    assert m["aborted"] is not None and m["aborted"].startswith("BenchStalled: the vision emulator did not stop")
+    assert "vision.stderr" in m["aborted"] and m["bench"]["children_exit"]["plant"] == 0
+    assert m["bench"]["children_exit"]["vision"] != 0 and "vision" not in m["bench"]["emulators"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]
+
+
+def test_the_emulators_end_fails_a_run_only_when_something_was_lost():
+    """Statuses at the end of a complete run: killed after the STOP wait, or a failure, fail it; 130 (a
+    terminal Ctrl-C after the last tick, statistics written) does not."""
+    from lce_ctrl.bench.run import _Children
+
+    ch = _Children()
+    assert ch.end_problem({"plant": 0, "vision": 0}) is None
+    assert ch.end_problem({"plant": 130, "vision": 0}) is None
+    assert ch.end_problem({"plant": 0, "vision": 1}).startswith("EmulatorDied: vision emulator exited with status 1")
+    ch.forced.append("vision")
+    assert ch.end_problem({"plant": 0, "vision": 130}).startswith("BenchStalled: the vision emulator did not stop")

@@ -14,7 +14,9 @@ the core runs, so a few ms of process lateness is not taken for a feedback outag
 
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
-``"aborted": reason`` in metrics.json (null for a complete run).  The files are written
+``"aborted": reason`` in metrics.json (null for a complete run, whose emulators all stopped
+with status 0 at the STOP frame: one that had to be terminated, or exited with another
+status, is reported as a dead one is, :meth:`_Children.end_problem`).  The files are written
 into a staging folder inside it and moved in at the end, in place of an earlier run's: a
 file that cannot be written (a full disk) leaves the folder as it was.  The folder is
 locked for the run (:func:`~lce_ctrl.cli.outdir.lock_out`): a second run into it is refused.
@@ -65,6 +67,10 @@ class EmulatorDied(RuntimeError):
     pass
 
 
+#: how long the emulator processes have to stop after the STOP frame before they are terminated
+STOP_TIMEOUT_S = 3.0
+
+
 @dataclass
 class BenchOptions:
     scenario: str
@@ -99,6 +105,7 @@ class _Children:
     def __init__(self) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
         self.files: list[Any] = []
+        self.forced: list[str] = []  # those that had to be terminated or killed by stop()
 
     def start(self, name: str, argv: list[str], out: Path) -> None:
         err = open(out / f"{name}.stderr", "w")
@@ -112,13 +119,14 @@ class _Children:
             if rc is not None:
                 raise EmulatorDied(f"{name} emulator exited with status {rc} (see {name}.stderr)")
 
-    def stop(self, timeout: float = 3.0) -> dict[str, int | None]:
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> dict[str, int | None]:
         deadline = time.monotonic() + timeout
         codes: dict[str, int | None] = {}
         for name, p in self.procs.items():
             try:
                 p.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                self.forced.append(name)
                 p.terminate()
                 try:
                     p.wait(1.0)
@@ -129,6 +137,26 @@ class _Children:
         for f in self.files:
             f.close()
         return codes
+
+    def end_problem(self, codes: dict[str, int | None], timeout: float = STOP_TIMEOUT_S) -> str | None:
+        """Why the emulators' end makes a run that ran to its end fail (None if they all stopped with 0).
+
+        An emulator that ignored the STOP frame was stopped or stuck (its statistics are lost or
+        partial, and under realtime its data stopped coming while the run went on); one that
+        exited with another status failed in its last steps or while writing its statistics.
+        Status 130 is not one: a Ctrl-C at the terminal after the last tick reaches the emulators
+        too (the run ignores it while its folder is written), and they end with their statistics.
+        """
+        if self.forced:
+            names = " and ".join(self.forced)
+            return (f"BenchStalled: the {names} emulator{'s' if len(self.forced) > 1 else ''} did not stop within "
+                    f"{timeout:g} s of the end of the run: stopped or stuck (ended with status "
+                    f"{', '.join(str(codes.get(n)) for n in self.forced)}; see "
+                    f"{', '.join(n + '.stderr' for n in self.forced)})")
+        for name, rc in codes.items():
+            if rc not in (0, INTERRUPTED_STATUS):
+                return f"EmulatorDied: {name} emulator exited with status {rc} at the end of the run (see {name}.stderr)"
+        return None
 
 
 def run_link(link: CanLink) -> CanLink:
@@ -351,6 +379,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 except Exception:
                     pass
                 child_codes = children.stop()
+                if aborted is None:  # every tick ran: the emulators must have ended well too
+                    aborted = children.end_problem(child_codes)
                 for name in ("plant", "vision"):
                     p = stage / f"{name}_stats.json"
                     if p.exists():
