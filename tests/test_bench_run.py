@@ -597,3 +597,18 @@ def test_the_emulators_end_fails_a_run_only_when_something_was_lost():
     assert ch.end_problem({"plant": 0, "vision": 1}).startswith("EmulatorDied: vision emulator exited with status 1")
     ch.forced.append("vision")
     assert ch.end_problem({"plant": 0, "vision": 130}).startswith("BenchStalled: the vision emulator did not stop")
+
+
+def test_an_emulator_stopped_in_a_realtime_run_ends_it_as_a_missing_ack_does(tmp_path, monkeypatch):
+    """The vision emulator SIGSTOPped: the realtime run held without vision for as long as it lasted (a
+    10 s run: all 500 ticks); its ALIVE frames stop, and the run ends once they have for ack_timeout_s."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    _stop_vision_after_start(monkeypatch)
+    m = _realtime(tmp_path, "udp", duration_s=10.0, ack_timeout_s=2.0)
+    assert m["aborted"] is not None and m["aborted"].startswith(
+        "BenchStalled: no sign of life (ALIVE frame) from the vision emulator for 2 s"), m["aborted"]
+    assert "vision.stderr" in m["aborted"]
+    assert m["bench"]["loop_timing"]["ticks"] <= 250, m["bench"]["loop_timing"]  # 2 s and a bit, not 10 s
+    silence = m["bench"]["emulator_silence_s_max"]
+    assert silence["vision"] > 2.0 and silence["plant"] < 2.0, silence
+    assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]

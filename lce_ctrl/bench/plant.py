@@ -196,7 +196,8 @@ def plant_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
-        return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
+        return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop,
+                                   alive_node=sync.NODE_PLANT if args.epoch_from_bus else None)
 
     return serve_emulator("plant", link, rs485, args.stats, run, lambda: made[0].all_stats() if made else None)
 

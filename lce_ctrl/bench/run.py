@@ -11,6 +11,9 @@ once both have started).
 Realtime with emulator processes: a tick that finds no JointState frame waits up to
 :data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
 the core runs, so a few ms of process lateness is not taken for a feedback outage.
+An emulator process that stops sending its ALIVE frames (:mod:`.sync`; stopped, e.g. by
+SIGSTOP, or stuck) for ``ack_timeout_s`` ends the run, as a missing ACK does under lockstep
+(:class:`_AliveWatch`).
 
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
@@ -159,6 +162,38 @@ class _Children:
         return None
 
 
+class _AliveWatch:
+    """Realtime over processes: when each emulator last said it was alive (its ALIVE frames, :mod:`.sync`).
+
+    Under lockstep a stopped or stuck emulator shows as a missing ACK (:meth:`.Harness.wait_acks`,
+    ``ack_timeout_s``); on the wall clock nothing waits for it, so a SIGSTOPped vision emulator
+    left the run holding, without vision, to its end (where :meth:`_Children.end_problem` finds it
+    only then).  :meth:`check` raises :class:`BenchStalled` once one
+    has been silent for longer than ``timeout``; :meth:`silence_max` is the longest silence of each
+    (metrics.json ``emulator_silence_s_max``: a stall that ended before the timeout shows there).
+    """
+
+    def __init__(self, nodes: set[int], timeout: float, now: float) -> None:
+        self.timeout = timeout
+        self.last = {n: now for n in nodes}
+        self.gap_max = {n: 0.0 for n in nodes}
+
+    def check(self, harness: Harness, now: float) -> None:
+        for a in harness.acks:
+            if a.kind == sync.KIND_ALIVE and a.node in self.last:
+                self.gap_max[a.node] = max(self.gap_max[a.node], now - self.last[a.node])
+                self.last[a.node] = now
+        harness.acks = [a for a in harness.acks if a.kind != sync.KIND_ALIVE]
+        silent = {n for n, t in self.last.items() if now - t > self.timeout}
+        if silent:
+            raise BenchStalled(f"no sign of life (ALIVE frame) from {sync.node_names(silent)} for {self.timeout:g} s "
+                               f"(realtime): stopped or stuck (see "
+                               f"{', '.join(sync.NODE_NAMES[n] + '.stderr' for n in sorted(silent))})")
+
+    def silence_max(self, now: float) -> dict[str, float]:
+        return {sync.NODE_NAMES[n]: round(max(self.gap_max[n], now - self.last[n]), 3) for n in sorted(self.last)}
+
+
 def run_link(link: CanLink) -> CanLink:
     """The link a run uses: udp on a private port per run, unless one was chosen (``$CAN_UDP_PORT``)."""
     if link.link == "udp" and link.port == UDP_DEFAULT_PORT and not link.port_chosen:
@@ -256,6 +291,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.pop_all()
     children = _Children()
     plant = cam = None
+    alive: _AliveWatch | None = None
     clock = LockstepClock() if opt.clock == "lockstep" else RealtimeClock(time.monotonic() + 1e9)
     timing = LoopTiming(dt)
     grace = LATE_FEEDBACK_GRACE_S if opt.late_feedback_grace_s is None else opt.late_feedback_grace_s
@@ -310,6 +346,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             clock = RealtimeClock(time.monotonic() + (EPOCH_MARGIN_PROCESSES_S if processes else EPOCH_MARGIN_S))
             if processes:
                 bus.send(sync.epoch_message(clock.epoch))
+                # (from t = 0, the first tick: the emulators start on the EPOCH frame, a margin before it)
+                alive = _AliveWatch({sync.NODE_PLANT, sync.NODE_VISION}, opt.ack_timeout_s, clock.epoch)
         t_loop0 = time.perf_counter()
         for k in range(steps):
             t = k * dt
@@ -345,6 +383,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 if processes and harness.wait_late_feedback(clock.now, t + grace):
                     start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
+                if alive is not None:
+                    alive.check(harness, time.monotonic())
                 with gate.step():
                     harness.tick(t)
                     timing.add(t, start, clock.now())
@@ -362,6 +402,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
         # the emulators and writing take a few seconds): both are ignored until it is written
         _ignore_signals(old_handlers)
+        silence = alive.silence_max(time.monotonic()) if alive is not None else None  # (before the stop's wait)
         moving = False
         try:
             if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
@@ -410,6 +451,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
+                info["emulator_silence_s_max"] = silence
             metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted)
             moving = True
             clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)

@@ -9,8 +9,12 @@ Only used when emulators run as separate processes (``--link udp``, or any link 
   An emulator reads its serial input up to that total, advances to t_k = k dT and
   answers with:
 * ``ACK`` (id 0x081, emulator -> controller): ``<BBHII``... packed into 8 bytes as
-  node (1 plant, 2 vision), kind (0 ack, 1 hello, 2 error), step mod 65536, CAN frames it
+  node (1 plant, 2 vision), kind (0 ack, 1 hello, 2 error, 3 alive), step mod 65536, CAN frames it
   has sent so far mod 65536, serial bytes it has written so far mod 65536.
+* ``ALIVE`` (an ACK frame of kind 3, realtime clock only, emulators started by ``lce-bench run``):
+  every :data:`ALIVE_PERIOD_S` of wall time, step = a count mod 65536.  Under lockstep a stopped
+  or stuck emulator shows as a missing ACK; on the wall clock nothing waits for it, so without
+  these the run went on holding (no vision, or no feedback) to its end.
 * ``EPOCH`` (id 0x082, controller -> emulators, realtime clock only): ``<d``, the
   ``time.monotonic()`` of bench t = 0, sent once every emulator has said hello.  The
   epoch is chosen then, not when the processes are started: one that took longer to
@@ -40,7 +44,9 @@ EPOCH_ID = 0x082
 BENCH_IDS = frozenset((SYNC_ID, ACK_ID, EPOCH_ID))
 STOP_STEP = 0xFFFFFFFF
 NODE_PLANT, NODE_VISION = 1, 2
-KIND_ACK, KIND_HELLO, KIND_ERROR = 0, 1, 2
+KIND_ACK, KIND_HELLO, KIND_ERROR, KIND_ALIVE = 0, 1, 2, 3
+#: realtime: how often an emulator process of ``lce-bench run`` says it is alive (wall clock, s)
+ALIVE_PERIOD_S = 0.1
 NODE_NAMES = {NODE_PLANT: "plant", NODE_VISION: "vision"}
 
 
@@ -116,14 +122,23 @@ def unwrap16(current: int, low16: int) -> int:
 
 def serve_realtime(bus: can.BusABC, epoch: float, parent_pid: int, advance: Callable[[float], None],
                    next_event: Callable[[], float], max_wait_s: float,
-                   on_stop: Callable[[int], None] | None = None) -> int:
+                   on_stop: Callable[[int], None] | None = None, alive_node: int | None = None) -> int:
     """Run an emulator process on the wall clock: 0 on the harness's STOP, 3 if the parent died.
 
     ``advance(t)`` moves the emulator to bench time t (s since ``epoch`` on the
     monotonic clock); between events the loop sleeps at most ``max_wait_s``.
     ``on_stop(total)`` gets the STOP frame's RS485 total (the bytes the harness wrote).
+    ``alive_node``: send an ALIVE frame as this node every :data:`ALIVE_PERIOD_S` (``lce-bench
+    run``'s own processes; None for an emulator started alone, which then adds no bench frame
+    but its HELLO to a real controller's bus).
     """
+    beats = 0
+    next_beat = time.monotonic()
     while True:
+        if alive_node is not None and time.monotonic() >= next_beat:
+            bus.send(ack_message(alive_node, KIND_ALIVE, beats, 0, 0))
+            beats += 1
+            next_beat = time.monotonic() + ALIVE_PERIOD_S
         advance(time.monotonic() - epoch)
         msg = bus.recv(0.0)
         while msg is not None:

@@ -147,6 +147,7 @@ def vision_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
-        return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
+        return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002,
+                                   alive_node=sync.NODE_VISION if args.epoch_from_bus else None)
 
     return serve_emulator("vision", link, sci, args.stats, run, lambda: made[0].all_stats() if made else None)
