@@ -612,3 +612,18 @@ def test_an_emulator_stopped_in_a_realtime_run_ends_it_as_a_missing_ack_does(tmp
     silence = m["bench"]["emulator_silence_s_max"]
     assert silence["vision"] > 2.0 and silence["plant"] < 2.0, silence
     assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]
+
+
+def test_outage_windows_are_counted_with_the_injected_faults(tmp_path):
+    """--faults feedback_outage_200ms: injected_faults (and the report's "injected fault" table) listed
+    only CAN and serial faults, all 0; the 10 suppressed feedback samples were only in the plant's own
+    statistics. Windows of 0.1 s: 5 feedback samples and 5 camera frames."""
+    prof = tmp_path / "outage.toml"
+    prof.write_text("[outage]\nfeedback = [[0.5, 0.6]]\nvision = [[1.0, 1.1]]\n")
+    m = _run(tmp_path / "run", faults=str(prof), duration=2.0)
+    inj, emu = m["bench"]["injected_faults"], m["bench"]["emulators"]
+    assert inj["feedback_outage_samples"] == emu["plant"]["plant"]["outage_samples"] == 5
+    assert inj["vision_outage_frames"] == emu["vision"]["vision"]["outage_frames"] == 5
+    assert m["bench"]["parser_stats"]["can_feedback"]["missed_frames"] == 7 * 5
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "| feedback_outage_samples | 5 |" in report and "| vision_outage_frames | 5 |" in report

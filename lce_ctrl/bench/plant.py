@@ -136,9 +136,12 @@ class PlantEmulator:
                 self._seq += 1
 
     def all_stats(self) -> dict[str, Any]:
+        """The plant's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the CAN
+        faults and the feedback samples an outage window suppressed (each: no JointState frame of any joint)."""
         self.stats["frames_sent"] = self.frames_sent
+        injected = {**self.injector.injected, "feedback_outage_samples": self.stats["outage_samples"]}
         return {"plant": dict(self.stats), "plant_modbus_reader": dict(self.reader.stats),
-                "injected": dict(self.injector.injected), "rs485_link": link_stats(self.rs485)}
+                "injected": injected, "rs485_link": link_stats(self.rs485)}
 
 
 def plant_main(args: Any) -> int:

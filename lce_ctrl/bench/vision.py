@@ -107,7 +107,10 @@ class VisionEmulator:
         self.t = t_end
 
     def all_stats(self) -> dict[str, Any]:
-        return {"vision": dict(self.stats), "injected": dict(self.injector.injected), "sci_link": link_stats(self.link)}
+        """The camera's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the SCI
+        faults and the camera frames an outage window suppressed (no packet sent)."""
+        injected = {**self.injector.injected, "vision_outage_frames": self.stats["outage_frames"]}
+        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link)}
 
 
 def vision_main(args: Any) -> int:
