@@ -555,3 +555,75 @@ def test_the_last_command_and_its_rs485_noise_reach_the_plant(tmp_path, link):
     sci = m["bench"]["emulators"]["vision"]["sci_link"]
     assert sci["tx_bytes"] == ends["sci"]["rx_bytes"] == len((run / "sci_rx.bin").read_bytes()) > 0
     assert sci["tx_overflow"] == ends["sci"]["tx_overflow"] == 0
+
+
+def _stop_vision_after_start(monkeypatch) -> None:
+    """SIGSTOP the vision emulator process once both emulators said hello (it is killed at the end)."""
+    import os
+    import signal
+
+    import lce_ctrl.bench.run as bench_run
+
+    hellos = bench_run._wait_hellos
+
+    def wait_hellos(harness, children, timeout) -> None:
+        hellos(harness, children, timeout)
+        os.kill(children.procs["vision"].pid, signal.SIGSTOP)
+
+    monkeypatch.setattr(bench_run, "_wait_hellos", wait_hellos)
+
+
+def test_an_emulator_that_does_not_stop_at_the_end_fails_the_run(tmp_path, monkeypatch):
+    """A vision emulator stopped (SIGSTOP) in a realtime run: the run held to its end without vision and
+    reported success (aborted null, status 0); its statistics were lost (killed at the end)."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    _stop_vision_after_start(monkeypatch)
+    m = _realtime(tmp_path, "udp", duration_s=1.0, ack_timeout_s=60.0)  # (no stall detected within the run)
+    assert m["bench"]["loop_timing"]["ticks"] == 50  # every tick ran
+    assert m["aborted"] is not None and m["aborted"].startswith("BenchStalled: the vision emulator did not stop")
+    assert "vision.stderr" in m["aborted"] and m["bench"]["children_exit"]["plant"] == 0
+    assert m["bench"]["children_exit"]["vision"] != 0 and "vision" not in m["bench"]["emulators"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]
+
+
+def test_the_emulators_end_fails_a_run_only_when_something_was_lost():
+    """Statuses at the end of a complete run: killed after the STOP wait, or a failure, fail it; 130 (a
+    terminal Ctrl-C after the last tick, statistics written) does not."""
+    from lce_ctrl.bench.run import _Children
+
+    ch = _Children()
+    assert ch.end_problem({"plant": 0, "vision": 0}) is None
+    assert ch.end_problem({"plant": 130, "vision": 0}) is None
+    assert ch.end_problem({"plant": 0, "vision": 1}).startswith("EmulatorDied: vision emulator exited with status 1")
+    ch.forced.append("vision")
+    assert ch.end_problem({"plant": 0, "vision": 130}).startswith("BenchStalled: the vision emulator did not stop")
+
+
+def test_an_emulator_stopped_in_a_realtime_run_ends_it_as_a_missing_ack_does(tmp_path, monkeypatch):
+    """The vision emulator SIGSTOPped: the realtime run held without vision for as long as it lasted (a
+    10 s run: all 500 ticks); its ALIVE frames stop, and the run ends once they have for ack_timeout_s."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    _stop_vision_after_start(monkeypatch)
+    m = _realtime(tmp_path, "udp", duration_s=10.0, ack_timeout_s=2.0)
+    assert m["aborted"] is not None and m["aborted"].startswith(
+        "BenchStalled: no sign of life (ALIVE frame) from the vision emulator for 2 s"), m["aborted"]
+    assert "vision.stderr" in m["aborted"]
+    assert m["bench"]["loop_timing"]["ticks"] <= 250, m["bench"]["loop_timing"]  # 2 s and a bit, not 10 s
+    silence = m["bench"]["emulator_silence_s_max"]
+    assert silence["vision"] > 2.0 and silence["plant"] < 2.0, silence
+    assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]
+
+
+def test_outage_windows_are_counted_with_the_injected_faults(tmp_path):
+    """--faults feedback_outage_200ms: injected_faults (and the report's "injected fault" table) listed
+    only CAN and serial faults, all 0; the 10 suppressed feedback samples were only in the plant's own
+    statistics. Windows of 0.1 s: 5 feedback samples and 5 camera frames."""
+    prof = tmp_path / "outage.toml"
+    prof.write_text("[outage]\nfeedback = [[0.5, 0.6]]\nvision = [[1.0, 1.1]]\n")
+    m = _run(tmp_path / "run", faults=str(prof), duration=2.0)
+    inj, emu = m["bench"]["injected_faults"], m["bench"]["emulators"]
+    assert inj["feedback_outage_samples"] == emu["plant"]["plant"]["outage_samples"] == 5
+    assert inj["vision_outage_frames"] == emu["vision"]["vision"]["outage_frames"] == 5
+    assert m["bench"]["parser_stats"]["can_feedback"]["missed_frames"] == 7 * 5
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "| feedback_outage_samples | 5 |" in report and "| vision_outage_frames | 5 |" in report

@@ -136,9 +136,12 @@ class PlantEmulator:
                 self._seq += 1
 
     def all_stats(self) -> dict[str, Any]:
+        """The plant's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the CAN
+        faults and the feedback samples an outage window suppressed (each: no JointState frame of any joint)."""
         self.stats["frames_sent"] = self.frames_sent
+        injected = {**self.injector.injected, "feedback_outage_samples": self.stats["outage_samples"]}
         return {"plant": dict(self.stats), "plant_modbus_reader": dict(self.reader.stats),
-                "injected": dict(self.injector.injected), "rs485_link": link_stats(self.rs485)}
+                "injected": injected, "rs485_link": link_stats(self.rs485)}
 
 
 def plant_main(args: Any) -> int:
@@ -196,7 +199,8 @@ def plant_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
-        return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop)
+        return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop,
+                                   alive_node=sync.NODE_PLANT if args.epoch_from_bus else None)
 
     return serve_emulator("plant", link, rs485, args.stats, run, lambda: made[0].all_stats() if made else None)
 

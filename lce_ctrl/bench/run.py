@@ -11,10 +11,15 @@ once both have started).
 Realtime with emulator processes: a tick that finds no JointState frame waits up to
 :data:`LATE_FEEDBACK_GRACE_S` for late ones (:meth:`.Harness.wait_late_feedback`) before
 the core runs, so a few ms of process lateness is not taken for a feedback outage.
+An emulator process that stops sending its ALIVE frames (:mod:`.sync`; stopped, e.g. by
+SIGSTOP, or stuck) for ``ack_timeout_s`` ends the run, as a missing ACK does under lockstep
+(:class:`_AliveWatch`).
 
 Whatever happens (Ctrl-C, SIGTERM, an emulator that dies or stops answering), the
 emulators are stopped, every file is flushed and the run folder is written with
-``"aborted": reason`` in metrics.json (null for a complete run).  The files are written
+``"aborted": reason`` in metrics.json (null for a complete run, whose emulators all stopped
+with status 0 at the STOP frame: one that had to be terminated, or exited with another
+status, is reported as a dead one is, :meth:`_Children.end_problem`).  The files are written
 into a staging folder inside it and moved in at the end, in place of an earlier run's: a
 file that cannot be written (a full disk) leaves the folder as it was.  The folder is
 locked for the run (:func:`~lce_ctrl.cli.outdir.lock_out`): a second run into it is refused.
@@ -65,6 +70,10 @@ class EmulatorDied(RuntimeError):
     pass
 
 
+#: how long the emulator processes have to stop after the STOP frame before they are terminated
+STOP_TIMEOUT_S = 3.0
+
+
 @dataclass
 class BenchOptions:
     scenario: str
@@ -99,6 +108,7 @@ class _Children:
     def __init__(self) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
         self.files: list[Any] = []
+        self.forced: list[str] = []  # those that had to be terminated or killed by stop()
 
     def start(self, name: str, argv: list[str], out: Path) -> None:
         err = open(out / f"{name}.stderr", "w")
@@ -112,13 +122,14 @@ class _Children:
             if rc is not None:
                 raise EmulatorDied(f"{name} emulator exited with status {rc} (see {name}.stderr)")
 
-    def stop(self, timeout: float = 3.0) -> dict[str, int | None]:
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> dict[str, int | None]:
         deadline = time.monotonic() + timeout
         codes: dict[str, int | None] = {}
         for name, p in self.procs.items():
             try:
                 p.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                self.forced.append(name)
                 p.terminate()
                 try:
                     p.wait(1.0)
@@ -129,6 +140,58 @@ class _Children:
         for f in self.files:
             f.close()
         return codes
+
+    def end_problem(self, codes: dict[str, int | None], timeout: float = STOP_TIMEOUT_S) -> str | None:
+        """Why the emulators' end makes a run that ran to its end fail (None if they all stopped with 0).
+
+        An emulator that ignored the STOP frame was stopped or stuck (its statistics are lost or
+        partial, and under realtime its data stopped coming while the run went on); one that
+        exited with another status failed in its last steps or while writing its statistics.
+        Status 130 is not one: a Ctrl-C at the terminal after the last tick reaches the emulators
+        too (the run ignores it while its folder is written), and they end with their statistics.
+        """
+        if self.forced:
+            names = " and ".join(self.forced)
+            return (f"BenchStalled: the {names} emulator{'s' if len(self.forced) > 1 else ''} did not stop within "
+                    f"{timeout:g} s of the end of the run: stopped or stuck (ended with status "
+                    f"{', '.join(str(codes.get(n)) for n in self.forced)}; see "
+                    f"{', '.join(n + '.stderr' for n in self.forced)})")
+        for name, rc in codes.items():
+            if rc not in (0, INTERRUPTED_STATUS):
+                return f"EmulatorDied: {name} emulator exited with status {rc} at the end of the run (see {name}.stderr)"
+        return None
+
+
+class _AliveWatch:
+    """Realtime over processes: when each emulator last said it was alive (its ALIVE frames, :mod:`.sync`).
+
+    Under lockstep a stopped or stuck emulator shows as a missing ACK (:meth:`.Harness.wait_acks`,
+    ``ack_timeout_s``); on the wall clock nothing waits for it, so a SIGSTOPped vision emulator
+    left the run holding, without vision, to its end (where :meth:`_Children.end_problem` finds it
+    only then).  :meth:`check` raises :class:`BenchStalled` once one
+    has been silent for longer than ``timeout``; :meth:`silence_max` is the longest silence of each
+    (metrics.json ``emulator_silence_s_max``: a stall that ended before the timeout shows there).
+    """
+
+    def __init__(self, nodes: set[int], timeout: float, now: float) -> None:
+        self.timeout = timeout
+        self.last = {n: now for n in nodes}
+        self.gap_max = {n: 0.0 for n in nodes}
+
+    def check(self, harness: Harness, now: float) -> None:
+        for a in harness.acks:
+            if a.kind == sync.KIND_ALIVE and a.node in self.last:
+                self.gap_max[a.node] = max(self.gap_max[a.node], now - self.last[a.node])
+                self.last[a.node] = now
+        harness.acks = [a for a in harness.acks if a.kind != sync.KIND_ALIVE]
+        silent = {n for n, t in self.last.items() if now - t > self.timeout}
+        if silent:
+            raise BenchStalled(f"no sign of life (ALIVE frame) from {sync.node_names(silent)} for {self.timeout:g} s "
+                               f"(realtime): stopped or stuck (see "
+                               f"{', '.join(sync.NODE_NAMES[n] + '.stderr' for n in sorted(silent))})")
+
+    def silence_max(self, now: float) -> dict[str, float]:
+        return {sync.NODE_NAMES[n]: round(max(self.gap_max[n], now - self.last[n]), 3) for n in sorted(self.last)}
 
 
 def run_link(link: CanLink) -> CanLink:
@@ -228,6 +291,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         setup.pop_all()
     children = _Children()
     plant = cam = None
+    alive: _AliveWatch | None = None
     clock = LockstepClock() if opt.clock == "lockstep" else RealtimeClock(time.monotonic() + 1e9)
     timing = LoopTiming(dt)
     grace = LATE_FEEDBACK_GRACE_S if opt.late_feedback_grace_s is None else opt.late_feedback_grace_s
@@ -282,6 +346,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             clock = RealtimeClock(time.monotonic() + (EPOCH_MARGIN_PROCESSES_S if processes else EPOCH_MARGIN_S))
             if processes:
                 bus.send(sync.epoch_message(clock.epoch))
+                # (from t = 0, the first tick: the emulators start on the EPOCH frame, a margin before it)
+                alive = _AliveWatch({sync.NODE_PLANT, sync.NODE_VISION}, opt.ack_timeout_s, clock.epoch)
         t_loop0 = time.perf_counter()
         for k in range(steps):
             t = k * dt
@@ -317,6 +383,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 if processes and harness.wait_late_feedback(clock.now, t + grace):
                     start = clock.now()  # the core starts late by the wait: it shows in the jitter
                 harness.read_serial(start)
+                if alive is not None:
+                    alive.check(harness, time.monotonic())
                 with gate.step():
                     harness.tick(t)
                     timing.add(t, start, clock.now())
@@ -334,6 +402,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         # from here on a second Ctrl-C or a SIGTERM must not cut the run folder short (stopping
         # the emulators and writing take a few seconds): both are ignored until it is written
         _ignore_signals(old_handlers)
+        silence = alive.silence_max(time.monotonic()) if alive is not None else None  # (before the stop's wait)
         moving = False
         try:
             if opt.clock == "realtime":  # only what the realtime loop changed: a caller's own settings stay
@@ -351,6 +420,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                 except Exception:
                     pass
                 child_codes = children.stop()
+                if aborted is None:  # every tick ran: the emulators must have ended well too
+                    aborted = children.end_problem(child_codes)
                 for name in ("plant", "vision"):
                     p = stage / f"{name}_stats.json"
                     if p.exists():
@@ -380,6 +451,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
                     "serial_links": {"rs485": link_stats(rs485_m), "sci": link_stats(sci_m)}}
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
+                info["emulator_silence_s_max"] = silence
             metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted)
             moving = True
             clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)

@@ -107,7 +107,10 @@ class VisionEmulator:
         self.t = t_end
 
     def all_stats(self) -> dict[str, Any]:
-        return {"vision": dict(self.stats), "injected": dict(self.injector.injected), "sci_link": link_stats(self.link)}
+        """The camera's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the SCI
+        faults and the camera frames an outage window suppressed (no packet sent)."""
+        injected = {**self.injector.injected, "vision_outage_frames": self.stats["outage_frames"]}
+        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link)}
 
 
 def vision_main(args: Any) -> int:
@@ -147,6 +150,7 @@ def vision_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
-        return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002)
+        return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002,
+                                   alive_node=sync.NODE_VISION if args.epoch_from_bus else None)
 
     return serve_emulator("vision", link, sci, args.stats, run, lambda: made[0].all_stats() if made else None)
