@@ -107,3 +107,40 @@ def test_fmin_fmax_of_a_constant_drop_only_the_nan_test_the_constant_cannot_fail
     want = np.array([r[1:] for r in rows], np.float32)
     for y in outputs_three_ways(prog, lib, uu, xx):
         assert_same_bits(y, want)
+
+
+def test_floor_of_a_clip_by_nonnegative_constants_is_the_bounded_floor_with_lce_floorfs_bits():
+    """floor(fmin(fmax(a, 1), 5)) and floor(fmax(fmin(a, 4.5), 0)) become floor_bounded; a floor of
+    an unclipped value, of a clip with a negative bound, or of one beyond 2^22 stays lce_floorf
+    (CasADi stores a -0 constant as +0, so a -0 bound cannot reach the rewrite). Every row: C,
+    batch and single step against fmath32.floor of the clipped value."""
+    from lce_ctrl.reference import fmath32 as fm
+
+    u, x = ca.SX.sym("u", 1), ca.SX.sym("x", 1)
+    a = u[0]
+    fused_forms = [ca.floor(ca.fmin(ca.fmax(a, 1.0), 5.0)), ca.floor(ca.fmax(ca.fmin(a, 4.5), 0.0))]
+    kept_forms = [ca.floor(a), ca.floor(ca.fmin(ca.fmax(a, -1.0), 5.0)), ca.floor(ca.fmin(ca.fmax(a, 0.0), 2.0**23))]
+    prog = Program.from_function(step_of(fused_forms + kept_forms, u, x))
+    counts = prog.op_counts()
+    assert counts["floor_bounded"] == 2 and counts["floor"] == 3
+    lib, _ = build_program_core(prog, "floorb")
+    f32 = np.float32
+    vals = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 0.49999997, 0.5, 1.0, 1.5, 2.5, 2.9999998, 3.0,
+                     3.5, 4.4999995, 4.5, 4.5000005, 5.0, 7.0, -3.5, 1e-45, 8388607.0, 1e30, -1e30], f32)
+    rng = np.random.default_rng(5)
+    vals = np.concatenate([vals, rng.uniform(-2, 8, 2000).astype(f32)])
+    uu, xx = vals[:, None], np.zeros((len(vals), 1), f32)
+    fmax, fmin = fm.fmax, fm.fmin
+    want = np.stack([fm.floor(fmin(fmax(vals, f32(1)), f32(5))), fm.floor(fmax(fmin(vals, f32(4.5)), f32(0))),
+                     fm.floor(vals), fm.floor(fmin(fmax(vals, f32(-1)), f32(5))),
+                     fm.floor(fmin(fmax(vals, f32(0)), f32(2**23)))], 1)
+    for y in outputs_three_ways(prog, lib, uu, xx):
+        assert_same_bits(y, want)
+
+
+def test_the_law_takes_every_nearest_point_floor_bounded(law):
+    """The nearest critical point's k = floor(clip(P t* + 1/2, 1, P)): one bounded floor per obstacle
+    slot and link, and no lce_floorf call left there (the degenerate case's generator keeps its own)."""
+    counts = Program.from_function(law.function).op_counts()
+    assert counts["floor_bounded"] == law.cfg.max_obstacles * law.cfg.n_joints
+    assert counts.get("floor", 0) == 1

@@ -24,7 +24,8 @@ def toy_function() -> ca.Function:
             ca.sqrt(a), ca.sin(a), ca.cos(b), ca.tanh(a), ca.exp(b), ca.atan2(a, b),
             a + ca.inf, b - ca.inf, c * np.nan, ca.SX(0.1) * d, ca.SX(-0.0) + d, ca.SX(1e-40) * a,
             ca.SX(1e39) * b, ca.sqrt(ca.fabs(c)) * ca.tanh(ca.sin(d)) + ca.atan2(x[0], x[1]),
-            ca.fmin(a, 0.5), ca.fmax(b, -2.0)]  # fmin / fmax of a constant: fuse.py's _const forms
+            ca.fmin(a, 0.5), ca.fmax(b, -2.0),  # fmin / fmax of a constant: fuse.py's _const forms
+            ca.floor(ca.fmin(ca.fmax(c * 3.0, 1.0), 5.0))]  # a floor of a clipped value: floor_bounded
     y = ca.vertcat(*outs)
     return ca.Function("toy", [u, x], [y, ca.vertcat(x[1] + a, x[0] * b)], ["inputs", "state"],
                        ["outputs", "next_state"])

@@ -63,7 +63,7 @@ def ablations():
          lambda: mock.patch.object(step, "all_finite", lambda v: ca.SX(1))),
         ("non-finite guard: hold_if selects on every output and state",
          lambda: mock.patch.object(step, "hold_if", lambda ok, v, fb: v)),
-        ("arm avoidance: nearest critical point argmin (select_min over 35 points x 4 obstacles)",
+        ("arm avoidance: nearest critical point (per link the nearest of its points, then the nearest link; x 4 obstacles)",
          lambda: mock.patch.object(arm, "select_min", first)),
         ("arm avoidance: the whole null-space term (eq 25-35)",
          lambda: mock.patch.object(arm.LCEArmAvoider, "null_motion",

@@ -1,4 +1,4 @@
-"""Fewer instructions, the same bits: two rewrites of CasADi's instruction list.
+"""Fewer instructions, the same bits: three rewrites of CasADi's instruction list.
 
 **One select for CasADi's ``if_else``.** CasADi has no three-operand select:
 ``if_else(c, a, b)`` becomes four instructions, ``n = !c``,
@@ -19,6 +19,10 @@ operand: ``lce_math`` spells fmax as ``b >= b ? (a > b ? a : b) : a``. When
 ``b`` is a constant that is not NaN, ``b >= b`` is always true, and
 ``fmax_const`` is ``a > b ? a : b`` (``fmin_const`` likewise with ``<``): the
 same result for every ``a``, NaN included (``NaN > b`` is false: ``b``).
+
+**floor of a clipped value.** ``floor(fmin(fmax(v, c1), c2))`` with constants in [0, 2^22]
+is ``floor_bounded``: ``r = (a + 2^23) - 2^23``, one less if ``r > a``: exact there, about a
+third of lce_floorf's cost and no call (:func:`_bounded_floors`).
 
 The rewritten list is no longer CasADi's, so its work slots are allocated
 here again (a linear scan: a slot is reused after the last read of its value),
@@ -87,6 +91,7 @@ def fuse_selects(prog: Program) -> Program:
             uses[nodes[negation].args[0]] -= 1
             nodes[negation] = _Node(Instr("dead", -1), ())
     _constant_bounds(nodes)
+    _bounded_floors(nodes)
     return _reallocate(prog, nodes)
 
 
@@ -101,6 +106,37 @@ def _constant_bounds(nodes: list[_Node]) -> None:
             b = nodes[nd.args[1]].ins
             if b.op == "const" and not math.isnan(b.value):
                 nodes[i] = _Node(replace(nd.ins, op=_CONST_FORM[nd.ins.op]), nd.args)
+
+
+#: the largest bound for which ``floor_bounded``'s rounding by 2^23 is exact
+_FLOOR_BOUND = 2.0**22
+
+
+def _nonnegative_constant(nd: _Node) -> bool:
+    """A constant in [+0, 2^22] (not -0, not NaN)."""
+    v = nd.ins.value
+    return nd.ins.op == "const" and 0.0 <= v <= _FLOOR_BOUND and math.copysign(1.0, v) > 0
+
+
+def _bounded_floors(nodes: list[_Node]) -> None:
+    """floor of fmin_const(fmax_const(v, c1), c2) (or fmax_const(fmin_const(v, c2), c1)) with both
+    constants in [+0, 2^22]: ``floor_bounded``, in place.
+
+    The clip keeps its value in [min(c1, c2), max(c1, c2)] and never lets a NaN or -0 through
+    (fmax_const / fmin_const of a NaN give the constant; a -0 reaches the outer one only when it
+    loses to a +0 or larger constant), which is where ``floor_bounded`` gives lce_floorf's bits.
+    The law clips before it takes the floor where it can (the nearest critical point), for this.
+    """
+    pair = {"fmin_const": "fmax_const", "fmax_const": "fmin_const"}
+    for i, nd in enumerate(nodes):
+        if nd.ins.op != "floor":
+            continue
+        outer = nodes[nd.args[0]]
+        if outer.ins.op not in pair or not _nonnegative_constant(nodes[outer.args[1]]):
+            continue
+        inner = nodes[outer.args[0]]
+        if inner.ins.op == pair[outer.ins.op] and _nonnegative_constant(nodes[inner.args[1]]):
+            nodes[i] = _Node(replace(nd.ins, op="floor_bounded"), nd.args)
 
 
 def _reallocate(prog: Program, nodes: list[_Node]) -> Program:

@@ -106,6 +106,16 @@ _SPECS = [
            "({a} if {a} < {b} else {b})", primitives={"cmp": 1, "select": 1}),
     OpSpec("fmax_const", "", 2, "({a} > {b}) ? {a} : {b}", "where({a} > {b}, {a}, {b})",
            "({a} if {a} > {b} else {b})", primitives={"cmp": 1, "select": 1}),
+    # Not a CasADi opcode: codegen/fuse.py's floor of a value that fmin / fmax of constants in
+    # [0, 2^22] keep there (never NaN or -0): rounding by adding and taking away 2^23 (exact for
+    # 0 <= a <= 2^22; ties to even), one down if that rounded up; the same bits as lce_floorf.
+    # The rounded value appears three times: one common subexpression, computed once.
+    OpSpec("floor_bounded", "", 1,
+           "((({a} + 0x1p+23f) - 0x1p+23f) > {a}) ? ((({a} + 0x1p+23f) - 0x1p+23f) - 1.0f) "
+           ": (({a} + 0x1p+23f) - 0x1p+23f)",
+           "where(((({a} + M23) - M23) > {a}), ((({a} + M23) - M23) - ONE), (({a} + M23) - M23))",
+           "(((({a} + M23) - M23) - ONE) if ((({a} + M23) - M23) > {a}) else (({a} + M23) - M23))",
+           primitives={"add": 3, "cmp": 1, "select": 1}),
     # Not a CasADi opcode: codegen/fuse.py's one instruction for CasADi's if_else(a, b, c)
     # (!a, two if_else_zero and their sum); the + 0 turns -0 into +0 as that sum does.
     OpSpec("select", "", 3, "{a} ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",

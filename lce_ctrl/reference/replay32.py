@@ -33,7 +33,7 @@ from . import fmath32 as fm
 F32 = np.float32
 
 _NS_BASE = {
-    "F32": F32, "ZERO": F32(0.0), "ONE": F32(1.0), "MONE": F32(-1.0), "TWO": F32(2.0),
+    "F32": F32, "ZERO": F32(0.0), "ONE": F32(1.0), "MONE": F32(-1.0), "TWO": F32(2.0), "M23": F32(2.0**23),
     "where": np.where, "logical_and": np.logical_and, "logical_or": np.logical_or,
     "array": np.array,
 }

@@ -82,8 +82,9 @@ class LCEArmAvoider(NoState):
         Two levels. On a link from a to b the squared distance to the point at
         fraction t is convex in t, minimal at t* = clip((c - a) . (b - a) / l^2, 0, 1),
         so the nearest of the critical points t = k/P (k = 1..P) is the one
-        nearest to t*: k = clip(floor(P t* + 1/2), 1, P). Then the nearest link
-        (carrying x, y and the index). Same choice as an argmin over all 35
+        nearest to t*: k = clip(floor(P t* + 1/2), 1, P), computed as floor(clip(P t* + 1/2, 1, P))
+        (the same for every input, NaN included; the exporter's ``floor_bounded`` then needs no
+        call). Then the nearest link (carrying x, y and the index). Same choice as an argmin over all 35
         points (up to exact ties), at a fraction of the selects in the exported C.
         """
         per = ctx.cfg.critical_points_per_link
@@ -92,7 +93,7 @@ class LCEArmAvoider(NoState):
             a, b = ctx.pts[m], ctx.pts[m + 1]
             ab = b - a
             t_star = ca.dot(obs_pos - a, ab) * (1.0 / length**2)
-            k = ca.fmin(ca.fmax(ca.floor(per * t_star + 0.5), 1), per)
+            k = ca.floor(ca.fmin(ca.fmax(per * t_star + 0.5, 1), per))  # = clip(floor(.), 1, P); exports cheaper
             point = a + (k * (1.0 / per)) * ab
             link_keys.append(ca.sumsqr(point - obs_pos))
             link_payloads.append(ca.vertcat(point, m))
