@@ -24,8 +24,8 @@ extern "C" {
 #define LCE_CORE_N_INPUTS 42
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
-#define LCE_CORE_N_WORK 457
-#define LCE_CORE_N_INSTRUCTIONS 8673L
+#define LCE_CORE_N_WORK 429
+#define LCE_CORE_N_INSTRUCTIONS 9121L
 
 /* inputs layout */
 #define LCE_CORE_IN_THETA_MEAS_OFFSET 0  /* [rad] measured joint angles (CAN feedback) */

@@ -102,6 +102,8 @@ RANDOM_NOTES = [
     "| 83.0 | 77.5 | 78.0 |",
     "| the evade counts on the clamped motion only (a joint driven past its limit by the avoidance "
     "part no longer stands in for the correction; scene 192 no longer collides) | 83.5 | 77.5 | 78.0 |",
+    "| a fourth evade pass, paid for by a cheaper sqrt, floor and evade test (same bits for the first "
+    "two; scene 182 no longer collides) | 84.0 | 77.0 | 78.5 |",
     "",
 ]
 #: the suite RANDOM_NOTES were measured on (seeds, base seed)

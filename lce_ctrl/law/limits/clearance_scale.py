@@ -48,9 +48,11 @@ a_max is moved away by the smallest joint change, dTheta += w_f e / |w_f|^2
 is the projection onto one link's constraint, and a proximal link's moves the
 distal links too (in an elbow's inner corner it swings the next link back in,
 further than before the evade), so the pass runs ``evade_passes`` times
-(cyclic projections; 3: measured on the randomized suite, collisions 14.0 %
-with one pass, 12.5 % with two, 10.5 % with three and with five; each pass
-costs about 2,700 C28x cycles). Two rules
+(cyclic projections; 4: measured on the randomized suite, collisions 14.0 %
+with one pass, 12.5 % with two, 10.5 % with three and with five (ninth session);
+on the law of the eleventh session 10.0 % with three, 9.5 % with four, success
+83.5 -> 84.0 %; each pass costs about 2,550 C28x cycles: the slack a_o - allowed
+of every pair is taken once, not in every pass). Two rules
 keep that evade whole, both measured on the randomized suite (docs/results.md):
 
 - ``speed_first``: the joint speed limit (same rule as ``JointSpeedLimit``) is
@@ -92,7 +94,7 @@ class ClearanceScale(NoState):
     def __init__(self, guard_mm: float = 25.0, margin_mm: float = 5.0, evade: bool = True,
                  null_first: bool = True, null_rel: float = 1e-2,
                  speed_first: bool = True, limit_eps_rad: float = 1e-4, margin_time_s: float = 0.1,
-                 position_first: bool = True, evade_passes: int = 3, clamp_before_evade: bool = True) -> None:
+                 position_first: bool = True, evade_passes: int = 4, clamp_before_evade: bool = True) -> None:
         if evade and not 1 <= evade_passes <= 10:
             raise ValueError(f"evade_passes must be 1 .. 10, got {evade_passes}")
         self.guard, self.margin, self.evade = guard_mm, margin_mm, evade
@@ -193,12 +195,13 @@ class ClearanceScale(NoState):
             pairs = []
             for ob, m, w, rel, allowed, _, a_o in reversed(geo):
                 w_free = ca.vertcat(*[w[i] * free[i] for i in range(m + 1)])
-                pairs.append((m, w, allowed, a_o, w_free, ob.valid / ca.fmax(ca.sumsqr(w_free), 1e-9)))
+                # the approach rate is a_o - w . dtheta; its slack to the allowed rate, a_o - allowed,
+                # is the same in every pass: taken once, each pass's test is one subtraction
+                pairs.append((m, w, a_o - allowed, w_free, ob.valid / ca.fmax(ca.sumsqr(w_free), 1e-9)))
             for _ in range(self.evade_passes):
-                for m, w, allowed, a_o, w_free, gain in pairs:
-                    a_all = -ca.dot(w, dtheta[0:m + 1]) + a_o
-                    corr = w_free * (ca.fmax(a_all - allowed, 0) * gain)
-                    dtheta = ca.vertcat(dtheta[0:m + 1] + corr, dtheta[m + 1:])
+                for m, w, slack, w_free, gain in pairs:
+                    excess = ca.fmax(slack - ca.dot(w, dtheta[0:m + 1]), 0)  # approach rate - allowed, if > 0
+                    dtheta = ca.vertcat(dtheta[0:m + 1] + w_free * (excess * gain), dtheta[m + 1:])
         return dtheta
 
     def apply(self, ctx: StepContext, dtheta: ca.SX) -> ca.SX:
