@@ -391,3 +391,34 @@ def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
     # --config /dev/zero read for ever (a typo away from /dev/null)
     with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
         load_controller("/dev/zero")
+
+
+@pytest.mark.parametrize("old,new,key,needles", [
+    ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [1e300, 74.0, 38.0, 38.0]", "arm_avoid.gains[0]", ("3.40282e+38",)),
+    ("k_p = [0.0001, 0.0001, 0.05]", "k_p = [-1e39, 0.0001, 0.05]", "neuron.k_p[0]", ("3.40282e+38",)),
+    ("dls_lambda_mm2 = 400.0", "dls_lambda_mm2 = 1e300", "control.dls_lambda_mm2", ("float32",)),
+    ("dt_s = 0.02", "dt_s = 1e-300", "control.dt_s", ("> 0 that float32 holds",)),
+    ("input_scale = [1, 1, 0.01]", "input_scale = [1e-50, 1, 0.01]", "neuron.input_scale[0]", ("1.4013e-45",)),
+])
+def test_a_controller_value_beyond_float32_is_refused(tmp_path, old, new, key, needles):
+    """The law is float32: such a value was inf or 0 there (a gain of 1e300 ended run / compare in a traceback)."""
+    text = _base()
+    assert old in text
+    p = _write(tmp_path, text.replace(old, new))
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    assert e.value.key == key
+    for n in needles:
+        assert n in str(e.value), str(e.value)
+
+
+def test_a_gain_beyond_float32_is_one_line_not_a_traceback(tmp_path, capsys):
+    from lce_ctrl.cli.bench import main
+
+    cfg = _write(tmp_path, _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [1e300, 74.0, 38.0, 38.0]"))
+    for argv in (["run", "fig8", "--link", "direct", "--duration", "0.1"], ["compare", "fig9"]):
+        out = tmp_path / "out"
+        assert main(argv + ["--config", str(cfg), "--out", str(out), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "arm_avoid.gains[0]" in err, err
+        assert not out.exists()

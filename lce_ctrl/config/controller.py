@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .schema import Key, check_table, check_tables, read_toml
+from .schema import FLT_MAX, Key, check_table, check_tables, read_toml
 
 
 def default_controller_path() -> str:
@@ -190,6 +190,33 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
+def check_float32(file: str, table: str, values: dict[str, Any], specs: dict[str, Key]) -> None:
+    """Every number of a controller table must be one the float32 law can hold: ConfigError otherwise.
+
+    The law runs in float32 (the ``c`` / ``ref32`` / ``firmware`` cores, and the C that
+    ``lce-codegen`` writes for the board): a value beyond FLT_MAX became ``inf`` there (a gain
+    of 1e300 ran to the end with NaN errors and stopped ``lce-bench run`` / ``compare`` with a
+    traceback, and was exported as ``lce_core_inf_`` without a word), and a value that must be
+    > 0 but is below float32's smallest became 0 (a division by zero in the law).
+    """
+    import numpy as np
+
+    for name, spec in specs.items():
+        v = values.get(name)
+        if v is None or spec.kind not in ("float", "vector"):
+            continue
+        items = list(enumerate(v)) if spec.kind == "vector" else [(None, v)]
+        for i, x in items:
+            key = f"{table}.{name}" + ("" if i is None else f"[{i}]")
+            if abs(x) > FLT_MAX:
+                raise ConfigError(file, key, x, f"a number of magnitude <= {FLT_MAX:.6g} (the law runs in "
+                                  "float32, where a larger one is infinite)")
+            if spec.strict and spec.low == 0.0 and np.float32(x) == 0.0:
+                raise ConfigError(file, key, x, f"a number > 0 that float32 holds, at least "
+                                  f"{float(np.nextafter(np.float32(0), np.float32(1))):.6g} (the law runs in "
+                                  "float32, where a smaller one is 0)")
+
+
 def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     """Validate a parsed TOML document and build a ControllerConfig."""
     check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
@@ -202,6 +229,10 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     neuron = check_table(file, "neuron", data["neuron"], NEURON_KEYS)
     ee = check_table(file, "ee_avoid", data.get("ee_avoid", {}), EE_AVOID_KEYS)
     arm = check_table(file, "arm_avoid", data.get("arm_avoid", {}), ARM_AVOID_KEYS)
+    for table, values, specs in (("robot", robot, ROBOT_KEYS), ("control", control, CONTROL_KEYS),
+                                 ("neuron", neuron, NEURON_KEYS), ("ee_avoid", ee, EE_AVOID_KEYS),
+                                 ("arm_avoid", arm, ARM_AVOID_KEYS)):
+        check_float32(file, table, values, specs)
     n = len(robot["link_lengths_mm"])
     if n < 4:
         raise ConfigError(file, "robot.link_lengths_mm", f"{n} links",

@@ -13,6 +13,7 @@ import math
 from .controller import ControllerConfig
 from .errors import ConfigError
 from .scenario import MAX_DURATION_S, MAX_STEPS, Scenario
+from .schema import FLT_MAX
 
 
 def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: float | None = None) -> None:
@@ -51,10 +52,6 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
         raise ConfigError(file, "scenario.object_stops_at_s", scenario.object_stops_at_s,
                           f"a time before the end of the run ({end_s:g} s)")
     check_float32_inputs(scenario, run_s, cfg.dt_s)
-
-
-#: The largest float32 (the C core's inputs are float32; the guard counts anything larger as infinite).
-FLT_MAX = 3.4028234663852886e38
 
 
 def check_float32_inputs(scenario: Scenario, run_s: float, dt_s: float) -> None:

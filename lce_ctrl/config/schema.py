@@ -14,6 +14,9 @@ from typing import Any, Callable
 
 from .errors import ConfigError
 
+#: The largest float32 (the law runs in float32 and the generated C holds its constants as float: beyond it, inf).
+FLT_MAX = 3.4028234663852886e38
+
 
 @dataclass(frozen=True)
 class Key:
