@@ -87,6 +87,21 @@ def test_profile_probabilities_of_one_draw_sum_to_at_most_one(tmp_path, text, ke
     assert load_profile(str(f)).sci_truncate == 0.5
 
 
+@pytest.mark.parametrize("text,key", [
+    ("[can]\ndrop = true\n", "can.drop"),        # was a drop probability of 1: every frame lost, a run of nothing
+    ("[sci]\ncorrupt = false\n", "sci.corrupt"),
+    ("[can]\ndelay = 0.1\ndelay_s = true\n", "can.delay_s"),
+    ("seed = true\n", "seed"),
+    ("[outage]\nfeedback = [[false, true]]\n", "outage.feedback"),  # was the window [0, 1) s
+])
+def test_a_boolean_is_not_a_fault_number(tmp_path, text, key):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_profile(str(f))
+    assert e.value.key == key and str(f) in str(e.value)
+
+
 @pytest.mark.parametrize("section", ["sci", "rs485"])
 def test_a_noise_burst_longer_than_a_period_carries_is_refused(tmp_path, section):
     # noise_bytes = 10**12 drew bursts of up to a terabyte before each packet: the bench run hung

@@ -91,6 +91,11 @@ BUILTIN: dict[str, FaultProfile] = {
 }
 
 
+def _is_number(v: Any) -> bool:
+    """A TOML integer or float, not a boolean (Python's bool is an int: ``drop = true`` was a probability of 1)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def load_profile(spec: str | None) -> FaultProfile:
     """A built-in name (see :data:`BUILTIN`) or the path of a TOML profile."""
     if spec is None or spec == "":
@@ -107,7 +112,7 @@ def load_profile(spec: str | None) -> FaultProfile:
     kw: dict[str, Any] = {"name": path.stem}
     for key, val in data.items():
         if key == "seed":
-            if not isinstance(val, int):
+            if isinstance(val, bool) or not isinstance(val, int):
                 raise ConfigError(str(path), "seed", val, "an integer")
             kw["seed"] = val
             continue
@@ -121,7 +126,7 @@ def load_profile(spec: str | None) -> FaultProfile:
             name = f"{key}.{sub}"
             if key == "outage":
                 ok = isinstance(v, list) and all(isinstance(w, list) and len(w) == 2 and
-                                                 all(isinstance(x, (int, float)) for x in w) and w[0] < w[1]
+                                                 all(_is_number(x) for x in w) and w[0] < w[1]
                                                  for w in v)
                 if not ok:
                     raise ConfigError(str(path), name, v, "a list of [t0, t1] windows with t0 < t1 (s)")
@@ -132,11 +137,11 @@ def load_profile(spec: str | None) -> FaultProfile:
                                       "packet, within the 20 ms period of a 1 Mbaud link)")
                 kw[f"{key}_{sub}"] = v
             elif sub == "delay_s":
-                if not isinstance(v, (int, float)) or not 0 < v < 0.02:
+                if not _is_number(v) or not 0 < v < 0.02:
                     raise ConfigError(str(path), name, v, "a delay in s, 0 < delay_s < the 0.02 s feedback period")
                 kw["can_delay_s"] = float(v)
             else:
-                if not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
+                if not _is_number(v) or not 0.0 <= v <= 1.0:
                     raise ConfigError(str(path), name, v, "a probability 0..1")
                 kw[f"{key}_{sub}"] = float(v)
     prof = FaultProfile(**kw)
