@@ -806,3 +806,24 @@ def test_two_direct_runs_in_one_second_without_out_get_two_folders(tmp_path, mon
     folders = sorted(p.name for p in (tmp_path / "runs").iterdir())
     assert len(folders) == 2 and folders[1] == folders[0] + "-2"
     assert all((tmp_path / "runs" / f / "metrics.json").is_file() for f in folders)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["run", "Fig8", "--link", "direct"], "(did you mean 'fig8'?)"),
+    (["run", "fig_9", "--link", "direct"], "(did you mean 'fig9'?)"),
+    (["run", "fig9_on", "--link", "direct"], "(did you mean 'fig9_onpath'?)"),
+    (["run", "fig8.toml", "--link", "direct"], "did you mean the shipped scenario 'fig8'? name it without .toml"),
+    (["plant", "--scenario", "fig13", "--rs485", "/dev/null"], "(did you mean 'fig12'?)"),
+    (["compare", "Random"], "(did you mean 'random'?)"),
+    (["run", "fig8", "--link", "direct", "--faults", "None"], "(did you mean 'none'?)"),
+    (["run", "fig8", "--faults", "feedback_outage"], "(did you mean 'feedback_outage_200ms'?)"),
+])
+def test_a_mistyped_name_gets_a_did_you_mean(tmp_path, monkeypatch, capsys, argv, needle):
+    monkeypatch.chdir(tmp_path)  # (no fig8.toml here)
+    _one_line_error(capsys, argv + (["--out", str(tmp_path / "o")] if argv[0] != "plant" else []), needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_name_far_from_every_choice_gets_no_guess(capsys):
+    err = _one_line_error(capsys, ["run", "xyz", "--link", "direct"], "one of fig10")
+    assert "did you mean" not in err

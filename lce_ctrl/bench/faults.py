@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from ..config.errors import ConfigError
+from ..config.errors import ConfigError, did_you_mean
 from ..config.schema import read_toml
 
 #: Longest noise burst a profile may ask for (bytes). A burst goes before every packet; the 1 Mbaud
@@ -107,7 +107,8 @@ def load_profile(spec: str | None) -> FaultProfile:
         looks_like_file = path.suffix == ".toml" or "/" in spec or "\\" in spec
         raise ConfigError("(command line)", "--faults", spec,
                           ("an existing fault profile file (no such file)" if looks_like_file else
-                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile"))
+                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile"
+                           + did_you_mean(spec, BUILTIN)))
     data = read_toml(str(path))
     kw: dict[str, Any] = {"name": path.stem}
     for key, val in data.items():

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..cli.outdir import default_run_folder, prepare_out, staged_out
 from ..config import ConfigError
+from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
@@ -49,7 +50,7 @@ def _check_options(args: argparse.Namespace) -> None:
     """Reject options the experiment would ignore and values out of range, then fill the defaults."""
     name = args.experiment
     if name not in CHOICES:
-        raise ConfigError("(command line)", "experiment", name, "one of " + ", ".join(CHOICES))
+        raise ConfigError("(command line)", "experiment", name, "one of " + ", ".join(CHOICES) + did_you_mean(name, CHOICES))
     for option, (attr, where) in _SUITE_OPTIONS.items():
         if getattr(args, attr) is not None and name not in where:
             raise ConfigError("(command line)", option, getattr(args, attr),

@@ -14,6 +14,7 @@ the motion would ignore is an error, not a no-op.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, did_you_mean
 from .schema import Key, check_table, check_tables, read_toml
 
 MOTIONS = ("static", "waypoints", "linear", "circle")
@@ -282,11 +283,16 @@ def load_scenario(name_or_path: str) -> Scenario:
                           "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file")
     p = Path(name_or_path)
     shipped = _scenario_dir() / f"{name_or_path}.toml"
+    if p.suffix == ".toml" and not os.path.lexists(p) and p.parent == Path(".") and p.stem in list_scenarios():
+        # "fig8.toml" for the shipped fig8: a file of that name is looked for here, and there is none
+        raise ConfigError(str(p), "(file)", "no such file",
+                          f"an existing TOML file (did you mean the shipped scenario '{p.stem}'? name it without .toml)")
     if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
         return parse_scenario(read_toml(str(p)), str(p))
     if not shipped.exists():
         raise ConfigError(
             "(scenario)", "name", name_or_path,
-            "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file",
+            "one of " + ", ".join(list_scenarios()) + ", or a path to a .toml file"
+            + did_you_mean(name_or_path, list_scenarios()),
         )
     return load_shipped_scenario(name_or_path)
