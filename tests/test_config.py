@@ -47,8 +47,8 @@ def test_default_reproduces_paper_parameters(cfg):
         ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0, 74.0]", "arm_avoid.gains", "4 values"),
         ('normalisation = "norm"', 'normalisation = "magic"', "neuron.normalisation", "one of scale, norm"),
         ("dt_s = 0.02", 'dt_s = "fast"', "control.dt_s", "a number"),
-        ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0]",
-         "robot.joint_min_deg", "2 values, one per entry of robot.link_lengths_mm"),
+        ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0]",
+         "robot.joint_min_deg", "5 values, one per entry of robot.link_lengths_mm"),
     ],
 )
 def test_bad_values_name_file_key_found_expected(tmp_path, old, new, key, expected):
@@ -422,3 +422,13 @@ def test_a_gain_beyond_float32_is_one_line_not_a_traceback(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and "arm_avoid.gains[0]" in err, err
         assert not out.exists()
+
+
+@pytest.mark.parametrize("links", ["[]", "[100.0, 100.0]", "[100.0, 100.0, 100.0]"])
+def test_too_few_links_is_named_before_the_joint_limits_that_follow_them(tmp_path, links):
+    """With 2 links the error named joint_min_deg ("found 7 values; expected 2"), not the short list."""
+    text = _base().replace("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]",
+                           f"link_lengths_mm = {links}")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert e.value.key == "robot.link_lengths_mm" and "at least 4 links" in str(e.value), str(e.value)

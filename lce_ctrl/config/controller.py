@@ -32,6 +32,9 @@ def _n_joints(v: dict[str, Any]) -> int:
     return len(v["link_lengths_mm"])
 
 
+#: The fewest links a planar arm may have: redundant, s > N = 3.
+MIN_LINKS = 4
+
 #: The shortest and longest link a robot file may give (mm).
 LINK_MIN_MM = 1e-3
 LINK_MAX_MM = 1e6
@@ -224,6 +227,11 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     for required in ("robot", "neuron"):
         if required not in data:
             raise ConfigError(file, required, "nothing (missing)", f"a [{required}] table")
+    links = data["robot"].get("link_lengths_mm") if isinstance(data["robot"], dict) else None
+    if isinstance(links, list) and len(links) < MIN_LINKS:  # before the keys whose length follows it:
+        # with 2 links, joint_min_deg's 7 values were the mistake named ("expected 2 values")
+        raise ConfigError(file, "robot.link_lengths_mm", f"{len(links)} links",
+                          f"at least {MIN_LINKS} links (a redundant planar arm needs s > N = 3)")
     robot = check_table(file, "robot", data["robot"], ROBOT_KEYS)
     control = check_table(file, "control", data.get("control", {}), CONTROL_KEYS)
     neuron = check_table(file, "neuron", data["neuron"], NEURON_KEYS)
@@ -233,10 +241,6 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
                                  ("neuron", neuron, NEURON_KEYS), ("ee_avoid", ee, EE_AVOID_KEYS),
                                  ("arm_avoid", arm, ARM_AVOID_KEYS)):
         check_float32(file, table, values, specs)
-    n = len(robot["link_lengths_mm"])
-    if n < 4:
-        raise ConfigError(file, "robot.link_lengths_mm", f"{n} links",
-                          "at least 4 links (a redundant planar arm needs s > N = 3)")
     for i, (lo, hi) in enumerate(zip(robot["joint_min_deg"], robot["joint_max_deg"])):
         if not lo < hi:
             raise ConfigError(file, f"robot.joint_min_deg[{i}]", f"{lo} (max {hi})",
