@@ -827,3 +827,21 @@ def test_a_mistyped_name_gets_a_did_you_mean(tmp_path, monkeypatch, capsys, argv
 def test_a_name_far_from_every_choice_gets_no_guess(capsys):
     err = _one_line_error(capsys, ["run", "xyz", "--link", "direct"], "one of fig10")
     assert "did you mean" not in err
+
+
+@pytest.mark.parametrize("experiment", ["random", "all"])
+def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypatch, capsys, experiment):
+    """--workers 100000 started one process per scene (200, about 18 GB) on a 2-core machine."""
+    import argparse
+
+    from lce_ctrl.compare import cli as compare_cli
+
+    monkeypatch.setattr(compare_cli, "_cores", lambda: 2)
+    out = tmp_path / "o"
+    _one_line_error(capsys, ["compare", experiment, "--workers", "100000", "--out", str(out)],
+                    "--workers", "at most 8 processes", "2 core(s)")
+    assert not out.exists()
+    ns = argparse.Namespace(experiment=experiment, seeds=None, seed=None, workers=8, scene=None, explain=None,
+                            results=None)
+    compare_cli._check_options(ns)  # 4 per core is still allowed
+    assert ns.workers == 8

@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
     p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
-    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores)")
+    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores; at most 4 per core)")
     p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
                                                                "plots and failure pictures)")
     p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
@@ -39,6 +39,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 #: Most scenes ``random`` / ``all`` may be asked for (about a day on 2 cores): --seeds 10**10 built a list of
 #: ten billion jobs (hundreds of GB) before the first scene and never started.
 MAX_SEEDS = 100_000
+
+#: Most ``--workers`` per core this process may run on: the scenes are CPU-bound, more processes only
+#: cost memory.
+WORKERS_PER_CORE = 4
+
+
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity, as a container or ``taskset`` sets it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
 
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
@@ -70,6 +83,13 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
         raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
+    cores = _cores()
+    if args.workers is not None and args.workers > WORKERS_PER_CORE * cores:
+        # each worker is a process with its own CasADi law (about 90 MB): --workers 100000 started one per
+        # scene, 200 of them (about 18 GB) on a 2-core machine, for no speed-up
+        raise ConfigError("(command line)", "--workers", args.workers,
+                          f"at most {WORKERS_PER_CORE * cores} processes ({WORKERS_PER_CORE} per core, {cores} "
+                          f"core(s) here; more only cost memory, about 90 MB each); leave it out to use every core")
 
 
 def _check_config(args: argparse.Namespace) -> None:
