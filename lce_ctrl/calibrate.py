@@ -281,6 +281,40 @@ def neuron_table_spliced(path: Path, params: NeuronParams, note: str) -> str:
     return bom + new
 
 
+#: The ControllerConfig fields the calibration depends on (the arm, its limits and the [control] table), with
+#: their TOML keys; angles are shown in degrees as the file gives them.
+CALIBRATED_FOR = {"link_lengths_mm": "robot.link_lengths_mm", "joint_min_rad": "robot.joint_min_deg",
+                  "joint_max_rad": "robot.joint_max_deg", "joint_speed_max_rad_s": "robot.joint_speed_max_deg_s",
+                  "critical_points_per_link": "robot.critical_points_per_link", "dt_s": "control.dt_s",
+                  "ee_speed_max_mm_s": "control.ee_speed_max_mm_s", "dls_lambda_mm2": "control.dls_lambda_mm2",
+                  "point_dls_lambda_mm2": "control.point_dls_lambda_mm2",
+                  "attitude_weight_mm_per_rad": "control.attitude_weight_mm_per_rad",
+                  "max_obstacles": "control.max_obstacles", "feedforward": "control.feedforward",
+                  "joint_limit_margin": "control.joint_limit_margin"}
+
+
+def check_same_arm(cfg: ControllerConfig, target: ControllerConfig, config_desc: str) -> None:
+    """ConfigError unless ``target`` (the --write file) has the arm and [control] table ``cfg`` is calibrated on.
+
+    The search runs on ``cfg`` (``--config``, by default the shipped planar7.toml): writing its
+    result into the file of another robot (``calibrate --write my_robot.toml`` without
+    ``--config my_robot.toml``) gave that robot a table tuned for the other arm, without a word.
+    ``config_desc`` names the calibrated file in the message (``--config FILE``, or the shipped default).
+    """
+    for name, key in CALIBRATED_FOR.items():
+        mine, theirs = getattr(cfg, name), getattr(target, name)
+        if mine == theirs:
+            continue
+        if name.endswith(("_rad", "_rad_s")):
+            mine, theirs = ([round(math.degrees(v), 6) for v in x] for x in (mine, theirs))
+        elif isinstance(mine, tuple):
+            mine, theirs = list(mine), list(theirs)
+        raise ConfigError(target.source, key, f"{theirs}, but the calibration runs on {config_desc}: {mine}",
+                          f"the arm and [control] table of --config: the table would be tuned for another "
+                          f"arm; calibrate with --config {target.source} (the search starts from its [neuron]), "
+                          "or write into a copy of the --config file")
+
+
 def check_writable(path: Path) -> None:
     """ConfigError unless the file at ``path`` can be written (checked before the search, so no result is lost)."""
     if not os.access(os.path.realpath(path), os.W_OK):

@@ -315,3 +315,42 @@ def test_the_note_names_the_config_and_survives_quotes_in_its_path(tmp_path, cap
     assert shlex.split(command) == ["lce-bench", "calibrate", "--config", str(path), "--episodes", "1", "--seed",
                                     "2026", "--rounds", "0"]  # pasted into a shell, it redoes the search
     assert note.startswith("lce-bench calibrate --config '") and "(mean cost " in note
+
+
+@pytest.mark.parametrize("config", [None, "planar7_table2.toml"])
+@pytest.mark.parametrize("old,new,key", [
+    ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]",
+     "link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 80.0]", "robot.link_lengths_mm"),
+    ("joint_max_deg = [170.0,", "joint_max_deg = [120.0,", "robot.joint_max_deg"),
+    ("ee_speed_max_mm_s = 700.0", "ee_speed_max_mm_s = 500.0", "control.ee_speed_max_mm_s"),
+])
+def test_write_into_the_file_of_another_arm_is_refused_before_calibrating(tmp_path, capsys, monkeypatch,
+                                                                         config, old, new, key):
+    """``calibrate --write my_robot.toml`` (no --config) tuned the shipped arm and wrote it into my_robot's file."""
+    import lce_ctrl.calibrate as cal
+
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: pytest.fail("calibrated for an arm it cannot write to"))
+    text = (DATA / "planar7.toml").read_text()
+    assert old in text
+    path = tmp_path / "my_robot.toml"
+    path.write_text(text.replace(old, new))
+    before = path.read_bytes()
+    argv = ["calibrate", "--episodes", "1", "--rounds", "0", "--write", str(path)]
+    argv += ["--config", str(DATA / config)] if config else []
+    assert bench_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and key in err and f"--config {path}" in err, err
+    assert ("--config " + str(DATA / config) if config else "the shipped planar7.toml") in err, err
+    assert path.read_bytes() == before
+
+
+def test_write_into_a_copy_of_the_config_with_another_name_is_allowed(tmp_path, monkeypatch, capsys):
+    """The README's flow: calibrate --config planar7_table2.toml --write my_robot.toml (a copy of it)."""
+    import lce_ctrl.calibrate as cal
+
+    path = tmp_path / "my_robot.toml"
+    path.write_text((DATA / "planar7_table2.toml").read_text().replace('name = "planar7"', 'name = "mine"'))
+    cfg = load_controller(DATA / "planar7_table2.toml")
+    monkeypatch.setattr(cal, "calibrate", lambda *a, **k: (_calibrated(cfg.neuron), {}, 1.0))
+    assert bench_main(["calibrate", "--config", str(DATA / "planar7_table2.toml"), "--write", str(path)]) == 0
+    assert load_controller(path).neuron.alpha == pytest.approx(_calibrated(cfg.neuron).alpha)

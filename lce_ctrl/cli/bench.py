@@ -91,7 +91,8 @@ MAX_EPISODES = 1000
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from ..calibrate import calibrate, check_writable, neuron_table, neuron_table_spliced, write_neuron_table
+    from ..calibrate import (calibrate, check_same_arm, check_writable, neuron_table, neuron_table_spliced,
+                             write_neuron_table)
 
     for flag, value, low, what in (("--episodes", args.episodes, 1, "training episodes: 1 or more"),
                                    ("--rounds", args.rounds, 0, "search rounds: 0 (keep the start values) or more"),
@@ -111,6 +112,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                               "an existing controller TOML whose [neuron] table is replaced "
                               f"(copy one first, e.g. cp {args.config or default_controller_path()} {args.write})")
         neuron_table_spliced(target, cfg.neuron, "layout check")  # the same splice, dry: ConfigError if unsafe
+        check_same_arm(cfg, load_controller(args.write),  # the result is for --config's arm: never another's
+                       f"--config {args.config}" if args.config else "the shipped planar7.toml (no --config)")
         check_writable(target)
     params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
     if not math.isfinite(cost):  # nothing learned: never write such a table
