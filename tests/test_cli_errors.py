@@ -845,3 +845,39 @@ def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypat
                             results=None)
     compare_cli._check_options(ns)  # 4 per core is still allowed
     assert ns.workers == 8
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+@pytest.mark.parametrize("extra,env,needles", [
+    (["--link", "direct"], None, ("key '--link'", "'direct'", "virtual, udp or socketcan")),
+    ([], "direct", ("$CAN_INTERFACE (=direct)", "virtual, udp or socketcan")),
+    (["--link", "virtual", "--udp-port", "5000"], None, ("--udp-port", "5000", "link 'virtual'", "--link udp")),
+    (["--link", "socketcan", "--udp-port", "5000"], None, ("--udp-port", "link 'socketcan'")),
+])
+def test_an_emulator_needs_a_bus_and_a_udp_port_only_on_udp(capsys, monkeypatch, command, port, extra, env, needles):
+    """--link direct said only "link 'direct' has no bus" after opening the port; --udp-port elsewhere was ignored."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    for module, name in ((lce_ctrl.bench.plant, "plant_main"), (lce_ctrl.bench.vision, "vision_main")):
+        monkeypatch.setattr(module, name, lambda args: pytest.fail("the emulator ran (it would run for ever)"))
+    if env is None:
+        monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    else:
+        monkeypatch.setenv("CAN_INTERFACE", env)
+    _one_line_error(capsys, [command, "--scenario", "fig12", port, "loop://", *extra], *needles)
+
+
+def test_emulator_processes_get_a_udp_port_only_on_udp(capsys):
+    """lce-bench run --processes passed --udp-port to its emulators on socketcan too (now refused by them)."""
+    from lce_ctrl.bench.cli import check_emulator_link
+    from lce_ctrl.bench.run import BenchOptions, emulator_common_args
+    from lce_ctrl.cli.bench import build_parser
+    from lce_ctrl.transports.can_bus import resolve_link
+
+    for name, channel in (("socketcan", "vcan0"), ("udp", None)):
+        link = resolve_link(name, channel, 47000 if name == "udp" else None, env={})
+        args = emulator_common_args(BenchOptions(scenario="fig12", link=link, faults_spec="all"), link, 0.02)
+        assert ("--udp-port" in args) == (name == "udp") and args[-2:] == ["--faults", "all"]
+        for command, port in (("plant", "--rs485"), ("vision", "--sci")):
+            check_emulator_link(build_parser().parse_args([command, *args, port, "loop://"]))  # accepted

@@ -71,11 +71,33 @@ def add_emulator_commands(sub: argparse._SubParsersAction) -> None:
     vi.set_defaults(func=_guard(vision_main))
 
 
+def check_emulator_link(args: argparse.Namespace) -> None:
+    """An emulator needs a bus, and ``--udp-port`` means something only on udp: ConfigError otherwise.
+
+    ``plant --link direct`` opened its serial port and then stopped with "link 'direct' has no bus"
+    (no option named, nothing to do said); ``--udp-port`` on a virtual or socketcan link was ignored.
+    """
+    import os
+
+    from ..transports.can_bus import resolve_link
+
+    link = resolve_link(args.link, args.channel, args.udp_port)  # (a bad value: LinkError naming it)
+    option = "--link" if args.link else f"$CAN_INTERFACE (={os.environ.get('CAN_INTERFACE', '')})"
+    if link.link == "direct":
+        raise ConfigError("(command line)", option, link.link,
+                          "a bus for the emulator: --link virtual, udp or socketcan ('direct' is the simulator "
+                          "of lce-bench run, with no bus and no emulators)")
+    if args.udp_port is not None and link.link != "udp":
+        raise ConfigError("(command line)", "--udp-port", args.udp_port,
+                          f"no --udp-port on link '{link.link}' (only udp has a port): use --link udp, or leave it out")
+
+
 def _guard(fn):  # type: ignore[no-untyped-def]
     def run(args: argparse.Namespace) -> int:
         from .run import check_bench_dt
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
+        check_emulator_link(args)
         if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
             stats = Path(args.stats)
             if stats.is_dir() or not stats.parent.is_dir():

@@ -177,6 +177,18 @@ def check_options(opt: BenchOptions) -> tuple[Any, Any]:
     return cfg, scenario
 
 
+def emulator_common_args(opt: BenchOptions, link: CanLink, dt: float) -> list[str]:
+    """The ``lce-bench plant`` / ``vision`` options both emulator processes of a run get.
+
+    ``--udp-port`` only on udp: an emulator refuses it on another link (it would be ignored there),
+    and socketcan runs with ``--processes`` passed it.
+    """
+    args = ["--scenario", opt.scenario, "--link", link.link, "--channel", link.channel,
+            *(["--udp-port", str(link.port)] if link.link == "udp" else []),
+            "--clock", opt.clock, "--dt", repr(dt)]
+    return args + (["--faults", opt.faults_spec] if opt.faults_spec else [])
+
+
 def run_bench(opt: BenchOptions) -> dict[str, Any]:
     from ..law.default import build_paper_law
     from .report import write_bench_folder
@@ -251,10 +263,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     loop_wall = 0.0
     try:
         if processes:
-            common = ["--scenario", opt.scenario, "--link", link.link, "--channel", link.channel,
-                      "--udp-port", str(link.port), "--clock", opt.clock, "--dt", repr(dt)]
-            if opt.faults_spec:
-                common += ["--faults", opt.faults_spec]
+            common = emulator_common_args(opt, link, dt)
             rs485_s.close()
             sci_s.close()
             # realtime: the epoch is sent once both have started (below), however long that took
