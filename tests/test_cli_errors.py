@@ -881,3 +881,16 @@ def test_emulator_processes_get_a_udp_port_only_on_udp(capsys):
         assert ("--udp-port" in args) == (name == "udp") and args[-2:] == ["--faults", "all"]
         for command, port in (("plant", "--rs485"), ("vision", "--sci")):
             check_emulator_link(build_parser().parse_args([command, *args, port, "loop://"]))  # accepted
+
+
+def test_a_refused_compare_all_leaves_no_folders_of_its_results_page(tmp_path, capsys):
+    """--results new/sub/r.md made new/sub when checked; a bad --out refused next left them, empty."""
+    from lce_ctrl.compare.cli import _write_page
+
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    page = tmp_path / "new" / "sub" / "r.md"
+    _one_line_error(capsys, ["compare", "all", "--results", str(page), "--out", str(afile)], "--out", "a folder")
+    assert not (tmp_path / "new").exists()
+    _write_page(page, "# results\n")  # the page's folders are made when it is written, at the end
+    assert page.read_text() == "# results\n"

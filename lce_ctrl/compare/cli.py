@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import stat
 import sys
@@ -111,20 +112,32 @@ def _check_config(args: argparse.Namespace) -> None:
 
 
 def _check_results(path: str) -> None:
-    """The results page of ``all`` must be writable before the run, not after it."""
+    """The results page of ``all`` must be writable before the run, not after it.
+
+    Checked by making it (and the folders above it) and removing what was made: a run refused
+    next (a bad ``--out``) or interrupted left the new folders of ``--results new/dir/r.md``
+    behind, empty. :func:`_write_page` makes them again at the end.
+    """
     p = Path(path)
     if p.is_dir():
         raise ConfigError("(command line)", "--results", path, "a file for the results page (this path is a folder)")
     existed = p.exists()
+    made_above = [d for d in p.absolute().parents if not d.exists()]  # innermost first
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        with open(p, "a"):
-            pass
-    except OSError as exc:
-        raise ConfigError("(command line)", "--results", path,
-                          f"a file that can be written ({exc.strerror or exc})") from None
-    if not existed:
-        p.unlink()
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            with open(p, "a"):
+                pass
+        except OSError as exc:
+            raise ConfigError("(command line)", "--results", path,
+                              f"a file that can be written ({exc.strerror or exc})") from None
+    finally:
+        if not existed:
+            with contextlib.suppress(OSError):
+                p.unlink()
+        for d in made_above:
+            with contextlib.suppress(OSError):
+                d.rmdir()  # (only if empty)
 
 
 def _write_page(path: Path, text: str) -> None:
@@ -134,6 +147,7 @@ def _write_page(path: Path, text: str) -> None:
     ``compare all --results docs/results.md`` left the committed page empty or cut.
     The page keeps the earlier page's permissions (a new one gets the umask's).
     """
+    path.parent.mkdir(parents=True, exist_ok=True)  # (_check_results made and removed it before the run)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
