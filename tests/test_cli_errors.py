@@ -894,3 +894,26 @@ def test_a_refused_compare_all_leaves_no_folders_of_its_results_page(tmp_path, c
     assert not (tmp_path / "new").exists()
     _write_page(page, "# results\n")  # the page's folders are made when it is written, at the end
     assert page.read_text() == "# results\n"
+
+
+@pytest.mark.parametrize("failure", ["interrupt", "no compiler"])
+def test_a_bench_run_that_never_started_removes_the_folders_it_made_above_its_run_folder(tmp_path, capsys,
+                                                                                        monkeypatch, failure):
+    """--out new/dir/r: Ctrl-C / SIGTERM while the law was built (or no C compiler) removed r, and left new/dir."""
+    import lce_ctrl.law.default as default
+
+    if failure == "interrupt":
+        def interrupted(cfg):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(default, "build_paper_law", interrupted)
+        argv, status = ["--core", "ref32"], 130
+    else:
+        monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+        monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+        argv, status = ["--core", "c"], 2
+    (tmp_path / "kept").mkdir()  # a folder that was there stays
+    out = tmp_path / "kept" / "new" / "dir" / "r"
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out),
+                       *argv]) == status
+    assert (tmp_path / "kept").is_dir() and not (tmp_path / "kept" / "new").exists()

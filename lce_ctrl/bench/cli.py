@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, prepare_out
+from ..cli.outdir import FolderBusy, missing_above, prepare_out, remove_made
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -144,6 +143,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     # law (the first second or two) and left an empty run folder (run_bench's own handler comes later)
     with interrupts_raise():
         existed = out.exists()
+        made_above = missing_above(out)  # (--out new/dir/run: new and new/dir go too if nothing ran)
         try:
             prepare_out(out)
             m = run_bench(opt)
@@ -152,7 +152,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
         except OSError as exc:
             # a full disk shows when a buffered file is flushed, without a file name: name the folder
             if not existed:
-                shutil.rmtree(out, ignore_errors=True)
+                remove_made(out, made_above)
             if exc.filename is None:
                 raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
             raise
@@ -160,7 +160,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
             # nothing ran (a bad option, no compiler, or Ctrl-C / SIGTERM while the law or the links were
             # being set up: once the loop runs, run_bench writes the folder itself): leave no run folder
             if not existed:
-                shutil.rmtree(out, ignore_errors=True)
+                remove_made(out, made_above)
             raise
     b = m["bench"]
     lt = b["loop_timing"]

@@ -175,6 +175,19 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
     return path
 
 
+def missing_above(path: Path) -> list[Path]:
+    """The folders above ``path`` that do not exist yet (innermost first): what ``prepare_out`` will make."""
+    return [p for p in path.absolute().parents if not p.exists()]
+
+
+def remove_made(path: Path, made_above: list[Path]) -> None:
+    """Remove the folder ``path`` a failed run made, and the folders above it it made (``missing_above``) if empty."""
+    shutil.rmtree(path, ignore_errors=True)
+    for parent in made_above:  # innermost first
+        with contextlib.suppress(OSError):
+            parent.rmdir()  # only if empty (nothing else was put there meanwhile)
+
+
 @contextlib.contextmanager
 def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out") -> Iterator[Path]:
     """Prepare the folder ``path`` and yield a fresh staging folder inside it to write the results into.
@@ -188,7 +201,7 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
     existed = path.is_dir()
     # the folders prepare_out will make above ``path`` (``--out runs/new/a``: runs/new), removed again
     # on failure if still empty
-    made_above = [p for p in path.absolute().parents if not p.exists()]
+    made_above = missing_above(path)
     stage: Path | None = None
     # SIGTERM as Ctrl-C (it killed a direct run outright: its staging folder stayed), installed before the
     # first folder is made; and neither lost inside CasADi (interrupts.py): raised here before the move
@@ -208,10 +221,7 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
             check_interrupt()
         except BaseException:
             if not existed and path.is_dir():  # this call made it (prepare_out refuses a file)
-                shutil.rmtree(path, ignore_errors=True)
-                for parent in made_above:  # innermost first
-                    with contextlib.suppress(OSError):
-                        parent.rmdir()  # only if empty (nothing else was put there meanwhile)
+                remove_made(path, made_above)
             elif stage is not None:
                 shutil.rmtree(stage, ignore_errors=True)
             raise
