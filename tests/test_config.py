@@ -432,3 +432,26 @@ def test_too_few_links_is_named_before_the_joint_limits_that_follow_them(tmp_pat
     with pytest.raises(ConfigError) as e:
         load_controller(_write(tmp_path, text))
     assert e.value.key == "robot.link_lengths_mm" and "at least 4 links" in str(e.value), str(e.value)
+
+
+def test_a_config_error_gives_the_line_of_the_key(tmp_path):
+    """Semantic mistakes named the key but not its line (only TOML syntax errors had one): FILE:LINE: now."""
+    from lce_ctrl.config.errors import key_line
+
+    text = _base().replace("d0_mm = 40.0", "d0_mm = -4.0")
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("d0_mm"))
+    assert e.value.line == line and str(e.value).startswith(f"{p}:{line}: key 'ee_avoid.d0_mm'"), str(e.value)
+    scene = _write(tmp_path, "[scenario]\nname = 'x'\nduration_s = 1.0\ntheta0_deg = [0, 0, 0, 0, 0, 0, 0]\n"
+                             "[object]\npose = [1, 2, 3]\n[[obstacles]]\nposition_mm = [0, 0]\n"
+                             "[[obstacles]]\n# the second\nposition_mm = [5, 5]\nradius_mm = -1\n", "s.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(scene))
+    assert e.value.key == "obstacles[1].radius_mm" and e.value.line == 12, str(e.value)
+    assert key_line(str(scene), "obstacles[1]") == 9           # a table: its header
+    assert key_line(str(scene), "scenario.tracking_bound_mm") == 1  # missing: the header, where to add it
+    assert key_line(str(scene), "object.pose[2]") == 6
+    assert key_line(str(scene), "(syntax)") is None and key_line("(command line)", "--out") is None
+    assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read

@@ -2,19 +2,84 @@
 
 from __future__ import annotations
 
+import os
+import re
 from typing import Iterable
+
+#: ``table[2].name[0][1]``: a table (an array of tables' entry), then a key; list indices after it
+_KEY_PATH = re.compile(r"^(?P<table>[A-Za-z0-9_-]+)(?:\[(?P<entry>\d+)\])?(?:\.(?P<name>[A-Za-z0-9_-]+))?(?:\[\d+\])*$")
+_HEADER = re.compile(r"^\s*(?P<open>\[\[?)\s*(?P<table>[A-Za-z0-9_.-]+)\s*\]\]?")
+#: Largest file searched for a key's line (a config, scenario or fault profile is a few KB).
+_LINE_SEARCH_BYTES = 4 * 2**20
+
+
+def _shipped(file: str) -> bool:
+    """A bare file name of a shipped config or scenario (its source is the name, not a path to open here)."""
+    if os.sep in file or (os.altsep and os.altsep in file):
+        return False
+    from importlib import resources
+
+    data = resources.files("lce_ctrl") / "data"
+    return (data / file).is_file() or (data / "scenarios" / file).is_file()
+
+
+def key_line(file: str, key: str) -> int | None:
+    """The line (1-based) of the TOML file ``file`` where ``key`` is set, or its table's header; None if unknown.
+
+    ``key`` is the dotted name a ConfigError gives (``robot.joint_min_deg[0]``, ``obstacles[1].radius_mm``,
+    ``object``, ``seed``): a key written ``name = ...`` on a line of its own under its ``[table]`` (or
+    ``[[table]]``: the entry'th one) is found; a key missing from its table gives the header (where to add
+    it); anything else (a dotted or inline key, a key of the command line) gives None.
+    """
+    m = _KEY_PATH.match(key)
+    if m is None or not file or file.startswith("(") or _shipped(file):
+        return None
+    try:
+        if not os.path.isfile(file) or os.path.getsize(file) > _LINE_SEARCH_BYTES:
+            return None
+        with open(file, encoding="utf-8", errors="replace") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return None
+    table, entry, name = m["table"], int(m["entry"] or 0), m["name"]
+    if name is None:  # a key of its own, or a table: ``seed`` above any table, or the header of [table]
+        for i, line in enumerate(lines):
+            h = _HEADER.match(line)
+            if h is not None:
+                break
+            if re.match(rf"^\s*{re.escape(table)}\s*=", line):
+                return i + 1
+    current, seen, header = None, {}, None
+    for i, line in enumerate(lines):
+        h = _HEADER.match(line)
+        if h is not None:
+            t = h["table"]
+            seen[t] = seen.get(t, -1) + 1
+            current = (t, seen[t] if h["open"] == "[[" else 0)
+            if current == (table, entry):
+                header = i + 1
+                if name is None:
+                    return header
+            continue
+        if name is not None and current == (table, entry) and re.match(rf"^\s*{re.escape(name)}\s*=", line):
+            return i + 1
+    return header
 
 
 class ConfigError(ValueError):
     """A configuration file is wrong; the message says where and what to do.
 
     Raised for user errors only, so the command line prints the message and
-    exits with status 2 instead of showing a traceback.
+    exits with status 2 instead of showing a traceback. Where the key's line in
+    the file can be found (:func:`key_line`), the message starts ``FILE:LINE:``
+    as a compiler's does (editors jump to it); ``line`` holds it (or None).
     """
 
     def __init__(self, file: str, key: str, found: object, expected: str) -> None:
         self.file, self.key, self.found, self.expected = file, key, found, expected
-        super().__init__(f"{file}: key '{key}': found {found!r}; expected {expected}")
+        self.line = key_line(str(file), str(key))
+        where = f"{file}:{self.line}" if self.line is not None else f"{file}"
+        super().__init__(f"{where}: key '{key}': found {found!r}; expected {expected}")
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
