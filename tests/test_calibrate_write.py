@@ -116,7 +116,7 @@ def test_a_table_with_a_non_finite_cost_is_never_written(tmp_path, capsys, monke
 
 
 @pytest.mark.parametrize("source,key", [
-    (DATA / "scenarios" / "fig8.toml", "object"),             # a scenario given to --write by mistake
+    (DATA / "scenarios" / "fig8.toml", "scenario"),           # a scenario given to --write by mistake
     (DATA / "planar7.toml", "control.dt_s"),                  # a controller file that is not valid itself
 ])
 def test_write_refuses_a_file_that_is_not_a_valid_controller(tmp_path, capsys, monkeypatch, source, key):

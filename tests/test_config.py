@@ -455,3 +455,21 @@ def test_a_config_error_gives_the_line_of_the_key(tmp_path):
     assert key_line(str(scene), "object.pose[2]") == 6
     assert key_line(str(scene), "(syntax)") is None and key_line("(command line)", "--out") is None
     assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read
+
+
+def test_a_controller_file_given_as_the_scenario_and_the_reverse_say_so(tmp_path, capsys):
+    """``run my_robot.toml`` said "arm_avoid: an unknown table; expected one of object, obstacles, scenario"."""
+    from lce_ctrl.cli.bench import main
+
+    ctrl = _write(tmp_path, _base(), "my_robot.toml")
+    scene = _write(tmp_path, (Path(default_controller_path()).parent / "scenarios" / "fig9.toml").read_text(),
+                   "my_scene.toml")
+    out = tmp_path / "o"
+    for argv, needles in ((["run", str(ctrl)], ("key 'robot'", "this is a controller file, not a scenario",
+                                                 f"--config {ctrl}")),
+                          (["run", "fig8", "--config", str(scene)], ("key 'scenario'", "this is a scenario file",
+                                                                      f"lce-bench run {scene}"))):
+        assert main(argv + ["--link", "direct", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and all(n in err for n in needles), err
+        assert not out.exists()

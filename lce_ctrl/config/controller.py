@@ -222,6 +222,11 @@ def check_float32(file: str, table: str, values: dict[str, Any], specs: dict[str
 
 def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     """Validate a parsed TOML document and build a ControllerConfig."""
+    if "robot" not in data and ("scenario" in data or "object" in data):  # ``--config fig9_mine.toml``
+        table = "scenario" if "scenario" in data else "object"
+        raise ConfigError(file, table, f"a [{table}] table: this is a scenario file, not a controller file",
+                          "a controller file ([robot], [neuron], ...; lce_ctrl/data/planar7.toml): give a "
+                          f"scenario as the scenario (lce-bench run {file}), not as --config")
     check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
                               "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS})
     for required in ("robot", "neuron"):

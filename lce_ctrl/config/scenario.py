@@ -219,6 +219,11 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
 
 
 def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
+    if "scenario" not in data and ("robot" in data or "neuron" in data):  # ``run my_robot.toml`` for --config
+        table = "robot" if "robot" in data else "neuron"
+        raise ConfigError(file, table, f"a [{table}] table: this is a controller file, not a scenario",
+                          "a scenario ([scenario], [object], [[obstacles]]): give a controller file as "
+                          f"--config {file}, after a scenario name or file")
     check_tables(file, data, {"scenario": SCENARIO_KEYS, "object": None, "obstacles": None})
     if "scenario" not in data:
         raise ConfigError(file, "scenario", "nothing (missing)", "a [scenario] table")
