@@ -806,3 +806,114 @@ def test_two_direct_runs_in_one_second_without_out_get_two_folders(tmp_path, mon
     folders = sorted(p.name for p in (tmp_path / "runs").iterdir())
     assert len(folders) == 2 and folders[1] == folders[0] + "-2"
     assert all((tmp_path / "runs" / f / "metrics.json").is_file() for f in folders)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["run", "Fig8", "--link", "direct"], "(did you mean 'fig8'?)"),
+    (["run", "fig_9", "--link", "direct"], "(did you mean 'fig9'?)"),
+    (["run", "fig9_on", "--link", "direct"], "(did you mean 'fig9_onpath'?)"),
+    (["run", "fig8.toml", "--link", "direct"], "did you mean the shipped scenario 'fig8'? name it without .toml"),
+    (["plant", "--scenario", "fig13", "--rs485", "/dev/null"], "(did you mean 'fig12'?)"),
+    (["compare", "Random"], "(did you mean 'random'?)"),
+    (["run", "fig8", "--link", "direct", "--faults", "None"], "(did you mean 'none'?)"),
+    (["run", "fig8", "--faults", "feedback_outage"], "(did you mean 'feedback_outage_200ms'?)"),
+])
+def test_a_mistyped_name_gets_a_did_you_mean(tmp_path, monkeypatch, capsys, argv, needle):
+    monkeypatch.chdir(tmp_path)  # (no fig8.toml here)
+    _one_line_error(capsys, argv + (["--out", str(tmp_path / "o")] if argv[0] != "plant" else []), needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_name_far_from_every_choice_gets_no_guess(capsys):
+    err = _one_line_error(capsys, ["run", "xyz", "--link", "direct"], "one of fig10")
+    assert "did you mean" not in err
+
+
+@pytest.mark.parametrize("experiment", ["random", "all"])
+def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypatch, capsys, experiment):
+    """--workers 100000 started one process per scene (200, about 18 GB) on a 2-core machine."""
+    import argparse
+
+    from lce_ctrl.compare import cli as compare_cli
+
+    monkeypatch.setattr(compare_cli, "_cores", lambda: 2)
+    out = tmp_path / "o"
+    _one_line_error(capsys, ["compare", experiment, "--workers", "100000", "--out", str(out)],
+                    "--workers", "at most 8 processes", "2 core(s)")
+    assert not out.exists()
+    ns = argparse.Namespace(experiment=experiment, seeds=None, seed=None, workers=8, scene=None, explain=None,
+                            results=None)
+    compare_cli._check_options(ns)  # 4 per core is still allowed
+    assert ns.workers == 8
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+@pytest.mark.parametrize("extra,env,needles", [
+    (["--link", "direct"], None, ("key '--link'", "'direct'", "virtual, udp or socketcan")),
+    ([], "direct", ("$CAN_INTERFACE (=direct)", "virtual, udp or socketcan")),
+    (["--link", "virtual", "--udp-port", "5000"], None, ("--udp-port", "5000", "link 'virtual'", "--link udp")),
+    (["--link", "socketcan", "--udp-port", "5000"], None, ("--udp-port", "link 'socketcan'")),
+])
+def test_an_emulator_needs_a_bus_and_a_udp_port_only_on_udp(capsys, monkeypatch, command, port, extra, env, needles):
+    """--link direct said only "link 'direct' has no bus" after opening the port; --udp-port elsewhere was ignored."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    for module, name in ((lce_ctrl.bench.plant, "plant_main"), (lce_ctrl.bench.vision, "vision_main")):
+        monkeypatch.setattr(module, name, lambda args: pytest.fail("the emulator ran (it would run for ever)"))
+    if env is None:
+        monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    else:
+        monkeypatch.setenv("CAN_INTERFACE", env)
+    _one_line_error(capsys, [command, "--scenario", "fig12", port, "loop://", *extra], *needles)
+
+
+def test_emulator_processes_get_a_udp_port_only_on_udp(capsys):
+    """lce-bench run --processes passed --udp-port to its emulators on socketcan too (now refused by them)."""
+    from lce_ctrl.bench.cli import check_emulator_link
+    from lce_ctrl.bench.run import BenchOptions, emulator_common_args
+    from lce_ctrl.cli.bench import build_parser
+    from lce_ctrl.transports.can_bus import resolve_link
+
+    for name, channel in (("socketcan", "vcan0"), ("udp", None)):
+        link = resolve_link(name, channel, 47000 if name == "udp" else None, env={})
+        args = emulator_common_args(BenchOptions(scenario="fig12", link=link, faults_spec="all"), link, 0.02)
+        assert ("--udp-port" in args) == (name == "udp") and args[-2:] == ["--faults", "all"]
+        for command, port in (("plant", "--rs485"), ("vision", "--sci")):
+            check_emulator_link(build_parser().parse_args([command, *args, port, "loop://"]))  # accepted
+
+
+def test_a_refused_compare_all_leaves_no_folders_of_its_results_page(tmp_path, capsys):
+    """--results new/sub/r.md made new/sub when checked; a bad --out refused next left them, empty."""
+    from lce_ctrl.compare.cli import _write_page
+
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    page = tmp_path / "new" / "sub" / "r.md"
+    _one_line_error(capsys, ["compare", "all", "--results", str(page), "--out", str(afile)], "--out", "a folder")
+    assert not (tmp_path / "new").exists()
+    _write_page(page, "# results\n")  # the page's folders are made when it is written, at the end
+    assert page.read_text() == "# results\n"
+
+
+@pytest.mark.parametrize("failure", ["interrupt", "no compiler"])
+def test_a_bench_run_that_never_started_removes_the_folders_it_made_above_its_run_folder(tmp_path, capsys,
+                                                                                        monkeypatch, failure):
+    """--out new/dir/r: Ctrl-C / SIGTERM while the law was built (or no C compiler) removed r, and left new/dir."""
+    import lce_ctrl.law.default as default
+
+    if failure == "interrupt":
+        def interrupted(cfg):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(default, "build_paper_law", interrupted)
+        argv, status = ["--core", "ref32"], 130
+    else:
+        monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+        monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+        argv, status = ["--core", "c"], 2
+    (tmp_path / "kept").mkdir()  # a folder that was there stays
+    out = tmp_path / "kept" / "new" / "dir" / "r"
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out),
+                       *argv]) == status
+    assert (tmp_path / "kept").is_dir() and not (tmp_path / "kept" / "new").exists()

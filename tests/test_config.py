@@ -47,8 +47,8 @@ def test_default_reproduces_paper_parameters(cfg):
         ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0, 74.0]", "arm_avoid.gains", "4 values"),
         ('normalisation = "norm"', 'normalisation = "magic"', "neuron.normalisation", "one of scale, norm"),
         ("dt_s = 0.02", 'dt_s = "fast"', "control.dt_s", "a number"),
-        ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0]",
-         "robot.joint_min_deg", "2 values, one per entry of robot.link_lengths_mm"),
+        ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0]",
+         "robot.joint_min_deg", "5 values, one per entry of robot.link_lengths_mm"),
     ],
 )
 def test_bad_values_name_file_key_found_expected(tmp_path, old, new, key, expected):
@@ -391,3 +391,85 @@ def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
     # --config /dev/zero read for ever (a typo away from /dev/null)
     with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
         load_controller("/dev/zero")
+
+
+@pytest.mark.parametrize("old,new,key,needles", [
+    ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [1e300, 74.0, 38.0, 38.0]", "arm_avoid.gains[0]", ("3.40282e+38",)),
+    ("k_p = [0.0001, 0.0001, 0.05]", "k_p = [-1e39, 0.0001, 0.05]", "neuron.k_p[0]", ("3.40282e+38",)),
+    ("dls_lambda_mm2 = 400.0", "dls_lambda_mm2 = 1e300", "control.dls_lambda_mm2", ("float32",)),
+    ("dt_s = 0.02", "dt_s = 1e-300", "control.dt_s", ("> 0 that float32 holds",)),
+    ("input_scale = [1, 1, 0.01]", "input_scale = [1e-50, 1, 0.01]", "neuron.input_scale[0]", ("1.4013e-45",)),
+])
+def test_a_controller_value_beyond_float32_is_refused(tmp_path, old, new, key, needles):
+    """The law is float32: such a value was inf or 0 there (a gain of 1e300 ended run / compare in a traceback)."""
+    text = _base()
+    assert old in text
+    p = _write(tmp_path, text.replace(old, new))
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    assert e.value.key == key
+    for n in needles:
+        assert n in str(e.value), str(e.value)
+
+
+def test_a_gain_beyond_float32_is_one_line_not_a_traceback(tmp_path, capsys):
+    from lce_ctrl.cli.bench import main
+
+    cfg = _write(tmp_path, _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [1e300, 74.0, 38.0, 38.0]"))
+    for argv in (["run", "fig8", "--link", "direct", "--duration", "0.1"], ["compare", "fig9"]):
+        out = tmp_path / "out"
+        assert main(argv + ["--config", str(cfg), "--out", str(out), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "arm_avoid.gains[0]" in err, err
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("links", ["[]", "[100.0, 100.0]", "[100.0, 100.0, 100.0]"])
+def test_too_few_links_is_named_before_the_joint_limits_that_follow_them(tmp_path, links):
+    """With 2 links the error named joint_min_deg ("found 7 values; expected 2"), not the short list."""
+    text = _base().replace("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]",
+                           f"link_lengths_mm = {links}")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert e.value.key == "robot.link_lengths_mm" and "at least 4 links" in str(e.value), str(e.value)
+
+
+def test_a_config_error_gives_the_line_of_the_key(tmp_path):
+    """Semantic mistakes named the key but not its line (only TOML syntax errors had one): FILE:LINE: now."""
+    from lce_ctrl.config.errors import key_line
+
+    text = _base().replace("d0_mm = 40.0", "d0_mm = -4.0")
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("d0_mm"))
+    assert e.value.line == line and str(e.value).startswith(f"{p}:{line}: key 'ee_avoid.d0_mm'"), str(e.value)
+    scene = _write(tmp_path, "[scenario]\nname = 'x'\nduration_s = 1.0\ntheta0_deg = [0, 0, 0, 0, 0, 0, 0]\n"
+                             "[object]\npose = [1, 2, 3]\n[[obstacles]]\nposition_mm = [0, 0]\n"
+                             "[[obstacles]]\n# the second\nposition_mm = [5, 5]\nradius_mm = -1\n", "s.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(scene))
+    assert e.value.key == "obstacles[1].radius_mm" and e.value.line == 12, str(e.value)
+    assert key_line(str(scene), "obstacles[1]") == 9           # a table: its header
+    assert key_line(str(scene), "scenario.tracking_bound_mm") == 1  # missing: the header, where to add it
+    assert key_line(str(scene), "object.pose[2]") == 6
+    assert key_line(str(scene), "(syntax)") is None and key_line("(command line)", "--out") is None
+    assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read
+
+
+def test_a_controller_file_given_as_the_scenario_and_the_reverse_say_so(tmp_path, capsys):
+    """``run my_robot.toml`` said "arm_avoid: an unknown table; expected one of object, obstacles, scenario"."""
+    from lce_ctrl.cli.bench import main
+
+    ctrl = _write(tmp_path, _base(), "my_robot.toml")
+    scene = _write(tmp_path, (Path(default_controller_path()).parent / "scenarios" / "fig9.toml").read_text(),
+                   "my_scene.toml")
+    out = tmp_path / "o"
+    for argv, needles in ((["run", str(ctrl)], ("key 'robot'", "this is a controller file, not a scenario",
+                                                 f"--config {ctrl}")),
+                          (["run", "fig8", "--config", str(scene)], ("key 'scenario'", "this is a scenario file",
+                                                                      f"lce-bench run {scene}"))):
+        assert main(argv + ["--link", "direct", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and all(n in err for n in needles), err
+        assert not out.exists()

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, prepare_out
+from ..cli.outdir import FolderBusy, missing_above, prepare_out, remove_made
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -71,11 +70,33 @@ def add_emulator_commands(sub: argparse._SubParsersAction) -> None:
     vi.set_defaults(func=_guard(vision_main))
 
 
+def check_emulator_link(args: argparse.Namespace) -> None:
+    """An emulator needs a bus, and ``--udp-port`` means something only on udp: ConfigError otherwise.
+
+    ``plant --link direct`` opened its serial port and then stopped with "link 'direct' has no bus"
+    (no option named, nothing to do said); ``--udp-port`` on a virtual or socketcan link was ignored.
+    """
+    import os
+
+    from ..transports.can_bus import resolve_link
+
+    link = resolve_link(args.link, args.channel, args.udp_port)  # (a bad value: LinkError naming it)
+    option = "--link" if args.link else f"$CAN_INTERFACE (={os.environ.get('CAN_INTERFACE', '')})"
+    if link.link == "direct":
+        raise ConfigError("(command line)", option, link.link,
+                          "a bus for the emulator: --link virtual, udp or socketcan ('direct' is the simulator "
+                          "of lce-bench run, with no bus and no emulators)")
+    if args.udp_port is not None and link.link != "udp":
+        raise ConfigError("(command line)", "--udp-port", args.udp_port,
+                          f"no --udp-port on link '{link.link}' (only udp has a port): use --link udp, or leave it out")
+
+
 def _guard(fn):  # type: ignore[no-untyped-def]
     def run(args: argparse.Namespace) -> int:
         from .run import check_bench_dt
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
+        check_emulator_link(args)
         if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
             stats = Path(args.stats)
             if stats.is_dir() or not stats.parent.is_dir():
@@ -122,6 +143,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     # law (the first second or two) and left an empty run folder (run_bench's own handler comes later)
     with interrupts_raise():
         existed = out.exists()
+        made_above = missing_above(out)  # (--out new/dir/run: new and new/dir go too if nothing ran)
         try:
             prepare_out(out)
             m = run_bench(opt)
@@ -130,7 +152,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
         except OSError as exc:
             # a full disk shows when a buffered file is flushed, without a file name: name the folder
             if not existed:
-                shutil.rmtree(out, ignore_errors=True)
+                remove_made(out, made_above)
             if exc.filename is None:
                 raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
             raise
@@ -138,7 +160,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
             # nothing ran (a bad option, no compiler, or Ctrl-C / SIGTERM while the law or the links were
             # being set up: once the loop runs, run_bench writes the folder itself): leave no run folder
             if not existed:
-                shutil.rmtree(out, ignore_errors=True)
+                remove_made(out, made_above)
             raise
     b = m["bench"]
     lt = b["loop_timing"]

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from ..config.errors import ConfigError
+from ..config.errors import ConfigError, did_you_mean
 from ..config.schema import read_toml
 
 #: Longest noise burst a profile may ask for (bytes). A burst goes before every packet; the 1 Mbaud
@@ -91,6 +91,11 @@ BUILTIN: dict[str, FaultProfile] = {
 }
 
 
+def _is_number(v: Any) -> bool:
+    """A TOML integer or float, not a boolean (Python's bool is an int: ``drop = true`` was a probability of 1)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def load_profile(spec: str | None) -> FaultProfile:
     """A built-in name (see :data:`BUILTIN`) or the path of a TOML profile."""
     if spec is None or spec == "":
@@ -102,12 +107,13 @@ def load_profile(spec: str | None) -> FaultProfile:
         looks_like_file = path.suffix == ".toml" or "/" in spec or "\\" in spec
         raise ConfigError("(command line)", "--faults", spec,
                           ("an existing fault profile file (no such file)" if looks_like_file else
-                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile"))
+                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile"
+                           + did_you_mean(spec, BUILTIN)))
     data = read_toml(str(path))
     kw: dict[str, Any] = {"name": path.stem}
     for key, val in data.items():
         if key == "seed":
-            if not isinstance(val, int):
+            if isinstance(val, bool) or not isinstance(val, int):
                 raise ConfigError(str(path), "seed", val, "an integer")
             kw["seed"] = val
             continue
@@ -121,7 +127,7 @@ def load_profile(spec: str | None) -> FaultProfile:
             name = f"{key}.{sub}"
             if key == "outage":
                 ok = isinstance(v, list) and all(isinstance(w, list) and len(w) == 2 and
-                                                 all(isinstance(x, (int, float)) for x in w) and w[0] < w[1]
+                                                 all(_is_number(x) for x in w) and w[0] < w[1]
                                                  for w in v)
                 if not ok:
                     raise ConfigError(str(path), name, v, "a list of [t0, t1] windows with t0 < t1 (s)")
@@ -132,11 +138,11 @@ def load_profile(spec: str | None) -> FaultProfile:
                                       "packet, within the 20 ms period of a 1 Mbaud link)")
                 kw[f"{key}_{sub}"] = v
             elif sub == "delay_s":
-                if not isinstance(v, (int, float)) or not 0 < v < 0.02:
+                if not _is_number(v) or not 0 < v < 0.02:
                     raise ConfigError(str(path), name, v, "a delay in s, 0 < delay_s < the 0.02 s feedback period")
                 kw["can_delay_s"] = float(v)
             else:
-                if not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
+                if not _is_number(v) or not 0.0 <= v <= 1.0:
                     raise ConfigError(str(path), name, v, "a probability 0..1")
                 kw[f"{key}_{sub}"] = float(v)
     prof = FaultProfile(**kw)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import stat
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 
 from ..cli.outdir import default_run_folder, prepare_out, staged_out
 from ..config import ConfigError
+from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
 
 #: The experiments of ``experiments.EXPERIMENTS`` (kept literal so the parser imports nothing heavy).
@@ -25,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
     p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
     p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
-    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores)")
+    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores; at most 4 per core)")
     p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
                                                                "plots and failure pictures)")
     p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
@@ -39,6 +41,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 #: ten billion jobs (hundreds of GB) before the first scene and never started.
 MAX_SEEDS = 100_000
 
+#: Most ``--workers`` per core this process may run on: the scenes are CPU-bound, more processes only
+#: cost memory.
+WORKERS_PER_CORE = 4
+
+
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity, as a container or ``taskset`` sets it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
@@ -49,7 +64,7 @@ def _check_options(args: argparse.Namespace) -> None:
     """Reject options the experiment would ignore and values out of range, then fill the defaults."""
     name = args.experiment
     if name not in CHOICES:
-        raise ConfigError("(command line)", "experiment", name, "one of " + ", ".join(CHOICES))
+        raise ConfigError("(command line)", "experiment", name, "one of " + ", ".join(CHOICES) + did_you_mean(name, CHOICES))
     for option, (attr, where) in _SUITE_OPTIONS.items():
         if getattr(args, attr) is not None and name not in where:
             raise ConfigError("(command line)", option, getattr(args, attr),
@@ -69,6 +84,13 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
         raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
+    cores = _cores()
+    if args.workers is not None and args.workers > WORKERS_PER_CORE * cores:
+        # each worker is a process with its own CasADi law (about 90 MB): --workers 100000 started one per
+        # scene, 200 of them (about 18 GB) on a 2-core machine, for no speed-up
+        raise ConfigError("(command line)", "--workers", args.workers,
+                          f"at most {WORKERS_PER_CORE * cores} processes ({WORKERS_PER_CORE} per core, {cores} "
+                          f"core(s) here; more only cost memory, about 90 MB each); leave it out to use every core")
 
 
 def _check_config(args: argparse.Namespace) -> None:
@@ -90,20 +112,32 @@ def _check_config(args: argparse.Namespace) -> None:
 
 
 def _check_results(path: str) -> None:
-    """The results page of ``all`` must be writable before the run, not after it."""
+    """The results page of ``all`` must be writable before the run, not after it.
+
+    Checked by making it (and the folders above it) and removing what was made: a run refused
+    next (a bad ``--out``) or interrupted left the new folders of ``--results new/dir/r.md``
+    behind, empty. :func:`_write_page` makes them again at the end.
+    """
     p = Path(path)
     if p.is_dir():
         raise ConfigError("(command line)", "--results", path, "a file for the results page (this path is a folder)")
     existed = p.exists()
+    made_above = [d for d in p.absolute().parents if not d.exists()]  # innermost first
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        with open(p, "a"):
-            pass
-    except OSError as exc:
-        raise ConfigError("(command line)", "--results", path,
-                          f"a file that can be written ({exc.strerror or exc})") from None
-    if not existed:
-        p.unlink()
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            with open(p, "a"):
+                pass
+        except OSError as exc:
+            raise ConfigError("(command line)", "--results", path,
+                              f"a file that can be written ({exc.strerror or exc})") from None
+    finally:
+        if not existed:
+            with contextlib.suppress(OSError):
+                p.unlink()
+        for d in made_above:
+            with contextlib.suppress(OSError):
+                d.rmdir()  # (only if empty)
 
 
 def _write_page(path: Path, text: str) -> None:
@@ -113,6 +147,7 @@ def _write_page(path: Path, text: str) -> None:
     ``compare all --results docs/results.md`` left the committed page empty or cut.
     The page keeps the earlier page's permissions (a new one gets the umask's).
     """
+    path.parent.mkdir(parents=True, exist_ok=True)  # (_check_results made and removed it before the run)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:

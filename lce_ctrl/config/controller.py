@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .schema import Key, check_table, check_tables, read_toml
+from .schema import FLT_MAX, Key, check_table, check_tables, read_toml
 
 
 def default_controller_path() -> str:
@@ -31,6 +31,9 @@ def default_controller_path() -> str:
 def _n_joints(v: dict[str, Any]) -> int:
     return len(v["link_lengths_mm"])
 
+
+#: The fewest links a planar arm may have: redundant, s > N = 3.
+MIN_LINKS = 4
 
 #: The shortest and longest link a robot file may give (mm).
 LINK_MIN_MM = 1e-3
@@ -190,22 +193,59 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
+def check_float32(file: str, table: str, values: dict[str, Any], specs: dict[str, Key]) -> None:
+    """Every number of a controller table must be one the float32 law can hold: ConfigError otherwise.
+
+    The law runs in float32 (the ``c`` / ``ref32`` / ``firmware`` cores, and the C that
+    ``lce-codegen`` writes for the board): a value beyond FLT_MAX became ``inf`` there (a gain
+    of 1e300 ran to the end with NaN errors and stopped ``lce-bench run`` / ``compare`` with a
+    traceback, and was exported as ``lce_core_inf_`` without a word), and a value that must be
+    > 0 but is below float32's smallest became 0 (a division by zero in the law).
+    """
+    import numpy as np
+
+    for name, spec in specs.items():
+        v = values.get(name)
+        if v is None or spec.kind not in ("float", "vector"):
+            continue
+        items = list(enumerate(v)) if spec.kind == "vector" else [(None, v)]
+        for i, x in items:
+            key = f"{table}.{name}" + ("" if i is None else f"[{i}]")
+            if abs(x) > FLT_MAX:
+                raise ConfigError(file, key, x, f"a number of magnitude <= {FLT_MAX:.6g} (the law runs in "
+                                  "float32, where a larger one is infinite)")
+            if spec.strict and spec.low == 0.0 and np.float32(x) == 0.0:
+                raise ConfigError(file, key, x, f"a number > 0 that float32 holds, at least "
+                                  f"{float(np.nextafter(np.float32(0), np.float32(1))):.6g} (the law runs in "
+                                  "float32, where a smaller one is 0)")
+
+
 def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     """Validate a parsed TOML document and build a ControllerConfig."""
+    if "robot" not in data and ("scenario" in data or "object" in data):  # ``--config fig9_mine.toml``
+        table = "scenario" if "scenario" in data else "object"
+        raise ConfigError(file, table, f"a [{table}] table: this is a scenario file, not a controller file",
+                          "a controller file ([robot], [neuron], ...; lce_ctrl/data/planar7.toml): give a "
+                          f"scenario as the scenario (lce-bench run {file}), not as --config")
     check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
                               "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS})
     for required in ("robot", "neuron"):
         if required not in data:
             raise ConfigError(file, required, "nothing (missing)", f"a [{required}] table")
+    links = data["robot"].get("link_lengths_mm") if isinstance(data["robot"], dict) else None
+    if isinstance(links, list) and len(links) < MIN_LINKS:  # before the keys whose length follows it:
+        # with 2 links, joint_min_deg's 7 values were the mistake named ("expected 2 values")
+        raise ConfigError(file, "robot.link_lengths_mm", f"{len(links)} links",
+                          f"at least {MIN_LINKS} links (a redundant planar arm needs s > N = 3)")
     robot = check_table(file, "robot", data["robot"], ROBOT_KEYS)
     control = check_table(file, "control", data.get("control", {}), CONTROL_KEYS)
     neuron = check_table(file, "neuron", data["neuron"], NEURON_KEYS)
     ee = check_table(file, "ee_avoid", data.get("ee_avoid", {}), EE_AVOID_KEYS)
     arm = check_table(file, "arm_avoid", data.get("arm_avoid", {}), ARM_AVOID_KEYS)
-    n = len(robot["link_lengths_mm"])
-    if n < 4:
-        raise ConfigError(file, "robot.link_lengths_mm", f"{n} links",
-                          "at least 4 links (a redundant planar arm needs s > N = 3)")
+    for table, values, specs in (("robot", robot, ROBOT_KEYS), ("control", control, CONTROL_KEYS),
+                                 ("neuron", neuron, NEURON_KEYS), ("ee_avoid", ee, EE_AVOID_KEYS),
+                                 ("arm_avoid", arm, ARM_AVOID_KEYS)):
+        check_float32(file, table, values, specs)
     for i, (lo, hi) in enumerate(zip(robot["joint_min_deg"], robot["joint_max_deg"])):
         if not lo < hi:
             raise ConfigError(file, f"robot.joint_min_deg[{i}]", f"{lo} (max {hi})",
