@@ -90,6 +90,16 @@ def test_fault_profile_errors_say_what_is_wrong(tmp_path, capsys):
     assert "link_lengths_mm" not in err  # the table is named, not dumped
 
 
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+@pytest.mark.parametrize("spec", ["", "  "])
+def test_an_empty_fault_profile_is_refused_not_taken_as_none(tmp_path, capsys, link, spec):
+    """``--faults "$PROFILE"`` with the variable unset ran a fault-free run and exited 0."""
+    out = tmp_path / "run"
+    _one_line_error(capsys, ["run", "fig8", "--link", link, "--faults", spec, "--out", str(out)],
+                    "--faults", "leave --faults out for no faults")
+    assert not out.exists()
+
+
 def test_an_unusable_socketcan_link_is_one_line_and_leaves_no_run_folder(tmp_path, capsys):
     try:
         s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)  # type: ignore[attr-defined]

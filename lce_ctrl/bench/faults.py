@@ -97,9 +97,16 @@ def _is_number(v: Any) -> bool:
 
 
 def load_profile(spec: str | None) -> FaultProfile:
-    """A built-in name (see :data:`BUILTIN`) or the path of a TOML profile."""
-    if spec is None or spec == "":
+    """A built-in name (see :data:`BUILTIN`) or the path of a TOML profile; None: no faults.
+
+    An empty or blank ``--faults ''`` (an unset shell variable, say) is refused rather than taken
+    as ``none``: the user asked for a profile and named none."""
+    if spec is None:
         return BUILTIN["none"]
+    if not spec.strip():
+        raise ConfigError("(command line)", "--faults", repr(spec),
+                          "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile; "
+                          "leave --faults out for no faults")
     if spec in BUILTIN:
         return BUILTIN[spec]
     path = Path(spec)
