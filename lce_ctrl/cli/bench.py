@@ -101,7 +101,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             raise ConfigError("(command line)", flag, value, what)
     if args.episodes > MAX_EPISODES:  # all are drawn before the search, with no progress: it looked hung
         raise ConfigError("(command line)", "--episodes", args.episodes,
-                          f"at most {MAX_EPISODES:,} training episodes (the default 6 take 20-30 s with --rounds 2)")
+                          f"at most {MAX_EPISODES:,} training episodes (the default 6 take about 1 min with --rounds 2)")
     if args.write is not None and not args.write.strip():  # e.g. --write "$OUT" with OUT unset: never a silent no-write
         raise ConfigError("(command line)", "--write", args.write, "the path of an existing controller TOML file")
     cfg = load_controller(args.config)
@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
     cal.add_argument("--rounds", type=int, default=2,
                      help="coordinate-descent rounds over the grid (default 2; 0 keeps the start values); "
-                          "the default search takes about 20-30 s on a quiet 2-core machine")
+                          "the default search takes about 1 min (one core)")
     cal.add_argument("--write", default=None, help="replace the [neuron] table of this TOML file")
     cal.set_defaults(func=cmd_calibrate)
     cmp = sub.add_parser("compare", help="the paper's comparisons with the baselines (fig8-fig12, random, all)")
