@@ -240,6 +240,23 @@ def test_printed_metrics_carry_no_float_noise(tmp_path, capsys):
     assert "t_converge_s=1.26 " in line  # 63 steps of 20 ms, not 1.2600000000000002
 
 
+def test_a_final_error_that_is_not_finite_prints_none_not_a_traceback(tmp_path, capsys, monkeypatch):
+    """metrics.json keeps a non-finite final error as null; the summary line formatted it with :.3f."""
+    from lce_ctrl.sim import runner
+
+    real = runner.simulate
+
+    def nan_end(*args, **kwargs):
+        result = real(*args, **kwargs)
+        result.metrics["final_position_error_mm"] = None
+        return result
+
+    monkeypatch.setattr(runner, "simulate", nan_end)
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.2", "--out", str(tmp_path / "r"),
+                       "--quiet"]) == 0
+    assert "final_position_error_mm=None " in capsys.readouterr().out
+
+
 def test_a_reused_run_folder_holds_only_the_new_runs_files(tmp_path):
     # an earlier bench run's captures must not sit next to a later direct run's results
     out = tmp_path / "run"

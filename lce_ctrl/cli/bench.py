@@ -58,8 +58,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
         raise
     m = result.metrics
+    final = m["final_position_error_mm"]  # None when the last error was not finite (metrics.json has no NaN)
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
-          f"final_position_error_mm={m['final_position_error_mm']:.3f} collisions={m['collisions']} "
+          f"final_position_error_mm={'None' if final is None else f'{final:.3f}'} collisions={m['collisions']} "
           f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])} -> {out}")
     return 0
 
