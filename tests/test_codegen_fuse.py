@@ -144,3 +144,35 @@ def test_the_law_takes_every_nearest_point_floor_bounded(law):
     counts = Program.from_function(law.function).op_counts()
     assert counts["floor_bounded"] == law.cfg.max_obstacles * law.cfg.n_joints
     assert counts.get("floor", 0) == 1
+
+
+def test_sin_and_cos_of_one_value_are_one_sincos_with_the_bits_of_both():
+    """sin(a) with cos(a) (in either order) become one two-result sincos; sin(b) alone and cos(a + b)
+    stay calls. C, batch and single step against fmath32's sin and cos, on special values."""
+    from lce_ctrl.reference import fmath32 as fm
+
+    u, x = ca.SX.sym("u", 2), ca.SX.sym("x", 1)
+    a, b = u[0], u[1]
+    ca_, sa = ca.cos(a), ca.sin(a)  # one node each (the law is built with CasADi's cse)
+    outs = [ca_ * 2.0, sa, ca.sin(b), ca.cos(a + b), ca_ + sa]
+    prog = Program.from_function(step_of(outs, u, x))
+    counts = prog.op_counts()
+    assert counts["sincos"] == 1 and counts["sin"] == 1 and counts["cos"] == 1
+    sc = next(i for i in prog.instrs if i.op == "sincos")
+    assert sc.out2 >= 0 and sc.out2 != sc.out
+    lib, srcs = build_program_core(prog, "sincos")
+    assert srcs["lce_core.c"].count("lce_sincosf(") == 1
+    f32 = np.float32
+    special = np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 1e-45, np.pi / 2, -np.pi, 1e4, -3e5, 7.0, 1e30], f32)
+    rng = np.random.default_rng(3)
+    aa = np.concatenate([special, rng.uniform(-40, 40, 3000).astype(f32)])
+    bb = np.concatenate([special[::-1], rng.uniform(-40, 40, 3000).astype(f32)])
+    uu, xx = np.stack([aa, bb], 1), np.zeros((len(aa), 1), f32)
+    want = np.stack([fm.cos(aa) * f32(2), fm.sin(aa), fm.sin(bb), fm.cos(aa + bb), fm.cos(aa) + fm.sin(aa)], 1)
+    for y in outputs_three_ways(prog, lib, uu, xx):
+        assert_same_bits(y, want)
+
+
+def test_the_law_takes_each_joint_angle_sum_as_one_sincos(law):
+    counts = Program.from_function(law.function).op_counts()
+    assert counts["sincos"] == law.cfg.n_joints + 1 and "sin" not in counts and "cos" not in counts

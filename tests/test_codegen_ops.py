@@ -18,6 +18,7 @@ def toy_function() -> ca.Function:
     u = ca.SX.sym("u", 4)
     x = ca.SX.sym("x", 2)
     a, b, c, d = u[0], u[1], u[2], u[3]
+    twice_d = 2.0 * d
     outs = [a + b, a - b, a * b, a / b, -a, a * a, a + a, 1 / a, a < b, a <= b, a == b, a != b,
             ca.logic_not(a), ca.logic_and(a, b), ca.logic_or(a, b), ca.if_else(a > b, c, d),
             ca.if_else(c, a, 0), ca.fabs(a), ca.fmin(a, b), ca.fmax(a, b), ca.sign(a), ca.floor(a),
@@ -25,7 +26,8 @@ def toy_function() -> ca.Function:
             a + ca.inf, b - ca.inf, c * np.nan, ca.SX(0.1) * d, ca.SX(-0.0) + d, ca.SX(1e-40) * a,
             ca.SX(1e39) * b, ca.sqrt(ca.fabs(c)) * ca.tanh(ca.sin(d)) + ca.atan2(x[0], x[1]),
             ca.fmin(a, 0.5), ca.fmax(b, -2.0),  # fmin / fmax of a constant: fuse.py's _const forms
-            ca.floor(ca.fmin(ca.fmax(c * 3.0, 1.0), 5.0))]  # a floor of a clipped value: floor_bounded
+            ca.floor(ca.fmin(ca.fmax(c * 3.0, 1.0), 5.0)),  # a floor of a clipped value: floor_bounded
+            ca.sin(twice_d) - ca.cos(twice_d)]  # sin and cos of one value: one sincos
     y = ca.vertcat(*outs)
     return ca.Function("toy", [u, x], [y, ca.vertcat(x[1] + a, x[0] * b)], ["inputs", "state"],
                        ["outputs", "next_state"])

@@ -416,6 +416,36 @@ def test_op_costs_match_the_operations_performed():
         assert fm.OP_COSTS[name] == counted, name
 
 
+def test_sincos_costs_match_the_operations_performed():
+    _Counted.counts = collections.Counter()
+    with np.errstate(all="ignore"):
+        fm.sincos(np.ones(4, F32).view(_Counted))
+    assert fm.SINCOS_COSTS == {k: _Counted.counts[k] for k in ("add", "mul", "div", "cmp", "select")}
+
+
+def test_sincos_gives_the_bits_of_sin_and_cos_in_c_and_numpy(clib):
+    """lce_sincosf returns lce_sinf's bits and writes lce_cosf's; fmath32.sincos likewise."""
+    rng = np.random.default_rng(17)
+    x = np.concatenate([EDGE, log_uniform(rng, 200_000), rng.uniform(-50, 50, 200_000).astype(F32)])
+    s, c = fm.sincos(x)
+    for got, want in ((s, fm.sin(x)), (c, fm.cos(x))):
+        ok, bad = bits_equal(got, want)
+        assert ok, x[bad[:5]]
+    lib = clib["_lib"]
+    f = lib.lce_sincosf
+    f.restype = ctypes.c_float
+    f.argtypes = [ctypes.c_float, ctypes.POINTER(ctypes.c_float)]
+    out = ctypes.c_float()
+    picks = np.concatenate([EDGE, x[::997]])
+    cs, cc = np.empty_like(picks), np.empty_like(picks)
+    for i, v in enumerate(picks):
+        cs[i] = f(float(v), ctypes.byref(out))
+        cc[i] = out.value
+    for got, want in ((cs, fm.sin(picks)), (cc, fm.cos(picks))):
+        ok, bad = bits_equal(got, want)
+        assert ok, picks[bad[:5]]
+
+
 def test_functions_are_vectorised_and_float32():
     x = np.linspace(-3, 3, 60, dtype=F32).reshape(3, 4, 5)
     for name, (fn, _, arity) in fm.FUNCTIONS.items():

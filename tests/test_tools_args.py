@@ -109,13 +109,23 @@ def test_cycle_report_says_what_fusing_if_else_saved():
     one = (cost.instruction_cycles("not") + 2 * cost.instruction_cycles("if_else_zero")
            + cost.instruction_cycles("add") - cost.instruction_cycles("select"))
     assert line.startswith("if_else(c, a, b): 1 of CasADi's 2 "), line
-    assert f"3 instructions and {one} cycles fewer; if_else_zero sums left: 1 " in line, line
-    assert line.endswith("fmin / fmax of a constant that is not NaN: 0 of 0 without the NaN test, 0 cycles fewer")
+    assert f"one select each, {one} cycles fewer; if_else_zero sums left: 1 " in line, line
+    assert "\nfmin / fmax of a constant that is not NaN: 0 of 0 without the NaN test, 0 cycles fewer\n" in line
+    raw_n = len(Program.from_function(f, fuse=False).instrs)
+    assert line.endswith(f"all rewrites: {raw_n} -> {raw_n - 3} instructions, {one} cycles fewer"), line
     g = ca.Function("g", [u, x], [ca.vertcat(ca.fmax(u[0], 2.0), ca.fmin(u[1], u[2])), x])
     line = mod.fusion_line(types.SimpleNamespace(function=g), Program.from_function(g))
     each = cost.instruction_cycles("fmax") - cost.instruction_cycles("fmax_const")
-    assert line.endswith(f"of a constant that is not NaN: 1 of 2 without the NaN test, {each} cycles fewer"), line
-    assert "0 instructions and 0 cycles fewer" in line, line
+    assert f"of a constant that is not NaN: 1 of 2 without the NaN test, {each} cycles fewer\n" in line, line
+    assert "one select each, 0 cycles fewer" in line, line
+    v = 3.0 * u[0]
+    h = ca.Function("h", [u, x], [ca.vertcat(ca.floor(ca.fmin(ca.fmax(u[1], 1.0), 5.0)), ca.sin(v) + ca.cos(v)), x])
+    line = mod.fusion_line(types.SimpleNamespace(function=h), Program.from_function(h))
+    floor_each = cost.instruction_cycles("floor") - cost.instruction_cycles("floor_bounded")
+    pair_each = (cost.instruction_cycles("sin") + cost.instruction_cycles("cos")
+                 - cost.instruction_cycles("sincos"))
+    assert f"clipped into [0, 2^22]: 1 inline, {floor_each} cycles fewer\n" in line, line
+    assert f"sin and cos of one angle: 1 pairs as one sincos call each, {pair_each} cycles fewer\n" in line, line
 
 
 def _fuzzers(streams: str) -> list[int]:

@@ -86,20 +86,32 @@ def if_else_patterns(prog: Program) -> int:
 
 
 def fusion_line(law, fused: Program) -> str:
-    """What ``codegen/fuse.py``'s two rewrites saved, against CasADi's own list (two lines)."""
+    """What ``codegen/fuse.py``'s rewrites saved, against CasADi's own list (one line per rewrite)."""
     raw = Program.from_function(law.function, fuse=False)
-    saved = cost.estimate(raw)["cycles_per_step"] - cost.estimate(fused)["cycles_per_step"]
     counts, raw_counts = fused.op_counts(), raw.op_counts()
+
+    def saving(pairs: dict[str, tuple[str, int]]) -> int:
+        """Cycles saved by rewriting ``n`` instructions ``old`` -> ``new`` ({new: (old, n)})."""
+        return sum(n * (cost.instruction_cycles(old) - cost.instruction_cycles(new)) for new, (old, n) in pairs.items())
+
     n_const = {op: counts.get(f"{op}_const", 0) for op in ("fmin", "fmax")}
-    const_saved = sum(n * (cost.instruction_cycles(op) - cost.instruction_cycles(f"{op}_const"))
-                      for op, n in n_const.items())
+    const_saved = saving({f"{op}_const": (op, n) for op, n in n_const.items()})
+    floor_saved = saving({"floor_bounded": ("floor", counts.get("floor_bounded", 0))})
+    n_pairs = counts.get("sincos", 0)
+    sincos_saved = n_pairs * (cost.instruction_cycles("sin") + cost.instruction_cycles("cos")
+                              - cost.instruction_cycles("sincos"))
+    total = cost.estimate(raw)["cycles_per_step"] - cost.estimate(fused)["cycles_per_step"]
     n_minmax = raw_counts.get("fmin", 0) + raw_counts.get("fmax", 0)
     return (f"if_else(c, a, b): {counts.get('select', 0)} of CasADi's {if_else_patterns(raw)} "
-            f"(not + 2 if_else_zero + add) fused into one select each, {len(raw.instrs) - len(fused.instrs)} "
-            f"instructions and {saved - const_saved} cycles fewer; if_else_zero sums left: "
+            f"(not + 2 if_else_zero + add) fused into one select each, "
+            f"{total - const_saved - floor_saved - sincos_saved} cycles fewer; if_else_zero sums left: "
             f"{if_else_patterns(fused)} (a part read elsewhere, or two different conditions)\n"
             f"fmin / fmax of a constant that is not NaN: {sum(n_const.values())} of {n_minmax} without the NaN "
-            f"test, {const_saved} cycles fewer")
+            f"test, {const_saved} cycles fewer\n"
+            f"floor of a value clipped into [0, 2^22]: {counts.get('floor_bounded', 0)} inline, {floor_saved} "
+            f"cycles fewer\n"
+            f"sin and cos of one angle: {n_pairs} pairs as one sincos call each, {sincos_saved} cycles fewer\n"
+            f"all rewrites: {len(raw.instrs)} -> {len(fused.instrs)} instructions, {total} cycles fewer")
 
 
 def headline(prog: Program, dt_s: float) -> str:

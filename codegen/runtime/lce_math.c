@@ -166,6 +166,16 @@ float lce_cosf(float x)
     return (f < 0.125f) ? c : ((f < 0.375f) ? -s : ((f < 0.625f) ? -c : s));
 }
 
+/* sin and cos of one angle from one argument reduction (the chain's joint angles need both):
+ * the bits of lce_sinf(x) (returned) and lce_cosf(x) (*cos_out), for about the cost of one. */
+float lce_sincosf(float x, float *cos_out)
+{
+    float s, c, f;
+    lce_sincos_core_(x, &s, &c, &f);
+    *cos_out = (f < 0.125f) ? c : ((f < 0.375f) ? -s : ((f < 0.625f) ? -c : s));
+    return (f < 0.125f) ? s : ((f < 0.375f) ? c : ((f < 0.625f) ? -s : -c));
+}
+
 /* ------------------------------------------------------------------- exp */
 /*
  * Shared core: k = round(x / ln2) (integer-valued float, |x| < 2^21),

@@ -25,7 +25,7 @@ extern "C" {
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
 #define LCE_CORE_N_WORK 429
-#define LCE_CORE_N_INSTRUCTIONS 9121L
+#define LCE_CORE_N_INSTRUCTIONS 9113L
 
 /* inputs layout */
 #define LCE_CORE_IN_THETA_MEAS_OFFSET 0  /* [rad] measured joint angles (CAN feedback) */

@@ -16,7 +16,7 @@
  *
  * C99, 32-bit float only (no 64-bit floating point, no 64-bit integers), no heap, no recursion.
  * Cost per call (fixed): see OP_COSTS in lce_ctrl/reference/fmath32.py, e.g.
- * sqrt 98 ops, sin/cos 45, exp 72, tanh 69 (1 div), atan2 58 (1 div).
+ * sqrt 84 ops, sin/cos 45 (both together: sincos 53), exp 72, tanh 69 (1 div), atan2 58 (1 div).
  *
  * Semantics (all functions return NaN for a NaN argument unless stated):
  *   lce_sqrtf   sqrt(+0)=+0, sqrt(-0)=-0 (IEEE), sqrt(x<0)=NaN,
@@ -60,6 +60,7 @@ extern "C" {
 float lce_sqrtf(float x);
 float lce_sinf(float x);
 float lce_cosf(float x);
+float lce_sincosf(float x, float *cos_out); /* returns lce_sinf(x), *cos_out = lce_cosf(x) */
 float lce_tanhf(float x);
 float lce_atan2f(float y, float x);
 float lce_expf(float x);

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from ..reference.fmath32 import OP_COSTS
+from ..reference.fmath32 import OP_COSTS, SINCOS_COSTS
 from .ops import BY_NAME
 from .program import Program
 
@@ -41,9 +41,13 @@ FASTRTS_CYCLES: dict[str, int] = {"div": 25, "sqrt": 29, "sin": 38, "cos": 38, "
                                   "atan2": 50, "exp": 61}
 
 
+#: per math function called, its primitive operations (``fuse.py``'s two-result sincos included)
+MATH_COSTS: dict[str, dict[str, int]] = {**OP_COSTS, "sincos": SINCOS_COSTS}
+
+
 def math_function_cycles(name: str) -> int:
     """Cycles inside one ``lce_<name>f`` call (without the call overhead)."""
-    return sum(n * PRIMITIVE_CYCLES[p] for p, n in OP_COSTS[name].items())
+    return sum(n * PRIMITIVE_CYCLES[p] for p, n in MATH_COSTS[name].items())
 
 
 def instruction_primitives(op: str) -> Counter:
@@ -58,7 +62,7 @@ def instruction_primitives(op: str) -> Counter:
         c.update(spec.primitives)
         c.update(load=spec.arity, store=1)
         if spec.math:
-            c.update(OP_COSTS[spec.math])
+            c.update(MATH_COSTS[spec.math])
     return c
 
 

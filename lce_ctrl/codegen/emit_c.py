@@ -140,7 +140,8 @@ def _statement(ins) -> str:
         return f"{_PORT_OUT[ins.port]}[{ins.nz}] = {w(ins.args[0])};"
     spec = BY_NAME[ins.op]
     a, b, c = (*(w(k) for k in ins.args), "", "")[:3]
-    return f"{w(ins.out)} = {spec.c.format(a=a, b=b, c=c)};"
+    d = w(ins.out2) if ins.out2 >= 0 else ""  # the second result of a two-result instruction
+    return f"{w(ins.out)} = {spec.c.format(a=a, b=b, c=c, d=d)};"
 
 
 def check_step_ports(prog: Program) -> None:

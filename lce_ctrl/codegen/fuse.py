@@ -1,4 +1,4 @@
-"""Fewer instructions, the same bits: three rewrites of CasADi's instruction list.
+"""Fewer instructions, the same bits: four rewrites of CasADi's instruction list.
 
 **One select for CasADi's ``if_else``.** CasADi has no three-operand select:
 ``if_else(c, a, b)`` becomes four instructions, ``n = !c``,
@@ -23,6 +23,10 @@ same result for every ``a``, NaN included (``NaN > b`` is false: ``b``).
 **floor of a clipped value.** ``floor(fmin(fmax(v, c1), c2))`` with constants in [0, 2^22]
 is ``floor_bounded``: ``r = (a + 2^23) - 2^23``, one less if ``r > a``: exact there, about a
 third of lce_floorf's cost and no call (:func:`_bounded_floors`).
+
+**sin and cos of one angle.** The chain's forward kinematics takes sin and cos of each
+joint angle sum. ``sincos`` computes both from one argument reduction (``lce_sincosf``: the
+bits of ``lce_sinf`` and ``lce_cosf``), an instruction with two results (:func:`_sin_cos_pairs`).
 
 The rewritten list is no longer CasADi's, so its work slots are allocated
 here again (a linear scan: a slot is reused after the last read of its value),
@@ -58,8 +62,9 @@ def _ssa(prog: Program) -> list[_Node]:
 
 
 def fuse_selects(prog: Program) -> Program:
-    """``prog`` with every fusable ``if_else`` pattern as one ``select`` and fmin / fmax of a constant
-    in their ``_const`` form (see the module docstring)."""
+    """``prog`` with the module docstring's four rewrites: every fusable ``if_else`` pattern as one
+    ``select``, fmin / fmax of a constant in their ``_const`` form, floors of clipped values as
+    ``floor_bounded``, and sin / cos pairs of one value as ``sincos`` (the name is the first's)."""
     nodes = _ssa(prog)
     uses = Counter(a for nd in nodes for a in nd.args)
     for i, nd in enumerate(nodes):
@@ -92,7 +97,8 @@ def fuse_selects(prog: Program) -> Program:
             nodes[negation] = _Node(Instr("dead", -1), ())
     _constant_bounds(nodes)
     _bounded_floors(nodes)
-    return _reallocate(prog, nodes)
+    pairs = _sin_cos_pairs(nodes)
+    return _reallocate(prog, nodes, pairs)
 
 
 #: fmin / fmax -> the form for a second operand that is a constant, not NaN
@@ -123,8 +129,9 @@ def _bounded_floors(nodes: list[_Node]) -> None:
     constants in [+0, 2^22]: ``floor_bounded``, in place.
 
     The clip keeps its value in [min(c1, c2), max(c1, c2)] and never lets a NaN or -0 through
-    (fmax_const / fmin_const of a NaN give the constant; a -0 reaches the outer one only when it
-    loses to a +0 or larger constant), which is where ``floor_bounded`` gives lce_floorf's bits.
+    (fmax_const / fmin_const of a NaN give the constant; a -0 gets through an inner fmin_const only,
+    and the outer fmax_const then gives its constant, +0 or larger), which is where
+    ``floor_bounded`` gives lce_floorf's bits.
     The law clips before it takes the floor where it can (the nearest critical point), for this.
     """
     pair = {"fmin_const": "fmax_const", "fmax_const": "fmin_const"}
@@ -139,8 +146,33 @@ def _bounded_floors(nodes: list[_Node]) -> None:
             nodes[i] = _Node(replace(nd.ins, op="floor_bounded"), nd.args)
 
 
-def _reallocate(prog: Program, nodes: list[_Node]) -> Program:
-    """The live nodes as instructions, in order, on freshly allocated work slots."""
+def _sin_cos_pairs(nodes: list[_Node]) -> dict[int, tuple[int, int]]:
+    """sin(a) and cos(a) of one value a: one ``sincos`` at the first of the two, in place.
+
+    Returns {position of the sincos: (id of the sin value, id of the cos value)}; the later of
+    the two nodes becomes a ``second`` placeholder (its value is the sincos's second result).
+    """
+    first: dict[tuple[str, int], int] = {}
+    for i, nd in enumerate(nodes):
+        if nd.ins.op in ("sin", "cos"):
+            first.setdefault((nd.ins.op, nd.args[0]), i)
+    pairs: dict[int, tuple[int, int]] = {}
+    for (op, arg), s in first.items():
+        if op != "sin" or ("cos", arg) not in first:
+            continue
+        c = first[("cos", arg)]
+        at, later = min(s, c), max(s, c)
+        nodes[at] = _Node(Instr("sincos", -1), (arg,))
+        nodes[later] = _Node(Instr("second", -1), ())
+        pairs[at] = (s, c)
+    return pairs
+
+
+def _reallocate(prog: Program, nodes: list[_Node], pairs: dict[int, tuple[int, int]] | None = None) -> Program:
+    """The live nodes as instructions, in order, on freshly allocated work slots.
+
+    ``pairs``: the two-result instructions (:func:`_sin_cos_pairs`), whose second value is
+    written at the first's position and read under its own node id."""
     last: dict[int, int] = {}
     for i, nd in enumerate(nodes):
         for a in nd.args:
@@ -149,8 +181,21 @@ def _reallocate(prog: Program, nodes: list[_Node]) -> Program:
     n_work = 0
     slot: dict[int, int] = {}
     out: list[Instr] = []
+    pairs = pairs or {}
+
+    def take(value: int, at: int) -> int:
+        nonlocal n_work
+        if value not in last:  # a value nobody reads (CasADi lists none; kept so that nothing is lost)
+            last[value] = at
+        if free:
+            s = heapq.heappop(free)
+        else:
+            s, n_work = n_work, n_work + 1
+        slot[value] = s
+        return s
+
     for i, nd in enumerate(nodes):
-        if nd.ins.op == "dead":
+        if nd.ins.op in ("dead", "second"):
             continue
         args = tuple(slot[a] for a in nd.args)
         for a in set(nd.args):  # operands read for the last time: their slots are free for this result
@@ -159,14 +204,10 @@ def _reallocate(prog: Program, nodes: list[_Node]) -> Program:
         if nd.ins.op == "output":
             out.append(replace(nd.ins, args=args))
             continue
-        if i not in last:  # a value nobody reads (CasADi lists none; kept so that nothing is lost)
-            last[i] = i
-        if free:
-            s = heapq.heappop(free)
-        else:
-            s, n_work = n_work, n_work + 1
-        slot[i] = s
-        out.append(replace(nd.ins, out=s, args=args))
-        if last[i] == i:
-            heapq.heappush(free, s)
+        results = pairs.get(i, (i,))
+        slots = [take(v, i) for v in results]
+        out.append(replace(nd.ins, out=slots[0], args=args, out2=slots[1] if len(slots) > 1 else -1))
+        for v, s in zip(results, slots):
+            if last[v] == i:
+                heapq.heappush(free, s)
     return replace(prog, n_work=n_work, instrs=tuple(out))

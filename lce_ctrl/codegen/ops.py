@@ -116,6 +116,10 @@ _SPECS = [
            "where(((({a} + M23) - M23) > {a}), ((({a} + M23) - M23) - ONE), (({a} + M23) - M23))",
            "(((({a} + M23) - M23) - ONE) if ((({a} + M23) - M23) > {a}) else (({a} + M23) - M23))",
            primitives={"add": 3, "cmp": 1, "select": 1}),
+    # Not a CasADi opcode: codegen/fuse.py's sin and cos of one angle as one call (two results:
+    # sin in out, cos in out2, written through the pointer {d}); the bits of lce_sinf and lce_cosf.
+    OpSpec("sincos", "", 1, "lce_sincosf({a}, &{d})", "sincos({a})", None, math="sincos",
+           primitives={"call": 1, "store": 1}),
     # Not a CasADi opcode: codegen/fuse.py's one instruction for CasADi's if_else(a, b, c)
     # (!a, two if_else_zero and their sum); the + 0 turns -0 into +0 as that sum does.
     OpSpec("select", "", 3, "{a} ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",

@@ -27,7 +27,8 @@ class Instr:
 
     ``out``: work slot written (-1 for 'output'); ``args``: work slots read;
     ``port``/``nz``: function input/output index and element for 'input'/'output';
-    ``value``: the double constant of 'const'.
+    ``value``: the double constant of 'const'; ``out2``: the second result's slot of an
+    instruction with two (``fuse.py``'s ``sincos``: sin in ``out``, cos in ``out2``), else -1.
     """
 
     op: str
@@ -36,6 +37,7 @@ class Instr:
     port: int = -1
     nz: int = -1
     value: float = 0.0
+    out2: int = -1
 
 
 @dataclass(frozen=True)

@@ -246,6 +246,15 @@ def cos(x):
                   _where(f < _THREE_EIGHTHS, -s, _where(f < _FIVE_EIGHTHS, -c, s)))
 
 
+@_vectorised
+def sincos(x):
+    """(sin x, cos x) from one argument reduction: the bits of :func:`sin` and :func:`cos`
+    (``lce_sincosf``; not in :data:`FUNCTIONS`, which are one-result functions)."""
+    s, c, f = _sincos_core(x)
+    return (_where(f < _EIGHTH, s, _where(f < _THREE_EIGHTHS, c, _where(f < _FIVE_EIGHTHS, -s, -c))),
+            _where(f < _EIGHTH, c, _where(f < _THREE_EIGHTHS, -s, _where(f < _FIVE_EIGHTHS, -c, s))))
+
+
 # ------------------------------------------------------------------ exp
 _LOG2E = _h("0x1.715476p+0")
 _LN2_HI = _h("0x1.62e4p-1")
@@ -417,6 +426,10 @@ OP_COSTS: dict[str, dict[str, int]] = {
     "fmax": {"add": 0, "mul": 0, "div": 0, "cmp": 2, "select": 2},
     "sign": {"add": 0, "mul": 0, "div": 0, "cmp": 2, "select": 2},
 }
+
+#: :func:`sincos` (two results, so not in :data:`OP_COSTS` / :data:`FUNCTIONS`): one argument
+#: reduction and both quadrant selections, 53 operations against 45 + 45 for sin and cos apart
+SINCOS_COSTS: dict[str, int] = {"add": 20, "mul": 15, "div": 0, "cmp": 9, "select": 9}
 
 #: short name -> (numpy callable, C function name, number of arguments)
 FUNCTIONS = {

@@ -38,6 +38,7 @@ _NS_BASE = {
     "array": np.array,
 }
 _NS_BASE.update({name: fn for name, (fn, _c, _n) in fm.FUNCTIONS.items()})
+_NS_BASE["sincos"] = fm.sincos  # fuse.py's two-result sin and cos of one angle
 
 
 def _const_names(prog: Program) -> tuple[dict[float, str], dict[str, object]]:
@@ -74,7 +75,8 @@ def array_source(prog: Program, consts: dict[float, str]) -> str:
             body.append(f"O{ins.port}[{ins.nz}] = w{ins.args[0]}")
         else:
             spec = BY_NAME[ins.op]
-            body.append(f"w{ins.out} = {_render(spec.np_array, [f'w{a}' for a in ins.args])}")
+            target = f"w{ins.out}" if ins.out2 < 0 else f"w{ins.out}, w{ins.out2}"
+            body.append(f"{target} = {_render(spec.np_array, [f'w{a}' for a in ins.args])}")
     return "def _batch(I0, I1, O0, O1):\n    " + "\n    ".join(body) + "\n"
 
 
@@ -101,7 +103,14 @@ def scalar_source(prog: Program, consts: dict[float, str]) -> str:
         else:
             spec = BY_NAME[ins.op]
             if spec.np_scalar is None:  # batched math call, result available one level later
-                calls[lv][spec.math].append((name, args))
+                if ins.out2 >= 0:  # two results (sincos): both names, one batched call
+                    second = f"v{n}"
+                    n += 1
+                    calls[lv][spec.math].append(((name, second), args))
+                    level[second] = lv + 1
+                    reg[ins.out2] = second
+                else:
+                    calls[lv][spec.math].append((name, args))
                 level[name] = lv + 1
                 reg[ins.out] = name
                 continue
@@ -114,7 +123,10 @@ def scalar_source(prog: Program, consts: dict[float, str]) -> str:
     for lv in range(top + 1):
         body += plain.get(lv, [])
         for fn, items in sorted(calls.get(lv, {}).items()):
-            results = ", ".join(r for r, _ in items) + ","
+            if isinstance(items[0][0], tuple):  # two results per item: (firsts,), (seconds,) = fn(...)
+                results = ", ".join("(" + ", ".join(r[k] for r, _ in items) + ",)" for k in range(2))
+            else:
+                results = ", ".join(r for r, _ in items) + ","
             arity = len(items[0][1])
             cols = [f"array(({', '.join(a[i] for _, a in items)},), F32)" for i in range(arity)]
             body.append(f"{results} = {fn}({', '.join(cols)})")
