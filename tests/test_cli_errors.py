@@ -862,8 +862,9 @@ def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypat
     import argparse
 
     from lce_ctrl.compare import cli as compare_cli
+    from lce_ctrl.compare import random_suite
 
-    monkeypatch.setattr(compare_cli, "_cores", lambda: 2)
+    monkeypatch.setattr(random_suite, "usable_cores", lambda: 2)
     out = tmp_path / "o"
     _one_line_error(capsys, ["compare", experiment, "--workers", "100000", "--out", str(out)],
                     "--workers", "at most 8 processes", "2 core(s)")
@@ -872,6 +873,16 @@ def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypat
                             results=None)
     compare_cli._check_options(ns)  # 4 per core is still allowed
     assert ns.workers == 8
+
+
+def test_the_default_worker_count_follows_the_cores_the_process_may_use(monkeypatch):
+    """The default and the --workers bound count the same cores (the CPU affinity, not os.cpu_count:
+    under taskset or in a container the default started more workers than the bound allows)."""
+    from lce_ctrl.compare import random_suite
+
+    monkeypatch.setattr(random_suite.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(random_suite.os, "cpu_count", lambda: 64)
+    assert random_suite.usable_cores() == 1
 
 
 @pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])

@@ -457,6 +457,21 @@ def test_a_config_error_gives_the_line_of_the_key(tmp_path):
     assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read
 
 
+def test_a_copy_of_a_shipped_file_under_its_bare_name_gets_line_numbers(tmp_path, monkeypatch):
+    """``cp lce_ctrl/data/planar7.toml . && --config planar7.toml``: the bare name is the user's file
+    here, not the shipped one, so its mistakes get their line like any other file's."""
+    from lce_ctrl.config.errors import key_line
+
+    monkeypatch.chdir(tmp_path)
+    text = _base().replace("d0_mm = 40.0", "d0_mm = -4.0")
+    (tmp_path / "planar7.toml").write_text(text)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("d0_mm"))
+    assert key_line("planar7.toml", "ee_avoid.d0_mm") == line
+    with pytest.raises(ConfigError) as e:
+        load_controller("planar7.toml")
+    assert str(e.value).startswith(f"planar7.toml:{line}: key 'ee_avoid.d0_mm'"), str(e.value)
+
+
 def test_a_controller_file_given_as_the_scenario_and_the_reverse_say_so(tmp_path, capsys):
     """``run my_robot.toml`` said "arm_avoid: an unknown table; expected one of object, obstacles, scenario"."""
     from lce_ctrl.cli.bench import main

@@ -32,5 +32,5 @@ def test_readme_core_example_converges_without_faults(tmp_path):
     numbers = [float(v) for v in re.findall(r"[-+]?\d+\.?\d*(?:e[-+]?\d+)?", run.stdout)]
     assert len(numbers) == 4, run.stdout  # three pose errors and the fault flags
     *error, flags = numbers
-    assert max(abs(v) for v in error[:2]) < 4.0 and abs(error[2]) < 0.02  # converged (SPEC 4's tolerances)
+    assert max(abs(v) for v in error[:2]) < 1e-3 and abs(error[2]) < 1e-5  # converged, as the README says
     assert flags == 0.0

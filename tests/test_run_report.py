@@ -64,8 +64,12 @@ def test_verdict_names_what_went_wrong():
          "t_first_reach_s": 2.3, "collisions": 3, "min_clearance_mm": -1.25, "fault_steps": 5, "hold_steps": 7,
          "limited_steps": 0}
     assert run_verdict(m) == ("Aborted (EmulatorDied: the plant emulator exited) after 212 steps, reached the "
-                              "object at 2.30 s but did not hold it to the end, **3 collision steps**, minimum "
+                              "object at 2.30 s but did not hold it to the end, COLLIDED in 3 steps, minimum "
                               "clearance -1.2 mm, 7 hold steps (watchdogs), 5 fault steps (fault_flags).")
+    one = {"converged": True, "t_converge_s": 1.0, "max_tracking_error_while_moving_mm": 6.5, "tracking_bound_mm": 4.0,
+           "collisions": 1, "hold_steps": 1, "fault_steps": 1}
+    assert run_verdict(one) == ("Converged at 1.00 s, lost the moving object: 6.50 mm while it moved, over the 4 mm "
+                                "bound, COLLIDED in 1 step, 1 hold step (watchdogs), 1 fault step (fault_flags).")
     assert run_verdict({"converged": False, "final_position_error_mm": 158.4}) == (
         "Did not reach the object (final error 158.4 mm).")
 

@@ -46,14 +46,6 @@ MAX_SEEDS = 100_000
 WORKERS_PER_CORE = 4
 
 
-def _cores() -> int:
-    """The cores this process may run on (its CPU affinity, as a container or ``taskset`` sets it)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
@@ -84,7 +76,9 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
         raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
-    cores = _cores()
+    from .random_suite import usable_cores
+
+    cores = usable_cores()
     if args.workers is not None and args.workers > WORKERS_PER_CORE * cores:
         # each worker is a process with its own CasADi law (about 90 MB): --workers 100000 started one per
         # scene, 200 of them (about 18 GB) on a 2-core machine, for no speed-up

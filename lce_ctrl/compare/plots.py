@@ -47,7 +47,7 @@ def plot_errors(runs: Sequence[MethodRun], path: Path, title: str) -> None:
         for ax, key, tol in ((l1, "t_converge_position_s", POS_TOL_MM), (l2, "t_converge_attitude_s", ATT_TOL_RAD)):
             tc = r.result.metrics.get(key)
             if tc is not None and np.isfinite(tc):
-                ax.plot([tc], [tol], "o", color=f"C{i}", ms=6, mec="k", mew=0.6, zorder=5)
+                ax.plot([tc], [tol], "o", color=style(i)["color"], ms=6, mec="k", mew=0.6, zorder=5)
     a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
     a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
     a1.set_ylabel("(a) position error |e| (mm)")

@@ -246,6 +246,15 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
                                    failures.picture_title(ALL[key].label, index, seed, case))
     return out
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, as a container or ``taskset`` sets it):
+    the suite's default worker count and the bound ``--workers`` is checked against."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 
 def summarize(scenes: list[dict[str, Any]], method_keys: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     summary = {}
@@ -280,7 +289,7 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     if out is not None:  # an earlier run's files in this folder (tables, pictures) would mix with this run's
         out.mkdir(parents=True, exist_ok=True)
         clear_compare_files(out)
-    workers = max(1, min(workers or os.cpu_count() or 1, seeds))
+    workers = max(1, min(workers or usable_cores(), seeds))
     jobs = [(seed, i) for i in range(seeds)]
     t0 = time.perf_counter()
     bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress)

@@ -14,8 +14,11 @@ _LINE_SEARCH_BYTES = 4 * 2**20
 
 
 def _shipped(file: str) -> bool:
-    """A bare file name of a shipped config or scenario (its source is the name, not a path to open here)."""
-    if os.sep in file or (os.altsep and os.altsep in file):
+    """A bare file name of a shipped config or scenario (its source is the name, not a path to open here).
+
+    A bare name that is a file in the current folder is the user's own (a copy of a shipped file,
+    ``--config planar7.toml`` after ``cp``): that one is searched for the key's line."""
+    if os.sep in file or (os.altsep and os.altsep in file) or os.path.isfile(file):
         return False
     from importlib import resources
 

@@ -14,6 +14,11 @@ def _s(v: float) -> str:
     return f"{v:.2f} s"
 
 
+def _count(n: int, what: str) -> str:
+    """``1 hold step``, ``3 hold steps``."""
+    return f"{n} {what}" + ("" if n == 1 else "s")
+
+
 def run_verdict(m: Mapping[str, Any]) -> str:
     """A one-sentence summary of a run's ``metrics`` (missing or None values are left out)."""
     parts: list[str] = []
@@ -31,17 +36,20 @@ def run_verdict(m: Mapping[str, Any]) -> str:
     moving = m.get("max_tracking_error_while_moving_mm")
     if moving is not None:
         bound = m.get("tracking_bound_mm")
-        parts.append(f"tracked the moving object within {moving:.2f} mm" + (f" (bound {bound:g} mm)" if bound else ""))
+        if bound and moving > bound:
+            parts.append(f"lost the moving object: {moving:.2f} mm while it moved, over the {bound:g} mm bound")
+        else:
+            parts.append(f"tracked the moving object within {moving:.2f} mm" + (f" (bound {bound:g} mm)" if bound else ""))
     collisions = m.get("collisions")
     if collisions is not None:
-        parts.append("no collision" if collisions == 0 else f"**{collisions} collision steps**")
+        parts.append("no collision" if collisions == 0 else f"COLLIDED in {_count(collisions, 'step')}")
     if m.get("min_clearance_mm") is not None:
         parts.append(f"minimum clearance {m['min_clearance_mm']:.1f} mm")
     faults, holds = m.get("fault_steps"), m.get("hold_steps")
     if holds:
-        parts.append(f"{holds} hold steps (watchdogs)")
+        parts.append(f"{_count(holds, 'hold step')} (watchdogs)")
     if faults:
-        parts.append(f"{faults} fault steps (fault_flags)")
+        parts.append(f"{_count(faults, 'fault step')} (fault_flags)")
     elif faults == 0 and not holds:
         parts.append("no fault or hold step")
     limited, steps = m.get("limited_steps"), m.get("steps")

@@ -51,8 +51,8 @@ further than before the evade), so the pass runs ``evade_passes`` times
 (cyclic projections; 4: measured on the randomized suite, collisions 14.0 %
 with one pass, 12.5 % with two, 10.5 % with three and with five (ninth session);
 on the law of the eleventh session 10.0 % with three, 9.5 % with four, success
-83.5 -> 84.0 %; each pass costs about 2,550 C28x cycles: the slack a_o - allowed
-of every pair is taken once, not in every pass). Two rules
+83.5 -> 84.0 %; each pass costs about 2,550 C28x cycles: every pair's a_o - allowed
+is taken once, not in every pass). Two rules
 keep that evade whole, both measured on the randomized suite (docs/results.md):
 
 - ``speed_first``: the joint speed limit (same rule as ``JointSpeedLimit``) is
@@ -195,12 +195,13 @@ class ClearanceScale(NoState):
             pairs = []
             for ob, m, w, rel, allowed, _, a_o in reversed(geo):
                 w_free = ca.vertcat(*[w[i] * free[i] for i in range(m + 1)])
-                # the approach rate is a_o - w . dtheta; its slack to the allowed rate, a_o - allowed,
-                # is the same in every pass: taken once, each pass's test is one subtraction
+                # the approach rate is a_o - w . dtheta; how far the obstacle's own part alone is over
+                # the allowed rate, a_o - allowed, is the same in every pass: taken once, each pass's
+                # test is one subtraction
                 pairs.append((m, w, a_o - allowed, w_free, ob.valid / ca.fmax(ca.sumsqr(w_free), 1e-9)))
             for _ in range(self.evade_passes):
-                for m, w, slack, w_free, gain in pairs:
-                    excess = ca.fmax(slack - ca.dot(w, dtheta[0:m + 1]), 0)  # approach rate - allowed, if > 0
+                for m, w, over_at_rest, w_free, gain in pairs:
+                    excess = ca.fmax(over_at_rest - ca.dot(w, dtheta[0:m + 1]), 0)  # approach rate - allowed, if > 0
                     dtheta = ca.vertcat(dtheta[0:m + 1] + w_free * (excess * gain), dtheta[m + 1:])
         return dtheta
 
