@@ -557,10 +557,12 @@ def test_the_last_command_and_its_rs485_noise_reach_the_plant(tmp_path, link):
     assert sci["tx_overflow"] == ends["sci"]["tx_overflow"] == 0
 
 
-def _stop_vision_after_start(monkeypatch) -> None:
-    """SIGSTOP the vision emulator process once both emulators said hello (it is killed at the end)."""
+def _stop_vision_after_start(monkeypatch, delay_s: float = 0.0) -> None:
+    """SIGSTOP the vision emulator process once both emulators said hello, or ``delay_s`` after that
+    (mid-run, once it has been sending ALIVE frames); it is killed at the end."""
     import os
     import signal
+    import threading
 
     import lce_ctrl.bench.run as bench_run
 
@@ -568,7 +570,13 @@ def _stop_vision_after_start(monkeypatch) -> None:
 
     def wait_hellos(harness, children, timeout) -> None:
         hellos(harness, children, timeout)
-        os.kill(children.procs["vision"].pid, signal.SIGSTOP)
+        pid = children.procs["vision"].pid
+        if delay_s > 0:
+            timer = threading.Timer(delay_s, os.kill, (pid, signal.SIGSTOP))
+            timer.daemon = True
+            timer.start()
+        else:
+            os.kill(pid, signal.SIGSTOP)
 
     monkeypatch.setattr(bench_run, "_wait_hellos", wait_hellos)
 
@@ -612,6 +620,20 @@ def test_an_emulator_stopped_in_a_realtime_run_ends_it_as_a_missing_ack_does(tmp
     silence = m["bench"]["emulator_silence_s_max"]
     assert silence["vision"] > 2.0 and silence["plant"] < 2.0, silence
     assert json.loads((tmp_path / "metrics.json").read_text())["aborted"] == m["aborted"]
+
+
+def test_an_emulator_stopped_mid_run_ends_the_realtime_run_after_its_last_alive_frame(tmp_path, monkeypatch):
+    """Stopped 2 s after the emulators said hello, once its ALIVE frames had been coming: the run goes
+    on for the 2 s timeout after the last one, then ends (not 2 s after the start, not after all 10 s;
+    t = 0 comes a moment after the hello, at most about 1 s on a loaded machine)."""
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    _stop_vision_after_start(monkeypatch, delay_s=2.0)
+    m = _realtime(tmp_path, "udp", duration_s=10.0, ack_timeout_s=2.0)
+    assert m["aborted"] is not None and m["aborted"].startswith(
+        "BenchStalled: no sign of life (ALIVE frame) from the vision emulator for 2 s"), m["aborted"]
+    ticks = m["bench"]["loop_timing"]["ticks"]
+    assert 150 <= ticks <= 300, ticks  # about 2 s + 2 s of 20 ms ticks, well short of the 500 of 10 s
+    assert m["bench"]["emulator_silence_s_max"]["vision"] > 2.0
 
 
 def test_outage_windows_are_counted_with_the_injected_faults(tmp_path):
