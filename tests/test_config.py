@@ -488,3 +488,11 @@ def test_a_controller_file_given_as_the_scenario_and_the_reverse_say_so(tmp_path
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and all(n in err for n in needles), err
         assert not out.exists()
+
+
+def test_a_one_element_list_is_counted_in_the_singular(tmp_path):
+    """The messages said "1 values"."""
+    text = _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0]")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert "1 value" in str(e.value) and "1 values" not in str(e.value), str(e.value)

@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
+from .errors import ConfigError, count_values
 from .schema import FLT_MAX, Key, check_table, check_tables, read_toml
 
 
@@ -253,8 +253,8 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     w = control["max_obstacles"]
     gains = arm["gains"] if arm["gains"] is not None else default_arm_gains(w)
     if len(gains) != w:
-        raise ConfigError(file, "arm_avoid.gains", f"{len(gains)} values",
-                          f"{w} values (control.max_obstacles)")
+        raise ConfigError(file, "arm_avoid.gains", count_values(len(gains)),
+                          f"{count_values(w)} (control.max_obstacles)")
     rad = math.pi / 180.0
     return ControllerConfig(
         source=file,

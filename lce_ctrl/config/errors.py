@@ -26,6 +26,11 @@ def _shipped(file: str) -> bool:
     return (data / file).is_file() or (data / "scenarios" / file).is_file()
 
 
+def count_values(n: int) -> str:
+    """``1 value``, ``3 values``: a count for the messages."""
+    return f"{n} value" + ("" if n == 1 else "s")
+
+
 def key_line(file: str, key: str) -> int | None:
     """The line (1-based) of the TOML file ``file`` where ``key`` is set, or its table's header; None if unknown.
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from .controller import ControllerConfig
-from .errors import ConfigError
+from .errors import ConfigError, count_values
 from .scenario import MAX_DURATION_S, MAX_STEPS, Scenario
 from .schema import FLT_MAX
 
@@ -34,8 +34,8 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
                           f"{MAX_DURATION_S:g} s (a day) and {MAX_STEPS:,} steps")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
-        raise ConfigError(file, "scenario.theta0_deg", f"{len(scenario.theta0_rad)} values",
-                          f"{n} values, one per joint of robot '{cfg.robot_name}' ({cfg.source})")
+        raise ConfigError(file, "scenario.theta0_deg", count_values(len(scenario.theta0_rad)),
+                          f"{count_values(n)}, one per joint of robot '{cfg.robot_name}' ({cfg.source})")
     for i, (v, lo, hi) in enumerate(zip(scenario.theta0_rad, cfg.joint_min_rad, cfg.joint_max_rad)):
         if not lo <= v <= hi:
             raise ConfigError(file, f"scenario.theta0_deg[{i}]", round(math.degrees(v), 6),
@@ -45,7 +45,7 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
         raise ConfigError(file, "obstacles", f"{len(scenario.obstacles)} obstacles",
                           f"at most {cfg.max_obstacles} (control.max_obstacles of {cfg.source})")
     if scenario.arm_gains is not None and len(scenario.arm_gains) > cfg.max_obstacles:
-        raise ConfigError(file, "scenario.arm_gains", f"{len(scenario.arm_gains)} values",
+        raise ConfigError(file, "scenario.arm_gains", count_values(len(scenario.arm_gains)),
                           f"at most {cfg.max_obstacles}, one per obstacle slot (control.max_obstacles of {cfg.source})")
     end_s = max(run_s, scenario.duration_s)
     if scenario.object_stops_at_s is not None and scenario.object_stops_at_s >= end_s:

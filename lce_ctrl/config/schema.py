@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from .errors import ConfigError
+from .errors import ConfigError, count_values
 
 #: The largest float32 (the law runs in float32 and the generated C holds its constants as float: beyond it, inf).
 FLT_MAX = 3.4028234663852886e38
@@ -109,8 +109,8 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
         if not isinstance(value, list):
             raise ConfigError(file, key, value, f"a list of {n if n else 'N'} numbers")
         if n is not None and len(value) != n:
-            raise ConfigError(file, key, f"{len(value)} values",
-                              f"{n} values" + (f", one per entry of {spec.length_of}" if spec.length_of else ""))
+            raise ConfigError(file, key, count_values(len(value)),
+                              count_values(n) + (f", one per entry of {spec.length_of}" if spec.length_of else ""))
         return [
             _check_number(file, f"{key}[{i}]", v, spec) for i, v in enumerate(value)
         ]
