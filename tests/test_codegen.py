@@ -323,6 +323,38 @@ def test_cross_compiles_for_cortex_m4f(gen, tmp_path):
         assert r.returncode == 0 and not r.stderr.strip(), r.stderr
 
 
+def _clang() -> str | None:
+    for cc in ("clang", "clang-19", "clang-18", "clang-17", "clang-16", "clang-15", "clang-14"):
+        if shutil.which(cc):
+            return shutil.which(cc)
+    return None
+
+
+def test_generated_c_is_clean_under_clang_weverything(tmp_path, gen):
+    """Firmware teams build with their own, often stricter, warning sets: every generated file is
+    warning-free under clang's -Weverything, on the host and with the C28x's 16-bit int (MSP430
+    target). Selects used to test a float as a condition (`w ? a : b`): 762 -Wfloat-conversion
+    warnings; they now compare it with 0.0f, the same test (NaN is true) and the same machine code."""
+    cc = _clang()
+    if cc is None:
+        pytest.skip("clang not installed (Debian package clang; .ci/run installs it)")
+    for name, text in gen.files.items():
+        (tmp_path / name).write_text(text)
+    assert "(LCE_W(" in gen.files["lce_core.c"] and " != 0.0f) ? " in gen.files["lce_core.c"]
+    for target in ([], ["--target=msp430", "-ffreestanding"]):
+        for src in ("lce_core.c", "lce_math.c", "lce_core_selftest.c"):
+            r = subprocess.run([cc, *target, "-std=c99", "-Weverything", "-Werror", "-fsyntax-only", src],
+                               cwd=tmp_path, capture_output=True, text=True)
+            if r.returncode != 0 and "unknown target" in r.stderr:
+                continue  # a clang built without MSP430: the host run still counts
+            assert r.returncode == 0 and not r.stderr.strip(), (target, src, r.stderr[:2000])
+    # the check does catch a float used as a condition
+    (tmp_path / "probe.c").write_text("float f(float w);\nfloat f(float w) { return w ? 1.0f : 0.0f; }\n")
+    r = subprocess.run([cc, "-std=c99", "-Weverything", "-Werror", "-fsyntax-only", "probe.c"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode != 0 and "float-conversion" in r.stderr
+
+
 def test_host_build_uses_the_strict_flags(law):
     from lce_ctrl.core.cbuild import HOST_CFLAGS
 

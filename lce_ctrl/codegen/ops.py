@@ -76,13 +76,13 @@ _SPECS = [
     _cmp("le", "OP_LE", "<="),
     _cmp("eq", "OP_EQ", "=="),
     _cmp("ne", "OP_NE", "!="),
-    OpSpec("not", "OP_NOT", 1, "{a} ? 0.0f : 1.0f", "({a} == ZERO).astype(F32)",
+    OpSpec("not", "OP_NOT", 1, "({a} != 0.0f) ? 0.0f : 1.0f", "({a} == ZERO).astype(F32)",
            "ZERO if {a} else ONE", primitives={"cmp": 1, "select": 1}),
-    OpSpec("and", "OP_AND", 2, "({a} && {b}) ? 1.0f : 0.0f", "logical_and({a}, {b}).astype(F32)",
+    OpSpec("and", "OP_AND", 2, "(({a} != 0.0f) && ({b} != 0.0f)) ? 1.0f : 0.0f", "logical_and({a}, {b}).astype(F32)",
            "ONE if ({a} and {b}) else ZERO", primitives={"cmp": 2, "select": 1}),
-    OpSpec("or", "OP_OR", 2, "({a} || {b}) ? 1.0f : 0.0f", "logical_or({a}, {b}).astype(F32)",
+    OpSpec("or", "OP_OR", 2, "(({a} != 0.0f) || ({b} != 0.0f)) ? 1.0f : 0.0f", "logical_or({a}, {b}).astype(F32)",
            "ONE if ({a} or {b}) else ZERO", primitives={"cmp": 2, "select": 1}),
-    OpSpec("if_else_zero", "OP_IF_ELSE_ZERO", 2, "{a} ? {b} : 0.0f", "where({a}, {b}, ZERO)",
+    OpSpec("if_else_zero", "OP_IF_ELSE_ZERO", 2, "({a} != 0.0f) ? {b} : 0.0f", "where({a}, {b}, ZERO)",
            "{b} if {a} else ZERO", primitives={"cmp": 1, "select": 1}),
     # Cheap lce_math functions, inline in C too (the bodies of lce_fabsf/fminf/fmaxf/signf).
     _math("fabs", "OP_FABS", 1, "(ZERO - {a}) if {a} <= ZERO else {a}",
@@ -122,7 +122,7 @@ _SPECS = [
            primitives={"call": 1, "store": 1}),
     # Not a CasADi opcode: codegen/fuse.py's one instruction for CasADi's if_else(a, b, c)
     # (!a, two if_else_zero and their sum); the + 0 turns -0 into +0 as that sum does.
-    OpSpec("select", "", 3, "{a} ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",
+    OpSpec("select", "", 3, "({a} != 0.0f) ? ({b} + 0.0f) : ({c} + 0.0f)", "where({a}, {b} + ZERO, {c} + ZERO)",
            "({b} + ZERO) if {a} else ({c} + ZERO)", primitives={"cmp": 1, "select": 1, "add": 1}),
 ]
 
