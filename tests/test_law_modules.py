@@ -475,3 +475,40 @@ def test_ee_avoider_degenerate_tolerance_is_on_the_sine_of_the_angle(law, sin_an
     out = fn(inputs(law, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]),
              state_with(law, initialised=1.0, ee_cross_prev=-1.0, ee_rng=100.0))
     assert out["state:ee_cross_prev"][0] == side
+
+
+def _restart_scenes(law):
+    """Inputs of a generic step, of the degenerate case (the object straight behind an obstacle:
+    the previous side decides), and of a step without obstacles."""
+    ee = joint_positions(np.array(law.cfg.link_lengths_mm), TH0)[-1]
+    return [inputs(law, TH0, obstacles=[((150.0, 180.0), (30.0, -10.0), 20.0), ((250.0, 100.0), (0, 0), 15.0)]),
+            inputs(law, TH0, obj=(ee[0] - 200.0, ee[1], 1.5), obstacles=[(ee + [-50.0, 0.0], (0, 0), 20.0)]),
+            inputs(law, TH0)]
+
+
+@pytest.mark.parametrize("planner,ee,arm", [
+    *[(p, "lce", "lce") for p in ("neuron_pid", "fixed_proportion", "fixed_clamping", "virtual_controller",
+                                   "classical_pid", "sliding_mode")],
+    *[("neuron_pid", e, a) for e in ("apf", "lrcm", "none") for a in ("apf", "cosine", "none")]])
+def test_initialised_zero_alone_restarts_the_law(cfg, planner, ee, arm):
+    """`initialised = 0` is the law's restart: the step then gives the outputs and next state of
+    a zeroed state whatever the other state words hold (a firmware that recovers from a fault
+    clears one word, not the whole state). The neuron planner used to read v(p-1) and x(p-1) in
+    eq (9) on its first step, and the EE avoider its previous side in the degenerate case."""
+    from lce_ctrl.law.registry import build_law
+
+    law = build_law(cfg, planner, ee, arm)
+    rng = np.random.default_rng(7)
+    init = law.state.slice("initialised")
+    state_matters = False
+    for u in _restart_scenes(law):
+        y0, x0 = (np.array(v).ravel() for v in law.function(u, law.initial_state()))
+        for scale in (1.0, 50.0, 1e6):
+            stale = rng.normal(0.0, scale, law.state.size)
+            stale[init] = 0.0
+            y1, x1 = (np.array(v).ravel() for v in law.function(u, stale))
+            assert np.array_equal(y0, y1) and np.array_equal(x0, x1), (planner, ee, arm, scale)
+            stale[init] = 1.0  # the same words do change the step once initialised
+            y1, _ = (np.array(v).ravel() for v in law.function(u, stale))
+            state_matters = state_matters or not np.array_equal(y0, y1)
+    assert state_matters

@@ -25,7 +25,7 @@ extern "C" {
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
 #define LCE_CORE_N_WORK 429
-#define LCE_CORE_N_INSTRUCTIONS 9123L
+#define LCE_CORE_N_INSTRUCTIONS 9125L
 #define LCE_CORE_PERIOD_US 20000uL  /* the step's dt_s: the task period it was exported for */
 
 /* [arm_avoid] gains of the controller file, one per obstacle slot (the arm_gains input): 38, 74, 38, 38 */

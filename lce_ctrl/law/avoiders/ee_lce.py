@@ -184,7 +184,7 @@ class LCEEndEffectorAvoider:
         c = t_obs[0] * t_obj[1] - t_obs[1] * t_obj[0]  # eq (23-b), z component
         scale = norm2(t_obs) * norm2(t_obj)
         phi1 = ca.if_else(ca.fabs(c) > self.tol * scale, c, 0)
-        phi2 = ctx.prev("ee_cross_prev")
+        phi2 = ca.if_else(ctx.initialised, ctx.prev("ee_cross_prev"), 0)  # no previous side on a restart
         r_prev = ca.if_else(ctx.initialised, ctx.prev("ee_rng"), self.seed)
         r = rng_next(r_prev)
         not1 = 1 - ca.sign(ca.fabs(phi1))

@@ -20,7 +20,9 @@ First step (the paper gives no history; ``initialised`` = 0, a zeroed state as
 after ``lce_core_init``): e(p-1) = e(p-2) = e(p), so e1 = e3 = 0 and only the
 I input is non-zero; v(p-1) and x(p-1) are the state's zeros, so eq (9) leaves
 w = k and the first step is dX = kappa k_I e (the normalisation cancels:
-kappa k_I (e / s) s), plus the feedforward. The state
+kappa k_I (e / s) s), plus the feedforward. The first step reads nothing else of the
+state, so setting ``initialised`` to 0 alone restarts the planner (a zeroed state is not
+needed). The state
 then keeps e(p-1), e(p-2), v(p-1) and x(p-1) for the next step's (8) and (9).
 
 Neuron output (eq 10) and step (eq 11-12):
@@ -111,9 +113,12 @@ class NeuronPIDPlanner:
         x_prev = ctx.prev("neuron_x")
         w_new = []
         for h in range(3):
-            w_old = ca.if_else(init, w_state[h * N_POSE:(h + 1) * N_POSE], k0[h])
+            w_old = w_state[h * N_POSE:(h + 1) * N_POSE]
             xp = x_prev[h * N_POSE:(h + 1) * N_POSE]
-            w_new.append(w_old + eta[h] * v_prev * (xp - v_prev * w_old))  # eq (9)
+            learned = w_old + eta[h] * v_prev * (xp - v_prev * w_old)  # eq (9)
+            # the first step's weights are eq (10)'s k whatever the rest of the state holds, so
+            # `initialised = 0` alone restarts the planner (v(p-1), x(p-1) are not read then)
+            w_new.append(ca.if_else(init, learned, k0[h]))
         v = w_new[0] * x[0] + w_new[1] * x[1] + w_new[2] * x[2]  # eq (10)
         alpha, beta, delta = self._param("alpha"), self._param("beta"), self._param("delta")
         mag = ca.fmin(ca.fabs(e), alpha)
