@@ -79,7 +79,7 @@ class ModelState(ctypes.Structure):
 
     _fields_ = [("eallow_violations", _U32), ("config_violations", _U32), ("tx_fifo_overflows", _U32),
                 ("clear_while_sending", _U32), ("pie_acks", _U32 * 12), ("gpio_init_calls", _U32), ("ier_at_clock", _U16),
-                ("intm_at_clock", _U16), ("intm", _U16)]
+                ("intm_at_clock", _U16), ("intm", _U16), ("rml_hidden", _U32)]
 
 
 def port_sources(core_sources: dict[str, str] | None = None) -> dict[str, str]:
@@ -109,6 +109,11 @@ class PortModel:
         lib = self.lib
         lib.fw_model_can_deliver.restype = ctypes.c_int16
         lib.fw_model_can_deliver.argtypes = [_U32, _U16, _U16, _U32, _U32]
+        lib.fw_model_can_land_at_read.restype = lib.fw_model_can_land_at_access.restype = _U16
+        lib.fw_model_can_landings_left.restype = lib.fw_model_can_disarm.restype = _U16
+        lib.fw_model_can_land_at_read.argtypes = lib.fw_model_can_land_at_access.argtypes = [_U16, _U32, _U16, _U32,
+                                                                                               _U32]
+        lib.fw_model_can_deliver_at_read.argtypes = [_U16, _U16, _U32, _U16, _U32, _U32]
         lib.fw_model_sci_rx.restype = _U16
         lib.fw_model_sci_rx.argtypes = [ctypes.c_void_p, _U16]
         lib.fw_model_sci_tx_shift.restype = _U16
@@ -191,6 +196,16 @@ class PortModel:
                                               int.from_bytes(b[:4], "little"), int.from_bytes(b[4:], "little")))
         self.service()
         return k
+
+    def land_at_reads(self, landings, *, every_access: bool = False) -> None:  # type: ignore[no-untyped-def]
+        """Frames that land while the interrupt works on the mailboxes: ``(n, fid, mdl, mdh)`` each,
+        the frame (dlc 8) arriving during the ``n``-th mailbox data-register read (MSGCTRL, MDL,
+        MDH) from now (1 = the next), or with ``every_access`` the ``n``-th eCAN register access
+        (any read or write, before it takes effect); several at one ``n`` land in the order given."""
+        arm = self.lib.fw_model_can_land_at_access if every_access else self.lib.fw_model_can_land_at_read
+        for n, fid, mdl, mdh in landings:
+            if not arm(n, fid, 8, mdl, mdh):
+                raise ValueError(f"landing at {n} not armed (0, or more than 64 armed)")
 
     def sci_octets(self, data: bytes, chunk: int = SCI_FIFO) -> None:
         """Octets on SCI-A's receive line, ``chunk`` at a time between two interrupts."""

@@ -44,9 +44,14 @@ static uint16_t tx_fifo[FIFO];
 static uint16_t tx_len;
 static uint16_t shift_busy;   /* SCICTL2 reads until the shift register is empty */
 static uint16_t shift_polls = 3u;
-static uint16_t late_reads;   /* fw_model_can_deliver_at_read: data-register reads to go (0: none armed) */
-static uint16_t late_copies;
-static uint32_t late_frame[4];   /* id, dlc, mdl, mdh */
+/* fw_model_can_land_at_read / _at_access: frames armed to land at chosen eCAN register accesses */
+#define LANDINGS 64u
+static uint32_t data_reads;              /* mailbox data-register reads since the reset */
+static uint32_t ecan_accesses;           /* eCAN register accesses (reads and writes) since the reset */
+static uint16_t landings;                /* armed, not yet landed: slots 0 .. landings - 1, in arming order */
+static uint32_t land_at[LANDINGS];       /* the counter value whose access they land during */
+static uint16_t land_kind[LANDINGS];     /* 0: counts data_reads, 1: ecan_accesses */
+static uint32_t land_frame[LANDINGS][4]; /* id, dlc, mdl, mdh */
 
 #define IS16(r, field) ((r) == &(field).all)
 
@@ -101,7 +106,8 @@ void InitScibGpio(void) { st.gpio_init_calls += 1uL; }
 
 void fw_model_reset(void)
 {
-    fw_model_state_t zero = {0uL, 0uL, 0uL, 0uL, {0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL}, 0uL, 0u, 0u, 1u};
+    fw_model_state_t zero = {0uL, 0uL, 0uL, 0uL, {0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL, 0uL}, 0uL, 0u, 0u, 1u,
+                             0uL};
     static const struct ECAN_REGS e0;   /* static: all zero */
     static const struct ECAN_MBOXES m0;
     static const struct SCI_REGS s0;
@@ -136,30 +142,90 @@ void fw_model_reset(void)
     rx_len = rx_ovf = rx_error = 0u;
     tx_len = shift_busy = 0u;
     shift_polls = 3u;
-    late_reads = 0u;
+    data_reads = ecan_accesses = 0uL;
+    landings = 0u;
 }
 
 const fw_model_state_t *fw_model_state(void) { return &st; }
 
+static uint16_t arm_landing(uint16_t kind, uint16_t n, uint32_t std_id, uint16_t dlc, uint32_t mdl, uint32_t mdh)
+{
+    if (n == 0u || landings >= LANDINGS) {
+        return 0u;
+    }
+    land_kind[landings] = kind;
+    land_at[landings] = (kind == 0u ? data_reads : ecan_accesses) + n;
+    land_frame[landings][0] = std_id;
+    land_frame[landings][1] = dlc;
+    land_frame[landings][2] = mdl;
+    land_frame[landings][3] = mdh;
+    landings = (uint16_t)(landings + 1u);
+    return 1u;
+}
+
+uint16_t fw_model_can_land_at_read(uint16_t reads, uint32_t std_id, uint16_t dlc, uint32_t mdl, uint32_t mdh)
+{
+    return arm_landing(0u, reads, std_id, dlc, mdl, mdh);
+}
+
+uint16_t fw_model_can_land_at_access(uint16_t accesses, uint32_t std_id, uint16_t dlc, uint32_t mdl, uint32_t mdh)
+{
+    return arm_landing(1u, accesses, std_id, dlc, mdl, mdh);
+}
+
 void fw_model_can_deliver_at_read(uint16_t reads, uint16_t copies, uint32_t std_id, uint16_t dlc, uint32_t mdl,
                                   uint32_t mdh)
 {
-    late_reads = reads;
-    late_copies = copies;
-    late_frame[0] = std_id;
-    late_frame[1] = dlc;
-    late_frame[2] = mdl;
-    late_frame[3] = mdh;
+    uint16_t k;
+    for (k = 0u; k < copies; ++k) {
+        (void)arm_landing(0u, reads, std_id, dlc, mdl, mdh);
+    }
+}
+
+uint16_t fw_model_can_landings_left(void) { return landings; }
+
+uint16_t fw_model_can_disarm(void)
+{
+    uint16_t left = landings;
+    landings = 0u;
+    return left;
+}
+
+/* an eCAN register access by the port (data: a mailbox data-register read): the frames armed for
+ * it land, in arming order, before the access takes effect */
+static void ecan_access(uint16_t data)
+{
+    uint16_t k;
+    uint16_t kept = 0u;
+    ecan_accesses += 1uL;
+    data_reads += data;
+    for (k = 0u; k < landings; ++k) {
+        if (land_at[k] == (land_kind[k] == 0u ? data_reads : ecan_accesses) && (land_kind[k] != 0u || data != 0u)) {
+            (void)fw_model_can_deliver(land_frame[k][0], 0u, (uint16_t)land_frame[k][1], land_frame[k][2],
+                                       land_frame[k][3]);
+        } else {
+            uint16_t w;
+            land_kind[kept] = land_kind[k];
+            land_at[kept] = land_at[k];
+            for (w = 0u; w < 4u; ++w) {
+                land_frame[kept][w] = land_frame[k][w];
+            }
+            kept = (uint16_t)(kept + 1u);
+        }
+    }
+    landings = kept;
+}
+
+static uint16_t is_ecan(volatile uint32_t *r)
+{
+    return (uint16_t)(in_block(r, &ECanaRegs, sizeof ECanaRegs) || in_block(r, &ECanaMboxes, sizeof ECanaMboxes));
 }
 
 uint32_t fw_model_rd32(volatile uint32_t *r)
 {
     uint16_t field = 0u;
-    if (late_reads > 0u && mailbox_of(r, &field) >= 0 && field > 0u) {
-        late_reads = (uint16_t)(late_reads - 1u);
-        for (; late_reads == 0u && late_copies > 0u; --late_copies) {
-            (void)fw_model_can_deliver(late_frame[0], 0u, (uint16_t)late_frame[1], late_frame[2], late_frame[3]);
-        }
+    if (is_ecan(r)) {
+        ecan_access((uint16_t)(mailbox_of(r, &field) >= 0 && field > 0u));
     }
     if (r == &GpioDataRegs.GPASET.all || r == &GpioDataRegs.GPACLEAR.all || r == &GpioDataRegs.GPATOGGLE.all) {
         return 0uL;
@@ -174,7 +240,11 @@ uint32_t fw_model_rd32(volatile uint32_t *r)
 void fw_model_wr32(volatile uint32_t *r, uint32_t v)
 {
     uint16_t field = 0u;
-    int16_t k = mailbox_of(r, &field);
+    int16_t k;
+    if (is_ecan(r)) {
+        ecan_access(0u);
+    }
+    k = mailbox_of(r, &field);
     if (protected32(r) && !eallow) {
         st.eallow_violations += 1uL;
         return;
@@ -336,6 +406,9 @@ int16_t fw_model_can_deliver(uint32_t std_id, uint16_t rtr, uint16_t dlc, uint32
         if ((ECanaRegs.CANRMP.all & bit) != 0uL) {
             if ((ECanaRegs.CANOPC.all & bit) != 0uL) {
                 continue;   /* protected: the next matching mailbox */
+            }
+            if ((ECanaRegs.CANRML.all & bit) != 0uL) {
+                st.rml_hidden += 1uL;   /* lost, and RML cannot show it: it is set already */
             }
             ECanaRegs.CANRML.all |= bit;
         }

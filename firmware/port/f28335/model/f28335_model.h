@@ -49,6 +49,8 @@ typedef struct {
     uint16_t ier_at_clock;        /* IER and INTM when hal_time_us last read Timer 1 */
     uint16_t intm_at_clock;
     uint16_t intm;                /* 1: interrupts disabled */
+    uint32_t rml_hidden;          /* frames overwritten in a mailbox whose CANRML bit was set already:
+                                     lost, and no register shows it (one RML bit per mailbox) */
 } fw_model_state_t;
 
 void fw_model_reset(void);
@@ -57,10 +59,21 @@ const fw_model_state_t *fw_model_state(void);
  * this identifier whose previous frame was read, else (overwrite protection off) the one it
  * overwrites (CANRML); the mailbox number, or -1 if none takes it */
 int16_t fw_model_can_deliver(uint32_t std_id, uint16_t rtr, uint16_t dlc, uint32_t mdl, uint32_t mdh);
-/* the same frame arriving `copies` times during the port's `reads`-th read (1 = the next) of a
- * mailbox data register (MSGCTRL, MDL, MDH): frames that land while the interrupt reads a mailbox */
+/* frames that land while the interrupt reads a mailbox: one standard data frame arriving during the
+ * port's `reads`-th read from now (1 = the next) of a mailbox data register (MSGCTRL, MDL, MDH;
+ * MSGID reads are not counted), before the read returns.  Up to 64 may be armed at once, at
+ * different reads or at the same one (they land in the order armed); each lands once, through
+ * fw_model_can_deliver.  1 if armed, 0 if the table is full or reads is 0.  A reset disarms all. */
+uint16_t fw_model_can_land_at_read(uint16_t reads, uint32_t std_id, uint16_t dlc, uint32_t mdl, uint32_t mdh);
+/* the same at the port's `accesses`-th eCAN register access from now, counting every read and write
+ * of ECanaRegs and ECanaMboxes: the frame lands before the access takes effect (at a CANRMP write:
+ * between the port's previous access and that clear).  The two kinds share the table of 64. */
+uint16_t fw_model_can_land_at_access(uint16_t accesses, uint32_t std_id, uint16_t dlc, uint32_t mdl, uint32_t mdh);
+/* the same frame `copies` times at the `reads`-th read from now (fw_model_can_land_at_read) */
 void fw_model_can_deliver_at_read(uint16_t reads, uint16_t copies, uint32_t std_id, uint16_t dlc, uint32_t mdl,
                                   uint32_t mdh);
+uint16_t fw_model_can_landings_left(void);   /* armed frames whose read has not come yet */
+uint16_t fw_model_can_disarm(void);          /* disarms them all: how many there were */
 /* octets arriving on SCI-A's receive line: the number that found room in the FIFO */
 uint16_t fw_model_sci_rx(const uint16_t *octets, uint16_t n);
 void fw_model_sci_rx_error(void);   /* a framing error: SCIRXST.RXERROR until a software reset */
