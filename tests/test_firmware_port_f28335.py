@@ -247,6 +247,48 @@ def test_no_frame_reaches_the_application_torn_wherever_frames_land(port, waitin
             assert port.ecan.CANRMP == 0
 
 
+def _seq_frames(port, fid: int = 0x103) -> list[tuple[int, int]]:
+    """(MDL, MDH) of the frames of ``fid`` the application gets (the tests' frames: MDL = n, MDH = n | 0x100)."""
+    out, f = [], CanFrame()
+    while port.lib.hal_can_read(ctypes.byref(f)):
+        if f.id == fid:
+            out.append((f.mdl, f.mdh))
+    return out
+
+
+def test_a_mailbox_that_keeps_changing_through_every_re_read_is_left_pending(port):
+    """Joint 3's frames 1 and 2 wait in mailboxes 10 and 2; then a new frame lands at every mailbox
+    data-register read of one whole interrupt, so mailbox 2 changes while each of its
+    CAN_READ_TRIES reads is made, in both rounds. The interrupt must give up on it: mailbox 2 left
+    pending (its CANRMP bit still set), nothing torn delivered, the frames it did deliver in order,
+    and every frame delivered, still in a mailbox or lost (counted, or held in CANRML). Once the bus is quiet,
+    the next interrupt delivers the two frames still in the mailboxes, in order, and the count
+    closes: delivered + can_overwritten + the losses CANRML cannot show (the model counts those)
+    = sent. A port that, after its last read, delivered that read instead (a `break` for the
+    `return`) passed every test here: the model landed frames at only one read."""
+    lib = port.lib
+    for n in (1, 2):
+        lib.fw_model_can_deliver(0x103, 0, 8, n, n | 0x100)
+    port.land_at_reads([(r, 0x103, 2 + r, (2 + r) | 0x100) for r in range(1, 65)])
+    assert lib.fw_model_dispatch(regs.ECAN0INTA) == 1
+    left = lib.fw_model_can_disarm()
+    assert 0 < left < 64                                    # the frames kept coming to the interrupt's end
+    sent = 2 + 64 - left
+    assert port.ecan.CANRMP & 0x0404 == 0x0404              # mailboxes 10 and 2 still pending
+    first = _seq_frames(port)
+    assert first and all(hi == lo | 0x100 for lo, hi in first), first           # none torn
+    assert [lo for lo, _ in first] == sorted({lo for lo, _ in first})            # in order
+    st = port.stats()   # (a loss CANRML holds is counted when mailbox 2 is next read)
+    assert len(first) + 2 + st["can_overwritten"] + (port.ecan.CANRML >> 2 & 1) + port.model_state().rml_hidden \
+        == sent
+    assert port.service() == 1 and port.ecan.CANRMP == 0
+    second = _seq_frames(port)
+    assert len(second) == 2 and all(hi == lo | 0x100 for lo, hi in second)
+    assert first[-1][0] < second[0][0] < second[1][0] == sent                    # the newest last
+    st = port.stats()
+    assert len(first) + len(second) + st["can_overwritten"] + port.model_state().rml_hidden == sent
+
+
 def test_a_full_can_queue_drops_and_counts_the_newest(port):
     for k in range(40):
         port.can_frame(0x101 + k % 7, k.to_bytes(4, "little") + bytes(4))
