@@ -289,6 +289,67 @@ def test_a_mailbox_that_keeps_changing_through_every_re_read_is_left_pending(por
     assert len(first) + len(second) + st["can_overwritten"] + port.model_state().rml_hidden == sent
 
 
+def _joint3_after(port, waiting: int, at_reads=(), at_accesses=(), other=()) -> tuple[list[int], int]:
+    """Joint 3's frames 1..``waiting`` wait in its mailboxes, one frame of each of ``other`` in
+    theirs; frames waiting + 1, ... land at ``at_reads`` (mailbox data-register reads), then at
+    ``at_accesses`` (eCAN register accesses), numbered in that order; every interrupt is taken.
+    The frames joint 3's mailboxes gave the application (whole, numbered) and the number sent."""
+    lib = port.lib
+    for n in range(1, waiting + 1):
+        lib.fw_model_can_deliver(0x103, 0, 8, n, n | 0x100)
+    for fid in other:
+        lib.fw_model_can_deliver(fid, 0, 8, 0xAA, 0xAA)
+    n = waiting
+    for every, ats in ((False, at_reads), (True, at_accesses)):
+        port.land_at_reads([(a, 0x103, n + k, (n + k) | 0x100) for k, a in enumerate(ats, 1)], every_access=every)
+        n += len(ats)
+    port.service()
+    assert lib.fw_model_can_landings_left() == 0 and port.ecan.CANRMP == 0
+    frames = _seq_frames(port)
+    assert all(hi == lo | 0x100 for lo, hi in frames), frames
+    return [lo for lo, _ in frames], n
+
+
+def _lost(port) -> int:
+    """Frames lost in the mailboxes: counted by the port, and those CANRML could not show (model)."""
+    return port.stats()["can_overwritten"] + port.model_state().rml_hidden
+
+
+def test_a_frame_that_lands_in_the_freed_protected_mailbox_during_a_re_read_comes_first(port):
+    """Frames 1 and 2 wait in mailboxes 10 and 2. While mailbox 2 is read (its MSGCTRL, the 4th
+    data-register read), frame 3 lands in the freed mailbox 10 and frame 4 over mailbox 2. Frame 3
+    is the older: the port takes mailbox 10 before it reads mailbox 2 again. It read mailbox 2
+    again first, and the application got 1, 4, 3."""
+    got, sent = _joint3_after(port, 2, at_reads=(4, 4))
+    assert got == [1, 3, 4] and len(got) + _lost(port) == sent == 4
+
+
+def test_a_frame_that_lands_in_the_unprotected_mailbox_after_the_snapshot_is_taken_with_its_pair(port):
+    """Frame 1 waits in mailbox 10, and joint 4's frame in mailbox 11. Frame 2 lands while mailbox
+    10 is read (mailbox 10 full: into mailbox 2, after the interrupt read CANRMP); frame 3 at the
+    next data-register read, into the freed mailbox 10. The port looks at CANRMP again once
+    mailbox 10 is freed and takes mailbox 2 at once. It went by its first look: mailbox 2 waited
+    for the second round, behind frame 3 in mailbox 10 (1, 3, 2)."""
+    got, sent = _joint3_after(port, 1, at_reads=(2, 4), other=(0x104,))
+    assert got == [1, 2, 3] and len(got) + _lost(port) == sent == 3
+
+
+def test_a_frame_that_lands_while_a_changed_mailbox_is_read_again_is_delivered_or_counted(port):
+    """Frames 1 and 2 wait in mailboxes 10 and 2; frames 3 and 4 land during mailbox 2's first read
+    (its 4th and 5th data-register reads: 3 into the freed mailbox 10, 4 over mailbox 2), and frame
+    5 at the ``at``-th eCAN access, from the one after frame 4 to the interrupt's last (26: its
+    second round finds nothing pending), mailbox 2's re-read with them.
+    Whatever the access, every frame is delivered in order or counted as lost. Mailbox 2 was read
+    again while mailbox 10 was full: frame 5, landing between that read's CANRML read and its clear
+    (access 15 then), overwrote frame 4 and the clear erased the CANRML bit (4 lost, not counted),
+    and 5 came before 3. Now mailbox 10 is taken first, so frame 5 goes there."""
+    for at in range(13, 27):
+        assert port.power_on() == 0
+        got, sent = _joint3_after(port, 2, at_reads=(4, 5), at_accesses=(at,))
+        assert got == sorted(set(got)) and got[0] == 1 and got[-1] == 5, (at, got)
+        assert len(got) + _lost(port) == sent == 5, (at, got)
+
+
 def test_a_full_can_queue_drops_and_counts_the_newest(port):
     for k in range(40):
         port.can_frame(0x101 + k % 7, k.to_bytes(4, "little") + bytes(4))

@@ -313,46 +313,9 @@ __interrupt void fw_port_timer0_isr(void)
     DINT;
 }
 
-/* mailbox k's frame into the queue.  j + 8 has overwrite protection: its frame cannot change
- * while it is read, and is freed after.  j has none: a frame that lands while j is read tears
- * what is read, and one that lands between the read and the clearing of CANRMP would be cleared
- * with it, unseen.  So j is freed first, then read, then CANRMP is looked at again: a frame that
- * landed meanwhile set it, and j is read again (what was read before is counted as overwritten:
- * the newer frame replaces it).  After CAN_READ_TRIES such reads the frame is left pending for
- * the next round or interrupt. */
-static void take_mailbox(uint16_t k)
+/* one mailbox's frame into the queue (or counted as dropped) */
+static void put_frame(uint32_t id, uint32_t ctrl, uint32_t mdl, uint32_t mdh)
 {
-    volatile struct MBOX *mb = mailbox(k);
-    uint32_t bit = 1uL << k;
-    uint32_t id = FW_RD32(mb->MSGID.all);
-    uint32_t ctrl;
-    uint32_t mdl;
-    uint32_t mdh;
-    if (k >= FW_CAN_MAX_JOINTS) {
-        ctrl = FW_RD32(mb->MSGCTRL.all);
-        mdl = FW_RD32(mb->MDL.all);
-        mdh = FW_RD32(mb->MDH.all);
-        FW_WR32(ECanaRegs.CANRMP.all, bit);          /* write one to clear */
-    } else {
-        uint16_t tries = 0u;
-        for (;;) {
-            if ((FW_RD32(ECanaRegs.CANRML.all) & bit) != 0uL) {
-                stats.can_overwritten += 1uL;        /* lost before this read (CANRML) */
-            }
-            FW_WR32(ECanaRegs.CANRMP.all, bit);      /* free j (CANRML with it), then read it */
-            ctrl = FW_RD32(mb->MSGCTRL.all);
-            mdl = FW_RD32(mb->MDL.all);
-            mdh = FW_RD32(mb->MDH.all);
-            if ((FW_RD32(ECanaRegs.CANRMP.all) & bit) == 0uL) {
-                break;                               /* nothing landed: read whole */
-            }
-            stats.can_overwritten += 1uL;            /* maybe torn: the newer frame replaces it */
-            tries = (uint16_t)(tries + 1u);
-            if (tries >= CAN_READ_TRIES) {
-                return;                              /* still pending: the next round takes it */
-            }
-        }
-    }
     stats.can_frames += 1uL;
     if ((uint16_t)(can_head - can_tail) >= FW_PORT_CAN_Q) {
         stats.can_dropped += 1uL;
@@ -370,23 +333,84 @@ static void take_mailbox(uint16_t k)
     can_head = (uint16_t)(can_head + 1u);
 }
 
+/* A joint's mailboxes: j + 8 has overwrite protection, j none.  The eCAN puts a frame into the
+ * highest-numbered free one, so into j + 8 first, and with both full it overwrites j (CANRML):
+ * while both are full, j + 8 holds the older frame.  Freeing j + 8 while j holds a frame would
+ * break that (the next frame goes into j + 8, newer than j's), so once j + 8 is freed CANRMP is
+ * read again and j, if full, taken at once; and j + 8 is taken before j is read again.  Frames
+ * still come out of order, or one is lost uncounted, if two frames of the joint land between
+ * the clearing of j + 8 and that of j (README.md, "Known limits"). */
+
+/* j + 8: its frame cannot change while it is read; freed after */
+static void take_protected(uint16_t k)
+{
+    volatile struct MBOX *mb = mailbox(k);
+    uint32_t id = FW_RD32(mb->MSGID.all);
+    uint32_t ctrl = FW_RD32(mb->MSGCTRL.all);
+    uint32_t mdl = FW_RD32(mb->MDL.all);
+    uint32_t mdh = FW_RD32(mb->MDH.all);
+    FW_WR32(ECanaRegs.CANRMP.all, 1uL << k);         /* write one to clear */
+    put_frame(id, ctrl, mdl, mdh);
+}
+
+/* j: a frame that lands while j is read tears what is read, and one that lands between the read
+ * and the clearing of CANRMP would be cleared with it, unseen.  So j is freed first, then read,
+ * then CANRMP is looked at again: a frame that landed meanwhile set it, and j is read again (what
+ * was read before is counted as overwritten: the newer frame replaces it).  That frame found
+ * j + 8 full, so j + 8's frame is the older one: it is taken first.  After CAN_READ_TRIES such
+ * reads both are left pending, in that order, for the next round or interrupt. */
+static void take_unprotected(uint16_t j)
+{
+    volatile struct MBOX *mb = mailbox(j);
+    uint32_t bit = 1uL << j;
+    uint32_t id = FW_RD32(mb->MSGID.all);
+    uint32_t ctrl;
+    uint32_t mdl;
+    uint32_t mdh;
+    uint16_t tries = 0u;
+    for (;;) {
+        uint32_t rmp;
+        if ((FW_RD32(ECanaRegs.CANRML.all) & bit) != 0uL) {
+            stats.can_overwritten += 1uL;            /* lost before this read (CANRML) */
+        }
+        FW_WR32(ECanaRegs.CANRMP.all, bit);          /* free j (CANRML with it), then read it */
+        ctrl = FW_RD32(mb->MSGCTRL.all);
+        mdl = FW_RD32(mb->MDL.all);
+        mdh = FW_RD32(mb->MDH.all);
+        rmp = FW_RD32(ECanaRegs.CANRMP.all);
+        if ((rmp & bit) == 0uL) {
+            break;                                   /* nothing landed: read whole */
+        }
+        stats.can_overwritten += 1uL;                /* maybe torn: the newer frame replaces it */
+        tries = (uint16_t)(tries + 1u);
+        if (tries >= CAN_READ_TRIES) {
+            return;                                  /* j + 8 full too: the next round, in order */
+        }
+        if ((rmp & (bit << FW_CAN_MAX_JOINTS)) != 0uL) {
+            take_protected((uint16_t)(j + FW_CAN_MAX_JOINTS));   /* older than j's new frame */
+        }
+    }
+    put_frame(id, ctrl, mdl, mdh);
+}
+
 __interrupt void fw_port_ecan0_isr(void)
 {
     uint16_t j;
     uint16_t rounds;
-    /* a joint's older frame is in its protected mailbox j + 8, a newer one in j: that order */
     for (rounds = 0u; rounds < 2u; ++rounds) {
         uint32_t pending = FW_RD32(ECanaRegs.CANRMP.all) & RX_MASK;
         if (pending == 0uL) {
             break;
         }
         for (j = 0u; j < FW_CAN_MAX_JOINTS; ++j) {
-            uint16_t hi = (uint16_t)(j + FW_CAN_MAX_JOINTS);
-            if ((pending & (1uL << hi)) != 0uL) {
-                take_mailbox(hi);
+            uint32_t lo = 1uL << j;
+            uint32_t hi = lo << FW_CAN_MAX_JOINTS;
+            if ((pending & hi) != 0uL) {
+                take_protected((uint16_t)(j + FW_CAN_MAX_JOINTS));
+                pending |= FW_RD32(ECanaRegs.CANRMP.all) & lo;   /* j, also if it filled meanwhile */
             }
-            if ((pending & (1uL << j)) != 0uL) {
-                take_mailbox(j);
+            if ((pending & lo) != 0uL) {
+                take_unprotected(j);
             }
         }
     }
