@@ -350,6 +350,38 @@ def test_a_frame_that_lands_while_a_changed_mailbox_is_read_again_is_delivered_o
         assert len(got) + _lost(port) == sent == 5, (at, got)
 
 
+def test_two_frames_wherever_they_land_in_order_and_counted_but_in_the_known_window(port):
+    """Joint 3's frames 1..``waiting`` wait (1 to 3), then two frames land at any two of the
+    interrupts' first 30 eCAN accesses. No frame is ever torn; all are delivered in order or
+    counted as lost, except when both land from the access after mailbox 10 is freed (its clear
+    is access 6) to mailbox 2's clear (access 10): a CANRMP read, mailbox 2's MSGID and CANRML
+    reads, the clear. The first refills mailbox 10, the second goes over mailbox 2 before it is
+    read: newer than mailbox 10's, and delivered first (README.md, "Known limits"). This pins that
+    window: a change that moved or closed it shows here."""
+    import itertools
+
+    window = range(7, 11)
+    for waiting in (1, 2, 3):
+        for a, b in itertools.combinations_with_replacement(range(1, 31), 2):
+            assert port.power_on() == 0
+            lib = port.lib
+            for n in range(1, waiting + 1):
+                lib.fw_model_can_deliver(0x103, 0, 8, n, n | 0x100)
+            port.land_at_reads([(a, 0x103, waiting + 1, (waiting + 1) | 0x100),
+                                (b, 0x103, waiting + 2, (waiting + 2) | 0x100)], every_access=True)
+            port.service()
+            sent = waiting + 2 - lib.fw_model_can_disarm()
+            frames = _seq_frames(port)
+            assert all(hi == lo | 0x100 for lo, hi in frames), (waiting, a, b, frames)
+            got = [lo for lo, _ in frames]
+            right = got == sorted(got) and len(got) + _lost(port) == sent and port.ecan.CANRMP == 0
+            assert right or (a in window and b in window), (waiting, a, b, got)
+    # the window is real: frames 3 and 4 there, behind 1 and 2
+    assert port.power_on() == 0
+    got, sent = _joint3_after(port, 2, at_accesses=(7, 10))
+    assert got == [1, 4, 3] and len(got) + _lost(port) == sent - 1   # and frame 2 lost uncounted
+
+
 def test_a_full_can_queue_drops_and_counts_the_newest(port):
     for k in range(40):
         port.can_frame(0x101 + k % 7, k.to_bytes(4, "little") + bytes(4))
