@@ -192,3 +192,19 @@ def test_tracking_metrics_from_hand_built_rows(law):
                  "tracked": True, "max_tracking_error_while_moving_mm": 3.5}
     assert not tracking_metrics(rec, SimpleNamespace(object_stops_at_s=5.0, tracking_bound_mm=3.0))["tracked"]
     assert tracking_metrics(rec, SimpleNamespace(object_stops_at_s=None, tracking_bound_mm=None)) == {}
+
+
+def test_metrics_position_error_is_the_euclidean_norm_of_x_and_y(law, rows):
+    """|position error| is hypot(e_x, e_y), not |e_x| + |e_y| nor max(|e_x|, |e_y|).
+
+    Both e_x and e_y nonzero in the decisive steps (the fixture's only such in-tolerance
+    step, (1, 1), is within 4 mm under every norm): (2.4, 3.0) has hypot 3.84 < 4 mm, so it is
+    a reach (|.|_1 = 5.4 is not); the final (-3, 4) is 5.0 mm (7 under |.|_1, 4 under max)."""
+    for r in rows:
+        r["err"] = (10.0, 0.0, 0.0)
+    rows[2]["err"] = (2.4, 3.0, 0.0)
+    rows[-1]["err"] = (-3.0, 4.0, 0.0)
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["t_first_reach_s"] == pytest.approx(2 * DT)
+    assert m["final_position_error_mm"] == pytest.approx(5.0)
+    assert m["converged"] is False
