@@ -220,3 +220,101 @@ def test_classify_on_hand_records(law):
     assert c["category"] == "blocked" and c["nearest_clearance_mm"] == pytest.approx(40.0 - 20.0)
     c = failures.classify(_hand_record(law, np.zeros(7), [(250.0, 100.0)] * 2), scene)
     assert c["category"] == "slow" and not c["reached_once"] and c["joints_at_limit"] == []
+
+
+def test_contact_near_is_strictly_within_30_mm_and_squeeze_comes_before_hooked():
+    """"Within NEAR_MM" is strictly less: an obstacle exactly 30 mm from the arm is not near (50 mm
+    from the straight arm, radius 20), so one obstacle in contact and one at 30 mm is not a squeeze.
+    Categories are tested in the documented order: inside the arm's loop with a second obstacle 15 mm
+    from the top link ((50, 130), radius 15), the contact is a squeeze, still reported as hooked."""
+    at_30 = [(np.array([150.0, 20.0]), 15.0), (np.array([150.0, -50.0]), 20.0)]
+    assert failures.contact_kind(STRAIGHT, at_30, 0, t_s=3.0) == ("open", 1, False)
+    inside_and_near = [(np.array([50.0, 50.0]), 45.0), (np.array([50.0, 130.0]), 15.0)]
+    assert failures.contact_kind(HOOK, inside_and_near, 0, t_s=3.0) == ("squeeze", 2, True)
+
+
+def test_joints_at_limit_includes_exactly_one_degree_from_the_limit():
+    """"Within 1 deg" includes the band's edge, on both sides (and only the joints there)."""
+    lo, hi = [-1.0] * 3, [1.0] * 3
+    theta = np.array([-1.0 + math.radians(1.0), 1.0 - math.radians(1.0), 1.0 - math.radians(1.5)])
+    assert failures.joints_at_limit(theta, lo, hi) == [1, 2]
+
+
+def _rows_record(law, rows):
+    """rows: (theta, pose error, obstacles) per step of 20 ms."""
+    from lce_ctrl.sim.record import Recorder
+
+    rec = Recorder(law)
+    for k, (theta, err, obstacles) in enumerate(rows):
+        out = np.zeros(law.outputs.size)
+        out[law.outputs.slice("pose_error")] = err
+        rec.add(k * 0.02, np.asarray(theta, float), out, np.zeros(3),
+                [(np.array(p, float), r) for p, r in obstacles])
+    return rec
+
+
+def test_classify_reports_the_obstacle_in_contact_among_several(law):
+    """The arm stretched along +x; obstacle 1 stays at (250, 60), 40 mm clear; obstacle 2 moves from
+    (250, -40) (20 mm clear) to (250, -10), 10 mm into link 3, at 30 mm / 20 ms = 1500 mm/s. The contact
+    is obstacle 2's (the smallest clearance, not obstacle 1), the only one near, early (0.02 s); the EE's
+    position error (6, -8) is 10 mm (hypot of x and y, not |e_x|)."""
+    from types import SimpleNamespace
+
+    scene = SimpleNamespace(obstacles=[SimpleNamespace(trajectory=SimpleNamespace(motion="circle")),
+                                       SimpleNamespace(trajectory=SimpleNamespace(motion="waypoints"))])
+    still = ((250.0, 60.0), 20.0)
+    rec = _rows_record(law, [(np.zeros(7), (6.0, -8.0, 0.1), [still, ((250.0, -40.0), 20.0)]),
+                             (np.zeros(7), (6.0, -8.0, 0.1), [still, ((250.0, -10.0), 20.0)])])
+    c = failures.classify(rec, scene)
+    assert (c["kind"], c["category"], c["step"], c["obstacle"], c["link"]) == ("collision", "early", 1, 2, 3)
+    assert c["motion"] == "patrol" and c["near"] == 1 and c["hooked"] is False
+    assert c["obstacle_speed_mm_s"] == pytest.approx(1500.0)
+    assert c["pos_error_mm"] == pytest.approx(10.0)
+
+
+def test_classify_a_stall_reports_the_last_step_and_whether_both_tolerances_were_met_once(law):
+    """A stall's numbers are the last step's: error (6, -8, -0.05) is 10 mm and |-0.05| rad, at step 2.
+    "Reached once" needs both tolerances on one step: (2, 2, 0.01) is; (3, 0, 0.03) is only within
+    the position tolerance, so a run of only such steps never reached."""
+    from types import SimpleNamespace
+
+    scene = SimpleNamespace(obstacles=[])
+    far = [((0.0, -500.0), 20.0)]
+    rows = [(np.zeros(7), (3.0, 0.0, 0.03), far), (np.zeros(7), (2.0, 2.0, 0.01), far),
+            (np.zeros(7), (6.0, -8.0, -0.05), far)]
+    c = failures.classify(_rows_record(law, rows), scene)
+    assert (c["kind"], c["category"], c["step"]) == ("stall", "slow", 2)
+    assert c["t_s"] == pytest.approx(0.04)
+    assert c["pos_error_mm"] == pytest.approx(10.0) and c["att_error_rad"] == pytest.approx(0.05)
+    assert c["reached_once"] is True
+    rows[1] = (np.zeros(7), (3.0, 0.0, 0.03), far)
+    assert failures.classify(_rows_record(law, rows), scene)["reached_once"] is False
+
+
+def test_classify_a_stall_at_a_joint_limit_beside_an_obstacle_is_a_joint_limit(law):
+    """The stall categories go joint limit, blocked, slow: joint 2 0.5 deg from its lower limit with an
+    obstacle 10 mm from link 1 ((60, 30), radius 20) is "joint limit". Blocked is strictly within 30 mm:
+    the straight arm with an obstacle exactly 30 mm away ((250, 50), radius 20) is "slow"."""
+    from types import SimpleNamespace
+
+    scene = SimpleNamespace(obstacles=[])
+    th = np.zeros(7)
+    th[1] = law.cfg.joint_min_rad[1] + math.radians(0.5)
+    near = [((60.0, 30.0), 20.0)]
+    c = failures.classify(_rows_record(law, [(th, (10.0, 0.0, 0.1), near)] * 2), scene)
+    assert c["category"] == "joint limit" and c["nearest_clearance_mm"] == pytest.approx(10.0)
+    at_30 = [((250.0, 50.0), 20.0)]
+    c = failures.classify(_rows_record(law, [(np.zeros(7), (10.0, 0.0, 0.1), at_30)] * 2), scene)
+    assert c["category"] == "slow" and c["nearest_clearance_mm"] == pytest.approx(30.0)
+
+
+def test_tally_orders_categories_by_count_and_counts_only_collisions_as_early():
+    """tally_text lists the most frequent category first; "early" counts collisions before 1 s, not a
+    stall of a run shorter than that (a stall is reported at the run's last step)."""
+    cases = [{"kind": "collision", "category": "squeeze", "t_s": 3.0},
+             {"kind": "collision", "category": "open", "t_s": 0.5},
+             {"kind": "collision", "category": "open", "t_s": 3.0},
+             {"kind": "stall", "category": "slow", "t_s": 0.5}]
+    t = failures.tally(cases)
+    assert t["early"] == 1 and t["hooked"] == 0
+    assert failures.tally_text(t) == "3 collisions (open 2, squeeze 1) and 1 stall (slow 1)"
