@@ -270,6 +270,37 @@ def test_best_hold_clearance_refuses_a_chain_of_two_links():
                             np.full(2, np.pi), np.random.default_rng(0), 10)
 
 
+@pytest.mark.parametrize("goal", [(190.0, 0.0, 0.0), (70.0, 0.0, 0.0)])
+def test_best_hold_clearance_a_wrist_at_the_edge_of_the_two_links_reach_is_reachable(goal):
+    """Wrist (140, 0) = l1 + l2 (stretched) and (20, 0) = l1 - l2 (folded back): both reachable, the
+    law of cosines gives cos = 1 exactly (a strict bound made the stretched arm "unreachable", -inf)."""
+    from lce_ctrl.compare.holdable import best_hold_clearance
+
+    assert best_hold_clearance(np.array(goal), [], _LINKS3, *_OPEN, np.random.default_rng(0), 10) == np.inf
+
+
+@pytest.mark.parametrize("first", [[], [40.0]])
+def test_hold_configurations_returns_relative_joint_angles_that_reach_the_goal(first):
+    """tools/posture_probe.py uses the angles themselves: relative joint angles (36.87, -90, 53.13 deg)
+    and (-36.87, 90, -53.13 deg) for the 3-4-5 triangle (not the link headings 36.87, -53.13, 0), after a
+    pinned first joint at 0 when there is one; forward kinematics puts each EE on the goal at phi = 0."""
+    from lce_ctrl.compare.holdable import hold_configurations
+
+    links = np.r_[first, _LINKS3]
+    lo, hi = np.full(len(links), -np.pi), np.full(len(links), np.pi)
+    if first:
+        lo[0] = hi[0] = 0.0
+    goal = np.array([150.0 + sum(first), 0.0, 0.0])
+    q, clear = hold_configurations(goal, [], links, lo, hi, np.random.default_rng(0), 1)  # one per elbow
+    a = np.degrees(np.arctan2(48.0, 64.0))  # 36.87 deg
+    expected = [list(first and [0.0]) + [a, -90.0, 90.0 - a], list(first and [0.0]) + [-a, 90.0, a - 90.0]]
+    assert sorted(map(tuple, np.round(np.degrees(q), 9))) == sorted(map(tuple, np.round(expected, 9)))
+    assert np.all(clear == np.inf)
+    for row in q:
+        assert joint_positions(links, row)[-1] == pytest.approx(goal[:2], abs=1e-9)
+        assert row.sum() == pytest.approx(0.0, abs=1e-12)
+
+
 def test_random_scenes_with_joint_limits_have_a_holdable_goal(cfg):
     from lce_ctrl.compare.holdable import best_hold_clearance
     from lce_ctrl.compare.random_suite import DURATION_S, HOLD_CLEARANCE_MM, SAMPLE_DT
