@@ -141,10 +141,17 @@ def test_parser_garbage_exact(parts: list[tuple[bytes, VisionFrame]], chunk: int
 
 @given(frames, frames, st.data())
 def test_parser_truncated_then_good(first: VisionFrame, second: VisionFrame, data: st.DataObject) -> None:
-    """A packet cut after k bytes is counted once (k >= 2) and never hides the next packet."""
+    """A packet cut after k bytes is counted once (k >= 2) and never hides the next packet.
+
+    Unless the next packet's first bytes are the cut-off tail: a packet whose CRC high byte is 0xA5
+    (seq 605, t 252, pose (1085.6458740234375, -638.2640991210938, float32(-1.9)), no obstacles: CRC
+    0xA545), cut after 23 bytes, is completed by the 0xA5 that begins the next packet: the stream
+    holds the first packet whole (and the next one without its first byte), and the parser rightly
+    returns the first (hypothesis found it: the test, not the parser, was wrong)."""
     a, b = vp.encode_vision(first), vp.encode_vision(second)
     assume(_no_inner_sync(a) and _no_inner_sync(b))
     k = data.draw(st.integers(1, len(a) - 1))
+    assume(a[k:] != b[: len(a) - k])
     parser = VisionParser()
     assert parser.feed(a[:k] + b) == [second]
     assert parser.stats["garbage_bytes"] == k
@@ -323,3 +330,15 @@ def test_infinities_are_named_as_not_finite(frame: VisionFrame, msg: str) -> Non
         vp.encode_vision(frame)
     with pytest.raises(FieldError, match=f"{msg}, expected a finite number"):
         vp.decode_vision(vp.encode_vision(frame, validate=False))
+
+
+def test_parser_a_cut_packet_completed_by_the_next_packets_first_byte_is_whole() -> None:
+    """A packet whose last byte (its CRC high byte) is 0xA5, cut before it and followed by a packet
+    (which starts with 0xA5), is whole again: it is returned; the next packet, its sync byte taken,
+    is the one cut off (its other bytes are garbage, no candidate: they start 0x5A)."""
+    first = VisionFrame(605, 252, 1085.6458740234375, -638.2640991210938, struct.unpack("<f", struct.pack("<f", -1.9))[0])
+    a, b = vp.encode_vision(first), vp.encode_vision(_frame(1))
+    assert a[-1] == 0xA5 and b[0] == 0xA5
+    parser = VisionParser()
+    assert parser.feed(a[:-1] + b) == [first]
+    assert parser.stats["garbage_bytes"] == len(b) - 1 and parser.stats["truncated"] == 0
