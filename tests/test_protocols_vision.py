@@ -342,3 +342,20 @@ def test_parser_a_cut_packet_completed_by_the_next_packets_first_byte_is_whole()
     parser = VisionParser()
     assert parser.feed(a[:-1] + b) == [first]
     assert parser.stats["garbage_bytes"] == len(b) - 1 and parser.stats["truncated"] == 0
+
+
+def test_parser_applies_its_own_limits_not_the_defaults() -> None:
+    """The harness builds VisionParser(max_obstacles=cfg.max_obstacles): a parser's limits are its own.
+    6 obstacles pass a parser for 6 (the default 4 would refuse them); x = 1500 mm, radius 200 mm and
+    phi = 2 rad (each within the defaults) are out of range for a parser with limits 1000 mm, 100 mm
+    and 1 rad; each such packet is consumed whole and counted, the good one after it is kept."""
+    six = VisionFrame(1, 0, 0.0, 0.0, 0.0, tuple(Obstacle(10.0 * k, 0.0, 5.0) for k in range(6)))
+    parser = VisionParser(max_obstacles=6)
+    assert parser.feed(vp.encode_vision(six)) == [six]
+    good = vp.encode_vision(VisionFrame(9, 0, 999.0, -999.0, 0.5, (Obstacle(0.0, 0.0, 100.0),)))
+    for bad in (VisionFrame(0, 0, 1500.0, 0.0, 0.0), VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(0.0, 0.0, 200.0),)),
+                VisionFrame(0, 0, 0.0, 0.0, 2.0)):
+        pkt = vp.encode_vision(bad)
+        parser = VisionParser(coord_limit_mm=1000.0, radius_max_mm=100.0, phi_limit_rad=1.0)
+        assert parser.feed(pkt + good) == [vp.decode_vision(good)]
+        assert parser.stats["out_of_range"] == 1 and parser.stats["garbage_bytes"] == len(pkt)
