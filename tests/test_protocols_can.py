@@ -78,6 +78,8 @@ def test_decode_rejects_and_ignores() -> None:
         ((0, 0.0, 40.0), "velocity 40.0 outside the wire range"),
         ((0, 0.0, -32.769), "velocity -32.769 outside the wire range"),
         ((0, 0.0, 32.768), "velocity 32.768 outside the wire range"),
+        ((0, -2147.483649, 0.0), "position -2147.483649 outside the wire range"),
+        ((0, 2147.483648, 0.0), "position 2147.483648 outside the wire range"),
     ],
 )
 def test_encode_errors(args: tuple[int, float, float], reason: str) -> None:
@@ -293,3 +295,35 @@ def test_candump_id_width_at_the_11_bit_limit() -> None:
 def test_encode_names_an_infinity_as_not_finite(position: float, velocity: float, name: str) -> None:
     with pytest.raises(EncodeError, match=f"joint 2: {name} is -?inf, expected a finite number"):
         cf.encode_joint_state(2, position, velocity)
+
+
+def test_float32_conversion_matches_c_beyond_2_to_the_24() -> None:
+    """Multi-turn positions: |raw| > 2**24 (|theta| > 16.78 rad) is not exact in float32, and the C
+    decoder rounds ``(float)raw`` before dividing: raw 16777217 is 16777216.0f, / 1e6f = 16.777216 in
+    float32, where the double 16.777217 rounds to the next float32 up. position_f32 is the C result.
+    (There, unlike below 2**24, it differs from float32(raw * 1e-6), what the harness feeds the core.)"""
+    for raw in (16777217, -16777221, 123456789, -(2**31), 2**31 - 1):
+        data = raw.to_bytes(4, "little", signed=True) + b"\x00\x00\x01\x00"
+        s = cf.decode_frame(0x101, data)
+        assert np.float32(s.position_f32) == np.float32(raw) / np.float32(1e6), raw
+    assert np.float32(cf.decode_frame(0x101, (16777217).to_bytes(4, "little") + bytes(4)).position_f32) \
+        != np.float32(16777217 * 1e-6)
+
+
+def test_velocity_float32_uses_the_velocity_scale() -> None:
+    """velocity_f32 is (float)raw / 1000.0f: raw 12345 -> 12.345 (float32), raw -32768 -> -32.768."""
+    for raw in (12345, -32768, 1):
+        data = bytes(4) + raw.to_bytes(2, "little", signed=True) + b"\x01\x00"
+        s = cf.decode_frame(0x103, data)
+        assert s.velocity_raw == raw
+        assert np.float32(s.velocity_f32) == np.float32(raw) / np.float32(1000.0)
+        assert s.velocity_f32 == pytest.approx(raw * 1e-3, rel=1e-6)
+
+
+def test_a_snapshot_with_stale_joints_is_not_complete() -> None:
+    """complete means every joint is fresh: a snapshot with one joint of three refreshed is not."""
+    asm = FeedbackAssembler(n_joints=3)
+    assert _period(asm, 0)[0].complete
+    _period(asm, 1, [1])
+    snap = asm.snapshot()
+    assert snap.fresh == (False, True, False) and not snap.complete
