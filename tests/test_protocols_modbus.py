@@ -466,3 +466,42 @@ def test_reader_an_ambiguous_echo_is_returned_as_soon_as_nj_rules_the_request_ou
     assert reader.feed(echo) == []  # could still be a request
     assert reader.feed(nxt[:3]) == [echo]
     assert reader.feed(nxt[3:]) == [nxt]
+
+
+def test_reader_keeps_frames_of_slave_247_the_highest_address() -> None:
+    """Addresses 1..247 answer (248..255 are reserved): slave 247's request and echo are frames."""
+    req = mb.encode_command([1.0], [-2.0], 3, slave=247)
+    echo = _framed("F7 10 0000 0006")
+    reader = mb.ModbusFrameReader()
+    assert reader.feed(req + echo) + reader.flush() == [req, echo]
+    assert reader.stats["garbage_bytes"] == 0
+
+
+def test_reader_strict_map_refuses_a_request_to_other_registers() -> None:
+    """strict_map: this protocol writes from register 0x0000; a CRC-valid 0x10 request starting at 0x0010
+    (same count 6, 1 joint) is no frame of it (garbage). Without strict_map it is a frame."""
+    other = _framed("01 10 0010 0006 0C 1234 0001 3F800000 C0000000")
+    reader = mb.ModbusFrameReader(role="request")
+    assert reader.feed(other) + reader.flush() == []
+    assert reader.stats["garbage_bytes"] == len(other) and reader.stats["frames_ok"] == 0
+    reader = mb.ModbusFrameReader(role="request", strict_map=False)
+    assert reader.feed(other) == [other]
+
+
+def test_reader_fewer_than_six_header_bytes_at_the_end_are_garbage_not_truncated() -> None:
+    """A 0x10 header is plausible from 6 bytes on (start and count known): 5 bytes of a request left at
+    flush are garbage, not a truncated frame."""
+    reader = mb.ModbusFrameReader(role="request")
+    assert reader.feed(_cmd(7, 1)[:5]) == [] and reader.pending == 5
+    assert reader.flush() == []
+    assert (reader.stats["truncated"], reader.stats["garbage_bytes"], reader.pending) == (0, 5, 0)
+
+
+def test_reader_a_frame_starting_one_byte_into_a_failed_candidate_makes_it_truncated() -> None:
+    """Slave 1's exception cut after its address byte, then slave 144's (0x90) exception: bytes 01 90 90 04 ..
+    are a 5-byte exception candidate with a wrong CRC, but a valid frame begins at its second byte: the
+    candidate was cut off (truncated), not corrupted (bad_crc)."""
+    exc = mb.encode_exception(4, slave=0x90)
+    reader = mb.ModbusFrameReader()
+    assert reader.feed(b"\x01" + exc) == [exc]
+    assert (reader.stats["truncated"], reader.stats["bad_crc"], reader.stats["garbage_bytes"]) == (1, 0, 1)
