@@ -208,3 +208,14 @@ def test_metrics_position_error_is_the_euclidean_norm_of_x_and_y(law, rows):
     assert m["t_first_reach_s"] == pytest.approx(2 * DT)
     assert m["final_position_error_mm"] == pytest.approx(5.0)
     assert m["converged"] is False
+
+
+def test_metrics_collisions_count_steps_and_min_clearance_looks_at_every_obstacle(law, rows):
+    """``collisions`` is the number of steps with some clearance below 0, not of overlapping obstacles:
+    step 4 with clearances (3, -1.5) and step 5 with (-0.5, -2.0) are 2 collisions (3 contacts). The
+    minimum clearance is over every obstacle of every step: -2.0 mm, the second obstacle of step 5."""
+    rows[4]["clear"] = [3.0, -1.5]
+    rows[5]["clear"] = [-0.5, -2.0]
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["collisions"] == 2
+    assert m["min_clearance_mm"] == pytest.approx(-2.0)
