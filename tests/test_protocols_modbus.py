@@ -505,3 +505,10 @@ def test_reader_a_frame_starting_one_byte_into_a_failed_candidate_makes_it_trunc
     reader = mb.ModbusFrameReader()
     assert reader.feed(b"\x01" + exc) == [exc]
     assert (reader.stats["truncated"], reader.stats["bad_crc"], reader.stats["garbage_bytes"]) == (1, 0, 1)
+
+
+def test_decode_response_a_0x90_frame_of_the_wrong_length_is_a_length_error() -> None:
+    """Only a 5-byte 0x90 frame is an exception response: a CRC-valid 6-byte ``01 90 02 00`` is a
+    malformed frame (LengthError), not slave 1 reporting exception code 2."""
+    with pytest.raises(LengthError, match="response has 6 bytes, expected 8 \\(or 5 for an exception\\)"):
+        mb.decode_response(_framed("01 90 02 00"))

@@ -359,3 +359,12 @@ def test_parser_applies_its_own_limits_not_the_defaults() -> None:
         parser = VisionParser(coord_limit_mm=1000.0, radius_max_mm=100.0, phi_limit_rad=1.0)
         assert parser.feed(pkt + good) == [vp.decode_vision(good)]
         assert parser.stats["out_of_range"] == 1 and parser.stats["garbage_bytes"] == len(pkt)
+
+
+def test_parser_reset_forgets_the_last_seq() -> None:
+    """After reset() a new stream starts afresh: seq 9 after seq 5 and a reset is no seq gap."""
+    parser = VisionParser()
+    assert len(parser.feed(vp.encode_vision(VisionFrame(5, 0, 0.0, 0.0, 0.0)))) == 1
+    parser.reset()
+    assert len(parser.feed(vp.encode_vision(VisionFrame(9, 0, 0.0, 0.0, 0.0)))) == 1
+    assert parser.stats["seq_gaps"] == 0 and parser.stats["frames_ok"] == 1
