@@ -318,3 +318,38 @@ def test_tally_orders_categories_by_count_and_counts_only_collisions_as_early():
     t = failures.tally(cases)
     assert t["early"] == 1 and t["hooked"] == 0
     assert failures.tally_text(t) == "3 collisions (open 2, squeeze 1) and 1 stall (slow 1)"
+
+
+_COLLISION = {"index": 7, "kind": "collision", "category": "squeeze", "t_s": 0.5, "obstacle": 2, "link": 3,
+              "obstacle_speed_mm_s": 1500.4, "near": 2, "hooked": True, "motion": "patrol", "pos_error_mm": 10.2}
+_STALL = {"index": 12, "kind": "stall", "category": "joint limit", "t_s": 9.98, "pos_error_mm": 12.345,
+          "att_error_rad": 0.0456, "reached_once": True, "joints_at_limit": [2, 5], "nearest_clearance_mm": None}
+
+
+def test_describe_and_title_of_hand_cases():
+    """The failures table's line and the picture's heading, field by field (each number differs from the
+    others, so a swapped field shows): a hooked squeeze, a stall that reached once at two joint limits, and
+    one that never reached with no joint at a limit and an obstacle 41 mm away."""
+    assert failures.describe(_COLLISION) == ("obstacle 2 (patrol, 1500 mm/s) hits link 3; 2 obstacle(s) within "
+                                             "30 mm; obstacle inside the arm's loop; EE 10 mm from the object")
+    assert failures.describe(dict(_COLLISION, hooked=False)) == ("obstacle 2 (patrol, 1500 mm/s) hits link 3; "
+                                                                 "2 obstacle(s) within 30 mm; EE 10 mm from the object")
+    assert failures.describe(_STALL) == ("final error 12.3 mm / 0.046 rad; reached once; joints at a limit: 2, 5; "
+                                         "nearest obstacle -")
+    never = dict(_STALL, reached_once=False, joints_at_limit=[], nearest_clearance_mm=41.2)
+    assert failures.describe(never) == ("final error 12.3 mm / 0.046 rad; never reached; joints at a limit: none; "
+                                        "nearest obstacle 41 mm")
+    assert failures.picture_title("LCE", 7, 3, _COLLISION) == "LCE, scene 7 (seed 3): collision, squeeze at t = 0.50 s"
+
+
+def test_markdown_rows_link_the_pictures_and_count_hooked_and_early_apart():
+    """failures-METHOD.md: a row per case linking ``scene-007.png`` (3 digits, the file the suite writes), and
+    the hooked (2: both collisions) and early (1: the one at 0.5 s) counts, which differ here."""
+    late = dict(_COLLISION, index=9, t_s=3.0, category="hooked")
+    page = failures.markdown("LCE", 20, [_COLLISION, late, _STALL], "failures-lce")
+    assert page.startswith("# Where LCE fails: 3 of 20 scenes\n")
+    assert ("| 7 | collision | squeeze | 0.50 | " + failures.describe(_COLLISION)
+            + " | [png](failures-lce/scene-007.png) |") in page
+    assert "| 12 | stall | joint limit | 9.98 | " in page and "[png](failures-lce/scene-012.png)" in page
+    assert "Collisions with the obstacle inside the arm's loop (any category): 2; collisions before 1 s: 1." in page
+    assert "png" not in failures.markdown("LCE", 20, [_STALL], None)
