@@ -192,3 +192,30 @@ def test_tracking_metrics_from_hand_built_rows(law):
                  "tracked": True, "max_tracking_error_while_moving_mm": 3.5}
     assert not tracking_metrics(rec, SimpleNamespace(object_stops_at_s=5.0, tracking_bound_mm=3.0))["tracked"]
     assert tracking_metrics(rec, SimpleNamespace(object_stops_at_s=None, tracking_bound_mm=None)) == {}
+
+
+def test_metrics_position_error_is_the_euclidean_norm_of_x_and_y(law, rows):
+    """|position error| is hypot(e_x, e_y), not |e_x| + |e_y| nor max(|e_x|, |e_y|).
+
+    Both e_x and e_y nonzero in the decisive steps (the fixture's only such in-tolerance
+    step, (1, 1), is within 4 mm under every norm): (2.4, 3.0) has hypot 3.84 < 4 mm, so it is
+    a reach (|.|_1 = 5.4 is not); the final (-3, 4) is 5.0 mm (7 under |.|_1, 4 under max)."""
+    for r in rows:
+        r["err"] = (10.0, 0.0, 0.0)
+    rows[2]["err"] = (2.4, 3.0, 0.0)
+    rows[-1]["err"] = (-3.0, 4.0, 0.0)
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["t_first_reach_s"] == pytest.approx(2 * DT)
+    assert m["final_position_error_mm"] == pytest.approx(5.0)
+    assert m["converged"] is False
+
+
+def test_metrics_collisions_count_steps_and_min_clearance_looks_at_every_obstacle(law, rows):
+    """``collisions`` is the number of steps with some clearance below 0, not of overlapping obstacles:
+    step 4 with clearances (3, -1.5) and step 5 with (-0.5, -2.0) are 2 collisions (3 contacts). The
+    minimum clearance is over every obstacle of every step: -2.0 mm, the second obstacle of step 5."""
+    rows[4]["clear"] = [3.0, -1.5]
+    rows[5]["clear"] = [-0.5, -2.0]
+    m = compute_metrics(_record(law, rows), "hand", DT)
+    assert m["collisions"] == 2
+    assert m["min_clearance_mm"] == pytest.approx(-2.0)

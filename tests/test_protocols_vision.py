@@ -141,10 +141,17 @@ def test_parser_garbage_exact(parts: list[tuple[bytes, VisionFrame]], chunk: int
 
 @given(frames, frames, st.data())
 def test_parser_truncated_then_good(first: VisionFrame, second: VisionFrame, data: st.DataObject) -> None:
-    """A packet cut after k bytes is counted once (k >= 2) and never hides the next packet."""
+    """A packet cut after k bytes is counted once (k >= 2) and never hides the next packet.
+
+    Unless the next packet's first bytes are the cut-off tail: a packet whose CRC high byte is 0xA5
+    (seq 605, t 252, pose (1085.6458740234375, -638.2640991210938, float32(-1.9)), no obstacles: CRC
+    0xA545), cut after 23 bytes, is completed by the 0xA5 that begins the next packet: the stream
+    holds the first packet whole (and the next one without its first byte), and the parser rightly
+    returns the first (hypothesis found it: the test, not the parser, was wrong)."""
     a, b = vp.encode_vision(first), vp.encode_vision(second)
     assume(_no_inner_sync(a) and _no_inner_sync(b))
     k = data.draw(st.integers(1, len(a) - 1))
+    assume(a[k:] != b[: len(a) - k])
     parser = VisionParser()
     assert parser.feed(a[:k] + b) == [second]
     assert parser.stats["garbage_bytes"] == k
@@ -323,3 +330,41 @@ def test_infinities_are_named_as_not_finite(frame: VisionFrame, msg: str) -> Non
         vp.encode_vision(frame)
     with pytest.raises(FieldError, match=f"{msg}, expected a finite number"):
         vp.decode_vision(vp.encode_vision(frame, validate=False))
+
+
+def test_parser_a_cut_packet_completed_by_the_next_packets_first_byte_is_whole() -> None:
+    """A packet whose last byte (its CRC high byte) is 0xA5, cut before it and followed by a packet
+    (which starts with 0xA5), is whole again: it is returned; the next packet, its sync byte taken,
+    is the one cut off (its other bytes are garbage, no candidate: they start 0x5A)."""
+    first = VisionFrame(605, 252, 1085.6458740234375, -638.2640991210938, struct.unpack("<f", struct.pack("<f", -1.9))[0])
+    a, b = vp.encode_vision(first), vp.encode_vision(_frame(1))
+    assert a[-1] == 0xA5 and b[0] == 0xA5
+    parser = VisionParser()
+    assert parser.feed(a[:-1] + b) == [first]
+    assert parser.stats["garbage_bytes"] == len(b) - 1 and parser.stats["truncated"] == 0
+
+
+def test_parser_applies_its_own_limits_not_the_defaults() -> None:
+    """The harness builds VisionParser(max_obstacles=cfg.max_obstacles): a parser's limits are its own.
+    6 obstacles pass a parser for 6 (the default 4 would refuse them); x = 1500 mm, radius 200 mm and
+    phi = 2 rad (each within the defaults) are out of range for a parser with limits 1000 mm, 100 mm
+    and 1 rad; each such packet is consumed whole and counted, the good one after it is kept."""
+    six = VisionFrame(1, 0, 0.0, 0.0, 0.0, tuple(Obstacle(10.0 * k, 0.0, 5.0) for k in range(6)))
+    parser = VisionParser(max_obstacles=6)
+    assert parser.feed(vp.encode_vision(six)) == [six]
+    good = vp.encode_vision(VisionFrame(9, 0, 999.0, -999.0, 0.5, (Obstacle(0.0, 0.0, 100.0),)))
+    for bad in (VisionFrame(0, 0, 1500.0, 0.0, 0.0), VisionFrame(0, 0, 0.0, 0.0, 0.0, (Obstacle(0.0, 0.0, 200.0),)),
+                VisionFrame(0, 0, 0.0, 0.0, 2.0)):
+        pkt = vp.encode_vision(bad)
+        parser = VisionParser(coord_limit_mm=1000.0, radius_max_mm=100.0, phi_limit_rad=1.0)
+        assert parser.feed(pkt + good) == [vp.decode_vision(good)]
+        assert parser.stats["out_of_range"] == 1 and parser.stats["garbage_bytes"] == len(pkt)
+
+
+def test_parser_reset_forgets_the_last_seq() -> None:
+    """After reset() a new stream starts afresh: seq 9 after seq 5 and a reset is no seq gap."""
+    parser = VisionParser()
+    assert len(parser.feed(vp.encode_vision(VisionFrame(5, 0, 0.0, 0.0, 0.0)))) == 1
+    parser.reset()
+    assert len(parser.feed(vp.encode_vision(VisionFrame(9, 0, 0.0, 0.0, 0.0)))) == 1
+    assert parser.stats["seq_gaps"] == 0 and parser.stats["frames_ok"] == 1
