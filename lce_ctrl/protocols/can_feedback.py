@@ -156,8 +156,10 @@ def raw_to_float32(raw: int, scale: float) -> float:
     C: ``(float)raw / DIVf`` with DIV = 1 / scale (1e6 for positions, 1000 for
     velocities, both exact in float32). A float32 division computed in double and
     rounded once to float32 is the correctly rounded float32 quotient, so this
-    reproduces the C result bit for bit; it also equals float32 of cantools'
-    double ``raw * scale`` that the harness feeds the core.
+    reproduces the C result bit for bit. For |raw| <= 2^24 (positions within
+    16.78 rad, far beyond any joint limit) it also equals float32 of cantools'
+    double ``raw * scale`` that the harness feeds the core; beyond, ``(float)raw``
+    itself rounds and the two can differ by 1 ULP (``tests/test_protocols_can.py``).
     """
     f = struct.unpack("<f", struct.pack("<f", float(raw)))[0]
     div = struct.unpack("<f", struct.pack("<f", float(round(1.0 / scale))))[0]
