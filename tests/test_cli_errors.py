@@ -955,3 +955,30 @@ def test_a_bench_run_that_never_started_removes_the_folders_it_made_above_its_ru
     assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out),
                        *argv]) == status
     assert (tmp_path / "kept").is_dir() and not (tmp_path / "kept" / "new").exists()
+
+
+@pytest.mark.parametrize("experiment", ["random", "all"])
+def test_a_suite_folder_that_cannot_be_written_is_refused_before_the_suite(tmp_path, capsys, monkeypatch, experiment):
+    """compare random / all into a folder that takes no files (read-only, immutable) ran every scene, then
+    failed (exit 1) writing its tables: the results were lost. As root, chmod does not show it: the
+    folder's refusal is simulated where a file is first made in it."""
+    import tempfile
+
+    import lce_ctrl.compare.random_suite as suite
+    import lce_ctrl.compare.results as results
+
+    out = tmp_path / "ro"
+    out.mkdir()
+    real_mkstemp = tempfile.mkstemp
+
+    def mkstemp(*a, **k):
+        if Path(k.get("dir") or "") == out:
+            raise PermissionError(13, "Permission denied")
+        return real_mkstemp(*a, **k)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(suite, "run_random", lambda *a, **k: pytest.fail("the suite ran"))
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("the suite ran"))
+    _one_line_error(capsys, ["compare", experiment, "--seeds", "2", "--quiet", "--out", str(out)],
+                    "'--out'", str(out), "a folder that can be written (Permission denied)")
+    assert list(out.iterdir()) == []

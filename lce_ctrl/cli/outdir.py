@@ -175,6 +175,23 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
     return path
 
 
+def check_writable(path: Path, option: str = "--out") -> None:
+    """ConfigError naming ``option`` unless a file can be made in the folder ``path`` (made and removed).
+
+    For a command that writes into ``path`` only at the end of its work (``compare random`` and
+    ``compare all`` write their tables after the last scene): a folder it cannot write into (read-only,
+    immutable, another user's) ran the whole suite, then failed with its results lost.
+    """
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=path)
+    except OSError as exc:
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder that can be written ({exc.strerror or exc})") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+
+
 def missing_above(path: Path) -> list[Path]:
     """The folders above ``path`` that do not exist yet (innermost first): what ``prepare_out`` will make."""
     return [p for p in path.absolute().parents if not p.exists()]

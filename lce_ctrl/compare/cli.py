@@ -10,7 +10,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..cli.outdir import default_run_folder, prepare_out, staged_out
+from ..cli.outdir import check_writable, default_run_folder, missing_above, prepare_out, remove_made, staged_out
 from ..config import ConfigError
 from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
@@ -162,6 +162,24 @@ def _write_page(path: Path, text: str) -> None:
         raise
 
 
+def _writable_out(path: Path) -> Path:
+    """Make the folder of ``random`` / ``all`` and check that files can be made in it (ConfigError).
+
+    Both write into it as they go and their tables only after the last scene: a folder that could
+    not take them (read-only, immutable) ran the whole suite, then failed with exit 1 and the
+    results lost. A folder made here that is refused is removed again.
+    """
+    existed, made_above = path.exists(), missing_above(path)
+    prepare_out(path)
+    try:
+        check_writable(path)
+    except ConfigError:
+        if not existed:
+            remove_made(path, made_above)
+        raise
+    return path
+
+
 def _command_line(args: argparse.Namespace, out: Path) -> str:
     """``lce-bench compare all ...`` with the options that change the page (for its header)."""
     import shlex
@@ -190,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
     if name == "all":
         from .results import run_all
 
-        out = prepare_out(Path(args.out or "runs/compare"))
+        out = _writable_out(Path(args.out or "runs/compare"))
         with interrupts_raise():  # a Ctrl-C that CasADi swallowed in an experiment stops the run (interrupts.py)
             page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                            progress=progress, command=_command_line(args, out))
@@ -225,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-        doc = run_random(args.seeds, seed=args.seed, out=prepare_out(out), config=args.config, workers=args.workers,
+        doc = run_random(args.seeds, seed=args.seed, out=_writable_out(out), config=args.config, workers=args.workers,
                          progress=progress, explain=explain)
         from .random_suite import _pct
 
