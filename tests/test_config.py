@@ -487,6 +487,23 @@ def test_a_config_error_gives_the_line_of_the_key(tmp_path):
     assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read
 
 
+@pytest.mark.parametrize("content,line,needle", [
+    (b"[robot]\nname = 'x'\n[control\ndt_s = 0.02\n", 3, "(syntax)"),         # an unclosed header
+    (b"[scenario]\nname = 'x'\n[object]\n[object]\n", 4, "(syntax)"),         # a table declared twice
+    (b"# ok\n[robot]\n# Th\xe9ta\n", 3, "not UTF-8"),                           # a Latin-1 comment
+])
+def test_a_syntax_or_encoding_error_starts_file_colon_line(tmp_path, content, line, needle):
+    """A TOML syntax error gave its line only inside tomllib's text (``bad.toml: key '(syntax)': ...
+    (at line 3, column 9)``): every other mistake starts FILE:LINE:, the form an editor jumps to."""
+    p = tmp_path / "bad.toml"
+    p.write_bytes(content)
+    for loader in (load_controller, load_scenario):
+        with pytest.raises(ConfigError) as e:
+            loader(str(p))
+        assert e.value.line == line and str(e.value).startswith(f"{p}:{line}: key '"), str(e.value)
+        assert needle in str(e.value)
+
+
 def test_a_copy_of_a_shipped_file_under_its_bare_name_gets_line_numbers(tmp_path, monkeypatch):
     """``cp lce_ctrl/data/planar7.toml . && --config planar7.toml``: the bare name is the user's file
     here, not the shipped one, so its mistakes get their line like any other file's."""

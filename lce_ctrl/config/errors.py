@@ -83,9 +83,10 @@ class ConfigError(ValueError):
     as a compiler's does (editors jump to it); ``line`` holds it (or None).
     """
 
-    def __init__(self, file: str, key: str, found: object, expected: str) -> None:
+    def __init__(self, file: str, key: str, found: object, expected: str, line: int | None = None) -> None:
         self.file, self.key, self.found, self.expected = file, key, found, expected
-        self.line = key_line(str(file), str(key))
+        # ``line``: where the error was found when it is known otherwise (a TOML syntax error's line)
+        self.line = line if line is not None else key_line(str(file), str(key))
         where = f"{file}:{self.line}" if self.line is not None else f"{file}"
         super().__init__(f"{where}: key '{key}': found {found!r}; expected {expected}")
 

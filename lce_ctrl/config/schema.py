@@ -9,6 +9,7 @@ names the file and the dotted key.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -214,8 +215,10 @@ def read_toml(path: str) -> dict[str, Any]:
         raise ConfigError(path, "(file)", f"unreadable ({exc.strerror or exc})", "a readable TOML file") from None
     except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not a ConfigError of its own
         raise ConfigError(path, "(file)", f"bytes that are not UTF-8 (at byte {exc.start})",
-                          "a UTF-8 text file (TOML is UTF-8)") from None
+                          "a UTF-8 text file (TOML is UTF-8)", line=exc.object[:exc.start].count(b"\n") + 1) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, "(syntax)", str(exc), "valid TOML") from None
+        # FILE:LINE: as for every other mistake (an editor jumps to it); tomllib gives the line in its text
+        at = re.search(r"at line (\d+), column \d+", str(exc))
+        raise ConfigError(path, "(syntax)", str(exc), "valid TOML", line=int(at[1]) if at else None) from None
     except ValueError as exc:  # e.g. an integer of more digits than Python converts
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML with values Python can read") from None
