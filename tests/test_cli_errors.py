@@ -982,3 +982,33 @@ def test_a_suite_folder_that_cannot_be_written_is_refused_before_the_suite(tmp_p
     _one_line_error(capsys, ["compare", experiment, "--seeds", "2", "--quiet", "--out", str(out)],
                     "'--out'", str(out), "a folder that can be written (Permission denied)")
     assert list(out.iterdir()) == []
+
+
+def _option_help(argv: list[str], option: str) -> str:
+    from lce_ctrl.cli.bench import build_parser
+
+    parser = build_parser()
+    for action in parser._subparsers._group_actions[0].choices[argv[0]]._actions:  # the subcommand's options
+        if option in action.option_strings:
+            return action.help
+    raise AssertionError(f"{argv[0]} has no {option}")
+
+
+def test_compare_help_names_every_experiment_an_option_applies_to():
+    """--seeds, --seed and --workers said 'random:' in --help, yet compare all takes (and passes on) them."""
+    from lce_ctrl.compare.cli import _SUITE_OPTIONS
+
+    for option, (_, where) in _SUITE_OPTIONS.items():
+        text = _option_help(["compare"], option)
+        prefix = text.split(":", 1)[0]
+        assert all(name in prefix for name in where), (option, text)
+
+
+@pytest.mark.parametrize("command", ["plant", "vision"])
+def test_emulator_help_says_dt_takes_only_the_bench_period(capsys, command):
+    """--help offered '--dt: control period in s (default 0.02)', and every other value is refused."""
+    text = _option_help([command], "--dt")
+    assert "only 0.02" in text and "refused" in text, text
+    port = "--rs485" if command == "plant" else "--sci"
+    _one_line_error(capsys, [command, "--scenario", "fig8", "--link", "virtual", port, "loop://", "--dt", "0.01"],
+                    "'--dt'", "0.02")

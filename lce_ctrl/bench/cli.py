@@ -49,7 +49,9 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
     # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
     p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--dt", type=float, default=BENCH_DT_S, help=f"control period in s (default {BENCH_DT_S})")
+    p.add_argument("--dt", type=float, default=BENCH_DT_S,
+                   help=f"control period in s: only {BENCH_DT_S}, the bench's (its drives, watchdogs and fault "
+                        "timings are built for it); another value is refused")
     p.add_argument("--faults", default=None, help="fault profile: a built-in name or a .toml file (as for run)")
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
 

@@ -25,9 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                  "for 'all': runs/compare); an earlier compare run's files in "
                                                  "it are replaced, other files are kept")
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
-    p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
-    p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
-    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores; at most 4 per core)")
+    p.add_argument("--seeds", type=int, default=None, help="random, all: number of scenes (default 200)")
+    p.add_argument("--seed", type=int, default=None, help="random, all: base seed (scene i uses rng([seed, i]); default 0)")
+    p.add_argument("--workers", type=int, default=None, help="random, all: processes (default: all cores; at most 4 per core)")
     p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
                                                                "plots and failure pictures)")
     p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
