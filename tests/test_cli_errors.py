@@ -1012,3 +1012,19 @@ def test_emulator_help_says_dt_takes_only_the_bench_period(capsys, command):
     port = "--rs485" if command == "plant" else "--sci"
     _one_line_error(capsys, [command, "--scenario", "fig8", "--link", "virtual", port, "loop://", "--dt", "0.01"],
                     "'--dt'", "0.02")
+
+
+@pytest.mark.parametrize("name,folder", [("../../evil", "_.._evil-casadi64-"), ("a/b", "a_b-casadi64-"),
+                                         (".hidden", "hidden-casadi64-"), ("", "run-casadi64-"),
+                                         ("my scene", "my_scene-casadi64-")])
+def test_a_scenario_name_makes_one_plain_folder_under_runs(tmp_path, monkeypatch, name, folder):
+    """The default folder of a direct run is named after [scenario] name, free text in the user's file:
+    '../../evil' wrote the run outside runs/ (two folders up), 'a/b' made runs/a/b-..., '' runs/-casadi64-..."""
+    work = tmp_path / "w" / "x"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    scene = _scenario(tmp_path, 'name = "fig12"', f'name = "{name}"')
+    assert bench_main(["run", scene, "--link", "direct", "--duration", "0.1", "--quiet"]) == 0
+    assert sorted(p.name for p in work.iterdir()) == ["runs"] and sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "w"]
+    (made,) = list((work / "runs").iterdir())
+    assert made.name.startswith(folder) and (made / "metrics.json").is_file(), made

@@ -17,14 +17,14 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits, warn_scenario
-from .outdir import clear_run_files, default_run_folder, refuse_blank, staged_out
+from .outdir import clear_run_files, default_run_folder, folder_name, refuse_blank, staged_out
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
 
 def _default_out(scenario: str, core: str) -> Path:
-    return default_run_folder(f"{scenario}-{core}")
+    return default_run_folder(f"{folder_name(scenario)}-{core}")  # (the name is free text in the user's file)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

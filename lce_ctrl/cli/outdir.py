@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -137,6 +138,17 @@ def check_replaceable(path: Path, option: str = "--out") -> None:
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
 
 
+def folder_name(name: str) -> str:
+    """``name`` as one plain folder name: anything but letters, digits, ``.``, ``_`` and ``-`` becomes ``_``.
+
+    A direct run's default folder is named after the scenario's ``[scenario] name``, free text in the
+    user's file: ``name = "../../x"`` wrote the run two folders above ``runs/``, ``"a/b"`` into a new
+    ``runs/a/``, a leading dot hid the folder, and ``""`` named it ``-casadi64-...``.
+    """
+    plain = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
+    return plain or "run"
+
+
 def default_run_folder(name: str, root: Path = Path("runs"), now: float | None = None) -> Path:
     """``root/name-YYYYmmdd-HHMMSS``: the folder of a run given no ``--out``, never an earlier run's.
 
@@ -144,7 +156,7 @@ def default_run_folder(name: str, root: Path = Path("runs"), now: float | None =
     or replaced the first's files once it had ended): a name taken already gets ``-2``, ``-3``, ...
     """
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    base = root / f"{name}-{stamp}"
+    base = root / f"{folder_name(name)}-{stamp}"
     folder, n = base, 1
     while os.path.lexists(folder):
         n += 1
