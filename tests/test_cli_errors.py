@@ -1028,3 +1028,15 @@ def test_a_scenario_name_makes_one_plain_folder_under_runs(tmp_path, monkeypatch
     assert sorted(p.name for p in work.iterdir()) == ["runs"] and sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "w"]
     (made,) = list((work / "runs").iterdir())
     assert made.name.startswith(folder) and (made / "metrics.json").is_file(), made
+
+
+@pytest.mark.parametrize("argv", [["run", "fig8", "--link", "direct", "--duration", "0.1"],
+                                  ["run", "fig8", "--link", "virtual", "--duration", "0.1"],
+                                  ["compare", "fig8"], ["compare", "random", "--seeds", "1"]])
+def test_an_out_that_is_a_dangling_symlink_says_so(tmp_path, capsys, argv):
+    """--out LINK whose target is gone said 'expected a folder that can be created (File exists)'."""
+    link = tmp_path / "r"
+    link.symlink_to(tmp_path / "gone")
+    _one_line_error(capsys, [*argv, "--quiet", "--out", str(link)], "'--out'",
+                    f"symbolic link to {tmp_path / 'gone'}, which does not resolve")
+    assert link.is_symlink() and not (tmp_path / "gone").exists()

@@ -179,6 +179,14 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
     """Create ``path`` (and its parents) as a folder; ConfigError naming ``option`` if it cannot be one."""
     if path.exists() and not path.is_dir():
         raise ConfigError("(command line)", option, str(path), "a folder (this path is a file: choose another)")
+    if path.is_symlink() and not path.exists():  # mkdir said only "File exists"
+        try:
+            target = os.readlink(path)
+        except OSError:
+            target = "?"
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder (this path is a symbolic link to {target}, which does not resolve to one: "
+                          "make that folder, or choose another path)")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
