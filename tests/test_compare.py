@@ -681,3 +681,75 @@ def test_a_second_ctrl_c_while_the_suite_stops_does_not_lose_the_finished_scenes
     assert doc["aborted"] == "interrupted after 1 of 3 scenes"
     assert [s["index"] for s in json.loads((tmp_path / "comparison.json").read_text())["scenes"]] == [0]
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def _earlier_suite(out: Path) -> dict[str, bytes]:
+    """A folder holding an earlier (complete) random suite's files, and a file of the user's."""
+    files = {"comparison.json": b'{"scenes_done": 200}\n', "comparison.md": b"# 200 scenes\n",
+             "failures-lce.md": b"# lce\n", "suite.png": b"png", "failures-lce/scene-007.png": b"png7",
+             "notes.txt": b"mine"}
+    for name, data in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+    return files
+
+
+def _folder_bytes(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("fault", ["ctrl-c", "a scene raises"])
+def test_a_suite_that_finishes_no_scene_leaves_an_earlier_suites_results(tmp_path, monkeypatch, capsys, fault):
+    """compare random --out DIR removed an earlier run's tables and pictures before its first scene:
+    Ctrl-C at once (or a scene that raised) left DIR without them, and an empty table in their place."""
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    def scene(job):
+        raise KeyboardInterrupt if fault == "ctrl-c" else RuntimeError("a broken scene")
+
+    monkeypatch.setattr(random_suite, "_run_scene", scene)
+    before = _earlier_suite(tmp_path)
+    argv = ["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]
+    if fault == "ctrl-c":
+        assert main(argv) == 130
+        assert "no scene finished: the earlier results in" in capsys.readouterr().err
+    else:
+        with pytest.raises(RuntimeError, match="broken scene"):
+            main(argv)
+    assert _folder_bytes(tmp_path) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_an_interrupted_suite_replaces_an_earlier_suites_files_with_the_finished_scenes(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    real = random_suite._run_scene
+
+    def ctrl_c_at_scene_1(job):
+        if job[1] == 1:
+            raise KeyboardInterrupt
+        return real(job)
+
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_1)
+    _earlier_suite(tmp_path)
+    assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 130
+    assert "the finished scenes are in" in capsys.readouterr().err
+    saved = json.loads((tmp_path / "comparison.json").read_text())
+    assert saved["aborted"] == "interrupted after 1 of 3 scenes" and [s["index"] for s in saved["scenes"]] == [0]
+    assert (tmp_path / "notes.txt").read_bytes() == b"mine" and not (tmp_path / "failures-lce" / "scene-007.png").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_an_earlier_suite_file_that_cannot_be_replaced_is_found_before_the_suite(tmp_path, monkeypatch, capsys):
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    monkeypatch.setattr(random_suite, "_run_scene", lambda job: pytest.fail("the suite ran"))
+    (tmp_path / "comparison.md").mkdir()  # not a file: cannot be replaced by one
+    assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lce-bench: error:") and len(err.splitlines()) == 1, err
+    assert "earlier compare files can be replaced (comparison.md: a folder, not a file)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["comparison.md"]

@@ -180,6 +180,43 @@ def _writable_out(path: Path) -> Path:
     return path
 
 
+def _run_random_staged(args: argparse.Namespace, out: Path, explain: tuple[str, ...],
+                       progress: bool) -> tuple[dict, bool]:
+    """Run the suite into a staging folder inside ``out``, then put its files in place of an earlier run's.
+
+    ``run_random`` removed an earlier run's tables and pictures from ``out`` before the first scene:
+    Ctrl-C before any scene finished, or a scene that raised, left the folder without the earlier
+    (complete) results and with nothing in their place. Now the earlier files are replaced only by
+    what this run wrote: an interrupted run's finished scenes (marked incomplete), or, when no scene
+    finished and an earlier run's results are there, nothing (they stay; the second value is True).
+    """
+    import shutil
+
+    from ..cli.outdir import STAGE_PREFIX, locked_for_run, move_into
+    from ..interrupts import interrupts_held
+    from .random_suite import run_random
+    from .run import check_compare_replaceable, clear_compare_files
+
+    with contextlib.ExitStack() as held:
+        locked_for_run(out, held)  # (another run into it meanwhile: FolderBusy; a killed run's stage: removed)
+        check_compare_replaceable(out)  # (replaced only after the last scene: a file that cannot be is found now)
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
+        except OSError as exc:
+            raise ConfigError("(command line)", "--out", str(out),
+                              f"a folder that can be written ({exc.strerror or exc})") from None
+        held.callback(shutil.rmtree, stage, True)
+        doc = run_random(args.seeds, seed=args.seed, out=stage, config=args.config, workers=args.workers,
+                         progress=progress, explain=explain)
+        kept = bool(doc["aborted"]) and not doc["scenes_done"] and (
+            (out / "comparison.json").exists() or (out / "comparison.md").exists())
+        if not kept:
+            with interrupts_held():  # (a Ctrl-C now waits for the move: never half the old files, half the new)
+                clear_compare_files(out)
+                move_into(stage, out)
+    return doc, kept
+
+
 def _command_line(args: argparse.Namespace, out: Path) -> str:
     """``lce-bench compare all ...`` with the options that change the page (for its header)."""
     import shlex
@@ -243,8 +280,7 @@ def run(args: argparse.Namespace) -> int:
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-        doc = run_random(args.seeds, seed=args.seed, out=_writable_out(out), config=args.config, workers=args.workers,
-                         progress=progress, explain=explain)
+        doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)
         from .random_suite import _pct
 
         for s in doc["summary"].values():   # rates are None when no scene finished (Ctrl-C at once)
@@ -254,8 +290,9 @@ def run(args: argparse.Namespace) -> int:
             noun = "scene" if t["failed"] == 1 else "scenes"
             print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
         if doc["aborted"]:
-            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); the finished scenes are in {out}",
-                  file=sys.stderr)
+            where = (f"no scene finished: the earlier results in {out} are left as they were" if kept else
+                     f"the finished scenes are in {out}")
+            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); {where}", file=sys.stderr)
             return 130
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0

@@ -48,6 +48,36 @@ def clear_compare_files(out: Path) -> None:
             folder.rmdir()
 
 
+def check_compare_replaceable(out: Path) -> None:
+    """ConfigError unless every earlier compare file in ``out`` could be replaced (each renamed away and back).
+
+    For ``compare random``, which replaces them only after its last scene: a file it cannot remove is
+    found before the suite, not after it."""
+    import os
+
+    from ..config import ConfigError
+    from ..interrupts import interrupts_held
+
+    was_compare = (out / "comparison.json").exists() or (out / "comparison.md").exists()
+    for pattern in OUTPUT_GLOBS:
+        if pattern in SHARED_NAMES and not was_compare:
+            continue
+        for old in out.glob(pattern):
+            if old.is_dir() and not old.is_symlink():
+                raise ConfigError("(command line)", "--out", str(out),
+                                  f"a folder whose earlier compare files can be replaced "
+                                  f"({old.relative_to(out)}: a folder, not a file)")
+            probe = old.with_name(f".{old.name}.replace-check")
+            try:
+                with interrupts_held():
+                    os.rename(old, probe)
+                    os.rename(probe, old)
+            except OSError as exc:
+                raise ConfigError("(command line)", "--out", str(out),
+                                  f"a folder whose earlier compare files can be replaced "
+                                  f"({old.relative_to(out)}: {exc.strerror or exc})") from None
+
+
 def _cell(v: Any) -> str:
     if v is None:
         return "-"
