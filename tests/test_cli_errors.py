@@ -1040,3 +1040,18 @@ def test_an_out_that_is_a_dangling_symlink_says_so(tmp_path, capsys, argv):
     _one_line_error(capsys, [*argv, "--quiet", "--out", str(link)], "'--out'",
                     f"symbolic link to {tmp_path / 'gone'}, which does not resolve")
     assert link.is_symlink() and not (tmp_path / "gone").exists()
+
+
+def test_the_default_cores_fallback_to_casadi64_is_a_warning_on_the_terminal(tmp_path, capsys, monkeypatch):
+    """Without --core, a C core that cannot be built (a wrong $LCE_CC or $LCE_CACHE) fell back to casadi64
+    with nothing on the terminal but core=casadi64 in the summary; why was only in metrics.json."""
+    import json
+
+    monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lce-bench: warning: core 'c' unavailable (LCE_CC="), err
+    assert "running casadi64" in err[0] and "--core c makes this an error" in err[0]
+    assert json.loads((out / "metrics.json").read_text())["bench"]["core"] == "casadi64"

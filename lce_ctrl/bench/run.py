@@ -100,7 +100,13 @@ def pick_core(name: str | None, law: Any) -> tuple[Any, str, str | None]:
     try:
         return make_core("c", law), "c", None
     except Exception as exc:  # the C core is not built / not available yet
-        return make_core("casadi64", law), "casadi64", f"core 'c' unavailable ({type(exc).__name__}: {exc}); used casadi64"
+        note = f"core 'c' unavailable ({type(exc).__name__}: {exc}); used casadi64"
+        # on the terminal too: the fallback was said only in metrics.json and report.md, so a run meant to
+        # have the generated C in the loop (a wrong $LCE_CC or $LCE_CACHE) ran CasADi in double unnoticed
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        print(f"lce-bench: warning: core 'c' unavailable ({reason}): running casadi64 (double) instead; "
+              "--core c makes this an error", file=sys.stderr)
+        return make_core("casadi64", law), "casadi64", note
 
 
 class _Children:
