@@ -1055,3 +1055,21 @@ def test_the_default_cores_fallback_to_casadi64_is_a_warning_on_the_terminal(tmp
     assert len(err) == 1 and err[0].startswith("lce-bench: warning: core 'c' unavailable (LCE_CC="), err
     assert "running casadi64" in err[0] and "--core c makes this an error" in err[0]
     assert json.loads((out / "metrics.json").read_text())["bench"]["core"] == "casadi64"
+
+
+def test_run_help_puts_exactly_the_options_direct_refuses_in_the_bench_group(tmp_path, capsys):
+    """run --help listed --channel, --clock, --faults and --processes beside the others; --link direct
+    refuses each (and --processes is for udp / socketcan only): the help now says so, and this keeps the
+    group and the refusals the same."""
+    from lce_ctrl.cli.bench import build_parser
+
+    run = build_parser()._subparsers._group_actions[0].choices["run"]
+    (group,) = [g for g in run._action_groups if g.title == "bench options"]
+    assert "--link direct refuses them" in group.description
+    values = {"--channel": ["vcan0"], "--clock": ["realtime"], "--faults": ["can_mixed"], "--processes": []}
+    grouped = sorted(o for a in group._group_actions for o in a.option_strings)
+    assert grouped == sorted(values)
+    for option, value in values.items():
+        _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--quiet", "--out", str(tmp_path / "r"),
+                                 option, *value], f"'{option}'", "--link direct")
+    assert "udp and socketcan only" in _option_help(["run"], "--processes")

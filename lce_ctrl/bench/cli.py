@@ -20,16 +20,21 @@ EPOCH_PAST_S = 10.0
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
-    run.add_argument("--channel", default=None, help="bus channel (default $CAN_CHANNEL, or per link: "
-                     "virtual 'lce-bench', udp the python-can IPv6 group, socketcan 'vcan0')")
-    run.add_argument("--clock", default="lockstep", choices=CLOCKS,
-                     help="lockstep: deterministic, faster than real time (default); realtime: wall clock")
-    run.add_argument("--faults", default=None,
-                     help="fault profile: a built-in name (none, can_drop10_sci_corrupt1, feedback_outage_200ms, "
-                          "vision_outage_200ms, can_mixed, serial_noise, all) or a TOML file")
-    run.add_argument("--processes", action="store_true",
-                     help="run the emulators as separate processes (always for udp)")
-    run.add_argument("--duration", type=float, default=None, help="bench time to run (s; default: the scenario's)")
+    # --link direct (the simulator: no bus, no emulators) refuses these four: --help said nothing of it
+    bench = run.add_argument_group("bench options", "on the bus links only (virtual, udp, socketcan); "
+                                   "--link direct refuses them (--faults none excepted)")
+    bench.add_argument("--channel", default=None, help="bus channel (default $CAN_CHANNEL, or per link: "
+                       "virtual 'lce-bench', udp the python-can IPv6 group, socketcan 'vcan0')")
+    bench.add_argument("--clock", default="lockstep", choices=CLOCKS,
+                       help="lockstep: deterministic, faster than real time (default); realtime: wall clock")
+    bench.add_argument("--faults", default=None,
+                       help="fault profile: a built-in name (none, can_drop10_sci_corrupt1, feedback_outage_200ms, "
+                            "vision_outage_200ms, can_mixed, serial_noise, all) or a TOML file")
+    bench.add_argument("--processes", action="store_true",
+                       help="run the emulators as separate processes (udp and socketcan only: virtual is in-process; "
+                            "always for udp)")
+    run.add_argument("--duration", type=float, default=None,
+                     help="time to run (s; default: the scenario's; shorter cuts the run, longer extends it; any link)")
 
 
 def _emulator_common(p: argparse.ArgumentParser) -> None:
