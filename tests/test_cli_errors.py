@@ -1073,3 +1073,30 @@ def test_run_help_puts_exactly_the_options_direct_refuses_in_the_bench_group(tmp
         _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--quiet", "--out", str(tmp_path / "r"),
                                  option, *value], f"'{option}'", "--link direct")
     assert "udp and socketcan only" in _option_help(["run"], "--processes")
+
+
+@pytest.mark.parametrize("first,second", [
+    (["run", "fig8", "--link", "direct", "--duration", "0.1"], ["compare", "fig8"]),
+    (["run", "fig8", "--link", "virtual", "--duration", "0.1"], ["compare", "random", "--scene", "1"]),
+    (["compare", "fig8"], ["run", "fig8", "--link", "direct", "--duration", "0.1"]),
+    (["compare", "fig8"], ["run", "fig8", "--link", "virtual", "--duration", "0.1"]),
+])
+def test_run_and_compare_do_not_share_a_folder_whose_plots_they_would_replace(tmp_path, capsys, first, second):
+    """Both write errors.png and joints.png: compare fig8 --out RUN replaced a run's plots with the overlays
+    (its report.md then showed them as the run's), run --out CMP deleted the comparison's plots."""
+    out = tmp_path / "f"
+    assert bench_main([*first, "--quiet", "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    kind = first[0]
+    _one_line_error(capsys, [*second, "--quiet", "--out", str(out)], "'--out'",
+                    f"holds no lce-bench {kind} results", "errors.png and joints.png")
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+
+def test_a_run_may_share_a_folder_with_a_random_suite(tmp_path):
+    """The suite draws no errors.png or joints.png: nothing of either is lost, so neither is refused."""
+    out = tmp_path / "f"
+    assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    assert (out / "comparison.json").is_file() and (out / "metrics.json").is_file()

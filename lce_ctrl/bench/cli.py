@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, missing_above, prepare_out, remove_made
+from ..cli.outdir import FolderBusy, missing_above, prepare_out, refuse_other_kind, remove_made
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -142,6 +142,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
     check_options(opt)  # before the run folder exists
+    refuse_other_kind(out, "run")
     from ..codegen import CodegenError
     from ..core.cbuild import CoreBuildError
     from ..interrupts import interrupts_raise

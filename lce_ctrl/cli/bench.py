@@ -17,7 +17,7 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits, warn_scenario
-from .outdir import clear_run_files, default_run_folder, folder_name, refuse_blank, staged_out
+from .outdir import clear_run_files, default_run_folder, folder_name, refuse_blank, refuse_other_kind, staged_out
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
 from ..transports.can_bus import LINKS, LinkError, resolve_link
@@ -48,6 +48,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     law = build_paper_law(cfg)
     core = make_core(args.core, law)
     out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
+    refuse_other_kind(out, "run")
     # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
     # leaves the folder as it was, or none
     try:

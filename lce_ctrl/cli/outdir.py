@@ -149,6 +149,28 @@ def folder_name(name: str) -> str:
     return plain or "run"
 
 
+#: what marks a folder as one kind's results: ``lce-bench run``'s, ``lce-bench compare``'s
+_KIND_MARKS = {"run": ("metrics.json",), "compare": ("comparison.json", "comparison.md")}
+
+
+def refuse_other_kind(path: Path, kind: str, option: str = "--out") -> None:
+    """ConfigError if ``path`` holds the other command's results (``kind``: "run" or "compare").
+
+    Both write errors.png and joints.png: ``compare fig8 --out RUN`` replaced a run's plots with the
+    comparison's overlays (the run's report.md then showed them as its own), and ``run --out CMP``
+    deleted a comparison's plots as "an earlier run's files". A random suite (no such plots) may share
+    a folder with a run: ``compare random`` does not call this.
+    """
+    other = "compare" if kind == "run" else "run"
+    if kind == "run" and not any((path / n).exists() for n in ("errors.png", "joints.png")):
+        return  # (a random suite's folder: no plots of those names to lose)
+    for mark in _KIND_MARKS[other]:
+        if (path / mark).is_file():
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder that holds no lce-bench {other} results ({mark} is there, and both "
+                              f"commands write errors.png and joints.png): choose another folder for the {kind}")
+
+
 def default_run_folder(name: str, root: Path = Path("runs"), now: float | None = None) -> Path:
     """``root/name-YYYYmmdd-HHMMSS``: the folder of a run given no ``--out``, never an earlier run's.
 

@@ -10,7 +10,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..cli.outdir import check_writable, default_run_folder, missing_above, prepare_out, remove_made, staged_out
+from ..cli.outdir import (check_writable, default_run_folder, missing_above, prepare_out, refuse_other_kind,
+                          remove_made, staged_out)
 from ..config import ConfigError
 from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
@@ -260,6 +261,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
     out = Path(args.out) if args.out else default_run_folder(f"compare-{name}")
+    if name != "random" or args.scene is not None:  # (they draw errors.png and joints.png; the suite does not)
+        refuse_other_kind(out, "compare")
     if name == "random" and args.scene is not None:
         from .replay import replay_scene
 
