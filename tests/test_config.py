@@ -537,6 +537,19 @@ def test_a_controller_file_given_as_the_scenario_and_the_reverse_say_so(tmp_path
         assert not out.exists()
 
 
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_given_a_controller_file_is_not_sent_to_a_config_option_it_lacks(tmp_path, capsys, command, port):
+    """``plant --scenario my_robot.toml`` said "give a controller file as --config my_robot.toml": the
+    emulators have no --config (argparse then refused it)."""
+    from lce_ctrl.cli.bench import main
+
+    ctrl = _write(tmp_path, _base(), "my_robot.toml")
+    assert main([command, "--scenario", str(ctrl), "--link", "virtual", port, "loop://"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "this is a controller file, not a scenario" in err, err
+    assert "--config" not in err and "give --scenario a scenario name" in err, err
+
+
 def test_a_one_element_list_is_counted_in_the_singular(tmp_path):
     """The messages said "1 values"."""
     text = _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0]")

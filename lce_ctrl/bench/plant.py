@@ -154,7 +154,7 @@ def plant_main(args: Any) -> int:
     from .emulator_process import serve_emulator
     from .faults import load_profile
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, emulator=True)
     check_bench_joints(len(scenario.theta0_rad), scenario.source, "scenario.theta0_deg")  # DBC: joints 1..8
     link = resolve_link(args.link, args.channel, args.udp_port)
     faults = load_profile(args.faults)

@@ -123,7 +123,7 @@ def vision_main(args: Any) -> int:
     from .emulator_process import serve_emulator
     from .faults import load_profile
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, emulator=True)
     # as `lce-bench run` does on the bench: over the scenario's own duration (alone, the emulator runs on;
     # a pose past the packet's range after that saturates, see VisionEmulator._saturate)
     check_vision_range(scenario, scenario.duration_s, args.dt)

@@ -218,12 +218,15 @@ def _parse_traj(file: str, key: str, table: Any, dim: int) -> tuple[Trajectory, 
     return traj, vals.get("radius_mm", 0.0), vals["note"]
 
 
-def parse_scenario(data: dict[str, Any], file: str) -> Scenario:
+def parse_scenario(data: dict[str, Any], file: str, emulator: bool = False) -> Scenario:
+    """``emulator``: for ``lce-bench plant`` / ``vision --scenario``, which take no controller file."""
     if "scenario" not in data and ("robot" in data or "neuron" in data):  # ``run my_robot.toml`` for --config
         table = "robot" if "robot" in data else "neuron"
+        # (the emulators have no --config: "give it as --config" sent the user to an option they refuse)
+        what = ("--scenario a scenario name (lce-bench list) or file; the emulators take no controller file"
+                if emulator else f"a controller file as --config {file}, after a scenario name or file")
         raise ConfigError(file, table, f"a [{table}] table: this is a controller file, not a scenario",
-                          "a scenario ([scenario], [object], [[obstacles]]): give a controller file as "
-                          f"--config {file}, after a scenario name or file")
+                          f"a scenario ([scenario], [object], [[obstacles]]): give {what}")
     check_tables(file, data, {"scenario": SCENARIO_KEYS, "object": None, "obstacles": None})
     if "scenario" not in data:
         raise ConfigError(file, "scenario", "nothing (missing)", "a [scenario] table")
@@ -277,11 +280,11 @@ def load_shipped_scenario(name: str) -> Scenario:
     return parse_scenario(read_toml(str(shipped)), shipped.name)
 
 
-def load_scenario(name_or_path: str) -> Scenario:
+def load_scenario(name_or_path: str, emulator: bool = False) -> Scenario:
     """A shipped scenario by name, or a scenario file by path.
 
     A folder of the same name in the working directory (``--out fig8`` makes
-    one) does not hide the shipped scenario.
+    one) does not hide the shipped scenario. ``emulator``: see :func:`parse_scenario`.
     """
     if not str(name_or_path).strip():  # Path("") is the current folder
         raise ConfigError("(scenario)", "name", name_or_path,
@@ -293,7 +296,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ConfigError(str(p), "(file)", "no such file",
                           f"an existing TOML file (did you mean the shipped scenario '{p.stem}'? name it without .toml)")
     if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
-        return parse_scenario(read_toml(str(p)), str(p))
+        return parse_scenario(read_toml(str(p)), str(p), emulator)
     if not shipped.exists():
         raise ConfigError(
             "(scenario)", "name", name_or_path,
