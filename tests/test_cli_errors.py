@@ -1100,3 +1100,19 @@ def test_a_run_may_share_a_folder_with_a_random_suite(tmp_path):
     assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
     assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
     assert (out / "comparison.json").is_file() and (out / "metrics.json").is_file()
+
+
+def test_explain_takes_a_comma_list_with_spaces(tmp_path, monkeypatch, capsys):
+    """--explain "lce, apf" was refused: "key '--explain': found ' apf'"."""
+    import lce_ctrl.compare.random_suite as suite
+
+    seen = {}
+
+    def run_random(*a, **k):
+        seen["explain"] = k["explain"]
+        raise KeyboardInterrupt  # (enough: the methods were accepted)
+
+    monkeypatch.setattr(suite, "run_random", run_random)
+    assert bench_main(["compare", "random", "--seeds", "1", "--explain", "lce, apf ,", "--quiet",
+                       "--out", str(tmp_path / "c")]) == 130
+    assert seen["explain"] == ("lce", "apf")

@@ -279,7 +279,7 @@ def run(args: argparse.Namespace) -> int:
         from .methods import ALL
         from .random_suite import DEFAULT_METHODS, run_random
 
-        explain = tuple(k for k in args.explain.split(",") if k.strip())
+        explain = tuple(k.strip() for k in args.explain.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
