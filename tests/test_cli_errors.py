@@ -1116,3 +1116,28 @@ def test_explain_takes_a_comma_list_with_spaces(tmp_path, monkeypatch, capsys):
     assert bench_main(["compare", "random", "--seeds", "1", "--explain", "lce, apf ,", "--quiet",
                        "--out", str(tmp_path / "c")]) == 130
     assert seen["explain"] == ("lce", "apf")
+
+
+def test_ctrl_c_while_compare_all_writes_an_experiment_leaves_its_folder_as_it_was(tmp_path, capsys, monkeypatch):
+    """compare all ran each experiment straight into OUT/NAME: Ctrl-C while fig9 drew its plots left
+    OUT/fig9 with the earlier run's files deleted and one new plot, unmarked."""
+    import lce_ctrl.compare.results as results
+
+    real, done = results.run_experiment, []
+
+    def experiment(name, out, **k):
+        if name == "fig9":
+            (out / "errors.png").write_text("half")
+            raise KeyboardInterrupt
+        done.append(name)
+        return real(name, out, **k)
+
+    monkeypatch.setattr(results, "run_experiment", experiment)
+    out = tmp_path / "c"
+    (out / "fig9").mkdir(parents=True)
+    (out / "fig9" / "comparison.json").write_text("earlier")
+    (out / "fig9" / "errors.png").write_text("earlier plot")
+    assert bench_main(["compare", "all", "--seeds", "1", "--quiet", "--out", str(out)]) == 130
+    assert done == ["fig8"] and (out / "fig8" / "comparison.json").is_file()
+    assert {p.name: p.read_text() for p in (out / "fig9").iterdir()} == {"comparison.json": "earlier",
+                                                                         "errors.png": "earlier plot"}

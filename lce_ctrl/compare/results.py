@@ -136,8 +136,16 @@ def failure_notes(rnd: dict[str, Any]) -> list[str]:
 
 def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 0, workers: int | None = None,
             progress: bool = True, command: str = DEFAULT_COMMAND) -> str:
+    from ..cli.outdir import staged_out
+    from .run import clear_compare_files
+
     t0 = time.perf_counter()
-    docs = {name: run_experiment(name, out / name, config=config, progress=progress) for name in EXPERIMENTS}
+    docs = {}
+    for name in EXPERIMENTS:
+        # written aside and moved in, as `compare NAME` does: Ctrl-C while an experiment wrote its plots left
+        # its folder with the earlier run's files cleared and half of the new ones, unmarked
+        with staged_out(out / name, clear_compare_files) as stage:
+            docs[name] = run_experiment(name, stage, config=config, progress=progress)
     rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress,
                      explain=("lce",))
     if rnd["aborted"]:  # its finished scenes are written; a results page of part of the suite is not
