@@ -1141,3 +1141,19 @@ def test_ctrl_c_while_compare_all_writes_an_experiment_leaves_its_folder_as_it_w
     assert done == ["fig8"] and (out / "fig8" / "comparison.json").is_file()
     assert {p.name: p.read_text() for p in (out / "fig9").iterdir()} == {"comparison.json": "earlier",
                                                                          "errors.png": "earlier plot"}
+
+
+@pytest.mark.parametrize("argv", [["run", "fig8", "--link", ""], ["run", "fig8", "--channel", ""],
+                                  ["run", "fig8", "--link", "udp", "--channel", " "],
+                                  ["run", "fig8", "--link", "direct", "--channel", ""],
+                                  ["plant", "--scenario", "fig8", "--rs485", "loop://", "--link", ""],
+                                  ["vision", "--scenario", "fig8", "--sci", "loop://", "--channel", ""]])
+def test_an_empty_link_or_channel_is_refused_not_taken_as_the_default(tmp_path, capsys, monkeypatch, argv):
+    """--link "$LINK" / --channel "$CH" with the variable unset ran on $CAN_INTERFACE or the default bus
+    (an emulator alone then waited on a bus nobody sends on), with status 0."""
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    monkeypatch.delenv("CAN_CHANNEL", raising=False)
+    option = "--link" if "--link" in argv and argv[argv.index("--link") + 1].strip() == "" else "--channel"
+    extra = ["--duration", "0.1", "--quiet", "--out", str(tmp_path / "r")] if argv[0] == "run" else []
+    _one_line_error(capsys, [*argv, *extra], option, "empty (an unset variable?)")
+    assert not (tmp_path / "r").exists()

@@ -75,6 +75,10 @@ def resolve_link(link: str | None = None, channel: str | None = None, port: int 
     ``$CAN_INTERFACE``, ``--udp-port``, ``$CAN_UDP_PORT``) and the value.
     """
     env = os.environ if env is None else env
+    # given but blank (``--link "$LINK"`` with LINK unset) fell through to $CAN_INTERFACE or the default
+    for option, value in (("--link", link), ("--channel", channel)):
+        if value is not None and not value.strip():
+            raise LinkError(f"{option} {value!r}: empty (an unset variable?); give a value or leave {option} out")
     if link:
         given, source = link, "--link"
     elif env.get("CAN_INTERFACE"):
