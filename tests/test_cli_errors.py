@@ -1157,3 +1157,37 @@ def test_an_empty_link_or_channel_is_refused_not_taken_as_the_default(tmp_path, 
     extra = ["--duration", "0.1", "--quiet", "--out", str(tmp_path / "r")] if argv[0] == "run" else []
     _one_line_error(capsys, [*argv, *extra], option, "empty (an unset variable?)")
     assert not (tmp_path / "r").exists()
+
+
+def test_the_top_level_help_names_every_command_in_plain_text():
+    """lce-bench --help showed the module docstring: ``lce-bench`` markup, and only run, calibration, listing."""
+    from lce_ctrl.cli.bench import build_parser
+
+    parser = build_parser()
+    text = parser.description
+    assert "``" not in text
+    for command in parser._subparsers._group_actions[0].choices:
+        assert f"({command}" in text or f", {command}" in text, (command, text)
+
+
+_SIGTERM_DURING_CALIBRATE = """
+import os, signal, sys
+import lce_ctrl.calibrate as calibrate
+from lce_ctrl.cli.bench import main
+
+signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a shell or a service manager starts it
+
+def search(cfg, **k):  # a search of a minute or more
+    os.kill(os.getpid(), signal.SIGTERM)
+    raise AssertionError("SIGTERM did not stop the search")
+
+calibrate.calibrate = search
+sys.exit(main(["calibrate", "--episodes", "1", "--rounds", "0"]))
+"""
+
+
+def test_sigterm_during_calibrate_is_an_interrupt(tmp_path):
+    """run, compare and the emulators took SIGTERM as Ctrl-C (exit 130, one line); calibrate died of it (143)."""
+    r = subprocess.run([sys.executable, "-c", _SIGTERM_DURING_CALIBRATE], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])

@@ -119,7 +119,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         check_same_arm(cfg, load_controller(args.write),  # the result is for --config's arm: never another's
                        f"--config {args.config}" if args.config else "the shipped planar7.toml (no --config)")
         check_writable(target)
-    params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
+    from ..interrupts import check_interrupt, interrupts_raise
+
+    with interrupts_raise():  # SIGTERM as Ctrl-C (at its default it killed the search: status 143, no line)
+        params, knobs, cost = calibrate(cfg, episodes=args.episodes, seed=args.seed, rounds=args.rounds)
+        check_interrupt()  # (one CasADi swallowed)
     if not math.isfinite(cost):  # nothing learned: never write such a table
         raise ConfigError(args.config or default_controller_path(), "[neuron]", f"mean cost {cost}",
                           "a finite training cost (every training episode failed: check the start values)")
@@ -158,7 +162,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="lce-bench", description=__doc__)
+    # (the module docstring showed its ``markup`` and named only run, calibrate and list)
+    ap = argparse.ArgumentParser(prog="lce-bench", description=(
+        "Closed-loop runs of a scenario (run), the paper's comparisons with the baselines (compare), "
+        "pre-learning of the neuron parameters (calibrate), the shipped scenarios (list) and the bench's "
+        "emulators on their own (plant, vision). A mistake in an option or a file is one line and exit "
+        "status 2; Ctrl-C or SIGTERM is exit status 130. lce-bench COMMAND --help for each command."))
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario in closed loop and write a run folder")
     run.add_argument("scenario", help="scenario name (see `lce-bench list`) or a .toml path")
