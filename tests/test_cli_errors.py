@@ -955,3 +955,239 @@ def test_a_bench_run_that_never_started_removes_the_folders_it_made_above_its_ru
     assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet", "--out", str(out),
                        *argv]) == status
     assert (tmp_path / "kept").is_dir() and not (tmp_path / "kept" / "new").exists()
+
+
+@pytest.mark.parametrize("experiment", ["random", "all"])
+def test_a_suite_folder_that_cannot_be_written_is_refused_before_the_suite(tmp_path, capsys, monkeypatch, experiment):
+    """compare random / all into a folder that takes no files (read-only, immutable) ran every scene, then
+    failed (exit 1) writing its tables: the results were lost. As root, chmod does not show it: the
+    folder's refusal is simulated where a file is first made in it."""
+    import tempfile
+
+    import lce_ctrl.compare.random_suite as suite
+    import lce_ctrl.compare.results as results
+
+    out = tmp_path / "ro"
+    out.mkdir()
+    real_mkstemp = tempfile.mkstemp
+
+    def mkstemp(*a, **k):
+        if Path(k.get("dir") or "") == out:
+            raise PermissionError(13, "Permission denied")
+        return real_mkstemp(*a, **k)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(suite, "run_random", lambda *a, **k: pytest.fail("the suite ran"))
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("the suite ran"))
+    _one_line_error(capsys, ["compare", experiment, "--seeds", "2", "--quiet", "--out", str(out)],
+                    "'--out'", str(out), "a folder that can be written (Permission denied)")
+    assert list(out.iterdir()) == []
+
+
+def _option_help(argv: list[str], option: str) -> str:
+    from lce_ctrl.cli.bench import build_parser
+
+    parser = build_parser()
+    for action in parser._subparsers._group_actions[0].choices[argv[0]]._actions:  # the subcommand's options
+        if option in action.option_strings:
+            return action.help
+    raise AssertionError(f"{argv[0]} has no {option}")
+
+
+def test_compare_help_names_every_experiment_an_option_applies_to():
+    """--seeds, --seed and --workers said 'random:' in --help, yet compare all takes (and passes on) them."""
+    from lce_ctrl.compare.cli import _SUITE_OPTIONS
+
+    for option, (_, where) in _SUITE_OPTIONS.items():
+        text = _option_help(["compare"], option)
+        prefix = text.split(":", 1)[0]
+        assert all(name in prefix for name in where), (option, text)
+
+
+@pytest.mark.parametrize("command", ["plant", "vision"])
+def test_emulator_help_says_dt_takes_only_the_bench_period(capsys, command):
+    """--help offered '--dt: control period in s (default 0.02)', and every other value is refused."""
+    text = _option_help([command], "--dt")
+    assert "only 0.02" in text and "refused" in text, text
+    port = "--rs485" if command == "plant" else "--sci"
+    _one_line_error(capsys, [command, "--scenario", "fig8", "--link", "virtual", port, "loop://", "--dt", "0.01"],
+                    "'--dt'", "0.02")
+
+
+@pytest.mark.parametrize("name,folder", [("../../evil", "_.._evil-casadi64-"), ("a/b", "a_b-casadi64-"),
+                                         (".hidden", "hidden-casadi64-"), ("", "run-casadi64-"),
+                                         ("my scene", "my_scene-casadi64-")])
+def test_a_scenario_name_makes_one_plain_folder_under_runs(tmp_path, monkeypatch, name, folder):
+    """The default folder of a direct run is named after [scenario] name, free text in the user's file:
+    '../../evil' wrote the run outside runs/ (two folders up), 'a/b' made runs/a/b-..., '' runs/-casadi64-..."""
+    work = tmp_path / "w" / "x"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    scene = _scenario(tmp_path, 'name = "fig12"', f'name = "{name}"')
+    assert bench_main(["run", scene, "--link", "direct", "--duration", "0.1", "--quiet"]) == 0
+    assert sorted(p.name for p in work.iterdir()) == ["runs"] and sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "w"]
+    (made,) = list((work / "runs").iterdir())
+    assert made.name.startswith(folder) and (made / "metrics.json").is_file(), made
+
+
+@pytest.mark.parametrize("argv", [["run", "fig8", "--link", "direct", "--duration", "0.1"],
+                                  ["run", "fig8", "--link", "virtual", "--duration", "0.1"],
+                                  ["compare", "fig8"], ["compare", "random", "--seeds", "1"]])
+def test_an_out_that_is_a_dangling_symlink_says_so(tmp_path, capsys, argv):
+    """--out LINK whose target is gone said 'expected a folder that can be created (File exists)'."""
+    link = tmp_path / "r"
+    link.symlink_to(tmp_path / "gone")
+    _one_line_error(capsys, [*argv, "--quiet", "--out", str(link)], "'--out'",
+                    f"symbolic link to {tmp_path / 'gone'}, which does not resolve")
+    assert link.is_symlink() and not (tmp_path / "gone").exists()
+
+
+def test_the_default_cores_fallback_to_casadi64_is_a_warning_on_the_terminal(tmp_path, capsys, monkeypatch):
+    """Without --core, a C core that cannot be built (a wrong $LCE_CC or $LCE_CACHE) fell back to casadi64
+    with nothing on the terminal but core=casadi64 in the summary; why was only in metrics.json."""
+    import json
+
+    monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lce-bench: warning: core 'c' unavailable (LCE_CC="), err
+    assert "running casadi64" in err[0] and "--core c makes this an error" in err[0]
+    assert json.loads((out / "metrics.json").read_text())["bench"]["core"] == "casadi64"
+
+
+def test_run_help_puts_exactly_the_options_direct_refuses_in_the_bench_group(tmp_path, capsys):
+    """run --help listed --channel, --clock, --faults and --processes beside the others; --link direct
+    refuses each (and --processes is for udp / socketcan only): the help now says so, and this keeps the
+    group and the refusals the same."""
+    from lce_ctrl.cli.bench import build_parser
+
+    run = build_parser()._subparsers._group_actions[0].choices["run"]
+    (group,) = [g for g in run._action_groups if g.title == "bench options"]
+    assert "--link direct refuses them" in group.description
+    values = {"--channel": ["vcan0"], "--clock": ["realtime"], "--faults": ["can_mixed"], "--processes": []}
+    grouped = sorted(o for a in group._group_actions for o in a.option_strings)
+    assert grouped == sorted(values)
+    for option, value in values.items():
+        _one_line_error(capsys, ["run", "fig8", "--link", "direct", "--quiet", "--out", str(tmp_path / "r"),
+                                 option, *value], f"'{option}'", "--link direct")
+    assert "udp and socketcan only" in _option_help(["run"], "--processes")
+
+
+@pytest.mark.parametrize("first,second", [
+    (["run", "fig8", "--link", "direct", "--duration", "0.1"], ["compare", "fig8"]),
+    (["run", "fig8", "--link", "virtual", "--duration", "0.1"], ["compare", "random", "--scene", "1"]),
+    (["compare", "fig8"], ["run", "fig8", "--link", "direct", "--duration", "0.1"]),
+    (["compare", "fig8"], ["run", "fig8", "--link", "virtual", "--duration", "0.1"]),
+])
+def test_run_and_compare_do_not_share_a_folder_whose_plots_they_would_replace(tmp_path, capsys, first, second):
+    """Both write errors.png and joints.png: compare fig8 --out RUN replaced a run's plots with the overlays
+    (its report.md then showed them as the run's), run --out CMP deleted the comparison's plots."""
+    out = tmp_path / "f"
+    assert bench_main([*first, "--quiet", "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    kind = first[0]
+    _one_line_error(capsys, [*second, "--quiet", "--out", str(out)], "'--out'",
+                    f"holds no lce-bench {kind} results", "errors.png and joints.png")
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+
+def test_a_run_may_share_a_folder_with_a_random_suite(tmp_path):
+    """The suite draws no errors.png or joints.png: nothing of either is lost, so neither is refused."""
+    out = tmp_path / "f"
+    assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    assert (out / "comparison.json").is_file() and (out / "metrics.json").is_file()
+
+
+def test_explain_takes_a_comma_list_with_spaces(tmp_path, monkeypatch, capsys):
+    """--explain "lce, apf" was refused: "key '--explain': found ' apf'"."""
+    import lce_ctrl.compare.random_suite as suite
+
+    seen = {}
+
+    def run_random(*a, **k):
+        seen["explain"] = k["explain"]
+        raise KeyboardInterrupt  # (enough: the methods were accepted)
+
+    monkeypatch.setattr(suite, "run_random", run_random)
+    assert bench_main(["compare", "random", "--seeds", "1", "--explain", "lce, apf ,", "--quiet",
+                       "--out", str(tmp_path / "c")]) == 130
+    assert seen["explain"] == ("lce", "apf")
+
+
+def test_ctrl_c_while_compare_all_writes_an_experiment_leaves_its_folder_as_it_was(tmp_path, capsys, monkeypatch):
+    """compare all ran each experiment straight into OUT/NAME: Ctrl-C while fig9 drew its plots left
+    OUT/fig9 with the earlier run's files deleted and one new plot, unmarked."""
+    import lce_ctrl.compare.results as results
+
+    real, done = results.run_experiment, []
+
+    def experiment(name, out, **k):
+        if name == "fig9":
+            (out / "errors.png").write_text("half")
+            raise KeyboardInterrupt
+        done.append(name)
+        return real(name, out, **k)
+
+    monkeypatch.setattr(results, "run_experiment", experiment)
+    out = tmp_path / "c"
+    (out / "fig9").mkdir(parents=True)
+    (out / "fig9" / "comparison.json").write_text("earlier")
+    (out / "fig9" / "errors.png").write_text("earlier plot")
+    assert bench_main(["compare", "all", "--seeds", "1", "--quiet", "--out", str(out)]) == 130
+    assert done == ["fig8"] and (out / "fig8" / "comparison.json").is_file()
+    assert {p.name: p.read_text() for p in (out / "fig9").iterdir()} == {"comparison.json": "earlier",
+                                                                         "errors.png": "earlier plot"}
+
+
+@pytest.mark.parametrize("argv", [["run", "fig8", "--link", ""], ["run", "fig8", "--channel", ""],
+                                  ["run", "fig8", "--link", "udp", "--channel", " "],
+                                  ["run", "fig8", "--link", "direct", "--channel", ""],
+                                  ["plant", "--scenario", "fig8", "--rs485", "loop://", "--link", ""],
+                                  ["vision", "--scenario", "fig8", "--sci", "loop://", "--channel", ""]])
+def test_an_empty_link_or_channel_is_refused_not_taken_as_the_default(tmp_path, capsys, monkeypatch, argv):
+    """--link "$LINK" / --channel "$CH" with the variable unset ran on $CAN_INTERFACE or the default bus
+    (an emulator alone then waited on a bus nobody sends on), with status 0."""
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    monkeypatch.delenv("CAN_CHANNEL", raising=False)
+    option = "--link" if "--link" in argv and argv[argv.index("--link") + 1].strip() == "" else "--channel"
+    extra = ["--duration", "0.1", "--quiet", "--out", str(tmp_path / "r")] if argv[0] == "run" else []
+    _one_line_error(capsys, [*argv, *extra], option, "empty (an unset variable?)")
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_top_level_help_names_every_command_in_plain_text():
+    """lce-bench --help showed the module docstring: ``lce-bench`` markup, and only run, calibration, listing."""
+    from lce_ctrl.cli.bench import build_parser
+
+    parser = build_parser()
+    text = parser.description
+    assert "``" not in text
+    for command in parser._subparsers._group_actions[0].choices:
+        assert f"({command}" in text or f", {command}" in text, (command, text)
+
+
+_SIGTERM_DURING_CALIBRATE = """
+import os, signal, sys
+import lce_ctrl.calibrate as calibrate
+from lce_ctrl.cli.bench import main
+
+signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a shell or a service manager starts it
+
+def search(cfg, **k):  # a search of a minute or more
+    os.kill(os.getpid(), signal.SIGTERM)
+    raise AssertionError("SIGTERM did not stop the search")
+
+calibrate.calibrate = search
+sys.exit(main(["calibrate", "--episodes", "1", "--rounds", "0"]))
+"""
+
+
+def test_sigterm_during_calibrate_is_an_interrupt(tmp_path):
+    """run, compare and the emulators took SIGTERM as Ctrl-C (exit 130, one line); calibrate died of it (143)."""
+    r = subprocess.run([sys.executable, "-c", _SIGTERM_DURING_CALIBRATE], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])

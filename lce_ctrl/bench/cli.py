@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, missing_above, prepare_out, remove_made
+from ..cli.outdir import FolderBusy, missing_above, prepare_out, refuse_other_kind, remove_made
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -20,16 +20,21 @@ EPOCH_PAST_S = 10.0
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
-    run.add_argument("--channel", default=None, help="bus channel (default $CAN_CHANNEL, or per link: "
-                     "virtual 'lce-bench', udp the python-can IPv6 group, socketcan 'vcan0')")
-    run.add_argument("--clock", default="lockstep", choices=CLOCKS,
-                     help="lockstep: deterministic, faster than real time (default); realtime: wall clock")
-    run.add_argument("--faults", default=None,
-                     help="fault profile: a built-in name (none, can_drop10_sci_corrupt1, feedback_outage_200ms, "
-                          "vision_outage_200ms, can_mixed, serial_noise, all) or a TOML file")
-    run.add_argument("--processes", action="store_true",
-                     help="run the emulators as separate processes (always for udp)")
-    run.add_argument("--duration", type=float, default=None, help="bench time to run (s; default: the scenario's)")
+    # --link direct (the simulator: no bus, no emulators) refuses these four: --help said nothing of it
+    bench = run.add_argument_group("bench options", "on the bus links only (virtual, udp, socketcan); "
+                                   "--link direct refuses them (--faults none excepted)")
+    bench.add_argument("--channel", default=None, help="bus channel (default $CAN_CHANNEL, or per link: "
+                       "virtual 'lce-bench', udp the python-can IPv6 group, socketcan 'vcan0')")
+    bench.add_argument("--clock", default="lockstep", choices=CLOCKS,
+                       help="lockstep: deterministic, faster than real time (default); realtime: wall clock")
+    bench.add_argument("--faults", default=None,
+                       help="fault profile: a built-in name (none, can_drop10_sci_corrupt1, feedback_outage_200ms, "
+                            "vision_outage_200ms, can_mixed, serial_noise, all) or a TOML file")
+    bench.add_argument("--processes", action="store_true",
+                       help="run the emulators as separate processes (udp and socketcan only: virtual is in-process; "
+                            "always for udp)")
+    run.add_argument("--duration", type=float, default=None,
+                     help="time to run (s; default: the scenario's; shorter cuts the run, longer extends it; any link)")
 
 
 def _emulator_common(p: argparse.ArgumentParser) -> None:
@@ -49,7 +54,9 @@ def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epoch", type=float, default=None, help="realtime: time.monotonic() of bench t = 0")
     # lce-bench run's emulator processes: the epoch comes in an EPOCH frame once all have started (sync.py)
     p.add_argument("--epoch-from-bus", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--dt", type=float, default=BENCH_DT_S, help=f"control period in s (default {BENCH_DT_S})")
+    p.add_argument("--dt", type=float, default=BENCH_DT_S,
+                   help=f"control period in s: only {BENCH_DT_S}, the bench's (its drives, watchdogs and fault "
+                        "timings are built for it); another value is refused")
     p.add_argument("--faults", default=None, help="fault profile: a built-in name or a .toml file (as for run)")
     p.add_argument("--stats", default=None, help="write the emulator's statistics (JSON) here on exit")
 
@@ -135,6 +142,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
     check_options(opt)  # before the run folder exists
+    refuse_other_kind(out, "run")
     from ..codegen import CodegenError
     from ..core.cbuild import CoreBuildError
     from ..interrupts import interrupts_raise

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -137,6 +138,39 @@ def check_replaceable(path: Path, option: str = "--out") -> None:
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
 
 
+def folder_name(name: str) -> str:
+    """``name`` as one plain folder name: anything but letters, digits, ``.``, ``_`` and ``-`` becomes ``_``.
+
+    A direct run's default folder is named after the scenario's ``[scenario] name``, free text in the
+    user's file: ``name = "../../x"`` wrote the run two folders above ``runs/``, ``"a/b"`` into a new
+    ``runs/a/``, a leading dot hid the folder, and ``""`` named it ``-casadi64-...``.
+    """
+    plain = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
+    return plain or "run"
+
+
+#: what marks a folder as one kind's results: ``lce-bench run``'s, ``lce-bench compare``'s
+_KIND_MARKS = {"run": ("metrics.json",), "compare": ("comparison.json", "comparison.md")}
+
+
+def refuse_other_kind(path: Path, kind: str, option: str = "--out") -> None:
+    """ConfigError if ``path`` holds the other command's results (``kind``: "run" or "compare").
+
+    Both write errors.png and joints.png: ``compare fig8 --out RUN`` replaced a run's plots with the
+    comparison's overlays (the run's report.md then showed them as its own), and ``run --out CMP``
+    deleted a comparison's plots as "an earlier run's files". A random suite (no such plots) may share
+    a folder with a run: ``compare random`` does not call this.
+    """
+    other = "compare" if kind == "run" else "run"
+    if kind == "run" and not any((path / n).exists() for n in ("errors.png", "joints.png")):
+        return  # (a random suite's folder: no plots of those names to lose)
+    for mark in _KIND_MARKS[other]:
+        if (path / mark).is_file():
+            raise ConfigError("(command line)", option, str(path),
+                              f"a folder that holds no lce-bench {other} results ({mark} is there, and both "
+                              f"commands write errors.png and joints.png): choose another folder for the {kind}")
+
+
 def default_run_folder(name: str, root: Path = Path("runs"), now: float | None = None) -> Path:
     """``root/name-YYYYmmdd-HHMMSS``: the folder of a run given no ``--out``, never an earlier run's.
 
@@ -144,7 +178,7 @@ def default_run_folder(name: str, root: Path = Path("runs"), now: float | None =
     or replaced the first's files once it had ended): a name taken already gets ``-2``, ``-3``, ...
     """
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    base = root / f"{name}-{stamp}"
+    base = root / f"{folder_name(name)}-{stamp}"
     folder, n = base, 1
     while os.path.lexists(folder):
         n += 1
@@ -167,12 +201,37 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
     """Create ``path`` (and its parents) as a folder; ConfigError naming ``option`` if it cannot be one."""
     if path.exists() and not path.is_dir():
         raise ConfigError("(command line)", option, str(path), "a folder (this path is a file: choose another)")
+    if path.is_symlink() and not path.exists():  # mkdir said only "File exists"
+        try:
+            target = os.readlink(path)
+        except OSError:
+            target = "?"
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder (this path is a symbolic link to {target}, which does not resolve to one: "
+                          "make that folder, or choose another path)")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("(command line)", option, str(path),
                           f"a folder that can be created ({exc.strerror or exc})") from None
     return path
+
+
+def check_writable(path: Path, option: str = "--out") -> None:
+    """ConfigError naming ``option`` unless a file can be made in the folder ``path`` (made and removed).
+
+    For a command that writes into ``path`` only at the end of its work (``compare random`` and
+    ``compare all`` write their tables after the last scene): a folder it cannot write into (read-only,
+    immutable, another user's) ran the whole suite, then failed with its results lost.
+    """
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=path)
+    except OSError as exc:
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder that can be written ({exc.strerror or exc})") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
 
 
 def missing_above(path: Path) -> list[Path]:

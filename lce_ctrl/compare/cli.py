@@ -10,7 +10,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..cli.outdir import default_run_folder, prepare_out, staged_out
+from ..cli.outdir import (check_writable, default_run_folder, missing_above, prepare_out, refuse_other_kind,
+                          remove_made, staged_out)
 from ..config import ConfigError
 from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
@@ -25,9 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                  "for 'all': runs/compare); an earlier compare run's files in "
                                                  "it are replaced, other files are kept")
     p.add_argument("--config", default=None, help="controller TOML (default: the shipped planar7.toml)")
-    p.add_argument("--seeds", type=int, default=None, help="random: number of scenes (default 200)")
-    p.add_argument("--seed", type=int, default=None, help="random: base seed (scene i uses rng([seed, i]); default 0)")
-    p.add_argument("--workers", type=int, default=None, help="random: processes (default: all cores; at most 4 per core)")
+    p.add_argument("--seeds", type=int, default=None, help="random, all: number of scenes (default 200)")
+    p.add_argument("--seed", type=int, default=None, help="random, all: base seed (scene i uses rng([seed, i]); default 0)")
+    p.add_argument("--workers", type=int, default=None, help="random, all: processes (default: all cores; at most 4 per core)")
     p.add_argument("--scene", type=int, default=None, help="random: run only scene I (every method, with "
                                                                "plots and failure pictures)")
     p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
@@ -162,6 +163,61 @@ def _write_page(path: Path, text: str) -> None:
         raise
 
 
+def _writable_out(path: Path) -> Path:
+    """Make the folder of ``random`` / ``all`` and check that files can be made in it (ConfigError).
+
+    Both write into it as they go and their tables only after the last scene: a folder that could
+    not take them (read-only, immutable) ran the whole suite, then failed with exit 1 and the
+    results lost. A folder made here that is refused is removed again.
+    """
+    existed, made_above = path.exists(), missing_above(path)
+    prepare_out(path)
+    try:
+        check_writable(path)
+    except ConfigError:
+        if not existed:
+            remove_made(path, made_above)
+        raise
+    return path
+
+
+def _run_random_staged(args: argparse.Namespace, out: Path, explain: tuple[str, ...],
+                       progress: bool) -> tuple[dict, bool]:
+    """Run the suite into a staging folder inside ``out``, then put its files in place of an earlier run's.
+
+    ``run_random`` removed an earlier run's tables and pictures from ``out`` before the first scene:
+    Ctrl-C before any scene finished, or a scene that raised, left the folder without the earlier
+    (complete) results and with nothing in their place. Now the earlier files are replaced only by
+    what this run wrote: an interrupted run's finished scenes (marked incomplete), or, when no scene
+    finished and an earlier run's results are there, nothing (they stay; the second value is True).
+    """
+    import shutil
+
+    from ..cli.outdir import STAGE_PREFIX, locked_for_run, move_into
+    from ..interrupts import interrupts_held
+    from .random_suite import run_random
+    from .run import check_compare_replaceable, clear_compare_files
+
+    with contextlib.ExitStack() as held:
+        locked_for_run(out, held)  # (another run into it meanwhile: FolderBusy; a killed run's stage: removed)
+        check_compare_replaceable(out)  # (replaced only after the last scene: a file that cannot be is found now)
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
+        except OSError as exc:
+            raise ConfigError("(command line)", "--out", str(out),
+                              f"a folder that can be written ({exc.strerror or exc})") from None
+        held.callback(shutil.rmtree, stage, True)
+        doc = run_random(args.seeds, seed=args.seed, out=stage, config=args.config, workers=args.workers,
+                         progress=progress, explain=explain)
+        kept = bool(doc["aborted"]) and not doc["scenes_done"] and (
+            (out / "comparison.json").exists() or (out / "comparison.md").exists())
+        if not kept:
+            with interrupts_held():  # (a Ctrl-C now waits for the move: never half the old files, half the new)
+                clear_compare_files(out)
+                move_into(stage, out)
+    return doc, kept
+
+
 def _command_line(args: argparse.Namespace, out: Path) -> str:
     """``lce-bench compare all ...`` with the options that change the page (for its header)."""
     import shlex
@@ -190,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
     if name == "all":
         from .results import run_all
 
-        out = prepare_out(Path(args.out or "runs/compare"))
+        out = _writable_out(Path(args.out or "runs/compare"))
         with interrupts_raise():  # a Ctrl-C that CasADi swallowed in an experiment stops the run (interrupts.py)
             page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                            progress=progress, command=_command_line(args, out))
@@ -205,6 +261,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"compare all -> {out}" + (f", {args.results}" if args.results else ""))
         return 0
     out = Path(args.out) if args.out else default_run_folder(f"compare-{name}")
+    if name != "random" or args.scene is not None:  # (they draw errors.png and joints.png; the suite does not)
+        refuse_other_kind(out, "compare")
     if name == "random" and args.scene is not None:
         from .replay import replay_scene
 
@@ -221,12 +279,11 @@ def run(args: argparse.Namespace) -> int:
         from .methods import ALL
         from .random_suite import DEFAULT_METHODS, run_random
 
-        explain = tuple(k for k in args.explain.split(",") if k.strip())
+        explain = tuple(k.strip() for k in args.explain.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-        doc = run_random(args.seeds, seed=args.seed, out=prepare_out(out), config=args.config, workers=args.workers,
-                         progress=progress, explain=explain)
+        doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)
         from .random_suite import _pct
 
         for s in doc["summary"].values():   # rates are None when no scene finished (Ctrl-C at once)
@@ -236,8 +293,9 @@ def run(args: argparse.Namespace) -> int:
             noun = "scene" if t["failed"] == 1 else "scenes"
             print(f"{ALL[k].label} failed {t['failed']} {noun}: {tally_text(t)} -> {out / f'failures-{k}.md'}")
         if doc["aborted"]:
-            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); the finished scenes are in {out}",
-                  file=sys.stderr)
+            where = (f"no scene finished: the earlier results in {out} are left as they were" if kept else
+                     f"the finished scenes are in {out}")
+            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); {where}", file=sys.stderr)
             return 130
         print(f"random: {args.seeds} scenes in {doc['wall_s']:.1f} s -> {out}")
         return 0
