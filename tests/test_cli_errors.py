@@ -469,6 +469,19 @@ def test_codegen_refuses_an_empty_output_folder(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_codegen_into_a_dangling_symlink_names_its_target(tmp_path, capsys):
+    """lce-codegen --out LINK whose target is gone said 'cannot create the output folder (File exists)'."""
+    from lce_ctrl.cli.codegen import main as codegen_main
+
+    link = tmp_path / "gen"
+    link.symlink_to(tmp_path / "gone")
+    assert codegen_main(["--out", str(link), "--quiet"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"symbolic link to {tmp_path / 'gone'}" in err, err
+    assert "File exists" not in err
+    assert link.is_symlink() and not (tmp_path / "gone").exists()
+
+
 @pytest.mark.parametrize("old,new,needles", [
     ("arm_gains = [38.0, 74.0, 38.0]", "arm_gains = [1e300, 74.0, 38.0]", ("scenario.arm_gains[0]", "1e+300")),
     ("[0.0, 275.1, 235.25, 1.535],", "[0.0, 275.1, 235.25, 1e300],", ("key 'object'", "phi = 1e+300 rad at t = 0 s")),

@@ -36,6 +36,13 @@ def write_files(out: Path, files: dict[str, str]) -> list[str]:
     """Write ``files`` into ``out`` (created if missing); returns the names actually (re)written."""
     if out.exists() and not out.is_dir():
         raise CodegenError(f"{out}: exists and is not a folder")
+    if out.is_symlink() and not out.exists():  # mkdir would say only "File exists"
+        try:
+            target = os.readlink(out)
+        except OSError:
+            target = "?"
+        raise CodegenError(f"{out}: a symbolic link to {target}, which is not a folder; make that folder or "
+                           "choose another --out")
     foreign = [n for n in files if (out / n).exists() and not ((out / n).is_file() and is_ours(out / n))]
     if foreign:
         them = "them" if len(foreign) > 1 else "it"
