@@ -853,6 +853,10 @@ def test_two_direct_runs_in_one_second_without_out_get_two_folders(tmp_path, mon
     (["run", "fig_9", "--link", "direct"], "(did you mean 'fig9'?)"),
     (["run", "fig9_on", "--link", "direct"], "(did you mean 'fig9_onpath'?)"),
     (["run", "fig8.toml", "--link", "direct"], "did you mean the shipped scenario 'fig8'? name it without .toml"),
+    # a name with a folder is a file: ./fig8 used to run the shipped fig8 though no such file exists
+    (["run", "./fig8", "--link", "direct"], "./fig8: key '(file)': found 'no such file'; expected an existing "
+                                            "scenario file (the shipped scenario is named 'fig8', without a folder)"),
+    (["run", "scenes/fig9", "--link", "direct"], "scenes/fig9: key '(file)': found 'no such file'"),
     (["plant", "--scenario", "fig13", "--rs485", "/dev/null"], "(did you mean 'fig12'?)"),
     (["compare", "Random"], "(did you mean 'random'?)"),
     (["run", "fig8", "--link", "direct", "--faults", "None"], "(did you mean 'none'?)"),

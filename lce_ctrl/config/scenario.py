@@ -295,6 +295,11 @@ def load_scenario(name_or_path: str, emulator: bool = False) -> Scenario:
         # "fig8.toml" for the shipped fig8: a file of that name is looked for here, and there is none
         raise ConfigError(str(p), "(file)", "no such file",
                           f"an existing TOML file (did you mean the shipped scenario '{p.stem}'? name it without .toml)")
+    if ("/" in name_or_path or os.sep in name_or_path) and not os.path.lexists(p):
+        # "./fig12" or "scenes/fig12" names a file: running the shipped fig12 instead would hide the typo
+        hint = (f" (the shipped scenario is named '{p.stem}', without a folder)"
+                if p.stem in list_scenarios() else "")
+        raise ConfigError(name_or_path, "(file)", "no such file", "an existing scenario file" + hint)
     if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
         return parse_scenario(read_toml(str(p)), str(p), emulator)
     if not shipped.exists():
