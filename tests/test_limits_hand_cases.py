@@ -95,6 +95,25 @@ def test_joint_position_limit_at_the_lower_limit(law, cfg):
     assert np.allclose(r["out"], step, rtol=1e-12) and r["flag:joint_position_limited"][0] == 0
 
 
+def test_joint_position_limit_exactly_at_the_limit(law, cfg):
+    """The limits are the closed interval [theta_min, theta_max] (module docstring): a joint
+    sitting exactly at its limit with no step is not cut (not flagged: a clamp that cuts
+    nothing), and a step back inward from exactly the limit is the clamp's, bit for bit,
+    with no speed cut ("inside the limits that cut never acts"). Mutants `<=` in the flag or
+    in the outside test (a joint parked at a limit after a clamp, the common case) passed."""
+    lim = JointPositionLimit()
+    th = TH0.copy()
+    th[2] = cfg.joint_min_rad[2]                                # joint 3 exactly at -150 deg
+    r = _limit(law, lim, np.zeros(7), theta=th)
+    assert np.all(r["out"] == 0) and r["flag:joint_position_limited"][0] == 0
+    # 5 deg back inward in one step (above the 3.6 deg speed limit, which is not this limit's job)
+    step = np.zeros(7)
+    step[2] = math.radians(5.0)
+    r = _limit(law, lim, step, theta=th)
+    assert math.isclose(r["out"][2], math.radians(5.0), rel_tol=1e-12)
+    assert r["flag:joint_position_limited"][0] == 0
+
+
 def test_joint_limit_margin_band_and_gain_are_20_deg_and_a_fifth(law):
     # b = 20 deg, g = 0.2 per step (the module's docstring):
     # joint 2 at 140 deg, 10 deg into the band below +150: z = -0.2 * 10 deg = -2 deg
@@ -106,6 +125,20 @@ def test_joint_limit_margin_band_and_gain_are_20_deg_and_a_fifth(law):
     assert np.allclose(z, np.radians([0.0, -2.0, 3.0, 0.0, 0.0, 0.0, 0.0]), rtol=1e-9, atol=1e-15)
 
 
+@pytest.mark.parametrize("j1_deg, j7_deg, z1_deg, z7_deg", [
+    (160.0, -140.0, -2.0, 2.0),     # joint 1 10 deg into its band below +170; joint 7 10 deg above -150
+    (-165.0, 140.0, 3.0, -2.0),     # joint 1 15 deg into its band above -170; joint 7 10 deg below +150
+])
+def test_joint_limit_margin_uses_each_joints_own_limits(law, j1_deg, j7_deg, z1_deg, z7_deg):
+    """z_i = -g (theta_i - (theta_max,i - b)) / +g ((theta_min,i + b) - theta_i) per joint i, with
+    joint 1's own +-170 deg (the other joints have +-150): the test above keeps joint 1 at 0, so
+    pairing the angles with the wrong joint's limits (the min or max list reversed) passed."""
+    th = np.radians([j1_deg, 0.0, 0.0, 0.0, 0.0, 0.0, j7_deg])
+    fn = module_function(law, lambda ctx: {"z": joint_limit_margin(ctx)})
+    z = fn(inputs(law, th), state_with(law, initialised=1.0))["z"]
+    assert np.allclose(z, np.radians([z1_deg, 0, 0, 0, 0, 0, z7_deg]), rtol=1e-9, atol=1e-15)
+
+
 def test_all_finite_in_double():
     x = ca.SX.sym("x", 2)
     f = ca.Function("f", [x], [all_finite(x)])
@@ -115,6 +148,20 @@ def test_all_finite_in_double():
     assert float(f([3.0e68, 0.0])) == 1.0
     assert float(f([1.0e69, 0.0])) == 0.0                      # 1e39 > FLT_MAX: held, as documented
     assert float(f([np.nan, 0.0])) == 0.0 and float(f([np.inf, 1.0])) == 0.0 and float(f([-np.inf, 1.0])) == 0.0
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_all_finite_checks_every_element(bad):
+    """The scaled sum runs over every element of the block (nonfinite_guard docstring): a NaN or
+    inf in any position, the first or the last included, gives 0. The test above puts the bad
+    value first only, so a sum that skipped the last element passed."""
+    x = ca.SX.sym("x", 5)
+    f = ca.Function("f", [x], [all_finite(x)])
+    assert float(f([1.0, -2.0, 3.0e30, 0.0, 5.0])) == 1.0
+    for i in range(5):
+        v = np.array([1.0, -2.0, 3.0, 0.0, 5.0])
+        v[i] = bad
+        assert float(f(v)) == 0.0, i
 
 
 # ---------------------------------------------------------------- clearance limit
