@@ -334,3 +334,83 @@ def test_clearance_evade_counts_on_the_clamped_motion_only(law):
         excess[clamp_first] = _first_order_excess(law, th, step, centre, vel, 15.0)
     assert excess[False][2] > 150.0
     assert excess[True].max() < 0.05 * excess[False][2]
+
+
+def test_clearance_ramp_grows_with_the_obstacle_speed(law):
+    """a_max = v_max dT (r + d_g) max(q - (r + d_m)^2, 0) / ((r + d_g)^2 - (r + d_m)^2) with both
+    d_m and d_g grown by 0.1 s of the obstacle's speed (docstring), the (r + d_g) factor included.
+    The obstacle above link 1 moves along x at 50 mm/s, across rel = (0, -30): a_o = 0, extra = 5 mm,
+    q_m = 20^2 = 400, q_g = 40^2 = 1600, a_max = 14 * 40 * (900 - 400) / 1200 = 233.33; the task's
+    0.25 rad on joint 1 approaches at 450: s_t = 233.33 / 450 = 0.5185 (with 35 in place of 40,
+    the ramp of a static obstacle, 0.4537: that mutant passed every test)."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.25), np.zeros(7), [(CENTRE, (50.0, 0.0), RADIUS)])
+    a_max = 14.0 * 40.0 * (900.0 - 400.0) / (1600.0 - 400.0)
+    assert np.allclose(r["out"], _j1(0.25 * a_max / 450.0), rtol=1e-9, atol=1e-15)
+
+
+def test_clearance_no_limit_beyond_the_guard_distance(law):
+    """"inside the guard distance the allowed rate ramps ... (no limit beyond it)": an obstacle
+    (radius 10) at (60, 40) is q = 1600 > q_g = 35^2 = 1225 from link 1. The task's 0.3 rad on
+    joint 1 approaches fast, w = (60, 40) x (0, -40) = -2400, a_t = 720, more than the ramp would
+    allow if it went on past the guard ((1600 - 225) * 0.49 = 673.75): the step is unchanged."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.3), np.zeros(7), [((60.0, 40.0), (0.0, 0.0), RADIUS)])
+    assert np.array_equal(r["out"], _j1(0.3)) and r["flag:clearance_limited"][0] == 0
+
+
+def test_clearance_null_pass_counts_the_obstacles_own_approach(law):
+    """The null-space pass's excess is e_m = max(a_t + a_v - a_max, 0) with a_v's obstacle term
+    (c_dot dT) . (p - c) (docstring). The obstacle above link 1 comes down at 100 mm/s: a_o =
+    (0, -2) . (0, -30) = 60, extra = 10 mm: q_m = 25^2, q_g = 45^2, a_max = 14 * 45 * 275 / 1400 =
+    123.75. The task's 0.1 rad on joint 1 approaches at 180, so e = 180 + 60 - 123.75 = 116.25
+    (without a_o, 56.25: v is proportional to e, so the pass would move the arm less than half as
+    far, and that mutant passed)."""
+    ctx_fn = module_function(law, lambda ctx: {"J": ctx.jac, "P": ctx.jac_pinv})
+    mats = ctx_fn(inputs(law, np.zeros(7)), state_with(law, initialised=1.0))
+    n_proj = np.eye(7) - mats["P"].reshape(7, 3) @ mats["J"].reshape(3, 7)
+    task = _j1(0.1)
+    e = 180.0 + 60.0 - 123.75
+    g = _j1(-1800.0 * e)
+    ng = n_proj @ g
+    avoid = ng * (e * e / (g @ ng + 1e-2 * (g @ g)))
+    # the scaling, on link 1 only (link 2: q = 58^2 + 30^2 = 4264 > q_g): a_v = -(w . v) + a_o
+    a_v = 1800.0 * avoid[0] + 60.0
+    assert a_v < 0                                      # the pass more than cancels the obstacle's approach
+    s_t = min((123.75 - max(a_v, 0.0)) / 180.0, 1.0)    # no credit for a_v < 0: 123.75 / 180
+    s_v = 1.0 if a_v <= 123.75 else 123.75 / a_v
+    r = _split(law, ClearanceScale(**dict(SCALING_ONLY, null_first=True)), task, np.zeros(7),
+               [(CENTRE, (0.0, -100.0), RADIUS)])
+    assert np.allclose(r["out"], s_t * task + s_v * avoid, rtol=1e-9, atol=1e-12)
+    assert np.abs(avoid).max() > 1e-3
+
+
+def test_clearance_position_first_cuts_the_clamped_share_of_the_sum(law):
+    """``position_first``: "the share of (t + v) that the joint position clamp would cut is cut
+    from t". Joint 2 at 149 deg, 1 deg below its limit: t = 0.5 deg and v = 1 deg on joint 2 are
+    each within the limit, their sum is not; 0.5 deg is cut from t, so the step is t + v = 1 deg and
+    the arm reaches exactly 150 deg. (Cutting what the clamp would take from t alone, nothing,
+    passed every test.) No obstacle: nothing else acts."""
+    th = np.radians([0.0, 149.0, 0, 0, 0, 0, 0])
+    task, avoid = np.zeros(7), np.zeros(7)
+    task[1], avoid[1] = math.radians(0.5), math.radians(1.0)
+    r = _split(law, ClearanceScale(**dict(SCALING_ONLY, position_first=True)), task, avoid, [], theta=th)
+    expected = np.zeros(7)
+    expected[1] = law.cfg.joint_max_rad[1] - th[1]
+    assert math.isclose(expected[1], math.radians(1.0), rel_tol=1e-9)
+    assert np.allclose(r["out"], expected, rtol=1e-12, atol=1e-15)
+
+
+def test_clearance_speed_first_scale_is_part_of_the_reported_speed_scale(law):
+    """``speed_first`` applies the joint speed limit before the evade, and the reported
+    ``speed_scale`` stays the total scale of the shaped motion (joint_speed docstring): joint 2
+    at 7.2 deg per step, twice its 3.6 deg, is halved by the clearance limit; the joint speed
+    limit after it then has nothing to do, and speed_scale is 0.5, not 1."""
+    step = np.zeros(7)
+    step[1] = math.radians(7.2)
+
+    def build(ctx):
+        lim = ClearanceScale(evade=False, null_first=False, position_first=False, speed_first=True)
+        out = JointSpeedLimit().apply(ctx, lim.apply_split(ctx, ca.DM(step), ca.DM.zeros(7)))
+        return {"out": out, "flag": ctx.flags["joint_speed_limited"]}
+    r = module_function(law, build)(inputs(law, TH0), state_with(law, initialised=1.0))
+    assert np.allclose(r["out"], step / 2, rtol=1e-12)
+    assert math.isclose(r["diag:speed_scale"][0], 0.5, rel_tol=1e-12) and r["flag"][0] == 1
