@@ -381,3 +381,84 @@ def test_no_avoidance_reports_plain_error_and_surface_distances(base, cfg):
                        rtol=1e-12)
     assert math.isclose(out["diag:d_arm"][0], 30.0, rel_tol=1e-9) and np.all(out["diag:d_arm"][1:] == 1e6)
     assert math.isclose(out["diag:d_ee"][0], np.linalg.norm(pts[-1] - obs) - 15.0, rel_tol=1e-12)
+
+
+def test_sliding_mode_without_feedforward(base):
+    """dX = (lambda e + k sat(e / Phi)) dT when ``feedforward`` is off (no Xdot_obj term): the
+    case above has it on, and a planner that ignored the flag passed every test."""
+    lam, k, phi = np.array([1.0, 2.0, 1.5]), np.array([100.0, 50.0, 0.5]), np.array([200.0, 10.0, 1.0])
+    out = plan(base, SlidingModePlanner(lam, k, phi, feedforward=False))["dx"]
+    # x: 1 * -120 + 100 * -0.6 = -180; y: 2 * 35 + 50 * 1 = 120; phi: 1.5 * 0.4 + 0.5 * 0.4 = 0.8
+    assert np.allclose(out, np.array([-180.0, 120.0, 0.8]) * 0.02, rtol=1e-12)
+
+
+def test_sliding_mode_first_step_tuning_of_an_unequal_share():
+    """lambda dT = share dX0 / e0, k dT = (1 - share) |dX0|, Phi = layer k dT (docstring): the
+    fig8 tuning uses share = 0.5, where swapping share and 1 - share changes nothing, and that
+    mutant passed. With share 0.25, e0 = (-100, 50, 0.5), dX0 = (-4, 2, 0.02), dT = 0.02:
+    lambda = 0.25 * 0.04 / 0.02 = 0.5 on every axis, k = 0.75 (4, 2, 0.02) / 0.02 = (150, 75, 0.75),
+    Phi = 4 k dT = (12, 6, 0.06); the first step, lambda e0 dT + k dT sgn(e0), is dX0."""
+    from lce_ctrl.law.planners.sliding_mode import first_step_tuning as sm_tuning
+
+    e0, dx0 = np.array([-100.0, 50.0, 0.5]), np.array([-4.0, 2.0, 0.02])
+    t = sm_tuning(e0, dx0, 0.02, share=0.25)
+    assert np.allclose(t["lam"], [0.5, 0.5, 0.5], rtol=1e-12)
+    assert np.allclose(t["k"], [150.0, 75.0, 0.75], rtol=1e-12)
+    assert np.allclose(t["phi"], [12.0, 6.0, 0.06], rtol=1e-12)
+    first = np.array(t["lam"]) * e0 * 0.02 + np.array(t["k"]) * 0.02 * np.sign(e0)
+    assert np.allclose(first, dx0, rtol=1e-12)
+
+
+def test_lrcm_tangent_points_to_the_objects_side_below(base, cfg):
+    """t = s perp(n), s = +1 if perp(n) . (x_obj - x_EE) >= 0 else -1: the mirror of the first LRCM
+    case, with the object below the EE (perp(n) = (0, 1), x_obj - x_EE = (-200, -80): s = -1), so
+    the inward step is rotated onto -y. Every other case has the object on the +1 side, so taking
+    s from the obstacle (perp(n) . (x_obs - x_EE) = 0, always +1) passed every test."""
+    av = LRCMEndEffectorAvoider(rho0_mm=100.0, rho1_mm=40.0)
+    ee = _ee(cfg)
+    obs = ee + np.array([-50.0, 0.0])                                      # rho = 30 < rho1: g = 1
+    obj = (ee[0] - 200.0, ee[1] - 80.0, 1.5)
+    fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM([-10.0, 0.0, 0.02]))})
+    out = fn(inputs(base, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]), state_with(base, initialised=1.0))
+    assert np.allclose(out["dx"], [0.0, -10.0, 0.02], atol=1e-9)
+
+
+def test_lrcm_object_straight_behind_the_obstacle_takes_the_positive_side(base, cfg):
+    """The tie of the side rule, perp(n) . (x_obj - x_EE) = 0 (the object straight behind the
+    obstacle), is s = +1 (">= 0" in the docstring). Stretched arm (x_EE on the x axis, exactly),
+    obstacle 60 mm ahead (radius 20: rho = 40 = rho1, g = 1), object further along the axis:
+    n = (-1, 0), t = perp(n) = (0, -1), and a step straight at the obstacle, (10, 0), becomes
+    (0, -10). With "> 0" (s = -1 there) it became (0, 10), and that mutant passed."""
+    av = LRCMEndEffectorAvoider(rho0_mm=100.0, rho1_mm=40.0)
+    th = np.zeros(7)
+    ee = joint_positions(np.array(cfg.link_lengths_mm), th)[-1]
+    assert ee[1] == 0.0
+    obs = ee + np.array([60.0, 0.0])
+    obj = (ee[0] + 200.0, 0.0, 0.0)
+    fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM([10.0, 0.0, 0.0]))})
+    out = fn(inputs(base, th, obj=obj, obstacles=[(obs, (0, 0), 20.0)]), state_with(base, initialised=1.0))
+    assert np.allclose(out["dx"], [0.0, -10.0, 0.0], atol=1e-9)
+
+
+def test_lrcm_defaults_are_the_documented_tuning(cfg):
+    """DEFAULTS: rho0 = 100 mm, rho1 = d0 = 40 mm, beta_out = 0 (module docstring), also as the
+    registry builds it (a changed rho1 passed every test, the cases above pass their own)."""
+    from lce_ctrl.law.avoiders import lrcm
+
+    assert lrcm.DEFAULTS == {"rho0_mm": 100.0, "rho1_mm": 40.0, "beta_out_rad": 0.0}
+    built = EE_AVOIDERS["lrcm"](cfg)
+    assert (built.rho0, built.rho1, built.beta_out) == (100.0, 40.0, 0.0)
+
+
+def test_cosine_arm_reports_the_surface_distance(base, cfg):
+    """d_arm is d = centre distance - radius of the nearest critical point (the distance the
+    gain g(d) is taken at), 1e6 for an empty slot: reporting the centre distance passed."""
+    av = CosineCurveArmAvoider(cfg.point_dls_lambda_mm2, 1.0, 80.0, 100.0, 2.0)
+    pts = joint_positions(np.array(cfg.link_lengths_mm), TH0)
+    cp = pts[2] + 0.4 * (pts[3] - pts[2])                                  # a critical point of link 3
+    n = np.array([-(pts[3] - pts[2])[1], (pts[3] - pts[2])[0]])
+    n /= np.linalg.norm(n)
+    fn = module_function(base, lambda ctx: {"z": av.null_motion(ctx, ca.DM.zeros(7))})
+    out = fn(inputs(base, TH0, obstacles=[(cp + 105.0 * n, (0, 0), 20.0)]), state_with(base, initialised=1.0))
+    assert math.isclose(out["diag:d_arm"][0], 85.0, rel_tol=1e-9) and np.all(out["diag:d_arm"][1:] == 1e6)
+    assert math.isclose(out["diag:vartheta"][0], 1 - 0.5 * (1 + math.cos(math.pi / 4)), rel_tol=1e-9)
