@@ -421,6 +421,7 @@ def test_lrcm_tangent_points_to_the_objects_side_below(base, cfg):
     fn = module_function(base, lambda ctx: {"e": av.target_error(ctx), "dx": av.shape(ctx, ca.DM([-10.0, 0.0, 0.02]))})
     out = fn(inputs(base, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)]), state_with(base, initialised=1.0))
     assert np.allclose(out["dx"], [0.0, -10.0, 0.02], atol=1e-9)
+    assert math.isclose(out["diag:d_ee"][0], 30.0, rel_tol=1e-9)        # the surface distance d it reports
 
 
 def test_lrcm_object_straight_behind_the_obstacle_takes_the_positive_side(base, cfg):

@@ -193,6 +193,7 @@ def _j1(x):
     (0.25, 0.0, 0.735 * 0.25),            # a_t = 450 > a_max: s_t = 330.75 / 450 = 0.735
     (0.0, 0.25, 0.735 * 0.25),            # a_v = 450 > a_max: s_v = 330.75 / 450 = 0.735
     (0.25, 0.1, 0.335 * 0.25 + 0.1),      # a_v = 180 <= a_max: s_v = 1, s_t = (330.75 - 180) / 450 = 0.335
+    (0.1, 0.25, 0.735 * 0.25),            # a_v = 450 > a_max: s_v = 0.735, s_t = clip((330.75 - 450) / 180, 0, 1) = 0
     (-0.25, 0.0, -0.25),                  # moving away (a_t < 0): unchanged
     (0.1, 0.0, 0.1),                      # a_t = 180 <= a_max: unchanged
 ])
@@ -414,3 +415,36 @@ def test_clearance_speed_first_scale_is_part_of_the_reported_speed_scale(law):
     r = module_function(law, build)(inputs(law, TH0), state_with(law, initialised=1.0))
     assert np.allclose(r["out"], step / 2, rtol=1e-12)
     assert math.isclose(r["diag:speed_scale"][0], 0.5, rel_tol=1e-12) and r["flag"][0] == 1
+
+
+def test_clearance_a_slow_approach_at_the_margin_is_stopped(law):
+    """At the margin a_max = 0 ("from 0 at the margin"), so s_t = clip((0 - 0) / a_t, 0, 1) = 0 for
+    any a_t > 0, however slow. Obstacle (radius 10) at (60, 15): q = 15^2 = q_m = 225 from link 1,
+    w = (60, 15) x (0, -15) = -900; the task's 0.0005 rad on joint 1 approaches at 0.45 mm^2 per step
+    and is stopped (a threshold of 1 in place of 1e-9 on a_t let it creep in, and passed)."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.0005), np.zeros(7), [((60.0, 15.0), (0.0, 0.0), RADIUS)])
+    assert np.allclose(r["out"], 0.0, atol=1e-18) and r["flag:clearance_limited"][0] == 1
+
+
+def test_clearance_evade_leaves_out_a_joint_the_step_takes_to_its_limit(law):
+    """A joint is left out of w_f when it is at its position limit after the shaped step
+    (Theta + dTheta within limit_eps_rad of the limit; docstring), not only when it starts
+    there. Joint 2 at -149.9 deg, 0.1 deg above its limit, and the avoidance part driving it out
+    by -0.05 rad: the clamp before the evade parks it at -150 deg, so the evade must use the other
+    joints. The obstacle (radius 15) 30 mm beside link 3's middle comes in at 300 mm/s (180 mm^2
+    per step over link 3's allowed rate with the arm still). Testing Theta alone (inside the
+    limits) counted on joint 2, which the later clamp cut: link 3 was left ~147 over, and passed."""
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, -149.9, 0.0, 0.0, 0.0, 0.0, 0.0])
+    pts = joint_positions(links, th)
+    ab = pts[3] - pts[2]
+    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
+    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
+    avoid = np.zeros(7)
+    avoid[1] = -0.05
+    assert math.isclose(_first_order_excess(law, th, np.zeros(7), centre, vel, 15.0)[2], 180.0, rel_tol=1e-6)
+    lim = ClearanceScale(null_first=False, speed_first=False, position_first=False)
+    out = np.array(_split(law, lim, np.zeros(7), avoid, [(tuple(centre), tuple(vel), 15.0)], theta=th)["out"]).ravel()
+    step = np.clip(th + out, law.cfg.joint_min_rad, law.cfg.joint_max_rad) - th
+    assert math.isclose(th[1] + step[1], law.cfg.joint_min_rad[1], rel_tol=1e-12)   # parked at its limit
+    assert _first_order_excess(law, th, step, centre, vel, 15.0).max() < 0.05 * 180.0
