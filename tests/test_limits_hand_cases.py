@@ -95,6 +95,25 @@ def test_joint_position_limit_at_the_lower_limit(law, cfg):
     assert np.allclose(r["out"], step, rtol=1e-12) and r["flag:joint_position_limited"][0] == 0
 
 
+def test_joint_position_limit_exactly_at_the_limit(law, cfg):
+    """The limits are the closed interval [theta_min, theta_max] (module docstring): a joint
+    sitting exactly at its limit with no step is not cut (not flagged: a clamp that cuts
+    nothing), and a step back inward from exactly the limit is the clamp's, bit for bit,
+    with no speed cut ("inside the limits that cut never acts"). Mutants `<=` in the flag or
+    in the outside test (a joint parked at a limit after a clamp, the common case) passed."""
+    lim = JointPositionLimit()
+    th = TH0.copy()
+    th[2] = cfg.joint_min_rad[2]                                # joint 3 exactly at -150 deg
+    r = _limit(law, lim, np.zeros(7), theta=th)
+    assert np.all(r["out"] == 0) and r["flag:joint_position_limited"][0] == 0
+    # 5 deg back inward in one step (above the 3.6 deg speed limit, which is not this limit's job)
+    step = np.zeros(7)
+    step[2] = math.radians(5.0)
+    r = _limit(law, lim, step, theta=th)
+    assert math.isclose(r["out"][2], math.radians(5.0), rel_tol=1e-12)
+    assert r["flag:joint_position_limited"][0] == 0
+
+
 def test_joint_limit_margin_band_and_gain_are_20_deg_and_a_fifth(law):
     # b = 20 deg, g = 0.2 per step (the module's docstring):
     # joint 2 at 140 deg, 10 deg into the band below +150: z = -0.2 * 10 deg = -2 deg
@@ -106,6 +125,20 @@ def test_joint_limit_margin_band_and_gain_are_20_deg_and_a_fifth(law):
     assert np.allclose(z, np.radians([0.0, -2.0, 3.0, 0.0, 0.0, 0.0, 0.0]), rtol=1e-9, atol=1e-15)
 
 
+@pytest.mark.parametrize("j1_deg, j7_deg, z1_deg, z7_deg", [
+    (160.0, -140.0, -2.0, 2.0),     # joint 1 10 deg into its band below +170; joint 7 10 deg above -150
+    (-165.0, 140.0, 3.0, -2.0),     # joint 1 15 deg into its band above -170; joint 7 10 deg below +150
+])
+def test_joint_limit_margin_uses_each_joints_own_limits(law, j1_deg, j7_deg, z1_deg, z7_deg):
+    """z_i = -g (theta_i - (theta_max,i - b)) / +g ((theta_min,i + b) - theta_i) per joint i, with
+    joint 1's own +-170 deg (the other joints have +-150): the test above keeps joint 1 at 0, so
+    pairing the angles with the wrong joint's limits (the min or max list reversed) passed."""
+    th = np.radians([j1_deg, 0.0, 0.0, 0.0, 0.0, 0.0, j7_deg])
+    fn = module_function(law, lambda ctx: {"z": joint_limit_margin(ctx)})
+    z = fn(inputs(law, th), state_with(law, initialised=1.0))["z"]
+    assert np.allclose(z, np.radians([z1_deg, 0, 0, 0, 0, 0, z7_deg]), rtol=1e-9, atol=1e-15)
+
+
 def test_all_finite_in_double():
     x = ca.SX.sym("x", 2)
     f = ca.Function("f", [x], [all_finite(x)])
@@ -115,6 +148,20 @@ def test_all_finite_in_double():
     assert float(f([3.0e68, 0.0])) == 1.0
     assert float(f([1.0e69, 0.0])) == 0.0                      # 1e39 > FLT_MAX: held, as documented
     assert float(f([np.nan, 0.0])) == 0.0 and float(f([np.inf, 1.0])) == 0.0 and float(f([-np.inf, 1.0])) == 0.0
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_all_finite_checks_every_element(bad):
+    """The scaled sum runs over every element of the block (nonfinite_guard docstring): a NaN or
+    inf in any position, the first or the last included, gives 0. The test above puts the bad
+    value first only, so a sum that skipped the last element passed."""
+    x = ca.SX.sym("x", 5)
+    f = ca.Function("f", [x], [all_finite(x)])
+    assert float(f([1.0, -2.0, 3.0e30, 0.0, 5.0])) == 1.0
+    for i in range(5):
+        v = np.array([1.0, -2.0, 3.0, 0.0, 5.0])
+        v[i] = bad
+        assert float(f(v)) == 0.0, i
 
 
 # ---------------------------------------------------------------- clearance limit
@@ -146,6 +193,7 @@ def _j1(x):
     (0.25, 0.0, 0.735 * 0.25),            # a_t = 450 > a_max: s_t = 330.75 / 450 = 0.735
     (0.0, 0.25, 0.735 * 0.25),            # a_v = 450 > a_max: s_v = 330.75 / 450 = 0.735
     (0.25, 0.1, 0.335 * 0.25 + 0.1),      # a_v = 180 <= a_max: s_v = 1, s_t = (330.75 - 180) / 450 = 0.335
+    (0.1, 0.25, 0.735 * 0.25),            # a_v = 450 > a_max: s_v = 0.735, s_t = clip((330.75 - 450) / 180, 0, 1) = 0
     (-0.25, 0.0, -0.25),                  # moving away (a_t < 0): unchanged
     (0.1, 0.0, 0.1),                      # a_t = 180 <= a_max: unchanged
 ])
@@ -287,3 +335,116 @@ def test_clearance_evade_counts_on_the_clamped_motion_only(law):
         excess[clamp_first] = _first_order_excess(law, th, step, centre, vel, 15.0)
     assert excess[False][2] > 150.0
     assert excess[True].max() < 0.05 * excess[False][2]
+
+
+def test_clearance_ramp_grows_with_the_obstacle_speed(law):
+    """a_max = v_max dT (r + d_g) max(q - (r + d_m)^2, 0) / ((r + d_g)^2 - (r + d_m)^2) with both
+    d_m and d_g grown by 0.1 s of the obstacle's speed (docstring), the (r + d_g) factor included.
+    The obstacle above link 1 moves along x at 50 mm/s, across rel = (0, -30): a_o = 0, extra = 5 mm,
+    q_m = 20^2 = 400, q_g = 40^2 = 1600, a_max = 14 * 40 * (900 - 400) / 1200 = 233.33; the task's
+    0.25 rad on joint 1 approaches at 450: s_t = 233.33 / 450 = 0.5185 (with 35 in place of 40,
+    the ramp of a static obstacle, 0.4537: that mutant passed every test)."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.25), np.zeros(7), [(CENTRE, (50.0, 0.0), RADIUS)])
+    a_max = 14.0 * 40.0 * (900.0 - 400.0) / (1600.0 - 400.0)
+    assert np.allclose(r["out"], _j1(0.25 * a_max / 450.0), rtol=1e-9, atol=1e-15)
+
+
+def test_clearance_no_limit_beyond_the_guard_distance(law):
+    """"inside the guard distance the allowed rate ramps ... (no limit beyond it)": an obstacle
+    (radius 10) at (60, 40) is q = 1600 > q_g = 35^2 = 1225 from link 1. The task's 0.3 rad on
+    joint 1 approaches fast, w = (60, 40) x (0, -40) = -2400, a_t = 720, more than the ramp would
+    allow if it went on past the guard ((1600 - 225) * 0.49 = 673.75): the step is unchanged."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.3), np.zeros(7), [((60.0, 40.0), (0.0, 0.0), RADIUS)])
+    assert np.array_equal(r["out"], _j1(0.3)) and r["flag:clearance_limited"][0] == 0
+
+
+def test_clearance_null_pass_counts_the_obstacles_own_approach(law):
+    """The null-space pass's excess is e_m = max(a_t + a_v - a_max, 0) with a_v's obstacle term
+    (c_dot dT) . (p - c) (docstring). The obstacle above link 1 comes down at 100 mm/s: a_o =
+    (0, -2) . (0, -30) = 60, extra = 10 mm: q_m = 25^2, q_g = 45^2, a_max = 14 * 45 * 275 / 1400 =
+    123.75. The task's 0.1 rad on joint 1 approaches at 180, so e = 180 + 60 - 123.75 = 116.25
+    (without a_o, 56.25: v is proportional to e, so the pass would move the arm less than half as
+    far, and that mutant passed)."""
+    ctx_fn = module_function(law, lambda ctx: {"J": ctx.jac, "P": ctx.jac_pinv})
+    mats = ctx_fn(inputs(law, np.zeros(7)), state_with(law, initialised=1.0))
+    n_proj = np.eye(7) - mats["P"].reshape(7, 3) @ mats["J"].reshape(3, 7)
+    task = _j1(0.1)
+    e = 180.0 + 60.0 - 123.75
+    g = _j1(-1800.0 * e)
+    ng = n_proj @ g
+    avoid = ng * (e * e / (g @ ng + 1e-2 * (g @ g)))
+    # the scaling, on link 1 only (link 2: q = 58^2 + 30^2 = 4264 > q_g): a_v = -(w . v) + a_o
+    a_v = 1800.0 * avoid[0] + 60.0
+    assert a_v < 0                                      # the pass more than cancels the obstacle's approach
+    s_t = min((123.75 - max(a_v, 0.0)) / 180.0, 1.0)    # no credit for a_v < 0: 123.75 / 180
+    s_v = 1.0 if a_v <= 123.75 else 123.75 / a_v
+    r = _split(law, ClearanceScale(**dict(SCALING_ONLY, null_first=True)), task, np.zeros(7),
+               [(CENTRE, (0.0, -100.0), RADIUS)])
+    assert np.allclose(r["out"], s_t * task + s_v * avoid, rtol=1e-9, atol=1e-12)
+    assert np.abs(avoid).max() > 1e-3
+
+
+def test_clearance_position_first_cuts_the_clamped_share_of_the_sum(law):
+    """``position_first``: "the share of (t + v) that the joint position clamp would cut is cut
+    from t". Joint 2 at 149 deg, 1 deg below its limit: t = 0.5 deg and v = 1 deg on joint 2 are
+    each within the limit, their sum is not; 0.5 deg is cut from t, so the step is t + v = 1 deg and
+    the arm reaches exactly 150 deg. (Cutting what the clamp would take from t alone, nothing,
+    passed every test.) No obstacle: nothing else acts."""
+    th = np.radians([0.0, 149.0, 0, 0, 0, 0, 0])
+    task, avoid = np.zeros(7), np.zeros(7)
+    task[1], avoid[1] = math.radians(0.5), math.radians(1.0)
+    r = _split(law, ClearanceScale(**dict(SCALING_ONLY, position_first=True)), task, avoid, [], theta=th)
+    expected = np.zeros(7)
+    expected[1] = law.cfg.joint_max_rad[1] - th[1]
+    assert math.isclose(expected[1], math.radians(1.0), rel_tol=1e-9)
+    assert np.allclose(r["out"], expected, rtol=1e-12, atol=1e-15)
+
+
+def test_clearance_speed_first_scale_is_part_of_the_reported_speed_scale(law):
+    """``speed_first`` applies the joint speed limit before the evade, and the reported
+    ``speed_scale`` stays the total scale of the shaped motion (joint_speed docstring): joint 2
+    at 7.2 deg per step, twice its 3.6 deg, is halved by the clearance limit; the joint speed
+    limit after it then has nothing to do, and speed_scale is 0.5, not 1."""
+    step = np.zeros(7)
+    step[1] = math.radians(7.2)
+
+    def build(ctx):
+        lim = ClearanceScale(evade=False, null_first=False, position_first=False, speed_first=True)
+        out = JointSpeedLimit().apply(ctx, lim.apply_split(ctx, ca.DM(step), ca.DM.zeros(7)))
+        return {"out": out, "flag": ctx.flags["joint_speed_limited"]}
+    r = module_function(law, build)(inputs(law, TH0), state_with(law, initialised=1.0))
+    assert np.allclose(r["out"], step / 2, rtol=1e-12)
+    assert math.isclose(r["diag:speed_scale"][0], 0.5, rel_tol=1e-12) and r["flag"][0] == 1
+
+
+def test_clearance_a_slow_approach_at_the_margin_is_stopped(law):
+    """At the margin a_max = 0 ("from 0 at the margin"), so s_t = clip((0 - 0) / a_t, 0, 1) = 0 for
+    any a_t > 0, however slow. Obstacle (radius 10) at (60, 15): q = 15^2 = q_m = 225 from link 1,
+    w = (60, 15) x (0, -15) = -900; the task's 0.0005 rad on joint 1 approaches at 0.45 mm^2 per step
+    and is stopped (a threshold of 1 in place of 1e-9 on a_t let it creep in, and passed)."""
+    r = _split(law, ClearanceScale(**SCALING_ONLY), _j1(0.0005), np.zeros(7), [((60.0, 15.0), (0.0, 0.0), RADIUS)])
+    assert np.allclose(r["out"], 0.0, atol=1e-18) and r["flag:clearance_limited"][0] == 1
+
+
+def test_clearance_evade_leaves_out_a_joint_the_step_takes_to_its_limit(law):
+    """A joint is left out of w_f when it is at its position limit after the shaped step
+    (Theta + dTheta within limit_eps_rad of the limit; docstring), not only when it starts
+    there. Joint 2 at -149.9 deg, 0.1 deg above its limit, and the avoidance part driving it out
+    by -0.05 rad: the clamp before the evade parks it at -150 deg, so the evade must use the other
+    joints. The obstacle (radius 15) 30 mm beside link 3's middle comes in at 300 mm/s (180 mm^2
+    per step over link 3's allowed rate with the arm still). Testing Theta alone (inside the
+    limits) counted on joint 2, which the later clamp cut: link 3 was left ~147 over, and passed."""
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, -149.9, 0.0, 0.0, 0.0, 0.0, 0.0])
+    pts = joint_positions(links, th)
+    ab = pts[3] - pts[2]
+    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
+    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
+    avoid = np.zeros(7)
+    avoid[1] = -0.05
+    assert math.isclose(_first_order_excess(law, th, np.zeros(7), centre, vel, 15.0)[2], 180.0, rel_tol=1e-6)
+    lim = ClearanceScale(null_first=False, speed_first=False, position_first=False)
+    out = np.array(_split(law, lim, np.zeros(7), avoid, [(tuple(centre), tuple(vel), 15.0)], theta=th)["out"]).ravel()
+    step = np.clip(th + out, law.cfg.joint_min_rad, law.cfg.joint_max_rad) - th
+    assert math.isclose(th[1] + step[1], law.cfg.joint_min_rad[1], rel_tol=1e-12)   # parked at its limit
+    assert _first_order_excess(law, th, step, centre, vel, 15.0).max() < 0.05 * 180.0
