@@ -409,6 +409,23 @@ def test_sliding_mode_first_step_tuning_of_an_unequal_share():
     assert np.allclose(first, dx0, rtol=1e-12)
 
 
+def test_sliding_mode_tuning_on_the_boundary_layers_edge_is_taken_and_matches():
+    """|e0| = Phi exactly: sat(e0 / Phi) = sat(+-1) = +-1, as outside the layer, so the first step
+    still equals dX0; the tuning refused it ("inside the boundary layer"). e0 = (8, -8, 8),
+    dX0 = (4, -4, 4), dT = 0.02, share 0.5: k dT = 2, Phi = 4 * 2 = 8 = |e0|, lambda dT = 0.25; the
+    step 0.25 * 8 + 2 * 1 = 4. An error inside the layer (7 < 8, the same dX0) is still refused."""
+    from lce_ctrl.law.planners.sliding_mode import first_step_tuning as sm_tuning
+
+    e0, dx0 = np.array([8.0, -8.0, 8.0]), np.array([4.0, -4.0, 4.0])
+    t = sm_tuning(e0, dx0, 0.02)
+    assert t["phi"] == [8.0, 8.0, 8.0]
+    sat = np.clip(e0 / np.array(t["phi"]), -1.0, 1.0)
+    first = np.array(t["lam"]) * e0 * 0.02 + np.array(t["k"]) * 0.02 * sat
+    assert np.array_equal(first, dx0)
+    with pytest.raises(ValueError, match="inside the boundary layer"):
+        sm_tuning(np.array([7.0, -8.0, 8.0]), dx0, 0.02)
+
+
 def test_lrcm_tangent_points_to_the_objects_side_below(base, cfg):
     """t = s perp(n), s = +1 if perp(n) . (x_obj - x_EE) >= 0 else -1: the mirror of the first LRCM
     case, with the object below the EE (perp(n) = (0, 1), x_obj - x_EE = (-200, -80): s = -1), so

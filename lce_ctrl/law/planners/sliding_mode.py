@@ -56,6 +56,6 @@ def first_step_tuning(e0: np.ndarray, dx0: np.ndarray, dt: float, share: float =
     lam = share * dx0 / e0 / dt
     k = (1 - share) * np.abs(dx0) / dt
     phi = layer * k * dt
-    if np.any(np.abs(e0) <= phi):
+    if np.any(np.abs(e0) < phi):  # on the layer's edge sat(e0 / Phi) = +-1 still: the step matches
         raise ValueError("the initial error lies inside the boundary layer: the first step would not match")
     return {"lam": list(map(float, lam)), "k": list(map(float, k)), "phi": list(map(float, phi))}
