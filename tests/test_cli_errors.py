@@ -1117,6 +1117,12 @@ def test_a_run_may_share_a_folder_with_a_random_suite(tmp_path):
     assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
     assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
     assert (out / "comparison.json").is_file() and (out / "metrics.json").is_file()
+    # and both again: the run's own errors.png beside the suite's comparison.json was refused as a
+    # comparison's, and the suite deleted the run's errors.png and joints.png (its report.md showed none)
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    plots = {n: (out / n).read_bytes() for n in ("errors.png", "joints.png")}
+    assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert {n: (out / n).read_bytes() for n in plots} == plots
 
 
 def test_explain_takes_a_comma_list_with_spaces(tmp_path, monkeypatch, capsys):

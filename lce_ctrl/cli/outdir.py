@@ -164,6 +164,10 @@ def refuse_other_kind(path: Path, kind: str, option: str = "--out") -> None:
     other = "compare" if kind == "run" else "run"
     if kind == "run" and not any((path / n).exists() for n in ("errors.png", "joints.png")):
         return  # (a random suite's folder: no plots of those names to lose)
+    if kind == "run" and (path / "metrics.json").is_file():
+        # the plots are a run's, this folder's own: compare refuses a folder with a run's metrics.json, so
+        # beside a random suite's tables they cannot be its (a run given its own folder again was refused)
+        return
     for mark in _KIND_MARKS[other]:
         if (path / mark).is_file():
             raise ConfigError("(command line)", option, str(path),

@@ -32,12 +32,22 @@ OUTPUT_GLOBS = ("comparison.json", "comparison.md", "errors.png", "paths.png", "
 SHARED_NAMES = ("errors.png", "joints.png")
 
 
+def owns_shared_plots(out: Path) -> bool:
+    """Whether errors.png / joints.png in ``out`` are a comparison's (not an ``lce-bench run``'s).
+
+    A comparison's when its comparison.json / .md are there, unless a run's metrics.json is too: a run
+    may share a random suite's folder (the suite draws neither plot), and compare NAME refuses a folder
+    with a run's results, so beside metrics.json the plots are the run's."""
+    was_compare = (out / "comparison.json").exists() or (out / "comparison.md").exists()
+    return was_compare and not (out / "metrics.json").exists()
+
+
 def clear_compare_files(out: Path) -> None:
     """Remove an earlier compare run's files from ``out`` (a reused ``--out``), so the folder holds only
     the new run's: a scene's ``failure-apf.png`` must not sit beside another scene's table. Other
     files are kept."""
     # errors.png and joints.png are also an ``lce-bench run`` folder's: only a compare folder loses them
-    was_compare = (out / "comparison.json").exists() or (out / "comparison.md").exists()
+    was_compare = owns_shared_plots(out)
     for pattern in OUTPUT_GLOBS:
         if pattern in SHARED_NAMES and not was_compare:
             continue
@@ -58,7 +68,7 @@ def check_compare_replaceable(out: Path) -> None:
     from ..config import ConfigError
     from ..interrupts import interrupts_held
 
-    was_compare = (out / "comparison.json").exists() or (out / "comparison.md").exists()
+    was_compare = owns_shared_plots(out)
     for pattern in OUTPUT_GLOBS:
         if pattern in SHARED_NAMES and not was_compare:
             continue
