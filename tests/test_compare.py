@@ -784,3 +784,27 @@ def test_an_earlier_suite_file_that_cannot_be_replaced_is_found_before_the_suite
     assert err.startswith("lce-bench: error:") and len(err.splitlines()) == 1, err
     assert "earlier compare files can be replaced (comparison.md: a folder, not a file)" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["comparison.md"]
+
+
+def test_compare_all_interrupted_before_a_scene_leaves_an_earlier_suite_in_its_random_folder(tmp_path, monkeypatch,
+                                                                                               capsys):
+    """compare all ran its suite straight into OUT/random (compare random writes aside): Ctrl-C before the
+    first scene finished deleted the earlier suite's tables and pictures there and left an empty table."""
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite, results
+
+    def experiment(name, out, **k):
+        (out / "comparison.json").write_text("{}")
+        return {}
+
+    def scene(job):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(results, "run_experiment", experiment)
+    monkeypatch.setattr(random_suite, "_run_scene", scene)
+    (tmp_path / "random").mkdir()
+    before = _earlier_suite(tmp_path / "random")
+    assert main(["compare", "all", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 130
+    assert "the earlier suite in" in capsys.readouterr().err
+    assert _folder_bytes(tmp_path / "random") == before
+    assert not [p for p in (tmp_path / "random").iterdir() if p.name.startswith(".")]

@@ -183,6 +183,12 @@ def _writable_out(path: Path) -> Path:
 
 def _run_random_staged(args: argparse.Namespace, out: Path, explain: tuple[str, ...],
                        progress: bool) -> tuple[dict, bool]:
+    return run_random_staged(out, seeds=args.seeds, seed=args.seed, config=args.config, workers=args.workers,
+                             progress=progress, explain=explain)
+
+
+def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, workers: int | None,
+                      progress: bool, explain: tuple[str, ...]) -> tuple[dict, bool]:
     """Run the suite into a staging folder inside ``out``, then put its files in place of an earlier run's.
 
     ``run_random`` removed an earlier run's tables and pictures from ``out`` before the first scene:
@@ -207,8 +213,8 @@ def _run_random_staged(args: argparse.Namespace, out: Path, explain: tuple[str, 
             raise ConfigError("(command line)", "--out", str(out),
                               f"a folder that can be written ({exc.strerror or exc})") from None
         held.callback(shutil.rmtree, stage, True)
-        doc = run_random(args.seeds, seed=args.seed, out=stage, config=args.config, workers=args.workers,
-                         progress=progress, explain=explain)
+        doc = run_random(seeds, seed=seed, out=stage, config=config, workers=workers, progress=progress,
+                         explain=explain)
         kept = bool(doc["aborted"]) and not doc["scenes_done"] and (
             (out / "comparison.json").exists() or (out / "comparison.md").exists())
         if not kept:

@@ -17,7 +17,6 @@ from typing import Any
 
 from .experiments import EXPERIMENTS
 from .failures import tally_text
-from .random_suite import run_random
 from .run import _cell, run_experiment, table
 
 SHORT = [("method", "method"), ("converged", "conv."), ("t_converge_position_s", "t pos (s)"),
@@ -146,11 +145,17 @@ def run_all(out: Path, config: str | None = None, seeds: int = 200, seed: int = 
         # its folder with the earlier run's files cleared and half of the new ones, unmarked
         with staged_out(out / name, clear_compare_files) as stage:
             docs[name] = run_experiment(name, stage, config=config, progress=progress)
-    rnd = run_random(seeds, seed=seed, out=out / "random", config=config, workers=workers, progress=progress,
-                     explain=("lce",))
+    # aside too, as `compare random` does: run_random into OUT/random cleared an earlier suite's tables and
+    # pictures before its first scene (Ctrl-C then, or a scene that raised, left none of them)
+    from ..cli.outdir import prepare_out
+    from .cli import run_random_staged
+
+    rnd, kept = run_random_staged(prepare_out(out / "random"), seeds=seeds, seed=seed, config=config, workers=workers,
+                               progress=progress, explain=("lce",))
     if rnd["aborted"]:  # its finished scenes are written; a results page of part of the suite is not
-        print(f"compare all: random {rnd['aborted']}; the finished scenes are in {out / 'random'}, "
-              "no results page", file=sys.stderr)
+        where = (f"no scene finished: the earlier suite in {out / 'random'} is left as it was" if kept else
+                 f"the finished scenes are in {out / 'random'}")
+        print(f"compare all: random {rnd['aborted']}; {where}, no results page", file=sys.stderr)
         raise KeyboardInterrupt
     return page(docs, rnd, out, time.perf_counter() - t0, command, config)
 
