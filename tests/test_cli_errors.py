@@ -1191,6 +1191,8 @@ def test_the_top_level_help_names_every_command_in_plain_text():
     assert "``" not in text
     for command in parser._subparsers._group_actions[0].choices:
         assert f"({command}" in text or f", {command}" in text, (command, text)
+    # "a mistake in an option ... is one line": argparse's own errors print the usage first
+    assert "print the usage first" in text, text
 
 
 _SIGTERM_DURING_CALIBRATE = """

@@ -166,8 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="lce-bench", description=(
         "Closed-loop runs of a scenario (run), the paper's comparisons with the baselines (compare), "
         "pre-learning of the neuron parameters (calibrate), the shipped scenarios (list) and the bench's "
-        "emulators on their own (plant, vision). A mistake in an option or a file is one line and exit "
-        "status 2; Ctrl-C or SIGTERM is exit status 130. lce-bench COMMAND --help for each command."))
+        "emulators on their own (plant, vision). A mistake in an option's value or a file is one line and "
+        "exit status 2 (argparse's own, such as an unknown option or --duration abc, print the usage "
+        "first); Ctrl-C or SIGTERM is exit status 130. lce-bench COMMAND --help for each command."))
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario in closed loop and write a run folder")
     run.add_argument("scenario", help="scenario name (see `lce-bench list`) or a .toml path")
