@@ -492,7 +492,7 @@ def _restart_scenes(law):
     *[("neuron_pid", e, a) for e in ("apf", "lrcm", "none") for a in ("apf", "cosine", "none")]])
 def test_initialised_zero_alone_restarts_the_law(cfg, planner, ee, arm):
     """`initialised = 0` is the law's restart: the step then gives the outputs and next state of
-    a zeroed state whatever the other state words hold (a firmware that recovers from a fault
+    a zeroed state whatever finite values the other state words hold (a firmware that recovers from a fault
     clears one word, not the whole state). The neuron planner used to read v(p-1) and x(p-1) in
     eq (9) on its first step, and the EE avoider its previous side in the degenerate case."""
     from lce_ctrl.law.registry import build_law
@@ -512,3 +512,24 @@ def test_initialised_zero_alone_restarts_the_law(cfg, planner, ee, arm):
             y1, _ = (np.array(v).ravel() for v in law.function(u, stale))
             state_matters = state_matters or not np.array_equal(y0, y1)
     assert state_matters
+
+
+def test_initialised_zero_does_not_restart_a_state_with_a_non_finite_word(cfg):
+    """The restart above holds for finite state words only: a NaN or inf word (a state a non-finite
+    fault left) is caught by the non-finite guard, which holds (fault bit nonfinite_input) and keeps
+    the state as it is, step after step. The README said `initialised = 0` restarted the law
+    "whatever the other state words hold"; such a state needs lce_core_init (a zeroed state)."""
+    from lce_ctrl.law.context import FAULT_BITS
+    from lce_ctrl.law.registry import build_law
+
+    law = build_law(cfg, "neuron_pid", "lce", "lce")
+    u = _restart_scenes(law)[0]
+    init, flags = law.state.slice("initialised"), law.outputs.slice("fault_flags")
+    y0, _ = (np.array(v).ravel() for v in law.function(u, law.initial_state()))
+    for bad in (np.nan, np.inf):
+        x = np.array(law.initial_state(), dtype=float).ravel()
+        x[law.state.slice("neuron_w")] = bad
+        for _ in range(3):
+            y, x = (np.array(v).ravel() for v in law.function(u, x))
+            assert int(y[flags][0]) & (1 << FAULT_BITS["nonfinite_input"]) and x[init][0] == 0.0
+            assert not np.isfinite(x[law.state.slice("neuron_w")]).any() and not np.array_equal(y, y0)
