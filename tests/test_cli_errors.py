@@ -1216,3 +1216,19 @@ def test_sigterm_during_calibrate_is_an_interrupt(tmp_path):
     r = subprocess.run([sys.executable, "-c", _SIGTERM_DURING_CALIBRATE], capture_output=True, text=True,
                        timeout=120, cwd=tmp_path)
     assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])
+
+
+def test_compare_all_refuses_an_experiment_folder_that_holds_a_run(tmp_path, capsys, monkeypatch):
+    """compare NAME --out RUN is refused (both write errors.png and joints.png), but compare all wrote
+    fig9's overlays over a run's plots in OUT/fig9 (the run's report.md then showed them as its own)."""
+    import lce_ctrl.compare.results as results
+
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("compare all ran"))
+    out = tmp_path / "c"
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet",
+                       "--out", str(out / "fig9")]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in (out / "fig9").iterdir()}
+    _one_line_error(capsys, ["compare", "all", "--seeds", "1", "--quiet", "--out", str(out)], "'--out'",
+                    str(out / "fig9"), "holds no lce-bench run results")
+    assert {p.name: p.read_bytes() for p in (out / "fig9").iterdir()} == before

@@ -252,7 +252,12 @@ def run(args: argparse.Namespace) -> int:
     if name == "all":
         from .results import run_all
 
-        out = _writable_out(Path(args.out or "runs/compare"))
+        from .experiments import EXPERIMENTS
+
+        out = Path(args.out or "runs/compare")
+        for exp in EXPERIMENTS:  # as for compare NAME: a run's plots in OUT/NAME would be replaced by the overlays
+            refuse_other_kind(out / exp, "compare")
+        out = _writable_out(out)
         with interrupts_raise():  # a Ctrl-C that CasADi swallowed in an experiment stops the run (interrupts.py)
             page = run_all(out, config=args.config, seeds=args.seeds, seed=args.seed, workers=args.workers,
                            progress=progress, command=_command_line(args, out))
