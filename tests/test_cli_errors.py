@@ -1232,3 +1232,14 @@ def test_compare_all_refuses_an_experiment_folder_that_holds_a_run(tmp_path, cap
     _one_line_error(capsys, ["compare", "all", "--seeds", "1", "--quiet", "--out", str(out)], "'--out'",
                     str(out / "fig9"), "holds no lce-bench run results")
     assert {p.name: p.read_bytes() for p in (out / "fig9").iterdir()} == before
+
+
+def test_a_scenario_file_named_with_a_folder_but_without_toml_is_pointed_to(tmp_path, monkeypatch, capsys):
+    """``run scenes/fig12`` with scenes/fig12.toml there said only that the shipped scenario is named
+    'fig12' without a folder: the user's own file was meant, and the message led away from it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "fig12.toml").write_text("[scenario]\n")
+    err = _one_line_error(capsys, ["run", "scenes/fig12", "--link", "direct", "--out", str(tmp_path / "o")],
+                          "scenes/fig12: key '(file)': found 'no such file'", "did you mean scenes/fig12.toml?")
+    assert "shipped" not in err and not (tmp_path / "o").exists()

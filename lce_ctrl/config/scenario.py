@@ -297,8 +297,13 @@ def load_scenario(name_or_path: str, emulator: bool = False) -> Scenario:
                           f"an existing TOML file (did you mean the shipped scenario '{p.stem}'? name it without .toml)")
     if ("/" in name_or_path or os.sep in name_or_path) and not os.path.lexists(p):
         # "./fig12" or "scenes/fig12" names a file: running the shipped fig12 instead would hide the typo
-        hint = (f" (the shipped scenario is named '{p.stem}', without a folder)"
-                if p.stem in list_scenarios() else "")
+        with_toml = Path(f"{name_or_path}.toml")
+        if p.suffix != ".toml" and with_toml.is_file():  # (the user's own file, not the shipped one)
+            hint = f" (did you mean {with_toml}? a file is named with its .toml)"
+        elif p.stem in list_scenarios():
+            hint = f" (the shipped scenario is named '{p.stem}', without a folder)"
+        else:
+            hint = ""
         raise ConfigError(name_or_path, "(file)", "no such file", "an existing scenario file" + hint)
     if p.suffix == ".toml" or (p.exists() and not (p.is_dir() and p.name == name_or_path and shipped.is_file())):
         return parse_scenario(read_toml(str(p)), str(p), emulator)
