@@ -1117,6 +1117,12 @@ def test_a_run_may_share_a_folder_with_a_random_suite(tmp_path):
     assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
     assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
     assert (out / "comparison.json").is_file() and (out / "metrics.json").is_file()
+    # and both again: the run's own errors.png beside the suite's comparison.json was refused as a
+    # comparison's, and the suite deleted the run's errors.png and joints.png (its report.md showed none)
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
+    plots = {n: (out / n).read_bytes() for n in ("errors.png", "joints.png")}
+    assert bench_main(["compare", "random", "--seeds", "1", "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    assert {n: (out / n).read_bytes() for n in plots} == plots
 
 
 def test_explain_takes_a_comma_list_with_spaces(tmp_path, monkeypatch, capsys):
@@ -1185,6 +1191,8 @@ def test_the_top_level_help_names_every_command_in_plain_text():
     assert "``" not in text
     for command in parser._subparsers._group_actions[0].choices:
         assert f"({command}" in text or f", {command}" in text, (command, text)
+    # "a mistake in an option ... is one line": argparse's own errors print the usage first
+    assert "print the usage first" in text, text
 
 
 _SIGTERM_DURING_CALIBRATE = """
@@ -1208,3 +1216,30 @@ def test_sigterm_during_calibrate_is_an_interrupt(tmp_path):
     r = subprocess.run([sys.executable, "-c", _SIGTERM_DURING_CALIBRATE], capture_output=True, text=True,
                        timeout=120, cwd=tmp_path)
     assert r.returncode == 130 and r.stderr.strip() == "lce-bench: interrupted", (r.returncode, r.stderr[-2000:])
+
+
+def test_compare_all_refuses_an_experiment_folder_that_holds_a_run(tmp_path, capsys, monkeypatch):
+    """compare NAME --out RUN is refused (both write errors.png and joints.png), but compare all wrote
+    fig9's overlays over a run's plots in OUT/fig9 (the run's report.md then showed them as its own)."""
+    import lce_ctrl.compare.results as results
+
+    monkeypatch.setattr(results, "run_all", lambda *a, **k: pytest.fail("compare all ran"))
+    out = tmp_path / "c"
+    assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet",
+                       "--out", str(out / "fig9")]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in (out / "fig9").iterdir()}
+    _one_line_error(capsys, ["compare", "all", "--seeds", "1", "--quiet", "--out", str(out)], "'--out'",
+                    str(out / "fig9"), "holds no lce-bench run results")
+    assert {p.name: p.read_bytes() for p in (out / "fig9").iterdir()} == before
+
+
+def test_a_scenario_file_named_with_a_folder_but_without_toml_is_pointed_to(tmp_path, monkeypatch, capsys):
+    """``run scenes/fig12`` with scenes/fig12.toml there said only that the shipped scenario is named
+    'fig12' without a folder: the user's own file was meant, and the message led away from it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "fig12.toml").write_text("[scenario]\n")
+    err = _one_line_error(capsys, ["run", "scenes/fig12", "--link", "direct", "--out", str(tmp_path / "o")],
+                          "scenes/fig12: key '(file)': found 'no such file'", "did you mean scenes/fig12.toml?")
+    assert "shipped" not in err and not (tmp_path / "o").exists()
