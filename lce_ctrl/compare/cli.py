@@ -288,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
     if name == "random":
         from .failures import tally_text
         from .methods import ALL
-        from .random_suite import DEFAULT_METHODS, run_random
+        from .random_suite import DEFAULT_METHODS
 
         explain = tuple(k.strip() for k in args.explain.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
         for k in explain:
