@@ -35,13 +35,12 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import STAGE_PREFIX, check_replaceable, clear_run_files, locked_for_run, move_into
+from ..cli.outdir import check_replaceable, clear_run_files, locked_for_run, make_stage, move_into
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range, warn_scenario
 from ..core import make_core
@@ -300,11 +299,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         check_replaceable(out)  # (they are replaced at the end: a file that cannot be is found now)
         # the run's files are written aside and moved in at the end, in place of an earlier run's (never
         # mixed with them); a folder that cannot take them (a full disk) is left as it was
-        try:
-            stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
-        except OSError as exc:
-            raise ConfigError("(command line)", "--out", str(out),
-                              f"a folder that can be written ({exc.strerror or exc})") from None
+        stage = make_stage(out)
         setup.callback(shutil.rmtree, stage, True)
         canlog = CanLog(stage / "can.log", link.log_channel())
         setup.callback(canlog.close)

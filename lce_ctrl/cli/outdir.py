@@ -85,6 +85,16 @@ def lock_out(path: Path, option: str = "--out") -> Iterator[bool]:
 STAGE_PREFIX = ".partial-"
 
 
+def make_stage(path: Path, option: str = "--out") -> Path:
+    """A fresh staging folder inside ``path`` to write results into before they are moved in;
+    ConfigError naming ``option`` when ``path`` takes no new folder (read-only, or a full disk)."""
+    try:
+        return Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=path))
+    except OSError as exc:
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder that can be written ({exc.strerror or exc})") from None
+
+
 def remove_stale_stages(path: Path) -> list[str]:
     """Remove the staging folders a killed run left in ``path``; their names, for one line of notice.
 
@@ -272,11 +282,7 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
         try:
             prepare_out(path, option)
             locked_for_run(path, held, option)  # (a second run into it meanwhile: FolderBusy)
-            try:
-                stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=path))
-            except OSError as exc:
-                raise ConfigError("(command line)", option, str(path),
-                                  f"a folder that can be written ({exc.strerror or exc})") from None
+            stage = make_stage(path, option)
             yield stage
             # held before the last check: a signal between the check and the hold raised outside
             # this handler and left the staging folder (and a folder this call made)

@@ -199,7 +199,7 @@ def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, work
     """
     import shutil
 
-    from ..cli.outdir import STAGE_PREFIX, locked_for_run, move_into
+    from ..cli.outdir import locked_for_run, make_stage, move_into
     from ..interrupts import interrupts_held
     from .random_suite import run_random
     from .run import check_compare_replaceable, clear_compare_files
@@ -207,11 +207,7 @@ def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, work
     with contextlib.ExitStack() as held:
         locked_for_run(out, held)  # (another run into it meanwhile: FolderBusy; a killed run's stage: removed)
         check_compare_replaceable(out)  # (replaced only after the last scene: a file that cannot be is found now)
-        try:
-            stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
-        except OSError as exc:
-            raise ConfigError("(command line)", "--out", str(out),
-                              f"a folder that can be written ({exc.strerror or exc})") from None
+        stage = make_stage(out)
         held.callback(shutil.rmtree, stage, True)
         doc = run_random(seeds, seed=seed, out=stage, config=config, workers=workers, progress=progress,
                          explain=explain)
