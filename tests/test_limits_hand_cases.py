@@ -311,6 +311,21 @@ def test_clearance_evade_passes_out_of_range_is_refused(passes):
         ClearanceScale(evade_passes=passes)
 
 
+def _joint2_pushed_out_obstacle_at_link3(law, joint2_deg: float):
+    """Joint 2 at ``joint2_deg`` (its limit is -150), the avoidance part driving it out by -0.05 rad,
+    and an obstacle 30 mm beside link 3's middle coming straight in at 300 mm/s: (theta, centre,
+    velocity, avoidance part)."""
+    links = np.array(law.cfg.link_lengths_mm)
+    th = np.radians([0.0, joint2_deg, 0.0, 0.0, 0.0, 0.0, 0.0])
+    pts = joint_positions(links, th)
+    ab = pts[3] - pts[2]
+    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
+    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
+    avoid = np.zeros(7)
+    avoid[1] = -0.05
+    return th, centre, vel, avoid
+
+
 def test_clearance_evade_counts_on_the_clamped_motion_only(law):
     """Joint 2 at its lower limit (-150 deg) and the avoidance part driving it further out
     (-0.05 rad): the later position clamp cuts that, so the evade must not count on it. An
@@ -318,14 +333,7 @@ def test_clearance_evade_counts_on_the_clamped_motion_only(law):
     clamped step with the docstring's first-order rates: without the clamp before the evade,
     the evade trusts joint 2's push, does nothing, and link 3 approaches 180 mm^2 per step
     over its allowed rate; with it, the other joints move link 3 away."""
-    links = np.array(law.cfg.link_lengths_mm)
-    th = np.radians([0.0, -150.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    pts = joint_positions(links, th)
-    ab = pts[3] - pts[2]
-    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
-    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
-    avoid = np.zeros(7)
-    avoid[1] = -0.05
+    th, centre, vel, avoid = _joint2_pushed_out_obstacle_at_link3(law, -150.0)
     excess = {}
     for clamp_first in (False, True):
         lim = ClearanceScale(null_first=False, speed_first=False, position_first=False, clamp_before_evade=clamp_first)
@@ -434,14 +442,7 @@ def test_clearance_evade_leaves_out_a_joint_the_step_takes_to_its_limit(law):
     joints. The obstacle (radius 15) 30 mm beside link 3's middle comes in at 300 mm/s (180 mm^2
     per step over link 3's allowed rate with the arm still). Testing Theta alone (inside the
     limits) counted on joint 2, which the later clamp cut: link 3 was left ~147 over, and passed."""
-    links = np.array(law.cfg.link_lengths_mm)
-    th = np.radians([0.0, -149.9, 0.0, 0.0, 0.0, 0.0, 0.0])
-    pts = joint_positions(links, th)
-    ab = pts[3] - pts[2]
-    normal = np.array([-ab[1], ab[0]]) / np.linalg.norm(ab)
-    centre, vel = 0.5 * (pts[2] + pts[3]) + 30.0 * normal, -300.0 * normal
-    avoid = np.zeros(7)
-    avoid[1] = -0.05
+    th, centre, vel, avoid = _joint2_pushed_out_obstacle_at_link3(law, -149.9)
     assert math.isclose(_first_order_excess(law, th, np.zeros(7), centre, vel, 15.0)[2], 180.0, rel_tol=1e-6)
     lim = ClearanceScale(null_first=False, speed_first=False, position_first=False)
     out = np.array(_split(law, lim, np.zeros(7), avoid, [(tuple(centre), tuple(vel), 15.0)], theta=th)["out"]).ravel()
