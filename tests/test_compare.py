@@ -398,17 +398,22 @@ def test_compare_all_checks_the_results_page_before_running(tmp_path):
     assert not out.exists()
 
 
-def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypatch):
+def _ctrl_c_at_scene(monkeypatch, index: int) -> None:
+    """Make scene ``index`` of the suite raise KeyboardInterrupt (Ctrl-C while it runs); the others run."""
     from lce_ctrl.compare import random_suite
 
     real = random_suite._run_scene
 
-    def ctrl_c_at_scene_2(job):
-        if job[1] == 2:
+    def ctrl_c(job):
+        if job[1] == index:
             raise KeyboardInterrupt
         return real(job)
 
-    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_2)
+    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c)
+
+
+def test_an_interrupted_suite_writes_the_scenes_that_finished(tmp_path, monkeypatch):
+    _ctrl_c_at_scene(monkeypatch, 2)
     try:
         doc = run_random(5, seed=0, methods=("lce",), out=tmp_path, workers=1, progress=False, explain=("lce",))
     except KeyboardInterrupt:
@@ -754,16 +759,8 @@ def test_a_suite_that_finishes_no_scene_leaves_an_earlier_suites_results(tmp_pat
 
 def test_an_interrupted_suite_replaces_an_earlier_suites_files_with_the_finished_scenes(tmp_path, monkeypatch, capsys):
     from lce_ctrl.cli.bench import main
-    from lce_ctrl.compare import random_suite
 
-    real = random_suite._run_scene
-
-    def ctrl_c_at_scene_1(job):
-        if job[1] == 1:
-            raise KeyboardInterrupt
-        return real(job)
-
-    monkeypatch.setattr(random_suite, "_run_scene", ctrl_c_at_scene_1)
+    _ctrl_c_at_scene(monkeypatch, 1)
     _earlier_suite(tmp_path)
     assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(tmp_path), "--quiet"]) == 130
     assert "the finished scenes are in" in capsys.readouterr().err
