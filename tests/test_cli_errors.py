@@ -1074,6 +1074,21 @@ def test_the_default_cores_fallback_to_casadi64_is_a_warning_on_the_terminal(tmp
     assert json.loads((out / "metrics.json").read_text())["bench"]["core"] == "casadi64"
 
 
+def test_the_default_folder_of_a_fallback_run_names_the_core_that_ran(tmp_path, capsys, monkeypatch):
+    """The default folder was named from the core asked for before the run: after the fallback, a folder
+    fig8-virtual-c-STAMP held a run of casadi64 (double). It is renamed, keeping its time stamp."""
+    import json
+
+    monkeypatch.setenv("LCE_CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("LCE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "0.1", "--quiet"]) == 0
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("fig8-virtual-casadi64-"), folder.name
+    assert json.loads((folder / "metrics.json").read_text())["bench"]["core"] == "casadi64"
+    assert capsys.readouterr().out.rstrip().endswith(f"-> {Path('runs') / folder.name}")
+
+
 def test_run_help_puts_exactly_the_options_direct_refuses_in_the_bench_group(tmp_path, capsys):
     """run --help listed --channel, --clock, --faults and --processes beside the others; --link direct
     refuses each (and --processes is for udp / socketcan only): the help now says so, and this keeps the

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from pathlib import Path
 
 from ..cli.outdir import FolderBusy, missing_above, prepare_out, refuse_other_kind, remove_made
@@ -109,8 +110,6 @@ def _guard(fn):  # type: ignore[no-untyped-def]
             if stats.is_dir() or not stats.parent.is_dir():
                 raise ConfigError("(command line)", "--stats", args.stats,
                                   "a file path in an existing folder (the statistics are written there on exit)")
-        import time
-
         delay = getattr(args, "start_delay", 0.0)  # the plant's test hook (a process slow to start)
         if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
             raise ConfigError("(command line)", "--start-delay", delay, "a delay between 0 and 60 s")
@@ -137,7 +136,9 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
 
     faults = load_profile(args.faults)
     core_tag = args.core or "c"
-    out = Path(args.out) if args.out else default_run_folder(f"{Path(args.scenario).stem}-{link.link}-{core_tag}")
+    named_at = time.time()  # (a rename after a fallback keeps the folder's time stamp)
+    out = Path(args.out) if args.out else default_run_folder(f"{Path(args.scenario).stem}-{link.link}-{core_tag}",
+                                                             now=named_at)
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
                        processes=True if args.processes else None, duration_s=args.duration)
@@ -171,6 +172,8 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                 remove_made(out, made_above)
             raise
     b = m["bench"]
+    if args.out is None and b["core"] != core_tag:  # the fallback to casadi64: a '-c-' folder held no C run
+        out = _renamed_for_core(out, f"{Path(args.scenario).stem}-{link.link}-{b['core']}", named_at)
     lt = b["loop_timing"]
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"
             if args.clock == "realtime" else f"realtime_factor={m.get('realtime_factor')}")
@@ -181,3 +184,20 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     if not m["aborted"]:
         return 0
     return INTERRUPTED_STATUS if m["aborted"].startswith(INTERRUPTED) else 1
+
+
+def _renamed_for_core(out: Path, name: str, named_at: float) -> Path:
+    """The default run folder ``out`` moved to the default folder ``name`` (the core that ran); ``out`` if it cannot be.
+
+    A default folder is named before the run, from the core asked for (``c`` without ``--core``); after the
+    fallback to casadi64 a folder ``fig12-virtual-c-...`` held a run in double. The new name keeps the time
+    stamp (``-2``, ... if taken); a failed rename leaves the run where it is.
+    """
+    from ..cli.outdir import default_run_folder
+
+    target = default_run_folder(name, out.parent, named_at)
+    try:
+        out.rename(target)
+    except OSError:
+        return out
+    return target
