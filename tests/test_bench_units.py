@@ -415,7 +415,7 @@ def test_watchdog_limits_are_more_than_and_a_missing_joint_holds():
 
 def test_a_standalone_emulator_stopped_by_sigterm_writes_its_statistics(tmp_path):
     """``lce-bench plant / vision --stats FILE`` under ``timeout`` or a service manager: SIGTERM's default
-    action killed the process before FILE was written. It now ends as Ctrl-C does (130, statistics written).
+    action killed the process before FILE was written. It now ends as Ctrl-C does (130, statistics written, one line).
     The emulator body sends the signal itself, so it arrives while the emulator runs."""
     import subprocess
     import sys
@@ -441,6 +441,8 @@ sys.exit(serve_emulator("plant", resolve_link("virtual", "sigterm-test"), Port()
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 130, (r.returncode, r.stderr)
     assert stats.exists() and '"frames_sent": 3' in stats.read_text()
+    # one line says so (status 130 alone could be a kill)
+    assert r.stderr.strip() == f"lce-bench plant: interrupted; statistics written to {stats}", r.stderr
 
 
 def test_a_stalled_lockstep_names_the_emulator_that_stopped_answering():

@@ -3,7 +3,7 @@
 ``lce-bench plant`` and ``lce-bench vision`` differ in what they emulate and share
 everything around it: the serial port is opened before the bus (the likelier
 mistake is reported first, and a bus that fails to open closes the port again),
-Ctrl-C or SIGTERM ends with 130, a link that the other end closed or let time out ends with
+Ctrl-C or SIGTERM ends with one line and 130, a link that the other end closed or let time out ends with
 one line and status 1 (not a traceback), and the statistics are written on every
 way out, before the links are closed.
 """
@@ -37,6 +37,7 @@ def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | N
         port.close()
         raise
     code = 0
+    written = False
     try:
         # SIGTERM (``timeout``, a service manager, ``lce-bench run`` stopping a stuck emulator) ends it as
         # Ctrl-C does: its default action killed the process before the statistics were written
@@ -53,7 +54,11 @@ def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | N
                 data = stats() if stats_path else None
                 if data is not None:
                     Path(stats_path).write_text(json.dumps(data, indent=2, sort_keys=True))  # type: ignore[arg-type]
+                    written = True
             finally:
                 bus.shutdown()
                 port.close()
+    if code == 130:  # (it ended with status 130 and nothing on the terminal: killed, or stopped?)
+        print(f"lce-bench {name}: interrupted" + (f"; statistics written to {stats_path}" if written else ""),
+              file=sys.stderr)
     return code
