@@ -614,6 +614,25 @@ def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_
     assert json.loads((tmp_path / "comparison.json").read_text())["scenes"] == []
 
 
+@pytest.mark.parametrize("where", ["before the suite", "before a scene finished"])
+def test_ctrl_c_with_no_scene_finished_leaves_no_folder_it_made(tmp_path, monkeypatch, capsys, where):
+    """A Ctrl-C before the suite's handler (its law being built, its pool starting) left the folder it
+    had made, empty; one before the first scene finished left a table of no scenes in a new folder."""
+    from lce_ctrl.cli.bench import main
+    from lce_ctrl.compare import random_suite
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(random_suite, "run_random" if where == "before the suite" else "_run_scene", ctrl_c)
+    out = tmp_path / "new" / "r"
+    assert main(["compare", "random", "--seeds", "3", "--workers", "1", "--out", str(out), "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert not (tmp_path / "new").exists(), list(tmp_path.rglob("*"))
+    assert ("lce-bench: interrupted" in err if where == "before the suite" else
+            "interrupted after 0 of 3 scenes" in err and "nothing written" in err), err
+
+
 def test_a_scene_that_raises_leaves_the_callers_signal_handlers(monkeypatch):
 
     from lce_ctrl.compare import random_suite

@@ -290,7 +290,18 @@ def run(args: argparse.Namespace) -> int:
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-        doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)
+        existed, made_above = out.exists(), missing_above(out)
+        try:
+            doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)
+        except KeyboardInterrupt:  # before the suite's own handler (its law, its pool): the folder made is empty
+            if not existed:
+                remove_made(out, made_above)
+            raise
+        if doc["aborted"] and not doc["scenes_done"] and not existed:  # (it would hold an empty table)
+            remove_made(out, made_above)
+            print(f"random: {doc['aborted']} ({doc['wall_s']:.1f} s); no scene finished: nothing written",
+                  file=sys.stderr)
+            return 130
         from .random_suite import _pct
 
         for s in doc["summary"].values():   # rates are None when no scene finished (Ctrl-C at once)
