@@ -1059,6 +1059,18 @@ def test_an_out_that_is_a_dangling_symlink_says_so(tmp_path, capsys, argv):
     assert link.is_symlink() and not (tmp_path / "gone").exists()
 
 
+@pytest.mark.parametrize("argv", [["run", "fig8", "--link", "direct", "--duration", "0.1"],
+                                  ["compare", "random", "--seeds", "1"]])
+def test_an_out_that_is_a_symlink_loop_says_so(tmp_path, capsys, argv):
+    """--out LINK where LINK points to itself (or a loop of links) was told to 'make that folder'."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    _one_line_error(capsys, [*argv, "--quiet", "--out", str(a)], "'--out'",
+                    f"symbolic link to {b}, which leads back to itself: remove the link")
+    assert a.is_symlink() and b.is_symlink()
+
+
 def test_the_default_cores_fallback_to_casadi64_is_a_warning_on_the_terminal(tmp_path, capsys, monkeypatch):
     """Without --core, a C core that cannot be built (a wrong $LCE_CC or $LCE_CACHE) fell back to casadi64
     with nothing on the terminal but core=casadi64 in the summary; why was only in metrics.json."""

@@ -15,6 +15,7 @@ A run writes into a staging folder inside it, locks the folder meanwhile
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import re
@@ -220,6 +221,13 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
             target = os.readlink(path)
         except OSError:
             target = "?"
+        try:
+            os.stat(path)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:  # "make that folder" cannot help: the link leads back to itself
+                raise ConfigError("(command line)", option, str(path),
+                                  f"a folder (this path is a symbolic link to {target}, which leads back to itself: "
+                                  "remove the link, or choose another path)") from None
         raise ConfigError("(command line)", option, str(path),
                           f"a folder (this path is a symbolic link to {target}, which does not resolve to one: "
                           "make that folder, or choose another path)")
