@@ -51,3 +51,17 @@ def test_a_run_prints_the_warning_and_still_runs(tmp_path, link):
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("lce-bench: warning: ")]
     assert len(lines) == 1 and "beyond the arm's reach" in lines[0] and str(scene) in lines[0]
     assert (tmp_path / "run" / "metrics.json").exists()
+
+
+@pytest.mark.parametrize("duration_s, file_s, needle", [
+    (1.23, 1.0, "--duration 1.23 s is not a whole number of control steps of 0.02 s: the run is 62 steps (1.24 s)"),
+    (None, 0.333, "w.toml: scenario.duration_s 0.333 s is not a whole number of control steps of 0.02 s: "
+                  "the run is 17 steps (0.34 s)"),
+    (1.24, 1.0, None), (None, 0.34, None), (300.0, 1.0, None),   # whole steps (in binary: 62 x 0.02 is not 1.24)
+])
+def test_a_duration_of_no_whole_number_of_steps_is_warned_about(tmp_path, duration_s, file_s, needle):
+    """``--duration 1.23`` ran 1.24 s (62 steps of 20 ms) and said nothing: the run is whole steps."""
+    path = _scene(tmp_path)
+    path.write_text(path.read_text().replace("duration_s = 1.0", f"duration_s = {file_s}"))
+    found = scenario_warnings(load_scenario(str(path)), load_controller(), duration_s)
+    assert (found == []) if needle is None else (len(found) == 1 and needle in found[0]), found

@@ -161,7 +161,12 @@ def scenario_warnings(scenario: Scenario, cfg: ControllerConfig, duration_s: flo
         if c < 0.0:
             out.append(f"{file}: obstacles[{i}] overlaps the arm at t = 0 by {-c:.1f} mm: the run collides "
                        "from its first step (move the obstacle or scenario.theta0_deg)")
-    ts = np.arange(0, int(round(run_s / cfg.dt_s)) + 1) * cfg.dt_s
+    steps = int(round(run_s / cfg.dt_s))
+    if abs(steps * cfg.dt_s - run_s) > 1e-9 * max(1.0, run_s):  # (the run is whole steps: say what it will be)
+        what = "--duration" if duration_s is not None else f"{file}: scenario.duration_s"
+        out.append(f"{what} {run_s:g} s is not a whole number of control steps of {cfg.dt_s:g} s: "
+                   f"the run is {steps:,} steps ({steps * cfg.dt_s:g} s)")
+    ts = np.arange(0, steps + 1) * cfg.dt_s
     for k0 in range(0, len(ts), 100_000):
         r = np.hypot(*scenario.object.at_many(ts[k0:k0 + 100_000])[:, :2].T)
         if np.any(r > reach):
