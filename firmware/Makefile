@@ -11,7 +11,8 @@
 BUILD ?= build
 CC ?= gcc
 ARMCC ?= arm-none-eabi-gcc
-CLANG ?= clang
+# the first clang on PATH (Debian's clang package installs only clang-NN on some releases); make CLANG=... to choose
+CLANG ?= $(or $(firstword $(foreach c,clang clang-20 clang-19 clang-18 clang-17 clang-16 clang-15 clang-14,$(shell command -v $(c) 2>/dev/null))),clang)
 ARMSIZE ?= arm-none-eabi-size
 QEMU ?= qemu-system-arm
 FUZZ_N ?= 1000000

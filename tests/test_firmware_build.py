@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -167,7 +169,7 @@ def _int16_cc() -> str | None:
     import tempfile
     from pathlib import Path
 
-    for cc in ("clang", "clang-19", "clang-18", "clang-17", "clang-16", "clang-15", "clang-14"):
+    for cc in ("clang", "clang-20", "clang-19", "clang-18", "clang-17", "clang-16", "clang-15", "clang-14"):
         path = shutil.which(cc)
         if path is None:
             continue
@@ -182,6 +184,18 @@ def _int16_cc() -> str | None:
 
 
 INT16_FLAGS = ["--target=msp430", "-ffreestanding", "-fsyntax-only", *STRICT]
+
+
+def test_make_int16_finds_a_versioned_clang_by_itself(tmp_path):
+    """``make -C firmware int16`` / ``port`` ran plain ``clang``: with only clang-14 on PATH (Debian
+    bookworm's clang package) they stopped with 'clang: No such file or directory'."""
+    cc = _int16_cc()
+    if cc is None or shutil.which("make") is None:
+        pytest.skip("no clang with the MSP430 target, or no make (Debian: apt-get install clang make)")
+    r = subprocess.run(["make", "--no-print-directory", "-C", str(FIRMWARE_DIR), "int16"], capture_output=True,
+                       text=True, timeout=300, env={k: v for k, v in os.environ.items() if k != "CLANG"})
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "--target=msp430" in r.stdout and r.stdout.split()[0] == shutil.which(Path(cc).name), r.stdout
 
 
 def test_the_application_layer_is_warning_free_with_a_16_bit_int(tmp_path):
