@@ -178,3 +178,35 @@ def test_failing_command_status_propagates():
     assert r.returncode == 3, r
     assert r.stdout == "to-out\n", r
     assert "to-err" in r.stderr, r
+
+
+def _load_tool():
+    """tools/vcan-guest as a module (it has no .py suffix; nothing runs on import)."""
+    import importlib.machinery
+    import importlib.util
+
+    loader = importlib.machinery.SourceFileLoader("vcan_guest_tool", str(TOOL))
+    spec = importlib.util.spec_from_loader(loader.name, loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("mpl", [None, "/work/x/.mpl"])
+def test_the_guest_command_gets_the_callers_matplotlib_folder(tmp_path, monkeypatch, mpl):
+    """The guest's /tmp is new at every boot, so its default MPLCONFIGDIR there rebuilt matplotlib's font
+    cache in every run; a caller's MPLCONFIGDIR (in the writable current folder) was not passed."""
+    tool = _load_tool()
+    for k in list(os.environ):
+        if k == "MPLCONFIGDIR" or k.startswith(("LCE_", "CAN_")):
+            monkeypatch.delenv(k)
+    if mpl is not None:
+        monkeypatch.setenv("MPLCONFIGDIR", mpl)
+    monkeypatch.setenv("LCE_CACHE", "/work/x/cache")
+    monkeypatch.setenv("UNRELATED_SECRET", "no")
+    tool.write_ctl(str(tmp_path), "/cache", "/work/x", ["echo", "a b"])
+    script = (tmp_path / "cmd.sh").read_text().splitlines()
+    assert f"export MPLCONFIGDIR={mpl or '/tmp/lce-vcan-matplotlib'}" in script
+    assert "export LCE_CACHE=/work/x/cache" in script and "export LCE_VCAN_GUEST=1" in script
+    assert not any("UNRELATED_SECRET" in line for line in script)
+    assert script[-2:] == ["cd /work/x || exit 125", "exec echo 'a b'"]
