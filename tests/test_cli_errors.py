@@ -1101,6 +1101,19 @@ def test_the_default_folder_of_a_fallback_run_names_the_core_that_ran(tmp_path, 
     assert capsys.readouterr().out.rstrip().endswith(f"-> {Path('runs') / folder.name}")
 
 
+def test_the_bench_summary_line_gives_the_convergence_time(tmp_path, capsys):
+    """The --link direct line gave t_converge_s and the bench's did not: the README's bench times could be
+    checked only in metrics.json."""
+    import json
+
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--link", "virtual", "--duration", "3", "--quiet", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["converged"] and 0.5 < m["t_converge_s"] < 3.0, m["t_converge_s"]  # (fig8 converges in about 1.3 s)
+    line = capsys.readouterr().out.strip()
+    assert f" converged=True t_converge_s={m['t_converge_s']:.4g} collisions=0 " in line, line
+
+
 def test_run_help_puts_exactly_the_options_direct_refuses_in_the_bench_group(tmp_path, capsys):
     """run --help listed --channel, --clock, --faults and --processes beside the others; --link direct
     refuses each (and --processes is for udp / socketcan only): the help now says so, and this keeps the

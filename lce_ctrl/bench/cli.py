@@ -178,7 +178,8 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"
             if args.clock == "realtime" else f"realtime_factor={m.get('realtime_factor')}")
     print(f"{m['scenario']}: link={link.link} clock={args.clock} core={b['core']} faults={b['faults']} "
-          f"converged={m.get('converged')} collisions={m.get('collisions')} "
+          f"converged={m.get('converged')} t_converge_s={fmt_metric(m.get('t_converge_s'))} "
+          f"collisions={m.get('collisions')} "
           f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
     if not m["aborted"]:
