@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -314,6 +315,8 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
     (lambda t: t.replace("max_obstacles = 4 ", "theta1 = 0.6\nmax_obstacles = 4 ", 1), "control.theta1",
      ("a key of another table", "[ee_avoid]")),
     (lambda t: t.replace("[robot]", "[robots]", 1), "robots", ("an unknown table", "one of arm_avoid")),
+    # an array of tables is a table too, not "a key outside any table"
+    (lambda t: t.replace("[robot]", "[[robots]]", 1), "robots", ("an unknown table", "one of arm_avoid")),
 ])
 def test_a_key_in_the_wrong_place_names_its_table(tmp_path, edit, key, needles):
     p = _write(tmp_path, edit(_base()))
@@ -613,3 +616,40 @@ def test_max_speed_samples_up_to_the_end_of_the_run():
     traj = Trajectory("waypoints", (0.0, 0.0), waypoints=((0.0, 0.0, 0.0), (0.99, 0.0, 0.0), (1.0, 5.0, 0.0)))
     assert traj.max_speed(1.0) == pytest.approx(500.0, rel=1e-6)
     assert traj.max_speed(0.98) == 0.0
+
+
+@pytest.mark.parametrize("old,new,key,found,expected", [
+    # TOML's true is no number: Python's bool is an int, and True would have run as dt_s = 1 s
+    ("dt_s = 0.02", "dt_s = true", "control.dt_s", "True", "a number (> 0.0)"),
+    # nor an integer: seed = true would have been seed 1
+    ("seed = 12345", "seed = true", "ee_avoid.seed", "True", "an integer (>= 1 and <= 30268)"),
+    # a key without bounds still takes finite numbers only (NaN passes every comparison)
+    ("wrap_slack_mm = 0.0", "wrap_slack_mm = nan", "ee_avoid.wrap_slack_mm", "nan", "a finite number"),
+    # the count found is the file's, the count expected the table's
+    ("alpha = [400, 280, 2]", "alpha = [400, 280]", "neuron.alpha", "'2 values'", "3 values"),
+])
+def test_a_mistyped_value_gives_what_was_found_and_what_belongs(tmp_path, old, new, key, found, expected):
+    """The whole "found X; expected Y" of a value of the wrong type, a NaN and a short list."""
+    text = _base()
+    assert old in text, old
+    with pytest.raises(ConfigError) as ei:
+        load_controller(_write(tmp_path, text.replace(old, new, 1)))
+    assert ei.value.key == key, str(ei.value)
+    assert f"found {found}; expected {expected}" in str(ei.value), str(ei.value)
+
+
+def test_a_value_on_an_inclusive_lower_bound_is_accepted(tmp_path):
+    """``low`` without ``strict`` includes the bound: d0_mm = 0 and a joint limit of -360 deg load."""
+    text = _base().replace("d0_mm = 40.0", "d0_mm = 0.0", 1).replace(
+        "joint_min_deg = [-170.0,", "joint_min_deg = [-360.0,", 1)
+    cfg = load_controller(_write(tmp_path, text))
+    assert cfg.d0_mm == 0.0
+    assert cfg.joint_min_rad[0] == pytest.approx(-2 * math.pi, rel=1e-15)
+
+
+def test_of_two_unknown_keys_the_first_in_alphabetical_order_is_named(tmp_path):
+    """One message, and the same one every time: the first misspelt key by name, not the last."""
+    text = _base().replace("theta1 = 0.6", "theta1 = 0.6\ntheta9 = 1.0\ntheta8 = 1.0", 1)
+    with pytest.raises(ConfigError) as ei:
+        load_controller(_write(tmp_path, text))
+    assert ei.value.key == "ee_avoid.theta8", str(ei.value)
