@@ -728,6 +728,27 @@ def test_a_step_exactly_at_its_budgets_fits(gen):
     assert "8,193 of 8,192 bytes" in over_budget_message(m)
 
 
+def test_the_over_budget_message_names_both_budgets_with_their_shares(gen):
+    """Both items over by half: each with its share of its limit, then what drives the cost (the
+    default config: 4 obstacle slots, 7 links of 5 critical points, 4 evade passes, 20 ms)."""
+    m = json.loads(json.dumps(gen.manifest))
+    m["cycles"].update(cpu_hz=150_000_000, period_s=0.02, cycles_per_step=90_000)
+    m["bytes"]["work_plus_state"] = 12_288
+    assert over_budget_message(m) == (
+        "over the TMS320F28335 budget: estimated C28x cycles per step 90,000 of 60,000 cycles (150.0%); "
+        "work + state 12,288 of 8,192 bytes (150.0%). The step's cost grows with control.max_obstacles "
+        "(4 here), the critical points (35 here: robot.critical_points_per_link per link) and "
+        "clearance.evade_passes (4 here); reduce one of them, or check the cycle count on the target "
+        "before flashing (the cycle budget is 2% of control.dt_s, 0.02 s here)")
+
+
+def test_the_cycle_budget_is_rounded_not_truncated(gen):
+    """2% of 9 ms at 150 MHz is 27,000 cycles, which is 26,999.999999999996 in double: not 26,999."""
+    m = json.loads(json.dumps(gen.manifest))
+    m["cycles"].update(cpu_hz=150_000_000, period_s=0.009)
+    assert {i.name: i.limit for i in budget_items(m)}["estimated C28x cycles per step"] == 27_000
+
+
 
 def test_core_from_folder_refuses_another_law_of_the_same_config(law, cfg, tmp_path):
     """Same config digest and layouts, another arm avoider: not the law's core."""
