@@ -422,8 +422,10 @@ def test_a_scenario_of_exactly_a_day_is_accepted(tmp_path):
 
 def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
     # --config /dev/zero read for ever (a typo away from /dev/null)
-    with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
+    with pytest.raises(ConfigError) as e:
         load_controller("/dev/zero")
+    # the message itself, not one wrapped in a '(syntax)' error (which re.search also matched)
+    assert str(e.value).startswith("/dev/zero: key '(file)': found 'more than 64 MiB'"), str(e.value)
 
 
 @pytest.mark.parametrize("old,new,key,needles", [
@@ -653,3 +655,20 @@ def test_of_two_unknown_keys_the_first_in_alphabetical_order_is_named(tmp_path):
     with pytest.raises(ConfigError) as ei:
         load_controller(_write(tmp_path, text))
     assert ei.value.key == "ee_avoid.theta8", str(ei.value)
+
+
+def test_a_file_of_exactly_the_size_limit_is_read(tmp_path, monkeypatch):
+    """The limit is the most read, not the least refused: a file of exactly MAX_TOML_BYTES loads,
+    one byte more does not (the limit lowered to 1 MiB here, so that the test writes 2 MiB, not 128)."""
+    from lce_ctrl.config import schema
+
+    monkeypatch.setattr(schema, "MAX_TOML_BYTES", 2**20)
+    head = b"[robot]\nname = 'x'\n# "
+    p = tmp_path / "big.toml"
+    p.write_bytes(head + b"x" * (2**20 - len(head) - 1) + b"\n")
+    assert p.stat().st_size == 2**20
+    assert schema.read_toml(str(p)) == {"robot": {"name": "x"}}
+    p.write_bytes(head + b"x" * (2**20 - len(head)) + b"\n")
+    with pytest.raises(ConfigError) as e:
+        schema.read_toml(str(p))
+    assert e.value.key == "(file)" and e.value.found == "more than 1 MiB", str(e.value)

@@ -207,6 +207,8 @@ def read_toml(path: str) -> dict[str, Any]:
         # a UTF-8 byte order mark (Windows editors write one) is not TOML: tomllib would
         # report an "invalid statement" at line 1, column 1 of a file that looks right
         return tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
+    except ConfigError:  # the size's own (a ValueError: the last clause wrapped it in a '(syntax)' error)
+        raise
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "no such file", "an existing TOML file") from None
     except IsADirectoryError:
