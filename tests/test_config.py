@@ -672,3 +672,29 @@ def test_a_file_of_exactly_the_size_limit_is_read(tmp_path, monkeypatch):
     with pytest.raises(ConfigError) as e:
         schema.read_toml(str(p))
     assert e.value.key == "(file)" and e.value.found == "more than 1 MiB", str(e.value)
+
+
+def test_a_blank_path_is_an_empty_path_not_a_missing_file():
+    """``--config "$CFG"`` with CFG set to spaces names no file: said so, not 'no such file'."""
+    from lce_ctrl.config.schema import read_toml
+
+    with pytest.raises(ConfigError) as e:
+        read_toml("   ")
+    assert e.value.found == "an empty path" and e.value.key == "(file)", str(e.value)
+
+
+@pytest.mark.parametrize("spec,expected", [
+    ({"kind": "int", "low": 1, "high": 8}, "an integer (>= 1 and <= 8)"),
+    ({"kind": "float", "low": 0.0, "strict": True}, "a number (> 0.0)"),
+    ({"kind": "str", "choices": ("scale", "norm")}, "a string (one of scale, norm)"),
+    ({"kind": "bool"}, "true or false"),
+    ({"kind": "vector", "length": 3, "low": 0.0}, "a list of 3 numbers (each >= 0.0)"),
+])
+def test_a_missing_required_key_says_what_its_kind_holds(spec, expected):
+    """``check_table``'s message for a required key without a ``doc``, for each kind of key."""
+    from lce_ctrl.config.schema import Key, check_table
+
+    with pytest.raises(ConfigError) as e:
+        check_table("t.toml", "tab", {}, {"k": Key(required=True, **spec)})
+    assert e.value.key == "tab.k" and e.value.found == "nothing (missing)"
+    assert e.value.expected == expected, str(e.value)
