@@ -698,3 +698,23 @@ def test_a_missing_required_key_says_what_its_kind_holds(spec, expected):
         check_table("t.toml", "tab", {}, {"k": Key(required=True, **spec)})
     assert e.value.key == "tab.k" and e.value.found == "nothing (missing)"
     assert e.value.expected == expected, str(e.value)
+
+
+def test_no_gains_at_all_is_counted_as_zero_values(tmp_path):
+    """``gains = []`` is a list of the wrong length like any other: '0 values' (plural), not '0 value'."""
+    text = _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = []")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert e.value.key == "arm_avoid.gains", str(e.value)
+    assert e.value.found == "0 values" and e.value.expected == "4 values (control.max_obstacles)", str(e.value)
+
+
+def test_a_top_level_key_is_looked_for_above_the_first_table_only(tmp_path):
+    """``seed = 1`` above every table is the top-level key ``seed`` (its line); the same name set inside
+    ``[robot]`` is robot.seed, not it (no line: the key is not in the file)."""
+    from lce_ctrl.config.errors import key_line
+
+    p = _write(tmp_path, "# a comment\nseed = 1\n[robot]\nname = 'x'\n")
+    assert key_line(str(p), "seed") == 2
+    assert key_line(str(p), "name") is None
+    assert key_line(str(p), "robot.name") == 4
