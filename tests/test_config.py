@@ -718,3 +718,19 @@ def test_a_top_level_key_is_looked_for_above_the_first_table_only(tmp_path):
     assert key_line(str(p), "seed") == 2
     assert key_line(str(p), "name") is None
     assert key_line(str(p), "robot.name") == 4
+
+
+@pytest.mark.parametrize("word,choices,expected", [
+    ("fig8", list_scenarios(), ""),                          # a right name: nothing to suggest
+    ("fgi8", list_scenarios(), " (did you mean 'fig8'?)"),   # two letters swapped: the closest spelling
+    # a name with its .toml: the name without it (difflib alone finds no 'all' in 'all.toml')
+    ("all.toml", ["all", "random"], " (did you mean 'all'?)"),
+    ("   all   ", ["all", "random"], " (did you mean 'all'?)"),  # pasted with blanks around it
+    # a prefix of two names says neither, and neither is close enough to be guessed
+    ("fig9", ["fig9_onpath", "fig9_offpath_long"], ""),
+])
+def test_did_you_mean_suggests_only_the_name_meant(word, choices, expected):
+    """The one name a mistyped word was meant as, or nothing when the word is right or ambiguous."""
+    from lce_ctrl.config.errors import did_you_mean
+
+    assert did_you_mean(word, choices) == expected
