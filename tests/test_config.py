@@ -307,6 +307,8 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
         load_scenario(str(p))
     msg = str(ei.value)
     assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]
+    # a row and a column of a list: the line of its key (4 lines of [scenario], [object], motion, waypoints)
+    assert ei.value.line == 7, msg[:400]
 
 
 @pytest.mark.parametrize("edit,key,needles", [
@@ -734,3 +736,14 @@ def test_did_you_mean_suggests_only_the_name_meant(word, choices, expected):
     from lce_ctrl.config.errors import did_you_mean
 
     assert did_you_mean(word, choices) == expected
+
+
+def test_the_pseudo_files_of_messages_are_never_searched_for_a_line(tmp_path, monkeypatch):
+    """'(scenario)', '(command line)': what a message names instead of a file, even when the folder
+    happens to hold a file of that name (with a key of that name in it)."""
+    from lce_ctrl.config.errors import key_line
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "(scenario)").write_text("name = 'x'\n")
+    assert key_line("(scenario)", "name") is None
+    assert key_line(str(tmp_path / "(scenario)"), "name") == 1  # the same file by its path: a file
