@@ -747,3 +747,49 @@ def test_the_pseudo_files_of_messages_are_never_searched_for_a_line(tmp_path, mo
     (tmp_path / "(scenario)").write_text("name = 'x'\n")
     assert key_line("(scenario)", "name") is None
     assert key_line(str(tmp_path / "(scenario)"), "name") == 1  # the same file by its path: a file
+
+
+def test_an_obstacle_radius_defaults_to_20_mm_and_must_be_positive(tmp_path):
+    """radius_mm left out is 20 mm; 0 mm (a point nothing can collide with) is refused."""
+    obstacle = '[[obstacles]]\nposition_mm = [300.0, 100.0]\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle, "s.toml")))
+    assert sc.obstacles[0].radius_mm == 20.0
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle + "radius_mm = 0.0\n", "s0.toml")))
+    assert e.value.key == "obstacles[0].radius_mm" and e.value.expected == "a number > 0.0", str(e.value)
+
+
+def test_a_single_waypoint_is_refused(tmp_path):
+    """One row is no path (and interpolation of one row would be a static pose under another motion's name)."""
+    obj = '[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.535]]\n'
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+    assert e.value.key == "object.waypoints" and "at least 2 rows" in e.value.expected, str(e.value)
+
+
+def test_a_circle_starts_at_its_phase_in_degrees(tmp_path):
+    """phase_deg = 90: the obstacle starts a quarter turn round, straight above the centre; a quarter
+    period later (2.5 s of 10 s) it is at 180 deg, left of the centre."""
+    block = ('[[obstacles]]\nmotion = "circle"\ncenter_mm = [300.0, 0.0]\norbit_radius_mm = 50.0\n'
+             'period_s = 10.0\nphase_deg = 90.0\n')
+    traj = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml"))).obstacles[0].trajectory
+    assert traj.at(0.0) == pytest.approx([300.0, 50.0], abs=1e-9)
+    assert traj.at(2.5) == pytest.approx([250.0, 0.0], abs=1e-9)
+
+
+def test_max_speed_sees_a_jump_across_its_chunks_of_samples():
+    """max_speed samples in chunks of 100,000 (1000 s at 10 ms): a 5 mm jump between the last sample
+    of one chunk (999.99 s) and the first of the next (1000 s) is 500 mm/s like any other."""
+    from lce_ctrl.config.scenario import Trajectory
+
+    traj = Trajectory("waypoints", (0.0, 0.0),
+                      waypoints=((0.0, 0.0, 0.0), (999.99, 0.0, 0.0), (1000.0, 5.0, 0.0)))
+    assert traj.max_speed(1000.5) == pytest.approx(500.0, rel=1e-6)
+
+
+def test_a_neuron_table_without_a_robot_is_a_controller_file_not_a_scenario(tmp_path):
+    """A controller file cut down to its [neuron] table (a calibration to paste) is still no scenario."""
+    p = _write(tmp_path, "[neuron]\nalpha = [400, 280, 2]\n", "n.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(p))
+    assert e.value.key == "neuron" and "this is a controller file" in str(e.value.found), str(e.value)
