@@ -601,15 +601,15 @@ def test_the_clearance_table_reaches_the_law():
     assert m["collisions"] == 0 and 11.5 <= m["min_clearance_mm"] < 13.0, m["min_clearance_mm"]
 
 
-@pytest.mark.parametrize("dist_mm,ok", [(40.0, True), (41.0, False)])
+@pytest.mark.parametrize("dist_mm,ok", [(40.0, True), (40.1, False), (41.0, False)])
 def test_the_object_speed_limit_is_400_mm_s(tmp_path, dist_mm, ok):
-    """A leg of dist_mm in 0.1 s: 400 mm/s is allowed (section IV-B's limit), 410 mm/s refused."""
+    """A leg of dist_mm in 0.1 s: 400 mm/s is allowed (section IV-B's limit), 401 and 410 mm/s refused."""
     p = _write(tmp_path, '[scenario]\nname="x"\nduration_s=1\ntheta0_deg=[0,0,0,0,0,0,0]\n'
                f'[object]\nmotion="waypoints"\nwaypoints=[[0,300,0,0],[0.1,{300 + dist_mm},0,0]]\n', "s.toml")
     if ok:
         assert load_scenario(str(p)).object.max_speed(1.0) == pytest.approx(400.0, rel=1e-9)
     else:
-        with pytest.raises(ConfigError, match="a peak speed of 410 mm/s.*at most 400 mm/s"):
+        with pytest.raises(ConfigError, match=f"a peak speed of {dist_mm * 10:.0f} mm/s.*at most 400 mm/s"):
             load_scenario(str(p))
 
 
@@ -793,3 +793,45 @@ def test_a_neuron_table_without_a_robot_is_a_controller_file_not_a_scenario(tmp_
     with pytest.raises(ConfigError) as e:
         load_scenario(str(p))
     assert e.value.key == "neuron" and "this is a controller file" in str(e.value.found), str(e.value)
+
+
+@pytest.mark.parametrize("motion_block,stop,needle", [
+    ('motion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [1.0, 223.0, 296.0, 1.5]]\n', 0.5,
+     "at or after the object's last waypoint (1 s)"),
+    ('motion = "circle"\ncenter_mm = [203.0, 296.0]\norbit_radius_mm = 10.0\nperiod_s = 10.0\n'
+     'pose = [0.0, 0.0, 1.5]\n', 1.0, "motion 'circle' never stops"),
+])
+def test_a_declared_stop_must_be_where_the_object_stops(tmp_path, motion_block, stop, needle):
+    """object_stops_at_s half a second before the last waypoint, or for a circling object: refused."""
+    scene = _SCENE + f"object_stops_at_s = {stop}\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + "[object]\n" + motion_block, "s.toml")))
+    assert e.value.key == "scenario.object_stops_at_s" and needle in e.value.expected, str(e.value)
+
+
+def test_a_stop_at_the_last_waypoint_is_accepted(tmp_path):
+    """The boundary of the check above: stopping exactly at the last waypoint's time is right."""
+    scene = _SCENE + "object_stops_at_s = 1.0\n"
+    obj = '[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [1.0, 223.0, 296.0, 1.5]]\n'
+    assert load_scenario(str(_write(tmp_path, scene + obj, "s.toml"))).object_stops_at_s == 1.0
+
+
+def test_obstacles_as_one_table_instead_of_an_array_of_tables(tmp_path):
+    """``[obstacles]`` for ``[[obstacles]]``: the brackets are named, not the table's first key."""
+    block = "[obstacles]\nposition_mm = [300.0, 100.0]\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml")))
+    assert e.value.key == "obstacles" and e.value.expected == "an array of tables [[obstacles]]", str(e.value)
+
+
+def test_a_missing_shipped_name_with_a_folder_and_toml_is_a_missing_file(tmp_path, monkeypatch):
+    """``scenes/fig8.toml`` (no such file) is a path: the hint is that the shipped one has no folder,
+    not to drop the .toml (``fig8.toml`` alone gets that one)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError) as e:
+        load_scenario("scenes/fig8.toml")
+    assert e.value.expected == ("an existing scenario file (the shipped scenario is named 'fig8', "
+                                "without a folder)"), str(e.value)
+    with pytest.raises(ConfigError) as e:
+        load_scenario("fig8.toml")
+    assert "name it without .toml" in e.value.expected, str(e.value)
