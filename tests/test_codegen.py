@@ -86,6 +86,20 @@ def test_write_files_refuses_a_file_that_only_looks_generated(tmp_path, name, te
     assert (tmp_path / name).read_text() == text and not (tmp_path / "lce_core.h").exists()
 
 
+def test_write_files_rewrites_only_what_changed(tmp_path):
+    """It returns the names it (re)wrote: all on the first call, none on a second of the same text, the
+    one changed file on a third (and only that file's bytes change)."""
+    from lce_ctrl.codegen import write_files
+
+    files = {"lce_core.c": MARKER + "\nint a;\n", "lce_core.h": MARKER + "\nextern int a;\n"}
+    assert sorted(write_files(tmp_path, files)) == ["lce_core.c", "lce_core.h"]
+    assert write_files(tmp_path, files) == []
+    files["lce_core.c"] = MARKER + "\nint b;\n"
+    assert write_files(tmp_path, files) == ["lce_core.c"]
+    assert (tmp_path / "lce_core.c").read_text() == MARKER + "\nint b;\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lce_core.c", "lce_core.h"]  # no temporary left
+
+
 def test_write_files_names_a_file_and_a_folder_in_its_way_together(tmp_path):
     """Two in the way: both named, sorted, the folder as a folder; 'them'; and not 'not files' (one is)."""
     from lce_ctrl.codegen import write_files

@@ -835,3 +835,13 @@ def test_a_missing_shipped_name_with_a_folder_and_toml_is_a_missing_file(tmp_pat
     with pytest.raises(ConfigError) as e:
         load_scenario("fig8.toml")
     assert "name it without .toml" in e.value.expected, str(e.value)
+
+
+def test_a_start_angle_beyond_a_full_turn_is_refused_by_the_scenario_itself(tmp_path):
+    """theta0_deg is checked against +-360 deg when the scenario loads (the joint limits only when it is
+    paired with a controller): 400 deg is no start angle of any arm."""
+    scene = _SCENE.replace("theta0_deg = [-10.0,", "theta0_deg = [400.0,", 1)
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.theta0_deg[0]" and e.value.expected == "a number >= -360.0 and <= 360.0", \
+        str(e.value)
