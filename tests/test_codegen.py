@@ -100,6 +100,19 @@ def test_write_files_rewrites_only_what_changed(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lce_core.c", "lce_core.h"]  # no temporary left
 
 
+def test_write_files_names_a_dangling_symbolic_link_as_out(tmp_path):
+    """--out a link to a folder that does not exist: mkdir said only 'File exists'."""
+    from lce_ctrl.codegen import write_files
+
+    link = tmp_path / "out"
+    link.symlink_to(tmp_path / "gone")
+    with pytest.raises(CodegenError) as e:
+        write_files(link, {"lce_core.c": MARKER + "\n"})
+    assert str(e.value) == (f"{link}: a symbolic link to {tmp_path / 'gone'}, which is not a folder; make that "
+                            "folder or choose another --out")
+    assert not (tmp_path / "gone").exists()
+
+
 def test_write_files_names_a_file_and_a_folder_in_its_way_together(tmp_path):
     """Two in the way: both named, sorted, the folder as a folder; 'them'; and not 'not files' (one is)."""
     from lce_ctrl.codegen import write_files

@@ -845,3 +845,20 @@ def test_a_start_angle_beyond_a_full_turn_is_refused_by_the_scenario_itself(tmp_
         load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
     assert e.value.key == "scenario.theta0_deg[0]" and e.value.expected == "a number >= -360.0 and <= 360.0", \
         str(e.value)
+
+
+def test_a_negative_arm_gain_is_refused(tmp_path):
+    """scenario.arm_gains are K (>= 0): a negative one would pull the arm onto the obstacle."""
+    scene = _SCENE + "arm_gains = [38.0, -1.0]\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.arm_gains[1]" and e.value.expected == "a number >= 0.0", str(e.value)
+
+
+def test_a_linear_motion_without_its_velocity_is_named(tmp_path):
+    """motion = "linear" with only a start: the velocity is asked for, not a numpy broadcasting traceback."""
+    obj = '[object]\nmotion = "linear"\npose = [203.0, 296.0, 1.535]\n'
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+    assert e.value.key == "object.velocity" and e.value.expected == "a list of 3 numbers for motion 'linear'", \
+        str(e.value)
