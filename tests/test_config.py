@@ -862,3 +862,12 @@ def test_a_linear_motion_without_its_velocity_is_named(tmp_path):
         load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
     assert e.value.key == "object.velocity" and e.value.expected == "a list of 3 numbers for motion 'linear'", \
         str(e.value)
+
+
+def test_a_tracking_bound_of_zero_is_refused(tmp_path):
+    """tracking_bound_mm is a distance the EE must stay within: 0 mm no run can meet (> 0)."""
+    scene = _SCENE + "tracking_bound_mm = 0.0\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.tracking_bound_mm" and e.value.expected == "a number > 0.0", str(e.value)
+
