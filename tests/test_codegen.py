@@ -202,6 +202,19 @@ def test_non_sx_and_sparse_functions_are_refused():
 
 
 
+def test_a_function_refused_says_which_instruction_and_why():
+    """log(x): instruction 1 of 3 (input, log, output); a free symbol and a dense row are refused too."""
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    with pytest.raises(CodegenError, match=r"function 'f': cannot export CasADi operation OP_LOG "
+                                           r"\(instruction 1 of 3\)"):
+        Program.from_function(ca.Function("f", [x], [ca.log(x)]))
+    with pytest.raises(CodegenError, match=r"function 'g': has free symbols \['y'\]"):
+        Program.from_function(ca.Function("g", [x], [x * y], {"allow_free": True}))
+    row = ca.SX.sym("r", 1, 2)
+    with pytest.raises(CodegenError, match=r"input 'i0' must be a dense column vector \(is 1x2 with 2 nonzeros\)"):
+        Program.from_function(ca.Function("h", [row], [row[0]]))
+
+
 def test_an_output_not_written_exactly_once_is_a_codegen_error():
     """The instruction-list check behind from_function: element 0 written twice, element 1
     never (a CasADi function cannot produce this, so the list is built by hand)."""
