@@ -871,3 +871,9 @@ def test_a_tracking_bound_of_zero_is_refused(tmp_path):
         load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
     assert e.value.key == "scenario.tracking_bound_mm" and e.value.expected == "a number > 0.0", str(e.value)
 
+
+
+def test_a_tiny_value_of_a_key_that_may_be_zero_is_accepted(tmp_path):
+    """Only a key that must be > 0 refuses a value float32 flushes to 0: d0_mm (>= 0) takes 1e-50."""
+    cfg = load_controller(_write(tmp_path, _base().replace("d0_mm = 40.0", "d0_mm = 1e-50", 1)))
+    assert cfg.d0_mm == 1e-50
