@@ -113,6 +113,29 @@ def test_write_files_names_a_dangling_symbolic_link_as_out(tmp_path):
     assert not (tmp_path / "gone").exists()
 
 
+def test_write_files_holds_ctrl_c_until_every_file_is_in_place(tmp_path, monkeypatch):
+    """A Ctrl-C while the new files replace the old ones is raised after the last: never half a set."""
+    import os
+    import signal
+
+    from lce_ctrl.codegen import write_files, writer
+
+    real, done = os.replace, []
+
+    def replace_then_ctrl_c(src, dst):  # type: ignore[no-untyped-def]
+        real(src, dst)
+        done.append(Path(dst).name)
+        if len(done) == 1:
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(writer.os, "replace", replace_then_ctrl_c)
+    files = {"lce_core.c": MARKER + "\nint a;\n", "lce_core.h": MARKER + "\nextern int a;\n"}
+    with pytest.raises(KeyboardInterrupt):
+        write_files(tmp_path, files)
+    assert done == ["lce_core.c", "lce_core.h"]
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == files
+
+
 def test_write_files_names_a_file_and_a_folder_in_its_way_together(tmp_path):
     """Two in the way: both named, sorted, the folder as a folder; 'them'; and not 'not files' (one is)."""
     from lce_ctrl.codegen import write_files

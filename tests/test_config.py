@@ -877,3 +877,23 @@ def test_a_tiny_value_of_a_key_that_may_be_zero_is_accepted(tmp_path):
     """Only a key that must be > 0 refuses a value float32 flushes to 0: d0_mm (>= 0) takes 1e-50."""
     cfg = load_controller(_write(tmp_path, _base().replace("d0_mm = 40.0", "d0_mm = 1e-50", 1)))
     assert cfg.d0_mm == 1e-50
+
+
+def test_each_controller_key_reaches_its_own_field(tmp_path):
+    """Keys of one kind next to each other (two bools, two dampings) go to their own fields, and joint
+    speeds are converted to rad/s like the joint limits: 150 deg/s is 5 pi / 6 rad/s."""
+    text = _base().replace("arm_aware = true", "arm_aware = false", 1).replace(
+        "point_dls_lambda_mm2 = 400.0", "point_dls_lambda_mm2 = 900.0", 1)
+    cfg = load_controller(_write(tmp_path, text))
+    assert cfg.ee_arm_aware is False and cfg.ee_unwind is True
+    assert cfg.point_dls_lambda_mm2 == 900.0 and cfg.dls_lambda_mm2 == 400.0
+    assert cfg.joint_speed_max_rad_s[0] == pytest.approx(5 * math.pi / 6, rel=1e-15)
+    assert cfg.joint_speed_max_rad_s[1] == pytest.approx(math.pi, rel=1e-15)  # 180 deg/s
+
+
+def test_a_scenario_file_with_only_an_object_given_as_config_says_so(tmp_path):
+    """A scenario without its [scenario] table (an [object] only) is still not a controller file."""
+    p = _write(tmp_path, "[object]\npose = [203.0, 296.0, 1.535]\n", "s.toml")
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    assert e.value.key == "object" and "this is a scenario file" in str(e.value.found), str(e.value)
