@@ -883,8 +883,10 @@ def test_each_controller_key_reaches_its_own_field(tmp_path):
     """Keys of one kind next to each other (two bools, two dampings) go to their own fields, and joint
     speeds are converted to rad/s like the joint limits: 150 deg/s is 5 pi / 6 rad/s."""
     text = _base().replace("arm_aware = true", "arm_aware = false", 1).replace(
-        "point_dls_lambda_mm2 = 400.0", "point_dls_lambda_mm2 = 900.0", 1)
+        "point_dls_lambda_mm2 = 400.0", "point_dls_lambda_mm2 = 900.0", 1).replace(
+        "margin_time_s = 0.1", "margin_time_s = 0.3", 1)
     cfg = load_controller(_write(tmp_path, text))
+    assert cfg.clearance_margin_time_s == 0.3 and cfg.clearance_margin_mm == 5.0
     assert cfg.ee_arm_aware is False and cfg.ee_unwind is True
     assert cfg.point_dls_lambda_mm2 == 900.0 and cfg.dls_lambda_mm2 == 400.0
     assert cfg.joint_speed_max_rad_s[0] == pytest.approx(5 * math.pi / 6, rel=1e-15)
@@ -897,3 +899,15 @@ def test_a_scenario_file_with_only_an_object_given_as_config_says_so(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_controller(p)
     assert e.value.key == "object" and "this is a scenario file" in str(e.value.found), str(e.value)
+
+
+def test_the_shipped_controller_is_named_by_its_file_name():
+    """Without --config the messages and the manifest name 'planar7.toml', not the install path."""
+    assert load_controller().source == "planar7.toml"
+    assert load_controller(default_controller_path()).source == default_controller_path()
+
+
+def test_a_negative_wrap_slack_is_accepted(tmp_path):
+    """wrap_slack_mm has no bounds: > 0 makes the shadow act less often, < 0 more often."""
+    cfg = load_controller(_write(tmp_path, _base().replace("wrap_slack_mm = 0.0", "wrap_slack_mm = -10.0", 1)))
+    assert cfg.ee_wrap_slack_mm == -10.0
