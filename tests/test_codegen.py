@@ -184,6 +184,28 @@ def test_cli_a_product_of_config_values_beyond_float32_is_one_line(tmp_path, cap
     assert not (tmp_path / "g").exists()
 
 
+def test_constants_beyond_float32_are_counted_and_the_largest_named():
+    """Finite constants beyond FLT_MAX either side are refused (an infinity is meant: kept); the
+    message counts them in the singular or plural and names the largest magnitude."""
+    from lce_ctrl.codegen.generate import check_constants_fit_float32
+    from lce_ctrl.codegen.program import Instr
+    from lce_ctrl.config.schema import FLT_MAX
+
+    def prog(*values: float) -> Program:
+        instrs = tuple(Instr("const", i, value=v) for i, v in enumerate(values))
+        return Program("p", len(values), instrs, ("i",), (1,), ("o",), (1,))
+
+    check_constants_fit_float32(prog(1.0, FLT_MAX, -FLT_MAX, np.inf, -np.inf), "c.toml")
+    with pytest.raises(CodegenError) as e:
+        check_constants_fit_float32(prog(-1e39), "c.toml")
+    assert str(e.value).startswith("c.toml: the step has 1 constant beyond float32 (largest 1e+39, float32 ends "
+                                   "at 3.40282e+38): the float32 C would hold it as infinite."), str(e.value)
+    with pytest.raises(CodegenError) as e:
+        check_constants_fit_float32(prog(1e39, 2.0, -9e76), "c.toml")
+    assert "the step has 2 constants beyond float32 (largest 9e+76," in str(e.value), str(e.value)
+    assert "would hold them as infinite" in str(e.value)
+
+
 def test_cli_out_that_cannot_be_created_is_one_line(tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
