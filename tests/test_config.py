@@ -911,3 +911,18 @@ def test_a_negative_wrap_slack_is_accepted(tmp_path):
     """wrap_slack_mm has no bounds: > 0 makes the shadow act less often, < 0 more often."""
     cfg = load_controller(_write(tmp_path, _base().replace("wrap_slack_mm = 0.0", "wrap_slack_mm = -10.0", 1)))
     assert cfg.ee_wrap_slack_mm == -10.0
+
+
+def test_a_run_of_exactly_the_most_steps_fits_and_one_step_more_does_not(tmp_path):
+    """MAX_STEPS is the most a run may take: 10,000,000 steps of 2^-7 s (78,125 s, under a day) fit,
+    10,000,001 do not (dt a power of two so that the step counts are exact)."""
+    from lce_ctrl.config.fit import check_scenario_fits
+    from lce_ctrl.config.scenario import MAX_STEPS
+
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT, "s.toml")))
+    cfg = load_controller().with_overrides(dt_s=2.0**-7)
+    assert MAX_STEPS == 10_000_000
+    check_scenario_fits(sc, cfg, 78_125.0)
+    with pytest.raises(ConfigError) as e:
+        check_scenario_fits(sc, cfg, 78_125.0 + 2.0**-7)
+    assert e.value.key == "--duration" and "10,000,000 steps" in e.value.expected, str(e.value)
