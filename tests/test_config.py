@@ -926,3 +926,34 @@ def test_a_run_of_exactly_the_most_steps_fits_and_one_step_more_does_not(tmp_pat
     with pytest.raises(ConfigError) as e:
         check_scenario_fits(sc, cfg, 78_125.0 + 2.0**-7)
     assert e.value.key == "--duration" and "10,000,000 steps" in e.value.expected, str(e.value)
+
+
+def _fits(tmp_path: Path, scene: str, obstacles: int = 0, duration_s: float | None = None) -> None:
+    """check_scenario_fits of ``scene`` + _OBJECT + ``obstacles`` static obstacles, with the shipped controller."""
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    block = "".join(f"[[obstacles]]\nposition_mm = [{300 + 50 * i}.0, -200.0]\n" for i in range(obstacles))
+    check_scenario_fits(load_scenario(str(_write(tmp_path, scene + _OBJECT + block, "s.toml"))), load_controller(),
+                        duration_s)
+
+
+def test_the_limits_of_what_fits_the_shipped_controller_are_inclusive(tmp_path):
+    """Start angles on the joint limits (-170 and 150 deg), as many obstacles and gains as the 4 slots,
+    and a run of 0.55 steps (rounded to 1; half a step rounds to even, 0) all fit."""
+    scene = _SCENE.replace("theta0_deg = [-10.0, 10.0,", "theta0_deg = [-170.0, 150.0,", 1)
+    _fits(tmp_path, scene + "arm_gains = [1.0, 2.0, 3.0, 4.0]\n", obstacles=4, duration_s=0.011)
+
+
+@pytest.mark.parametrize("edit,obstacles,duration_s,key", [
+    (lambda s: s.replace("theta0_deg = [-10.0,", "theta0_deg = [-170.5,", 1), 0, None, "scenario.theta0_deg[0]"),
+    (lambda s: s.replace("theta0_deg = [-10.0, 10.0,", "theta0_deg = [-10.0, 150.5,", 1), 0, None,
+     "scenario.theta0_deg[1]"),
+    (lambda s: s, 5, None, "obstacles"),
+    (lambda s: s + "arm_gains = [1.0, 2.0, 3.0, 4.0, 5.0]\n", 0, None, "scenario.arm_gains"),
+    (lambda s: s, 0, 0.009, "--duration"),  # under half of the 20 ms step: no step at all
+])
+def test_one_past_each_limit_does_not_fit(tmp_path, edit, obstacles, duration_s, key):
+    """Half a degree past a joint limit, a fifth obstacle or gain for 4 slots, a run of no step: refused."""
+    with pytest.raises(ConfigError) as e:
+        _fits(tmp_path, edit(_SCENE), obstacles, duration_s)
+    assert e.value.key == key, str(e.value)
