@@ -556,6 +556,23 @@ def test_manifest_math_cycles_match_the_per_instruction_costs():
     assert table["fabs"] < table["floor"]  # inline: no call overhead
 
 
+def test_the_fastrts_comparison_swaps_each_of_its_five_functions():
+    """The 'with FastRTS math' figure replaces every call of sqrt, sin, cos, atan2 and exp (SPEC 5's
+    29, 38, 38, 50 and 61 cycles, call included) for the call's own cost: a step with one of each
+    (sin and cos of different values, which stay two calls) saves the sum of the differences."""
+    from lce_ctrl.codegen.cost import cost_table, estimate
+
+    x, s = ca.SX.sym("x", 2), ca.SX.sym("s", 1)
+    f = ca.Function("t", [x, s], [ca.vertcat(ca.sqrt(x[0]), ca.sin(x[0]), ca.cos(x[1]), ca.atan2(x[0], x[1]),
+                                             ca.exp(x[1])), s])
+    est = estimate(Program.from_function(f))
+    assert all(est["by_op"][fn]["count"] == 1 for fn in ("sqrt", "sin", "cos", "atan2", "exp"))
+    ours = cost_table()["math_function_cycles"]  # a call's cycles: the function's primitives + the call
+    fastrts = {"sqrt": 29, "sin": 38, "cos": 38, "atan2": 50, "exp": 61}
+    saved = sum(ours[fn] - fastrts[fn] for fn in fastrts)
+    assert est["cycles_per_step"] - est["cycles_per_step_with_fastrts_math"] == saved
+
+
 def test_step_repeat_refuses_a_negative_count(ccore, law):
     u = np.zeros(law.inputs.size, dtype=np.float32)
     x = np.zeros(law.state.size, dtype=np.float32)
