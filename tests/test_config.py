@@ -957,3 +957,25 @@ def test_one_past_each_limit_does_not_fit(tmp_path, edit, obstacles, duration_s,
     with pytest.raises(ConfigError) as e:
         _fits(tmp_path, edit(_SCENE), obstacles, duration_s)
     assert e.value.key == key, str(e.value)
+
+
+@pytest.mark.parametrize("stop,duration_s,ok", [
+    (1.5, None, True),    # stops half a second before the end of its 2 s
+    (1.5, 1.0, True),     # a run cut short: the stop may come after its end
+    (2.0, None, False),   # at the very end: it never stops within the run
+    (2.0, 3.0, True),     # a run made longer: there is time after the stop
+    (3.0, 3.0, False),    # at the end of the longer run
+])
+def test_the_object_must_stop_before_the_end_of_the_longer_of_the_two_durations(tmp_path, stop, duration_s, ok):
+    """object_stops_at_s against max(the run, the scenario's duration_s): the stop must come before it."""
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    scene = _SCENE + f"object_stops_at_s = {stop}\n"
+    obj = f'[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [{stop}, 223.0, 296.0, 1.5]]\n'
+    sc = load_scenario(str(_write(tmp_path, scene + obj, "s.toml")))
+    if ok:
+        check_scenario_fits(sc, load_controller(), duration_s)
+    else:
+        with pytest.raises(ConfigError) as e:
+            check_scenario_fits(sc, load_controller(), duration_s)
+        assert e.value.key == "scenario.object_stops_at_s" and f"({max(2.0, duration_s or 0):g} s)" in e.value.expected
