@@ -206,6 +206,21 @@ def test_constants_beyond_float32_are_counted_and_the_largest_named():
     assert "would hold them as infinite" in str(e.value)
 
 
+@pytest.mark.parametrize("inputs,expected", [
+    ([{"name": "q", "size": 7}, {"name": "arm_gains", "size": 4}], (38.0, 74.0, 38.0, 38.0)),
+    ([{"name": "q", "size": 7}], ()),                                  # a law that takes no gains
+    ([{"name": "q", "size": 7}, {"name": "arm_gains", "size": 3}], ()),  # gains of another length
+])
+def test_the_header_carries_the_config_gains_only_for_an_arm_gains_input_of_their_length(inputs, expected):
+    """The firmware starts from the config's K only where the law takes them as its arm_gains input."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.codegen.generate import _arm_gains_input
+
+    law = SimpleNamespace(cfg=SimpleNamespace(arm_gains=(38.0, 74.0, 38.0, 38.0)))
+    assert _arm_gains_input(law, {"inputs": inputs}) == expected
+
+
 def test_cli_out_that_cannot_be_created_is_one_line(tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
