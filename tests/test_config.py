@@ -979,3 +979,17 @@ def test_the_object_must_stop_before_the_end_of_the_longer_of_the_two_durations(
         with pytest.raises(ConfigError) as e:
             check_scenario_fits(sc, load_controller(), duration_s)
         assert e.value.key == "scenario.object_stops_at_s" and f"({max(2.0, duration_s or 0):g} s)" in e.value.expected
+
+
+def test_a_velocity_beyond_float32_between_two_chunks_of_steps_is_found(tmp_path):
+    """The float32 check samples in chunks of 100,000 steps (2000 s at 20 ms): an obstacle that jumps
+    1e38 mm between the last step of one chunk (1999.98 s) and the first of the next (2000 s) moves at
+    5e39 mm/s there, beyond float32, although every position fits."""
+    from lce_ctrl.config.fit import check_float32_inputs
+
+    block = '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0.0, 0.0, -300.0], [1999.98, 0.0, -300.0], ' \
+            '[2000.0, 1e38, -300.0]]\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml")))
+    with pytest.raises(ConfigError) as e:
+        check_float32_inputs(sc, 2000.1, 0.02)
+    assert e.value.key == "obstacles[0]" and e.value.found == "velocity x = 5e+39 mm/s at t = 2000 s", str(e.value)
