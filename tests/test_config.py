@@ -993,3 +993,26 @@ def test_a_velocity_beyond_float32_between_two_chunks_of_steps_is_found(tmp_path
     with pytest.raises(ConfigError) as e:
         check_float32_inputs(sc, 2000.1, 0.02)
     assert e.value.key == "obstacles[0]" and e.value.found == "velocity x = 5e+39 mm/s at t = 2000 s", str(e.value)
+
+
+@pytest.mark.parametrize("block,key,found", [
+    ("position_mm = [300.0, -300.0]\nradius_mm = 500.0\n", None, None),     # the largest radius it carries
+    ("position_mm = [300.0, -300.0]\nradius_mm = 500.5\n", "obstacles[0].radius_mm", 500.5),
+    ("position_mm = [-2000.0, 2000.0]\n", None, None),                     # on the edge of its coordinates
+    ("position_mm = [-2000.5, 0.0]\n", "obstacles[0]", "x = -2000.5 mm at t = 0 s"),
+    ("position_mm = [0.0, -2000.5]\n", "obstacles[0]", "y = -2000.5 mm at t = 0 s"),
+    # beyond only at the last step of the 2 s run (1999.94 mm at 1.98 s)
+    ('motion = "linear"\nposition_mm = [1990.0, 0.0]\nvelocity = [5.02, 0.0]\n', "obstacles[0]",
+     "x = 2000.04 mm at t = 2 s"),
+])
+def test_the_vision_range_is_inclusive_and_both_signs_count(tmp_path, block, key, found):
+    """What the vision packet carries: a radius up to 500 mm, coordinates within +-2000 mm (both ends)."""
+    from lce_ctrl.config.fit import check_vision_range
+
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + "[[obstacles]]\n" + block, "s.toml")))
+    if key is None:
+        check_vision_range(sc, 2.0, 0.02)
+    else:
+        with pytest.raises(ConfigError) as e:
+            check_vision_range(sc, 2.0, 0.02)
+        assert e.value.key == key and e.value.found == found, str(e.value)
