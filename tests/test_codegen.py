@@ -221,6 +221,38 @@ def test_the_header_carries_the_config_gains_only_for_an_arm_gains_input_of_thei
     assert _arm_gains_input(law, {"inputs": inputs}) == expected
 
 
+def test_the_sources_are_every_c_and_header_file(gen):
+    """``Generated.sources`` (what is compiled and hashed): every file but the manifest."""
+    assert sorted(gen.sources) == sorted(n for n in FILES if n != "lce_core_manifest.json")
+    assert all(gen.sources[n] == gen.files[n] for n in gen.sources)
+
+
+def test_a_missing_math_runtime_is_named(tmp_path, monkeypatch):
+    """A wheel without codegen/runtime: the folder and the remedy, not a FileNotFoundError traceback."""
+    import importlib
+
+    generate_mod = importlib.import_module("lce_ctrl.codegen.generate")  # (the package's generate is the function)
+    monkeypatch.setattr(generate_mod, "RUNTIME_DIR", tmp_path)
+    with pytest.raises(CodegenError) as e:
+        generate_mod.runtime_sources()
+    assert str(e.value).startswith(f"{tmp_path / 'lce_math.c'}: the float32 math runtime is missing"), str(e.value)
+
+
+def test_a_layout_of_another_size_than_the_function_is_a_codegen_error():
+    """The header's layout must describe the function's vectors: 2 input elements named, 3 taken."""
+    from types import SimpleNamespace
+
+    def layout(*fields: tuple[str, int]) -> SimpleNamespace:
+        return SimpleNamespace(to_json=lambda: [{"name": n, "size": k} for n, k in fields])
+
+    x, s = ca.SX.sym("x", 3), ca.SX.sym("s", 1)
+    law = SimpleNamespace(function=ca.Function("step", [x, s], [ca.vertcat(x[0] + x[1], x[2]), s + 1]),
+                          cfg=SimpleNamespace(digest=lambda: "d", source="c.toml", dt_s=0.02, arm_gains=()),
+                          inputs=layout(("q", 2)), state=layout(("s", 1)), outputs=layout(("y", 2)))
+    with pytest.raises(CodegenError, match=r"^law 'step': layout 'inputs' has 2 elements, the function 3$"):
+        generate(law)
+
+
 def test_cli_out_that_cannot_be_created_is_one_line(tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
