@@ -51,3 +51,29 @@ def test_a_run_prints_the_warning_and_still_runs(tmp_path, link):
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("lce-bench: warning: ")]
     assert len(lines) == 1 and "beyond the arm's reach" in lines[0] and str(scene) in lines[0]
     assert (tmp_path / "run" / "metrics.json").exists()
+
+
+@pytest.mark.parametrize("obj, obstacles, needles", [
+    # 20.5 mm behind the base (the arm's nearest point there): a radius of 21 mm overlaps it by 0.5 mm
+    ((165.0, 441.0), [(-20.5, 0.0, 21.0)], ["obstacles[0] overlaps the arm at t = 0 by 0.5 mm"]),
+    ((165.0, 441.0), [(-20.5, 0.0, 20.0)], []),
+    ((616.35, 0.0), [], ["the object is 616.4 mm from the base at t = 0 s, beyond the arm's reach of 615.85 mm"]),
+    # 20.5 mm from the object, radius 21: the object is 0.5 mm inside it, not 0.5 mm from its surface
+    ((165.0, 441.0), [(165.0, 461.5, 21.0)], ["obstacles[0] covers the object at the end of the run (t = 1 s, "
+                                              "0.5 mm inside it)"]),
+    ((165.0, 441.0), [(165.0, 466.5, 20.0)], []),  # 5.5 mm from its surface: outside the 5 mm margin
+])
+def test_each_warning_starts_at_its_threshold(tmp_path, obj, obstacles, needles):
+    """Half a millimetre either side of each threshold: an overlap, the reach, inside an obstacle, the margin."""
+    found = scenario_warnings(load_scenario(str(_scene(tmp_path, obj, obstacles))), load_controller())
+    assert len(found) == len(needles) and all(n in f for n, f in zip(needles, found)), found
+
+
+def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
+    """An object leaving the reach (615.85 mm) at 10 mm/s from 600 mm: first beyond at 1.6 s (616 mm)."""
+    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]',
+                                                'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]')
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("duration_s = 1.0", "duration_s = 2.0"))
+    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
