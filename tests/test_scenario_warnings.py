@@ -71,8 +71,8 @@ def test_each_warning_starts_at_its_threshold(tmp_path, obj, obstacles, needles)
 
 def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
     """An object leaving the reach (615.85 mm) at 10 mm/s from 600 mm: first beyond at 1.6 s (616 mm)."""
-    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]',
-                                                'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]')
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
     path = tmp_path / "w.toml"
     path.write_text(text.replace("duration_s = 1.0", "duration_s = 2.0"))
     found = scenario_warnings(load_scenario(str(path)), load_controller())
