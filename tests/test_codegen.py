@@ -300,6 +300,8 @@ def test_a_function_refused_says_which_instruction_and_why():
     with pytest.raises(CodegenError, match=r"function 'f': cannot export CasADi operation OP_LOG "
                                            r"\(instruction 1 of 3\)"):
         Program.from_function(ca.Function("f", [x], [ca.log(x)]))
+    with pytest.raises(CodegenError, match=r"supported: OP_CONST, OP_INPUT, OP_OUTPUT, OP_ASSIGN, OP_ADD, "):
+        Program.from_function(ca.Function("f", [x], [ca.log(x)]))
     with pytest.raises(CodegenError, match=r"function 'g': has free symbols \['y'\]"):
         Program.from_function(ca.Function("g", [x], [x * y], {"allow_free": True}))
     row = ca.SX.sym("r", 1, 2)

@@ -77,3 +77,13 @@ def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
     path.write_text(text.replace("duration_s = 1.0", "duration_s = 2.0"))
     found = scenario_warnings(load_scenario(str(path)), load_controller())
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
+
+
+def test_the_reach_is_checked_up_to_the_last_step(tmp_path):
+    """The same object in a 1.6 s run: beyond the reach only at its last step (615.8 mm at 1.58 s)."""
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("duration_s = 1.0", "duration_s = 1.6"))
+    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
