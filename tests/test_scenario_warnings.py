@@ -87,3 +87,14 @@ def test_the_reach_is_checked_up_to_the_last_step(tmp_path):
     path.write_text(text.replace("duration_s = 1.0", "duration_s = 1.6"))
     found = scenario_warnings(load_scenario(str(path)), load_controller())
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
+
+
+def test_the_warnings_follow_a_duration_given_on_the_command_line(tmp_path):
+    """--duration 2 extends the same object's 1 s scenario past the reach; its own 1 s stays inside."""
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    path = tmp_path / "w.toml"
+    path.write_text(_HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear))
+    sc = load_scenario(str(path))
+    assert scenario_warnings(sc, load_controller()) == []
+    found = scenario_warnings(sc, load_controller(), 2.0)
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
