@@ -192,3 +192,19 @@ def test_sin_and_cos_of_one_value_are_one_sincos_with_the_bits_of_both():
 def test_the_law_takes_each_joint_angle_sum_as_one_sincos(law):
     counts = Program.from_function(law.function).op_counts()
     assert counts["sincos"] == law.cfg.n_joints + 1 and "sin" not in counts and "cos" not in counts
+
+
+def test_a_minus_zero_bound_keeps_the_floor_a_call():
+    """CasADi stores -0 as +0, but the rewrite's own rule excludes it: fmax(v, -0) lets -0 through
+    (+0 > -0 is false: -0), where floor_bounded's (a + 2^23) - 2^23 gives +0 and lce_floorf -0. A list
+    built by hand with a -0 bound keeps lce_floorf; the same list with +0 takes floor_bounded."""
+    from lce_ctrl.codegen.program import Instr
+
+    def clipped_floor(low: float) -> dict[str, int]:
+        instrs = (Instr("input", 0, port=0, nz=0), Instr("const", 1, value=low), Instr("fmax", 2, args=(0, 1)),
+                  Instr("const", 3, value=5.0), Instr("fmin", 4, args=(2, 3)), Instr("floor", 5, args=(4,)),
+                  Instr("output", -1, args=(5,), port=0, nz=0))
+        return fuse_selects(Program("p", 6, instrs, ("x",), (1,), ("y",), (1,))).op_counts()
+
+    assert clipped_floor(-0.0).get("floor") == 1 and "floor_bounded" not in clipped_floor(-0.0)
+    assert clipped_floor(0.0).get("floor_bounded") == 1 and "floor" not in clipped_floor(0.0)
