@@ -208,3 +208,14 @@ def test_a_minus_zero_bound_keeps_the_floor_a_call():
 
     assert clipped_floor(-0.0).get("floor") == 1 and "floor_bounded" not in clipped_floor(-0.0)
     assert clipped_floor(0.0).get("floor_bounded") == 1 and "floor" not in clipped_floor(0.0)
+
+
+def test_a_floor_of_two_upper_bounds_keeps_the_call():
+    """floor(fmin(fmin(a, 2), 5)) bounds a from above only: a = -0 passes both (-0 < 2: -0), and
+    floor_bounded would give +0 where lce_floorf gives -0. Only an fmin inside an fmax (or the
+    reverse) is a clip; two of one kind keep lce_floorf, in either order."""
+    u, x = ca.SX.sym("u", 1), ca.SX.sym("x", 1)
+    a = u[0]
+    forms = [ca.floor(ca.fmin(ca.fmin(a, 2.0), 5.0)), ca.floor(ca.fmax(ca.fmax(a, 1.0), 3.0))]
+    counts = Program.from_function(step_of(forms, u, x)).op_counts()
+    assert counts["floor"] == 2 and "floor_bounded" not in counts, counts
