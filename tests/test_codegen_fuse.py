@@ -219,3 +219,18 @@ def test_a_floor_of_two_upper_bounds_keeps_the_call():
     forms = [ca.floor(ca.fmin(ca.fmin(a, 2.0), 5.0)), ca.floor(ca.fmax(ca.fmax(a, 1.0), 3.0))]
     counts = Program.from_function(step_of(forms, u, x)).op_counts()
     assert counts["floor"] == 2 and "floor_bounded" not in counts, counts
+
+
+def test_a_result_nobody_reads_gives_its_slot_back_at_once():
+    """sincos of a whose cos is never read (a list built by hand: CasADi drops such a value): the
+    cos's slot is free again after the instruction, so 2 * sin(a) needs 2 slots (a / sin, then the
+    constant 2 in the cos's), not 3."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = (Instr("input", 0, port=0, nz=0), Instr("sin", 1, args=(0,)), Instr("cos", 2, args=(0,)),
+              Instr("const", 3, value=2.0), Instr("mul", 4, args=(1, 3)), Instr("output", -1, args=(4,), port=0, nz=0))
+    prog = fuse_selects(Program("p", 5, instrs, ("x",), (1,), ("y",), (1,)))
+    assert [i.op for i in prog.instrs] == ["input", "sincos", "const", "mul", "output"]
+    assert prog.n_work == 2
+    sincos, const = prog.instrs[1], prog.instrs[2]
+    assert (sincos.out, sincos.out2, const.out) == (0, 1, 1)
