@@ -234,3 +234,15 @@ def test_a_result_nobody_reads_gives_its_slot_back_at_once():
     assert prog.n_work == 2
     sincos, const = prog.instrs[1], prog.instrs[2]
     assert (sincos.out, sincos.out2, const.out) == (0, 1, 1)
+
+
+def test_two_branches_of_different_conditions_are_not_a_select():
+    """(c1 ? a : 0) + (!c2 ? b : 0) is no if_else: with c1 true and c2 false it is a + b, which one
+    select of c1 cannot give. Built by hand (four inputs c1, c2, a, b): nothing is fused."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = tuple(Instr("input", k, port=0, nz=k) for k in range(4)) + (
+        Instr("not", 4, args=(1,)), Instr("if_else_zero", 5, args=(0, 2)), Instr("if_else_zero", 6, args=(4, 3)),
+        Instr("add", 7, args=(5, 6)), Instr("output", -1, args=(7,), port=0, nz=0))
+    prog = fuse_selects(Program("p", 8, instrs, ("x",), (4,), ("y",), (1,)))
+    assert [i.op for i in prog.instrs][4:] == ["not", "if_else_zero", "if_else_zero", "add", "output"]
