@@ -246,3 +246,21 @@ def test_two_branches_of_different_conditions_are_not_a_select():
         Instr("add", 7, args=(5, 6)), Instr("output", -1, args=(7,), port=0, nz=0))
     prog = fuse_selects(Program("p", 8, instrs, ("x",), (4,), ("y",), (1,)))
     assert [i.op for i in prog.instrs][4:] == ["not", "if_else_zero", "if_else_zero", "add", "output"]
+
+
+def test_a_branch_of_a_fused_select_still_counts_as_read_by_it():
+    """a = (c2 ? t : 0) is the then-branch of r1 = if_else(c, a, b) and a term of r2 = a + (!c2 ? u : 0).
+    Fusing r1 moves the read of a from its if_else_zero to the select: a is still read twice, so r2
+    (whose a has another reader) must stay an add; fused, a would be gone while r1's select reads it."""
+    from lce_ctrl.codegen.program import Instr
+
+    c, c2, t, u, b = range(5)
+    instrs = tuple(Instr("input", k, port=0, nz=k) for k in range(5)) + (
+        Instr("not", 5, args=(c2,)), Instr("if_else_zero", 6, args=(c2, t)), Instr("if_else_zero", 7, args=(5, u)),
+        Instr("not", 8, args=(c,)), Instr("if_else_zero", 9, args=(c, 6)), Instr("if_else_zero", 10, args=(8, b)),
+        Instr("add", 11, args=(9, 10)), Instr("add", 12, args=(6, 7)),
+        Instr("output", -1, args=(11,), port=0, nz=0), Instr("output", -1, args=(12,), port=0, nz=1))
+    prog = fuse_selects(Program("p", 13, instrs, ("x",), (5,), ("y",), (2,)))
+    counts = prog.op_counts()
+    assert {op: counts.get(op, 0) for op in ("select", "add", "if_else_zero", "not")} == \
+        {"select": 1, "add": 1, "if_else_zero": 2, "not": 1}, counts
