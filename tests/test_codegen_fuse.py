@@ -192,3 +192,75 @@ def test_sin_and_cos_of_one_value_are_one_sincos_with_the_bits_of_both():
 def test_the_law_takes_each_joint_angle_sum_as_one_sincos(law):
     counts = Program.from_function(law.function).op_counts()
     assert counts["sincos"] == law.cfg.n_joints + 1 and "sin" not in counts and "cos" not in counts
+
+
+def test_a_minus_zero_bound_keeps_the_floor_a_call():
+    """CasADi stores -0 as +0, but the rewrite's own rule excludes it: fmax(v, -0) lets -0 through
+    (+0 > -0 is false: -0), where floor_bounded's (a + 2^23) - 2^23 gives +0 and lce_floorf -0. A list
+    built by hand with a -0 bound keeps lce_floorf; the same list with +0 takes floor_bounded."""
+    from lce_ctrl.codegen.program import Instr
+
+    def clipped_floor(low: float) -> dict[str, int]:
+        instrs = (Instr("input", 0, port=0, nz=0), Instr("const", 1, value=low), Instr("fmax", 2, args=(0, 1)),
+                  Instr("const", 3, value=5.0), Instr("fmin", 4, args=(2, 3)), Instr("floor", 5, args=(4,)),
+                  Instr("output", -1, args=(5,), port=0, nz=0))
+        return fuse_selects(Program("p", 6, instrs, ("x",), (1,), ("y",), (1,))).op_counts()
+
+    assert clipped_floor(-0.0).get("floor") == 1 and "floor_bounded" not in clipped_floor(-0.0)
+    assert clipped_floor(0.0).get("floor_bounded") == 1 and "floor" not in clipped_floor(0.0)
+
+
+def test_a_floor_of_two_upper_bounds_keeps_the_call():
+    """floor(fmin(fmin(a, 2), 5)) bounds a from above only: a = -0 passes both (-0 < 2: -0), and
+    floor_bounded would give +0 where lce_floorf gives -0. Only an fmin inside an fmax (or the
+    reverse) is a clip; two of one kind keep lce_floorf, in either order."""
+    u, x = ca.SX.sym("u", 1), ca.SX.sym("x", 1)
+    a = u[0]
+    forms = [ca.floor(ca.fmin(ca.fmin(a, 2.0), 5.0)), ca.floor(ca.fmax(ca.fmax(a, 1.0), 3.0))]
+    counts = Program.from_function(step_of(forms, u, x)).op_counts()
+    assert counts["floor"] == 2 and "floor_bounded" not in counts, counts
+
+
+def test_a_result_nobody_reads_gives_its_slot_back_at_once():
+    """sincos of a whose cos is never read (a list built by hand: CasADi drops such a value): the
+    cos's slot is free again after the instruction, so 2 * sin(a) needs 2 slots (a / sin, then the
+    constant 2 in the cos's), not 3."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = (Instr("input", 0, port=0, nz=0), Instr("sin", 1, args=(0,)), Instr("cos", 2, args=(0,)),
+              Instr("const", 3, value=2.0), Instr("mul", 4, args=(1, 3)), Instr("output", -1, args=(4,), port=0, nz=0))
+    prog = fuse_selects(Program("p", 5, instrs, ("x",), (1,), ("y",), (1,)))
+    assert [i.op for i in prog.instrs] == ["input", "sincos", "const", "mul", "output"]
+    assert prog.n_work == 2
+    sincos, const = prog.instrs[1], prog.instrs[2]
+    assert (sincos.out, sincos.out2, const.out) == (0, 1, 1)
+
+
+def test_two_branches_of_different_conditions_are_not_a_select():
+    """(c1 ? a : 0) + (!c2 ? b : 0) is no if_else: with c1 true and c2 false it is a + b, which one
+    select of c1 cannot give. Built by hand (four inputs c1, c2, a, b): nothing is fused."""
+    from lce_ctrl.codegen.program import Instr
+
+    instrs = tuple(Instr("input", k, port=0, nz=k) for k in range(4)) + (
+        Instr("not", 4, args=(1,)), Instr("if_else_zero", 5, args=(0, 2)), Instr("if_else_zero", 6, args=(4, 3)),
+        Instr("add", 7, args=(5, 6)), Instr("output", -1, args=(7,), port=0, nz=0))
+    prog = fuse_selects(Program("p", 8, instrs, ("x",), (4,), ("y",), (1,)))
+    assert [i.op for i in prog.instrs][4:] == ["not", "if_else_zero", "if_else_zero", "add", "output"]
+
+
+def test_a_branch_of_a_fused_select_still_counts_as_read_by_it():
+    """a = (c2 ? t : 0) is the then-branch of r1 = if_else(c, a, b) and a term of r2 = a + (!c2 ? u : 0).
+    Fusing r1 moves the read of a from its if_else_zero to the select: a is still read twice, so r2
+    (whose a has another reader) must stay an add; fused, a would be gone while r1's select reads it."""
+    from lce_ctrl.codegen.program import Instr
+
+    c, c2, t, u, b = range(5)
+    instrs = tuple(Instr("input", k, port=0, nz=k) for k in range(5)) + (
+        Instr("not", 5, args=(c2,)), Instr("if_else_zero", 6, args=(c2, t)), Instr("if_else_zero", 7, args=(5, u)),
+        Instr("not", 8, args=(c,)), Instr("if_else_zero", 9, args=(c, 6)), Instr("if_else_zero", 10, args=(8, b)),
+        Instr("add", 11, args=(9, 10)), Instr("add", 12, args=(6, 7)),
+        Instr("output", -1, args=(11,), port=0, nz=0), Instr("output", -1, args=(12,), port=0, nz=1))
+    prog = fuse_selects(Program("p", 13, instrs, ("x",), (5,), ("y",), (2,)))
+    counts = prog.op_counts()
+    assert {op: counts.get(op, 0) for op in ("select", "add", "if_else_zero", "not")} == \
+        {"select": 1, "add": 1, "if_else_zero": 2, "not": 1}, counts

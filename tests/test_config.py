@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -306,6 +307,8 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
         load_scenario(str(p))
     msg = str(ei.value)
     assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]
+    # a row and a column of a list: the line of its key (4 lines of [scenario], [object], motion, waypoints)
+    assert ei.value.line == 7, msg[:400]
 
 
 @pytest.mark.parametrize("edit,key,needles", [
@@ -314,6 +317,8 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
     (lambda t: t.replace("max_obstacles = 4 ", "theta1 = 0.6\nmax_obstacles = 4 ", 1), "control.theta1",
      ("a key of another table", "[ee_avoid]")),
     (lambda t: t.replace("[robot]", "[robots]", 1), "robots", ("an unknown table", "one of arm_avoid")),
+    # an array of tables is a table too, not "a key outside any table"
+    (lambda t: t.replace("[robot]", "[[robots]]", 1), "robots", ("an unknown table", "one of arm_avoid")),
 ])
 def test_a_key_in_the_wrong_place_names_its_table(tmp_path, edit, key, needles):
     p = _write(tmp_path, edit(_base()))
@@ -419,8 +424,10 @@ def test_a_scenario_of_exactly_a_day_is_accepted(tmp_path):
 
 def test_an_endless_file_is_refused_not_read_until_memory_runs_out():
     # --config /dev/zero read for ever (a typo away from /dev/null)
-    with pytest.raises(ConfigError, match=r"/dev/zero: key '\(file\)': found 'more than 64 MiB'"):
+    with pytest.raises(ConfigError) as e:
         load_controller("/dev/zero")
+    # the message itself, not one wrapped in a '(syntax)' error (which re.search also matched)
+    assert str(e.value).startswith("/dev/zero: key '(file)': found 'more than 64 MiB'"), str(e.value)
 
 
 @pytest.mark.parametrize("old,new,key,needles", [
@@ -594,15 +601,15 @@ def test_the_clearance_table_reaches_the_law():
     assert m["collisions"] == 0 and 11.5 <= m["min_clearance_mm"] < 13.0, m["min_clearance_mm"]
 
 
-@pytest.mark.parametrize("dist_mm,ok", [(40.0, True), (41.0, False)])
+@pytest.mark.parametrize("dist_mm,ok", [(40.0, True), (40.1, False), (41.0, False)])
 def test_the_object_speed_limit_is_400_mm_s(tmp_path, dist_mm, ok):
-    """A leg of dist_mm in 0.1 s: 400 mm/s is allowed (section IV-B's limit), 410 mm/s refused."""
+    """A leg of dist_mm in 0.1 s: 400 mm/s is allowed (section IV-B's limit), 401 and 410 mm/s refused."""
     p = _write(tmp_path, '[scenario]\nname="x"\nduration_s=1\ntheta0_deg=[0,0,0,0,0,0,0]\n'
                f'[object]\nmotion="waypoints"\nwaypoints=[[0,300,0,0],[0.1,{300 + dist_mm},0,0]]\n', "s.toml")
     if ok:
         assert load_scenario(str(p)).object.max_speed(1.0) == pytest.approx(400.0, rel=1e-9)
     else:
-        with pytest.raises(ConfigError, match="a peak speed of 410 mm/s.*at most 400 mm/s"):
+        with pytest.raises(ConfigError, match=f"a peak speed of {dist_mm * 10:.0f} mm/s.*at most 400 mm/s"):
             load_scenario(str(p))
 
 
@@ -613,3 +620,399 @@ def test_max_speed_samples_up_to_the_end_of_the_run():
     traj = Trajectory("waypoints", (0.0, 0.0), waypoints=((0.0, 0.0, 0.0), (0.99, 0.0, 0.0), (1.0, 5.0, 0.0)))
     assert traj.max_speed(1.0) == pytest.approx(500.0, rel=1e-6)
     assert traj.max_speed(0.98) == 0.0
+
+
+@pytest.mark.parametrize("old,new,key,found,expected", [
+    # TOML's true is no number: Python's bool is an int, and True would have run as dt_s = 1 s
+    ("dt_s = 0.02", "dt_s = true", "control.dt_s", "True", "a number (> 0.0)"),
+    # nor an integer: seed = true would have been seed 1
+    ("seed = 12345", "seed = true", "ee_avoid.seed", "True", "an integer (>= 1 and <= 30268)"),
+    # a key without bounds still takes finite numbers only (NaN passes every comparison)
+    ("wrap_slack_mm = 0.0", "wrap_slack_mm = nan", "ee_avoid.wrap_slack_mm", "nan", "a finite number"),
+    # the count found is the file's, the count expected the table's
+    ("alpha = [400, 280, 2]", "alpha = [400, 280]", "neuron.alpha", "'2 values'", "3 values"),
+])
+def test_a_mistyped_value_gives_what_was_found_and_what_belongs(tmp_path, old, new, key, found, expected):
+    """The whole "found X; expected Y" of a value of the wrong type, a NaN and a short list."""
+    text = _base()
+    assert old in text, old
+    with pytest.raises(ConfigError) as ei:
+        load_controller(_write(tmp_path, text.replace(old, new, 1)))
+    assert ei.value.key == key, str(ei.value)
+    assert f"found {found}; expected {expected}" in str(ei.value), str(ei.value)
+
+
+def test_a_value_on_an_inclusive_lower_bound_is_accepted(tmp_path):
+    """``low`` without ``strict`` includes the bound: d0_mm = 0 and a joint limit of -360 deg load."""
+    text = _base().replace("d0_mm = 40.0", "d0_mm = 0.0", 1).replace(
+        "joint_min_deg = [-170.0,", "joint_min_deg = [-360.0,", 1)
+    cfg = load_controller(_write(tmp_path, text))
+    assert cfg.d0_mm == 0.0
+    assert cfg.joint_min_rad[0] == pytest.approx(-2 * math.pi, rel=1e-15)
+
+
+def test_of_two_unknown_keys_the_first_in_alphabetical_order_is_named(tmp_path):
+    """One message, and the same one every time: the first misspelt key by name, not the last."""
+    text = _base().replace("theta1 = 0.6", "theta1 = 0.6\ntheta9 = 1.0\ntheta8 = 1.0", 1)
+    with pytest.raises(ConfigError) as ei:
+        load_controller(_write(tmp_path, text))
+    assert ei.value.key == "ee_avoid.theta8", str(ei.value)
+
+
+def test_a_file_of_exactly_the_size_limit_is_read(tmp_path, monkeypatch):
+    """The limit is the most read, not the least refused: a file of exactly MAX_TOML_BYTES loads,
+    one byte more does not (the limit lowered to 1 MiB here, so that the test writes 2 MiB, not 128)."""
+    from lce_ctrl.config import schema
+
+    monkeypatch.setattr(schema, "MAX_TOML_BYTES", 2**20)
+    head = b"[robot]\nname = 'x'\n# "
+    p = tmp_path / "big.toml"
+    p.write_bytes(head + b"x" * (2**20 - len(head) - 1) + b"\n")
+    assert p.stat().st_size == 2**20
+    assert schema.read_toml(str(p)) == {"robot": {"name": "x"}}
+    p.write_bytes(head + b"x" * (2**20 - len(head)) + b"\n")
+    with pytest.raises(ConfigError) as e:
+        schema.read_toml(str(p))
+    assert e.value.key == "(file)" and e.value.found == "more than 1 MiB", str(e.value)
+
+
+def test_a_blank_path_is_an_empty_path_not_a_missing_file():
+    """``--config "$CFG"`` with CFG set to spaces names no file: said so, not 'no such file'."""
+    from lce_ctrl.config.schema import read_toml
+
+    with pytest.raises(ConfigError) as e:
+        read_toml("   ")
+    assert e.value.found == "an empty path" and e.value.key == "(file)", str(e.value)
+
+
+@pytest.mark.parametrize("spec,expected", [
+    ({"kind": "int", "low": 1, "high": 8}, "an integer (>= 1 and <= 8)"),
+    ({"kind": "float", "low": 0.0, "strict": True}, "a number (> 0.0)"),
+    ({"kind": "str", "choices": ("scale", "norm")}, "a string (one of scale, norm)"),
+    ({"kind": "bool"}, "true or false"),
+    ({"kind": "vector", "length": 3, "low": 0.0}, "a list of 3 numbers (each >= 0.0)"),
+])
+def test_a_missing_required_key_says_what_its_kind_holds(spec, expected):
+    """``check_table``'s message for a required key without a ``doc``, for each kind of key."""
+    from lce_ctrl.config.schema import Key, check_table
+
+    with pytest.raises(ConfigError) as e:
+        check_table("t.toml", "tab", {}, {"k": Key(required=True, **spec)})
+    assert e.value.key == "tab.k" and e.value.found == "nothing (missing)"
+    assert e.value.expected == expected, str(e.value)
+
+
+def test_no_gains_at_all_is_counted_as_zero_values(tmp_path):
+    """``gains = []`` is a list of the wrong length like any other: '0 values' (plural), not '0 value'."""
+    text = _base().replace("gains = [38.0, 74.0, 38.0, 38.0]", "gains = []")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert e.value.key == "arm_avoid.gains", str(e.value)
+    assert e.value.found == "0 values" and e.value.expected == "4 values (control.max_obstacles)", str(e.value)
+
+
+def test_a_top_level_key_is_looked_for_above_the_first_table_only(tmp_path):
+    """``seed = 1`` above every table is the top-level key ``seed`` (its line); the same name set inside
+    ``[robot]`` is robot.seed, not it (no line: the key is not in the file)."""
+    from lce_ctrl.config.errors import key_line
+
+    p = _write(tmp_path, "# a comment\nseed = 1\n[robot]\nname = 'x'\n")
+    assert key_line(str(p), "seed") == 2
+    assert key_line(str(p), "name") is None
+    assert key_line(str(p), "robot.name") == 4
+
+
+@pytest.mark.parametrize("word,choices,expected", [
+    ("fig8", list_scenarios(), ""),                          # a right name: nothing to suggest
+    ("fgi8", list_scenarios(), " (did you mean 'fig8'?)"),   # two letters swapped: the closest spelling
+    # a name with its .toml: the name without it (difflib alone finds no 'all' in 'all.toml')
+    ("all.toml", ["all", "random"], " (did you mean 'all'?)"),
+    ("   all   ", ["all", "random"], " (did you mean 'all'?)"),  # pasted with blanks around it
+    # a prefix of two names says neither, and neither is close enough to be guessed
+    ("fig9", ["fig9_onpath", "fig9_offpath_long"], ""),
+])
+def test_did_you_mean_suggests_only_the_name_meant(word, choices, expected):
+    """The one name a mistyped word was meant as, or nothing when the word is right or ambiguous."""
+    from lce_ctrl.config.errors import did_you_mean
+
+    assert did_you_mean(word, choices) == expected
+
+
+def test_the_pseudo_files_of_messages_are_never_searched_for_a_line(tmp_path, monkeypatch):
+    """'(scenario)', '(command line)': what a message names instead of a file, even when the folder
+    happens to hold a file of that name (with a key of that name in it)."""
+    from lce_ctrl.config.errors import key_line
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "(scenario)").write_text("name = 'x'\n")
+    assert key_line("(scenario)", "name") is None
+    assert key_line(str(tmp_path / "(scenario)"), "name") == 1  # the same file by its path: a file
+
+
+def test_an_obstacle_radius_defaults_to_20_mm_and_must_be_positive(tmp_path):
+    """radius_mm left out is 20 mm; 0 mm (a point nothing can collide with) is refused."""
+    obstacle = '[[obstacles]]\nposition_mm = [300.0, 100.0]\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle, "s.toml")))
+    assert sc.obstacles[0].radius_mm == 20.0
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle + "radius_mm = 0.0\n", "s0.toml")))
+    assert e.value.key == "obstacles[0].radius_mm" and e.value.expected == "a number > 0.0", str(e.value)
+
+
+def test_a_single_waypoint_is_refused(tmp_path):
+    """One row is no path (and interpolation of one row would be a static pose under another motion's name)."""
+    obj = '[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.535]]\n'
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+    assert e.value.key == "object.waypoints" and "at least 2 rows" in e.value.expected, str(e.value)
+
+
+def test_a_circle_starts_at_its_phase_in_degrees(tmp_path):
+    """phase_deg = 90: the obstacle starts a quarter turn round, straight above the centre; a quarter
+    period later (2.5 s of 10 s) it is at 180 deg, left of the centre."""
+    block = ('[[obstacles]]\nmotion = "circle"\ncenter_mm = [300.0, 0.0]\norbit_radius_mm = 50.0\n'
+             'period_s = 10.0\nphase_deg = 90.0\n')
+    traj = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml"))).obstacles[0].trajectory
+    assert traj.at(0.0) == pytest.approx([300.0, 50.0], abs=1e-9)
+    assert traj.at(2.5) == pytest.approx([250.0, 0.0], abs=1e-9)
+
+
+def test_max_speed_sees_a_jump_across_its_chunks_of_samples():
+    """max_speed samples in chunks of 100,000 (1000 s at 10 ms): a 5 mm jump between the last sample
+    of one chunk (999.99 s) and the first of the next (1000 s) is 500 mm/s like any other."""
+    from lce_ctrl.config.scenario import Trajectory
+
+    traj = Trajectory("waypoints", (0.0, 0.0),
+                      waypoints=((0.0, 0.0, 0.0), (999.99, 0.0, 0.0), (1000.0, 5.0, 0.0)))
+    assert traj.max_speed(1000.5) == pytest.approx(500.0, rel=1e-6)
+
+
+def test_a_neuron_table_without_a_robot_is_a_controller_file_not_a_scenario(tmp_path):
+    """A controller file cut down to its [neuron] table (a calibration to paste) is still no scenario."""
+    p = _write(tmp_path, "[neuron]\nalpha = [400, 280, 2]\n", "n.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(p))
+    assert e.value.key == "neuron" and "this is a controller file" in str(e.value.found), str(e.value)
+
+
+@pytest.mark.parametrize("motion_block,stop,needle", [
+    ('motion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [1.0, 223.0, 296.0, 1.5]]\n', 0.5,
+     "at or after the object's last waypoint (1 s)"),
+    ('motion = "circle"\ncenter_mm = [203.0, 296.0]\norbit_radius_mm = 10.0\nperiod_s = 10.0\n'
+     'pose = [0.0, 0.0, 1.5]\n', 1.0, "motion 'circle' never stops"),
+])
+def test_a_declared_stop_must_be_where_the_object_stops(tmp_path, motion_block, stop, needle):
+    """object_stops_at_s half a second before the last waypoint, or for a circling object: refused."""
+    scene = _SCENE + f"object_stops_at_s = {stop}\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + "[object]\n" + motion_block, "s.toml")))
+    assert e.value.key == "scenario.object_stops_at_s" and needle in e.value.expected, str(e.value)
+
+
+def test_a_stop_at_the_last_waypoint_is_accepted(tmp_path):
+    """The boundary of the check above: stopping exactly at the last waypoint's time is right."""
+    scene = _SCENE + "object_stops_at_s = 1.0\n"
+    obj = '[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [1.0, 223.0, 296.0, 1.5]]\n'
+    assert load_scenario(str(_write(tmp_path, scene + obj, "s.toml"))).object_stops_at_s == 1.0
+
+
+def test_obstacles_as_one_table_instead_of_an_array_of_tables(tmp_path):
+    """``[obstacles]`` for ``[[obstacles]]``: the brackets are named, not the table's first key."""
+    block = "[obstacles]\nposition_mm = [300.0, 100.0]\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml")))
+    assert e.value.key == "obstacles" and e.value.expected == "an array of tables [[obstacles]]", str(e.value)
+
+
+def test_a_missing_shipped_name_with_a_folder_and_toml_is_a_missing_file(tmp_path, monkeypatch):
+    """``scenes/fig8.toml`` (no such file) is a path: the hint is that the shipped one has no folder,
+    not to drop the .toml (``fig8.toml`` alone gets that one)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError) as e:
+        load_scenario("scenes/fig8.toml")
+    assert e.value.expected == ("an existing scenario file (the shipped scenario is named 'fig8', "
+                                "without a folder)"), str(e.value)
+    with pytest.raises(ConfigError) as e:
+        load_scenario("fig8.toml")
+    assert "name it without .toml" in e.value.expected, str(e.value)
+
+
+def test_a_start_angle_beyond_a_full_turn_is_refused_by_the_scenario_itself(tmp_path):
+    """theta0_deg is checked against +-360 deg when the scenario loads (the joint limits only when it is
+    paired with a controller): 400 deg is no start angle of any arm."""
+    scene = _SCENE.replace("theta0_deg = [-10.0,", "theta0_deg = [400.0,", 1)
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.theta0_deg[0]" and e.value.expected == "a number >= -360.0 and <= 360.0", \
+        str(e.value)
+
+
+def test_a_negative_arm_gain_is_refused(tmp_path):
+    """scenario.arm_gains are K (>= 0): a negative one would pull the arm onto the obstacle."""
+    scene = _SCENE + "arm_gains = [38.0, -1.0]\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.arm_gains[1]" and e.value.expected == "a number >= 0.0", str(e.value)
+
+
+def test_a_linear_motion_without_its_velocity_is_named(tmp_path):
+    """motion = "linear" with only a start: the velocity is asked for, not a numpy broadcasting traceback."""
+    obj = '[object]\nmotion = "linear"\npose = [203.0, 296.0, 1.535]\n'
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
+    assert e.value.key == "object.velocity" and e.value.expected == "a list of 3 numbers for motion 'linear'", \
+        str(e.value)
+
+
+def test_a_tracking_bound_of_zero_is_refused(tmp_path):
+    """tracking_bound_mm is a distance the EE must stay within: 0 mm no run can meet (> 0)."""
+    scene = _SCENE + "tracking_bound_mm = 0.0\n"
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
+    assert e.value.key == "scenario.tracking_bound_mm" and e.value.expected == "a number > 0.0", str(e.value)
+
+
+
+def test_a_tiny_value_of_a_key_that_may_be_zero_is_accepted(tmp_path):
+    """Only a key that must be > 0 refuses a value float32 flushes to 0: d0_mm (>= 0) takes 1e-50."""
+    cfg = load_controller(_write(tmp_path, _base().replace("d0_mm = 40.0", "d0_mm = 1e-50", 1)))
+    assert cfg.d0_mm == 1e-50
+
+
+def test_each_controller_key_reaches_its_own_field(tmp_path):
+    """Keys of one kind next to each other (two bools, two dampings) go to their own fields, and joint
+    speeds are converted to rad/s like the joint limits: 150 deg/s is 5 pi / 6 rad/s."""
+    text = _base().replace("arm_aware = true", "arm_aware = false", 1).replace(
+        "point_dls_lambda_mm2 = 400.0", "point_dls_lambda_mm2 = 900.0", 1).replace(
+        "margin_time_s = 0.1", "margin_time_s = 0.3", 1)
+    cfg = load_controller(_write(tmp_path, text))
+    assert cfg.clearance_margin_time_s == 0.3 and cfg.clearance_margin_mm == 5.0
+    assert cfg.ee_arm_aware is False and cfg.ee_unwind is True
+    assert cfg.point_dls_lambda_mm2 == 900.0 and cfg.dls_lambda_mm2 == 400.0
+    assert cfg.joint_speed_max_rad_s[0] == pytest.approx(5 * math.pi / 6, rel=1e-15)
+    assert cfg.joint_speed_max_rad_s[1] == pytest.approx(math.pi, rel=1e-15)  # 180 deg/s
+
+
+def test_a_scenario_file_with_only_an_object_given_as_config_says_so(tmp_path):
+    """A scenario without its [scenario] table (an [object] only) is still not a controller file."""
+    p = _write(tmp_path, "[object]\npose = [203.0, 296.0, 1.535]\n", "s.toml")
+    with pytest.raises(ConfigError) as e:
+        load_controller(p)
+    assert e.value.key == "object" and "this is a scenario file" in str(e.value.found), str(e.value)
+
+
+def test_the_shipped_controller_is_named_by_its_file_name():
+    """Without --config the messages and the manifest name 'planar7.toml', not the install path."""
+    assert load_controller().source == "planar7.toml"
+    assert load_controller(default_controller_path()).source == default_controller_path()
+
+
+def test_a_negative_wrap_slack_is_accepted(tmp_path):
+    """wrap_slack_mm has no bounds: > 0 makes the shadow act less often, < 0 more often."""
+    cfg = load_controller(_write(tmp_path, _base().replace("wrap_slack_mm = 0.0", "wrap_slack_mm = -10.0", 1)))
+    assert cfg.ee_wrap_slack_mm == -10.0
+
+
+def test_a_run_of_exactly_the_most_steps_fits_and_one_step_more_does_not(tmp_path):
+    """MAX_STEPS is the most a run may take: 10,000,000 steps of 2^-7 s (78,125 s, under a day) fit,
+    10,000,001 do not (dt a power of two so that the step counts are exact)."""
+    from lce_ctrl.config.fit import check_scenario_fits
+    from lce_ctrl.config.scenario import MAX_STEPS
+
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT, "s.toml")))
+    cfg = load_controller().with_overrides(dt_s=2.0**-7)
+    assert MAX_STEPS == 10_000_000
+    check_scenario_fits(sc, cfg, 78_125.0)
+    with pytest.raises(ConfigError) as e:
+        check_scenario_fits(sc, cfg, 78_125.0 + 2.0**-7)
+    assert e.value.key == "--duration" and "10,000,000 steps" in e.value.expected, str(e.value)
+
+
+def _fits(tmp_path: Path, scene: str, obstacles: int = 0, duration_s: float | None = None) -> None:
+    """check_scenario_fits of ``scene`` + _OBJECT + ``obstacles`` static obstacles, with the shipped controller."""
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    block = "".join(f"[[obstacles]]\nposition_mm = [{300 + 50 * i}.0, -200.0]\n" for i in range(obstacles))
+    check_scenario_fits(load_scenario(str(_write(tmp_path, scene + _OBJECT + block, "s.toml"))), load_controller(),
+                        duration_s)
+
+
+def test_the_limits_of_what_fits_the_shipped_controller_are_inclusive(tmp_path):
+    """Start angles on the joint limits (-170 and 150 deg), as many obstacles and gains as the 4 slots,
+    and a run of 0.55 steps (rounded to 1; half a step rounds to even, 0) all fit."""
+    scene = _SCENE.replace("theta0_deg = [-10.0, 10.0,", "theta0_deg = [-170.0, 150.0,", 1)
+    _fits(tmp_path, scene + "arm_gains = [1.0, 2.0, 3.0, 4.0]\n", obstacles=4, duration_s=0.011)
+
+
+@pytest.mark.parametrize("edit,obstacles,duration_s,key", [
+    (lambda s: s.replace("theta0_deg = [-10.0,", "theta0_deg = [-170.5,", 1), 0, None, "scenario.theta0_deg[0]"),
+    (lambda s: s.replace("theta0_deg = [-10.0, 10.0,", "theta0_deg = [-10.0, 150.5,", 1), 0, None,
+     "scenario.theta0_deg[1]"),
+    (lambda s: s, 5, None, "obstacles"),
+    (lambda s: s + "arm_gains = [1.0, 2.0, 3.0, 4.0, 5.0]\n", 0, None, "scenario.arm_gains"),
+    (lambda s: s, 0, 0.009, "--duration"),  # under half of the 20 ms step: no step at all
+])
+def test_one_past_each_limit_does_not_fit(tmp_path, edit, obstacles, duration_s, key):
+    """Half a degree past a joint limit, a fifth obstacle or gain for 4 slots, a run of no step: refused."""
+    with pytest.raises(ConfigError) as e:
+        _fits(tmp_path, edit(_SCENE), obstacles, duration_s)
+    assert e.value.key == key, str(e.value)
+
+
+@pytest.mark.parametrize("stop,duration_s,ok", [
+    (1.5, None, True),    # stops half a second before the end of its 2 s
+    (1.5, 1.0, True),     # a run cut short: the stop may come after its end
+    (2.0, None, False),   # at the very end: it never stops within the run
+    (2.0, 3.0, True),     # a run made longer: there is time after the stop
+    (3.0, 3.0, False),    # at the end of the longer run
+])
+def test_the_object_must_stop_before_the_end_of_the_longer_of_the_two_durations(tmp_path, stop, duration_s, ok):
+    """object_stops_at_s against max(the run, the scenario's duration_s): the stop must come before it."""
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    scene = _SCENE + f"object_stops_at_s = {stop}\n"
+    obj = f'[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.5], [{stop}, 223.0, 296.0, 1.5]]\n'
+    sc = load_scenario(str(_write(tmp_path, scene + obj, "s.toml")))
+    if ok:
+        check_scenario_fits(sc, load_controller(), duration_s)
+    else:
+        with pytest.raises(ConfigError) as e:
+            check_scenario_fits(sc, load_controller(), duration_s)
+        assert e.value.key == "scenario.object_stops_at_s" and f"({max(2.0, duration_s or 0):g} s)" in e.value.expected
+
+
+def test_a_velocity_beyond_float32_between_two_chunks_of_steps_is_found(tmp_path):
+    """The float32 check samples in chunks of 100,000 steps (2000 s at 20 ms): an obstacle that jumps
+    1e38 mm between the last step of one chunk (1999.98 s) and the first of the next (2000 s) moves at
+    5e39 mm/s there, beyond float32, although every position fits."""
+    from lce_ctrl.config.fit import check_float32_inputs
+
+    block = '[[obstacles]]\nmotion = "waypoints"\nwaypoints = [[0.0, 0.0, -300.0], [1999.98, 0.0, -300.0], ' \
+            '[2000.0, 1e38, -300.0]]\n'
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml")))
+    with pytest.raises(ConfigError) as e:
+        check_float32_inputs(sc, 2000.1, 0.02)
+    assert e.value.key == "obstacles[0]" and e.value.found == "velocity x = 5e+39 mm/s at t = 2000 s", str(e.value)
+
+
+@pytest.mark.parametrize("block,key,found", [
+    ("position_mm = [300.0, -300.0]\nradius_mm = 500.0\n", None, None),     # the largest radius it carries
+    ("position_mm = [300.0, -300.0]\nradius_mm = 500.5\n", "obstacles[0].radius_mm", 500.5),
+    ("position_mm = [-2000.0, 2000.0]\n", None, None),                     # on the edge of its coordinates
+    ("position_mm = [-2000.5, 0.0]\n", "obstacles[0]", "x = -2000.5 mm at t = 0 s"),
+    ("position_mm = [0.0, -2000.5]\n", "obstacles[0]", "y = -2000.5 mm at t = 0 s"),
+    # beyond only at the last step of the 2 s run (1999.94 mm at 1.98 s)
+    ('motion = "linear"\nposition_mm = [1990.0, 0.0]\nvelocity = [5.02, 0.0]\n', "obstacles[0]",
+     "x = 2000.04 mm at t = 2 s"),
+])
+def test_the_vision_range_is_inclusive_and_both_signs_count(tmp_path, block, key, found):
+    """What the vision packet carries: a radius up to 500 mm, coordinates within +-2000 mm (both ends)."""
+    from lce_ctrl.config.fit import check_vision_range
+
+    sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + "[[obstacles]]\n" + block, "s.toml")))
+    if key is None:
+        check_vision_range(sc, 2.0, 0.02)
+    else:
+        with pytest.raises(ConfigError) as e:
+            check_vision_range(sc, 2.0, 0.02)
+        assert e.value.key == key and e.value.found == found, str(e.value)

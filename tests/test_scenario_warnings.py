@@ -65,3 +65,50 @@ def test_a_duration_of_no_whole_number_of_steps_is_warned_about(tmp_path, durati
     path.write_text(path.read_text().replace("duration_s = 1.0", f"duration_s = {file_s}"))
     found = scenario_warnings(load_scenario(str(path)), load_controller(), duration_s)
     assert (found == []) if needle is None else (len(found) == 1 and needle in found[0]), found
+
+
+@pytest.mark.parametrize("obj, obstacles, needles", [
+    # 20.5 mm behind the base (the arm's nearest point there): a radius of 21 mm overlaps it by 0.5 mm
+    ((165.0, 441.0), [(-20.5, 0.0, 21.0)], ["obstacles[0] overlaps the arm at t = 0 by 0.5 mm"]),
+    ((165.0, 441.0), [(-20.5, 0.0, 20.0)], []),
+    ((616.35, 0.0), [], ["the object is 616.4 mm from the base at t = 0 s, beyond the arm's reach of 615.85 mm"]),
+    # 20.5 mm from the object, radius 21: the object is 0.5 mm inside it, not 0.5 mm from its surface
+    ((165.0, 441.0), [(165.0, 461.5, 21.0)], ["obstacles[0] covers the object at the end of the run (t = 1 s, "
+                                              "0.5 mm inside it)"]),
+    ((165.0, 441.0), [(165.0, 466.5, 20.0)], []),  # 5.5 mm from its surface: outside the 5 mm margin
+])
+def test_each_warning_starts_at_its_threshold(tmp_path, obj, obstacles, needles):
+    """Half a millimetre either side of each threshold: an overlap, the reach, inside an obstacle, the margin."""
+    found = scenario_warnings(load_scenario(str(_scene(tmp_path, obj, obstacles))), load_controller())
+    assert len(found) == len(needles) and all(n in f for n, f in zip(needles, found)), found
+
+
+def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
+    """An object leaving the reach (615.85 mm) at 10 mm/s from 600 mm: first beyond at 1.6 s (616 mm)."""
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("duration_s = 1.0", "duration_s = 2.0"))
+    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
+
+
+def test_the_reach_is_checked_up_to_the_last_step(tmp_path):
+    """The same object in a 1.6 s run: beyond the reach only at its last step (615.8 mm at 1.58 s)."""
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("duration_s = 1.0", "duration_s = 1.6"))
+    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
+
+
+def test_the_warnings_follow_a_duration_given_on_the_command_line(tmp_path):
+    """--duration 2 extends the same object's 1 s scenario past the reach; its own 1 s stays inside."""
+    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
+    path = tmp_path / "w.toml"
+    path.write_text(_HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear))
+    sc = load_scenario(str(path))
+    assert scenario_warnings(sc, load_controller()) == []
+    found = scenario_warnings(sc, load_controller(), 2.0)
+    assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
