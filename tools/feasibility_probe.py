@@ -71,8 +71,12 @@ from lce_ctrl.sim.geometry import arm_clearance, joint_positions  # noqa: E402
 from lce_ctrl.sim.metrics import compute_metrics  # noqa: E402
 from lce_ctrl.sim.record import Recorder  # noqa: E402
 
-#: the committed suite run whose failed LCE scenes are the default selection
+#: a suite run whose failed LCE scenes are the default selection (``--suite-json``; runs/ is not in git)
 SUITE_RESULTS = pathlib.Path(__file__).resolve().parents[1] / "runs" / "compare" / "random" / "comparison.json"
+#: without that file: the 32 scenes of base seed 0 (of 200) LCE fails in the run docs/results.md reports
+#: (84.0 %, runs/compare/random/failures-lce.md)
+LCE_FAILED_SEED0 = (4, 15, 23, 41, 53, 56, 66, 68, 69, 72, 74, 79, 82, 83, 86, 109, 112, 114, 118, 126, 127,
+                    133, 134, 139, 145, 155, 175, 185, 186, 195, 196, 197)
 #: a retreat configuration keeps every joint within this distance (mm) of the base
 RETREAT_RADIUS_MM = 122.0
 #: the planner's speeds stay this fraction below the limits (the re-check is exact)
@@ -132,10 +136,12 @@ class Problem:
     q0: np.ndarray
     goal_pose: np.ndarray
     stop_step: int
+    #: largest EE move per control step (mm; inf: not bound, the default)
+    ee_step: float = math.inf
 
     @staticmethod
-    def from_scene(arm: Arm, sc: Scenario, sub: int, margin: float) -> Problem:
-        """Sample the scene's true obstacle motion and the object's final pose."""
+    def from_scene(arm: Arm, sc: Scenario, sub: int, margin: float, ee_speed: float = math.inf) -> Problem:
+        """Sample the scene's true obstacle motion and the object's final pose (``ee_speed``: mm/s)."""
         steps = int(round(sc.duration_s / arm.dt))
         ts = np.arange((steps - 1) * sub + 1) * (arm.dt / sub)
         if sc.obstacles:
@@ -145,7 +151,7 @@ class Problem:
         t_stop = max(w[0] for w in sc.object.waypoints) if sc.object.waypoints else 0.0
         return Problem(arm, steps, sub, centres, np.array([o.radius_mm for o in sc.obstacles], float), margin,
                        np.asarray(sc.theta0_rad, float), np.asarray(sc.object.at(sc.duration_s)[:3], float),
-                       int(math.ceil(t_stop / arm.dt - 1e-9)))
+                       int(math.ceil(t_stop / arm.dt - 1e-9)), ee_speed * arm.dt * (1 - SPEED_SLACK))
 
     def clearance(self, q: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Per row: the smallest link-to-obstacle-surface distance (mm) of q[i] at fine index k[i]."""
@@ -168,7 +174,29 @@ class Problem:
         o = np.arange(1, n * self.sub + 1)
         q = qa + (o / (n * self.sub))[:, None] * (qb - qa)
         bad = np.flatnonzero(self.clearance(q, p0 * self.sub + o) < self.margin)
-        return int(bad[0]) + 1 if len(bad) else None
+        first = int(bad[0]) + 1 if len(bad) else None
+        if math.isfinite(self.ee_step):  # a step j too fast for the EE counts as bad from offset (j - 1) sub + 1
+            fast = np.flatnonzero(self.ee_steps(qa, qb, n) > self.ee_step)
+            if len(fast):
+                first = min(first or n * self.sub, int(fast[0]) * self.sub + 1)
+        return first
+
+    def ee_steps(self, qa: np.ndarray, qb: np.ndarray, n: int) -> np.ndarray:
+        """The EE's n moves (mm) along the straight move qa -> qb over n control steps."""
+        j = np.arange(n + 1) / max(n, 1)
+        ee = self.arm.points(qa + j[:, None] * (qb - qa))[:, -1]
+        return np.linalg.norm(np.diff(ee, axis=0), axis=1)
+
+    def slow_enough(self, qa: np.ndarray, qb: np.ndarray, n: int) -> int:
+        """``n``, or more steps when the EE would move faster than ``ee_step`` (a few rescalings)."""
+        if not math.isfinite(self.ee_step) or n <= 0:
+            return n
+        for _ in range(4):
+            worst = float(self.ee_steps(qa, qb, n).max())
+            if worst <= self.ee_step:
+                break
+            n = max(n + 1, int(math.ceil(n * worst / self.ee_step * 1.02)))
+        return n
 
     def hold_free_from(self, q: np.ndarray) -> np.ndarray:
         """Per configuration (rows of q): the first control step from which holding it still is clear
@@ -315,7 +343,7 @@ def try_connect(prob: Problem, q: np.ndarray, p: int, goal: np.ndarray, free_fro
                 departures: list[int]) -> list[tuple[int, np.ndarray]] | None:
     """From (p, q): wait until a departure step, go straight to ``goal`` at the speed limit and hold
     it to the end. Returns the waypoints after (p, q), or None if no departure tried works."""
-    n = int(prob.arm.steps_between(q, goal)[0])
+    n = prob.slow_enough(q, goal, int(prob.arm.steps_between(q, goal)[0]))
     last = prob.steps - 1
     for dep in departures:
         arrive = dep + n
@@ -362,7 +390,7 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
         picks = list(np.argsort(ttg)[:3]) + [int(rng.integers(len(goals)))]
         wide = bool(np.linalg.norm(arm.points(q)[0, 1:], axis=-1).max() <= RETREAT_RADIUS_MM)
         for g in dict.fromkeys(int(x) for x in picks):
-            n = int(arm.steps_between(q, goals[g])[0])
+            n = prob.slow_enough(q, goals[g], int(arm.steps_between(q, goals[g])[0]))
             way = try_connect(prob, q, p, goals[g], int(free[g]), departures(p, n, int(free[g]), wide))
             if way is not None:
                 return densify(tree.chain(i) + way, prob.steps)
@@ -393,6 +421,7 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
         else:
             speed = 1.0 if rng.uniform() < 0.6 else float(rng.uniform(0.2, 1.0))
             need = max(1, int(math.ceil(float(arm.time_to_go(q, target)[0]) / (speed * (1 - SPEED_SLACK)) - 1e-9)))
+            need = prob.slow_enough(q, target, need)
             if need <= horizon:
                 end, n = target.copy(), need
             else:
@@ -414,14 +443,16 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
 # ---- the independent re-check --------------------------------------------------------------------
 
 
-def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4) -> dict[str, Any]:
+def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4,
+           ee_limit: bool = False) -> dict[str, Any]:
     """Re-check a grid trajectory against the suite's own definitions, independently of the search.
 
     Feeds the steps through ``sim.record.Recorder`` (clearance per step from the scene's obstacle
     trajectories, ``geometry.arm_clearance``) and ``sim.metrics.compute_metrics`` (convergence and
     collision count) with the outputs a law would report for these angles (pose and pose error as
     ``law/step.py`` defines them); checks the start, the joint limits and every per-step joint
-    speed against the config. Also measures the clearance between steps (``sub`` sub-steps,
+    speed against the config (and with ``ee_limit`` the EE's per-step speed against
+    ``control.ee_speed_max_mm_s``). Also measures the clearance between steps (``sub`` sub-steps,
     joint-space interpolation; not part of the suite's definition).
     """
     links = np.asarray(cfg.link_lengths_mm, float)
@@ -462,6 +493,9 @@ def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4) 
             for o in sc.obstacles:
                 between = min(between, arm_clearance(j, o.trajectory.at(t)[:2], o.radius_mm))
     ee_path = np.array([joint_positions(links, q)[-1] for q in traj])
+    ee_speed = float(np.max(np.linalg.norm(np.diff(ee_path, axis=0), axis=1)) / cfg.dt_s)
+    if ee_limit and ee_speed > cfg.ee_speed_max_mm_s:
+        problems.append(f"EE speed {ee_speed:.1f} mm/s above {cfg.ee_speed_max_mm_s:g}")
     if not m["converged"]:
         problems.append("not converged")
     if m["collisions"]:
@@ -470,7 +504,7 @@ def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4) 
             "t_converge_s": m["t_converge_s"], "collisions": int(m["collisions"]),
             "min_clearance_mm": m["min_clearance_mm"], "min_clearance_between_steps_mm": between,
             "max_joint_speed_ratio": float(np.max(step / vmax)) if len(step) else 0.0,
-            "max_ee_speed_mm_s": float(np.max(np.linalg.norm(np.diff(ee_path, axis=0), axis=1)) / cfg.dt_s)}
+            "max_ee_speed_mm_s": ee_speed}
 
 
 # ---- the infeasibility certificate ----------------------------------------------------------------
@@ -540,6 +574,7 @@ class Settings:
     margin: float
     substeps: int
     goals: int
+    ee_limit: bool = False
 
 
 _W: dict[str, Any] = {}
@@ -563,7 +598,7 @@ def probe_scene(sc: Scenario, rng: np.random.Generator) -> dict[str, Any]:
     """Search one scene, re-check what it finds, look for a certificate if it finds nothing."""
     cfg, arm, s = _W["cfg"], _W["arm"], _W["s"]
     t0 = time.perf_counter()
-    prob = Problem.from_scene(arm, sc, s.substeps, s.margin)
+    prob = Problem.from_scene(arm, sc, s.substeps, s.margin, cfg.ee_speed_max_mm_s if s.ee_limit else math.inf)
     goals, free, cands = goal_configurations(prob, sc, rng, s.goals)
     res = search(prob, goals, free, _W["retreats"], rng, s.time_cap, cands)
     row: dict[str, Any] = {"scene": sc.name, "nodes": res.nodes, "iterations": res.iterations,
@@ -572,7 +607,7 @@ def probe_scene(sc: Scenario, rng: np.random.Generator) -> dict[str, Any]:
                            "latest_step": res.latest_step, "closest_goal_steps": res.closest_goal_steps,
                            "notes": res.notes, "obstacles": len(sc.obstacles)}
     if res.trajectory is not None:
-        check = verify(cfg, sc, res.trajectory)
+        check = verify(cfg, sc, res.trajectory, ee_limit=s.ee_limit)
         row.update(verdict="feasible" if check["ok"] else "found, re-check failed", check=check)
     else:
         cert = certify_early_collision(prob)
@@ -614,13 +649,20 @@ def describe(index: int, r: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="failed",
-                    help="'failed' (the scenes LCE fails in runs/compare/random), 'all', or indices '4,15,23'")
+                    help="'failed' (the scenes LCE fails: --suite-json, else the 32 of docs/results.md's run), "
+                         "'all', or indices '4,15,23'")
+    ap.add_argument("--suite-json", type=pathlib.Path, default=SUITE_RESULTS,
+                    help="a compare random comparison.json to take the failed scenes from "
+                         "(default runs/compare/random/comparison.json, if there)")
     ap.add_argument("--seeds", type=int, default=200, help="scene count with --scenes all (default 200)")
     ap.add_argument("--seed", type=int, default=0, help="the suite's base seed (default 0)")
     ap.add_argument("--time-cap", type=float, default=25.0, help="search seconds per scene (default 25)")
     ap.add_argument("--margin-mm", type=float, default=1.0, help="clearance the search keeps (default 1 mm)")
     ap.add_argument("--substeps", type=int, default=4, help="collision checks per 20 ms step (default 4)")
     ap.add_argument("--goals", type=int, default=48, help="goal configurations per scene (default 48)")
+    ap.add_argument("--ee-limit", action="store_true",
+                    help="also bind the EE speed to the config's control.ee_speed_max_mm_s (the controller's "
+                         "limit, 700 mm/s; the arm's own limits are only the joints')")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2)")
     ap.add_argument("--json", type=pathlib.Path, default=None, help="write the per-scene rows here")
     a = ap.parse_args(argv)
@@ -634,16 +676,18 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--margin-mm must be 0 mm or more (got {a.margin_mm})")
     lce_failed: list[int] | None = None
     total = a.seeds
-    if SUITE_RESULTS.exists():
-        lce_failed, suite_seed, total_suite = failed_scenes()
+    if a.suite_json.exists():
+        lce_failed, suite_seed, total = failed_scenes(a.suite_json)
+        source = str(a.suite_json)
         if suite_seed != a.seed:
             lce_failed = None
-        else:
-            total = total_suite
+    elif a.seed == 0:
+        lce_failed, total, source = list(LCE_FAILED_SEED0), 200, "the run docs/results.md reports"
     if a.scenes == "failed":
         if lce_failed is None:
-            ap.error(f"--scenes failed needs {SUITE_RESULTS.relative_to(SUITE_RESULTS.parents[3])} of base seed "
-                     f"{a.seed}; give --scenes all or indices")
+            ap.error(f"--scenes failed: no suite run of base seed {a.seed} to take them from (--suite-json); "
+                     "give --scenes all or indices")
+        print(f"the {len(lce_failed)} scenes LCE fails (of {total}), from {source}")
         indices = lce_failed
     elif a.scenes == "all":
         indices, total = list(range(a.seeds)), a.seeds
@@ -652,7 +696,7 @@ def main(argv: list[str] | None = None) -> int:
             indices = [int(v) for v in a.scenes.split(",") if v.strip()]
         except ValueError:
             ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
-    settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals)
+    settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals, a.ee_limit)
     jobs = [(a.seed, i) for i in indices]
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
@@ -672,7 +716,7 @@ def main(argv: list[str] | None = None) -> int:
     certified = [i for i in indices if rows[i]["verdict"] == "certified infeasible"]
     unknown = [i for i in indices if i not in feasible and i not in certified]
     print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, cap {a.time_cap:g} s, margin "
-          f"{a.margin_mm:g} mm, {a.substeps} sub-steps): feasible {len(feasible)}, certified infeasible "
+          f"{a.margin_mm:g} mm, {a.substeps} sub-steps{', EE speed limit' if a.ee_limit else ''}): feasible {len(feasible)}, certified infeasible "
           f"{len(certified)}, not found {len(unknown)}")
     print(f"  feasible: {feasible}\n  certified infeasible: {certified}\n  not found: {unknown}")
     if lce_failed is not None and set(lce_failed) <= set(indices):

@@ -1,0 +1,75 @@
+"""tools/feasibility_probe.py: an easy hand-made scene is proven feasible, an impossible one is certified,
+and the independent re-check rejects what breaks the suite's rules."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from toolkit import assert_pool_worker_signals, load_tool
+
+from lce_ctrl.config.scenario import ObstacleSpec, Scenario, Trajectory
+from lce_ctrl.sim.geometry import joint_positions
+
+THETA0 = (0.3, 0.2, 0.1, -0.2, 0.1, 0.2, 0.0)
+
+
+@pytest.fixture(scope="module")
+def probe():
+    mod = load_tool("feasibility_probe")
+    mod._init(mod.Settings(seed=0, time_cap=5.0, margin=1.0, substeps=4, goals=16))
+    return mod
+
+
+def _scene(cfg, obstacles: tuple[ObstacleSpec, ...], duration: float = 3.0) -> Scenario:
+    """A short scene: the object moves from near the EE to a pose of the suite's ring and stops at 1 s."""
+    goal = (260.0, 220.0, 0.9)
+    start = joint_positions(np.asarray(cfg.link_lengths_mm), np.asarray(THETA0))[-1]
+    obj = Trajectory("waypoints", (float(start[0]), float(start[1]), float(sum(THETA0))),
+                     waypoints=((0.0, float(start[0]), float(start[1]), float(sum(THETA0))), (1.0, *goal)))
+    return Scenario(name="hand-made", source="test", paper="", description="", variant_of="", duration_s=duration,
+                    theta0_rad=THETA0, object=obj, obstacles=obstacles, arm_gains=None, object_stops_at_s=None,
+                    tracking_bound_mm=None)
+
+
+def test_an_easy_scene_is_proven_feasible(probe, cfg):
+    # one obstacle patrolling well away from the arm's ways: a trajectory exists and passes the re-check
+    far = ObstacleSpec(Trajectory("waypoints", (-300.0, -300.0), waypoints=((0.0, -300.0, -300.0),
+                                                                              (3.0, -200.0, -350.0))), 20.0)
+    sc = _scene(cfg, (far,))
+    row = probe.probe_scene(sc, np.random.default_rng(1))
+    assert row["verdict"] == "feasible", row
+    check = row["check"]
+    assert check["ok"] and check["converged"] and check["collisions"] == 0
+    assert check["t_converge_s"] >= 1.0 - 1e-9  # the object stops at 1 s
+    assert check["max_joint_speed_ratio"] <= 1.0
+    assert probe.certify_early_collision(probe.Problem.from_scene(probe._W["arm"], sc, 4, 1.0)) is None
+
+
+def test_an_impossible_scene_is_certified(probe, cfg):
+    # a huge obstacle moves onto the base in one step: every configuration reachable by then collides
+    huge = ObstacleSpec(Trajectory("waypoints", (2000.0, 0.0), waypoints=((0.0, 2000.0, 0.0), (0.02, 0.0, 0.0),
+                                                                           (3.0, 0.0, 0.0))), 1000.0)
+    row = probe.probe_scene(_scene(cfg, (huge,)), np.random.default_rng(1))
+    assert row["verdict"] == "certified infeasible", row
+    assert row["certificate"]["step"] == 1
+
+
+def test_the_recheck_rejects_speed_collisions_and_no_convergence(probe, cfg):
+    sc = _scene(cfg, ())
+    steps = int(round(sc.duration_s / cfg.dt_s))
+    still = np.tile(np.asarray(THETA0), (steps, 1))
+    check = probe.verify(cfg, sc, still)
+    assert not check["ok"] and "not converged" in check["problems"]
+    jump = still.copy()
+    jump[1:, 0] += math.radians(10.0)  # 10 deg in one 20 ms step: joint 1 may do 3
+    assert any("joint speed" in p for p in probe.verify(cfg, sc, jump)["problems"])
+    block = ObstacleSpec(Trajectory("static", tuple(joint_positions(np.asarray(cfg.link_lengths_mm),
+                                                                    np.asarray(THETA0))[3])), 20.0)
+    check = probe.verify(cfg, _scene(cfg, (block,)), still)
+    assert check["collisions"] == steps and not check["ok"]
+
+
+def test_pool_worker_signals(probe):
+    assert_pool_worker_signals(lambda: probe._worker_init(probe.Settings(0, 1.0, 1.0, 4, 4)))
