@@ -51,9 +51,27 @@ def test_an_impossible_scene_is_certified(probe, cfg):
     # a huge obstacle moves onto the base in one step: every configuration reachable by then collides
     huge = ObstacleSpec(Trajectory("waypoints", (2000.0, 0.0), waypoints=((0.0, 2000.0, 0.0), (0.02, 0.0, 0.0),
                                                                            (3.0, 0.0, 0.0))), 1000.0)
-    row = probe.probe_scene(_scene(cfg, (huge,)), np.random.default_rng(1))
+    sc = _scene(cfg, (huge,))
+    row = probe.probe_scene(sc, np.random.default_rng(1))
     assert row["verdict"] == "certified infeasible", row
     assert row["certificate"]["step"] == 1
+    # the reachability certificate (joints 1-3) proves it too, and finds nothing in the easy scene
+    prob = probe.Problem.from_scene(probe._W["arm"], sc, 1, 0.0)
+    assert probe.certify_trapped(prob, max_step=5)["step"] == 1
+
+
+def test_a_link_that_jumps_an_obstacle_between_steps_is_not_proven_continuous(probe, cfg):
+    # the straight arm turns 2.9 deg per step; a 5 mm obstacle sits between two of its grid positions
+    # near the EE: clear at every step (the suite's definition), crossed half-way between them
+    a = math.radians(1.45)
+    dot = ObstacleSpec(Trajectory("static", (600.0 * math.cos(a), 600.0 * math.sin(a))), 5.0)
+    sc = _scene(cfg, (dot,), duration=0.2)
+    traj = np.zeros((10, 7))
+    traj[1:, 0] = math.radians(2.9)
+    check = probe.verify(cfg, sc, traj)
+    assert check["collisions"] == 0 and check["min_clearance_mm"] > 5.0
+    assert not check["continuous"] and check["continuous_unproven_steps"] == [0]
+    assert check["min_clearance_between_steps_mm"] < 0
 
 
 def test_the_recheck_rejects_speed_collisions_and_no_convergence(probe, cfg):

@@ -358,6 +358,56 @@ def try_connect(prob: Problem, q: np.ndarray, p: int, goal: np.ndarray, free_fro
     return None
 
 
+def escape(prob: Problem, q0: np.ndarray, p0: int, rng: np.random.Generator, horizon: int = 50, pop: int = 160,
+           elite: int = 16, iters: int = 40, knots: int = 6) -> np.ndarray:
+    """The longest-surviving joint motion from (p0, q0) a cross-entropy search finds: for traps.
+
+    An RRT grows slowly where obstacles close in within a fraction of a second (its straight
+    moves mostly fail). Here a motion is ``knots`` joint-velocity knots (fractions of the speed
+    limits) interpolated linearly over ``horizon`` steps, the positions clipped into the joint
+    limits (clipping never makes a step longer); it scores by the fine index of its first
+    clearance below the margin (or EE step over the limit), then by its smallest clearance.
+    Returns the surviving prefix of the best motion, (steps survived + 1) x s, row 0 = q0.
+    """
+    arm, sub, dof = prob.arm, prob.sub, len(q0)
+    horizon = int(min(horizon, prob.steps - 1 - p0))
+    if horizon < 1:
+        return q0[None].copy()
+    mean, std = np.zeros((knots, dof)), np.full((knots, dof), 0.7)
+    x = np.linspace(0, knots - 1, horizon)
+    lo_k = np.floor(x).astype(int).clip(0, knots - 2) if knots > 1 else np.zeros(horizon, int)
+    frac = (x - lo_k)[None, :, None]
+    best_q, best_score = q0[None].copy(), -math.inf
+    fine = np.arange(1, horizon * sub + 1)
+    for _ in range(iters):
+        u = np.clip(mean + std * rng.standard_normal((pop, knots, dof)), -1.0, 1.0)
+        u[0] = mean.clip(-1, 1)
+        vel = (u[:, lo_k] * (1 - frac) + u[:, np.minimum(lo_k + 1, knots - 1)] * frac) * arm.vstep * (1 - SPEED_SLACK)
+        q = np.clip(q0 + np.cumsum(vel, axis=1), arm.lo, arm.hi)
+        q = np.concatenate([np.broadcast_to(q0, (pop, 1, dof)), q], axis=1)          # pop x (H + 1) x s
+        w = ((fine - 1) % sub + 1) / sub
+        qa, qb = q[:, (fine - 1) // sub], q[:, (fine - 1) // sub + 1]
+        qf = qa + w[None, :, None] * (qb - qa)                                        # pop x H sub x s
+        clr = prob.clearance(qf.reshape(-1, dof), np.tile(p0 * sub + fine, pop)).reshape(pop, -1)
+        bad = clr < prob.margin
+        if math.isfinite(prob.ee_step):
+            ee = arm.points(q.reshape(-1, dof))[:, -1].reshape(pop, horizon + 1, 2)
+            fast = np.linalg.norm(np.diff(ee, axis=1), axis=2) > prob.ee_step      # pop x H
+            bad = bad | np.repeat(fast, sub, axis=1)
+        first = np.where(bad.any(axis=1), bad.argmax(axis=1), horizon * sub)
+        lived = np.array([clr[i, :max(f, 1)].min() for i, f in enumerate(first)])
+        score = first + np.tanh(lived / 50.0)
+        order = np.argsort(-score)
+        if score[order[0]] > best_score:
+            best_score = float(score[order[0]])
+            best_q = q[order[0], :first[order[0]] // sub + 1].copy()
+        if first[order[0]] == horizon * sub:
+            break
+        top = u[order[:elite]]
+        mean, std = 0.3 * mean + 0.7 * top.mean(axis=0), 0.3 * std + 0.7 * top.std(axis=0) + 0.05
+    return best_q
+
+
 def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndarray, rng: np.random.Generator,
            time_cap: float, holdable_candidates: int) -> SearchResult:
     """Space-time RRT from (0, q0) until a goal is connected or ``time_cap`` seconds pass."""
@@ -397,8 +447,24 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
         return None
 
     traj = connect(0)
+    escaped = False
     while traj is None and time.perf_counter() - t0 < time_cap:
         it += 1
+        if not escaped and time.perf_counter() - t0 > 0.15 * time_cap and int(tree.p[:tree.n].max()) < 150:
+            # the tree is stuck in the first seconds: seed it with cross-entropy escapes from the
+            # root and from the deepest nodes (each step of an escape becomes a node)
+            escaped = True
+            deep = np.argsort(-tree.p[:tree.n])[:3]
+            for start in dict.fromkeys([0] + [int(d) for d in deep]):
+                path = escape(prob, tree.q[start].copy(), int(tree.p[start]), rng)
+                parent = start
+                for k in range(1, len(path)):
+                    parent = tree.add(path[k], int(tree.p[start]) + k, parent)
+                    traj = traj if traj is not None else connect(parent)
+                if traj is not None:
+                    break
+                res_kw.setdefault("escapes", []).append(len(path) - 1)
+            continue
         r = rng.uniform()
         if r < 0.25:
             target = goals[int(rng.integers(len(goals)))]
@@ -436,8 +502,9 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
         if not reached_retreat and np.linalg.norm(arm.points(end)[0, 1:], axis=-1).max() <= RETREAT_RADIUS_MM:
             reached_retreat = True
         traj = connect(j)
+    notes = [f"cross-entropy escapes survived {res_kw.pop('escapes')} steps"] if "escapes" in res_kw else []
     return SearchResult(traj, tree.n, it, time.perf_counter() - t0, reached_retreat=reached_retreat,
-                        latest_step=int(tree.p[:tree.n].max()), closest_goal_steps=closest, **res_kw)
+                        latest_step=int(tree.p[:tree.n].max()), closest_goal_steps=closest, notes=notes, **res_kw)
 
 
 # ---- the independent re-check --------------------------------------------------------------------
@@ -492,6 +559,7 @@ def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4,
             j = joint_positions(links, traj[p] + (s / sub) * (traj[p + 1] - traj[p]))
             for o in sc.obstacles:
                 between = min(between, arm_clearance(j, o.trajectory.at(t)[:2], o.radius_mm))
+    unproven = continuous_gaps(cfg, sc, traj)
     ee_path = np.array([joint_positions(links, q)[-1] for q in traj])
     ee_speed = float(np.max(np.linalg.norm(np.diff(ee_path, axis=0), axis=1)) / cfg.dt_s)
     if ee_limit and ee_speed > cfg.ee_speed_max_mm_s:
@@ -501,10 +569,58 @@ def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4,
     if m["collisions"]:
         problems.append(f"{m['collisions']} collision steps")
     return {"ok": not problems, "problems": problems, "converged": bool(m["converged"]),
+            "continuous": not unproven, "continuous_unproven_steps": unproven[:20],
             "t_converge_s": m["t_converge_s"], "collisions": int(m["collisions"]),
             "min_clearance_mm": m["min_clearance_mm"], "min_clearance_between_steps_mm": between,
             "max_joint_speed_ratio": float(np.max(step / vmax)) if len(step) else 0.0,
             "max_ee_speed_mm_s": ee_speed}
+
+
+def obstacle_speed_bound(traj: Any) -> float:
+    """An exact bound (mm/s) on an obstacle's speed from its trajectory's own parameters."""
+    if traj.motion == "static":
+        return 0.0
+    if traj.motion == "linear":
+        return float(np.linalg.norm(np.asarray(traj.velocity, float)[:2]))
+    if traj.motion == "circle":
+        return 2 * math.pi * traj.orbit_radius / traj.period
+    wp = np.asarray(traj.waypoints, float)
+    return float(np.max(np.linalg.norm(np.diff(wp[:, 1:3], axis=0), axis=1) / np.diff(wp[:, 0])))
+
+
+def continuous_gaps(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, max_refine: int = 256) -> list[int]:
+    """The steps p whose interval p -> p + 1 is not proven clear in continuous time.
+
+    Between steps the joints are taken to move linearly (the suite's plant reaches each command
+    within the step; nothing says how). Over the interval the clearance f(s), s in [0, 1],
+    changes at most at the rate L = sum_j w_j |dq_j| + v_obs dt (``lipschitz_weights``, the
+    obstacle's exact speed bound): with m + 1 samples, every point is clear if
+    (f_i + f_i+1) / 2 > L / (2 m) for every sample pair. m starts at 4 and is refined x4 up to
+    ``max_refine`` where that fails. Suite-clear trajectories whose links jump an obstacle
+    between two steps (a distal link can move > 100 mm in one step) show here.
+    """
+    links = np.asarray(cfg.link_lengths_mm, float)
+    w = np.cumsum(links[::-1])[::-1]
+    vobs = [obstacle_speed_bound(o.trajectory) for o in sc.obstacles]
+    gaps = []
+    for p in range(len(traj) - 1):
+        dq = traj[p + 1] - traj[p]
+        for o, v in zip(sc.obstacles, vobs):
+            lip = float(np.dot(w, np.abs(dq))) + v * cfg.dt_s
+            m = 4
+            while True:
+                f = np.array([arm_clearance(joint_positions(links, traj[p] + (i / m) * dq),
+                                            o.trajectory.at((p + i / m) * cfg.dt_s)[:2], o.radius_mm)
+                              for i in range(m + 1)])
+                if np.all((f[:-1] + f[1:]) / 2 > lip / (2 * m)):
+                    break
+                if m >= max_refine or np.any(f < 0):
+                    gaps.append(p)
+                    break
+                m *= 4
+            if gaps and gaps[-1] == p:
+                break
+    return gaps
 
 
 # ---- the infeasibility certificate ----------------------------------------------------------------
@@ -562,6 +678,92 @@ def certify_early_collision(prob: Problem, max_step: int = 25, budget_boxes: int
     return None
 
 
+def _chain_clearance(prob: Problem, q: np.ndarray, k: int, p: int) -> np.ndarray:
+    """Per row of q (N x k, the first k joints): clearance (mm) of links 1..k at control step p."""
+    if prob.centres.shape[1] == 0:
+        return np.full(len(q), np.inf)
+    phi = np.cumsum(q, axis=1)
+    links = prob.arm.links[:k]
+    st = np.stack([links * np.cos(phi), links * np.sin(phi)], axis=-1)
+    pts = np.concatenate([np.zeros((len(q), 1, 2)), np.cumsum(st, axis=1)], axis=1)
+    out = np.full(len(q), np.inf)
+    for c, r in zip(prob.centres[p * prob.sub], prob.radii):
+        for i in range(k):
+            a, ab = pts[:, i], pts[:, i + 1] - pts[:, i]
+            t = np.clip(np.einsum("nd,nd->n", c - a, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-12), 0, 1)
+            out = np.minimum(out, np.linalg.norm(c - a - t[:, None] * ab, axis=1) - r)
+    return out
+
+
+def certify_trapped(prob: Problem, k: int = 3, cell: float = 0.03, max_step: int = 50,
+                    refine: int = 1, time_cap: float = 20.0) -> dict[str, Any] | None:
+    """Forward reachability of the first ``k`` joints: a step by which every motion has collided.
+
+    R_p, a set of cells of a grid (``cell`` rad) over joints 1..k, holds the projection of every
+    configuration the arm can be in at step p without a collision at steps 0..p: R_0 is q0's cell;
+    R_p+1 is R_p dilated by the joint speed limits (a cell reaches the cells within floor(v / cell)
+    + 1 either way), less the cells in which links 1..k collide everywhere at step p + 1 (centre
+    clearance + sum_j w_j h_j < 0, ``w`` the sub-chain's reach beyond joint j, ``h`` the half
+    widths; a cell that does not pass is split in 2^k up to ``refine`` times and passes when all
+    its parts do). Links 1..k colliding means the arm collides, and R_p only over-approximates,
+    so an empty R_p proves that no trajectory within the limits avoids a collision step by p:
+    under the suite's own (grid) definition no controller can solve the scene.
+    Returns the certificate, or None (R_p never empty by ``max_step``, or out of time).
+    """
+    t0 = time.perf_counter()
+    arm = prob.arm
+    w = np.cumsum(arm.links[:k][::-1])[::-1]
+    v = arm.vstep[:k]
+    q0 = prob.q0[:k]
+    lo = np.maximum(q0 - max_step * v, arm.lo[:k])
+    hi = np.minimum(q0 + max_step * v, arm.hi[:k])
+    shape = tuple(int(x) for x in np.maximum(np.ceil((hi - lo) / cell), 1))
+    reach_cells = (np.floor(v / cell) + 1).astype(int)
+    grid = np.zeros(shape, bool)
+    grid[tuple(int(min(max((q0[j] - lo[j]) // cell, 0), shape[j] - 1)) for j in range(k))] = True
+    offsets = np.array(np.meshgrid(*[[-0.25, 0.25]] * k, indexing="ij")).reshape(k, -1).T  # of a cell, per level
+    for p in range(1, min(max_step, prob.steps - 1) + 1):
+        for j in range(k):  # dilate along each axis
+            g = grid.copy()
+            for s in range(1, reach_cells[j] + 1):
+                sl_a = [slice(None)] * k
+                sl_b = [slice(None)] * k
+                sl_a[j], sl_b[j] = slice(s, None), slice(None, -s)
+                g[tuple(sl_a)] |= grid[tuple(sl_b)]
+                g[tuple(sl_b)] |= grid[tuple(sl_a)]
+            grid = g
+        idx = np.argwhere(grid)
+        centres = lo + (idx + 0.5) * cell
+        half = np.full(k, cell / 2)
+        level_c = centres[:, None, :]                                   # cells x parts x k
+        owner_ok = np.ones(len(idx), bool)                              # still certifiable
+        doomed = np.zeros(len(idx), bool)
+        for level in range(refine + 1):
+            n_cells, n_parts = level_c.shape[:2]
+            clr = _chain_clearance(prob, level_c.reshape(-1, k), k, p).reshape(n_cells, n_parts)
+            slack = float(np.dot(w, half)) + 1e-6
+            part_ok = clr + slack < 0
+            done = part_ok.all(axis=1)
+            hopeless = (clr >= 0).any(axis=1)  # a clear point: the cell stays
+            cand = np.flatnonzero(owner_ok)
+            doomed[cand[done]] = True
+            keep = ~done & ~hopeless
+            if level == refine or not keep.any():
+                break
+            owner_ok[:] = False
+            owner_ok[cand[keep]] = True
+            level_c = level_c[keep]
+            level_c = (level_c[:, :, None, :] + offsets[None, None] * (2 * half)).reshape(len(level_c), -1, k)
+            half = half / 2
+        grid[tuple(idx[doomed].T)] = False
+        if not grid.any():
+            return {"step": p, "t_s": round(p * arm.dt, 3), "joints": k, "cell_rad": cell,
+                    "seconds": round(time.perf_counter() - t0, 1)}
+        if time.perf_counter() - t0 > time_cap:
+            return None
+    return None
+
+
 # ---- per scene and main ------------------------------------------------------------------------
 
 
@@ -575,6 +777,7 @@ class Settings:
     substeps: int
     goals: int
     ee_limit: bool = False
+    trap_cap: float = 20.0
 
 
 _W: dict[str, Any] = {}
@@ -611,6 +814,8 @@ def probe_scene(sc: Scenario, rng: np.random.Generator) -> dict[str, Any]:
         row.update(verdict="feasible" if check["ok"] else "found, re-check failed", check=check)
     else:
         cert = certify_early_collision(prob)
+        if cert is None and s.trap_cap > 0:
+            cert = certify_trapped(prob, time_cap=s.trap_cap)
         row.update(verdict="certified infeasible" if cert else "not found", certificate=cert)
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     return row
@@ -637,7 +842,8 @@ def describe(index: int, r: dict[str, Any]) -> str:
     if "check" in r and r["check"].get("t_converge_s") is not None:
         c = r["check"]
         return (f"{head}  t_conv {c['t_converge_s']:.2f} s, min clearance {c['min_clearance_mm']:.1f} mm "
-                f"(between steps {c['min_clearance_between_steps_mm']:.1f}), peak EE {c['max_ee_speed_mm_s']:.0f} mm/s, "
+                f"(between steps {c['min_clearance_between_steps_mm']:.1f}, continuous "
+                f"{'proven' if c['continuous'] else 'NOT proven at steps ' + str(c['continuous_unproven_steps'])}), peak EE {c['max_ee_speed_mm_s']:.0f} mm/s, "
                 f"{r['nodes']} nodes, {r['search_s']:.1f} s" + (f"  PROBLEMS: {c['problems']}" if c["problems"] else ""))
     extra = f", certificate at step {r['certificate']['step']}" if r.get("certificate") else ""
     return (f"{head}  {r['goals']} goals ({r['holdable_candidates']} holdable), {r['nodes']} nodes, "
@@ -663,6 +869,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ee-limit", action="store_true",
                     help="also bind the EE speed to the config's control.ee_speed_max_mm_s (the controller's "
                          "limit, 700 mm/s; the arm's own limits are only the joints')")
+    ap.add_argument("--trap-cap", type=float, default=20.0,
+                    help="seconds for the 3-joint reachability certificate of a scene with no trajectory found "
+                         "(default 20; 0: off)")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2)")
     ap.add_argument("--json", type=pathlib.Path, default=None, help="write the per-scene rows here")
     a = ap.parse_args(argv)
@@ -696,7 +905,9 @@ def main(argv: list[str] | None = None) -> int:
             indices = [int(v) for v in a.scenes.split(",") if v.strip()]
         except ValueError:
             ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
-    settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals, a.ee_limit)
+    if not (a.trap_cap >= 0 and math.isfinite(a.trap_cap)):
+        ap.error(f"--trap-cap must be 0 s or more (got {a.trap_cap})")
+    settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals, a.ee_limit, a.trap_cap)
     jobs = [(a.seed, i) for i in indices]
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
@@ -713,18 +924,22 @@ def main(argv: list[str] | None = None) -> int:
                 print(describe(i, r), flush=True)
     wall = time.perf_counter() - t0
     feasible = [i for i in indices if rows[i]["verdict"] == "feasible"]
+    continuous = [i for i in feasible if rows[i]["check"]["continuous"]]
     certified = [i for i in indices if rows[i]["verdict"] == "certified infeasible"]
     unknown = [i for i in indices if i not in feasible and i not in certified]
     print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, cap {a.time_cap:g} s, margin "
           f"{a.margin_mm:g} mm, {a.substeps} sub-steps{', EE speed limit' if a.ee_limit else ''}): feasible {len(feasible)}, certified infeasible "
           f"{len(certified)}, not found {len(unknown)}")
-    print(f"  feasible: {feasible}\n  certified infeasible: {certified}\n  not found: {unknown}")
+    print(f"  feasible: {feasible}\n    of which proven clear in continuous time too: {len(continuous)}; not: "
+          f"{[i for i in feasible if i not in continuous]}\n  certified infeasible: {certified}\n  not found: {unknown}")
     if lce_failed is not None and set(lce_failed) <= set(indices):
         ok = total - len(lce_failed)
         extra = len([i for i in feasible if i in lce_failed])
-        print(f"  upper bound so far: ({ok} LCE successes + {extra} feasible of its {len(lce_failed)} failures) / "
-              f"{total} = {100 * (ok + extra) / total:.1f} %; proven ceiling: "
-              f"{100 * (total - len([i for i in certified])) / total:.1f} %")
+        extra_c = len([i for i in continuous if i in lce_failed])
+        print(f"  solvable so far (the ceiling is at least): ({ok} LCE successes + {extra} feasible of its "
+              f"{len(lce_failed)} failures) / {total} = {100 * (ok + extra) / total:.1f} % "
+              f"({100 * (ok + extra_c) / total:.1f} % counting only continuous-time proofs); "
+              f"ceiling at most {100 * (total - len(certified)) / total:.1f} % (certified infeasible: {len(certified)})")
     if a.json is not None:
         a.json.write_text(json.dumps({str(i): rows[i] for i in indices}, indent=1, default=float) + "\n")
     return 0
