@@ -359,7 +359,7 @@ def try_connect(prob: Problem, q: np.ndarray, p: int, goal: np.ndarray, free_fro
 
 
 def escape(prob: Problem, q0: np.ndarray, p0: int, rng: np.random.Generator, horizon: int = 50, pop: int = 160,
-           elite: int = 16, iters: int = 40, knots: int = 6) -> np.ndarray:
+           elite: int = 16, iters: int = 40, knots: int = 6, deadline: float = math.inf) -> np.ndarray:
     """The longest-surviving joint motion from (p0, q0) a cross-entropy search finds: for traps.
 
     An RRT grows slowly where obstacles close in within a fraction of a second (its straight
@@ -367,7 +367,8 @@ def escape(prob: Problem, q0: np.ndarray, p0: int, rng: np.random.Generator, hor
     limits) interpolated linearly over ``horizon`` steps, the positions clipped into the joint
     limits (clipping never makes a step longer); it scores by the fine index of its first
     clearance below the margin (or EE step over the limit), then by its smallest clearance.
-    Returns the surviving prefix of the best motion, (steps survived + 1) x s, row 0 = q0.
+    Returns the surviving prefix of the best motion, (steps survived + 1) x s, row 0 = q0; stops
+    early at ``deadline`` (``time.perf_counter()``).
     """
     arm, sub, dof = prob.arm, prob.sub, len(q0)
     horizon = int(min(horizon, prob.steps - 1 - p0))
@@ -380,6 +381,8 @@ def escape(prob: Problem, q0: np.ndarray, p0: int, rng: np.random.Generator, hor
     best_q, best_score = q0[None].copy(), -math.inf
     fine = np.arange(1, horizon * sub + 1)
     for _ in range(iters):
+        if time.perf_counter() > deadline:
+            break
         u = np.clip(mean + std * rng.standard_normal((pop, knots, dof)), -1.0, 1.0)
         u[0] = mean.clip(-1, 1)
         vel = (u[:, lo_k] * (1 - frac) + u[:, np.minimum(lo_k + 1, knots - 1)] * frac) * arm.vstep * (1 - SPEED_SLACK)
@@ -455,8 +458,11 @@ def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndar
             # root and from the deepest nodes (each step of an escape becomes a node)
             escaped = True
             deep = np.argsort(-tree.p[:tree.n])[:3]
-            for start in dict.fromkeys([0] + [int(d) for d in deep]):
-                path = escape(prob, tree.q[start].copy(), int(tree.p[start]), rng)
+            starts = list(dict.fromkeys([0] + [int(d) for d in deep]))
+            for n_start, start in enumerate(starts):  # together until half the cap has passed
+                budget = (t0 + 0.5 * time_cap - time.perf_counter()) / (len(starts) - n_start)
+                path = escape(prob, tree.q[start].copy(), int(tree.p[start]), rng,
+                              deadline=time.perf_counter() + max(budget, 0.0))
                 parent = start
                 for k in range(1, len(path)):
                     parent = tree.add(path[k], int(tree.p[start]) + k, parent)
