@@ -2,44 +2,60 @@
 """Which randomized scenes can any controller solve at all? A probe, not a controller.
 
     python tools/feasibility_probe.py [--scenes failed|all|4,15,...] [--seeds 200] [--seed 0]
-                                      [--time-cap 25] [--margin-mm 1] [--substeps 4]
-                                      [--workers 2] [--json FILE]
+                                      [--time-cap 20] [--margin-mm 1] [--substeps 4] [--goals 48]
+                                      [--ee-limit] [--trap-cap 20] [--workers 2] [--json FILE]
 
 The randomized suite (lce_ctrl/compare/random_suite.py) counts a scene as a success when the
-arm ends holding the object's final pose (|e_pos| < 4 mm, |e_att| < 0.02 rad from some step
+arm ends holding the object's final pose (|e_pos| < 4 mm and |e_att| < 0.02 rad from some step
 to the last, ``sim.metrics``) with no collision step (a link closer than 0 mm to an obstacle's
-surface at a 20 ms step, ``sim.record`` / ``sim.geometry.arm_clearance``). This probe asks
-whether a joint trajectory exists that does that, given the arm's joint position limits and
-joint speed limits (lce_ctrl/data/planar7.toml: ``joint_min/max_rad``, ``joint_speed_max_rad_s``
-per 20 ms step ``dt_s``) and the obstacles' TRUE future. Nothing else of the controller binds
-it (its 700 mm/s EE speed limit is the controller's, not the arm's: reported, not enforced).
+surface at a 20 ms step: ``sim.record.Recorder`` with ``sim.geometry.arm_clearance``). This
+probe asks whether a joint trajectory exists that does that, given the arm's joint position
+limits and joint speed limits (lce_ctrl/data/planar7.toml as ``load_controller`` reads it:
+``joint_min_rad`` / ``joint_max_rad``, ``joint_speed_max_rad_s`` x ``dt_s`` per step) and the
+obstacles' TRUE future. Nothing else binds it; ``--ee-limit`` also binds the EE speed to the
+controller's ``ee_speed_max_mm_s`` (700 mm/s), the controller's own limit, not the arm's.
 
-Method: a space-time RRT over (step, q) on the 20 ms grid. Edges are straight lines in joint
-space at a constant per-step speed within the limits (or waits), collision-checked at every
-step and ``--substeps`` sub-steps with a clearance ``--margin-mm``. The targets it grows
-toward are uniform configurations, goal configurations (``compare.holdable`` samples the
-configurations that hold the final pose; those whose static hold stays clear from some step to
-the end are kept, diverse ones first) and *retreat* configurations: the arm folded within
-~120 mm of the base, where no obstacle ever comes (their centres stay >= radius + 130 mm from
-the base), so a retreat can be held for as long as needed. Every new node tries to reach a
-goal directly (straight at the speed limit, leaving at once or after a wait, then holding to
-the end). The search stops at the first such trajectory or at ``--time-cap`` seconds.
+Method. A space-time RRT over (step, q) on the 20 ms grid: edges are straight joint-space
+moves at a constant per-step speed within the limits (or waits), checked at every step and
+``--substeps`` sub-steps against a clearance of ``--margin-mm``. It grows toward uniform
+configurations, goal configurations (``compare.holdable.hold_configurations`` samples those
+that hold the final pose; the ones whose static hold stays clear from some step to the end are
+kept, ``--goals`` diverse ones) and retreats (the arm folded within 122 mm of the base, where no
+obstacle ever comes: their centres stay >= radius + 130 mm from it). Every new node tries to
+reach a goal straight at the speed limit, at once or after waiting, then hold it to the end.
+When the tree is stuck in the first 3 s after 15 % of the cap, cross-entropy escapes (``escape``)
+seed it. It stops at the first trajectory or at ``--time-cap`` seconds.
 
-A found trajectory is a proof only after a re-check independent of the search: the 500 joint
-vectors are fed step by step through the suite's own ``Recorder`` (its clearance per step from
-``Scenario`` obstacle trajectories) and ``compute_metrics`` (its convergence and collision
-count), and the joint limits and per-step speeds are checked against the config. Only a
-trajectory that passes is reported *feasible*. "Not found" is not a proof of infeasibility; the
-probe also looks for a cheap rigorous certificate (``certify_early_collision``): a step p at
-which every configuration reachable from the start within the speed limits (a box around
-theta0) collides, shown by branch and bound with a Lipschitz bound on the clearance.
+Proof. A found trajectory counts (*feasible*) only after ``verify``, independent of the search:
+the 500 joint vectors go step by step through the suite's own ``Recorder`` (clearance from the
+``Scenario``'s obstacle trajectories) and ``compute_metrics`` (convergence, collision count),
+and the start, joint limits and per-step speeds are checked against the config. Beyond the
+suite's grid definition it also proves the motion clear in continuous time (``continuous_gaps``:
+joints linear between steps, a Lipschitz bound on the clearance between samples), because a
+distal link can move > 100 mm in one step and jump an obstacle the grid never sees.
+"Not found" is no proof of infeasibility. Two rigorous certificates are tried then:
+``certify_early_collision`` (every configuration in the box reachable by step p collides) and
+``certify_trapped`` (forward reachability of joints 1-3 on a grid with collision pruning).
 
-Measured (base seed 0, the 32 scenes LCE fails in runs/compare/random, 2 workers): see the
-"Results" section at the end of this docstring.
+Results (base seed 0, 2 workers on a shared 2-core machine, Dec 2026):
 
-Results
--------
-(filled in below after the run)
+    run                                             feasible   not found   certified   wall
+    the 32 LCE failures, default (20 s cap)           30 / 32    41, 196        0       200 s
+    all 200 scenes, default                          198 / 200   41, 196        0       532 s
+    the 32 LCE failures, --ee-limit (20 s cap)        27 / 32    41 69 79 127 196  0   229 s
+      69, 79, 127 again with --time-cap 60             3 / 3     -              0        85 s
+
+Every trajectory found is proven clear in continuous time too (32 failures: min clearance 1.3-89.5 mm,
+converged 1.7-6.0 s after the start; peak EE speeds 1.2-5.1 m/s, or <= 700 mm/s with
+--ee-limit). Most need only 1-30 nodes: a straight joint-space move at the speed limit to a
+well-chosen goal posture, sometimes after a wait. So at least (168 LCE successes + 30) / 200 =
+99.0 % of the suite is solvable (also under the 700 mm/s EE limit), well above the 90 % bar:
+a global planner is the route. Scenes 41 and 196 are traps that close within 0.4 / 0.65 s
+(the tree and the escapes never pass steps 20 / 32); with the suite's literal grid definition
+(--margin-mm 0 --substeps 1) 41 is "solved" by a link jumping through an obstacle between two
+steps (-14 mm half-way; not proven continuous), 196 still not found. No certificate closes for
+either: the 3-joint reachable set of 196 keeps growing (3.8 M cells by step 38), so whatever
+traps the arm involves its distal links, beyond what the cheap certificates can see.
 """
 
 from __future__ import annotations
@@ -61,7 +77,7 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.compare.holdable import hold_configurations  # noqa: E402
-from lce_ctrl.compare.random_suite import DURATION_S, random_scene  # noqa: E402
+from lce_ctrl.compare.random_suite import random_scene  # noqa: E402
 from lce_ctrl.config import load_controller  # noqa: E402
 from lce_ctrl.config.controller import ControllerConfig  # noqa: E402
 from lce_ctrl.config.scenario import Scenario  # noqa: E402
@@ -847,10 +863,11 @@ def describe(index: int, r: dict[str, Any]) -> str:
     head = f"scene {index:3d}: {r['verdict']:>20s}"
     if "check" in r and r["check"].get("t_converge_s") is not None:
         c = r["check"]
+        cont = "proven" if c["continuous"] else f"NOT proven at steps {c['continuous_unproven_steps']}"
         return (f"{head}  t_conv {c['t_converge_s']:.2f} s, min clearance {c['min_clearance_mm']:.1f} mm "
-                f"(between steps {c['min_clearance_between_steps_mm']:.1f}, continuous "
-                f"{'proven' if c['continuous'] else 'NOT proven at steps ' + str(c['continuous_unproven_steps'])}), peak EE {c['max_ee_speed_mm_s']:.0f} mm/s, "
-                f"{r['nodes']} nodes, {r['search_s']:.1f} s" + (f"  PROBLEMS: {c['problems']}" if c["problems"] else ""))
+                f"(between steps {c['min_clearance_between_steps_mm']:.1f}, continuous {cont}), "
+                f"peak EE {c['max_ee_speed_mm_s']:.0f} mm/s, {r['nodes']} nodes, {r['search_s']:.1f} s"
+                + (f"  PROBLEMS: {c['problems']}" if c["problems"] else ""))
     extra = f", certificate at step {r['certificate']['step']}" if r.get("certificate") else ""
     return (f"{head}  {r['goals']} goals ({r['holdable_candidates']} holdable), {r['nodes']} nodes, "
             f"{r['iterations']} iterations in {r['search_s']:.1f} s, retreat reached: {r['reached_retreat']}, "
@@ -868,7 +885,7 @@ def main(argv: list[str] | None = None) -> int:
                          "(default runs/compare/random/comparison.json, if there)")
     ap.add_argument("--seeds", type=int, default=200, help="scene count with --scenes all (default 200)")
     ap.add_argument("--seed", type=int, default=0, help="the suite's base seed (default 0)")
-    ap.add_argument("--time-cap", type=float, default=25.0, help="search seconds per scene (default 25)")
+    ap.add_argument("--time-cap", type=float, default=20.0, help="search seconds per scene (default 20)")
     ap.add_argument("--margin-mm", type=float, default=1.0, help="clearance the search keeps (default 1 mm)")
     ap.add_argument("--substeps", type=int, default=4, help="collision checks per 20 ms step (default 4)")
     ap.add_argument("--goals", type=int, default=48, help="goal configurations per scene (default 48)")
@@ -933,9 +950,10 @@ def main(argv: list[str] | None = None) -> int:
     continuous = [i for i in feasible if rows[i]["check"]["continuous"]]
     certified = [i for i in indices if rows[i]["verdict"] == "certified infeasible"]
     unknown = [i for i in indices if i not in feasible and i not in certified]
+    limit = ", EE speed limit" if a.ee_limit else ""
     print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, cap {a.time_cap:g} s, margin "
-          f"{a.margin_mm:g} mm, {a.substeps} sub-steps{', EE speed limit' if a.ee_limit else ''}): feasible {len(feasible)}, certified infeasible "
-          f"{len(certified)}, not found {len(unknown)}")
+          f"{a.margin_mm:g} mm, {a.substeps} sub-steps{limit}): feasible {len(feasible)}, "
+          f"certified infeasible {len(certified)}, not found {len(unknown)}")
     print(f"  feasible: {feasible}\n    of which proven clear in continuous time too: {len(continuous)}; not: "
           f"{[i for i in feasible if i not in continuous]}\n  certified infeasible: {certified}\n  not found: {unknown}")
     if lce_failed is not None and set(lce_failed) <= set(indices):
@@ -945,7 +963,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  solvable so far (the ceiling is at least): ({ok} LCE successes + {extra} feasible of its "
               f"{len(lce_failed)} failures) / {total} = {100 * (ok + extra) / total:.1f} % "
               f"({100 * (ok + extra_c) / total:.1f} % counting only continuous-time proofs); "
-              f"ceiling at most {100 * (total - len(certified)) / total:.1f} % (certified infeasible: {len(certified)})")
+              f"ceiling at most {100 * (total - len(certified)) / total:.1f} % "
+              f"(certified infeasible: {len(certified)})")
     if a.json is not None:
         a.json.write_text(json.dumps({str(i): rows[i] for i in indices}, indent=1, default=float) + "\n")
     return 0
