@@ -44,18 +44,23 @@ Results (base seed 0, 2 workers on a shared 2-core machine, Dec 2026):
     all 200 scenes, default                          198 / 200   41, 196        0       532 s
     the 32 LCE failures, --ee-limit (20 s cap)        27 / 32    41 69 79 127 196  0   229 s
       69, 79, 127 again with --time-cap 60             3 / 3     -              0        85 s
+    41, 196 with --time-cap 90 --trap-cap 60           0 / 2     41, 196        0       313 s
+    4, 69, 41, 196, grid only (--margin-mm 0
+      --substeps 1), 20 s cap                          3 / 4     196            0        33 s
+    196, grid only, 90 s cap                           0 / 1     196            0        94 s
 
-Every trajectory found is proven clear in continuous time too (32 failures: min clearance 1.3-89.5 mm,
-converged 1.7-6.0 s after the start; peak EE speeds 1.2-5.1 m/s, or <= 700 mm/s with
---ee-limit). Most need only 1-30 nodes: a straight joint-space move at the speed limit to a
-well-chosen goal posture, sometimes after a wait. So at least (168 LCE successes + 30) / 200 =
-99.0 % of the suite is solvable (also under the 700 mm/s EE limit), well above the 90 % bar:
-a global planner is the route. Scenes 41 and 196 are traps that close within 0.4 / 0.65 s
-(the tree and the escapes never pass steps 20 / 32); with the suite's literal grid definition
-(--margin-mm 0 --substeps 1) 41 is "solved" by a link jumping through an obstacle between two
-steps (-14 mm half-way; not proven continuous), 196 still not found. No certificate closes for
-either: the 3-joint reachable set of 196 keeps growing (3.8 M cells by step 38), so whatever
-traps the arm involves its distal links, beyond what the cheap certificates can see.
+Every trajectory found in the default runs is proven clear in continuous time too (the 32
+failures: min clearance 1.3-89.5 mm, converged 1.7-6.0 s; peak EE speeds 1.2-5.1 m/s, or
+<= 700 mm/s with --ee-limit). Most need only 1-30 nodes: a straight joint-space move at the
+speed limit to a well-chosen goal posture, sometimes after a wait. So at least (168 LCE
+successes + 30) / 200 = 99.0 % of the suite is solvable (also under the 700 mm/s EE limit),
+well above the 90 % bar: a global planner is the route. Scenes 41 and 196 are traps that close
+within 0.4 / 0.65 s (the tree, 3,500 / 7,800 nodes in 90 s, and the escapes never pass steps
+20 / 32). Under the suite's literal grid definition (--margin-mm 0 --substeps 1) 41 is
+"solved" by a link that jumps through an obstacle between two steps (-14 mm half-way, not
+proven continuous); 196 is still not found. No certificate closes for either: the 3-joint
+reachable set of 196 keeps growing (3.8 M cells by step 38), so what traps the arm involves
+its distal links, beyond what these cheap certificates see.
 """
 
 from __future__ import annotations
