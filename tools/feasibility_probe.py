@@ -1,0 +1,979 @@
+#!/usr/bin/env python3
+"""Which randomized scenes can any controller solve at all? A probe, not a controller.
+
+    python tools/feasibility_probe.py [--scenes failed|all|4,15,...] [--seeds 200] [--seed 0]
+                                      [--time-cap 20] [--margin-mm 1] [--substeps 4] [--goals 48]
+                                      [--ee-limit] [--trap-cap 20] [--workers 2] [--json FILE]
+
+The randomized suite (lce_ctrl/compare/random_suite.py) counts a scene as a success when the
+arm ends holding the object's final pose (|e_pos| < 4 mm and |e_att| < 0.02 rad from some step
+to the last, ``sim.metrics``) with no collision step (a link closer than 0 mm to an obstacle's
+surface at a 20 ms step: ``sim.record.Recorder`` with ``sim.geometry.arm_clearance``). This
+probe asks whether a joint trajectory exists that does that, given the arm's joint position
+limits and joint speed limits (lce_ctrl/data/planar7.toml as ``load_controller`` reads it:
+``joint_min_rad`` / ``joint_max_rad``, ``joint_speed_max_rad_s`` x ``dt_s`` per step) and the
+obstacles' TRUE future. Nothing else binds it; ``--ee-limit`` also binds the EE speed to the
+controller's ``ee_speed_max_mm_s`` (700 mm/s), the controller's own limit, not the arm's.
+
+Method. A space-time RRT over (step, q) on the 20 ms grid: edges are straight joint-space
+moves at a constant per-step speed within the limits (or waits), checked at every step and
+``--substeps`` sub-steps against a clearance of ``--margin-mm``. It grows toward uniform
+configurations, goal configurations (``compare.holdable.hold_configurations`` samples those
+that hold the final pose; the ones whose static hold stays clear from some step to the end are
+kept, ``--goals`` diverse ones) and retreats (the arm folded within 122 mm of the base, where no
+obstacle ever comes: their centres stay >= radius + 130 mm from it). Every new node tries to
+reach a goal straight at the speed limit, at once or after waiting, then hold it to the end.
+When the tree is stuck in the first 3 s after 15 % of the cap, cross-entropy escapes (``escape``)
+seed it. It stops at the first trajectory or at ``--time-cap`` seconds.
+
+Proof. A found trajectory counts (*feasible*) only after ``verify``, independent of the search:
+the 500 joint vectors go step by step through the suite's own ``Recorder`` (clearance from the
+``Scenario``'s obstacle trajectories) and ``compute_metrics`` (convergence, collision count),
+and the start, joint limits and per-step speeds are checked against the config. Beyond the
+suite's grid definition it also proves the motion clear in continuous time (``continuous_gaps``:
+joints linear between steps, a Lipschitz bound on the clearance between samples), because a
+distal link can move > 100 mm in one step and jump an obstacle the grid never sees.
+"Not found" is no proof of infeasibility. Two rigorous certificates are tried then:
+``certify_early_collision`` (every configuration in the box reachable by step p collides) and
+``certify_trapped`` (forward reachability of joints 1-3 on a grid with collision pruning).
+
+Results (base seed 0, 2 workers on a shared 2-core machine, Dec 2026):
+
+    run                                             feasible   not found   certified   wall
+    the 32 LCE failures, default (20 s cap)           30 / 32    41, 196        0       200 s
+    all 200 scenes, default                          198 / 200   41, 196        0       532 s
+    the 32 LCE failures, --ee-limit (20 s cap)        27 / 32    41 69 79 127 196  0   229 s
+      69, 79, 127 again with --time-cap 60             3 / 3     -              0        85 s
+    41, 196 with --time-cap 90 --trap-cap 60           0 / 2     41, 196        0       313 s
+    4, 69, 41, 196, grid only (--margin-mm 0
+      --substeps 1), 20 s cap                          3 / 4     196            0        33 s
+    196, grid only, 90 s cap                           0 / 1     196            0        94 s
+
+Every trajectory found in the default runs is proven clear in continuous time too (the 32
+failures: min clearance 1.3-89.5 mm, converged 1.7-6.0 s; peak EE speeds 1.2-5.1 m/s, or
+<= 700 mm/s with --ee-limit). Most need only 1-30 nodes: a straight joint-space move at the
+speed limit to a well-chosen goal posture, sometimes after a wait. So at least (168 LCE
+successes + 30) / 200 = 99.0 % of the suite is solvable (also under the 700 mm/s EE limit),
+well above the 90 % bar: a global planner is the route. Scenes 41 and 196 are traps that close
+within 0.4 / 0.65 s (the tree, 3,500 / 7,800 nodes in 90 s, and the escapes never pass steps
+20 / 32). Under the suite's literal grid definition (--margin-mm 0 --substeps 1) 41 is
+"solved" by a link that jumps through an obstacle between two steps (-14 mm half-way, not
+proven continuous); 196 is still not found. No certificate closes for either: the 3-joint
+reachable set of 196 keeps growing (3.8 M cells by step 38), so what traps the arm involves
+its distal links, beyond what these cheap certificates see.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import pathlib
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from lce_ctrl.compare.holdable import hold_configurations  # noqa: E402
+from lce_ctrl.compare.random_suite import random_scene  # noqa: E402
+from lce_ctrl.config import load_controller  # noqa: E402
+from lce_ctrl.config.controller import ControllerConfig  # noqa: E402
+from lce_ctrl.config.scenario import Scenario  # noqa: E402
+from lce_ctrl.interrupts import run_tool  # noqa: E402
+from lce_ctrl.law.step import output_layout  # noqa: E402
+from lce_ctrl.sim.geometry import arm_clearance, joint_positions  # noqa: E402
+from lce_ctrl.sim.metrics import compute_metrics  # noqa: E402
+from lce_ctrl.sim.record import Recorder  # noqa: E402
+
+#: a suite run whose failed LCE scenes are the default selection (``--suite-json``; runs/ is not in git)
+SUITE_RESULTS = pathlib.Path(__file__).resolve().parents[1] / "runs" / "compare" / "random" / "comparison.json"
+#: without that file: the 32 scenes of base seed 0 (of 200) LCE fails in the run docs/results.md reports
+#: (84.0 %, runs/compare/random/failures-lce.md)
+LCE_FAILED_SEED0 = (4, 15, 23, 41, 53, 56, 66, 68, 69, 72, 74, 79, 82, 83, 86, 109, 112, 114, 118, 126, 127,
+                    133, 134, 139, 145, 155, 175, 185, 186, 195, 196, 197)
+#: a retreat configuration keeps every joint within this distance (mm) of the base
+RETREAT_RADIUS_MM = 122.0
+#: the planner's speeds stay this fraction below the limits (the re-check is exact)
+SPEED_SLACK = 1e-6
+
+
+# ---- the arm and the scene as the search sees them ------------------------------------------
+
+
+@dataclass(frozen=True)
+class Arm:
+    """Link lengths (mm), joint limits (rad), the largest joint step per control period (rad)."""
+
+    links: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    vstep: np.ndarray
+    dt: float
+
+    @staticmethod
+    def from_config(cfg: ControllerConfig) -> Arm:
+        """The arm of a controller config: its limits are what bind any controller on that arm."""
+        return Arm(np.asarray(cfg.link_lengths_mm, float), np.asarray(cfg.joint_min_rad, float),
+                   np.asarray(cfg.joint_max_rad, float),
+                   np.asarray(cfg.joint_speed_max_rad_s, float) * cfg.dt_s, float(cfg.dt_s))
+
+    def points(self, q: np.ndarray) -> np.ndarray:
+        """Joint positions K x (s + 1) x 2 (base first) of K configurations (vectorised FK)."""
+        q = np.atleast_2d(q)
+        phi = np.cumsum(q, axis=1)
+        st = np.stack([self.links * np.cos(phi), self.links * np.sin(phi)], axis=-1)
+        return np.concatenate([np.zeros((len(q), 1, 2)), np.cumsum(st, axis=1)], axis=1)
+
+    def steps_between(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+        """Fewest control steps for a straight joint-space move qa -> qb (rows of qb), >= 0."""
+        ratio = np.max(np.abs(np.atleast_2d(qb) - qa) / (self.vstep * (1 - SPEED_SLACK)), axis=1)
+        return np.ceil(ratio - 1e-9).astype(int)
+
+    def time_to_go(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+        """The same in fractional steps (the search's distance: time at the speed limit)."""
+        return np.max(np.abs(np.atleast_2d(qb) - qa) / self.vstep, axis=1)
+
+
+@dataclass
+class Problem:
+    """One scene on the fine time grid: obstacle centres at every sub-step, the goal, the start.
+
+    Fine index k is time k * dt / sub; control step p is fine index p * sub.
+    """
+
+    arm: Arm
+    steps: int
+    sub: int
+    centres: np.ndarray  # (steps - 1) * sub + 1 x n x 2
+    radii: np.ndarray
+    margin: float
+    q0: np.ndarray
+    goal_pose: np.ndarray
+    stop_step: int
+    #: largest EE move per control step (mm; inf: not bound, the default)
+    ee_step: float = math.inf
+
+    @staticmethod
+    def from_scene(arm: Arm, sc: Scenario, sub: int, margin: float, ee_speed: float = math.inf) -> Problem:
+        """Sample the scene's true obstacle motion and the object's final pose (``ee_speed``: mm/s)."""
+        steps = int(round(sc.duration_s / arm.dt))
+        ts = np.arange((steps - 1) * sub + 1) * (arm.dt / sub)
+        if sc.obstacles:
+            centres = np.stack([o.trajectory.at_many(ts)[:, :2] for o in sc.obstacles], axis=1)
+        else:
+            centres = np.zeros((len(ts), 0, 2))
+        t_stop = max(w[0] for w in sc.object.waypoints) if sc.object.waypoints else 0.0
+        return Problem(arm, steps, sub, centres, np.array([o.radius_mm for o in sc.obstacles], float), margin,
+                       np.asarray(sc.theta0_rad, float), np.asarray(sc.object.at(sc.duration_s)[:3], float),
+                       int(math.ceil(t_stop / arm.dt - 1e-9)), ee_speed * arm.dt * (1 - SPEED_SLACK))
+
+    def clearance(self, q: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Per row: the smallest link-to-obstacle-surface distance (mm) of q[i] at fine index k[i]."""
+        if self.centres.shape[1] == 0:
+            return np.full(len(q), np.inf)
+        pts = self.arm.points(q)
+        a, ab = pts[:, :-1], pts[:, 1:] - pts[:, :-1]                       # K x s x 2
+        c = self.centres[k]                                                 # K x n x 2
+        rel = c[:, None, :, :] - a[:, :, None, :]                           # K x s x n x 2
+        t = np.einsum("ksnd,ksd->ksn", rel, ab) / np.maximum(np.einsum("ksd,ksd->ks", ab, ab), 1e-12)[..., None]
+        t = np.clip(t, 0.0, 1.0)
+        d = np.linalg.norm(rel - t[..., None] * ab[:, :, None, :], axis=-1) - self.radii
+        return d.min(axis=(1, 2))
+
+    def first_bad(self, qa: np.ndarray, qb: np.ndarray, p0: int, n: int) -> int | None:
+        """A straight move qa (step p0) -> qb (step p0 + n): the first fine offset (1..n*sub) whose
+        clearance is below the margin, or None when the whole move is clear."""
+        if n <= 0:
+            return None
+        o = np.arange(1, n * self.sub + 1)
+        q = qa + (o / (n * self.sub))[:, None] * (qb - qa)
+        bad = np.flatnonzero(self.clearance(q, p0 * self.sub + o) < self.margin)
+        first = int(bad[0]) + 1 if len(bad) else None
+        if math.isfinite(self.ee_step):  # a step j too fast for the EE counts as bad from offset (j - 1) sub + 1
+            fast = np.flatnonzero(self.ee_steps(qa, qb, n) > self.ee_step)
+            if len(fast):
+                first = min(first or n * self.sub, int(fast[0]) * self.sub + 1)
+        return first
+
+    def ee_steps(self, qa: np.ndarray, qb: np.ndarray, n: int) -> np.ndarray:
+        """The EE's n moves (mm) along the straight move qa -> qb over n control steps."""
+        j = np.arange(n + 1) / max(n, 1)
+        ee = self.arm.points(qa + j[:, None] * (qb - qa))[:, -1]
+        return np.linalg.norm(np.diff(ee, axis=0), axis=1)
+
+    def slow_enough(self, qa: np.ndarray, qb: np.ndarray, n: int) -> int:
+        """``n``, or more steps when the EE would move faster than ``ee_step`` (a few rescalings)."""
+        if not math.isfinite(self.ee_step) or n <= 0:
+            return n
+        for _ in range(4):
+            worst = float(self.ee_steps(qa, qb, n).max())
+            if worst <= self.ee_step:
+                break
+            n = max(n + 1, int(math.ceil(n * worst / self.ee_step * 1.02)))
+        return n
+
+    def hold_free_from(self, q: np.ndarray) -> np.ndarray:
+        """Per configuration (rows of q): the first control step from which holding it still is clear
+        to the end (``steps`` when never; the start of the hold is included)."""
+        n_fine = len(self.centres)
+        out = np.empty(len(q), int)
+        for i, qi in enumerate(q):
+            clr = self.clearance(np.broadcast_to(qi, (n_fine, len(qi))), np.arange(n_fine))
+            bad = np.flatnonzero(clr < self.margin)
+            out[i] = 0 if len(bad) == 0 else int(bad[-1] // self.sub) + 1
+        return out
+
+
+# ---- targets: goal configurations and retreats --------------------------------------------------
+
+
+def retreat_configurations(arm: Arm, rng: np.random.Generator, n: int = 2000, iters: int = 300) -> np.ndarray:
+    """Folded configurations with every joint within ``RETREAT_RADIUS_MM`` of the base.
+
+    The arm's farthest point is a joint (distance to the base is convex along a link), and the
+    suite keeps obstacle centres >= radius + 130 mm from the base: such a configuration is clear
+    of every obstacle at all times, a place to wait. Vectorised random hill climbing on the
+    largest joint radius from uniform starts.
+    """
+    q = rng.uniform(arm.lo, arm.hi, (n, len(arm.links)))
+
+    def rmax(x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(arm.points(x)[:, 1:], axis=-1).max(axis=1)
+
+    r = rmax(q)
+    for it in range(iters):
+        s = 0.3 * (1 - it / iters) + 0.01
+        cand = np.clip(q + rng.normal(0, s, q.shape) * (rng.uniform(size=q.shape) < 0.4), arm.lo, arm.hi)
+        rc = rmax(cand)
+        better = rc < r
+        q[better], r[better] = cand[better], rc[better]
+    return q[r <= RETREAT_RADIUS_MM]
+
+
+def goal_configurations(prob: Problem, sc: Scenario, rng: np.random.Generator, count: int,
+                        samples: int = 4000) -> tuple[np.ndarray, np.ndarray, int]:
+    """Up to ``count`` configurations that reach the final pose and can be held clear to the end.
+
+    ``holdable.hold_configurations`` samples them (the suite's own holdability test); here each
+    gets the first step from which its static hold stays clear (on the fine grid, with the
+    margin), and a diverse subset (farthest point in time-to-go, from the clearest) is kept.
+    Returns (configs, free-from steps, how many holdable candidates there were).
+    """
+    # the hold window from the object's stop, every other step (the suite's test samples 50 ms):
+    # a pre-filter only, each kept goal's hold is then checked on the fine grid
+    window = np.arange(prob.stop_step * prob.sub, len(prob.centres), 2 * prob.sub)
+    obstacles = [(prob.centres[window, j], float(r)) for j, r in enumerate(prob.radii)]
+    q, clear = hold_configurations(prob.goal_pose, obstacles, prob.arm.links, prob.arm.lo, prob.arm.hi,
+                                   rng, samples)
+    keep = clear >= prob.margin
+    q, clear = q[keep], clear[keep]
+    if len(q) == 0:
+        return np.zeros((0, len(prob.arm.links))), np.zeros(0, int), 0
+    order = np.argsort(-clear)
+    q = q[order]
+    chosen = [0]
+    dist = prob.arm.time_to_go(q[0], q)
+    # also the holdable goal nearest the start (a short way may exist even if its hold is tight)
+    near = int(np.argmin(prob.arm.time_to_go(prob.q0, q)))
+    if near != 0:
+        chosen.append(near)
+        dist = np.minimum(dist, prob.arm.time_to_go(q[near], q))
+    while len(chosen) < min(count, len(q)):
+        nxt = int(np.argmax(dist))
+        if dist[nxt] <= 0:
+            break
+        chosen.append(nxt)
+        dist = np.minimum(dist, prob.arm.time_to_go(q[nxt], q))
+    goals = q[chosen]
+    free = prob.hold_free_from(goals)
+    ok = free < prob.steps
+    return goals[ok], free[ok], len(q)
+
+
+# ---- the search ---------------------------------------------------------------------------------
+
+
+@dataclass
+class Tree:
+    """Nodes (step, q) and parents; the edge into a node is a straight move at constant speed."""
+
+    q: np.ndarray
+    p: np.ndarray
+    parent: np.ndarray
+    n: int = 0
+
+    @staticmethod
+    def empty(size: int, dof: int) -> Tree:
+        return Tree(np.zeros((size, dof)), np.zeros(size, int), np.full(size, -1, int))
+
+    def add(self, q: np.ndarray, p: int, parent: int) -> int:
+        if self.n == len(self.p):  # grow
+            self.q = np.vstack([self.q, np.zeros_like(self.q)])
+            self.p = np.r_[self.p, np.zeros_like(self.p)]
+            self.parent = np.r_[self.parent, np.full(len(self.parent), -1)]
+        self.q[self.n], self.p[self.n], self.parent[self.n] = q, p, parent
+        self.n += 1
+        return self.n - 1
+
+    def chain(self, i: int) -> list[tuple[int, np.ndarray]]:
+        """(step, q) from the root to node i."""
+        out = []
+        while i >= 0:
+            out.append((int(self.p[i]), self.q[i].copy()))
+            i = int(self.parent[i])
+        return out[::-1]
+
+
+@dataclass
+class SearchResult:
+    """A trajectory (steps x s) or None, and what the search did."""
+
+    trajectory: np.ndarray | None
+    nodes: int
+    iterations: int
+    seconds: float
+    goals: int
+    holdable_candidates: int
+    retreats: int
+    reached_retreat: bool
+    latest_step: int
+    closest_goal_steps: float
+    notes: list[str] = field(default_factory=list)
+
+
+def densify(waypoints: list[tuple[int, np.ndarray]], steps: int) -> np.ndarray:
+    """Grid trajectory from (step, q) waypoints joined by straight moves, held after the last."""
+    out = np.zeros((steps, len(waypoints[0][1])))
+    for (pa, qa), (pb, qb) in zip(waypoints[:-1], waypoints[1:]):
+        n = pb - pa
+        for j in range(n + 1):
+            out[pa + j] = qa + (j / n) * (qb - qa) if n else qb
+    p_last, q_last = waypoints[-1]
+    out[p_last:] = q_last
+    return out
+
+
+def try_connect(prob: Problem, q: np.ndarray, p: int, goal: np.ndarray, free_from: int,
+                departures: list[int]) -> list[tuple[int, np.ndarray]] | None:
+    """From (p, q): wait until a departure step, go straight to ``goal`` at the speed limit and hold
+    it to the end. Returns the waypoints after (p, q), or None if no departure tried works."""
+    n = prob.slow_enough(q, goal, int(prob.arm.steps_between(q, goal)[0]))
+    last = prob.steps - 1
+    for dep in departures:
+        arrive = dep + n
+        if dep < p or arrive > last or arrive < free_from:
+            continue
+        if dep > p and prob.first_bad(q, q, p, dep - p) is not None:
+            continue
+        if prob.first_bad(q, goal, dep, n) is not None:
+            continue
+        way = [(dep, q.copy())] if dep > p else []
+        return way + [(arrive, goal.copy())]
+    return None
+
+
+def escape(prob: Problem, q0: np.ndarray, p0: int, rng: np.random.Generator, horizon: int = 50, pop: int = 160,
+           elite: int = 16, iters: int = 40, knots: int = 6, deadline: float = math.inf) -> np.ndarray:
+    """The longest-surviving joint motion from (p0, q0) a cross-entropy search finds: for traps.
+
+    An RRT grows slowly where obstacles close in within a fraction of a second (its straight
+    moves mostly fail). Here a motion is ``knots`` joint-velocity knots (fractions of the speed
+    limits) interpolated linearly over ``horizon`` steps, the positions clipped into the joint
+    limits (clipping never makes a step longer); it scores by the fine index of its first
+    clearance below the margin (or EE step over the limit), then by its smallest clearance.
+    Returns the surviving prefix of the best motion, (steps survived + 1) x s, row 0 = q0; stops
+    early at ``deadline`` (``time.perf_counter()``).
+    """
+    arm, sub, dof = prob.arm, prob.sub, len(q0)
+    horizon = int(min(horizon, prob.steps - 1 - p0))
+    if horizon < 1:
+        return q0[None].copy()
+    mean, std = np.zeros((knots, dof)), np.full((knots, dof), 0.7)
+    x = np.linspace(0, knots - 1, horizon)
+    lo_k = np.floor(x).astype(int).clip(0, knots - 2) if knots > 1 else np.zeros(horizon, int)
+    frac = (x - lo_k)[None, :, None]
+    best_q, best_score = q0[None].copy(), -math.inf
+    fine = np.arange(1, horizon * sub + 1)
+    for _ in range(iters):
+        if time.perf_counter() > deadline:
+            break
+        u = np.clip(mean + std * rng.standard_normal((pop, knots, dof)), -1.0, 1.0)
+        u[0] = mean.clip(-1, 1)
+        vel = (u[:, lo_k] * (1 - frac) + u[:, np.minimum(lo_k + 1, knots - 1)] * frac) * arm.vstep * (1 - SPEED_SLACK)
+        q = np.clip(q0 + np.cumsum(vel, axis=1), arm.lo, arm.hi)
+        q = np.concatenate([np.broadcast_to(q0, (pop, 1, dof)), q], axis=1)          # pop x (H + 1) x s
+        w = ((fine - 1) % sub + 1) / sub
+        qa, qb = q[:, (fine - 1) // sub], q[:, (fine - 1) // sub + 1]
+        qf = qa + w[None, :, None] * (qb - qa)                                        # pop x H sub x s
+        clr = prob.clearance(qf.reshape(-1, dof), np.tile(p0 * sub + fine, pop)).reshape(pop, -1)
+        bad = clr < prob.margin
+        if math.isfinite(prob.ee_step):
+            ee = arm.points(q.reshape(-1, dof))[:, -1].reshape(pop, horizon + 1, 2)
+            fast = np.linalg.norm(np.diff(ee, axis=1), axis=2) > prob.ee_step      # pop x H
+            bad = bad | np.repeat(fast, sub, axis=1)
+        first = np.where(bad.any(axis=1), bad.argmax(axis=1), horizon * sub)
+        lived = np.array([clr[i, :max(f, 1)].min() for i, f in enumerate(first)])
+        score = first + np.tanh(lived / 50.0)
+        order = np.argsort(-score)
+        if score[order[0]] > best_score:
+            best_score = float(score[order[0]])
+            best_q = q[order[0], :first[order[0]] // sub + 1].copy()
+        if first[order[0]] == horizon * sub:
+            break
+        top = u[order[:elite]]
+        mean, std = 0.3 * mean + 0.7 * top.mean(axis=0), 0.3 * std + 0.7 * top.std(axis=0) + 0.05
+    return best_q
+
+
+def search(prob: Problem, goals: np.ndarray, free: np.ndarray, retreats: np.ndarray, rng: np.random.Generator,
+           time_cap: float, holdable_candidates: int) -> SearchResult:
+    """Space-time RRT from (0, q0) until a goal is connected or ``time_cap`` seconds pass."""
+    t0 = time.perf_counter()
+    arm, last = prob.arm, prob.steps - 1
+    dof = len(arm.links)
+    tree = Tree.empty(4096, dof)
+    tree.add(prob.q0, 0, -1)
+    reached_retreat = False
+    closest = math.inf
+    it = 0
+    res_kw: dict[str, Any] = dict(goals=len(goals), holdable_candidates=holdable_candidates, retreats=len(retreats))
+    if len(goals) == 0:
+        return SearchResult(None, 1, 0, 0.0, reached_retreat=False, latest_step=0, closest_goal_steps=math.inf,
+                            notes=["no sampled goal configuration can be held clear to the end"], **res_kw)
+
+    def departures(p: int, n_goal: int, f: int, wide: bool) -> list[int]:
+        deps = [p, max(p, f - n_goal)]
+        if wide:  # a node that can wait: spread the departure over the time left
+            hi = last - n_goal
+            if hi > p:
+                deps += list(rng.integers(p, hi + 1, size=6))
+        return sorted(set(int(d) for d in deps))
+
+    def connect(i: int) -> np.ndarray | None:
+        nonlocal closest
+        q, p = tree.q[i], int(tree.p[i])
+        ttg = arm.time_to_go(q, goals)
+        closest = min(closest, float(ttg.min()))
+        picks = list(np.argsort(ttg)[:3]) + [int(rng.integers(len(goals)))]
+        wide = bool(np.linalg.norm(arm.points(q)[0, 1:], axis=-1).max() <= RETREAT_RADIUS_MM)
+        for g in dict.fromkeys(int(x) for x in picks):
+            n = prob.slow_enough(q, goals[g], int(arm.steps_between(q, goals[g])[0]))
+            way = try_connect(prob, q, p, goals[g], int(free[g]), departures(p, n, int(free[g]), wide))
+            if way is not None:
+                return densify(tree.chain(i) + way, prob.steps)
+        return None
+
+    traj = connect(0)
+    escaped = False
+    while traj is None and time.perf_counter() - t0 < time_cap:
+        it += 1
+        if not escaped and time.perf_counter() - t0 > 0.15 * time_cap and int(tree.p[:tree.n].max()) < 150:
+            # the tree is stuck in the first seconds: seed it with cross-entropy escapes from the
+            # root and from the deepest nodes (each step of an escape becomes a node)
+            escaped = True
+            deep = np.argsort(-tree.p[:tree.n])[:3]
+            starts = list(dict.fromkeys([0] + [int(d) for d in deep]))
+            for n_start, start in enumerate(starts):  # together until half the cap has passed
+                budget = (t0 + 0.5 * time_cap - time.perf_counter()) / (len(starts) - n_start)
+                path = escape(prob, tree.q[start].copy(), int(tree.p[start]), rng,
+                              deadline=time.perf_counter() + max(budget, 0.0))
+                parent = start
+                for k in range(1, len(path)):
+                    parent = tree.add(path[k], int(tree.p[start]) + k, parent)
+                    traj = traj if traj is not None else connect(parent)
+                if traj is not None:
+                    break
+                res_kw.setdefault("escapes", []).append(len(path) - 1)
+            continue
+        r = rng.uniform()
+        if r < 0.25:
+            target = goals[int(rng.integers(len(goals)))]
+        elif r < 0.40 and len(retreats):
+            target = retreats[int(rng.integers(len(retreats)))]
+        else:
+            target = rng.uniform(arm.lo, arm.hi)
+        alive = tree.p[:tree.n] < last
+        if not alive.any():
+            break
+        idx = np.flatnonzero(alive)
+        if rng.uniform() < 0.7:
+            i = int(idx[np.argmin(arm.time_to_go(target, tree.q[idx]))])
+        else:
+            i = int(rng.choice(idx))
+        q, p = tree.q[i], int(tree.p[i])
+        horizon = int(min(rng.integers(2, 26), last - p))
+        if rng.uniform() < 0.1:
+            end, n = q.copy(), horizon  # wait
+        else:
+            speed = 1.0 if rng.uniform() < 0.6 else float(rng.uniform(0.2, 1.0))
+            need = max(1, int(math.ceil(float(arm.time_to_go(q, target)[0]) / (speed * (1 - SPEED_SLACK)) - 1e-9)))
+            need = prob.slow_enough(q, target, need)
+            if need <= horizon:
+                end, n = target.copy(), need
+            else:
+                end, n = q + (horizon / need) * (target - q), horizon
+        bad = prob.first_bad(q, end, p, n)
+        if bad is not None:
+            safe = (bad - 1) // prob.sub
+            if safe < 1:
+                continue
+            end, n = q + (safe / n) * (end - q), safe
+        j = tree.add(end, p + n, i)
+        if not reached_retreat and np.linalg.norm(arm.points(end)[0, 1:], axis=-1).max() <= RETREAT_RADIUS_MM:
+            reached_retreat = True
+        traj = connect(j)
+    notes = [f"cross-entropy escapes survived {res_kw.pop('escapes')} steps"] if "escapes" in res_kw else []
+    return SearchResult(traj, tree.n, it, time.perf_counter() - t0, reached_retreat=reached_retreat,
+                        latest_step=int(tree.p[:tree.n].max()), closest_goal_steps=closest, notes=notes, **res_kw)
+
+
+# ---- the independent re-check --------------------------------------------------------------------
+
+
+def verify(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, sub: int = 4,
+           ee_limit: bool = False) -> dict[str, Any]:
+    """Re-check a grid trajectory against the suite's own definitions, independently of the search.
+
+    Feeds the steps through ``sim.record.Recorder`` (clearance per step from the scene's obstacle
+    trajectories, ``geometry.arm_clearance``) and ``sim.metrics.compute_metrics`` (convergence and
+    collision count) with the outputs a law would report for these angles (pose and pose error as
+    ``law/step.py`` defines them); checks the start, the joint limits and every per-step joint
+    speed against the config (and with ``ee_limit`` the EE's per-step speed against
+    ``control.ee_speed_max_mm_s``). Also measures the clearance between steps (``sub`` sub-steps,
+    joint-space interpolation; not part of the suite's definition).
+    """
+    links = np.asarray(cfg.link_lengths_mm, float)
+    lo, hi = np.asarray(cfg.joint_min_rad), np.asarray(cfg.joint_max_rad)
+    vmax = np.asarray(cfg.joint_speed_max_rad_s) * cfg.dt_s
+    steps = int(round(sc.duration_s / cfg.dt_s))
+    law = SimpleNamespace(cfg=cfg, outputs=output_layout(cfg))
+    lay = law.outputs
+    rec = Recorder(law)  # type: ignore[arg-type]
+    problems = []
+    if traj.shape != (steps, cfg.n_joints):
+        return {"ok": False, "problems": [f"shape {traj.shape}, expected {(steps, cfg.n_joints)}"]}
+    if not np.array_equal(traj[0], np.asarray(sc.theta0_rad, float)):
+        problems.append("does not start at theta0")
+    if np.any(traj < lo) or np.any(traj > hi):
+        problems.append("leaves the joint limits")
+    step = np.abs(np.diff(traj, axis=0))
+    if np.any(step > vmax):
+        problems.append(f"joint speed above the limit (worst ratio {float(np.max(step / vmax)):.6f})")
+    for p in range(steps):
+        t = p * cfg.dt_s
+        theta = traj[p]
+        ee = joint_positions(links, theta)[-1]
+        phi = float(np.sum(theta))
+        obj = sc.object.at(t)
+        out = np.zeros(lay.size)
+        out[lay.slice("theta_cmd")] = traj[min(p + 1, steps - 1)]
+        out[lay.slice("ee_pose")] = (ee[0], ee[1], phi)
+        err_att = math.atan2(math.sin(obj[2] - phi), math.cos(obj[2] - phi))
+        out[lay.slice("pose_error")] = (obj[0] - ee[0], obj[1] - ee[1], err_att)
+        rec.add(t, theta, out, obj, [(o.trajectory.at(t)[:2], o.radius_mm) for o in sc.obstacles])
+    m = compute_metrics(rec, sc.name, cfg.dt_s)
+    between = math.inf
+    for p in range(steps - 1):
+        for s in range(1, sub):
+            t = (p + s / sub) * cfg.dt_s
+            j = joint_positions(links, traj[p] + (s / sub) * (traj[p + 1] - traj[p]))
+            for o in sc.obstacles:
+                between = min(between, arm_clearance(j, o.trajectory.at(t)[:2], o.radius_mm))
+    unproven = continuous_gaps(cfg, sc, traj)
+    ee_path = np.array([joint_positions(links, q)[-1] for q in traj])
+    ee_speed = float(np.max(np.linalg.norm(np.diff(ee_path, axis=0), axis=1)) / cfg.dt_s)
+    if ee_limit and ee_speed > cfg.ee_speed_max_mm_s:
+        problems.append(f"EE speed {ee_speed:.1f} mm/s above {cfg.ee_speed_max_mm_s:g}")
+    if not m["converged"]:
+        problems.append("not converged")
+    if m["collisions"]:
+        problems.append(f"{m['collisions']} collision steps")
+    return {"ok": not problems, "problems": problems, "converged": bool(m["converged"]),
+            "continuous": not unproven, "continuous_unproven_steps": unproven[:20],
+            "t_converge_s": m["t_converge_s"], "collisions": int(m["collisions"]),
+            "min_clearance_mm": m["min_clearance_mm"], "min_clearance_between_steps_mm": between,
+            "max_joint_speed_ratio": float(np.max(step / vmax)) if len(step) else 0.0,
+            "max_ee_speed_mm_s": ee_speed}
+
+
+def obstacle_speed_bound(traj: Any) -> float:
+    """An exact bound (mm/s) on an obstacle's speed from its trajectory's own parameters."""
+    if traj.motion == "static":
+        return 0.0
+    if traj.motion == "linear":
+        return float(np.linalg.norm(np.asarray(traj.velocity, float)[:2]))
+    if traj.motion == "circle":
+        return 2 * math.pi * traj.orbit_radius / traj.period
+    wp = np.asarray(traj.waypoints, float)
+    return float(np.max(np.linalg.norm(np.diff(wp[:, 1:3], axis=0), axis=1) / np.diff(wp[:, 0])))
+
+
+def continuous_gaps(cfg: ControllerConfig, sc: Scenario, traj: np.ndarray, max_refine: int = 256) -> list[int]:
+    """The steps p whose interval p -> p + 1 is not proven clear in continuous time.
+
+    Between steps the joints are taken to move linearly (the suite's plant reaches each command
+    within the step; nothing says how). Over the interval the clearance f(s), s in [0, 1],
+    changes at most at the rate L = sum_j w_j |dq_j| + v_obs dt (``lipschitz_weights``, the
+    obstacle's exact speed bound): with m + 1 samples, every point is clear if
+    (f_i + f_i+1) / 2 > L / (2 m) for every sample pair. m starts at 4 and is refined x4 up to
+    ``max_refine`` where that fails. Suite-clear trajectories whose links jump an obstacle
+    between two steps (a distal link can move > 100 mm in one step) show here.
+    """
+    links = np.asarray(cfg.link_lengths_mm, float)
+    w = np.cumsum(links[::-1])[::-1]
+    vobs = [obstacle_speed_bound(o.trajectory) for o in sc.obstacles]
+    gaps = []
+    for p in range(len(traj) - 1):
+        dq = traj[p + 1] - traj[p]
+        for o, v in zip(sc.obstacles, vobs):
+            lip = float(np.dot(w, np.abs(dq))) + v * cfg.dt_s
+            m = 4
+            while True:
+                f = np.array([arm_clearance(joint_positions(links, traj[p] + (i / m) * dq),
+                                            o.trajectory.at((p + i / m) * cfg.dt_s)[:2], o.radius_mm)
+                              for i in range(m + 1)])
+                if np.all((f[:-1] + f[1:]) / 2 > lip / (2 * m)):
+                    break
+                if m >= max_refine or np.any(f < 0):
+                    gaps.append(p)
+                    break
+                m *= 4
+            if gaps and gaps[-1] == p:
+                break
+    return gaps
+
+
+# ---- the infeasibility certificate ----------------------------------------------------------------
+
+
+def lipschitz_weights(arm: Arm) -> np.ndarray:
+    """Per joint: the longest reach beyond it (mm), so a change dq moves no arm point farther than
+    sum_j w_j |dq_j| (a rotation about joint j moves points by at most their distance to it)."""
+    return np.cumsum(arm.links[::-1])[::-1]
+
+
+def certify_early_collision(prob: Problem, max_step: int = 25, budget_boxes: int = 20000) -> dict[str, Any] | None:
+    """Look for a step p at which every configuration the arm can reach by then collides.
+
+    At step p the joints lie in the box B_p = [q0 - p v, q0 + p v] (clipped to the limits). The
+    clearance c(q) to one obstacle is Lipschitz: |c(q) - c(q')| <= sum_j w_j |q_j - q'_j|
+    (``lipschitz_weights``; distance to a set moves by at most the largest point displacement).
+    A sub-box whose centre clearance (the smallest over obstacles) plus w . half-width is below 0
+    collides everywhere; B_p is certified when branch and bound (split the widest weighted side)
+    covers it with such boxes within ``budget_boxes``. Since every trajectory is in B_p at step p,
+    a certified B_p proves every trajectory collides (no controller can solve the scene). Only
+    grid steps are used, as in the suite. Returns the certificate or None.
+    """
+    arm = prob.arm
+    w = lipschitz_weights(arm)
+    for p in range(1, min(max_step, prob.steps - 1) + 1):
+        lo = np.maximum(prob.q0 - p * arm.vstep, arm.lo)
+        hi = np.minimum(prob.q0 + p * arm.vstep, arm.hi)
+        stack = [(lo, hi)]
+        boxes = 0
+        ok = True
+        while stack:
+            blo, bhi = stack.pop()
+            boxes += 1
+            if boxes > budget_boxes:
+                ok = False
+                break
+            c, h = (blo + bhi) / 2, (bhi - blo) / 2
+            clr = prob.clearance(c[None], np.array([p * prob.sub]))[0]
+            slack = float(np.dot(w, h))
+            if clr + slack < 0:
+                continue
+            if clr >= 0:  # a reachable-box point that is clear: no certificate at this step
+                ok = False
+                break
+            k = int(np.argmax(w * h))
+            mid = c[k]
+            a_hi = bhi.copy()
+            a_hi[k] = mid
+            b_lo = blo.copy()
+            b_lo[k] = mid
+            stack += [(blo, a_hi), (b_lo, bhi)]
+        if ok:
+            return {"step": p, "t_s": p * arm.dt, "boxes": boxes}
+    return None
+
+
+def _chain_clearance(prob: Problem, q: np.ndarray, k: int, p: int) -> np.ndarray:
+    """Per row of q (N x k, the first k joints): clearance (mm) of links 1..k at control step p."""
+    if prob.centres.shape[1] == 0:
+        return np.full(len(q), np.inf)
+    phi = np.cumsum(q, axis=1)
+    links = prob.arm.links[:k]
+    st = np.stack([links * np.cos(phi), links * np.sin(phi)], axis=-1)
+    pts = np.concatenate([np.zeros((len(q), 1, 2)), np.cumsum(st, axis=1)], axis=1)
+    out = np.full(len(q), np.inf)
+    for c, r in zip(prob.centres[p * prob.sub], prob.radii):
+        for i in range(k):
+            a, ab = pts[:, i], pts[:, i + 1] - pts[:, i]
+            t = np.clip(np.einsum("nd,nd->n", c - a, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-12), 0, 1)
+            out = np.minimum(out, np.linalg.norm(c - a - t[:, None] * ab, axis=1) - r)
+    return out
+
+
+def certify_trapped(prob: Problem, k: int = 3, cell: float = 0.03, max_step: int = 50,
+                    refine: int = 1, time_cap: float = 20.0) -> dict[str, Any] | None:
+    """Forward reachability of the first ``k`` joints: a step by which every motion has collided.
+
+    R_p, a set of cells of a grid (``cell`` rad) over joints 1..k, holds the projection of every
+    configuration the arm can be in at step p without a collision at steps 0..p: R_0 is q0's cell;
+    R_p+1 is R_p dilated by the joint speed limits (a cell reaches the cells within floor(v / cell)
+    + 1 either way), less the cells in which links 1..k collide everywhere at step p + 1 (centre
+    clearance + sum_j w_j h_j < 0, ``w`` the sub-chain's reach beyond joint j, ``h`` the half
+    widths; a cell that does not pass is split in 2^k up to ``refine`` times and passes when all
+    its parts do). Links 1..k colliding means the arm collides, and R_p only over-approximates,
+    so an empty R_p proves that no trajectory within the limits avoids a collision step by p:
+    under the suite's own (grid) definition no controller can solve the scene.
+    Returns the certificate, or None (R_p never empty by ``max_step``, or out of time).
+    """
+    t0 = time.perf_counter()
+    arm = prob.arm
+    w = np.cumsum(arm.links[:k][::-1])[::-1]
+    v = arm.vstep[:k]
+    q0 = prob.q0[:k]
+    lo = np.maximum(q0 - max_step * v, arm.lo[:k])
+    hi = np.minimum(q0 + max_step * v, arm.hi[:k])
+    shape = tuple(int(x) for x in np.maximum(np.ceil((hi - lo) / cell), 1))
+    reach_cells = (np.floor(v / cell) + 1).astype(int)
+    grid = np.zeros(shape, bool)
+    grid[tuple(int(min(max((q0[j] - lo[j]) // cell, 0), shape[j] - 1)) for j in range(k))] = True
+    offsets = np.array(np.meshgrid(*[[-0.25, 0.25]] * k, indexing="ij")).reshape(k, -1).T  # of a cell, per level
+    for p in range(1, min(max_step, prob.steps - 1) + 1):
+        for j in range(k):  # dilate along each axis
+            g = grid.copy()
+            for s in range(1, reach_cells[j] + 1):
+                sl_a = [slice(None)] * k
+                sl_b = [slice(None)] * k
+                sl_a[j], sl_b[j] = slice(s, None), slice(None, -s)
+                g[tuple(sl_a)] |= grid[tuple(sl_b)]
+                g[tuple(sl_b)] |= grid[tuple(sl_a)]
+            grid = g
+        idx = np.argwhere(grid)
+        centres = lo + (idx + 0.5) * cell
+        half = np.full(k, cell / 2)
+        level_c = centres[:, None, :]                                   # cells x parts x k
+        owner_ok = np.ones(len(idx), bool)                              # still certifiable
+        doomed = np.zeros(len(idx), bool)
+        for level in range(refine + 1):
+            n_cells, n_parts = level_c.shape[:2]
+            clr = _chain_clearance(prob, level_c.reshape(-1, k), k, p).reshape(n_cells, n_parts)
+            slack = float(np.dot(w, half)) + 1e-6
+            part_ok = clr + slack < 0
+            done = part_ok.all(axis=1)
+            hopeless = (clr >= 0).any(axis=1)  # a clear point: the cell stays
+            cand = np.flatnonzero(owner_ok)
+            doomed[cand[done]] = True
+            keep = ~done & ~hopeless
+            if level == refine or not keep.any():
+                break
+            owner_ok[:] = False
+            owner_ok[cand[keep]] = True
+            level_c = level_c[keep]
+            level_c = (level_c[:, :, None, :] + offsets[None, None] * (2 * half)).reshape(len(level_c), -1, k)
+            half = half / 2
+        grid[tuple(idx[doomed].T)] = False
+        if not grid.any():
+            return {"step": p, "t_s": round(p * arm.dt, 3), "joints": k, "cell_rad": cell,
+                    "seconds": round(time.perf_counter() - t0, 1)}
+        if time.perf_counter() - t0 > time_cap:
+            return None
+    return None
+
+
+# ---- per scene and main ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The probe's options, handed to every worker."""
+
+    seed: int
+    time_cap: float
+    margin: float
+    substeps: int
+    goals: int
+    ee_limit: bool = False
+    trap_cap: float = 20.0
+
+
+_W: dict[str, Any] = {}
+
+
+def _init(settings: Settings) -> None:
+    """This process's config, arm, settings and retreat library (a worker, or a test)."""
+    cfg = load_controller(None)
+    arm = Arm.from_config(cfg)
+    _W.update(cfg=cfg, arm=arm, s=settings, retreats=retreat_configurations(arm, np.random.default_rng(7)))
+
+
+def _worker_init(settings: Settings) -> None:
+    """A pool worker: Ctrl-C is the parent's; the pool's SIGTERM ends the worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _init(settings)
+
+
+def probe_scene(sc: Scenario, rng: np.random.Generator) -> dict[str, Any]:
+    """Search one scene, re-check what it finds, look for a certificate if it finds nothing."""
+    cfg, arm, s = _W["cfg"], _W["arm"], _W["s"]
+    t0 = time.perf_counter()
+    prob = Problem.from_scene(arm, sc, s.substeps, s.margin, cfg.ee_speed_max_mm_s if s.ee_limit else math.inf)
+    goals, free, cands = goal_configurations(prob, sc, rng, s.goals)
+    res = search(prob, goals, free, _W["retreats"], rng, s.time_cap, cands)
+    row: dict[str, Any] = {"scene": sc.name, "nodes": res.nodes, "iterations": res.iterations,
+                           "search_s": round(res.seconds, 2), "goals": res.goals,
+                           "holdable_candidates": res.holdable_candidates, "reached_retreat": res.reached_retreat,
+                           "latest_step": res.latest_step, "closest_goal_steps": res.closest_goal_steps,
+                           "notes": res.notes, "obstacles": len(sc.obstacles)}
+    if res.trajectory is not None:
+        check = verify(cfg, sc, res.trajectory, ee_limit=s.ee_limit)
+        row.update(verdict="feasible" if check["ok"] else "found, re-check failed", check=check)
+    else:
+        cert = certify_early_collision(prob)
+        if cert is None and s.trap_cap > 0:
+            cert = certify_trapped(prob, time_cap=s.trap_cap)
+        row.update(verdict="certified infeasible" if cert else "not found", certificate=cert)
+    row["wall_s"] = round(time.perf_counter() - t0, 2)
+    return row
+
+
+def _run(job: tuple[int, int]) -> tuple[int, dict[str, Any]]:
+    """One scene (seed, index) of the suite, drawn by the suite's own function."""
+    seed, index = job
+    cfg = _W["cfg"]
+    sc = random_scene(seed, index, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
+    return index, probe_scene(sc, np.random.default_rng([_W["s"].seed, seed, index]))
+
+
+def failed_scenes(path: pathlib.Path = SUITE_RESULTS, method: str = "lce") -> tuple[list[int], int, int]:
+    """The scenes ``method`` fails in a suite run's comparison.json, its seed and scene count."""
+    doc = json.loads(path.read_text())
+    failed = [s["index"] for s in doc["scenes"] if not s["methods"][method]["success"]]
+    return failed, int(doc["seed"]), int(doc["seeds"])
+
+
+def describe(index: int, r: dict[str, Any]) -> str:
+    """One line per scene for the report."""
+    head = f"scene {index:3d}: {r['verdict']:>20s}"
+    if "check" in r and r["check"].get("t_converge_s") is not None:
+        c = r["check"]
+        cont = "proven" if c["continuous"] else f"NOT proven at steps {c['continuous_unproven_steps']}"
+        return (f"{head}  t_conv {c['t_converge_s']:.2f} s, min clearance {c['min_clearance_mm']:.1f} mm "
+                f"(between steps {c['min_clearance_between_steps_mm']:.1f}, continuous {cont}), "
+                f"peak EE {c['max_ee_speed_mm_s']:.0f} mm/s, {r['nodes']} nodes, {r['search_s']:.1f} s"
+                + (f"  PROBLEMS: {c['problems']}" if c["problems"] else ""))
+    extra = f", certificate at step {r['certificate']['step']}" if r.get("certificate") else ""
+    return (f"{head}  {r['goals']} goals ({r['holdable_candidates']} holdable), {r['nodes']} nodes, "
+            f"{r['iterations']} iterations in {r['search_s']:.1f} s, retreat reached: {r['reached_retreat']}, "
+            f"latest step {r['latest_step']}, nearest goal {r['closest_goal_steps']:.1f} steps away{extra}"
+            + (f"; {'; '.join(r['notes'])}" if r["notes"] else ""))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", default="failed",
+                    help="'failed' (the scenes LCE fails: --suite-json, else the 32 of docs/results.md's run), "
+                         "'all', or indices '4,15,23'")
+    ap.add_argument("--suite-json", type=pathlib.Path, default=SUITE_RESULTS,
+                    help="a compare random comparison.json to take the failed scenes from "
+                         "(default runs/compare/random/comparison.json, if there)")
+    ap.add_argument("--seeds", type=int, default=200, help="scene count with --scenes all (default 200)")
+    ap.add_argument("--seed", type=int, default=0, help="the suite's base seed (default 0)")
+    ap.add_argument("--time-cap", type=float, default=20.0, help="search seconds per scene (default 20)")
+    ap.add_argument("--margin-mm", type=float, default=1.0, help="clearance the search keeps (default 1 mm)")
+    ap.add_argument("--substeps", type=int, default=4, help="collision checks per 20 ms step (default 4)")
+    ap.add_argument("--goals", type=int, default=48, help="goal configurations per scene (default 48)")
+    ap.add_argument("--ee-limit", action="store_true",
+                    help="also bind the EE speed to the config's control.ee_speed_max_mm_s (the controller's "
+                         "limit, 700 mm/s; the arm's own limits are only the joints')")
+    ap.add_argument("--trap-cap", type=float, default=20.0,
+                    help="seconds for the 3-joint reachability certificate of a scene with no trajectory found "
+                         "(default 20; 0: off)")
+    ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2)")
+    ap.add_argument("--json", type=pathlib.Path, default=None, help="write the per-scene rows here")
+    a = ap.parse_args(argv)
+    for option, value in (("--seeds", a.seeds), ("--substeps", a.substeps), ("--goals", a.goals),
+                          ("--workers", a.workers)):
+        if value < 1:
+            ap.error(f"{option} must be at least 1 (got {value})")
+    if not (a.time_cap > 0 and math.isfinite(a.time_cap)):
+        ap.error(f"--time-cap must be a positive number of seconds (got {a.time_cap})")
+    if not (a.margin_mm >= 0 and math.isfinite(a.margin_mm)):
+        ap.error(f"--margin-mm must be 0 mm or more (got {a.margin_mm})")
+    lce_failed: list[int] | None = None
+    total = a.seeds
+    if a.suite_json.exists():
+        lce_failed, suite_seed, total = failed_scenes(a.suite_json)
+        source = str(a.suite_json)
+        if suite_seed != a.seed:
+            lce_failed = None
+    elif a.seed == 0:
+        lce_failed, total, source = list(LCE_FAILED_SEED0), 200, "the run docs/results.md reports"
+    if a.scenes == "failed":
+        if lce_failed is None:
+            ap.error(f"--scenes failed: no suite run of base seed {a.seed} to take them from (--suite-json); "
+                     "give --scenes all or indices")
+        print(f"the {len(lce_failed)} scenes LCE fails (of {total}), from {source}")
+        indices = lce_failed
+    elif a.scenes == "all":
+        indices, total = list(range(a.seeds)), a.seeds
+    else:
+        try:
+            indices = [int(v) for v in a.scenes.split(",") if v.strip()]
+        except ValueError:
+            ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
+    if not (a.trap_cap >= 0 and math.isfinite(a.trap_cap)):
+        ap.error(f"--trap-cap must be 0 s or more (got {a.trap_cap})")
+    settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals, a.ee_limit, a.trap_cap)
+    jobs = [(a.seed, i) for i in indices]
+    rows: dict[int, dict[str, Any]] = {}
+    t0 = time.perf_counter()
+    if a.workers == 1:
+        _init(settings)
+        for j in jobs:
+            i, r = _run(j)
+            rows[i] = r
+            print(describe(i, r), flush=True)
+    else:
+        with mp.get_context("fork").Pool(a.workers, initializer=_worker_init, initargs=(settings,)) as pool:
+            for i, r in pool.imap_unordered(_run, jobs):
+                rows[i] = r
+                print(describe(i, r), flush=True)
+    wall = time.perf_counter() - t0
+    feasible = [i for i in indices if rows[i]["verdict"] == "feasible"]
+    continuous = [i for i in feasible if rows[i]["check"]["continuous"]]
+    certified = [i for i in indices if rows[i]["verdict"] == "certified infeasible"]
+    unknown = [i for i in indices if i not in feasible and i not in certified]
+    limit = ", EE speed limit" if a.ee_limit else ""
+    print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, cap {a.time_cap:g} s, margin "
+          f"{a.margin_mm:g} mm, {a.substeps} sub-steps{limit}): feasible {len(feasible)}, "
+          f"certified infeasible {len(certified)}, not found {len(unknown)}")
+    print(f"  feasible: {feasible}\n    of which proven clear in continuous time too: {len(continuous)}; not: "
+          f"{[i for i in feasible if i not in continuous]}\n  certified infeasible: {certified}\n  not found: {unknown}")
+    if lce_failed is not None and set(lce_failed) <= set(indices):
+        ok = total - len(lce_failed)
+        extra = len([i for i in feasible if i in lce_failed])
+        extra_c = len([i for i in continuous if i in lce_failed])
+        print(f"  solvable so far (the ceiling is at least): ({ok} LCE successes + {extra} feasible of its "
+              f"{len(lce_failed)} failures) / {total} = {100 * (ok + extra) / total:.1f} % "
+              f"({100 * (ok + extra_c) / total:.1f} % counting only continuous-time proofs); "
+              f"ceiling at most {100 * (total - len(certified)) / total:.1f} % "
+              f"(certified infeasible: {len(certified)})")
+    if a.json is not None:
+        a.json.write_text(json.dumps({str(i): rows[i] for i in indices}, indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    run_tool(main)
