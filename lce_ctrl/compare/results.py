@@ -114,7 +114,10 @@ DEFAULT_COMMAND = "lce-bench compare all --out runs/compare --results docs/resul
 FAILURE_WHY = ("These are the limits of a reactive, one-step law against obstacles that reverse instantly "
                "at 0.4 m/s: measured, doubling every joint's speed limit does not raise the rate (81.0%), "
                "so the arm is not too slow, it moves the wrong way or is pinned between two constraints. A "
-               "planner that times the crossing would be the next step.")
+               "planner that times the crossing would be the next step: with the obstacles' true future, "
+               "`tools/feasibility_probe.py` finds a collision-free trajectory for 30 of the 32 scenes LCE fails in the "
+               "default suite (200 scenes, seed 0; 198 of the 200), most of them one timed joint-space move to a holding posture "
+               "(`docs/arm-avoidance.md`).")
 
 
 def failure_notes(rnd: dict[str, Any]) -> list[str]:
