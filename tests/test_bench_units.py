@@ -514,3 +514,27 @@ def test_emulator_silence_is_rounded_up_to_the_millisecond():
     (name,) = w.silence_max(0.0)
     assert w.silence_max(2.0003)[name] == 2.001
     assert w.silence_max(1.2)[name] == 1.2 and w.silence_max(0.0)[name] == 0.0
+
+
+def test_watchdog_flag_bits_and_limits_are_the_firmwares():
+    """bench.csv's flags and the firmware's task flags are one set of bits (fw_app.h: "watchdog flag
+    bits (lce_ctrl.bench.watchdog.FLAG_BITS)"), and the default limits are fw_app.c's defaults
+    (10 ms outage, 50 ms timeouts: half a period and 2.5 periods of the bench's 20 ms).
+    A ``--core firmware`` run compares the two sides flag by flag, so a bit moved on one side only
+    would be reported as a watchdog difference that is not there."""
+    import re
+    from pathlib import Path
+
+    from lce_ctrl.bench.clock import BENCH_DT_S
+    from lce_ctrl.bench.watchdog import FLAG_BITS
+
+    src = Path(__file__).resolve().parents[1] / "firmware" / "src"
+    header = (src / "fw_app.h").read_text()
+    fw_bits = {m[1].lower(): int(m[2], 16) for m in re.finditer(r"#define FW_FLAG_(\w+) (0x[0-9A-Fa-f]+)u", header)}
+    assert {name: fw_bits[name] for name in FLAG_BITS} == {name: 1 << bit for name, bit in FLAG_BITS.items()}
+    app = (src / "fw_app.c").read_text()
+    fw_us = {m[1]: int(m[2]) for m in re.finditer(r"cfg->(\w+_(?:outage|timeout))_us = (\d+)uL;", app)}
+    p = WatchdogParams()
+    assert fw_us == {"feedback_outage": 10_000, "feedback_timeout": 50_000, "vision_timeout": 50_000}
+    assert (p.feedback_outage_s, p.feedback_timeout_s, p.vision_timeout_s) == (0.010, 0.050, 0.050)
+    assert p.feedback_outage_s == pytest.approx(0.5 * BENCH_DT_S) and p.feedback_timeout_s == pytest.approx(2.5 * BENCH_DT_S)
