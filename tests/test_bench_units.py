@@ -538,3 +538,30 @@ def test_watchdog_flag_bits_and_limits_are_the_firmwares():
     assert fw_us == {"feedback_outage": 10_000, "feedback_timeout": 50_000, "vision_timeout": 50_000}
     assert (p.feedback_outage_s, p.feedback_timeout_s, p.vision_timeout_s) == (0.010, 0.050, 0.050)
     assert p.feedback_outage_s == pytest.approx(0.5 * BENCH_DT_S) and p.feedback_timeout_s == pytest.approx(2.5 * BENCH_DT_S)
+
+
+def _frame(ts: int, x: float, obstacles: tuple[tuple[float, float], ...] = ()) -> VisionFrame:
+    return VisionFrame(0, ts, x, 0.0, 0.0, tuple(Obstacle(ox, oy, 25.0) for ox, oy in obstacles))
+
+
+def test_remark2_estimate_over_lost_packets_and_restarts():
+    """Velocities over a camera time difference dus (mm/s, exact in float32: 1e6 / dus is a power
+    of two or 50 here): a half-second gap (lost packets) still gives a velocity; a difference of
+    0 or of 1 s or more gives zero (as fw_app.c: 0 < dus < 1e6), and the zero is +0.0 as the
+    firmware writes it, not (p - p_prev) * 0; a changed obstacle count restarts the obstacles."""
+    e = VisionEstimate()
+    e.update(_frame(0, 0.0, ((0.0, 0.0),)), 0.0)
+    e.update(_frame(500_000, 10.0, ((5.0, -5.0),)), 0.5)        # dus 0.5 s: q = 2
+    assert list(e.object_velocity) == [20.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [10.0, -10.0]
+    assert e.obstacles[0].radius == 25.0
+    e.update(_frame(1_500_000, 20.0, ((-5.0, 5.0),)), 1.5)      # dus exactly 1 s: no velocity
+    assert list(e.object_velocity) == [0.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [0.0, 0.0]
+    assert not np.signbit(e.obstacles[0].vel).any() and not np.signbit(e.object_velocity).any()
+    e.update(_frame(1_500_000, 30.0, ((-6.0, 5.0),)), 1.6)      # the same camera time again: dus 0
+    assert list(e.object_velocity) == [0.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [0.0, 0.0]
+    e.update(_frame(1_520_000, 31.0, ((0.0, 0.0), (1.0, 1.0))), 1.62)  # 20 ms; a second obstacle
+    assert list(e.object_velocity) == [50.0, 0.0, 0.0]          # from the pose of the dus-0 packet
+    assert [list(o.vel) for o in e.obstacles] == [[0.0, 0.0], [0.0, 0.0]]
+    e.update(_frame(1_540_000, 31.0, ((0.5, 0.0), (1.0, 0.25))), 1.64)
+    assert [list(o.vel) for o in e.obstacles] == [[25.0, 0.0], [0.0, -37.5]]
+    assert e.updates == 6 and e.t_rx == 1.64 and e.frame is not None and e.frame.timestamp_us == 1_540_000
