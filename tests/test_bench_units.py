@@ -565,3 +565,68 @@ def test_remark2_estimate_over_lost_packets_and_restarts():
     e.update(_frame(1_540_000, 31.0, ((0.5, 0.0), (1.0, 0.25))), 1.64)
     assert [list(o.vel) for o in e.obstacles] == [[25.0, 0.0], [0.0, -37.5]]
     assert e.updates == 6 and e.t_rx == 1.64 and e.frame is not None and e.frame.timestamp_us == 1_540_000
+
+
+def test_drive_model_rate_limit_and_lag_on_hand_cases():
+    """One substep (h = 0.25 s, rate 2 rad/s: dr = 0.5 rad; lag 0.25 s: a = 1 - e^-1): the reference
+    moves by at most dr either way ("limited" only past dr), the position follows the reference
+    (not the target) by a, the velocity is that move over h. The command and the returned velocity
+    are the model's own copies."""
+    p = DriveParams(rate_limit_rad_s=2.0, lag_s=0.25, substep_s=0.25)
+    m = DriveModel(np.zeros(3), p)
+    target = np.array([0.5, 0.5 + 2**-10, -1.0])
+    m.command(target, np.zeros(3))
+    target[:] = 9.0  # the caller reuses its buffer
+    m.advance(0.25)
+    a = 1.0 - math.exp(-1.0)
+    assert list(m.r) == [0.5, 0.5, -0.5] and list(m.limited) == [False, True, True]
+    assert m.q == pytest.approx([0.5 * a, 0.5 * a, -0.5 * a], rel=1e-12)
+    _, vel = m.measured()
+    assert vel == pytest.approx([2 * a, 2 * a, -2 * a], rel=1e-12)
+    vel[:] = 0.0
+    assert m.measured()[1] == pytest.approx([2 * a, 2 * a, -2 * a], rel=1e-12)
+    m2 = DriveModel(np.zeros(1), p)
+    m2.command(np.array([2.0]), np.zeros(1))
+    m2.advance(0.5)  # two substeps of dr = 0.5 each, not one step of the whole duration's limit
+    assert list(m2.r) == [1.0] and m2.limited[0]
+
+
+def test_drive_model_substeps_on_hand_cases():
+    """Substeps of at most ``substep_s`` that divide the duration: 20 ms is 20 substeps of 1 ms
+    (not 21: the ratio's rounding), 2.5 ms is 3 of 5/6 ms; with a reference that reaches its target at
+    once, q = target (1 - exp(-duration / lag)) whatever the count, and the velocity is the last
+    substep's: target exp(-(n-1) h / lag) (1 - exp(-h / lag)) / h. A duration of 0 changes nothing;
+    one far below a substep (the plant's event times differ by rounding) is one substep."""
+    p = DriveParams(rate_limit_rad_s=1000.0, lag_s=0.005, substep_s=0.001)
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(0.02)
+    h = 0.001
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-4.0)), rel=1e-12)
+    assert m.v[0] == pytest.approx(0.01 * math.exp(-19 * h / 0.005) * (1 - math.exp(-h / 0.005)) / h, rel=1e-12)
+    q, v = m.q.copy(), m.v.copy()
+    m.advance(0.0)
+    assert m.q == q and m.v == v
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(0.0025)
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-0.5)), rel=1e-12)
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(1e-13)
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-1e-13 / 0.005)), rel=1e-6)
+
+
+def test_drive_defaults_and_encoder_rounding():
+    """The documented drive (drive_model.py): 5 rad/s, 5 ms lag, 17-bit encoder (2 pi / 2**17 rad a
+    count), 1 ms substeps, feedback once a bench period; the encoder rounds to the nearest count
+    (2.6 counts read 3, -2.6 read -3, 2.4 read 2)."""
+    from lce_ctrl.bench.clock import BENCH_DT_S
+
+    p = DriveParams()
+    assert (p.rate_limit_rad_s, p.lag_s, p.encoder_counts, p.substep_s) == (5.0, 0.005, 2**17, 0.001)
+    assert p.feedback_period_s == BENCH_DT_S
+    lsb = 2 * math.pi / 2**17
+    assert p.lsb_rad == pytest.approx(lsb, rel=1e-15)
+    pos, _ = DriveModel(np.array([2.6 * lsb, -2.6 * lsb, 2.4 * lsb]), p).measured()
+    assert pos == pytest.approx([3 * lsb, -3 * lsb, 2 * lsb], rel=1e-12)
