@@ -630,3 +630,99 @@ def test_drive_defaults_and_encoder_rounding():
     assert p.lsb_rad == pytest.approx(lsb, rel=1e-15)
     pos, _ = DriveModel(np.array([2.6 * lsb, -2.6 * lsb, 2.4 * lsb]), p).measured()
     assert pos == pytest.approx([3 * lsb, -3 * lsb, 2 * lsb], rel=1e-12)
+
+
+class _QueueBus:
+    """A CAN bus that hands out queued frames in order (None when empty) and records what is sent."""
+
+    def __init__(self, frames: list) -> None:
+        self.frames, self.sent = list(frames), []
+
+    def recv(self, timeout: float | None = None):
+        return self.frames.pop(0) if self.frames else None
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+
+def test_bench_frames_are_told_from_look_alikes_and_nodes_named():
+    """SYNC / ACK / EPOCH are standard 8-byte frames: an extended frame with the same number, a
+    shorter frame or a 12-byte CAN FD frame (a foreign node on a shared bus) is none of them, and
+    does not raise. node_names names the emulators in node order, and an unknown node by number."""
+    import can
+
+    from lce_ctrl.bench import sync
+
+    for make, parse in ((lambda: sync.sync_message(3, 4), sync.parse_sync),
+                        (lambda: sync.ack_message(1, 0, 3, 4, 5), sync.parse_ack),
+                        (lambda: sync.epoch_message(2.5), sync.parse_epoch)):
+        msg = make()
+        assert parse(msg) is not None
+        ext = can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=True)
+        short = can.Message(arbitration_id=msg.arbitration_id, data=msg.data[:7], is_extended_id=False)
+        fd = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data) + b"\0" * 4, is_extended_id=False,
+                         is_fd=True)
+        assert parse(ext) is None and parse(short) is None and parse(fd) is None
+    assert sync.parse_epoch(sync.epoch_message(2.5)) == 2.5
+    assert sync.parse_sync(sync.sync_message(7, 2**32 + 9)) == (7, 9)
+    assert sync.node_names({sync.NODE_VISION, sync.NODE_PLANT}) == "the plant and vision emulators"
+    assert sync.node_names({sync.NODE_VISION}) == "the vision emulator"
+    assert sync.node_names({5}) == "the node 5 emulator"
+
+
+def test_emulator_waits_for_epoch_and_sync():
+    """wait_epoch skips frames that are not EPOCH (an ordinary SYNC too) and ends at a STOP (None, 0)
+    or once the parent is gone (None, 3); wait_sync hands out every SYNC, the STOP one too."""
+    import os
+
+    from lce_ctrl.bench import sync
+
+    me, gone = os.getppid(), -1  # a parent pid that is not this process's parent: "the parent died"
+    noise = [sync.ack_message(1, 0, 0, 0, 0), sync.sync_message(5, 0)]
+    assert sync.wait_epoch(_QueueBus([*noise, sync.epoch_message(12.5)]), me) == (12.5, 0)
+    assert sync.wait_epoch(_QueueBus([*noise, sync.sync_message(sync.STOP_STEP, 9)]), me) == (None, 0)
+    assert sync.wait_epoch(_QueueBus(noise), gone) == (None, 3)
+    assert sync.wait_sync(_QueueBus([sync.epoch_message(1.0), sync.sync_message(3, 70)]), me) == (3, 70)
+    assert sync.wait_sync(_QueueBus([sync.sync_message(sync.STOP_STEP, 5)]), gone) == (sync.STOP_STEP, 5)
+    assert sync.wait_sync(_QueueBus(noise[:1]), gone) is None
+
+
+def test_serve_realtime_on_a_simulated_wall_clock(monkeypatch):
+    """The realtime emulator loop on a clock that moves only when it sleeps: it wakes at the
+    emulator's events (not up to max_wait later), says ALIVE at t = 0, 0.1, 0.2 s with steps 0, 1, 2,
+    and at the STOP (t = 0.25 s) hands on its RS485 total and returns 0; with the parent gone it returns 3."""
+    import os
+    from types import SimpleNamespace
+
+    from lce_ctrl.bench import sync
+
+    clock = {"now": 1000.0}
+    epoch = 1000.0
+
+    def sleep(s: float) -> None:
+        assert s > 0
+        clock["now"] += s + 1e-7  # a wake-up is a little late (and the clock has moved past the event)
+
+    monkeypatch.setattr(sync, "time", SimpleNamespace(monotonic=lambda: clock["now"], sleep=sleep))
+    stop = sync.sync_message(sync.STOP_STEP, 4321)
+
+    class Bus(_QueueBus):
+        def recv(self, timeout: float | None = None):
+            return stop if clock["now"] - epoch >= 0.25 else None
+
+    events = [0.0205 + 0.02 * k for k in range(20)]
+    advanced: list[float] = []
+    totals: list[int] = []
+
+    def next_event() -> float:
+        return next(e for e in events if e > advanced[-1])
+
+    bus = Bus([])
+    code = sync.serve_realtime(bus, epoch, os.getppid(), advanced.append, next_event, 0.005,
+                               on_stop=totals.append, alive_node=sync.NODE_PLANT)
+    assert code == 0 and totals == [4321]
+    for e in events[:12]:  # every event up to the stop was reached on time
+        assert min(t - e for t in advanced if t >= e) < 1e-6
+    alive = [sync.parse_ack(m) for m in bus.sent]
+    assert [(a.node, a.kind, a.step) for a in alive] == [(sync.NODE_PLANT, sync.KIND_ALIVE, k) for k in range(3)]
+    assert sync.serve_realtime(_QueueBus([]), epoch, -1, advanced.append, next_event, 0.005) == 3
