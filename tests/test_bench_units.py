@@ -726,3 +726,88 @@ def test_serve_realtime_on_a_simulated_wall_clock(monkeypatch):
     alive = [sync.parse_ack(m) for m in bus.sent]
     assert [(a.node, a.kind, a.step) for a in alive] == [(sync.NODE_PLANT, sync.KIND_ALIVE, k) for k in range(3)]
     assert sync.serve_realtime(_QueueBus([]), epoch, -1, advanced.append, next_event, 0.005) == 3
+
+
+def test_loop_timing_summary_on_hand_ticks():
+    """Four ticks of 20 ms (deadline, start, end in ms): (0, 1, 5), (20, 20.5, 40), (40, 43, 60.1),
+    (60, 60.1, 62). Lateness 1, 0.5, 3, 0.1; compute 4, 19.5, 17.1, 1.9; periods 19.5, 22.5, 17.1
+    (mean 19.7, deviations 0.5, 2.5, 2.9). Percentiles interpolate linearly between the sorted values
+    (p99 of four: 0.97 of the way from the third to the fourth). One miss: the third tick ended after
+    the next deadline; the second ended at it, which is not late."""
+    from lce_ctrl.bench.clock import LoopTiming
+
+    lt = LoopTiming(0.02)
+    for deadline, start, end in ((0.0, 0.001, 0.005), (0.02, 0.0205, 0.04), (0.04, 0.043, 0.0601), (0.06, 0.0601, 0.062)):
+        lt.add(deadline, start, end)
+    s = lt.summary(wall_s=3.5)
+    expected = {"ticks": 4, "period_ms_nominal": 20.0, "period_ms_mean": 19.7, "period_dev_ms_p50": 2.5,
+                "period_dev_ms_p99": 2.5 + 0.98 * 0.4, "jitter_ms_p50": 0.75, "jitter_ms_p99": 1.0 + 0.97 * 2.0,
+                "jitter_ms_max": 3.0, "compute_ms_p50": (4.0 + 17.1) / 2, "compute_ms_p99": 17.1 + 0.97 * 2.4,
+                "compute_ms_max": 19.5, "deadline_misses": 1, "wall_s": 3.5}
+    assert s.keys() == expected.keys()
+    for k, v in expected.items():
+        assert s[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    two = LoopTiming(0.02)
+    two.add(0.0, 0.0, 0.001)
+    two.add(0.02, 0.021, 0.022)
+    assert two.summary()["period_ms_mean"] == pytest.approx(21.0) and "wall_s" not in two.summary()
+    one = LoopTiming(0.02)
+    one.add(0.0, 0.0, 0.001)  # one tick: the period is the nominal one, no deviation
+    assert (one.summary()["period_ms_mean"], one.summary()["period_dev_ms_p99"]) == (20.0, 0.0)
+    assert LoopTiming(0.02).summary() == {"ticks": 0}
+
+
+def test_clocks_wait_as_documented(monkeypatch):
+    """Lockstep: waiting sets the bench time. Realtime (on a simulated monotonic clock that moves
+    1 us a reading): sleep until SPIN_S (1.5 ms) before the deadline, spin the rest; a deadline less
+    than SPIN_S away is only spun to; the time returned is not before the deadline."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.bench import clock as clk
+
+    lock = clk.LockstepClock()
+    assert lock.wait_until(0.5) == 0.5 and lock.now() == 0.5
+    now = {"t": 100.0}
+    sleeps: list[float] = []
+
+    def monotonic() -> float:
+        now["t"] += 1e-6
+        return now["t"]
+
+    def sleep(s: float) -> None:
+        sleeps.append(s)
+        now["t"] += s
+
+    monkeypatch.setattr(clk, "time", SimpleNamespace(monotonic=monotonic, sleep=sleep))
+    rt = clk.RealtimeClock(epoch=100.0)
+    assert clk.SPIN_S == 0.0015
+    t = rt.wait_until(0.010)
+    assert sleeps == [pytest.approx(0.010 - 0.0015, abs=1e-5)] and 0.010 <= t < 0.010 + 1e-5
+    sleeps.clear()
+    t = rt.wait_until(t + 0.001)
+    assert sleeps == [] and t >= 0.011
+
+
+def test_realtime_priority_can_be_turned_off(monkeypatch):
+    """LCE_NO_REALTIME_PRIORITY set (not "0") keeps SCHED_OTHER without asking for SCHED_FIFO; otherwise
+    SCHED_FIFO is asked for, and a refusal (no privileges) leaves SCHED_OTHER."""
+    import os
+
+    from lce_ctrl.bench.clock import try_realtime_priority
+
+    asked: list[int] = []
+
+    def grant(pid: int, policy: int, param: object) -> None:
+        asked.append(policy)
+
+    def refuse(pid: int, policy: int, param: object) -> None:
+        raise PermissionError("not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", grant)
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    assert try_realtime_priority() == "SCHED_OTHER" and asked == []
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "0")
+    assert try_realtime_priority() == "SCHED_FIFO" and asked == [os.SCHED_FIFO]
+    monkeypatch.delenv("LCE_NO_REALTIME_PRIORITY")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    assert try_realtime_priority() == "SCHED_OTHER"
