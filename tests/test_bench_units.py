@@ -811,3 +811,136 @@ def test_realtime_priority_can_be_turned_off(monkeypatch):
     monkeypatch.delenv("LCE_NO_REALTIME_PRIORITY")
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
     assert try_realtime_priority() == "SCHED_OTHER"
+
+
+class _TimedBus:
+    """The plant's CAN bus: each frame with the plant's bench time when it was sent."""
+
+    def __init__(self) -> None:
+        self.plant = None
+        self.sent: list[tuple[float, object]] = []
+
+    def send(self, msg) -> None:
+        self.sent.append((self.plant.t, msg))
+
+
+class _TimedLink:
+    """The plant's RS485 end: each write with the plant's bench time."""
+
+    def __init__(self) -> None:
+        self.plant = None
+        self.written: list[tuple[float, bytes]] = []
+        self.tx_bytes = self.rx_bytes = self.tx_overflow = 0
+
+    def write(self, data: bytes) -> None:
+        self.written.append((self.plant.t, bytes(data)))
+
+
+def _timed_plant(**kw):
+    from lce_ctrl.bench.plant import PlantEmulator
+
+    bus, link = _TimedBus(), _TimedLink()
+    plant = PlantEmulator(np.zeros(7), bus, link, **kw)
+    bus.plant = link.plant = plant
+    return plant, bus, link
+
+
+def test_plant_feedback_schedule_on_hand_times():
+    """Feedback (plant.py): sampled 2 ms before each 20 ms tick, frame j on the bus 0.5 ms + j 125 us
+    later; the counter counts samples mod 16, and a sample an outage suppressed still counts. A
+    plant started exactly on a sample time (0.138 s = 7 periods - 2 ms; (0.138 + 0.002) / 0.02 rounds
+    to just above 7) takes that sample, not the next."""
+    from lce_ctrl.bench.faults import FaultProfile
+    from lce_ctrl.protocols.can_feedback import decode_frame
+
+    plant, bus, _ = _timed_plant(faults=FaultProfile("t", feedback_outages=((0.05, 0.07),)))
+    plant.advance(0.40)
+    times = [t for t, _ in bus.sent]
+    samples = [0.018 + 0.02 * k for k in range(20) if not 0.05 <= 0.018 + 0.02 * k < 0.07]  # 0.058 is out
+    assert times == pytest.approx([s + 0.0005 + j * 125e-6 for s in samples for j in range(7)], abs=1e-12)
+    states = [decode_frame(m.arbitration_id, m.data) for _, m in bus.sent]
+    assert [s.joint for s in states[:7]] == list(range(7))
+    counters = [states[7 * i].counter for i in range(len(samples))]
+    assert counters == [k % 16 for k in range(20) if k != 2]
+    st = plant.all_stats()
+    assert (st["plant"]["samples"], st["plant"]["outage_samples"], st["plant"]["frames_sent"]) == (20, 1, 19 * 7)
+    assert st["injected"]["feedback_outage_samples"] == 1
+    late, bus2, _ = _timed_plant(t_start=0.138)
+    late.advance(0.14)
+    assert [t for t, _ in bus2.sent] == pytest.approx([0.1385 + j * 125e-6 for j in range(7)], abs=1e-12)
+
+
+def test_plant_command_timing_and_echo_on_hand_times():
+    """A command written at t is applied 69 bytes x 10 bits at 1 Mbaud (0.69 ms) + 0.5 ms later
+    (t + 1.19 ms), joint by joint in order, and answered then with the 0x10 echo of the request's
+    start address and register count; one with a NaN is rejected. The drives' velocity
+    on the wire is clipped to +-32 rad/s (the signal's range), and "limit" is set while rate limited."""
+    from lce_ctrl.bench.drive_model import DriveParams
+    from lce_ctrl.protocols.can_feedback import DriveStatus, decode_frame
+    import struct
+
+    from lce_ctrl.protocols.modbus_rtu import DEFAULT_SLAVE, crc16_modbus, encode_response
+
+    plant, bus, link = _timed_plant()
+    theta = [0.01 * (j + 1) for j in range(7)]
+    cmd = encode_command(theta, [0.0] * 7, 1)
+    assert len(cmd) == 69
+    plant.receive(cmd, 0.0)
+    plant.advance(0.00118)
+    assert link.written == [] and list(plant.model.target) == [0.0] * 7
+    plant.advance(0.0012)
+    count = int.from_bytes(cmd[4:6], "big")  # the request's register count: 2 + 4 per joint
+    assert count == 30 and link.written == [(pytest.approx(0.00119, abs=1e-12), encode_response(0, count, slave=DEFAULT_SLAVE))]
+    assert list(plant.model.target) == pytest.approx(theta)
+    # a whole frame (the reader takes it) whose theta_d[0] is NaN: rejected, not applied nor answered
+    body = cmd[:11] + struct.pack(">f", math.nan) + cmd[15:-2]
+    plant.receive(body + struct.pack("<H", crc16_modbus(body)), 0.002)
+    plant.advance(0.02)
+    st = plant.all_stats()["plant"]
+    assert (st["commands_applied"], st["commands_rejected"], st["responses_sent"]) == (1, 1, 1)
+    assert all(decode_frame(m.arbitration_id, m.data).status == DriveStatus.ENABLED for _, m in bus.sent)
+    fast, bus, _ = _timed_plant(params=DriveParams(rate_limit_rad_s=1000.0, lag_s=0.02))
+    fast.receive(encode_command([3.0] * 7, [0.0] * 7, 1), 0.0)
+    fast.advance(0.02)  # the sample at 18 ms: 3 rad / 20 ms e^(-16.8 / 20), about 65 rad/s
+    assert fast.model.v[0] > 32.0
+    assert [decode_frame(m.arbitration_id, m.data).velocity for _, m in bus.sent] == pytest.approx([32.0] * 7, abs=1e-3)
+    slow, bus, _ = _timed_plant()
+    slow.receive(encode_command([1.0] * 7, [0.0] * 7, 1), 0.0)
+    slow.advance(0.02)  # 5 rad/s: 1 rad takes 0.2 s, the sample at 18 ms is rate limited
+    assert all(decode_frame(m.arbitration_id, m.data).status == DriveStatus.ENABLED | DriveStatus.LIMIT for _, m in bus.sent)
+
+
+
+def test_plant_end_of_run_keeps_what_came_before_a_link_timeout():
+    """finish_input: when the harness's last bytes do not all come within the second, the bytes that
+    did (LinkTimeout.data) and any read after it are still given to the plant; a closed link gives none."""
+    from lce_ctrl.bench.plant import PlantEmulator, finish_input
+    from lce_ctrl.transports.serial_link import LinkClosed, LinkTimeout
+
+    cmd = encode_command([0.1] * 7, [0.0] * 7, 1)
+
+    class _Link:
+        tx_bytes = rx_bytes = tx_overflow = 0
+
+        def __init__(self, exc: Exception, rest: bytes) -> None:
+            self.exc, self.rest = exc, rest
+
+        def read_until_total(self, total: int, timeout: float) -> bytes:
+            raise self.exc
+
+        def read(self, timeout: float) -> bytes:
+            rest, self.rest = self.rest, b""
+            return rest
+
+        def write(self, data: bytes) -> None:
+            pass
+
+    class _NoBus:
+        def send(self, msg) -> None:
+            pass
+
+    for exc, rest, requests in ((LinkTimeout("late", cmd[:50]), cmd[50:], 1), (LinkClosed("gone"), cmd, 0)):
+        link = _Link(exc, rest)
+        plant = PlantEmulator(np.zeros(7), _NoBus(), link)
+        finish_input(plant, link, 2 * len(cmd), 0.0)
+        assert plant.reader.stats["requests"] == requests and plant.stats["commands_unapplied"] == requests
