@@ -944,3 +944,76 @@ def test_plant_end_of_run_keeps_what_came_before_a_link_timeout():
         plant = PlantEmulator(np.zeros(7), _NoBus(), link)
         finish_input(plant, link, 2 * len(cmd), 0.0)
         assert plant.reader.stats["requests"] == requests and plant.stats["commands_unapplied"] == requests
+
+
+class _SciLink:
+    """The camera's SCI end: the packets written, in order."""
+
+    tx_bytes = rx_bytes = tx_overflow = 0
+
+    def __init__(self) -> None:
+        self.writes: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.writes.append(bytes(data))
+
+
+def test_vision_schedule_timestamps_and_sequence_on_hand_times():
+    """The camera (vision.py): exposure 4 ms before each 20 ms tick, the packet written 2 ms after it
+    (16 ms -> 18 ms, the emulator's next event); the camera time is bench time + 1 s in microseconds (rounded, not truncated);
+    SEQ counts every exposure, also one an outage window suppressed, and wraps at 16 bits. Without
+    noise the packet carries the scenario's pose at the exposure time."""
+    from lce_ctrl.bench.clock import BENCH_DT_S
+    from lce_ctrl.bench.vision import VisionEmulator, VisionParams
+    from lce_ctrl.config import load_scenario
+
+    d = VisionParams()
+    assert (d.rate_hz, d.lead_s, d.latency_s, d.noise_mm, d.dropout) == (1 / BENCH_DT_S, 0.004, 0.002, 0.1, 0.0)
+    sc = load_scenario("fig12")
+    link = _SciLink()
+    cam = VisionEmulator(sc, link, VisionParams(noise_mm=0.0, noise_rad=0.0), FaultProfile("t", vision_outages=((0.05, 0.07),)))
+    cam.seq = 0xFFFE
+    cam.advance(0.0179)
+    assert link.writes == []
+    cam.advance(0.018)
+    assert len(link.writes) == 1 and cam.t == 0.018
+    cam.advance(0.1)  # exposures 36, 56 (outage), 76 and 96 ms
+    frames = VisionParser().feed(b"".join(link.writes))
+    exposures = [0.016, 0.036, 0.076, 0.096]
+    assert [f.seq for f in frames] == [0xFFFE, 0xFFFF, 1, 2]
+    assert [f.timestamp_us for f in frames] == [1_016_000, 1_036_000, 1_076_000, 1_096_000]
+    for f, te in zip(frames, exposures):
+        obj = sc.object.at(te)
+        assert (f.x, f.y, f.phi) == pytest.approx((obj[0], obj[1], obj[2]), abs=1e-3)
+        assert [c for o in f.obstacles for c in (o.x, o.y)] == pytest.approx(
+            [float(c) for s in sc.obstacles for c in s.trajectory.at(te)[:2]], abs=1e-3)
+    assert cam.frame_at(0.356).timestamp_us == 1_356_000  # (0.356 + 1) * 1e6 is 1355999.99...98 in floats
+    st = cam.all_stats()
+    assert (st["vision"]["exposures"], st["vision"]["packets_sent"], st["vision"]["outage_frames"]) == (5, 4, 1)
+    # started on an exposure time (2 periods - 4 ms, just above 0.036 in floats): that exposure is taken
+    on_time = VisionEmulator(sc, _SciLink(), t_start=2 * 0.02 - 0.004)
+    assert on_time.next_event() == pytest.approx(0.038, abs=1e-12)
+    assert st["vision"]["bytes_sent"] == sum(map(len, link.writes)) and st["injected"]["vision_outage_frames"] == 1
+
+
+def test_vision_noise_dropout_and_saturation():
+    """Attitude noise is noise_rad (positions exact with noise_mm = 0); a dropout of 1 loses every
+    packet; a value at the packet's range passes, one past it saturates to the range on its side."""
+    from lce_ctrl.bench.vision import VisionEmulator, VisionParams
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.protocols.vision_packet import COORD_LIMIT_MM
+
+    sc = load_scenario("fig12")
+    link = _SciLink()
+    cam = VisionEmulator(sc, link, VisionParams(noise_mm=0.0, noise_rad=0.01))
+    cam.advance(0.1)
+    frames = VisionParser().feed(b"".join(link.writes))
+    errs = [f.phi - sc.object.at(0.016 + 0.02 * k)[2] for k, f in enumerate(frames)]
+    assert len(frames) == 5 and all(1e-6 < abs(e) < 0.05 for e in errs)
+    assert [f.x for f in frames] == pytest.approx([sc.object.at(0.016 + 0.02 * k)[0] for k in range(5)], abs=1e-3)
+    lost = VisionEmulator(sc, _SciLink(), VisionParams(dropout=1.0))
+    lost.advance(0.1)
+    assert (lost.stats["packets_sent"], lost.stats["dropouts"]) == (0, 5)
+    L = COORD_LIMIT_MM
+    assert (cam._saturate(L, L), cam._saturate(-L, L), cam.stats["saturated"]) == (L, -L, 0)
+    assert (cam._saturate(2 * L, L), cam._saturate(-2 * L, L), cam.stats["saturated"]) == (L, -L, 2)
