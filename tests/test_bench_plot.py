@@ -57,3 +57,10 @@ def test_bench_title_names_the_shaded_holds_or_none():
     assert bench_title("fig8", 0) == "fig8: watchdogs (no hold step)"
     assert bench_title("fig8", 1) == "fig8: watchdogs (1 hold step, shaded)"
     assert bench_title("fig8", 3) == "fig8: watchdogs (3 hold steps, shaded)"
+
+
+def test_the_last_hold_lasts_the_median_tick():
+    """Ticks 0, 20, 40, 100 ms (a late tick): the last tick's hold lasts the median tick (20 ms),
+    not the mean (33.3 ms)."""
+    got = hold_spans(np.array([0.0, 0.02, 0.04, 0.1]), np.array([0, 0, 0, 1]))
+    assert len(got) == 1 and got[0][0] == 0.1 and got[0][1] == pytest.approx(0.12)

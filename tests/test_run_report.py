@@ -87,3 +87,42 @@ def test_report_md_opens_with_the_verdict(tmp_path):
     write_run_folder(result, tmp_path, scenario, {})
     lines = (tmp_path / "report.md").read_text().splitlines()
     assert lines[4] == f"**{run_verdict(result.metrics)}**" and lines[4].startswith("**Converged at ")
+
+
+def test_bench_report_counts_hand_cases(tmp_path):
+    """The bench's records on hand inputs: injected faults summed over the harness and every
+    emulator (a key in two of them is the sum); flag steps counted per bit of bench_flags (hold
+    and no_vision_yet are bits 5 and 7: 0xA0 counts both); serial link ends named by owner and
+    link; report.md's bench section: the abort reason, the core note, parser counters that are
+    not 0, the link table only when a link dropped bytes, loop timing to 4 significant digits."""
+    from lce_ctrl.bench import report
+
+    harness = SimpleNamespace(injected=lambda: {"rs485_noise_bytes": 3},
+                              rows=[(0.0, 1, 0xA0), (0.02, 1, 0x20), (0.04, 0, 0x01)])
+    emu = {"plant": {"injected": {"can_dropped": 2, "feedback_outage_samples": 1}},
+           "vision": {"injected": {"can_dropped": 5, "vision_outage_frames": 4}}}
+    assert report._injected(harness, emu) == {"rs485_noise_bytes": 3, "can_dropped": 7, "feedback_outage_samples": 1,
+                                              "vision_outage_frames": 4}
+    counts = report._flag_counts(harness)
+    assert (counts["hold"], counts["no_vision_yet"], counts["feedback_stale"], counts["vision_timeout"]) == (2, 1, 1, 0)
+    link = {"tx_bytes": 10, "rx_bytes": 9, "tx_overflow": 0}
+    bench = {"link": "virtual", "channel": "vcan0", "clock": "lockstep", "core": "casadi64", "faults": "none",
+             "processes": False, "core_note": "a note", "injected_faults": {"b": 2, "a": 1},
+             "parser_stats": {"vision": {"frames_ok": 5, "bad_crc": 0}},
+             "serial_links": {"rs485": link},
+             "emulators": {"plant": {"rs485_link": {**link, "tx_overflow": 4}}, "vision": {"sci_link": link}},
+             "loop_timing": {"ticks": 3, "jitter_ms_p50": 0.123456}}
+    assert report._serial_links(bench) == {"controller rs485": link, "plant rs485": {**link, "tx_overflow": 4},
+                                           "vision sci": link}
+    md = tmp_path / "report.md"
+    report._append_report(md, {"aborted": "stopped by Ctrl-C"}, bench, ["bench.png"])
+    text = md.read_text()
+    assert "**Aborted:** stopped by Ctrl-C" in text and "Note: a note." in text
+    assert "| a | 1 |\n| b | 2 |" in text                        # sorted by name
+    assert "| vision | frames_ok | 5 |" in text and "bad_crc" not in text
+    assert "| plant rs485 | 10 | 4 |" in text and "| vision sci | 10 | 0 |" in text
+    assert "| jitter_ms_p50 | 0.1235 |" in text and "| ticks | 3 |" in text and "![bench.png](bench.png)" in text
+    bench["emulators"]["plant"]["rs485_link"]["tx_overflow"] = 0
+    report._append_report(tmp_path / "clean.md", {"aborted": None}, bench, [])
+    clean = (tmp_path / "clean.md").read_text()
+    assert "Aborted" not in clean and "bytes dropped" not in clean
