@@ -1017,3 +1017,25 @@ def test_vision_noise_dropout_and_saturation():
     L = COORD_LIMIT_MM
     assert (cam._saturate(L, L), cam._saturate(-L, L), cam.stats["saturated"]) == (L, -L, 0)
     assert (cam._saturate(2 * L, L), cam._saturate(-2 * L, L), cam.stats["saturated"]) == (L, -L, 2)
+
+
+def test_can_log_lines_are_candump_and_on_disk_at_once(tmp_path):
+    """can.log (canlog.py): one candump ``-l`` line per frame, each on disk as soon as it is written
+    (a run that is killed keeps its log up to the last frame), with its type: a data frame
+    ``101#0102``, an extended one with 8 digits, a remote one ``#R`` and its DLC, an error frame
+    python-can's ``20000080#``; ``lines`` counts them and closing twice is harmless."""
+    from lce_ctrl.bench.canlog import CanLog
+
+    path = tmp_path / "can.log"
+    log = CanLog(path, "vcan0")
+    log.write(0.5, 0x101, b"\x01\x02")
+    assert path.read_text() == "(0.500000) vcan0 101#0102\n"
+    log.write(1.0, 0x101, b"\xaa", extended=True)
+    log.write(1.25, 0x102, b"", remote=True, dlc=8)
+    log.write(2.0, 0x080, b"\x04", error=True)
+    assert path.read_text().splitlines()[1:] == ["(1.000000) vcan0 00000101#AA", "(1.250000) vcan0 102#R8",
+                                                 "(2.000000) vcan0 20000080#04"]
+    assert log.lines == 4
+    log.close()
+    log.close()
+    assert path.read_bytes().count(b"\n") == 4 and b"\r" not in path.read_bytes()
