@@ -126,3 +126,18 @@ def test_bench_report_counts_hand_cases(tmp_path):
     report._append_report(tmp_path / "clean.md", {"aborted": None}, bench, [])
     clean = (tmp_path / "clean.md").read_text()
     assert "Aborted" not in clean and "bytes dropped" not in clean
+
+
+def test_timing_plot_of_ticks_all_as_late(tmp_path):
+    """Two realtime ticks 0.1 ms late each: their lateness (start - k dT) differs by a rounding of
+    1e-18 s, and the 60-bin histogram raised "Too many bins for data range" while the run folder
+    was written (no timing.png, no report.md). Such a plot now has one bin."""
+    from lce_ctrl.bench.clock import LoopTiming
+    from lce_ctrl.bench.report import _plot_timing
+
+    timing = LoopTiming(0.02)
+    timing.add(0.0, 0.0001, 0.001)
+    timing.add(0.02, 0.0201, 0.021)
+    assert timing.late[0] != timing.late[1] and abs(timing.late[0] - timing.late[1]) < 1e-15
+    _plot_timing(timing, tmp_path / "timing.png")
+    assert (tmp_path / "timing.png").stat().st_size > 0

@@ -206,7 +206,9 @@ def _plot_timing(timing: LoopTiming, path: Path) -> None:
 
     late = np.asarray(timing.late) * 1e3
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.hist(late, bins=60)
+    # ticks all as late, up to rounding (k dT + x - k dT): numpy cannot cut a range of a few ULP into
+    # 60 bins ("Too many bins for data range") and the run folder was left without report.md
+    ax.hist(late, bins=60 if np.ptp(late) > 1e-6 else 1)
     ax.set_xlabel("tick start after deadline (ms)")
     ax.set_ylabel("ticks")
     ax.set_title(f"loop jitter: p50 {np.percentile(late, 50):.3f} ms, p99 {np.percentile(late, 99):.3f} ms")
