@@ -128,6 +128,46 @@ def test_bench_report_counts_hand_cases(tmp_path):
     assert "Aborted" not in clean and "bytes dropped" not in clean
 
 
+def test_bench_folder_of_a_run_with_no_recorded_step(tmp_path):
+    """write_bench_folder on a hand-made harness of two ticks and no recorded step: metrics.json
+    (wall time to the millisecond, lockstep realtime factor = bench time / wall time, the watchdog's
+    steps before the first feedback, the can.log line count, under realtime an unknown foreign
+    frame count as null) written without a temporary file left over; bench.csv's floats to 6
+    significant digits; timing.png only for the realtime clock."""
+    import json
+
+    from lce_ctrl.bench.clock import LoopTiming
+    from lce_ctrl.bench.report import write_bench_folder
+    from lce_ctrl.bench.watchdog import WatchdogParams
+    from lce_ctrl.config import load_scenario
+
+    rows = [(0.0, 1, 0x60, 0, "", "", "", 0, 0, 0, 0.1234567), (0.02, 0, 0, 7, 1.5, 2.0, 3.25, 7, 1, 1, 0.5)]
+    harness = SimpleNamespace(rec=SimpleNamespace(t=[], write_csv=lambda p: p.write_text("t\n")), dt=0.02, holds=1,
+                              no_feedback_ticks=2, canlog=SimpleNamespace(lines=14), rows=rows,
+                              watchdog=WatchdogParams(), injected=lambda: {}, bus_stats={"rx_frames": 7},
+                              parser_stats=lambda: {"vision": {"frames_ok": 1}})
+    timing = LoopTiming(0.02)
+    timing.add(0.0, 0.0001, 0.001)
+    timing.add(0.02, 0.0203, 0.021)
+    sc = load_scenario("fig12")
+    for clock in ("lockstep", "realtime"):
+        out = tmp_path / clock
+        out.mkdir()
+        info = {"clock": clock, "link": "virtual", "channel": "vcan0", "core": "casadi64", "faults": "none",
+                "config": "default", "loop_wall_s": 0.123456, "bench_time_s": 0.04, "processes": False}
+        write_bench_folder(out, harness, sc, info, {}, timing, None)  # type: ignore[arg-type]
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["wall_s"] == 0.123 and m["steps"] == 0 and m["hold_steps"] == 1
+        assert m["bench"]["watchdog"]["steps_before_first_feedback"] == 2 and m["bench"]["can_log_lines"] == 14
+        assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+        assert (out / "bench.csv").read_text().splitlines()[1].endswith(",0.123457")
+        assert (out / "timing.png").exists() == (clock == "realtime")
+        if clock == "lockstep":
+            assert m["realtime_factor"] == 0.32 and "rx_foreign_frames" not in m["bench"]["bus_stats"]
+        else:
+            assert m["bench"]["bus_stats"] == {"rx_frames": 7, "rx_foreign_frames": None}
+
+
 def test_timing_plot_of_ticks_all_as_late(tmp_path):
     """Two realtime ticks 0.1 ms late each: their lateness (start - k dT) differs by a rounding of
     1e-18 s, and the 60-bin histogram raised "Too many bins for data range" while the run folder
