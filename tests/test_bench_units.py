@@ -516,3 +516,528 @@ def test_emulator_silence_is_rounded_up_to_the_millisecond():
     (name,) = w.silence_max(0.0)
     assert w.silence_max(2.0003)[name] == 2.001
     assert w.silence_max(1.2)[name] == 1.2 and w.silence_max(0.0)[name] == 0.0
+
+
+def test_watchdog_flag_bits_and_limits_are_the_firmwares():
+    """bench.csv's flags and the firmware's task flags are one set of bits (fw_app.h: "watchdog flag
+    bits (lce_ctrl.bench.watchdog.FLAG_BITS)"), and the default limits are fw_app.c's defaults
+    (10 ms outage, 50 ms timeouts: half a period and 2.5 periods of the bench's 20 ms).
+    A ``--core firmware`` run compares the two sides flag by flag, so a bit moved on one side only
+    would be reported as a watchdog difference that is not there."""
+    import re
+    from pathlib import Path
+
+    from lce_ctrl.bench.clock import BENCH_DT_S
+    from lce_ctrl.bench.watchdog import FLAG_BITS
+
+    src = Path(__file__).resolve().parents[1] / "firmware" / "src"
+    header = (src / "fw_app.h").read_text()
+    fw_bits = {m[1].lower(): int(m[2], 16) for m in re.finditer(r"#define FW_FLAG_(\w+) (0x[0-9A-Fa-f]+)u", header)}
+    assert {name: fw_bits[name] for name in FLAG_BITS} == {name: 1 << bit for name, bit in FLAG_BITS.items()}
+    app = (src / "fw_app.c").read_text()
+    fw_us = {m[1]: int(m[2]) for m in re.finditer(r"cfg->(\w+_(?:outage|timeout))_us = (\d+)uL;", app)}
+    p = WatchdogParams()
+    assert fw_us == {"feedback_outage": 10_000, "feedback_timeout": 50_000, "vision_timeout": 50_000}
+    assert (p.feedback_outage_s, p.feedback_timeout_s, p.vision_timeout_s) == (0.010, 0.050, 0.050)
+    assert p.feedback_outage_s == pytest.approx(0.5 * BENCH_DT_S) and p.feedback_timeout_s == pytest.approx(2.5 * BENCH_DT_S)
+
+
+def _frame(ts: int, x: float, obstacles: tuple[tuple[float, float], ...] = ()) -> VisionFrame:
+    return VisionFrame(0, ts, x, 0.0, 0.0, tuple(Obstacle(ox, oy, 25.0) for ox, oy in obstacles))
+
+
+def test_remark2_estimate_over_lost_packets_and_restarts():
+    """Velocities over a camera time difference dus (mm/s, exact in float32: 1e6 / dus is a power
+    of two or 50 here): a half-second gap (lost packets) still gives a velocity; a difference of
+    0 or of 1 s or more gives zero (as fw_app.c: 0 < dus < 1e6), and the zero is +0.0 as the
+    firmware writes it, not (p - p_prev) * 0; a changed obstacle count restarts the obstacles."""
+    e = VisionEstimate()
+    e.update(_frame(0, 0.0, ((0.0, 0.0),)), 0.0)
+    e.update(_frame(500_000, 10.0, ((5.0, -5.0),)), 0.5)        # dus 0.5 s: q = 2
+    assert list(e.object_velocity) == [20.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [10.0, -10.0]
+    assert e.obstacles[0].radius == 25.0
+    e.update(_frame(1_500_000, 20.0, ((-5.0, 5.0),)), 1.5)      # dus exactly 1 s: no velocity
+    assert list(e.object_velocity) == [0.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [0.0, 0.0]
+    assert not np.signbit(e.obstacles[0].vel).any() and not np.signbit(e.object_velocity).any()
+    e.update(_frame(1_500_000, 30.0, ((-6.0, 5.0),)), 1.6)      # the same camera time again: dus 0
+    assert list(e.object_velocity) == [0.0, 0.0, 0.0] and list(e.obstacles[0].vel) == [0.0, 0.0]
+    e.update(_frame(1_520_000, 31.0, ((0.0, 0.0), (1.0, 1.0))), 1.62)  # 20 ms; a second obstacle
+    assert list(e.object_velocity) == [50.0, 0.0, 0.0]          # from the pose of the dus-0 packet
+    assert [list(o.vel) for o in e.obstacles] == [[0.0, 0.0], [0.0, 0.0]]
+    e.update(_frame(1_540_000, 31.0, ((0.5, 0.0), (1.0, 0.25))), 1.64)
+    assert [list(o.vel) for o in e.obstacles] == [[25.0, 0.0], [0.0, -37.5]]
+    assert e.updates == 6 and e.t_rx == 1.64 and e.frame is not None and e.frame.timestamp_us == 1_540_000
+
+
+def test_drive_model_rate_limit_and_lag_on_hand_cases():
+    """One substep (h = 0.25 s, rate 2 rad/s: dr = 0.5 rad; lag 0.25 s: a = 1 - e^-1): the reference
+    moves by at most dr either way ("limited" only past dr), the position follows the reference
+    (not the target) by a, the velocity is that move over h. The command and the returned velocity
+    are the model's own copies."""
+    p = DriveParams(rate_limit_rad_s=2.0, lag_s=0.25, substep_s=0.25)
+    m = DriveModel(np.zeros(3), p)
+    target = np.array([0.5, 0.5 + 2**-10, -1.0])
+    m.command(target, np.zeros(3))
+    target[:] = 9.0  # the caller reuses its buffer
+    m.advance(0.25)
+    a = 1.0 - math.exp(-1.0)
+    assert list(m.r) == [0.5, 0.5, -0.5] and list(m.limited) == [False, True, True]
+    assert m.q == pytest.approx([0.5 * a, 0.5 * a, -0.5 * a], rel=1e-12)
+    _, vel = m.measured()
+    assert vel == pytest.approx([2 * a, 2 * a, -2 * a], rel=1e-12)
+    vel[:] = 0.0
+    assert m.measured()[1] == pytest.approx([2 * a, 2 * a, -2 * a], rel=1e-12)
+    m2 = DriveModel(np.zeros(1), p)
+    m2.command(np.array([2.0]), np.zeros(1))
+    m2.advance(0.5)  # two substeps of dr = 0.5 each, not one step of the whole duration's limit
+    assert list(m2.r) == [1.0] and m2.limited[0]
+
+
+def test_drive_model_substeps_on_hand_cases():
+    """Substeps of at most ``substep_s`` that divide the duration: 20 ms is 20 substeps of 1 ms
+    (not 21: the ratio's rounding), 2.5 ms is 3 of 5/6 ms; with a reference that reaches its target at
+    once, q = target (1 - exp(-duration / lag)) whatever the count, and the velocity is the last
+    substep's: target exp(-(n-1) h / lag) (1 - exp(-h / lag)) / h. A duration of 0 changes nothing;
+    one far below a substep (the plant's event times differ by rounding) is one substep."""
+    p = DriveParams(rate_limit_rad_s=1000.0, lag_s=0.005, substep_s=0.001)
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(0.02)
+    h = 0.001
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-4.0)), rel=1e-12)
+    assert m.v[0] == pytest.approx(0.01 * math.exp(-19 * h / 0.005) * (1 - math.exp(-h / 0.005)) / h, rel=1e-12)
+    q, v = m.q.copy(), m.v.copy()
+    m.advance(0.0)
+    assert m.q == q and m.v == v
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(0.0025)
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-0.5)), rel=1e-12)
+    m = DriveModel(np.zeros(1), p)
+    m.command(np.array([0.01]), np.zeros(1))
+    m.advance(1e-13)
+    assert m.q[0] == pytest.approx(0.01 * (1 - math.exp(-1e-13 / 0.005)), rel=1e-6)
+
+
+def test_drive_defaults_and_encoder_rounding():
+    """The documented drive (drive_model.py): 5 rad/s, 5 ms lag, 17-bit encoder (2 pi / 2**17 rad a
+    count), 1 ms substeps, feedback once a bench period; the encoder rounds to the nearest count
+    (2.6 counts read 3, -2.6 read -3, 2.4 read 2)."""
+    from lce_ctrl.bench.clock import BENCH_DT_S
+
+    p = DriveParams()
+    assert (p.rate_limit_rad_s, p.lag_s, p.encoder_counts, p.substep_s) == (5.0, 0.005, 2**17, 0.001)
+    assert p.feedback_period_s == BENCH_DT_S
+    lsb = 2 * math.pi / 2**17
+    assert p.lsb_rad == pytest.approx(lsb, rel=1e-15)
+    pos, _ = DriveModel(np.array([2.6 * lsb, -2.6 * lsb, 2.4 * lsb]), p).measured()
+    assert pos == pytest.approx([3 * lsb, -3 * lsb, 2 * lsb], rel=1e-12)
+
+
+class _QueueBus:
+    """A CAN bus that hands out queued frames in order (None when empty) and records what is sent."""
+
+    def __init__(self, frames: list) -> None:
+        self.frames, self.sent = list(frames), []
+
+    def recv(self, timeout: float | None = None):
+        return self.frames.pop(0) if self.frames else None
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+
+def test_bench_frames_are_told_from_look_alikes_and_nodes_named():
+    """SYNC / ACK / EPOCH are standard 8-byte frames: an extended frame with the same number, a
+    shorter frame or a 12-byte CAN FD frame (a foreign node on a shared bus) is none of them, and
+    does not raise. node_names names the emulators in node order, and an unknown node by number."""
+    import can
+
+    from lce_ctrl.bench import sync
+
+    for make, parse in ((lambda: sync.sync_message(3, 4), sync.parse_sync),
+                        (lambda: sync.ack_message(1, 0, 3, 4, 5), sync.parse_ack),
+                        (lambda: sync.epoch_message(2.5), sync.parse_epoch)):
+        msg = make()
+        assert parse(msg) is not None
+        ext = can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=True)
+        short = can.Message(arbitration_id=msg.arbitration_id, data=msg.data[:7], is_extended_id=False)
+        fd = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data) + b"\0" * 4, is_extended_id=False,
+                         is_fd=True)
+        assert parse(ext) is None and parse(short) is None and parse(fd) is None
+    assert sync.parse_epoch(sync.epoch_message(2.5)) == 2.5
+    assert sync.parse_sync(sync.sync_message(7, 2**32 + 9)) == (7, 9)
+    assert sync.node_names({sync.NODE_VISION, sync.NODE_PLANT}) == "the plant and vision emulators"
+    assert sync.node_names({sync.NODE_VISION}) == "the vision emulator"
+    assert sync.node_names({5}) == "the node 5 emulator"
+
+
+def test_emulator_waits_for_epoch_and_sync():
+    """wait_epoch skips frames that are not EPOCH (an ordinary SYNC too) and ends at a STOP (None, 0)
+    or once the parent is gone (None, 3); wait_sync hands out every SYNC, the STOP one too."""
+    import os
+
+    from lce_ctrl.bench import sync
+
+    me, gone = os.getppid(), -1  # a parent pid that is not this process's parent: "the parent died"
+    noise = [sync.ack_message(1, 0, 0, 0, 0), sync.sync_message(5, 0)]
+    assert sync.wait_epoch(_QueueBus([*noise, sync.epoch_message(12.5)]), me) == (12.5, 0)
+    assert sync.wait_epoch(_QueueBus([*noise, sync.sync_message(sync.STOP_STEP, 9)]), me) == (None, 0)
+    assert sync.wait_epoch(_QueueBus(noise), gone) == (None, 3)
+    assert sync.wait_sync(_QueueBus([sync.epoch_message(1.0), sync.sync_message(3, 70)]), me) == (3, 70)
+    assert sync.wait_sync(_QueueBus([sync.sync_message(sync.STOP_STEP, 5)]), gone) == (sync.STOP_STEP, 5)
+    assert sync.wait_sync(_QueueBus(noise[:1]), gone) is None
+
+
+def test_serve_realtime_on_a_simulated_wall_clock(monkeypatch):
+    """The realtime emulator loop on a clock that moves only when it sleeps: it wakes at the
+    emulator's events (not up to max_wait later), says ALIVE at t = 0, 0.1, 0.2 s with steps 0, 1, 2,
+    and at the STOP (t = 0.25 s) hands on its RS485 total and returns 0; with the parent gone it returns 3."""
+    import os
+    from types import SimpleNamespace
+
+    from lce_ctrl.bench import sync
+
+    clock = {"now": 1000.0}
+    epoch = 1000.0
+
+    def sleep(s: float) -> None:
+        assert s > 0
+        clock["now"] += s + 1e-7  # a wake-up is a little late (and the clock has moved past the event)
+
+    monkeypatch.setattr(sync, "time", SimpleNamespace(monotonic=lambda: clock["now"], sleep=sleep))
+    stop = sync.sync_message(sync.STOP_STEP, 4321)
+
+    class Bus(_QueueBus):
+        def recv(self, timeout: float | None = None):
+            return stop if clock["now"] - epoch >= 0.25 else None
+
+    events = [0.0205 + 0.02 * k for k in range(20)]
+    advanced: list[float] = []
+    totals: list[int] = []
+
+    def next_event() -> float:
+        return next(e for e in events if e > advanced[-1])
+
+    bus = Bus([])
+    code = sync.serve_realtime(bus, epoch, os.getppid(), advanced.append, next_event, 0.005,
+                               on_stop=totals.append, alive_node=sync.NODE_PLANT)
+    assert code == 0 and totals == [4321]
+    for e in events[:12]:  # every event up to the stop was reached on time
+        assert min(t - e for t in advanced if t >= e) < 1e-6
+    alive = [sync.parse_ack(m) for m in bus.sent]
+    assert [(a.node, a.kind, a.step) for a in alive] == [(sync.NODE_PLANT, sync.KIND_ALIVE, k) for k in range(3)]
+    assert sync.serve_realtime(_QueueBus([]), epoch, -1, advanced.append, next_event, 0.005) == 3
+
+
+def test_loop_timing_summary_on_hand_ticks():
+    """Four ticks of 20 ms (deadline, start, end in ms): (0, 1, 5), (20, 20.5, 40), (40, 43, 60.1),
+    (60, 60.1, 62). Lateness 1, 0.5, 3, 0.1; compute 4, 19.5, 17.1, 1.9; periods 19.5, 22.5, 17.1
+    (mean 19.7, deviations 0.5, 2.5, 2.9). Percentiles interpolate linearly between the sorted values
+    (p99 of four: 0.97 of the way from the third to the fourth). One miss: the third tick ended after
+    the next deadline; the second ended at it, which is not late."""
+    from lce_ctrl.bench.clock import LoopTiming
+
+    lt = LoopTiming(0.02)
+    for deadline, start, end in ((0.0, 0.001, 0.005), (0.02, 0.0205, 0.04), (0.04, 0.043, 0.0601), (0.06, 0.0601, 0.062)):
+        lt.add(deadline, start, end)
+    s = lt.summary(wall_s=3.5)
+    expected = {"ticks": 4, "period_ms_nominal": 20.0, "period_ms_mean": 19.7, "period_dev_ms_p50": 2.5,
+                "period_dev_ms_p99": 2.5 + 0.98 * 0.4, "jitter_ms_p50": 0.75, "jitter_ms_p99": 1.0 + 0.97 * 2.0,
+                "jitter_ms_max": 3.0, "compute_ms_p50": (4.0 + 17.1) / 2, "compute_ms_p99": 17.1 + 0.97 * 2.4,
+                "compute_ms_max": 19.5, "deadline_misses": 1, "wall_s": 3.5}
+    assert s.keys() == expected.keys()
+    for k, v in expected.items():
+        assert s[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    two = LoopTiming(0.02)
+    two.add(0.0, 0.0, 0.001)
+    two.add(0.02, 0.021, 0.022)
+    assert two.summary()["period_ms_mean"] == pytest.approx(21.0) and "wall_s" not in two.summary()
+    one = LoopTiming(0.02)
+    one.add(0.0, 0.0, 0.001)  # one tick: the period is the nominal one, no deviation
+    assert (one.summary()["period_ms_mean"], one.summary()["period_dev_ms_p99"]) == (20.0, 0.0)
+    assert LoopTiming(0.02).summary() == {"ticks": 0}
+
+
+def test_clocks_wait_as_documented(monkeypatch):
+    """Lockstep: waiting sets the bench time. Realtime (on a simulated monotonic clock that moves
+    1 us a reading): sleep until SPIN_S (1.5 ms) before the deadline, spin the rest; a deadline less
+    than SPIN_S away is only spun to; the time returned is not before the deadline."""
+    from types import SimpleNamespace
+
+    from lce_ctrl.bench import clock as clk
+
+    lock = clk.LockstepClock()
+    assert lock.wait_until(0.5) == 0.5 and lock.now() == 0.5
+    now = {"t": 100.0}
+    sleeps: list[float] = []
+
+    def monotonic() -> float:
+        now["t"] += 1e-6
+        return now["t"]
+
+    def sleep(s: float) -> None:
+        sleeps.append(s)
+        now["t"] += s
+
+    monkeypatch.setattr(clk, "time", SimpleNamespace(monotonic=monotonic, sleep=sleep))
+    rt = clk.RealtimeClock(epoch=100.0)
+    assert clk.SPIN_S == 0.0015
+    t = rt.wait_until(0.010)
+    assert sleeps == [pytest.approx(0.010 - 0.0015, abs=1e-5)] and 0.010 <= t < 0.010 + 1e-5
+    sleeps.clear()
+    t = rt.wait_until(t + 0.001)
+    assert sleeps == [] and t >= 0.011
+
+
+def test_realtime_priority_can_be_turned_off(monkeypatch):
+    """LCE_NO_REALTIME_PRIORITY set (not "0") keeps SCHED_OTHER without asking for SCHED_FIFO; otherwise
+    SCHED_FIFO is asked for, and a refusal (no privileges) leaves SCHED_OTHER."""
+    import os
+
+    from lce_ctrl.bench.clock import try_realtime_priority
+
+    asked: list[int] = []
+
+    def grant(pid: int, policy: int, param: object) -> None:
+        asked.append(policy)
+
+    def refuse(pid: int, policy: int, param: object) -> None:
+        raise PermissionError("not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", grant)
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "1")
+    assert try_realtime_priority() == "SCHED_OTHER" and asked == []
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", "0")
+    assert try_realtime_priority() == "SCHED_FIFO" and asked == [os.SCHED_FIFO]
+    monkeypatch.delenv("LCE_NO_REALTIME_PRIORITY")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    assert try_realtime_priority() == "SCHED_OTHER"
+
+
+class _TimedBus:
+    """The plant's CAN bus: each frame with the plant's bench time when it was sent."""
+
+    def __init__(self) -> None:
+        self.plant = None
+        self.sent: list[tuple[float, object]] = []
+
+    def send(self, msg) -> None:
+        self.sent.append((self.plant.t, msg))
+
+
+class _TimedLink:
+    """The plant's RS485 end: each write with the plant's bench time."""
+
+    def __init__(self) -> None:
+        self.plant = None
+        self.written: list[tuple[float, bytes]] = []
+        self.tx_bytes = self.rx_bytes = self.tx_overflow = 0
+
+    def write(self, data: bytes) -> None:
+        self.written.append((self.plant.t, bytes(data)))
+
+
+def _timed_plant(**kw):
+    from lce_ctrl.bench.plant import PlantEmulator
+
+    bus, link = _TimedBus(), _TimedLink()
+    plant = PlantEmulator(np.zeros(7), bus, link, **kw)
+    bus.plant = link.plant = plant
+    return plant, bus, link
+
+
+def test_plant_feedback_schedule_on_hand_times():
+    """Feedback (plant.py): sampled 2 ms before each 20 ms tick, frame j on the bus 0.5 ms + j 125 us
+    later; the counter counts samples mod 16, and a sample an outage suppressed still counts. A
+    plant started exactly on a sample time (0.138 s = 7 periods - 2 ms; (0.138 + 0.002) / 0.02 rounds
+    to just above 7) takes that sample, not the next."""
+    from lce_ctrl.bench.faults import FaultProfile
+    from lce_ctrl.protocols.can_feedback import decode_frame
+
+    plant, bus, _ = _timed_plant(faults=FaultProfile("t", feedback_outages=((0.05, 0.07),)))
+    plant.advance(0.40)
+    times = [t for t, _ in bus.sent]
+    samples = [0.018 + 0.02 * k for k in range(20) if not 0.05 <= 0.018 + 0.02 * k < 0.07]  # 0.058 is out
+    assert times == pytest.approx([s + 0.0005 + j * 125e-6 for s in samples for j in range(7)], abs=1e-12)
+    states = [decode_frame(m.arbitration_id, m.data) for _, m in bus.sent]
+    assert [s.joint for s in states[:7]] == list(range(7))
+    counters = [states[7 * i].counter for i in range(len(samples))]
+    assert counters == [k % 16 for k in range(20) if k != 2]
+    st = plant.all_stats()
+    assert (st["plant"]["samples"], st["plant"]["outage_samples"], st["plant"]["frames_sent"]) == (20, 1, 19 * 7)
+    assert st["injected"]["feedback_outage_samples"] == 1
+    late, bus2, _ = _timed_plant(t_start=0.138)
+    late.advance(0.14)
+    assert [t for t, _ in bus2.sent] == pytest.approx([0.1385 + j * 125e-6 for j in range(7)], abs=1e-12)
+
+
+def test_plant_command_timing_and_echo_on_hand_times():
+    """A command written at t is applied 69 bytes x 10 bits at 1 Mbaud (0.69 ms) + 0.5 ms later
+    (t + 1.19 ms), joint by joint in order, and answered then with the 0x10 echo of the request's
+    start address and register count; one with a NaN is rejected. The drives' velocity
+    on the wire is clipped to +-32 rad/s (the signal's range), and "limit" is set while rate limited."""
+    from lce_ctrl.bench.drive_model import DriveParams
+    from lce_ctrl.protocols.can_feedback import DriveStatus, decode_frame
+    import struct
+
+    from lce_ctrl.protocols.modbus_rtu import DEFAULT_SLAVE, crc16_modbus, encode_response
+
+    plant, bus, link = _timed_plant()
+    theta = [0.01 * (j + 1) for j in range(7)]
+    cmd = encode_command(theta, [0.0] * 7, 1)
+    assert len(cmd) == 69
+    plant.receive(cmd, 0.0)
+    plant.advance(0.00118)
+    assert link.written == [] and list(plant.model.target) == [0.0] * 7
+    plant.advance(0.0012)
+    count = int.from_bytes(cmd[4:6], "big")  # the request's register count: 2 + 4 per joint
+    assert count == 30 and link.written == [(pytest.approx(0.00119, abs=1e-12), encode_response(0, count, slave=DEFAULT_SLAVE))]
+    assert list(plant.model.target) == pytest.approx(theta)
+    # a whole frame (the reader takes it) whose theta_d[0] is NaN: rejected, not applied nor answered
+    body = cmd[:11] + struct.pack(">f", math.nan) + cmd[15:-2]
+    plant.receive(body + struct.pack("<H", crc16_modbus(body)), 0.002)
+    plant.advance(0.02)
+    st = plant.all_stats()["plant"]
+    assert (st["commands_applied"], st["commands_rejected"], st["responses_sent"]) == (1, 1, 1)
+    assert all(decode_frame(m.arbitration_id, m.data).status == DriveStatus.ENABLED for _, m in bus.sent)
+    fast, bus, _ = _timed_plant(params=DriveParams(rate_limit_rad_s=1000.0, lag_s=0.02))
+    fast.receive(encode_command([3.0] * 7, [0.0] * 7, 1), 0.0)
+    fast.advance(0.02)  # the sample at 18 ms: 3 rad / 20 ms e^(-16.8 / 20), about 65 rad/s
+    assert fast.model.v[0] > 32.0
+    assert [decode_frame(m.arbitration_id, m.data).velocity for _, m in bus.sent] == pytest.approx([32.0] * 7, abs=1e-3)
+    slow, bus, _ = _timed_plant()
+    slow.receive(encode_command([1.0] * 7, [0.0] * 7, 1), 0.0)
+    slow.advance(0.02)  # 5 rad/s: 1 rad takes 0.2 s, the sample at 18 ms is rate limited
+    assert all(decode_frame(m.arbitration_id, m.data).status == DriveStatus.ENABLED | DriveStatus.LIMIT for _, m in bus.sent)
+
+
+
+def test_plant_end_of_run_keeps_what_came_before_a_link_timeout():
+    """finish_input: when the harness's last bytes do not all come within the second, the bytes that
+    did (LinkTimeout.data) and any read after it are still given to the plant; a closed link gives none."""
+    from lce_ctrl.bench.plant import PlantEmulator, finish_input
+    from lce_ctrl.transports.serial_link import LinkClosed, LinkTimeout
+
+    cmd = encode_command([0.1] * 7, [0.0] * 7, 1)
+
+    class _Link:
+        tx_bytes = rx_bytes = tx_overflow = 0
+
+        def __init__(self, exc: Exception, rest: bytes) -> None:
+            self.exc, self.rest = exc, rest
+
+        def read_until_total(self, total: int, timeout: float) -> bytes:
+            raise self.exc
+
+        def read(self, timeout: float) -> bytes:
+            rest, self.rest = self.rest, b""
+            return rest
+
+        def write(self, data: bytes) -> None:
+            pass
+
+    class _NoBus:
+        def send(self, msg) -> None:
+            pass
+
+    for exc, rest, requests in ((LinkTimeout("late", cmd[:50]), cmd[50:], 1), (LinkClosed("gone"), cmd, 0)):
+        link = _Link(exc, rest)
+        plant = PlantEmulator(np.zeros(7), _NoBus(), link)
+        finish_input(plant, link, 2 * len(cmd), 0.0)
+        assert plant.reader.stats["requests"] == requests and plant.stats["commands_unapplied"] == requests
+
+
+class _SciLink:
+    """The camera's SCI end: the packets written, in order."""
+
+    tx_bytes = rx_bytes = tx_overflow = 0
+
+    def __init__(self) -> None:
+        self.writes: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.writes.append(bytes(data))
+
+
+def test_vision_schedule_timestamps_and_sequence_on_hand_times():
+    """The camera (vision.py): exposure 4 ms before each 20 ms tick, the packet written 2 ms after it
+    (16 ms -> 18 ms, the emulator's next event); the camera time is bench time + 1 s in microseconds (rounded, not truncated);
+    SEQ counts every exposure, also one an outage window suppressed, and wraps at 16 bits. Without
+    noise the packet carries the scenario's pose at the exposure time."""
+    from lce_ctrl.bench.clock import BENCH_DT_S
+    from lce_ctrl.bench.vision import VisionEmulator, VisionParams
+    from lce_ctrl.config import load_scenario
+
+    d = VisionParams()
+    assert (d.rate_hz, d.lead_s, d.latency_s, d.noise_mm, d.dropout) == (1 / BENCH_DT_S, 0.004, 0.002, 0.1, 0.0)
+    sc = load_scenario("fig12")
+    link = _SciLink()
+    cam = VisionEmulator(sc, link, VisionParams(noise_mm=0.0, noise_rad=0.0), FaultProfile("t", vision_outages=((0.05, 0.07),)))
+    cam.seq = 0xFFFE
+    cam.advance(0.0179)
+    assert link.writes == []
+    cam.advance(0.018)
+    assert len(link.writes) == 1 and cam.t == 0.018
+    cam.advance(0.1)  # exposures 36, 56 (outage), 76 and 96 ms
+    frames = VisionParser().feed(b"".join(link.writes))
+    exposures = [0.016, 0.036, 0.076, 0.096]
+    assert [f.seq for f in frames] == [0xFFFE, 0xFFFF, 1, 2]
+    assert [f.timestamp_us for f in frames] == [1_016_000, 1_036_000, 1_076_000, 1_096_000]
+    for f, te in zip(frames, exposures):
+        obj = sc.object.at(te)
+        assert (f.x, f.y, f.phi) == pytest.approx((obj[0], obj[1], obj[2]), abs=1e-3)
+        assert [c for o in f.obstacles for c in (o.x, o.y)] == pytest.approx(
+            [float(c) for s in sc.obstacles for c in s.trajectory.at(te)[:2]], abs=1e-3)
+    assert cam.frame_at(0.356).timestamp_us == 1_356_000  # (0.356 + 1) * 1e6 is 1355999.99...98 in floats
+    st = cam.all_stats()
+    assert (st["vision"]["exposures"], st["vision"]["packets_sent"], st["vision"]["outage_frames"]) == (5, 4, 1)
+    # started on an exposure time (2 periods - 4 ms, just above 0.036 in floats): that exposure is taken
+    on_time = VisionEmulator(sc, _SciLink(), t_start=2 * 0.02 - 0.004)
+    assert on_time.next_event() == pytest.approx(0.038, abs=1e-12)
+    assert st["vision"]["bytes_sent"] == sum(map(len, link.writes)) and st["injected"]["vision_outage_frames"] == 1
+
+
+def test_vision_noise_dropout_and_saturation():
+    """Attitude noise is noise_rad (positions exact with noise_mm = 0); a dropout of 1 loses every
+    packet; a value at the packet's range passes, one past it saturates to the range on its side."""
+    from lce_ctrl.bench.vision import VisionEmulator, VisionParams
+    from lce_ctrl.config import load_scenario
+    from lce_ctrl.protocols.vision_packet import COORD_LIMIT_MM
+
+    sc = load_scenario("fig12")
+    link = _SciLink()
+    cam = VisionEmulator(sc, link, VisionParams(noise_mm=0.0, noise_rad=0.01))
+    cam.advance(0.1)
+    frames = VisionParser().feed(b"".join(link.writes))
+    errs = [f.phi - sc.object.at(0.016 + 0.02 * k)[2] for k, f in enumerate(frames)]
+    assert len(frames) == 5 and all(1e-6 < abs(e) < 0.05 for e in errs)
+    assert [f.x for f in frames] == pytest.approx([sc.object.at(0.016 + 0.02 * k)[0] for k in range(5)], abs=1e-3)
+    lost = VisionEmulator(sc, _SciLink(), VisionParams(dropout=1.0))
+    lost.advance(0.1)
+    assert (lost.stats["packets_sent"], lost.stats["dropouts"]) == (0, 5)
+    L = COORD_LIMIT_MM
+    assert (cam._saturate(L, L), cam._saturate(-L, L), cam.stats["saturated"]) == (L, -L, 0)
+    assert (cam._saturate(2 * L, L), cam._saturate(-2 * L, L), cam.stats["saturated"]) == (L, -L, 2)
+
+
+def test_can_log_lines_are_candump_and_on_disk_at_once(tmp_path):
+    """can.log (canlog.py): one candump ``-l`` line per frame, each on disk as soon as it is written
+    (a run that is killed keeps its log up to the last frame), with its type: a data frame
+    ``101#0102``, an extended one with 8 digits, a remote one ``#R`` and its DLC, an error frame
+    python-can's ``20000080#``; ``lines`` counts them and closing twice is harmless."""
+    from lce_ctrl.bench.canlog import CanLog
+
+    path = tmp_path / "can.log"
+    log = CanLog(path, "vcan0")
+    log.write(0.5, 0x101, b"\x01\x02")
+    assert path.read_text() == "(0.500000) vcan0 101#0102\n"
+    log.write(1.0, 0x101, b"\xaa", extended=True)
+    log.write(1.25, 0x102, b"", remote=True, dlc=8)
+    log.write(2.0, 0x080, b"\x04", error=True)
+    assert path.read_text().splitlines()[1:] == ["(1.000000) vcan0 00000101#AA", "(1.250000) vcan0 102#R8",
+                                                 "(2.000000) vcan0 20000080#04"]
+    assert log.lines == 4
+    log.close()
+    log.close()
+    assert path.read_bytes().count(b"\n") == 4 and b"\r" not in path.read_bytes()
