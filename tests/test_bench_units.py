@@ -1021,6 +1021,32 @@ def test_vision_noise_dropout_and_saturation():
     assert (cam._saturate(2 * L, L), cam._saturate(-2 * L, L), cam.stats["saturated"]) == (L, -L, 2)
 
 
+def test_vision_samples_moving_poses_at_the_exposure_and_saturates_the_attitude_at_its_own_range(tmp_path):
+    """With a moving object and obstacle, each packet carries the poses at its exposure (4 ms before the
+    tick), not at its sending 2 ms later; an attitude past the packet's +-2 pi saturates to 2 pi, not to
+    the coordinate range (the two gaps the bench mutation audit left: fig12's object stands still)."""
+    import math
+
+    from lce_ctrl.bench.vision import VisionEmulator, VisionParams
+    from lce_ctrl.config import load_scenario
+
+    path = tmp_path / "moving.toml"
+    path.write_text('[scenario]\nname = "moving"\nduration_s = 1.0\n'
+                    'theta0_deg = [-10.0, 10.0, 10.0, 10.0, 0.0, 20.0, 20.0]\n'
+                    '[object]\nmotion = "linear"\npose = [203.0, 296.0, 6.2]\nvelocity = [300.0, -200.0, 1.0]\n'
+                    '[[obstacles]]\nmotion = "linear"\nposition_mm = [300.0, 100.0]\nvelocity = [-400.0, 200.0]\n')
+    sc = load_scenario(str(path))
+    link = _SciLink()
+    VisionEmulator(sc, link, VisionParams(noise_mm=0.0, noise_rad=0.0)).advance(0.2)
+    frames = VisionParser().feed(b"".join(link.writes))
+    te = [0.016 + 0.02 * k for k in range(len(frames))]
+    assert len(frames) == 10
+    assert [f.x for f in frames] == pytest.approx([203.0 + 300.0 * t for t in te], abs=1e-3)   # 0.3 mm per ms
+    assert [f.obstacles[0].y for f in frames] == pytest.approx([100.0 + 200.0 * t for t in te], abs=1e-3)
+    phi = [min(6.2 + t, 2 * math.pi) for t in te]   # 2 pi passed at t = 0.083 s
+    assert [f.phi for f in frames] == pytest.approx(phi, abs=1e-5) and frames[-1].phi == pytest.approx(2 * math.pi)
+
+
 def test_can_log_lines_are_candump_and_on_disk_at_once(tmp_path):
     """can.log (canlog.py): one candump ``-l`` line per frame, each on disk as soon as it is written
     (a run that is killed keeps its log up to the last frame), with its type: a data frame
