@@ -183,6 +183,13 @@ _SCENE = '[scenario]\nname = "x"\nduration_s = 2.0\ntheta0_deg = [-10.0, 10.0, 1
 _OBJECT = '[object]\npose = [203.0, 296.0, 1.535]\n'
 
 
+def _refused_scenario(tmp_path: Path, text: str, name: str = "s.toml") -> ConfigError:
+    """The ConfigError that loading the scenario file ``text`` raises (the test fails if it loads)."""
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(_write(tmp_path, text, name)))
+    return e.value
+
+
 @pytest.mark.parametrize("block,key,needles", [
     # the motion key forgotten: the obstacle would stand still although the file gives it a velocity
     ('[[obstacles]]\nposition_mm = [300.0, 100.0]\nvelocity = [50.0, 0.0]\n',
@@ -754,17 +761,15 @@ def test_an_obstacle_radius_defaults_to_20_mm_and_must_be_positive(tmp_path):
     obstacle = '[[obstacles]]\nposition_mm = [300.0, 100.0]\n'
     sc = load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle, "s.toml")))
     assert sc.obstacles[0].radius_mm == 20.0
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + obstacle + "radius_mm = 0.0\n", "s0.toml")))
-    assert e.value.key == "obstacles[0].radius_mm" and e.value.expected == "a number > 0.0", str(e.value)
+    err = _refused_scenario(tmp_path, _SCENE + _OBJECT + obstacle + "radius_mm = 0.0\n", "s0.toml")
+    assert err.key == "obstacles[0].radius_mm" and err.expected == "a number > 0.0", str(err)
 
 
 def test_a_single_waypoint_is_refused(tmp_path):
     """One row is no path (and interpolation of one row would be a static pose under another motion's name)."""
     obj = '[object]\nmotion = "waypoints"\nwaypoints = [[0.0, 203.0, 296.0, 1.535]]\n'
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
-    assert e.value.key == "object.waypoints" and "at least 2 rows" in e.value.expected, str(e.value)
+    err = _refused_scenario(tmp_path, _SCENE + obj)
+    assert err.key == "object.waypoints" and "at least 2 rows" in err.expected, str(err)
 
 
 def test_a_circle_starts_at_its_phase_in_degrees(tmp_path):
@@ -804,9 +809,8 @@ def test_a_neuron_table_without_a_robot_is_a_controller_file_not_a_scenario(tmp_
 def test_a_declared_stop_must_be_where_the_object_stops(tmp_path, motion_block, stop, needle):
     """object_stops_at_s half a second before the last waypoint, or for a circling object: refused."""
     scene = _SCENE + f"object_stops_at_s = {stop}\n"
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, scene + "[object]\n" + motion_block, "s.toml")))
-    assert e.value.key == "scenario.object_stops_at_s" and needle in e.value.expected, str(e.value)
+    err = _refused_scenario(tmp_path, scene + "[object]\n" + motion_block)
+    assert err.key == "scenario.object_stops_at_s" and needle in err.expected, str(err)
 
 
 def test_a_stop_at_the_last_waypoint_is_accepted(tmp_path):
@@ -819,9 +823,8 @@ def test_a_stop_at_the_last_waypoint_is_accepted(tmp_path):
 def test_obstacles_as_one_table_instead_of_an_array_of_tables(tmp_path):
     """``[obstacles]`` for ``[[obstacles]]``: the brackets are named, not the table's first key."""
     block = "[obstacles]\nposition_mm = [300.0, 100.0]\n"
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, _SCENE + _OBJECT + block, "s.toml")))
-    assert e.value.key == "obstacles" and e.value.expected == "an array of tables [[obstacles]]", str(e.value)
+    err = _refused_scenario(tmp_path, _SCENE + _OBJECT + block)
+    assert err.key == "obstacles" and err.expected == "an array of tables [[obstacles]]", str(err)
 
 
 def test_a_missing_shipped_name_with_a_folder_and_toml_is_a_missing_file(tmp_path, monkeypatch):
@@ -841,35 +844,31 @@ def test_a_start_angle_beyond_a_full_turn_is_refused_by_the_scenario_itself(tmp_
     """theta0_deg is checked against +-360 deg when the scenario loads (the joint limits only when it is
     paired with a controller): 400 deg is no start angle of any arm."""
     scene = _SCENE.replace("theta0_deg = [-10.0,", "theta0_deg = [400.0,", 1)
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
-    assert e.value.key == "scenario.theta0_deg[0]" and e.value.expected == "a number >= -360.0 and <= 360.0", \
-        str(e.value)
+    err = _refused_scenario(tmp_path, scene + _OBJECT)
+    assert err.key == "scenario.theta0_deg[0]" and err.expected == "a number >= -360.0 and <= 360.0", \
+        str(err)
 
 
 def test_a_negative_arm_gain_is_refused(tmp_path):
     """scenario.arm_gains are K (>= 0): a negative one would pull the arm onto the obstacle."""
     scene = _SCENE + "arm_gains = [38.0, -1.0]\n"
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
-    assert e.value.key == "scenario.arm_gains[1]" and e.value.expected == "a number >= 0.0", str(e.value)
+    err = _refused_scenario(tmp_path, scene + _OBJECT)
+    assert err.key == "scenario.arm_gains[1]" and err.expected == "a number >= 0.0", str(err)
 
 
 def test_a_linear_motion_without_its_velocity_is_named(tmp_path):
     """motion = "linear" with only a start: the velocity is asked for, not a numpy broadcasting traceback."""
     obj = '[object]\nmotion = "linear"\npose = [203.0, 296.0, 1.535]\n'
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, _SCENE + obj, "s.toml")))
-    assert e.value.key == "object.velocity" and e.value.expected == "a list of 3 numbers for motion 'linear'", \
-        str(e.value)
+    err = _refused_scenario(tmp_path, _SCENE + obj)
+    assert err.key == "object.velocity" and err.expected == "a list of 3 numbers for motion 'linear'", \
+        str(err)
 
 
 def test_a_tracking_bound_of_zero_is_refused(tmp_path):
     """tracking_bound_mm is a distance the EE must stay within: 0 mm no run can meet (> 0)."""
     scene = _SCENE + "tracking_bound_mm = 0.0\n"
-    with pytest.raises(ConfigError) as e:
-        load_scenario(str(_write(tmp_path, scene + _OBJECT, "s.toml")))
-    assert e.value.key == "scenario.tracking_bound_mm" and e.value.expected == "a number > 0.0", str(e.value)
+    err = _refused_scenario(tmp_path, scene + _OBJECT)
+    assert err.key == "scenario.tracking_bound_mm" and err.expected == "a number > 0.0", str(err)
 
 
 

@@ -83,32 +83,30 @@ def test_each_warning_starts_at_its_threshold(tmp_path, obj, obstacles, needles)
     assert len(found) == len(needles) and all(n in f for n, f in zip(needles, found)), found
 
 
-def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
-    """An object leaving the reach (615.85 mm) at 10 mm/s from 600 mm: first beyond at 1.6 s (616 mm)."""
+def _receding_object(tmp_path: Path, duration_s: float) -> Path:
+    """A scenario whose object leaves 600 mm from the base at 10 mm/s: past the 615.85 mm reach at 1.6 s."""
     linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
     text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
     path = tmp_path / "w.toml"
-    path.write_text(text.replace("duration_s = 1.0", "duration_s = 2.0"))
-    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    path.write_text(text.replace("duration_s = 1.0", f"duration_s = {duration_s}"))
+    return path
+
+
+def test_the_reach_warning_names_the_first_time_beyond_it(tmp_path):
+    """An object leaving the reach (615.85 mm) at 10 mm/s from 600 mm: first beyond at 1.6 s (616 mm)."""
+    found = scenario_warnings(load_scenario(str(_receding_object(tmp_path, 2.0))), load_controller())
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
 
 
 def test_the_reach_is_checked_up_to_the_last_step(tmp_path):
     """The same object in a 1.6 s run: beyond the reach only at its last step (615.8 mm at 1.58 s)."""
-    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
-    text = _HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear)
-    path = tmp_path / "w.toml"
-    path.write_text(text.replace("duration_s = 1.0", "duration_s = 1.6"))
-    found = scenario_warnings(load_scenario(str(path)), load_controller())
+    found = scenario_warnings(load_scenario(str(_receding_object(tmp_path, 1.6))), load_controller())
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
 
 
 def test_the_warnings_follow_a_duration_given_on_the_command_line(tmp_path):
     """--duration 2 extends the same object's 1 s scenario past the reach; its own 1 s stays inside."""
-    linear = 'motion = "linear"\npose = [600.0, 0.0, 1.5]\nvelocity = [10.0, 0.0, 0.0]'
-    path = tmp_path / "w.toml"
-    path.write_text(_HEAD.format(x=600.0, y=0.0).replace('motion = "static"\npose = [600.0, 0.0, 1.5]', linear))
-    sc = load_scenario(str(path))
+    sc = load_scenario(str(_receding_object(tmp_path, 1.0)))
     assert scenario_warnings(sc, load_controller()) == []
     found = scenario_warnings(sc, load_controller(), 2.0)
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found

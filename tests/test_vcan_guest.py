@@ -192,7 +192,7 @@ def _load_tool():
     return module
 
 
-@pytest.mark.parametrize("mpl", [None, "/work/x/.mpl"])
+@pytest.mark.parametrize("mpl", [None, "/srv/proj/.mpl"])
 def test_the_guest_command_gets_the_callers_matplotlib_folder(tmp_path, monkeypatch, mpl):
     """The guest's /tmp is new at every boot, so its default MPLCONFIGDIR there rebuilt matplotlib's font
     cache in every run; a caller's MPLCONFIGDIR (in the writable current folder) was not passed."""
@@ -202,11 +202,11 @@ def test_the_guest_command_gets_the_callers_matplotlib_folder(tmp_path, monkeypa
             monkeypatch.delenv(k)
     if mpl is not None:
         monkeypatch.setenv("MPLCONFIGDIR", mpl)
-    monkeypatch.setenv("LCE_CACHE", "/work/x/cache")
+    monkeypatch.setenv("LCE_CACHE", "/srv/proj/cache")
     monkeypatch.setenv("UNRELATED_SECRET", "no")
-    tool.write_ctl(str(tmp_path), "/cache", "/work/x", ["echo", "a b"])
+    tool.write_ctl(str(tmp_path), "/cache", "/srv/proj", ["echo", "a b"])
     script = (tmp_path / "cmd.sh").read_text().splitlines()
     assert f"export MPLCONFIGDIR={mpl or '/tmp/lce-vcan-matplotlib'}" in script
-    assert "export LCE_CACHE=/work/x/cache" in script and "export LCE_VCAN_GUEST=1" in script
+    assert "export LCE_CACHE=/srv/proj/cache" in script and "export LCE_VCAN_GUEST=1" in script
     assert not any("UNRELATED_SECRET" in line for line in script)
-    assert script[-2:] == ["cd /work/x || exit 125", "exec echo 'a b'"]
+    assert script[-2:] == ["cd /srv/proj || exit 125", "exec echo 'a b'"]
