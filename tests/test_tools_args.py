@@ -49,6 +49,10 @@ ROOT = Path(__file__).resolve().parents[1]
     (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "inf"], "--stuck-s"),  # OverflowError
     (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "nan"], "--stuck-s"),  # ran, pull always on
     (["posture_probe.py", "--seeds", "1", "--workers", "1", "--stuck-s", "-1"], "--stuck-s"),
+    (["continuous_check.py", "--fine", "100"], "--fine"),          # the probe's refinement would not stop at 100
+    (["continuous_check.py", "--seed", "-1"], "--seed"),            # numpy's ValueError in every worker
+    (["continuous_check.py", "--workers", "3"], "--workers"),
+    (["continuous_check.py", "--json", "/proc/x.json"], "--json /proc/x.json: cannot write"),  # after the run
     (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
     (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback
     (["vcan_check.py", "--out", ""], "--out ''"),

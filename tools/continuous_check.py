@@ -179,6 +179,17 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"unknown method {k!r} (one of {', '.join(METHODS)})")
     if a.workers < 1 or a.workers > 2:
         ap.error("--workers: 1 or 2 (a shared 2-core machine)")
+    if a.seeds < 0 or (a.others_seeds is not None and a.others_seeds < 0):
+        ap.error("--seeds / --others-seeds: >= 0")
+    if a.seed < 0:
+        ap.error("--seed: >= 0 (numpy's seed sequence)")
+    if a.fine < 4 or 4 ** round(math.log(a.fine, 4)) != a.fine:
+        ap.error("--fine: a power of 4, >= 4 (continuous_gaps refines x4 from 4 up to it)")
+    if a.json is not None:
+        try:
+            a.json.open("a").close()
+        except OSError as exc:
+            ap.error(f"--json {a.json}: cannot write ({exc.strerror})")
     others = a.seeds if a.others_seeds is None else min(a.others_seeds, a.seeds)
     jobs: list[tuple[str, int, int, tuple[str, ...]]] = []
     if not a.no_scenarios:
