@@ -25,7 +25,27 @@ would become a failure under a continuous-time definition.
 
 Results (base seed 0, ``--fine 256``, 2 workers on the shared 2-core machine, Dec 2026):
 
-    RESULTS_PLACEHOLDER
+                 suite scenes (of 200)                                 step intervals
+    method  success  >= 1 collision step  >= 1 unproven  hidden contact  unproven  hidden  unresolved
+    lce       168            19                19              0           381       0        0
+    apf       154            27                27              0           606       0        2
+    lrcm      158            24                24              0           757       0        1
+    cosine    167            20                20              0           332       0        3
+    none      157            20                20         1 (scene 109)    311       1        0
+
+    (all five methods on all 200 scenes + the six scenarios: 915 s wall with 2 workers, on a machine
+    loaded by other test runs; ``--others-seeds 50`` does about 40 % of that work)
+
+No: the runs hide no contact that matters. In every scene without a collision step, every one of
+the 499 intervals of every method is PROVEN clear in continuous time (the bound, not sampling),
+so no success becomes a failure, and the success rates stay (LCE 84.0 %). The unproven intervals
+all lie in the scenes that already fail by a collision step, almost all of them next to one (an
+end sample inside the obstacle). Between clear steps, only one real contact was sampled: the
+``none`` baseline in scene 109 (a failure with 34 collision steps, not converged) at step 338,
+0.012 mm deep. The 6 unresolved intervals (no sample inside, not proven at 256 sub-steps) are
+grazes in failing scenes: their true minimum is >= -0.14 mm (apf 85, -0.135; lrcm 155, -0.084;
+cosine 118, -0.046, and 4, -0.020; apf 23, -0.006). The six scenarios (fig8, fig9, fig9_onpath,
+fig10, fig11, fig12): every interval of every method is proven clear (0 unproven).
 """
 
 from __future__ import annotations
