@@ -75,7 +75,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -161,18 +161,30 @@ class Problem:
     ee_step: float = math.inf
 
     @staticmethod
-    def from_scene(arm: Arm, sc: Scenario, sub: int, margin: float, ee_speed: float = math.inf) -> Problem:
-        """Sample the scene's true obstacle motion and the object's final pose (``ee_speed``: mm/s)."""
-        steps = int(round(sc.duration_s / arm.dt))
-        ts = np.arange((steps - 1) * sub + 1) * (arm.dt / sub)
-        if sc.obstacles:
+    def from_scene(arm: Arm, sc: Scenario, sub: int, margin: float, ee_speed: float = math.inf,
+                   start_step: int = 0, q0: np.ndarray | None = None,
+                   centres_at: Callable[[np.ndarray], np.ndarray] | None = None) -> Problem:
+        """Sample the scene's true obstacle motion and the object's final pose (``ee_speed``: mm/s).
+
+        By default the problem is the whole scene from theta0. A receding-horizon planner gives
+        ``start_step`` (the problem's step 0 is that control step of the scene, the rest of the scene
+        its horizon), ``q0`` (the joint state there) and ``centres_at`` (absolute times (s), T ->
+        T x n x 2 obstacle centres: a prediction instead of the scene's true trajectories).
+        """
+        steps = int(round(sc.duration_s / arm.dt)) - start_step
+        ts = (start_step * sub + np.arange((steps - 1) * sub + 1)) * (arm.dt / sub)
+        if centres_at is not None:
+            centres = np.asarray(centres_at(ts), float).reshape(len(ts), len(sc.obstacles), 2)
+        elif sc.obstacles:
             centres = np.stack([o.trajectory.at_many(ts)[:, :2] for o in sc.obstacles], axis=1)
         else:
             centres = np.zeros((len(ts), 0, 2))
         t_stop = max(w[0] for w in sc.object.waypoints) if sc.object.waypoints else 0.0
         return Problem(arm, steps, sub, centres, np.array([o.radius_mm for o in sc.obstacles], float), margin,
-                       np.asarray(sc.theta0_rad, float), np.asarray(sc.object.at(sc.duration_s)[:3], float),
-                       int(math.ceil(t_stop / arm.dt - 1e-9)), ee_speed * arm.dt * (1 - SPEED_SLACK))
+                       np.asarray(sc.theta0_rad if q0 is None else q0, float),
+                       np.asarray(sc.object.at(sc.duration_s)[:3], float),
+                       max(int(math.ceil(t_stop / arm.dt - 1e-9)) - start_step, 0),
+                       ee_speed * arm.dt * (1 - SPEED_SLACK))
 
     def clearance(self, q: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Per row: the smallest link-to-obstacle-surface distance (mm) of q[i] at fine index k[i]."""
