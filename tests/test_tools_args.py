@@ -52,6 +52,10 @@ ROOT = Path(__file__).resolve().parents[1]
     (["continuous_check.py", "--fine", "100"], "--fine"),          # the probe's refinement would not stop at 100
     (["continuous_check.py", "--seed", "-1"], "--seed"),            # numpy's ValueError in every worker
     (["continuous_check.py", "--workers", "3"], "--workers"),
+    (["planner_probe.py", "--workers", "3"], "--workers"),
+    (["planner_probe.py", "--replan", "0"], "--replan"),
+    (["planner_probe.py", "--plan-cap", "inf"], "--plan-cap"),
+    (["planner_probe.py", "--json", "no/such/folder/x.json"], "--json"),
     (["continuous_check.py", "--json", "/proc/x.json"], "--json /proc/x.json: cannot write"),  # after the run
     (["vcan_check.py", "--core", "bogus"], "--core 'bogus'"),               # a JSON report of a failed run, status 1
     (["vcan_check.py", "--out", "README.md"], "--out README.md: is a file"),  # FileExistsError traceback

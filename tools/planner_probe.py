@@ -215,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{option} must be a positive number of seconds (got {value})")
     if not (a.margin_mm >= 0 and math.isfinite(a.margin_mm)):
         ap.error(f"--margin-mm must be 0 mm or more (got {a.margin_mm})")
+    if a.json is not None and not a.json.resolve().parent.is_dir():
+        ap.error(f"--json {a.json}: its folder does not exist")
     if a.scenes == "failed":
         if fp.SUITE_RESULTS.exists():
             indices, suite_seed, _ = fp.failed_scenes(fp.SUITE_RESULTS)
