@@ -58,6 +58,9 @@ from lce_ctrl.config.scenario import Scenario  # noqa: E402
 from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 PREDICTORS = ("cv", "oracle")
+#: what the arm does at a replan with no plan found: the previous plan's remainder (the current posture
+#: held if there never was one), or the longest-surviving motion of feasibility_probe's ``escape``
+FALLBACKS = ("previous", "escape")
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,7 @@ class Settings:
     goals: int = 24
     margin: float = 1.0
     substeps: int = 4
+    fallback: str = "previous"
 
 
 def observed(sc: Scenario, dt: float, step: int) -> np.ndarray:
@@ -138,7 +142,10 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
                 plan[:p] = traj[:p]
             else:
                 failed += 1
-                if plan is None:  # never had one: hold the current posture
+                if s.fallback == "escape":  # the motion that survives the prediction longest, then hold
+                    path = fp.escape(prob, q.copy(), 0, rng, deadline=time.perf_counter() + s.plan_cap / 4)
+                    plan = np.concatenate([traj[:p], path, np.tile(path[-1], (max(steps - p - len(path), 0), 1))])
+                elif plan is None:  # never had one: hold the current posture
                     plan = np.tile(q, (steps, 1))
                     plan[:p] = traj[:p]
         end = min(p + every, steps - 1)
@@ -200,6 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replan", type=float, default=0.2, help="seconds between replans (default 0.2)")
     ap.add_argument("--plan-cap", type=float, default=2.0, help="search seconds per replan (default 2)")
     ap.add_argument("--goals", type=int, default=24, help="goal configurations per replan (default 24)")
+    ap.add_argument("--fallback", choices=FALLBACKS, default="previous",
+                    help="with no plan found at a replan: follow the previous plan (default; hold if none) or "
+                         "the longest-surviving cross-entropy escape under the prediction")
     ap.add_argument("--margin-mm", type=float, default=1.0, help="clearance the planner keeps (default 1 mm)")
     ap.add_argument("--substeps", type=int, default=4, help="collision checks per 20 ms step (default 4)")
     ap.add_argument("--workers", type=int, default=min(2, mp.cpu_count()), help="processes (default 2, at most 2)")
@@ -233,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
             indices = [int(v) for v in a.scenes.split(",") if v.strip()]
         except ValueError:
             ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
-    settings = Settings(a.seed, a.predict, a.replan, a.plan_cap, a.goals, a.margin_mm, a.substeps)
+    settings = Settings(a.seed, a.predict, a.replan, a.plan_cap, a.goals, a.margin_mm, a.substeps, a.fallback)
     jobs = [(a.seed, i) for i in indices]
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
@@ -251,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     by = {k: [i for i in indices if rows[i]["outcome"] == k] for k in ("success", "collision", "stall")}
     print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, predict {a.predict}, replan "
-          f"{a.replan:g} s, cap {a.plan_cap:g} s): success {len(by['success'])}, collision "
+          f"{a.replan:g} s, cap {a.plan_cap:g} s, margin {a.margin_mm:g} mm, fallback {a.fallback}): success {len(by['success'])}, collision "
           f"{len(by['collision'])}, stall {len(by['stall'])}")
     for k, v in by.items():
         print(f"  {k}: {v}")
