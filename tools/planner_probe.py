@@ -75,6 +75,7 @@ class Settings:
     margin: float = 1.0
     substeps: int = 4
     fallback: str = "previous"
+    cv_horizon: float = math.inf
 
 
 def observed(sc: Scenario, dt: float, step: int) -> np.ndarray:
@@ -85,8 +86,10 @@ def observed(sc: Scenario, dt: float, step: int) -> np.ndarray:
     return np.stack([o.trajectory.at_many(ts)[:, :2] for o in sc.obstacles], axis=1)
 
 
-def predictor(sc: Scenario, dt: float, step: int, kind: str) -> Callable[[np.ndarray], np.ndarray]:
-    """Obstacle centres at absolute times, T -> T x n x 2, as ``kind`` predicts them at control step ``step``."""
+def predictor(sc: Scenario, dt: float, step: int, kind: str,
+              cv_horizon: float = math.inf) -> Callable[[np.ndarray], np.ndarray]:
+    """Obstacle centres at absolute times, T -> T x n x 2, as ``kind`` predicts them at control step ``step``
+    (``cv``: extrapolated up to ``cv_horizon`` s ahead, held there after)."""
     if kind == "oracle":
         def truth(ts: np.ndarray) -> np.ndarray:
             if not sc.obstacles:
@@ -101,7 +104,8 @@ def predictor(sc: Scenario, dt: float, step: int, kind: str) -> Callable[[np.nda
     t_now = step * dt
 
     def cv(ts: np.ndarray) -> np.ndarray:
-        return now[None] + (np.asarray(ts, float) - t_now)[:, None, None] * vel[None]
+        ahead = np.minimum(np.asarray(ts, float) - t_now, cv_horizon)
+        return now[None] + ahead[:, None, None] * vel[None]
     return cv
 
 
@@ -130,7 +134,7 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
     for p in range(0, steps - 1, every):
         q = traj[p]
         prob = fp.Problem.from_scene(arm, sc, s.substeps, s.margin, start_step=p, q0=q,
-                                     centres_at=predictor(sc, arm.dt, p, s.predict))
+                                     centres_at=predictor(sc, arm.dt, p, s.predict, s.cv_horizon))
         if plan is not None and plan_clear(prob, plan[p:]):
             kept += 1
         else:
@@ -204,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the suite's base seed (default 0)")
     ap.add_argument("--predict", choices=PREDICTORS, default="cv",
                     help="cv: constant velocity from the last two observed positions; oracle: the true future")
+    ap.add_argument("--cv-horizon", type=float, default=math.inf,
+                    help="cv: extrapolate this many seconds ahead, then hold the obstacle there (default: no limit)")
     ap.add_argument("--replan", type=float, default=0.2, help="seconds between replans (default 0.2)")
     ap.add_argument("--plan-cap", type=float, default=2.0, help="search seconds per replan (default 2)")
     ap.add_argument("--goals", type=int, default=24, help="goal configurations per replan (default 24)")
@@ -223,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     for option, value in (("--replan", a.replan), ("--plan-cap", a.plan_cap)):
         if not (value > 0 and math.isfinite(value)):
             ap.error(f"{option} must be a positive number of seconds (got {value})")
+    if not a.cv_horizon > 0:
+        ap.error(f"--cv-horizon must be a positive number of seconds (got {a.cv_horizon})")
     if not (a.margin_mm >= 0 and math.isfinite(a.margin_mm)):
         ap.error(f"--margin-mm must be 0 mm or more (got {a.margin_mm})")
     if a.json is not None and not a.json.resolve().parent.is_dir():
@@ -243,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
             indices = [int(v) for v in a.scenes.split(",") if v.strip()]
         except ValueError:
             ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
-    settings = Settings(a.seed, a.predict, a.replan, a.plan_cap, a.goals, a.margin_mm, a.substeps, a.fallback)
+    settings = Settings(a.seed, a.predict, a.replan, a.plan_cap, a.goals, a.margin_mm, a.substeps, a.fallback, a.cv_horizon)
     jobs = [(a.seed, i) for i in indices]
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
