@@ -44,6 +44,7 @@ def test_the_cv_prediction_uses_only_the_past(probe, cfg):
     got = at(np.array([0.5, 1.5]))
     assert np.allclose(got[:, 0], [[50.0, 500.0], [150.0, 500.0]])
     assert np.allclose(probe.predictor(sc, cfg.dt_s, 0, "cv")(np.array([3.0]))[0, 0], [0.0, 500.0])  # static at 0
+    assert np.allclose(probe.predictor(sc, cfg.dt_s, 25, "cv", cv_horizon=0.25)(np.array([1.5]))[0, 0], [75.0, 500.0])
     assert np.allclose(probe.predictor(sc, cfg.dt_s, 25, "oracle")(np.array([1.5]))[0, 0], [100.0, 550.0])
 
 
