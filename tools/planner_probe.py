@@ -130,12 +130,13 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
     traj = np.zeros((steps, len(arm.links)))
     traj[0] = np.asarray(sc.theta0_rad, float)
     plan: np.ndarray | None = None  # absolute-step plan: plan[p] is the joint vector at step p
+    to_goal = False  # whether ``plan`` is a search's (ends holding a goal), not a fallback
     searched = kept = failed = 0
     for p in range(0, steps - 1, every):
         q = traj[p]
         prob = fp.Problem.from_scene(arm, sc, s.substeps, s.margin, start_step=p, q0=q,
                                      centres_at=predictor(sc, arm.dt, p, s.predict, s.cv_horizon))
-        if plan is not None and plan_clear(prob, plan[p:]):
+        if plan is not None and to_goal and plan_clear(prob, plan[p:]):
             kept += 1
         else:
             searched += 1
@@ -144,11 +145,13 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
             if res.trajectory is not None:
                 plan = np.concatenate([np.zeros((p, len(q))), res.trajectory])
                 plan[:p] = traj[:p]
+                to_goal = True
             else:
                 failed += 1
                 if s.fallback == "escape":  # the motion that survives the prediction longest, then hold
                     path = fp.escape(prob, q.copy(), 0, rng, deadline=time.perf_counter() + s.plan_cap / 4)
                     plan = np.concatenate([traj[:p], path, np.tile(path[-1], (max(steps - p - len(path), 0), 1))])
+                    to_goal = False
                 elif plan is None:  # never had one: hold the current posture
                     plan = np.tile(q, (steps, 1))
                     plan[:p] = traj[:p]
