@@ -39,13 +39,13 @@ machine, replan 0.2 s, plan cap 2 s, 24 goals, 4 sub-steps, Dec 2026):
     cv, previous:  collisions 41 66 69 79 82 83 86 114 118 127 134 139 175 185 196
     cv, escape:    collisions 41 69 86 114 127 139 185 196; stalls 79 82 155 175
 
-The oracle rows reproduce feasibility_probe (30 of 32, the same traps 41 and 196 lost; one search
-per scene, the plan then kept). With only the past, constant velocity keeps 17 (20 with the escape
+The oracle rows reproduce feasibility_probe (30 of 32, the same traps 41 and 196 lost; a single search
+in each of the 30, its plan then kept). With only the past, constant velocity keeps 17 (20 with the escape
 fallback) of the 30: about 10-13 solvable scenes are lost to prediction. The collisions are
-15-22 mm deep, what a 0.4 m/s obstacle that reverses covers inside one 0.2 s replan period, and
-they come when the search finds no plan under the prediction (no plan at 2-31 of 50 replans)
-and the arm follows a stale plan; a larger margin (20 mm) makes that more frequent and is
-worse. Caveats: the plan cap is wall time, so reruns differ by a scene or two (scene 15: t_conv
+15-22 mm deep (min clearance), less than a 0.4 m/s obstacle that reverses covers inside one
+0.2 s replan period; in those scenes the search found no plan under the prediction at 2-31 of
+the 50 replans, the arm then following a stale plan (not traced step by step). A larger margin
+(20 mm) makes the search fail more often and is worse. Caveats: the plan cap is wall time, so reruns differ by a scene or two (scene 15: t_conv
 6.30 s vs 4.32 s in two runs); the "cv, previous" rows ran before a fix that stops a fallback
 hold from being kept as a plan (it had never stalled there: 0 stalls); the object's final pose
 is known to the planner.
