@@ -45,7 +45,9 @@ fallback) of the 30: about 10-13 solvable scenes are lost to prediction. The col
 15-22 mm deep (min clearance), less than a 0.4 m/s obstacle that reverses covers inside one
 0.2 s replan period; in those scenes the search found no plan under the prediction at 2-31 of
 the 50 replans, the arm then following a stale plan (not traced step by step). A larger margin
-(20 mm) makes the search fail more often and is worse. Caveats: the plan cap is wall time, so reruns differ by a scene or two (scene 15: t_conv
+(20 mm) makes the search fail more often and is worse. Every executed trajectory keeps the joint speed limits (worst per-step ratio <= 1) and
+every success is also proven clear in continuous time (feasibility_probe's ``continuous_gaps``).
+Caveats: the plan cap is wall time, so reruns differ by a scene or two (scene 15: t_conv
 6.30 s vs 4.32 s in two runs); the "cv, previous" rows ran before a fix that stops a fallback
 hold from being kept as a plan (it had never stalled there: 0 stalls); the object's final pose
 is known to the planner.
