@@ -45,7 +45,11 @@ fallback) of the 30: about 10-13 solvable scenes are lost to prediction. The col
 15-22 mm deep (min clearance), less than a 0.4 m/s obstacle that reverses covers inside one
 0.2 s replan period; in those scenes the search found no plan under the prediction at 2-31 of
 the 50 replans, the arm then following a stale plan (not traced step by step). A larger margin
-(20 mm) makes the search fail more often and is worse. Every executed trajectory keeps the joint speed limits (worst per-step ratio <= 1) and
+(20 mm) makes the search fail more often and is worse. All 200 scenes, cv, previous (after the fix below), 699 s: success 138 / 200 = 69.0 % (LCE's own
+run: 168 / 200 = 84.0 %), collision 62, stall 0; of the 32 LCE failures 16 succeed, of its 168
+successes 122. So a cv receding-horizon planner on this search is below the shipped law overall.
+
+Every executed trajectory keeps the joint speed limits (worst per-step ratio <= 1) and
 every success is also proven clear in continuous time (feasibility_probe's ``continuous_gaps``).
 Caveats: the plan cap is wall time, so reruns differ by a scene or two (scene 15: t_conv
 6.30 s vs 4.32 s in two runs); the "cv, previous" rows ran before a fix that stops a fallback
