@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from toolkit import assert_pool_worker_signals, load_tool
+from toolkit import PROBE_THETA0, probe_scene, assert_pool_worker_signals, load_tool
 
 from lce_ctrl.config.scenario import ObstacleSpec, Scenario, Trajectory
 from lce_ctrl.sim.geometry import joint_positions
 
-THETA0 = (0.3, 0.2, 0.1, -0.2, 0.1, 0.2, 0.0)
+THETA0 = PROBE_THETA0
 
 
 @pytest.fixture(scope="module")
@@ -23,14 +23,7 @@ def probe():
 
 
 def _scene(cfg, obstacles: tuple[ObstacleSpec, ...], duration: float = 3.0) -> Scenario:
-    """A short scene: the object moves from near the EE to a pose of the suite's ring and stops at 1 s."""
-    goal = (260.0, 220.0, 0.9)
-    start = joint_positions(np.asarray(cfg.link_lengths_mm), np.asarray(THETA0))[-1]
-    obj = Trajectory("waypoints", (float(start[0]), float(start[1]), float(sum(THETA0))),
-                     waypoints=((0.0, float(start[0]), float(start[1]), float(sum(THETA0))), (1.0, *goal)))
-    return Scenario(name="hand-made", source="test", paper="", description="", variant_of="", duration_s=duration,
-                    theta0_rad=THETA0, object=obj, obstacles=obstacles, arm_gains=None, object_stops_at_s=None,
-                    tracking_bound_mm=None)
+    return probe_scene(cfg, obstacles, duration)
 
 
 def test_an_easy_scene_is_proven_feasible(probe, cfg):

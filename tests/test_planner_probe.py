@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from toolkit import load_tool
+from toolkit import PROBE_THETA0, probe_scene, load_tool
 
 from lce_ctrl.config.scenario import ObstacleSpec, Scenario, Trajectory
-from lce_ctrl.sim.geometry import joint_positions
 
-THETA0 = (0.3, 0.2, 0.1, -0.2, 0.1, 0.2, 0.0)
+THETA0 = PROBE_THETA0
 
 
 @pytest.fixture(scope="module")
@@ -21,14 +20,7 @@ def probe():
 
 
 def _scene(cfg, obstacles: tuple[ObstacleSpec, ...], duration: float = 5.0) -> Scenario:
-    """The object moves from the EE to a pose of the suite's ring and stops at 1 s."""
-    goal = (260.0, 220.0, 0.9)
-    start = joint_positions(np.asarray(cfg.link_lengths_mm), np.asarray(THETA0))[-1]
-    obj = Trajectory("waypoints", (float(start[0]), float(start[1]), float(sum(THETA0))),
-                     waypoints=((0.0, float(start[0]), float(start[1]), float(sum(THETA0))), (1.0, *goal)))
-    return Scenario(name="hand-made", source="test", paper="", description="", variant_of="", duration_s=duration,
-                    theta0_rad=THETA0, object=obj, obstacles=obstacles, arm_gains=None, object_stops_at_s=None,
-                    tracking_bound_mm=None)
+    return probe_scene(cfg, obstacles, duration)
 
 
 def _crossing() -> ObstacleSpec:

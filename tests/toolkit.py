@@ -93,3 +93,25 @@ def outputs_three_ways(prog, lib, u, x) -> tuple:
     yb, _ = rep.batch(u, x)
     ys = np.array([rep.step(u[i], x[i])[0] for i in range(n)])
     return yc, yb, ys
+
+
+#: the start posture of the probes' hand-made scenes (tests/test_feasibility_probe.py, test_planner_probe.py)
+PROBE_THETA0 = (0.3, 0.2, 0.1, -0.2, 0.1, 0.2, 0.0)
+
+
+def probe_scene(cfg, obstacles: tuple, duration: float):  # type: ignore[no-untyped-def]
+    """A short hand-made scene for the planning probes: the object moves from the EE (at PROBE_THETA0)
+    to a pose of the suite's ring and stops at 1 s."""
+    import numpy as np
+
+    from lce_ctrl.config.scenario import Scenario, Trajectory
+    from lce_ctrl.sim.geometry import joint_positions
+
+    goal = (260.0, 220.0, 0.9)
+    start = joint_positions(np.asarray(cfg.link_lengths_mm), np.asarray(PROBE_THETA0))[-1]
+    phi0 = float(sum(PROBE_THETA0))
+    obj = Trajectory("waypoints", (float(start[0]), float(start[1]), phi0),
+                     waypoints=((0.0, float(start[0]), float(start[1]), phi0), (1.0, *goal)))
+    return Scenario(name="hand-made", source="test", paper="", description="", variant_of="", duration_s=duration,
+                    theta0_rad=PROBE_THETA0, object=obj, obstacles=obstacles, arm_gains=None, object_stops_at_s=None,
+                    tracking_bound_mm=None)

@@ -892,6 +892,27 @@ def describe(index: int, r: dict[str, Any]) -> str:
             + (f"; {'; '.join(r['notes'])}" if r["notes"] else ""))
 
 
+def run_scenes(seed: int, indices: list[int], workers: int, settings: Any, init: Any, worker_init: Any,
+               run: Any, describe: Any) -> tuple[dict[int, dict[str, Any]], float]:
+    """Each scene ``run((seed, i))`` here (one worker) or in a pool of ``workers`` set up by ``worker_init``,
+    a line per scene as it ends: the rows by index and the wall time (shared with tools/planner_probe.py)."""
+    rows: dict[int, dict[str, Any]] = {}
+    jobs = [(seed, i) for i in indices]
+    t0 = time.perf_counter()
+    if workers == 1:
+        init(settings)
+        for j in jobs:
+            i, r = run(j)
+            rows[i] = r
+            print(describe(i, r), flush=True)
+    else:
+        with mp.get_context("fork").Pool(workers, initializer=worker_init, initargs=(settings,)) as pool:
+            for i, r in pool.imap_unordered(run, jobs):
+                rows[i] = r
+                print(describe(i, r), flush=True)
+    return rows, time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="failed",
@@ -948,21 +969,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (a.trap_cap >= 0 and math.isfinite(a.trap_cap)):
         ap.error(f"--trap-cap must be 0 s or more (got {a.trap_cap})")
     settings = Settings(a.seed, a.time_cap, a.margin_mm, a.substeps, a.goals, a.ee_limit, a.trap_cap)
-    jobs = [(a.seed, i) for i in indices]
-    rows: dict[int, dict[str, Any]] = {}
-    t0 = time.perf_counter()
-    if a.workers == 1:
-        _init(settings)
-        for j in jobs:
-            i, r = _run(j)
-            rows[i] = r
-            print(describe(i, r), flush=True)
-    else:
-        with mp.get_context("fork").Pool(a.workers, initializer=_worker_init, initargs=(settings,)) as pool:
-            for i, r in pool.imap_unordered(_run, jobs):
-                rows[i] = r
-                print(describe(i, r), flush=True)
-    wall = time.perf_counter() - t0
+    rows, wall = run_scenes(a.seed, indices, a.workers, settings, _init, _worker_init, _run, describe)
     feasible = [i for i in indices if rows[i]["verdict"] == "feasible"]
     continuous = [i for i in feasible if rows[i]["check"]["continuous"]]
     certified = [i for i in indices if rows[i]["verdict"] == "certified infeasible"]

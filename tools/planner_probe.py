@@ -282,21 +282,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError:
             ap.error(f"--scenes: 'failed', 'all' or comma-separated indices (got {a.scenes!r})")
     settings = Settings(a.seed, a.predict, a.replan, a.plan_cap, a.goals, a.margin_mm, a.substeps, a.fallback, a.cv_horizon)
-    jobs = [(a.seed, i) for i in indices]
-    rows: dict[int, dict[str, Any]] = {}
-    t0 = time.perf_counter()
-    if a.workers == 1:
-        _init(settings)
-        for j in jobs:
-            i, r = _run(j)
-            rows[i] = r
-            print(describe(i, r), flush=True)
-    else:
-        with mp.get_context("fork").Pool(a.workers, initializer=_worker_init, initargs=(settings,)) as pool:
-            for i, r in pool.imap_unordered(_run, jobs):
-                rows[i] = r
-                print(describe(i, r), flush=True)
-    wall = time.perf_counter() - t0
+    rows, wall = fp.run_scenes(a.seed, indices, a.workers, settings, _init, _worker_init, _run, describe)
     by = {k: [i for i in indices if rows[i]["outcome"] == k] for k in ("success", "collision", "stall")}
     print(f"\n{len(indices)} scenes in {wall:.0f} s ({a.workers} workers, predict {a.predict}, replan "
           f"{a.replan:g} s, cap {a.plan_cap:g} s, margin {a.margin_mm:g} mm, fallback {a.fallback}): success {len(by['success'])}, collision "
