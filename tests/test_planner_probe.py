@@ -57,3 +57,19 @@ def test_a_slow_crossing_obstacle_is_avoided_within_the_speed_limits(probe, cfg,
     assert np.all(np.abs(np.diff(traj, axis=0)) <= vmax)
     assert np.all(traj >= np.asarray(cfg.joint_min_rad)) and np.all(traj <= np.asarray(cfg.joint_max_rad))
     assert row["replans"] == len(range(0, steps - 1, 10))
+
+
+def test_the_model_prediction_learns_a_circle_and_the_hedge_adds_ghosts(probe, cfg):
+    circle = ObstacleSpec(Trajectory("circle", (300.0, 300.0), center=(300.0, 300.0), orbit_radius=40.0, period=2.0,
+                                     phase=0.3), 20.0)
+    sc = _scene(cfg, (circle, _crossing()))
+    ts = np.array([0.6, 1.7, 3.0])
+    model = probe.predictor(sc, cfg.dt_s, 25, "model")(ts)
+    truth = probe.predictor(sc, cfg.dt_s, 25, "oracle")(ts)
+    assert np.allclose(model, truth, atol=1e-6)  # a circle, and a straight mover, both exact
+    assert not np.allclose(probe.predictor(sc, cfg.dt_s, 25, "cv")(ts)[:, 0], truth[:, 0], atol=1.0)
+    prob = probe.route.Problem.from_scene(probe._W["arm"], sc, 2, 1.0, start_step=25, q0=np.array(THETA0),
+                                          centres_at=probe.predictor(sc, cfg.dt_s, 25, "model"))
+    probe.hedge(prob, probe.observed(sc, cfg.dt_s, 25))
+    assert prob.centres.shape[1] == 2 + 5 and len(prob.radii) == 7  # five ghosts of the straight mover
+    assert np.allclose(prob.radii[2:], 30.0)

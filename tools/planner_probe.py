@@ -2,7 +2,7 @@
 """How much of the feasibility probe's ceiling survives without the oracle? A receding-horizon probe.
 
     python tools/planner_probe.py [--scenes failed|all|4,15,...] [--seeds 200] [--seed 0]
-                                  [--predict cv|oracle] [--replan 0.2] [--plan-cap 2] [--goals 24]
+                                  [--predict cv|model|hedge|oracle] [--replan 0.2] [--plan-cap 2] [--goals 24]
                                   [--margin-mm 1] [--substeps 4] [--workers 2] [--json FILE]
 
 tools/feasibility_probe.py showed, with the obstacles' TRUE future, that 30 of the 32 suite scenes
@@ -12,6 +12,10 @@ obstacle centres from ``--predict``:
 
 * ``cv``: constant velocity from the last two observed positions (what a vision host sees: each
   obstacle's centre at every 20 ms step up to now; at step 0 the obstacle is taken as static);
+* ``model``: each obstacle's motion learned from its past (``lce_ctrl.plan.motion``: a circle, a
+  patrol once it has reversed, else constant velocity);
+* ``hedge``: ``model`` plus ghosts of every mover that may still reverse within 0.4 s
+  (``motion.ghosts``), avoided as well;
 * ``oracle``: the true future (the reference: feasibility_probe's knowledge, replanned).
 
 The plan is feasibility_probe's own ``search`` (space-time RRT, goal configurations from
@@ -35,9 +39,13 @@ machine, replan 0.2 s, plan cap 2 s, 24 goals, 4 sub-steps, Dec 2026):
     cv       previous    1 mm     17 / 32   15              0    206 s
     cv       previous   20 mm     14 / 32   18              0    262 s
     cv       escape      1 mm     20 / 32   8               4    267 s
+    model    previous    1 mm     20 / 32   12              0    137 s
+    hedge    previous    1 mm     20 / 32   12              0    224 s
 
     cv, previous:  collisions 41 66 69 79 82 83 86 114 118 127 134 139 175 185 196
     cv, escape:    collisions 41 69 86 114 127 139 185 196; stalls 79 82 155 175
+    model:         collisions 15 41 66 68 69 83 127 134 139 155 185 196
+    hedge:         collisions 15 41 66 68 69 79 83 127 134 139 185 196
 
 The oracle rows reproduce feasibility_probe (30 of 32, the same traps 41 and 196 lost; a single search
 in each of the 30, its plan then kept). With only the past, constant velocity keeps 17 (20 with the escape
@@ -80,11 +88,12 @@ import feasibility_probe as fp  # noqa: E402
 
 from lce_ctrl.compare.random_suite import random_scene  # noqa: E402
 from lce_ctrl.config import load_controller  # noqa: E402
+from lce_ctrl.plan import motion, route  # noqa: E402
 from lce_ctrl.config.controller import ControllerConfig  # noqa: E402
 from lce_ctrl.config.scenario import Scenario  # noqa: E402
 from lce_ctrl.interrupts import run_tool  # noqa: E402
 
-PREDICTORS = ("cv", "oracle")
+PREDICTORS = ("cv", "model", "hedge", "oracle")
 #: what the arm does at a replan with no plan found: the previous plan's remainder (the current posture
 #: held if there never was one), or the longest-surviving motion of feasibility_probe's ``escape``
 FALLBACKS = ("previous", "escape")
@@ -123,9 +132,12 @@ def predictor(sc: Scenario, dt: float, step: int, kind: str,
                 return np.zeros((len(ts), 0, 2))
             return np.stack([o.trajectory.at_many(ts)[:, :2] for o in sc.obstacles], axis=1)
         return truth
-    if kind != "cv":
+    if kind not in ("cv", "model", "hedge"):
         raise ValueError(f"unknown predictor {kind!r}")
     seen = observed(sc, dt, step)  # only the past is used below
+    if kind in ("model", "hedge"):
+        learned = motion.predict(seen, dt)
+        return lambda ts: learned(np.asarray(ts, float) - step * dt)
     now = seen[-1]
     vel = (seen[-1] - seen[-2]) / dt if len(seen) >= 2 else np.zeros_like(now)
     t_now = step * dt
@@ -136,19 +148,17 @@ def predictor(sc: Scenario, dt: float, step: int, kind: str,
     return cv
 
 
-def plan_clear(prob: fp.Problem, plan: np.ndarray) -> bool:
-    """Whether a grid plan (rows = the problem's steps 0..) stays clear of the problem's obstacles
-    at every step and sub-step (joint-linear between steps) with the margin."""
-    if len(plan) < 2:
-        return True
-    sub = prob.sub
-    k = np.arange(1, (len(plan) - 1) * sub + 1)
-    a, w = (k - 1) // sub, ((k - 1) % sub + 1) / sub
-    q = plan[a] + w[:, None] * (plan[a + 1] - plan[a])
-    return bool(np.all(prob.clearance(q, k) >= prob.margin))
+def hedge(prob: route.Problem, seen: np.ndarray) -> None:
+    """Add motion_model's ghosts (a mover's possible reversals) to the problem's obstacles."""
+    at, owners = motion.ghosts(seen, prob.arm.dt)
+    if not owners:
+        return
+    tau = np.arange(len(prob.centres)) * (prob.arm.dt / prob.sub)
+    prob.centres = np.concatenate([prob.centres, at(tau)], axis=1)
+    prob.radii = np.concatenate([prob.radii, prob.radii[owners]])
 
 
-def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scenario, s: Settings,
+def run_scene(cfg: ControllerConfig, arm: route.Arm, retreats: np.ndarray, sc: Scenario, s: Settings,
               rng: np.random.Generator) -> dict[str, Any]:
     """Replan every ``s.replan`` s, execute, and judge the executed trajectory on the true obstacles."""
     t0 = time.perf_counter()
@@ -161,14 +171,16 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
     searched = kept = failed = 0
     for p in range(0, steps - 1, every):
         q = traj[p]
-        prob = fp.Problem.from_scene(arm, sc, s.substeps, s.margin, start_step=p, q0=q,
+        prob = route.Problem.from_scene(arm, sc, s.substeps, s.margin, start_step=p, q0=q,
                                      centres_at=predictor(sc, arm.dt, p, s.predict, s.cv_horizon))
-        if plan is not None and to_goal and plan_clear(prob, plan[p:]):
+        if s.predict == "hedge":
+            hedge(prob, observed(sc, arm.dt, p))
+        if plan is not None and to_goal and route.stays_clear(prob, plan[p:]):
             kept += 1
         else:
             searched += 1
-            goals, free, cands = fp.goal_configurations(prob, sc, rng, s.goals)
-            res = fp.search(prob, goals, free, retreats, rng, s.plan_cap, cands)
+            goals, free, cands = route.goal_configurations(prob, rng, s.goals)
+            res = route.search(prob, goals, free, retreats, rng, s.plan_cap, cands)
             if res.trajectory is not None:
                 plan = np.concatenate([np.zeros((p, len(q))), res.trajectory])
                 plan[:p] = traj[:p]
@@ -176,7 +188,7 @@ def run_scene(cfg: ControllerConfig, arm: fp.Arm, retreats: np.ndarray, sc: Scen
             else:
                 failed += 1
                 if s.fallback == "escape":  # the motion that survives the prediction longest, then hold
-                    path = fp.escape(prob, q.copy(), 0, rng, deadline=time.perf_counter() + s.plan_cap / 4)
+                    path = route.escape(prob, q.copy(), 0, rng, deadline=time.perf_counter() + s.plan_cap / 4)
                     plan = np.concatenate([traj[:p], path, np.tile(path[-1], (max(steps - p - len(path), 0), 1))])
                     to_goal = False
                 elif plan is None:  # never had one: hold the current posture
@@ -204,8 +216,8 @@ _W: dict[str, Any] = {}
 
 def _init(settings: Settings) -> None:
     cfg = load_controller(None)
-    arm = fp.Arm.from_config(cfg)
-    _W.update(cfg=cfg, arm=arm, s=settings, retreats=fp.retreat_configurations(arm, np.random.default_rng(7)))
+    arm = route.Arm.from_config(cfg)
+    _W.update(cfg=cfg, arm=arm, s=settings, retreats=route.retreat_configurations(arm, np.random.default_rng(7)))
 
 
 def _worker_init(settings: Settings) -> None:
