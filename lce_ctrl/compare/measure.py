@@ -86,9 +86,15 @@ def row_for(result: RunResult, scenario: Scenario, law: Law) -> dict[str, Any]:
     return row
 
 
-def run_method(key: str, label: str, law: Law, scenario: Scenario, core: Any = None) -> MethodRun:
+def run_method(key: str, label: str, law: Law, scenario: Scenario, core: Any = None,
+               rng_key: tuple[int, ...] = (0,)) -> MethodRun:
+    from .methods import ALL, rollout_core_for
+
     core = core or make_core("casadi64", law)
-    result = simulate(law, core, scenario, progress=False)
+    if key in ALL and ALL[key].supervised:
+        result = ALL[key].simulate(law, core, scenario, rng_key, rollout_core_for(law))
+    else:
+        result = simulate(law, core, scenario, progress=False)
     return MethodRun(key, label, result, row_for(result, scenario, law))
 
 

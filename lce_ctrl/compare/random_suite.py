@@ -36,6 +36,12 @@ at some step (it may have lost the object again) and no collision, the
 literal reading of the issue's "reached"; median convergence time over the
 converged scenes; median of the scenes' minimum clearance. Workers build each method's law once.
 
+``lce_route`` is the paper's law with the vision-host supervisor of ``plan.supervisor`` beside
+it (it looks ahead with the law on learned obstacle motion and hands the arm to a timed route
+where that future is unsafe). Its searches draw from ``default_rng([S, i])`` as the scene does,
+with an iteration budget, so its results are as reproducible as the others'; its law rollouts
+run on the C core when a C compiler is at hand (the run itself, like every method's, on casadi64).
+
 ``explain``: for these methods every failed scene is also classified (``failures.classify``:
 collision squeeze / hooked / early / open, or stall at a joint limit / blocked / slow) and,
 with an output folder, drawn to ``failures-METHOD/scene-NNN.png``; ``failures-METHOD.md`` lists
@@ -68,10 +74,10 @@ from ..interrupts import interrupts_raise
 from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
 from .holdable import best_hold_clearance
-from .methods import ALL
+from .methods import ALL, rollout_core_for
 from .run import clear_compare_files
 
-DEFAULT_METHODS = ("lce", "apf", "lrcm", "cosine", "none")
+DEFAULT_METHODS = ("lce", "lce_route", "apf", "lrcm", "cosine", "none")
 DURATION_S = 10.0
 #: a scene has 1 to this many obstacles (the controller needs as many slots)
 MAX_OBSTACLES = 4
@@ -219,6 +225,7 @@ def _init_worker(config: str | None, method_keys: tuple[str, ...], explain: tupl
     cfg = load_controller(config)
     laws = {k: ALL[k].build(cfg) for k in method_keys}
     _WORKER.update(cfg=cfg, laws=laws, cores={k: make_core("casadi64", law) for k, law in laws.items()},
+                   rollout_cores={k: rollout_core_for(law) for k, law in laws.items() if ALL[k].supervised},
                    explain=explain, images=images)
 
 
@@ -231,20 +238,35 @@ def _init_pool_worker(*args: Any) -> None:
 
 
 def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
-    from ..sim.runner import simulate
-
     seed, index = job
     cfg = _WORKER["cfg"]
     sc = random_scene(seed, index, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
     out: dict[str, Any] = {"index": index, "obstacles": len(sc.obstacles),
                            "obstacle_in_the_way": bool(sc.raw["obstacle_in_the_way"]), "methods": {}}
-    for key, law in _WORKER["laws"].items():
-        run = simulate(law, _WORKER["cores"][key], sc, progress=False)
+    runs: dict[str, Any] = {}
+    # a supervised method first: where it never sent a route its run is its law's own run, step for step
+    # (tests/test_plan_supervisor.py), so the law-only twin takes that run instead of simulating it again
+    for key in sorted(_WORKER["laws"], key=lambda k: not ALL[k].supervised):
+        twin = next((r for k, r in runs.items() if ALL[k].supervised and ALL[k].law_modules == ALL[key].law_modules
+                     and r.metrics["supervisor"]["routed_steps"] == 0), None)
+        if twin is not None and not ALL[key].supervised:
+            runs[key] = type(twin)(twin.recorder, {k: v for k, v in twin.metrics.items() if k != "supervisor"},
+                                   twin.wall_s)
+        else:
+            runs[key] = ALL[key].simulate(_WORKER["laws"][key], _WORKER["cores"][key], sc, (seed, index),
+                                          _WORKER["rollout_cores"].get(key))
+    for key in _WORKER["laws"]:
+        run = runs[key]
         m = run.metrics
         out["methods"][key] = {"converged": bool(m["converged"]), "t_converge_s": m["t_converge_s"],
                                "collisions": int(m["collisions"]), "min_clearance_mm": m["min_clearance_mm"],
                                "reached": m["t_first_reach_s"] is not None,
                                "success": bool(m["converged"]) and int(m["collisions"]) == 0}
+        if "supervisor" in m:
+            log = m["supervisor"]
+            out["methods"][key]["routed"] = log["first_route_s"] is not None
+            out["methods"][key]["supervisor"] = {k: log[k] for k in ("decisions", "searches", "routes", "handbacks",
+                                                                     "first_route_s", "routed_steps")}
         if key in _WORKER.get("explain", ()) and not out["methods"][key]["success"]:
             case = failures.classify(run.recorder, sc)
             out["methods"][key]["failure"] = case
@@ -254,6 +276,7 @@ def _run_scene(job: tuple[int, int]) -> dict[str, Any]:
                 failures.plot_case(run.recorder, sc, case, folder / f"scene-{index:03d}.png",
                                    failures.picture_title(ALL[key].label, index, seed, case))
     return out
+
 
 def usable_cores() -> int:
     """The cores this process may run on (its CPU affinity, as a container or ``taskset`` sets it):

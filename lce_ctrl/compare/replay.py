@@ -37,7 +37,7 @@ def replay_scene(index: int, seed: int = 0, out: Path | None = None, config: str
     for key in tqdm(methods, desc=f"scene {index}", unit="method", disable=not progress, leave=False):
         m = ALL[key]
         law = m.build(cfg)
-        run = run_method(key, m.label, law, scene)
+        run = run_method(key, m.label, law, scene, rng_key=(seed, index))
         run.row.update(method=m.label, key=key, modules=law.describe())
         ok = bool(run.row["converged"]) and int(run.row["collisions"]) == 0
         run.row["success"] = ok

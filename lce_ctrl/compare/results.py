@@ -113,11 +113,33 @@ DEFAULT_COMMAND = "lce-bench compare all --out runs/compare --results docs/resul
 #: Why the remaining failures are hard for this law (static: the counts come from the run).
 FAILURE_WHY = ("These are the limits of a reactive, one-step law against obstacles that reverse instantly "
                "at 0.4 m/s: measured, doubling every joint's speed limit does not raise the rate (81.0%), "
-               "so the arm is not too slow, it moves the wrong way or is pinned between two constraints. A "
-               "planner that times the crossing would be the next step: with the obstacles' true future, "
-               "`tools/feasibility_probe.py` finds a collision-free trajectory for 30 of the 32 scenes LCE fails in the "
-               "default suite (200 scenes, seed 0; 198 of the 200), most of them one timed joint-space move to a holding posture "
-               "(`docs/arm-avoidance.md`).")
+               "so the arm is not too slow, it moves the wrong way or is pinned between two constraints. What "
+               "they need is a timed, global decision (which posture to hold the object in, and when to go): with "
+               "the obstacles' true future `tools/feasibility_probe.py` finds a collision-free trajectory for 30 of "
+               "the 32 scenes LCE fails (198 of the 200), and `lce_route` above makes that decision from the "
+               "obstacles' learned motion (`docs/arm-avoidance.md`).")
+
+
+def route_note(rnd: dict[str, Any]) -> str:
+    """What the route supervisor adds to the law, from the run: its rate, where it took over, what it
+    fixed and broke against the law alone."""
+    s = rnd["summary"]["lce_route"]
+    rows = [sc["methods"] for sc in rnd["scenes"]]
+    routed = sum(bool(m["lce_route"].get("routed")) for m in rows)
+    fixed = [sc["index"] for sc in rnd["scenes"] if "lce" in sc["methods"]
+             and sc["methods"]["lce_route"]["success"] and not sc["methods"]["lce"]["success"]]
+    broken = [sc["index"] for sc in rnd["scenes"] if "lce" in sc["methods"]
+              and sc["methods"]["lce"]["success"] and not sc["methods"]["lce_route"]["success"]]
+    left = [sc["index"] for sc in rnd["scenes"] if not sc["methods"]["lce_route"]["success"]]
+    return (f"LCE + route planner (`lce_route`: the same law with the vision-host supervisor of "
+            f"lce_ctrl/plan/supervisor.py, which rolls the law forward on learned obstacle motion every 0.2 s and "
+            f"hands the arm to a timed joint-space route where that future is unsafe or the law stalls) succeeds in "
+            f"{100 * s['success_rate']:.1f}% (collisions {100 * s['collision_rate']:.1f}%). It took over in "
+            f"{routed} of the {len(rows)} scenes; against the law alone it fixes {len(fixed)} "
+            f"({', '.join(map(str, fixed)) or 'none'}) and breaks {len(broken)} ({', '.join(map(str, broken)) or 'none'}). "
+            f"It still fails {', '.join(map(str, left)) or 'none'}. The supervisor is not in the generated firmware: "
+            f"it is a vision-host layer that sends joint positions in place of the law's command "
+            f"(docs/arm-avoidance.md).")
 
 
 def failure_notes(rnd: dict[str, Any]) -> list[str]:
@@ -209,6 +231,8 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         lines += [f"LCE succeeds in {100 * s['lce']['success_rate']:.1f}% of the scenes, APF in "
                   f"{100 * s['apf']['success_rate']:.1f}% (issue 6 asks for LCE >= 90% and above APF); "
                   f"no avoidance: {100 * s['none']['success_rate']:.1f}%." if "none" in s else "", ""]
+    if "lce_route" in s:
+        lines += [route_note(rnd), ""]
     if (rnd["seeds"], rnd["seed"]) == NOTES_SUITE and config is None:  # measured there only
         lines += RANDOM_NOTES
     lines += failure_notes(rnd)
