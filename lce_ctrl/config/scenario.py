@@ -13,6 +13,7 @@ the motion would ignore is an error, not a no-op.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -86,6 +87,11 @@ class Trajectory:
     period: float = 1.0
     phase: float = 0.0
 
+    @functools.cached_property
+    def _waypoint_table(self) -> np.ndarray:
+        """The waypoints as one array (t, values...) per row, built once: ``at`` runs every step."""
+        return np.array(self.waypoints, dtype=float)
+
     def at(self, t: float) -> np.ndarray:
         """Position (and attitude) at time t (s)."""
         if self.motion == "static":
@@ -98,7 +104,7 @@ class Trajectory:
             p[0] = self.center[0] + self.orbit_radius * math.cos(a)
             p[1] = self.center[1] + self.orbit_radius * math.sin(a)
             return p
-        wp = np.array(self.waypoints, dtype=float)
+        wp = self._waypoint_table
         times = wp[:, 0]
         return np.array([np.interp(t, times, wp[:, k]) for k in range(1, wp.shape[1])])
 
@@ -116,7 +122,7 @@ class Trajectory:
             p[:, 0] = self.center[0] + self.orbit_radius * np.cos(a)
             p[:, 1] = self.center[1] + self.orbit_radius * np.sin(a)
             return p
-        wp = np.array(self.waypoints, dtype=float)
+        wp = self._waypoint_table
         return np.stack([np.interp(ts, wp[:, 0], wp[:, k]) for k in range(1, wp.shape[1])], axis=1)
 
     def max_speed(self, duration: float, dt: float = 0.01) -> float:
