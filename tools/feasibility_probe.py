@@ -25,6 +25,8 @@ obstacle ever comes: their centres stay >= radius + 130 mm from it). Every new n
 reach a goal straight at the speed limit, at once or after waiting, then hold it to the end.
 When the tree is stuck in the first 3 s after 15 % of the cap, cross-entropy escapes (``escape``)
 seed it. It stops at the first trajectory or at ``--time-cap`` seconds.
+The search is ``lce_ctrl.plan.route`` (since the sixteenth session; the suite's ``lce_route``
+method uses the same search with an iteration budget); this probe runs it with a wall-time cap.
 
 Proof. A found trajectory counts (*feasible*) only after ``verify``, independent of the search:
 the 500 joint vectors go step by step through the suite's own ``Recorder`` (clearance from the

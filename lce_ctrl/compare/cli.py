@@ -72,7 +72,7 @@ def _check_options(args: argparse.Namespace) -> None:
     args.explain = "lce" if args.explain is None else args.explain
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise ConfigError("(command line)", "--seeds", args.seeds,
-                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 2-3 min on 2 cores)")
+                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 5-11 min on 2 cores)")
     if args.seed < 0:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
