@@ -35,14 +35,11 @@ import numpy as np
 from ..config.controller import ControllerConfig
 from ..config.scenario import Scenario
 from ..core import Core
-from ..interrupts import check_interrupt
 from ..law.step import Law
 from ..sim.geometry import joint_positions
 from ..sim.inputs import ObstacleSample, pack_inputs
-from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics
-from ..sim.record import Recorder
-from ..sim.runner import RunResult, arm_gains_for, tracking_metrics
-from ..sim.world import World
+from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM
+from ..sim.runner import RunResult, simulate
 from . import motion, route
 
 
@@ -212,31 +209,5 @@ def simulate_supervised(law: Law, core: Core, scenario: Scenario, settings: Supe
                         rollout_core: Core | None = None) -> tuple[RunResult, SupervisorLog]:
     """``sim.runner.simulate`` with the supervisor choosing each step's joint command; its rollouts run
     on ``rollout_core`` (default: ``core``)."""
-    cfg = law.cfg
-    dt = cfg.dt_s
-    steps = int(round(scenario.duration_s / dt))
-    world = World(scenario, dt)
-    gains = arm_gains_for(cfg, scenario)
-    theta = np.array(scenario.theta0_rad, dtype=core.dtype)
-    state = np.zeros(law.state.size, dtype=core.dtype)
-    sup = Supervisor(law, rollout_core or core, cfg, scenario, settings, rng, retreats)
-    rec = Recorder(law)
-    t0 = time.perf_counter()
-    cmd = law.outputs.slice("theta_cmd")
-    for p in range(steps):
-        t = p * dt
-        obs = world.obstacles(t)
-        obj, obj_vel = world.object_pose(t), world.object_velocity(t)
-        u = pack_inputs(law.inputs, theta, obj, obj_vel, obs, gains, dtype=core.dtype)
-        before = state.copy()
-        out, state = core.step(u, state)
-        check_interrupt()
-        nxt = sup.command(p, theta, before, np.asarray(obj, float), np.asarray(obj_vel, float), obs, gains,
-                          out[cmd].astype(core.dtype))
-        out = out.copy()
-        out[cmd] = nxt  # the recorder's command is the one sent
-        rec.add(t, theta, out, obj, [(o.pos, o.radius) for o in obs])
-        theta = np.asarray(nxt, dtype=core.dtype)
-    metrics = compute_metrics(rec, scenario.name, dt)
-    metrics.update(tracking_metrics(rec, scenario))
-    return RunResult(rec, metrics, time.perf_counter() - t0), sup.log
+    sup = Supervisor(law, rollout_core or core, law.cfg, scenario, settings, rng, retreats)
+    return simulate(law, core, scenario, progress=False, steer=sup.command), sup.log

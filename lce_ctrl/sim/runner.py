@@ -6,7 +6,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -76,8 +76,14 @@ def tracking_metrics(rec: Recorder, scenario: Scenario) -> dict[str, Any]:
     }
 
 
-def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True) -> RunResult:
-    """Run ``scenario`` in closed loop with ``core`` and an ideal plant."""
+#: a supervisor's say over each step's joint command: (step, joints, the law's state before the step, object
+#: pose, object velocity, obstacles, arm gains, the law's command) -> the command sent (``plan.supervisor``)
+Steer = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list, np.ndarray, np.ndarray], np.ndarray]
+
+
+def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True, steer: Steer | None = None) -> RunResult:
+    """Run ``scenario`` in closed loop with ``core`` and an ideal plant; ``steer`` (if given) decides each
+    step's joint command from the law's, and the recorder keeps the command sent."""
     cfg = law.cfg
     if len(scenario.theta0_rad) != cfg.n_joints:
         raise ValueError(
@@ -102,11 +108,19 @@ def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True) ->
         t = p * dt
         obs = world.obstacles(t)
         obj = world.object_pose(t)
-        u = pack_inputs(law.inputs, theta, obj, world.object_velocity(t), obs, gains, dtype=core.dtype)
+        obj_vel = world.object_velocity(t)
+        u = pack_inputs(law.inputs, theta, obj, obj_vel, obs, gains, dtype=core.dtype)
+        before = state.copy() if steer is not None else state  # (a core may write its state in place)
         out, state = core.step(u, state)
         check_interrupt()  # a Ctrl-C that CasADi's call swallowed (lce_ctrl/interrupts.py)
+        cmd = out[law.outputs.slice("theta_cmd")].astype(core.dtype)
+        if steer is not None:
+            cmd = np.asarray(steer(p, theta, before, np.asarray(obj, float), np.asarray(obj_vel, float), obs, gains,
+                                   cmd), dtype=core.dtype)
+            out = out.copy()
+            out[law.outputs.slice("theta_cmd")] = cmd  # the recorder's command is the one sent
         rec.add(t, theta, out, obj, [(o.pos, o.radius) for o in obs])
-        theta = out[law.outputs.slice("theta_cmd")].astype(core.dtype)
+        theta = cmd
         bar.update(1)
     bar.close()
     wall = time.perf_counter() - t0
