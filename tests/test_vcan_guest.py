@@ -210,3 +210,46 @@ def test_the_guest_command_gets_the_callers_matplotlib_folder(tmp_path, monkeypa
     assert "export LCE_CACHE=/srv/proj/cache" in script and "export LCE_VCAN_GUEST=1" in script
     assert not any("UNRELATED_SECRET" in line for line in script)
     assert script[-2:] == ["cd /srv/proj || exit 125", "exec echo 'a b'"]
+
+
+def _fake_cache(tool, root: Path, *, cached_roms: bool):
+    """A cache folder with a cached QEMU's sysroot: its seabios, and its option ROMs only if asked."""
+    cache = tool.Cache(str(root))
+    (root / "root" / "usr" / "share" / "seabios").mkdir(parents=True)
+    if cached_roms:
+        (root / "root" / "usr" / "share" / "qemu").mkdir(parents=True)
+        (root / "root" / "usr" / "share" / "qemu" / "linuxboot_dma.bin").write_bytes(b"rom")
+    return cache
+
+
+def _firmware_dirs(cmd: list[str]) -> list[str]:
+    return [cmd[i + 1] for i, arg in enumerate(cmd) if arg == "-L"]
+
+
+@pytest.mark.parametrize("cached_roms", [True, False])
+def test_the_cached_qemu_finds_its_option_roms_in_the_cache_or_on_the_host(tmp_path, monkeypatch, cached_roms):
+    """A host with qemu-system-data installed (CI installs qemu-system-arm) keeps the option ROMs out of the
+    cache; -L pointed only into the cache, and QEMU then started without linuxboot_dma.bin and never booted
+    the kernel: every guest run ended at the timeout with nothing printed."""
+    tool = _load_tool()
+    host = tmp_path / "host-qemu"
+    host.mkdir()
+    (host / "linuxboot_dma.bin").write_bytes(b"rom")
+    monkeypatch.setattr(tool, "HOST_QEMU_FIRMWARE", (str(host), str(tmp_path / "no-host-seabios")))
+    monkeypatch.setattr(tool, "host_qemu", lambda: None)
+    cache = _fake_cache(tool, tmp_path / "cache", cached_roms=cached_roms)
+    cmd, _ = tool.qemu_command(cache, str(tmp_path), "/")
+    dirs = _firmware_dirs(cmd)
+    with_rom = [d for d in dirs if (Path(d) / "linuxboot_dma.bin").exists()]
+    assert with_rom, dirs
+    assert with_rom[0] == (str(tmp_path / "cache" / "root" / "usr" / "share" / "qemu") if cached_roms else str(host))
+    assert str(tmp_path / "cache" / "root" / "usr" / "share" / "seabios") in dirs
+
+
+def test_no_option_rom_anywhere_is_a_clear_error_not_a_silent_timeout(tmp_path, monkeypatch):
+    tool = _load_tool()
+    monkeypatch.setattr(tool, "HOST_QEMU_FIRMWARE", (str(tmp_path / "none1"), str(tmp_path / "none2")))
+    monkeypatch.setattr(tool, "host_qemu", lambda: None)
+    cache = _fake_cache(tool, tmp_path / "cache", cached_roms=False)
+    with pytest.raises(RuntimeError, match="linuxboot_dma.bin.*qemu-system-data"):
+        tool.qemu_command(cache, str(tmp_path), "/")
