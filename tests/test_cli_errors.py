@@ -1283,3 +1283,21 @@ def test_a_scenario_file_named_with_a_folder_but_without_toml_is_pointed_to(tmp_
     err = _one_line_error(capsys, ["run", "scenes/fig12", "--link", "direct", "--out", str(tmp_path / "o")],
                           "scenes/fig12: key '(file)': found 'no such file'", "did you mean scenes/fig12.toml?")
     assert "shipped" not in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+def test_no_plots_writes_every_file_but_the_pngs_and_the_same_states(tmp_path, link):
+    """--no-plots (batch runs, runs in the vcan guest where matplotlib takes minutes): the same run, no PNG,
+    and report.md links no picture; an earlier run's PNGs in the folder go with the rest of its files."""
+    base = ["run", "fig12", "--link", link, "--duration", "0.3", "--quiet"]
+    assert bench_main(base + ["--out", str(tmp_path / "with")]) == 0
+    assert bench_main(base + ["--out", str(tmp_path / "without"), "--no-plots"]) == 0
+    with_pngs = sorted(p.name for p in (tmp_path / "with").glob("*.png"))
+    assert "errors.png" in with_pngs and (link == "direct" or "bench.png" in with_pngs)
+    assert not list((tmp_path / "without").glob("*.png"))
+    assert "![" not in (tmp_path / "without" / "report.md").read_text()
+    assert (tmp_path / "with" / "states.csv").read_bytes() == (tmp_path / "without" / "states.csv").read_bytes()
+    others = {p.name for p in (tmp_path / "with").iterdir() if p.suffix != ".png"}
+    assert others == {p.name for p in (tmp_path / "without").iterdir()}
+    assert bench_main(base + ["--out", str(tmp_path / "with"), "--no-plots"]) == 0  # over the earlier run
+    assert not list((tmp_path / "with").glob("*.png"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -824,3 +825,39 @@ def test_compare_all_interrupted_before_a_scene_leaves_an_earlier_suite_in_its_r
     assert "the earlier suite in" in capsys.readouterr().err
     assert _folder_bytes(tmp_path / "random") == before
     assert not [p for p in (tmp_path / "random").iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--methods", "lce,apff"], "apff"),
+    (["--methods", " , "], "at least one of"),
+    (["--methods", "none", "--explain", "lce"], "one of the methods run"),
+    (["--methods", "lce", "--scene", "3"], "not with --scene"),
+])
+def test_compare_random_methods_option_refuses_bad_lists_in_one_line(argv, needle, tmp_path):
+    out = tmp_path / "never"
+    r = _bench("compare", "random", "--seeds", "2", "--out", str(out), "--quiet", *argv)
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_compare_methods_option_is_only_for_random(tmp_path):
+    r = _bench("compare", "fig8", "--methods", "lce", "--out", str(tmp_path / "x"), "--quiet")
+    assert r.returncode == 2 and "--methods" in r.stderr and "only with random" in r.stderr, r.stderr
+
+
+def test_compare_random_runs_only_the_methods_asked_in_the_suites_order(tmp_path):
+    """--methods none,lce: two rows (the table's order, not the list's), each scene has just those two, and
+    LCE's failures are still explained by default; without lce in the list nothing is explained."""
+    out = tmp_path / "two"
+    r = _bench("compare", "random", "--seeds", "2", "--workers", "1", "--methods", "none,lce", "--out", str(out),
+               "--quiet")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "comparison.json").read_text())
+    assert list(doc["methods"]) == ["lce", "none"] and list(doc["summary"]) == ["lce", "none"]
+    assert all(set(s["methods"]) == {"lce", "none"} for s in doc["scenes"])
+    assert "| LCE |" in (out / "comparison.md").read_text() and "| APF |" not in (out / "comparison.md").read_text()
+    assert set(doc["failures"]) <= {"lce"}
+    args = argparse.Namespace(experiment="random", seeds=None, seed=None, workers=None, scene=None,
+                                  explain=None, methods="apf", results=None)
+    cli._check_options(args)
+    assert args.methods == ("apf",) and args.explain == ""

@@ -16,8 +16,8 @@ Host side (this script):
      ``python -m can.logger -i socketcan -c vcan0 -f DIR/pycan.log`` (python-can's own
      logger) record the bus; both are running (a 0x7E0 marker frame seen by candump,
      the logger's "Connected to" line) before the bench starts;
-   * ``lce-bench run fig12 --link socketcan --channel vcan0 --out DIR/socketcan``
-     (lockstep, the reference run's core);
+   * ``lce-bench run fig12 --link socketcan --channel vcan0 --no-plots --out DIR/socketcan``
+     (lockstep, the reference run's core; no PNGs, which matplotlib takes minutes to draw under TCG);
    * once 300 steps are in its can.log, ``cansend vcan0 101#DEADBEEF``: a malformed
      JointState_1 frame (DLC 4 instead of 8) from another node;
    * after the run a 0x7E0 end marker, then both recorders are stopped (SIGINT).
@@ -182,7 +182,7 @@ def guest_phase(out: Path, core: str) -> int:
         info["times_s"]["recorders_ready"] = round(time.monotonic() - t0, 2)
         run_dir = out / "socketcan"
         cmd = [*_bench_cmd(py), "run", SCENARIO, "--link", "socketcan", "--channel", "vcan0", "--quiet",
-               "--core", core, "--out", str(run_dir)]
+               "--core", core, "--no-plots", "--out", str(run_dir)]  # (matplotlib under TCG: about 3 minutes)
         info["bench_cmd"] = cmd
         bench_out = open(out / "socketcan.out", "w")
         bench = subprocess.Popen(cmd, stdout=bench_out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

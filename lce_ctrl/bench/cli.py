@@ -141,7 +141,8 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                                                              now=named_at)
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
-                       processes=True if args.processes else None, duration_s=args.duration)
+                       processes=True if args.processes else None, duration_s=args.duration,
+                       plots=args.plots)
     check_options(opt)  # before the run folder exists
     refuse_other_kind(out, "run")
     from ..codegen import CodegenError

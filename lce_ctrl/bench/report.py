@@ -43,7 +43,8 @@ def _injected(harness: Harness, emu: dict[str, Any]) -> dict[str, int]:
 
 
 def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: dict[str, Any],
-                       emu: dict[str, Any], timing: LoopTiming, aborted: str | None) -> dict[str, Any]:
+                       emu: dict[str, Any], timing: LoopTiming, aborted: str | None,
+                       plots: bool = True) -> dict[str, Any]:
     rec = harness.rec
     dt = harness.dt
     timing_summary = timing.summary()
@@ -85,7 +86,8 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
     write_atomic(out / "metrics.json", text)
     metrics = json.loads(text)
     if rec.t:
-        write_run_folder(RunResult(rec, sim_metrics, info["loop_wall_s"]), out, scenario, flat, metrics_json=False)
+        write_run_folder(RunResult(rec, sim_metrics, info["loop_wall_s"]), out, scenario, flat, metrics_json=False,
+                         plots=plots)
     else:
         rec.write_csv(out / "states.csv")
         (out / "report.md").write_text(f"# Run: {scenario.name}\n\nNo step was recorded.\n")
@@ -94,14 +96,14 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
         w.writerow(BENCH_COLUMNS)
         for row in harness.rows:
             w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
-    plots = []
-    if harness.rows:
+    drawn = []
+    if plots and harness.rows:
         _plot_bench(harness, out / "bench.png", scenario.name)
-        plots.append("bench.png")
-    if info["clock"] == "realtime" and timing.starts:
+        drawn.append("bench.png")
+    if plots and info["clock"] == "realtime" and timing.starts:
         _plot_timing(timing, out / "timing.png")
-        plots.append("timing.png")
-    _append_report(out / "report.md", metrics, bench, plots)
+        drawn.append("timing.png")
+    _append_report(out / "report.md", metrics, bench, drawn)
     return metrics
 
 

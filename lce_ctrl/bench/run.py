@@ -87,6 +87,7 @@ class BenchOptions:
     quiet: bool = True
     processes: bool | None = None  # None: only for udp
     duration_s: float | None = None
+    plots: bool = True  # False: no PNGs (batch runs; runs in an emulated guest, where matplotlib takes minutes)
     ack_timeout_s: float = 10.0
     plant_args: list[str] = field(default_factory=list)  # extra arguments for the plant process (tests)
     late_feedback_grace_s: float | None = None  # None: LATE_FEEDBACK_GRACE_S (realtime, processes)
@@ -467,7 +468,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             if opt.clock == "realtime" and processes:
                 info["late_feedback"] = {**harness.late_feedback, "grace_ms": 1e3 * grace}
                 info["emulator_silence_s_max"] = silence
-            metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted)
+            metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted,
+                                         plots=opt.plots)
             moving = True
             clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)
             move_into(stage, out)

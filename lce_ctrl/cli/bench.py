@@ -55,7 +55,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         with staged_out(out, clear_run_files) as stage:
             result = simulate(law, core, scenario, progress=not args.quiet)
             write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
-                                                       "config": cfg.source, "wall_s": round(result.wall_s, 3)})
+                                                       "config": cfg.source, "wall_s": round(result.wall_s, 3)},
+                             plots=args.plots)
     except OSError as exc:  # a full disk shows when a buffered file is flushed, without a file name: name the folder
         if exc.filename is None:
             raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
@@ -184,6 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run folder (default runs/SCENARIO-LINK-CORE-TIME, direct runs runs/SCENARIO-CORE-TIME); "
                           "an earlier run's files in it are replaced, other files are kept")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--no-plots", dest="plots", action="store_false",
+                     help="write no PNGs (metrics, states.csv, report.md and the bench's logs as usual): faster "
+                          "batch runs, and runs inside tools/vcan-guest, where matplotlib takes minutes")
     bench_cli.add_run_options(run)
     run.set_defaults(func=cmd_run)
     cal = sub.add_parser("calibrate", help="pre-learning: produce the neuron parameter set")

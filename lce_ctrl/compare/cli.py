@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--explain", default=None, help="random: methods whose failed scenes are classified and "
                                                    "drawn (failures-METHOD.md, failures-METHOD/*.png; "
                                                    "comma list, default lce, '' for none)")
+    p.add_argument("--methods", default=None, help="random: the methods run (comma list of lce, lce_route, apf, "
+                                                   "lrcm, cosine, none; default all six). Fewer methods take "
+                                                   "less time: lce,apf is about a third of the suite's")
     p.add_argument("--results", default=None, help="all: also write this results page (e.g. docs/results.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -50,7 +53,23 @@ WORKERS_PER_CORE = 4
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
-                  "--explain": ("explain", ("random",)), "--results": ("results", ("all",))}
+                  "--explain": ("explain", ("random",)), "--methods": ("methods", ("random",)), "--results": ("results", ("all",))}
+
+
+def _method_list(text: str | None) -> tuple[str, ...]:
+    """``--methods lce,apf`` as the suite's method keys, in the suite's own order (its table's rows)."""
+    from .random_suite import DEFAULT_METHODS
+
+    if text is None:
+        return DEFAULT_METHODS
+    asked = [k.strip() for k in text.split(",") if k.strip()]
+    if not asked:
+        raise ConfigError("(command line)", "--methods", text, "at least one of " + ", ".join(DEFAULT_METHODS))
+    for k in asked:
+        if k not in DEFAULT_METHODS:
+            raise ConfigError("(command line)", "--methods", k,
+                              "a comma list of " + ", ".join(DEFAULT_METHODS) + did_you_mean(k, DEFAULT_METHODS))
+    return tuple(k for k in DEFAULT_METHODS if k in asked)
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -63,13 +82,15 @@ def _check_options(args: argparse.Namespace) -> None:
             raise ConfigError("(command line)", option, getattr(args, attr),
                               f"only with {' or '.join(where)} (compare {name} does not use it)")
     if args.scene is not None:  # one scene, every method, pictures of every failure: nothing to choose
-        for option, attr in (("--seeds", "seeds"), ("--workers", "workers"), ("--explain", "explain")):
+        for option, attr in (("--seeds", "seeds"), ("--workers", "workers"), ("--explain", "explain"),
+                             ("--methods", "methods")):
             if getattr(args, attr) is not None:
                 raise ConfigError("(command line)", option, getattr(args, attr),
                                   "not with --scene (it runs one scene with every method)")
     args.seeds = 200 if args.seeds is None else args.seeds
     args.seed = 0 if args.seed is None else args.seed
-    args.explain = "lce" if args.explain is None else args.explain
+    args.methods = _method_list(args.methods)
+    args.explain = ("lce" if "lce" in args.methods else "") if args.explain is None else args.explain
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise ConfigError("(command line)", "--seeds", args.seeds,
                           f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 5-11 min on 2 cores)")
@@ -184,11 +205,12 @@ def _writable_out(path: Path) -> Path:
 def _run_random_staged(args: argparse.Namespace, out: Path, explain: tuple[str, ...],
                        progress: bool) -> tuple[dict, bool]:
     return run_random_staged(out, seeds=args.seeds, seed=args.seed, config=args.config, workers=args.workers,
-                             progress=progress, explain=explain)
+                             progress=progress, explain=explain, methods=args.methods)
 
 
 def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, workers: int | None,
-                      progress: bool, explain: tuple[str, ...]) -> tuple[dict, bool]:
+                      progress: bool, explain: tuple[str, ...],
+                      methods: tuple[str, ...] | None = None) -> tuple[dict, bool]:
     """Run the suite into a staging folder inside ``out``, then put its files in place of an earlier run's.
 
     ``run_random`` removed an earlier run's tables and pictures from ``out`` before the first scene:
@@ -201,7 +223,7 @@ def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, work
 
     from ..cli.outdir import locked_for_run, make_stage, move_into
     from ..interrupts import interrupts_held
-    from .random_suite import run_random
+    from .random_suite import DEFAULT_METHODS, run_random
     from .run import check_compare_replaceable, clear_compare_files
 
     with contextlib.ExitStack() as held:
@@ -210,7 +232,7 @@ def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, work
         stage = make_stage(out)
         held.callback(shutil.rmtree, stage, True)
         doc = run_random(seeds, seed=seed, out=stage, config=config, workers=workers, progress=progress,
-                         explain=explain)
+                         explain=explain, methods=methods or DEFAULT_METHODS)
         kept = bool(doc["aborted"]) and not doc["scenes_done"] and (
             (out / "comparison.json").exists() or (out / "comparison.md").exists())
         if not kept:
@@ -290,6 +312,9 @@ def run(args: argparse.Namespace) -> int:
         for k in explain:
             if k not in DEFAULT_METHODS:
                 raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
+            if k not in args.methods:
+                raise ConfigError("(command line)", "--explain", k,
+                                  "one of the methods run (--methods " + ",".join(args.methods) + ")")
         existed, made_above = out.exists(), missing_above(out)
         try:
             doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)

@@ -139,8 +139,9 @@ def fmt_metric(v: Any) -> str:
 
 
 def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: dict[str, Any],
-                     metrics_json: bool = True) -> None:
-    """metrics.json (unless the caller writes its own: ``metrics_json=False``), states.csv, plots, report.md."""
+                     metrics_json: bool = True, plots: bool = True) -> None:
+    """metrics.json (unless the caller writes its own: ``metrics_json=False``), states.csv, plots (unless
+    ``plots=False``), report.md."""
     from .plots import write_plots
 
     out.mkdir(parents=True, exist_ok=True)
@@ -148,7 +149,7 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
     metrics.update(extra)
     result.recorder.write_csv(out / "states.csv")
     title = f"{scenario.name} ({scenario.paper})" if scenario.paper else scenario.name
-    plots = write_plots(result.recorder, out, title)
+    drawn = write_plots(result.recorder, out, title) if plots else []
     if metrics_json:
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     from .summary import run_verdict
@@ -157,5 +158,5 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
              "| metric | value |", "|---|---|"]
     for k in sorted(metrics):
         lines.append(f"| {k} | {fmt_metric(metrics[k])} |")
-    lines += [""] + [f"![{p}]({p})" for p in plots]
+    lines += [""] + [f"![{p}]({p})" for p in drawn]
     (out / "report.md").write_text("\n".join(lines) + "\n")
