@@ -887,7 +887,7 @@ def test_compare_refuses_more_workers_than_the_cores_can_use(tmp_path, monkeypat
                     "--workers", "at most 8 processes", "2 core(s)")
     assert not out.exists()
     ns = argparse.Namespace(experiment=experiment, seeds=None, seed=None, workers=8, scene=None, explain=None,
-                            results=None)
+                            methods=None, results=None)
     compare_cli._check_options(ns)  # 4 per core is still allowed
     assert ns.workers == 8
 
