@@ -53,7 +53,8 @@ WORKERS_PER_CORE = 4
 #: options of the randomized suite, and the experiments they apply to
 _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("random", "all")),
                   "--workers": ("workers", ("random", "all")), "--scene": ("scene", ("random",)),
-                  "--explain": ("explain", ("random",)), "--methods": ("methods", ("random",)), "--results": ("results", ("all",))}
+                  "--explain": ("explain", ("random",)), "--methods": ("methods", ("random",)),
+                  "--results": ("results", ("all",))}
 
 
 def _method_list(text: str | None) -> tuple[str, ...]:
