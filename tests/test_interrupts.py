@@ -413,10 +413,10 @@ def test_an_interrupt_casadi_turned_into_a_system_error_is_an_interrupt_again(la
 
     core = CasadiCore(law)
     u, x = np.zeros(law.inputs.size), np.zeros(law.state.size)
-    core._f = mangled
+    core._eval = mangled
     with pytest.raises(KeyboardInterrupt):
         core.step(u, x)
-    core._f = other
+    core._eval = other
     with pytest.raises(SystemError, match="something else"):
         core.step(u, x)
     assert is_mangled_interrupt(KeyboardInterrupt()) and not is_mangled_interrupt(ValueError())

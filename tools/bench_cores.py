@@ -6,10 +6,12 @@
 Prints, as medians over ``--rounds`` interleaved rounds (each round times every
 core for about ``--seconds``): the C core through ctypes (what the bench loop
 pays), the C step inside C (``lce_core_step_repeat``, no Python), the CasADi
-Function call in double (``law.function(u, x)`` on numpy arrays, what the
-``casadi64`` core pays), and the float32 reference (``ref32`` single step),
-with their ratios, and a CasADi call with the same inputs and outputs but no work
-(the call's fixed cost: about half of the law's call). The sample is a mid-run state: fig8's start pose with four
+Function call in double (``law.function(u, x)`` on numpy arrays: the figure the
+issue compares against), CasADi's buffer evaluation of the same Function
+(``Function.buffer()``: arguments and results in place, no conversions; what the
+``casadi64`` core pays, the same bits), and the float32 reference (``ref32``
+single step), with their ratios, and a CasADi call with the same inputs and
+outputs but no work (the call's fixed cost: about half of the law's call). The sample is a mid-run state: fig8's start pose with four
 valid obstacles, after 20 steps.
 
 ``--ablate`` times, side by side, the C step (inside C) and the CasADi call of the
@@ -141,10 +143,18 @@ def cores(cfg, rounds: int, seconds: float) -> int:
     def c_inside() -> None:
         c.step_repeat(u, x, repeat_n)
 
+    buf, buf_eval = f.buffer()  # CasADi's own evaluation on arrays it reads and writes in place
+    buf_res = [np.zeros(f.nnz_out(i)) for i in range(2)]
+    for i, arr in enumerate((ud, xd)):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate(buf_res):
+        buf.set_res(i, memoryview(arr))
+
     timers = {
         "C step via ctypes": lambda: c.step(u, x),
         "C step inside C": None,
         "CasADi call (double)": lambda: f(ud, xd),
+        "CasADi buffer eval (double)": buf_eval,
         "CasADi call, same I/O, no work": lambda: trivial(ud, xd),
         "ref32 step (numpy float32)": lambda: r.step(u, x),
     }
@@ -165,6 +175,8 @@ def cores(cfg, rounds: int, seconds: float) -> int:
     cas = med["CasADi call (double)"]
     print(f"  CasADi call / C via ctypes  {cas / med['C step via ctypes']:10.1f} x")
     print(f"  CasADi call / C inside C    {cas / med['C step inside C']:10.1f} x")
+    evl = med["CasADi buffer eval (double)"]
+    print(f"  CasADi buffer / C inside C  {evl / med['C step inside C']:10.1f} x   (the casadi64 core's cost)")
     print(f"  ref32 / C via ctypes        {med['ref32 step (numpy float32)'] / med['C step via ctypes']:10.1f} x")
     print(f"  ref32 / CasADi call         {med['ref32 step (numpy float32)'] / cas:10.1f} x")
     return 0
