@@ -6,10 +6,16 @@ import numpy as np
 
 
 def joint_positions(link_lengths: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """(s + 1) x 2 joint positions, base first, for relative joint angles ``theta``."""
+    """(s + 1) x 2 joint positions, base first, for relative joint angles ``theta``.
+
+    Each joint is the running sum of the links' (l cos phi, l sin phi), phi the running sum of
+    the angles (the forward kinematics of eq 1). Written into one array: the simulator calls this
+    every step."""
     phi = np.cumsum(theta)
-    steps = np.c_[link_lengths * np.cos(phi), link_lengths * np.sin(phi)]
-    return np.vstack([np.zeros(2), np.cumsum(steps, axis=0)])
+    out = np.zeros((len(phi) + 1, 2))
+    np.cumsum(link_lengths * np.cos(phi), out=out[1:, 0])
+    np.cumsum(link_lengths * np.sin(phi), out=out[1:, 1])
+    return out
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -25,14 +31,41 @@ def arm_clearance(joints: np.ndarray, centre: np.ndarray, radius: float) -> floa
     return float(np.min(point_segment_distance(centre, joints[:-1], joints[1:])) - radius)
 
 
+def arm_clearances(joints: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """:func:`arm_clearance` of K obstacles at once, the same values: joints (..., s + 1, 2),
+    centres (..., K, 2), radii (..., K) -> (..., K), over any leading (e.g. step) dimensions.
+
+    The same operations in the same order as :func:`point_segment_distance` (component sums of
+    two products, the clipped projection, the root of a sum of two squares), elementwise on arrays
+    of segments x obstacles, so a batch of steps gives each step's own values."""
+    joints = np.asarray(joints, dtype=float)
+    centres = np.asarray(centres, dtype=float)
+    lead = joints.shape[:-2]
+    centres = centres.reshape(lead + (-1, 2))
+    if centres.shape[-2] == 0:
+        return np.zeros(lead + (0,))
+    ax, ay = joints[..., :-1, 0, None], joints[..., :-1, 1, None]          # ... x s x 1
+    bx, by = joints[..., 1:, 0, None] - ax, joints[..., 1:, 1, None] - ay
+    cx, cy = centres[..., None, :, 0], centres[..., None, :, 1]            # ... x 1 x K
+    rx, ry = cx - ax, cy - ay
+    t = np.clip((rx * bx + ry * by) / np.maximum(bx * bx + by * by, 1e-12), 0.0, 1.0)
+    dx, dy = cx - (ax + t * bx), cy - (ay + t * by)
+    return np.sqrt(dx * dx + dy * dy).min(axis=-2) - np.asarray(radii, dtype=float).reshape(lead + (-1,))
+
+
 def points_segments_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each of K points (K x 2) to each of N segments a[n]-b[n] (N x 2): N x K."""
-    ab = b - a
-    rel = points[None, :, :] - a[:, None, :]
-    t = np.einsum("nkd,nd->nk", rel, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-12)[:, None]
-    t = np.clip(t, 0.0, 1.0)
-    closest = a[:, None, :] + t[..., None] * ab[:, None, :]
-    return np.linalg.norm(points[None, :, :] - closest, axis=2)
+    """Distance from each of K points (K x 2) to each of N segments a[n]-b[n] (N x 2): N x K.
+
+    :func:`point_segment_distance`'s operations, written per component on N x K arrays (no
+    N x K x 2 temporaries: the hold search measures thousands of postures against every sample of
+    an obstacle's path)."""
+    points, a, b = (np.asarray(v, dtype=float) for v in (points, a, b))
+    ax, ay = a[:, 0, None], a[:, 1, None]
+    abx, aby = b[:, 0, None] - ax, b[:, 1, None] - ay
+    px, py = points[None, :, 0], points[None, :, 1]
+    t = np.clip(((px - ax) * abx + (py - ay) * aby) / np.maximum(abx * abx + aby * aby, 1e-12), 0.0, 1.0)
+    dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def winding_number(polygon: np.ndarray, point: np.ndarray) -> int:

@@ -106,9 +106,7 @@ def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True, st
                disable=not progress, leave=False)
     for p in range(steps):
         t = p * dt
-        obs = world.obstacles(t)
-        obj = world.object_pose(t)
-        obj_vel = world.object_velocity(t)
+        obj, obj_vel, obs = world.at_step(p)  # = object_pose(t), object_velocity(t), obstacles(t)
         u = pack_inputs(law.inputs, theta, obj, obj_vel, obs, gains, dtype=core.dtype)
         before = state.copy() if steer is not None else state  # (a core may write its state in place)
         out, state = core.step(u, state)
