@@ -66,8 +66,10 @@ class Arm:
         """Joint positions K x (s + 1) x 2 (base first) of K configurations (vectorised FK)."""
         q = np.atleast_2d(q)
         phi = np.cumsum(q, axis=1)
-        st = np.stack([self.links * np.cos(phi), self.links * np.sin(phi)], axis=-1)
-        return np.concatenate([np.zeros((len(q), 1, 2)), np.cumsum(st, axis=1)], axis=1)
+        out = np.zeros((len(q), q.shape[1] + 1, 2))
+        np.cumsum(self.links * np.cos(phi), axis=1, out=out[:, 1:, 0])
+        np.cumsum(self.links * np.sin(phi), axis=1, out=out[:, 1:, 1])
+        return out
 
     def steps_between(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
         """Fewest control steps for a straight joint-space move qa -> qb (rows of qb), >= 0."""
@@ -87,7 +89,9 @@ def chain_clearance(pts: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> 
     rx, ry = centres[:, None, :, 0] - ax, centres[:, None, :, 1] - ay       # K x s x n
     t = np.clip((rx * bx + ry * by) / np.maximum(bx * bx + by * by, 1e-12), 0.0, 1.0)
     dx, dy = rx - t * bx, ry - t * by
-    return (np.sqrt(dx * dx + dy * dy) - radii).min(axis=(1, 2))
+    # the root and the radius after the nearest link: both are monotonic, so the same values as
+    # (sqrt(d2) - radii).min(axis=(1, 2)), with one root per obstacle instead of one per link
+    return (np.sqrt((dx * dx + dy * dy).min(axis=1)) - radii).min(axis=1)
 
 
 @dataclass
