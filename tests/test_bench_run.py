@@ -491,15 +491,15 @@ def test_a_signal_inside_a_step_is_taken_after_it(tmp_path, monkeypatch):
 
     import lce_ctrl.sim.record as record
 
-    clearance, calls = record.arm_clearance, [0]
+    positions, calls = record.joint_positions, [0]
 
-    def clearance_with_a_signal(*a):  # the first obstacle's clearance at step 50 (3 obstacles per step)
+    def positions_with_a_signal(*a):  # the arm's joints at step 50, the first thing the recorder does
         calls[0] += 1
-        if calls[0] == 3 * 50 + 1:
+        if calls[0] == 50 + 1:
             os.kill(os.getpid(), signal.SIGTERM)
-        return clearance(*a)
+        return positions(*a)
 
-    monkeypatch.setattr(record, "arm_clearance", clearance_with_a_signal)
+    monkeypatch.setattr(record, "joint_positions", positions_with_a_signal)
     m = _run(tmp_path, duration=2.0, core="casadi64")
     assert m["aborted"] and "interrupted" in m["aborted"] and m["steps"] == 51
     assert m["bench"]["loop_timing"]["ticks"] == 51
