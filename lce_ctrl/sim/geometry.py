@@ -33,36 +33,28 @@ def arm_clearance(joints: np.ndarray, centre: np.ndarray, radius: float) -> floa
 
 def arm_clearances(joints: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """:func:`arm_clearance` of K obstacles at once, the same values: joints (..., s + 1, 2),
-    centres (..., K, 2), radii (..., K) -> (..., K), over any leading (e.g. step) dimensions.
-
-    The same operations in the same order as :func:`point_segment_distance` (component sums of
-    two products, the clipped projection, the root of a sum of two squares), elementwise on arrays
-    of segments x obstacles, so a batch of steps gives each step's own values."""
+    centres (..., K, 2), radii (..., K) -> (..., K), over any leading (e.g. step) dimensions."""
     joints = np.asarray(joints, dtype=float)
-    centres = np.asarray(centres, dtype=float)
     lead = joints.shape[:-2]
-    centres = centres.reshape(lead + (-1, 2))
+    centres = np.asarray(centres, dtype=float).reshape(lead + (-1, 2))
     if centres.shape[-2] == 0:
         return np.zeros(lead + (0,))
-    ax, ay = joints[..., :-1, 0, None], joints[..., :-1, 1, None]          # ... x s x 1
-    bx, by = joints[..., 1:, 0, None] - ax, joints[..., 1:, 1, None] - ay
-    cx, cy = centres[..., None, :, 0], centres[..., None, :, 1]            # ... x 1 x K
-    rx, ry = cx - ax, cy - ay
-    t = np.clip((rx * bx + ry * by) / np.maximum(bx * bx + by * by, 1e-12), 0.0, 1.0)
-    dx, dy = cx - (ax + t * bx), cy - (ay + t * by)
-    return np.sqrt(dx * dx + dy * dy).min(axis=-2) - np.asarray(radii, dtype=float).reshape(lead + (-1,))
+    dist = points_segments_distance(centres, joints[..., :-1, :], joints[..., 1:, :])
+    return dist.min(axis=-2) - np.asarray(radii, dtype=float).reshape(lead + (-1,))
 
 
 def points_segments_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each of K points (K x 2) to each of N segments a[n]-b[n] (N x 2): N x K.
+    """Distance from each of K points (..., K, 2) to each of N segments a[n]-b[n] (..., N, 2): (..., N, K).
 
-    :func:`point_segment_distance`'s operations, written per component on N x K arrays (no
-    N x K x 2 temporaries: the hold search measures thousands of postures against every sample of
-    an obstacle's path)."""
+    :func:`point_segment_distance`'s operations in its order (component sums of two products, the
+    clipped projection, the root of a sum of two squares), elementwise on N x K arrays, so every
+    entry, and every entry of a batch over leading dimensions, is that function's value. The
+    recorder measures every obstacle at every step with it, and the hold search thousands of
+    postures against every sample of an obstacle's path."""
     points, a, b = (np.asarray(v, dtype=float) for v in (points, a, b))
-    ax, ay = a[:, 0, None], a[:, 1, None]
-    abx, aby = b[:, 0, None] - ax, b[:, 1, None] - ay
-    px, py = points[None, :, 0], points[None, :, 1]
+    ax, ay = a[..., :, 0, None], a[..., :, 1, None]                      # ... x N x 1
+    abx, aby = b[..., :, 0, None] - ax, b[..., :, 1, None] - ay
+    px, py = points[..., None, :, 0], points[..., None, :, 1]            # ... x 1 x K
     t = np.clip(((px - ax) * abx + (py - ay) * aby) / np.maximum(abx * abx + aby * aby, 1e-12), 0.0, 1.0)
     dx, dy = px - (ax + t * abx), py - (ay + t * aby)
     return np.sqrt(dx * dx + dy * dy)
