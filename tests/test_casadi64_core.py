@@ -74,3 +74,21 @@ def test_inputs_of_the_wrong_size_are_refused_by_name(law):
         core.step(np.zeros(3), np.zeros(law.state.size))
     with pytest.raises(ValueError, match=r"state has 2 values"):
         core.step(np.zeros(law.inputs.size), np.zeros(2))
+
+
+def test_a_function_with_structural_zeros_gives_every_entry():
+    """CasADi's buffer holds a Function's nonzeros only; an output with a structural zero (a constant 0
+    entry) still comes back at its full size, the zero in its place."""
+    import casadi as ca
+
+    from lce_ctrl.core.casadi64 import CasadiCore
+
+    u, x = ca.SX.sym("u", 3), ca.SX.sym("x", 2)
+    f = ca.Function("sparse_step", [u, x], [ca.vertcat(u[0] * x[1], ca.SX(1, 1), u[2]), x * 2])
+    assert not f.sparsity_out(0).is_dense()
+
+    class FakeLaw:
+        function = f
+
+    out, nxt = CasadiCore(FakeLaw()).step(np.array([2.0, 5.0, 7.0]), np.array([3.0, 4.0]))
+    assert out.tolist() == [8.0, 0.0, 7.0] and nxt.tolist() == [6.0, 8.0]

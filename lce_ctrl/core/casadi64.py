@@ -9,6 +9,7 @@ shipped law). It is the same evaluation as ``law.function(u, x)``, bit for bit
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from ..interrupts import is_mangled_interrupt
@@ -26,6 +27,11 @@ class CasadiCore:
         if f.n_in() != 2 or f.n_out() != 2:
             raise ValueError(f"the law's Function {f.name()!r} has {f.n_in()} inputs and {f.n_out()} outputs; "
                              "a step Function takes (inputs, state) and returns (outputs, next state)")
+        dense = all(f.sparsity_in(i).is_dense() and f.sparsity_out(i).is_dense() for i in range(2))
+        if not dense:  # the buffer holds the nonzeros only: give it the Function with every entry stored
+            kind = ca.MX if f.is_a("MXFunction") else ca.SX
+            sym = [kind.sym(f"in{i}", *f.size_in(i)) for i in range(2)]
+            f = ca.Function(f.name(), sym, [ca.densify(o) for o in f.call([ca.densify(v) for v in sym])])
         self._args = [np.zeros(f.nnz_in(i)) for i in range(2)]
         self._res = [np.zeros(f.nnz_out(i)) for i in range(2)]
         self._buffer, self._eval = f.buffer()
