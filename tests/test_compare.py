@@ -861,3 +861,19 @@ def test_compare_random_runs_only_the_methods_asked_in_the_suites_order(tmp_path
                                   explain=None, methods="apf", results=None)
     cli._check_options(args)
     assert args.methods == ("apf",) and args.explain == ""
+
+
+@pytest.mark.parametrize("explain, methods, needle", [
+    ("lcee", None, "did you mean 'lce'"),
+    ("apf", "lce", "one of the methods run (--methods lce)"),
+    ("lce, apf", "lce", "'apf'"),
+])
+def test_explain_is_checked_with_the_other_options(explain, methods, needle):
+    """A bad --explain is refused by the option check, with the others, before any law is built."""
+    from lce_ctrl.config import ConfigError
+
+    args = argparse.Namespace(experiment="random", seeds=None, seed=None, workers=None, scene=None,
+                              explain=explain, methods=methods, results=None)
+    with pytest.raises(ConfigError) as err:
+        cli._check_options(args)
+    assert needle in str(err.value) and "--explain" in str(err.value)

@@ -73,6 +73,21 @@ def _method_list(text: str | None) -> tuple[str, ...]:
     return tuple(k for k in DEFAULT_METHODS if k in asked)
 
 
+def _explain_list(text: str, methods: tuple[str, ...]) -> tuple[str, ...]:
+    """``--explain lce,apf`` as method keys: each a suite method that is run (``methods``)."""
+    from .random_suite import DEFAULT_METHODS
+
+    explain = tuple(k.strip() for k in text.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
+    for k in explain:
+        if k not in DEFAULT_METHODS:
+            raise ConfigError("(command line)", "--explain", k,
+                              "a comma list of " + ", ".join(DEFAULT_METHODS) + did_you_mean(k, DEFAULT_METHODS))
+        if k not in methods:
+            raise ConfigError("(command line)", "--explain", k,
+                              "one of the methods run (--methods " + ",".join(methods) + ")")
+    return explain
+
+
 def _check_options(args: argparse.Namespace) -> None:
     """Reject options the experiment would ignore and values out of range, then fill the defaults."""
     name = args.experiment
@@ -92,9 +107,10 @@ def _check_options(args: argparse.Namespace) -> None:
     args.seed = 0 if args.seed is None else args.seed
     args.methods = _method_list(args.methods)
     args.explain = ("lce" if "lce" in args.methods else "") if args.explain is None else args.explain
+    _explain_list(args.explain, args.methods)  # refused here, before anything runs or any folder is made
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise ConfigError("(command line)", "--seeds", args.seeds,
-                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take 5-11 min on 2 cores)")
+                          f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take about 4 min on 2 cores)")
     if args.seed < 0:
         raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
     if args.workers is not None and args.workers < 1:
@@ -307,15 +323,7 @@ def run(args: argparse.Namespace) -> int:
     if name == "random":
         from .failures import tally_text
         from .methods import ALL
-        from .random_suite import DEFAULT_METHODS
-
-        explain = tuple(k.strip() for k in args.explain.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
-        for k in explain:
-            if k not in DEFAULT_METHODS:
-                raise ConfigError("(command line)", "--explain", k, "a comma list of " + ", ".join(DEFAULT_METHODS))
-            if k not in args.methods:
-                raise ConfigError("(command line)", "--explain", k,
-                                  "one of the methods run (--methods " + ",".join(args.methods) + ")")
+        explain = _explain_list(args.explain, args.methods)
         existed, made_above = out.exists(), missing_above(out)
         try:
             doc, kept = _run_random_staged(args, _writable_out(out), explain, progress)
