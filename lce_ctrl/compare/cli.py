@@ -57,31 +57,34 @@ _SUITE_OPTIONS = {"--seeds": ("seeds", ("random", "all")), "--seed": ("seed", ("
                   "--results": ("results", ("all",))}
 
 
+def _suite_keys(option: str, text: str) -> list[str]:
+    """A comma list of the suite's method keys (``--methods``, ``--explain``), spaces allowed, each checked."""
+    from .random_suite import DEFAULT_METHODS
+
+    keys = [k.strip() for k in text.split(",") if k.strip()]  # ("lce, apf": ' apf' was refused)
+    for k in keys:
+        if k not in DEFAULT_METHODS:
+            raise ConfigError("(command line)", option, k,
+                              "a comma list of " + ", ".join(DEFAULT_METHODS) + did_you_mean(k, DEFAULT_METHODS))
+    return keys
+
+
 def _method_list(text: str | None) -> tuple[str, ...]:
     """``--methods lce,apf`` as the suite's method keys, in the suite's own order (its table's rows)."""
     from .random_suite import DEFAULT_METHODS
 
     if text is None:
         return DEFAULT_METHODS
-    asked = [k.strip() for k in text.split(",") if k.strip()]
+    asked = _suite_keys("--methods", text)
     if not asked:
         raise ConfigError("(command line)", "--methods", text, "at least one of " + ", ".join(DEFAULT_METHODS))
-    for k in asked:
-        if k not in DEFAULT_METHODS:
-            raise ConfigError("(command line)", "--methods", k,
-                              "a comma list of " + ", ".join(DEFAULT_METHODS) + did_you_mean(k, DEFAULT_METHODS))
     return tuple(k for k in DEFAULT_METHODS if k in asked)
 
 
 def _explain_list(text: str, methods: tuple[str, ...]) -> tuple[str, ...]:
     """``--explain lce,apf`` as method keys: each a suite method that is run (``methods``)."""
-    from .random_suite import DEFAULT_METHODS
-
-    explain = tuple(k.strip() for k in text.split(",") if k.strip())  # ("lce, apf": ' apf' was refused)
+    explain = tuple(_suite_keys("--explain", text))
     for k in explain:
-        if k not in DEFAULT_METHODS:
-            raise ConfigError("(command line)", "--explain", k,
-                              "a comma list of " + ", ".join(DEFAULT_METHODS) + did_you_mean(k, DEFAULT_METHODS))
         if k not in methods:
             raise ConfigError("(command line)", "--explain", k,
                               "one of the methods run (--methods " + ",".join(methods) + ")")
