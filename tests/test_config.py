@@ -148,10 +148,11 @@ def _shipped_optional_keys():
     from lce_ctrl.config.controller import (ARM_AVOID_KEYS, CLEARANCE_KEYS, CONTROL_KEYS, EE_AVOID_KEYS,
                                             ROBOT_KEYS)
     from lce_ctrl.config.schema import read_toml
+    from lce_ctrl.config.supervisor import SUPERVISOR_KEYS
 
     data = read_toml(default_controller_path())
     tables = {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS,
-              "clearance": CLEARANCE_KEYS}
+              "clearance": CLEARANCE_KEYS, "supervisor": SUPERVISOR_KEYS}
     return [(t, k) for t, specs in tables.items() for k in data[t]
             if not specs[k].required and (t, k) != ("robot", "name")]  # the name is a label, not a parameter
 
@@ -165,7 +166,9 @@ def test_a_key_left_out_takes_the_shipped_default(table, key):
     data = read_toml(default_controller_path())
     full = parse_controller(data, "planar7.toml")
     del data[table][key]
-    assert parse_controller(data, "planar7.toml").digest() == full.digest(), f"[{table}] {key}"
+    left_out = parse_controller(data, "planar7.toml")
+    assert left_out.digest() == full.digest(), f"[{table}] {key}"
+    assert left_out.supervisor == full.supervisor, f"[{table}] {key}"  # not in the digest (not firmware)
 
 
 def test_a_file_with_only_robot_and_neuron_is_the_shipped_controller():
@@ -1015,3 +1018,59 @@ def test_the_vision_range_is_inclusive_and_both_signs_count(tmp_path, block, key
         with pytest.raises(ConfigError) as e:
             check_vision_range(sc, 2.0, 0.02)
         assert e.value.key == key and e.value.found == found, str(e.value)
+
+
+def test_the_shipped_supervisor_table_is_the_measured_default(cfg):
+    from lce_ctrl.config.supervisor import SupervisorSettings
+
+    assert cfg.supervisor == SupervisorSettings()
+    assert (cfg.supervisor.every_steps, cfg.supervisor.horizon_steps, cfg.supervisor.max_iters) == (10, 50, 200)
+
+
+def test_supervisor_settings_come_from_the_file_and_leave_the_firmware_digest_alone(tmp_path, cfg):
+    text = _base().replace("max_iters = 200 ", "max_iters = 50 ").replace("backoff = true ", "backoff = false ")
+    mine = load_controller(_write(tmp_path, text))
+    assert mine.supervisor.max_iters == 50 and mine.supervisor.backoff is False
+    assert mine.supervisor.goals == cfg.supervisor.goals
+    assert mine.digest() == cfg.digest()  # the generated firmware does not change with them
+
+
+@pytest.mark.parametrize("old,new,key,needle", [
+    ("every_steps = 10 ", "every_steps = 0 ", "supervisor.every_steps", ">= 1"),
+    ("substeps = 4 ", "substeps = 65 ", "supervisor.substeps", "<= 64"),
+    ("escape_iters = 10 ", "escape_iters = -1 ", "supervisor.escape_iters", ">= 0"),
+    ("backoff = true ", "backoff = 1 ", "supervisor.backoff", "true or false"),
+    ("max_iters = 200 ", "max_iter = 200 ", "supervisor.max_iter", "max_iters"),       # did you mean
+    ("stall_after_s = 1.0 ", "stall_after_s = inf ", "supervisor.stall_after_s", "finite"),
+])
+def test_bad_supervisor_values_name_the_key(tmp_path, old, new, key, needle):
+    text = _base()
+    assert old in text
+    with pytest.raises(ConfigError) as err:
+        load_controller(_write(tmp_path, text.replace(old, new)))
+    msg = str(err.value)
+    assert key in msg and needle in msg and "c.toml" in msg, msg
+
+
+def test_a_supervisor_key_in_another_table_names_its_own(tmp_path):
+    text = _base().replace("max_obstacles = 4 ", "max_obstacles = 4\nhorizon_steps = 50\n")
+    with pytest.raises(ConfigError) as err:
+        load_controller(_write(tmp_path, text))
+    assert "control.horizon_steps" in str(err.value) and "[supervisor]" in str(err.value), str(err.value)
+
+
+def test_the_suite_method_runs_the_files_supervisor_settings(tmp_path, cfg):
+    """``lce_route`` decides at the file's rate: 50 decisions in a 10 s scene at every_steps = 10, one at 10,000."""
+    import dataclasses
+
+    from lce_ctrl.compare.methods import LCE_ROUTE, rollout_core_for
+    from lce_ctrl.compare.random_suite import random_scene
+    from lce_ctrl.config.supervisor import SupervisorSettings
+    from lce_ctrl.core import make_core
+
+    rare = cfg.with_overrides(supervisor=SupervisorSettings(every_steps=10_000))
+    law = LCE_ROUTE.build(rare)
+    scene = random_scene(0, 0, cfg.link_lengths_mm, cfg.joint_min_rad, cfg.joint_max_rad)
+    run = LCE_ROUTE.simulate(law, make_core("casadi64", law), scene, (0, 0), rollout_core_for(law))
+    assert run.metrics["supervisor"]["decisions"] == 1
+    assert dataclasses.replace(rare, supervisor=cfg.supervisor) == cfg

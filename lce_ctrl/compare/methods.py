@@ -80,9 +80,9 @@ class Method:
             return simulate(law, core, scenario, progress=False)
         from dataclasses import asdict
 
-        from ..plan.supervisor import SupervisorSettings, simulate_supervised
+        from ..plan.supervisor import simulate_supervised
 
-        run, log = simulate_supervised(law, core, scenario, SupervisorSettings(),
+        run, log = simulate_supervised(law, core, scenario, law.cfg.supervisor,
                                        np.random.default_rng(list(rng_key)), retreats_for(law.cfg), rollout_core)
         run.metrics["supervisor"] = asdict(log)
         return run

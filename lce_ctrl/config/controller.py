@@ -21,6 +21,7 @@ from typing import Any
 
 from .errors import ConfigError, count_values
 from .schema import FLT_MAX, Key, check_table, check_tables, read_toml
+from .supervisor import SUPERVISOR_KEYS, SupervisorSettings
 
 
 def default_controller_path() -> str:
@@ -126,7 +127,7 @@ DEFAULT_ARM_GAINS = (38.0, 74.0, 38.0)
 def default_arm_gains(w: int) -> list[float]:
     return [DEFAULT_ARM_GAINS[i] if i < len(DEFAULT_ARM_GAINS) else 38.0 for i in range(w)]
 
-TOP_KEYS = {"robot", "control", "neuron", "ee_avoid", "arm_avoid", "clearance"}
+TOP_KEYS = {"robot", "control", "neuron", "ee_avoid", "arm_avoid", "clearance", "supervisor"}
 
 
 @dataclass(frozen=True)
@@ -182,6 +183,8 @@ class ControllerConfig:
     clearance_guard_mm: float
     clearance_margin_time_s: float
     clearance_evade_passes: int
+    #: the vision host's route supervisor (``[supervisor]``); not part of the firmware, nor of ``digest``
+    supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
     raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -203,8 +206,11 @@ class ControllerConfig:
         return self.n_joints * self.critical_points_per_link
 
     def digest(self) -> str:
-        """SHA-256 of the canonical parameter values (not of the file's text)."""
-        items = {k: v for k, v in self.__dict__.items() if k not in ("source", "raw")}
+        """SHA-256 of the canonical parameter values of the law (not of the file's text).
+
+        The ``[supervisor]`` settings are left out: the supervisor runs on the vision host, so they
+        change no generated firmware, and the firmware's digest check must not fail on them."""
+        items = {k: v for k, v in self.__dict__.items() if k not in ("source", "raw", "supervisor")}
         return hashlib.sha256(repr(sorted(items.items(), key=lambda kv: kv[0])).encode()).hexdigest()
 
     def with_overrides(self, **changes: Any) -> "ControllerConfig":
@@ -247,7 +253,7 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
                           f"scenario as the scenario (lce-bench run {file}), not as --config")
     check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
                               "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS,
-                              "clearance": CLEARANCE_KEYS})
+                              "clearance": CLEARANCE_KEYS, "supervisor": SUPERVISOR_KEYS})
     for required in ("robot", "neuron"):
         if required not in data:
             raise ConfigError(file, required, "nothing (missing)", f"a [{required}] table")
@@ -262,9 +268,11 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
     ee = check_table(file, "ee_avoid", data.get("ee_avoid", {}), EE_AVOID_KEYS)
     arm = check_table(file, "arm_avoid", data.get("arm_avoid", {}), ARM_AVOID_KEYS)
     clearance = check_table(file, "clearance", data.get("clearance", {}), CLEARANCE_KEYS)
+    supervisor = check_table(file, "supervisor", data.get("supervisor", {}), SUPERVISOR_KEYS)
     for table, values, specs in (("robot", robot, ROBOT_KEYS), ("control", control, CONTROL_KEYS),
                                  ("neuron", neuron, NEURON_KEYS), ("ee_avoid", ee, EE_AVOID_KEYS),
-                                 ("arm_avoid", arm, ARM_AVOID_KEYS), ("clearance", clearance, CLEARANCE_KEYS)):
+                                 ("arm_avoid", arm, ARM_AVOID_KEYS), ("clearance", clearance, CLEARANCE_KEYS),
+                                 ("supervisor", supervisor, SUPERVISOR_KEYS)):
         check_float32(file, table, values, specs)
     for i, (lo, hi) in enumerate(zip(robot["joint_min_deg"], robot["joint_max_deg"])):
         if not lo < hi:
@@ -312,6 +320,7 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
         clearance_guard_mm=clearance["guard_mm"],
         clearance_margin_time_s=clearance["margin_time_s"],
         clearance_evade_passes=clearance["evade_passes"],
+        supervisor=SupervisorSettings.from_table(supervisor),
         raw=data,
     )
 

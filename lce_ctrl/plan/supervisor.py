@@ -18,6 +18,9 @@ beside it at the vision host's rate and looks ahead with the law itself:
    otherwise the law takes over again if its own rollout is safe, or a new route is searched (the
    old one is followed when none is found).
 
+The settings named above are the ``[supervisor]`` table of the controller file
+(``lce_ctrl/config/supervisor.py``; ``cfg.supervisor``), with the measured defaults.
+
 What it knows is what a vision host knows at that step: the obstacles' past positions and radii,
 the object's pose and velocity, the joints, the scene's length. It is not part of the generated
 firmware; it sends the firmware joint targets (the bench's harness has no such input yet).
@@ -34,6 +37,7 @@ import numpy as np
 
 from ..config.controller import ControllerConfig
 from ..config.scenario import Scenario
+from ..config.supervisor import SupervisorSettings
 from ..core import Core
 from ..law.step import Law
 from ..sim.geometry import joint_positions
@@ -41,24 +45,6 @@ from ..sim.inputs import ObstacleSample, pack_inputs
 from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM
 from ..sim.runner import RunResult, simulate
 from . import motion, route
-
-
-@dataclass(frozen=True)
-class SupervisorSettings:
-    """When the supervisor looks ahead, what counts as unsafe, and how hard it searches."""
-
-    every_steps: int = 10
-    horizon_steps: int = 50
-    safe_mm: float = 5.0
-    stall_after_s: float = 1.0
-    margin_mm: float = 1.0
-    substeps: int = 4
-    goals: int = 24
-    max_iters: int = 200
-    escape_iters: int = 10
-    #: after k searches in a row found nothing, the next k decisions do not search (the prediction
-    #: changes little from one decision to the next; a trap is not searched 50 times)
-    backoff: bool = True
 
 
 @dataclass
