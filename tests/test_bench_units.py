@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -92,7 +93,7 @@ def test_profile_probabilities_of_one_draw_sum_to_at_most_one(tmp_path, text, ke
     ("[sci]\ncorrupt = false\n", "sci.corrupt"),
     ("[can]\ndelay = 0.1\ndelay_s = true\n", "can.delay_s"),
     ("seed = true\n", "seed"),
-    ("[outage]\nfeedback = [[false, true]]\n", "outage.feedback"),  # was the window [0, 1) s
+    ("[outage]\nfeedback = [[false, true]]\n", "outage.feedback[0]"),  # was the window [0, 1) s
 ])
 def test_a_boolean_is_not_a_fault_number(tmp_path, text, key):
     f = tmp_path / "p.toml"
@@ -305,7 +306,9 @@ def test_late_feedback_sent_by_another_thread_is_taken_as_it_arrives(law, tmp_pa
         late.start()
         h.drain_can(now())
         t_wait = now()
-        waited = h.wait_late_feedback(now, t_wait + limit)
+        # a batch window wider than the shipped 1 ms: the sender is a Python thread here, and on a loaded
+        # host it lost the GIL for over 1 ms between two of its 7 frames (6 of 7 taken, a failed run)
+        waited = h.wait_late_feedback(now, t_wait + limit, batch_s=0.1)
         done = now()
         late.join(10)
         h.tick(0.02)
@@ -1067,3 +1070,30 @@ def test_can_log_lines_are_candump_and_on_disk_at_once(tmp_path):
     log.close()
     log.close()
     assert path.read_bytes().count(b"\n") == 4 and b"\r" not in path.read_bytes()
+
+
+@pytest.mark.parametrize("windows,key,needle", [
+    ("[[10.0, inf]]", "outage.feedback[0]", "any t1 past its duration"),   # metrics.json held Infinity
+    ("[[-inf, 1.0]]", "outage.feedback[0]", "finite"),
+    ("[[nan, 1.0]]", "outage.feedback[0]", "0 <= t0 < t1"),
+    ("[[1.0, 1.2], [2.0, 1.5]]", "outage.feedback[1]", "0 <= t0 < t1"),
+    ("[[-1.0, 1.0]]", "outage.feedback[0]", "0 <= t0 < t1"),
+    ("[[1.0]]", "outage.feedback[0]", "[t0, t1] windows"),
+    ("1.0", "outage.feedback", "a list of [t0, t1]"),
+    ("[[3.0, 4.0], [1.0, 3.5]]", "outage.feedback", "one window [1, 4] for both"),  # overlap, found in time order
+])
+def test_a_bad_outage_window_is_named_with_its_index(tmp_path, windows, key, needle):
+    f = tmp_path / "p.toml"
+    f.write_text(f"[outage]\nfeedback = {windows}\n")
+    with pytest.raises(ConfigError) as e:
+        load_profile(str(f))
+    msg = str(e.value)
+    assert e.value.key == key and needle in msg and str(f) in msg and len(msg.splitlines()) == 1, msg
+
+
+def test_outage_windows_that_touch_are_kept_in_time_order(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("[outage]\nvision = [[2.0, 2.5], [1.0, 2.0]]\nfeedback = [[0, 1e6]]\n")
+    p = load_profile(str(f))
+    assert p.vision_outages == ((1.0, 2.0), (2.0, 2.5)) and p.feedback_outages == ((0.0, 1e6),)
+    assert json.loads(json.dumps(p.as_dict(), allow_nan=False))["vision_outages"] == [[1.0, 2.0], [2.0, 2.5]]

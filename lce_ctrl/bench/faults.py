@@ -17,7 +17,7 @@ Profile file (every key optional)::
     [rs485]          # per command frame (controller -> drives)
     noise = 0.0
     noise_bytes = 8
-    [outage]         # bench-time windows [t0, t1) in s
+    [outage]         # bench-time windows [t0, t1) in s (0 <= t0 < t1, finite, not overlapping)
     feedback = [[10.0, 10.2]]   # the drives send nothing (their counters keep running)
     vision = []                 # the camera PC sends nothing (its SEQ keeps running)
 
@@ -29,6 +29,7 @@ Modbus slave address), so every noise byte is counted as garbage and nothing els
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -96,6 +97,39 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+#: What an ``[outage]`` entry holds, in the words of every message about one.
+_WINDOWS_TEXT = "a list of [t0, t1] windows in s, 0 <= t0 < t1, finite"
+
+
+def _outage_windows(file: str, key: str, value: Any) -> tuple[tuple[float, float], ...]:
+    """The windows of one ``[outage]`` entry, in time order; ConfigError for anything else.
+
+    The times are finite: ``[10.0, inf]`` was taken, and the run's metrics.json then held
+    ``Infinity``, which is not JSON (an outage to the end of the run is any t1 past its
+    duration). Two windows that overlap are refused rather than merged: the profile says two
+    things about the same instant (a typo, most likely), and the message gives the union to
+    write instead.
+    """
+    if not isinstance(value, list):
+        raise ConfigError(file, key, value, _WINDOWS_TEXT)
+    windows = []
+    for i, w in enumerate(value):
+        ok = (isinstance(w, list) and len(w) == 2 and all(_is_number(x) and math.isfinite(x) for x in w)
+              and 0 <= w[0] < w[1])
+        if not ok:
+            raise ConfigError(file, f"{key}[{i}]", w, _WINDOWS_TEXT + (" (an outage to the end of the run: any "
+                              "t1 past its duration)" if isinstance(w, list) and any(
+                                  _is_number(x) and math.isinf(x) for x in w) else ""))
+        windows.append((float(w[0]), float(w[1])))
+    windows.sort()
+    for (a0, a1), (b0, b1) in zip(windows, windows[1:]):
+        if b0 < a1:
+            raise ConfigError(file, key, f"[{a0:g}, {a1:g}] and [{b0:g}, {b1:g}], which overlap",
+                              f"windows that do not overlap (one window [{a0:g}, {max(a1, b1):g}] "
+                              "for both)")
+    return tuple(windows)
+
+
 def load_profile(spec: str | None) -> FaultProfile:
     """A built-in name (see :data:`BUILTIN`) or the path of a TOML profile; None: no faults.
 
@@ -133,12 +167,7 @@ def load_profile(spec: str | None) -> FaultProfile:
                 raise ConfigError(str(path), f"{key}.{sub}", v, "one of " + ", ".join(SECTIONS[key]))
             name = f"{key}.{sub}"
             if key == "outage":
-                ok = isinstance(v, list) and all(isinstance(w, list) and len(w) == 2 and
-                                                 all(_is_number(x) for x in w) and w[0] < w[1]
-                                                 for w in v)
-                if not ok:
-                    raise ConfigError(str(path), name, v, "a list of [t0, t1] windows with t0 < t1 (s)")
-                kw[f"{sub}_outages"] = tuple((float(a), float(b)) for a, b in v)
+                kw[f"{sub}_outages"] = _outage_windows(str(path), name, v)
             elif sub == "noise_bytes":
                 if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= NOISE_BYTES_MAX:
                     raise ConfigError(str(path), name, v, f"an integer 1..{NOISE_BYTES_MAX} (a burst before each "
