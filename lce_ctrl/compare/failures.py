@@ -153,7 +153,9 @@ def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, 
             clr = float(np.min(rec.clearance[k])) if len(rec.clearance[k]) else float("nan")
             ax.set_title(f"t = {rec.t[k]:.2f} s, clearance {clr:.1f} mm", fontsize=8)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every label (1.4 s of a 2.3 s picture, about 10 % of the
+    # randomized suite's time) to place 8 square panels whose layout never changes
+    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.04, top=0.91, wspace=0.22, hspace=0.2)
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
