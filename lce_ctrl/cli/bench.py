@@ -166,6 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     # (the module docstring showed its ``markup`` and named only run, calibrate and list)
     ap = argparse.ArgumentParser(prog="lce-bench", description=(
         "Closed-loop runs of a scenario (run), the paper's comparisons with the baselines (compare), "
+        "parameter sweeps on the randomized suite (sweep), "
         "pre-learning of the neuron parameters (calibrate), the shipped scenarios (list) and the bench's "
         "emulators on their own (plant, vision). A mistake in an option's value or a file is one line and "
         "exit status 2 (argparse's own, such as an unknown option or --duration abc, print the usage "
@@ -209,6 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_arguments(cmp)
     cmp.set_defaults(func=cmd_compare)
+    sw = sub.add_parser("sweep", help="the randomized suite once per combination of controller-file values "
+                                      "(--set TABLE.KEY=V1,V2): one table of their rates")
+    from ..compare import sweep_cli
+
+    sweep_cli.add_arguments(sw)
+    sw.set_defaults(func=sweep_cli.run)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     bench_cli.add_emulator_commands(sub)

@@ -111,20 +111,25 @@ def _check_options(args: argparse.Namespace) -> None:
     args.methods = _method_list(args.methods)
     args.explain = ("lce" if "lce" in args.methods else "") if args.explain is None else args.explain
     _explain_list(args.explain, args.methods)  # refused here, before anything runs or any folder is made
-    if not 1 <= args.seeds <= MAX_SEEDS:
-        raise ConfigError("(command line)", "--seeds", args.seeds,
+    check_suite_numbers(args.seeds, args.seed, args.workers)
+
+
+def check_suite_numbers(seeds: int, seed: int, workers: int | None) -> None:
+    """``--seeds``, ``--seed`` and ``--workers`` of a randomized suite (``compare``, ``sweep``) in range."""
+    if not 1 <= seeds <= MAX_SEEDS:
+        raise ConfigError("(command line)", "--seeds", seeds,
                           f"a positive number of scenes, at most {MAX_SEEDS:,} (200 take about 4 min on 2 cores)")
-    if args.seed < 0:
-        raise ConfigError("(command line)", "--seed", args.seed, "a base seed, 0 or more")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("(command line)", "--workers", args.workers, "at least 1 process")
+    if seed < 0:
+        raise ConfigError("(command line)", "--seed", seed, "a base seed, 0 or more")
+    if workers is not None and workers < 1:
+        raise ConfigError("(command line)", "--workers", workers, "at least 1 process")
     from .random_suite import usable_cores
 
     cores = usable_cores()
-    if args.workers is not None and args.workers > WORKERS_PER_CORE * cores:
+    if workers is not None and workers > WORKERS_PER_CORE * cores:
         # each worker is a process with its own CasADi law (about 90 MB): --workers 100000 started one per
         # scene, 200 of them (about 18 GB) on a 2-core machine, for no speed-up
-        raise ConfigError("(command line)", "--workers", args.workers,
+        raise ConfigError("(command line)", "--workers", workers,
                           f"at most {WORKERS_PER_CORE * cores} processes ({WORKERS_PER_CORE} per core, {cores} "
                           f"core(s) here; more only cost memory, about 90 MB each); leave it out to use every core")
 
