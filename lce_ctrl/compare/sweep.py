@@ -35,8 +35,8 @@ from ..config.supervisor import SUPERVISOR_KEYS
 TABLES = {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS, "ee_avoid": EE_AVOID_KEYS,
           "arm_avoid": ARM_AVOID_KEYS, "clearance": CLEARANCE_KEYS, "supervisor": SUPERVISOR_KEYS}
 
-#: Most variants one sweep may have (the product of the ``--set`` values): at about 32 s per LCE suite of
-#: 200 scenes on 2 cores, 64 variants are over half an hour of the law alone.
+#: Most variants one sweep may have (the product of the ``--set`` values): at about 20 s per LCE suite of
+#: 200 scenes on 2 cores, 64 variants are over 20 minutes of the law alone.
 MAX_VARIANTS = 64
 
 _VALUE_TEXT = ("a comma list of TOML values (numbers, true / false, \"strings\" or [lists]), "

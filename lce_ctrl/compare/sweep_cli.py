@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="the controller TOML the variants start from (default: the "
                                                   "shipped planar7.toml)")
     p.add_argument("--methods", default="lce", help="the suite's methods run per variant (comma list of lce, "
-                                                    "lce_route, apf, lrcm, cosine, none; default lce: about 32 s "
+                                                    "lce_route, apf, lrcm, cosine, none; default lce: about 20 s "
                                                     "per 200 scenes on 2 cores)")
     p.add_argument("--seeds", type=int, default=200, help="scenes per variant (default 200)")
     p.add_argument("--seed", type=int, default=0, help="base seed of the scenes (default 0; every variant runs "
