@@ -12,6 +12,7 @@ import os
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
@@ -21,6 +22,12 @@ from .outdir import clear_run_files, default_run_folder, folder_name, refuse_bla
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
 from ..transports.can_bus import LINKS, LinkError, resolve_link
+
+if TYPE_CHECKING:  # (the parser imports nothing heavy: --help stays fast)
+    from ..config.scenario import Scenario
+    from ..core import Core
+    from ..law.step import Law
+    from ..sim.runner import RunResult
 
 
 def _default_out(scenario: str, core: str) -> Path:
@@ -33,6 +40,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from ..sim.runner import fmt_metric, simulate, write_run_folder
 
     link = resolve_link(args.link, args.channel)  # a bad --link / $CAN_INTERFACE is a LinkError naming it
+    if args.supervisor and link.link != "direct":
+        raise ConfigError("(command line)", "--supervisor", True,
+                          f"--link direct (the route supervisor runs in the simulator; the bench's harness has no "
+                          f"joint-target input for it yet, and this run's link is '{link.link}')")
     if link.link != "direct":
         from ..bench.cli import cmd_run_bench
 
@@ -47,15 +58,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     law = build_paper_law(cfg)
     core = make_core(args.core, law)
-    out = Path(args.out) if args.out else _default_out(scenario.name, args.core)
+    out = Path(args.out) if args.out else _default_out(scenario.name + ("-route" if args.supervisor else ""),
+                                                       args.core)
     refuse_other_kind(out, "run")
     # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
     # leaves the folder as it was, or none
     try:
         with staged_out(out, clear_run_files) as stage:
-            result = simulate(law, core, scenario, progress=not args.quiet)
+            extra: dict[str, Any] = {}
+            if args.supervisor:
+                result, extra = _supervised_run(law, core, scenario, progress=not args.quiet)
+            else:
+                result = simulate(law, core, scenario, progress=not args.quiet)
             write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
-                                                       "config": cfg.source, "wall_s": round(result.wall_s, 3)},
+                                                       "config": cfg.source, "wall_s": round(result.wall_s, 3),
+                                                       **extra},
                              plots=args.plots)
     except OSError as exc:  # a full disk shows when a buffered file is flushed, without a file name: name the folder
         if exc.filename is None:
@@ -63,10 +80,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     m = result.metrics
     final = m["final_position_error_mm"]  # None when the last error was not finite (metrics.json has no NaN)
+    routed = (f" supervisor: {extra['supervisor_routes']} route(s), {extra['supervisor_routed_steps']} steps routed"
+              if args.supervisor else "")
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={'None' if final is None else f'{final:.3f}'} collisions={m['collisions']} "
-          f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])} -> {out}")
+          f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])}{routed} -> {out}")
     return 0
+
+
+#: the route supervisor's search generator seed in a single run (the suite seeds it per scene)
+SUPERVISOR_SEED = 0
+
+
+def _supervised_run(law: Law, core: Core, scenario: Scenario, progress: bool) -> tuple[RunResult, dict[str, Any]]:
+    """The run with the route supervisor beside the law (``--supervisor``: ``lce_route`` of the suite on
+    this scenario, its settings the controller file's ``[supervisor]``); the run and its log's metrics."""
+    import numpy as np
+
+    from ..compare.methods import retreats_for, rollout_core_for
+    from ..plan.supervisor import log_metrics, simulate_supervised
+
+    result, log = simulate_supervised(law, core, scenario, law.cfg.supervisor, np.random.default_rng(SUPERVISOR_SEED),
+                                      retreats_for(law.cfg), rollout_core_for(law), progress=progress)
+    return result, log_metrics(log)
 
 
 def _refuse_bench_options(args: argparse.Namespace) -> None:
@@ -186,6 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run folder (default runs/SCENARIO-LINK-CORE-TIME, direct runs runs/SCENARIO-CORE-TIME); "
                           "an earlier run's files in it are replaced, other files are kept")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--supervisor", action="store_true",
+                     help="--link direct: the route supervisor beside the law (the suite's lce_route: it rolls the "
+                          "law forward on the obstacles' learned motion and sends a timed route where that is unsafe; "
+                          "settings: the controller file's [supervisor]); its counts and events go to metrics.json")
     run.add_argument("--no-plots", dest="plots", action="store_false",
                      help="write no PNGs (metrics, states.csv, report.md and the bench's logs as usual): faster "
                           "batch runs, and runs inside tools/vcan-guest, where matplotlib takes minutes")

@@ -192,8 +192,18 @@ class Supervisor:
 
 def simulate_supervised(law: Law, core: Core, scenario: Scenario, settings: SupervisorSettings,
                         rng: np.random.Generator, retreats: np.ndarray,
-                        rollout_core: Core | None = None) -> tuple[RunResult, SupervisorLog]:
+                        rollout_core: Core | None = None, progress: bool = False) -> tuple[RunResult, SupervisorLog]:
     """``sim.runner.simulate`` with the supervisor choosing each step's joint command; its rollouts run
     on ``rollout_core`` (default: ``core``)."""
     sup = Supervisor(law, rollout_core or core, law.cfg, scenario, settings, rng, retreats)
-    return simulate(law, core, scenario, progress=False, steer=sup.command), sup.log
+    return simulate(law, core, scenario, progress=progress, steer=sup.command), sup.log
+
+
+def log_metrics(log: SupervisorLog) -> dict[str, Any]:
+    """A run's supervisor log as flat metrics (metrics.json, report.md): counts, times and the events
+    in one line (``0.20 s route; 1.40 s law``)."""
+    return {"supervisor_decisions": log.decisions, "supervisor_searches": log.searches,
+            "supervisor_routes": log.routes, "supervisor_handbacks": log.handbacks,
+            "supervisor_routed_steps": log.routed_steps, "supervisor_first_route_s": log.first_route_s,
+            "supervisor_search_s": round(log.search_s, 3),
+            "supervisor_events": "; ".join(f"{t:.2f} s {kind}" for t, kind in log.events) or "none"}
