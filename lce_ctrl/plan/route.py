@@ -35,6 +35,7 @@ import numpy as np
 from ..compare.holdable import hold_configurations
 from ..config.controller import ControllerConfig
 from ..config.scenario import Scenario
+from . import kernels
 
 #: a retreat configuration keeps every joint within this distance (mm) of the base
 RETREAT_RADIUS_MM = 122.0
@@ -63,13 +64,14 @@ class Arm:
                    np.asarray(cfg.joint_speed_max_rad_s, float) * cfg.dt_s, float(cfg.dt_s))
 
     def points(self, q: np.ndarray) -> np.ndarray:
-        """Joint positions K x (s + 1) x 2 (base first) of K configurations (vectorised FK)."""
+        """Joint positions K x (s + 1) x 2 (base first) of K configurations (vectorised FK; the sums in
+        C where ``plan.kernels`` is built, the same bits)."""
         q = np.atleast_2d(q)
         phi = np.cumsum(q, axis=1)
-        out = np.zeros((len(q), q.shape[1] + 1, 2))
-        np.cumsum(self.links * np.cos(phi), axis=1, out=out[:, 1:, 0])
-        np.cumsum(self.links * np.sin(phi), axis=1, out=out[:, 1:, 1])
-        return out
+        lib = kernels.library()
+        if lib is not None:
+            return kernels.points(lib, self.links, np.cos(phi), np.sin(phi))
+        return points_numpy(self.links, phi)
 
     def steps_between(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
         """Fewest control steps for a straight joint-space move qa -> qb (rows of qb), >= 0."""
@@ -81,9 +83,29 @@ class Arm:
         return np.max(np.abs(np.atleast_2d(qb) - qa) / self.vstep, axis=1)
 
 
-def chain_clearance(pts: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+def points_numpy(links: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """:meth:`Arm.points` from the absolute link angles phi (K x s), in numpy: the definition the C
+    kernel (``plan.kernels``) reproduces bit for bit."""
+    out = np.zeros((len(phi), phi.shape[1] + 1, 2))
+    np.cumsum(links * np.cos(phi), axis=1, out=out[:, 1:, 0])
+    np.cumsum(links * np.sin(phi), axis=1, out=out[:, 1:, 1])
+    return out
+
+
+def chain_clearance(pts: np.ndarray, centres: np.ndarray, radii: np.ndarray,
+                    index: np.ndarray | None = None) -> np.ndarray:
     """Per row: the smallest distance (mm) from the links of chain pts[i] (K x (s + 1) x 2, base first)
-    to the surfaces of the obstacles centres[i] (K x n x 2, radii n); negative inside one."""
+    to the surfaces of the obstacles centres[i] (K x n x 2, radii n; or centres[index[i]] of a table);
+    negative inside one. In C where ``plan.kernels`` is built (the same bits as
+    :func:`chain_clearance_numpy`)."""
+    lib = kernels.library()
+    if lib is not None:
+        return kernels.chain_clearance(lib, pts, centres, radii, index)
+    return chain_clearance_numpy(pts, centres if index is None else centres[index], radii)
+
+
+def chain_clearance_numpy(pts: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """:func:`chain_clearance` in numpy: the definition the C kernel reproduces bit for bit."""
     ax, ay = pts[:, :-1, 0, None], pts[:, :-1, 1, None]                     # K x s x 1
     bx, by = pts[:, 1:, 0, None] - ax, pts[:, 1:, 1, None] - ay
     rx, ry = centres[:, None, :, 0] - ax, centres[:, None, :, 1] - ay       # K x s x n
@@ -143,7 +165,7 @@ class Problem:
         """Per row: the smallest link-to-obstacle-surface distance (mm) of q[i] at fine index k[i]."""
         if self.centres.shape[1] == 0:
             return np.full(len(q), np.inf)
-        return chain_clearance(self.arm.points(q), self.centres[k], self.radii)
+        return chain_clearance(self.arm.points(q), self.centres, self.radii, np.asarray(k))
 
     def first_bad(self, qa: np.ndarray, qb: np.ndarray, p0: int, n: int) -> int | None:
         """A straight move qa (step p0) -> qb (step p0 + n): the first fine offset (1..n*sub) whose
