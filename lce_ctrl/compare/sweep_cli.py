@@ -7,7 +7,7 @@ import contextlib
 import sys
 from pathlib import Path
 
-from ..cli.outdir import check_writable, default_run_folder, locked_for_run, missing_above, prepare_out, remove_made
+from ..cli.outdir import default_run_folder, locked_for_run
 from ..config import ConfigError
 
 
@@ -37,7 +37,7 @@ def _empty_or_new(out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli import _method_list, check_suite_numbers
+    from .cli import _method_list, _writable_out, check_suite_numbers
     from .random_suite import _pct
     from .sweep import assignments, build_variants, parse_set, run_sweep
 
@@ -47,14 +47,7 @@ def run(args: argparse.Namespace) -> int:
     build_variants(args.config, assignments(axes))  # every variant checked before a folder is made
     out = Path(args.out) if args.out else default_run_folder("sweep")
     _empty_or_new(out)
-    existed, made_above = out.exists(), missing_above(out)
-    prepare_out(out)
-    try:
-        check_writable(out)
-    except ConfigError:
-        if not existed:
-            remove_made(out, made_above)
-        raise
+    _writable_out(out)
     with contextlib.ExitStack() as held:
         locked_for_run(out, held)
         doc = run_sweep(axes, out, config=args.config, seeds=args.seeds, seed=args.seed, methods=methods,
