@@ -10,7 +10,7 @@ from lce_ctrl.compare.methods import ALL, LCE, LCE_ROUTE, retreats_for, rollout_
 from lce_ctrl.compare.random_suite import random_scene
 from lce_ctrl.core import make_core
 from lce_ctrl.plan import route
-from lce_ctrl.plan.supervisor import SupervisorSettings, simulate_supervised
+from lce_ctrl.plan.supervisor import SupervisorLog, SupervisorSettings, routed_mask, simulate_supervised
 from lce_ctrl.sim.runner import simulate
 
 
@@ -53,6 +53,7 @@ def test_a_scene_the_law_fails_is_routed_and_handed_back(cfg, lce):
     assert step.max() <= 1.0 + 1e-9  # the route keeps the joint speed limits
     cmd = np.asarray(run.recorder.output("theta_cmd"))
     assert np.allclose(cmd[:-1], theta[1:])  # the recorded command is the one that was sent
+    assert routed_mask(log, len(theta), cfg.dt_s).sum() == log.routed_steps  # errors.png's shading
 
 
 def test_a_stalled_law_is_routed_once_the_object_stands_still(cfg, lce):
@@ -110,3 +111,10 @@ def test_the_law_alone_is_the_same_whether_or_not_its_supervised_twin_ran_beside
     alone = run_random(5, seed=0, methods=("lce",), workers=1, progress=False)
     assert [s["methods"]["lce"] for s in both["scenes"]] == [s["methods"]["lce"] for s in alone["scenes"]]
     assert not both["scenes"][4]["methods"]["lce"]["success"] and both["scenes"][4]["methods"]["lce_route"]["success"]
+
+
+def test_the_routed_steps_run_from_a_route_to_the_next_handback_or_the_last_step():
+    log = SupervisorLog(events=[(0.2, "route"), (0.6, "route"), (1.0, "law"), (1.4, "route")])
+    mask = routed_mask(log, 100, 0.02)
+    assert np.flatnonzero(mask).tolist() == list(range(10, 50)) + list(range(70, 99))
+    assert not routed_mask(SupervisorLog(), 100, 0.02).any()

@@ -11,9 +11,10 @@ from lce_ctrl.config import load_scenario
 from lce_ctrl.config.controller import default_controller_path
 
 
-def _run(tmp_path: Path, name: str, *extra: str) -> tuple[dict, list[list[str]]]:
+def _run(tmp_path: Path, name: str, *extra: str, plots: bool = False) -> tuple[dict, list[list[str]]]:
     out = tmp_path / name
-    assert main(["run", "fig9", "--link", "direct", "--no-plots", "--quiet", "--out", str(out), *extra]) == 0
+    assert main(["run", "fig9", "--link", "direct", "--quiet", "--out", str(out), *extra]
+                + ([] if plots else ["--no-plots"])) == 0
     with open(out / "states.csv") as fh:
         rows = list(csv.reader(fh))
     return json.loads((out / "metrics.json").read_text()), rows
@@ -39,7 +40,8 @@ def test_where_the_law_is_safe_the_supervised_run_is_the_laws_own(tmp_path):
 def test_the_files_supervisor_table_decides_when_and_what_is_unsafe(tmp_path):
     # every rollout within 1 m of an obstacle is unsafe: the first decision searches and follows a route
     unsafe = _config(tmp_path, "safe_mm = 5.0 ", "safe_mm = 1000.0 ")
-    m, rows = _run(tmp_path, "routed", "--supervisor", "--config", unsafe)
+    m, rows = _run(tmp_path, "routed", "--supervisor", "--config", unsafe, plots=True)
+    assert (tmp_path / "routed" / "errors.png").stat().st_size > 0  # (the routed steps shaded)
     assert m["supervisor_searches"] >= 1 and m["supervisor_routes"] >= 1 and m["supervisor_routed_steps"] > 0
     assert m["supervisor_events"].startswith("0.00 s route") and m["supervisor_first_route_s"] == 0.0
     assert m["collisions"] == 0 and m["converged"]  # the route keeps its margin and ends holding the object

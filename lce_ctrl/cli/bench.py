@@ -24,6 +24,8 @@ from ..interrupts import is_mangled_interrupt
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
 if TYPE_CHECKING:  # (the parser imports nothing heavy: --help stays fast)
+    import numpy as np
+
     from ..config.scenario import Scenario
     from ..core import Core
     from ..law.step import Law
@@ -66,14 +68,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         with staged_out(out, clear_run_files) as stage:
             extra: dict[str, Any] = {}
+            routed = None
             if args.supervisor:
-                result, extra = _supervised_run(law, core, scenario, progress=not args.quiet)
+                result, extra, routed = _supervised_run(law, core, scenario, progress=not args.quiet)
             else:
                 result = simulate(law, core, scenario, progress=not args.quiet)
             write_run_folder(result, stage, scenario, {"core": args.core, "link": link.link,
                                                        "config": cfg.source, "wall_s": round(result.wall_s, 3),
                                                        **extra},
-                             plots=args.plots)
+                             plots=args.plots, routed=routed)
     except OSError as exc:  # a full disk shows when a buffered file is flushed, without a file name: name the folder
         if exc.filename is None:
             raise OSError(exc.errno, exc.strerror or str(exc), f"{out} (the run folder)") from exc
@@ -92,17 +95,19 @@ def cmd_run(args: argparse.Namespace) -> int:
 SUPERVISOR_SEED = 0
 
 
-def _supervised_run(law: Law, core: Core, scenario: Scenario, progress: bool) -> tuple[RunResult, dict[str, Any]]:
+def _supervised_run(law: Law, core: Core, scenario: Scenario,
+                    progress: bool) -> tuple[RunResult, dict[str, Any], np.ndarray]:
     """The run with the route supervisor beside the law (``--supervisor``: ``lce_route`` of the suite on
-    this scenario, its settings the controller file's ``[supervisor]``); the run and its log's metrics."""
+    this scenario, its settings the controller file's ``[supervisor]``); the run, its log's metrics, and
+    per step whether the route's command was sent."""
     import numpy as np
 
     from ..compare.methods import retreats_for, rollout_core_for
-    from ..plan.supervisor import log_metrics, simulate_supervised
+    from ..plan.supervisor import log_metrics, routed_mask, simulate_supervised
 
     result, log = simulate_supervised(law, core, scenario, law.cfg.supervisor, np.random.default_rng(SUPERVISOR_SEED),
                                       retreats_for(law.cfg), rollout_core_for(law), progress=progress)
-    return result, log_metrics(log)
+    return result, log_metrics(log), routed_mask(log, len(result.recorder.t), law.cfg.dt_s)
 
 
 def _refuse_bench_options(args: argparse.Namespace) -> None:

@@ -199,6 +199,21 @@ def simulate_supervised(law: Law, core: Core, scenario: Scenario, settings: Supe
     return simulate(law, core, scenario, progress=progress, steer=sup.command), sup.log
 
 
+def routed_mask(log: SupervisorLog, steps: int, dt: float) -> np.ndarray:
+    """Per step of the run: was its command the route's? A route is followed from the decision that
+    found it until the law is given the arm back (a ``law`` event) or the run's last step."""
+    mask = np.zeros(steps, bool)
+    start: int | None = None
+    for t, kind in [*log.events, (steps * dt, "end")]:
+        p = int(round(t / dt))
+        if kind == "route" and start is None:
+            start = p
+        elif kind in ("law", "end") and start is not None:
+            mask[start:min(p, steps - 1)] = True
+            start = None
+    return mask
+
+
 def log_metrics(log: SupervisorLog) -> dict[str, Any]:
     """A run's supervisor log as flat metrics (metrics.json, report.md): counts, times and the events
     in one line (``0.20 s route; 1.40 s law``)."""

@@ -34,9 +34,10 @@ def positive_or_gap(v: np.ndarray) -> np.ndarray:
     return np.where(a > 0, a, np.nan)
 
 
-def plot_errors(rec: Recorder, path: Path, title: str) -> None:
+def plot_errors(rec: Recorder, path: Path, title: str, routed: np.ndarray | None = None) -> None:
     """Errors vs time, linear (left) and on a log scale (right: the tracking error after the
-    first approach, far below the start's hundreds of mm, shows there); shaded: the object moves."""
+    first approach, far below the start's hundreds of mm, shows there); shaded: the object moves,
+    and (``routed``, one flag per step) the steps a route supervisor's command was sent."""
     t = np.asarray(rec.t)
     err = rec.output("pose_error")
     pos = np.hypot(err[:, 0], err[:, 1])
@@ -64,6 +65,12 @@ def plot_errors(rec: Recorder, path: Path, title: str) -> None:
             ax.fill_between(t, 0, 1, where=moving, color="0.85", transform=ax.get_xaxis_transform(),
                             label="object moving" if ax is l1 else None, zorder=0)
         l1.legend(loc="upper right", fontsize=8)
+    if routed is not None and np.any(routed):
+        for ax in (a1, a2):
+            ax.fill_between(t, 0, 1, where=np.asarray(routed, bool)[:len(t)], color="C1", alpha=0.15,
+                            transform=ax.get_xaxis_transform(), label="route followed" if ax is a1 else None,
+                            zorder=0)
+        a1.legend(loc="upper right")
     l2.set_xlabel("time (s)")
     for a in axes.ravel():
         a.grid(alpha=0.3)
@@ -136,10 +143,10 @@ def plot_joints(rec: Recorder, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def write_plots(rec: Recorder, out: Path, title: str) -> list[str]:
-    """All three plots into ``out``; returns their file names."""
+def write_plots(rec: Recorder, out: Path, title: str, routed: np.ndarray | None = None) -> list[str]:
+    """All three plots into ``out``; returns their file names (``routed``: see :func:`plot_errors`)."""
     names = ["errors.png", "path.png", "joints.png"]
-    plot_errors(rec, out / names[0], title)
+    plot_errors(rec, out / names[0], title, routed)
     plot_path(rec, out / names[1], title)
     plot_joints(rec, out / names[2], title)
     return names

@@ -137,9 +137,9 @@ def fmt_metric(v: Any) -> str:
 
 
 def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: dict[str, Any],
-                     metrics_json: bool = True, plots: bool = True) -> None:
+                     metrics_json: bool = True, plots: bool = True, routed: np.ndarray | None = None) -> None:
     """metrics.json (unless the caller writes its own: ``metrics_json=False``), states.csv, plots (unless
-    ``plots=False``), report.md."""
+    ``plots=False``; ``routed``: the steps a route supervisor drove, shaded in errors.png), report.md."""
     from .plots import write_plots
 
     out.mkdir(parents=True, exist_ok=True)
@@ -147,7 +147,7 @@ def write_run_folder(result: RunResult, out: Path, scenario: Scenario, extra: di
     metrics.update(extra)
     result.recorder.write_csv(out / "states.csv")
     title = f"{scenario.name} ({scenario.paper})" if scenario.paper else scenario.name
-    drawn = write_plots(result.recorder, out, title) if plots else []
+    drawn = write_plots(result.recorder, out, title, routed) if plots else []
     if metrics_json:
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     from .summary import run_verdict
