@@ -67,6 +67,27 @@ def test_nan_state_and_hold_request(law):
     assert np.array_equal(x1, nxt)
 
 
+@pytest.mark.parametrize("word, bad", [("last_command", np.nan), ("neuron_w", np.nan), ("initialised", np.inf),
+                                       ("ee_rng", -np.inf)])
+def test_a_corrupted_state_word_is_held_once_then_the_law_restarts(law, word, bad):
+    """A state that is not finite (corrupted memory; finite inputs never make one) must not latch:
+    one held step (the last command, or the measured joints where the last command is the bad word),
+    a zeroed next state, and the step after it runs the law from its inputs again."""
+    x = state_with(law, initialised=1.0, last_command=TH0 + 0.1)
+    x[law.state[word].offset] = bad
+    u = inputs(law, TH0, obstacles=[((300.0, 100.0), (0, 0), 20.0)])
+    out, nxt = _step(law, u, x)
+    assert np.all(np.isfinite(out)) and "nonfinite_input" in _bits(out, law)
+    expected = TH0 if word == "last_command" else TH0 + 0.1
+    assert np.array_equal(out[law.outputs.slice("theta_cmd")], expected)
+    assert np.array_equal(nxt, np.zeros(law.state.size))
+    again, after = _step(law, u, nxt)
+    fresh, fresh_next = _step(law, u, np.zeros(law.state.size))
+    assert "nonfinite_input" not in _bits(again, law)
+    assert np.array_equal(again, fresh) and np.array_equal(after, fresh_next)
+    assert after[law.state["initialised"].offset] == 1.0
+
+
 @pytest.mark.parametrize("fault", ["hold", "nan_obstacle"])
 def test_a_held_first_step_keeps_the_measured_angles(law, fault):
     """Not initialised yet (a zero state), nothing commanded before: a held step commands the measured

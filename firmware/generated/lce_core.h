@@ -24,8 +24,8 @@ extern "C" {
 #define LCE_CORE_N_INPUTS 42
 #define LCE_CORE_N_STATE 39
 #define LCE_CORE_N_OUTPUTS 35
-#define LCE_CORE_N_WORK 429
-#define LCE_CORE_N_INSTRUCTIONS 9125L
+#define LCE_CORE_N_WORK 431
+#define LCE_CORE_N_INSTRUCTIONS 9173L
 #define LCE_CORE_PERIOD_US 20000uL  /* the step's dt_s: the task period it was exported for */
 
 /* [arm_avoid] gains of the controller file, one per obstacle slot (the arm_gains input): 38, 74, 38, 38 */
@@ -90,6 +90,16 @@ extern "C" {
 #define LCE_CORE_OUT_D_ARM_SIZE 4
 #define LCE_CORE_OUT_SPEED_SCALE_OFFSET 34  /* [1] joint speed limit scale (1 = not limited) */
 #define LCE_CORE_OUT_SPEED_SCALE_SIZE 1
+
+/* bits of the fault_flags output (FAULT_BITS in lce_ctrl/law/context.py) */
+#define LCE_CORE_FAULT_NONFINITE_INPUT 0x0001u
+#define LCE_CORE_FAULT_NONFINITE_OUTPUT 0x0002u
+#define LCE_CORE_FAULT_HOLD_REQUESTED 0x0004u
+#define LCE_CORE_FAULT_JOINT_SPEED_LIMITED 0x0008u
+#define LCE_CORE_FAULT_JOINT_POSITION_LIMITED 0x0010u
+#define LCE_CORE_FAULT_EE_SPEED_LIMITED 0x0020u
+#define LCE_CORE_FAULT_NOT_INITIALISED 0x0040u
+#define LCE_CORE_FAULT_CLEARANCE_LIMITED 0x0080u
 
 void lce_core_init(float *state);
 void lce_core_step(const float *in, const float *state, float *out, float *state_next);

@@ -21,6 +21,7 @@ import re
 
 import numpy as np
 
+from ..law.context import FAULT_BITS
 from .errors import CodegenError
 from .ops import BY_NAME
 from .program import Program
@@ -112,6 +113,8 @@ def emit_header(prog: Program, layouts: dict, digest: str, period_s: float = 0.0
             doc = str(fld["doc"]).replace("*/", "* /")
             lines.append(f"#define {base}_OFFSET {fld['offset']}  /* [{fld['unit']}] {doc} */")
             lines.append(f"#define {base}_SIZE {fld['size']}")
+    lines += ["", "/* bits of the fault_flags output (FAULT_BITS in lce_ctrl/law/context.py) */"]
+    lines += [f"#define LCE_CORE_FAULT_{macro_name(name)} 0x{1 << bit:04X}u" for name, bit in FAULT_BITS.items()]
     lines += [
         "",
         "void lce_core_init(float *state);",

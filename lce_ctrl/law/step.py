@@ -150,8 +150,11 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
     ctx.flag("nonfinite_input", 1 - in_ok)
     ctx.flag("nonfinite_output", in_ok * (1 - out_ok))
     ctx.flag("hold_requested", hold)
-    held = ca.if_else(ctx.initialised, ctx.prev("last_command"), ctx.theta)
-    held = hold_if(all_finite(held), held, ca.DM.zeros(cfg.n_joints))
+    # held: the last command; the measured joints before the first step or where the last command
+    # is not finite (a corrupted state word); zeros only when the joints are not finite either
+    measured = hold_if(all_finite(ctx.theta), ctx.theta, ca.DM.zeros(cfg.n_joints))
+    held = ca.if_else(ctx.initialised, ctx.prev("last_command"), measured)
+    held = hold_if(all_finite(held), held, measured)
     ctx.flag("not_initialised", (1 - ctx.initialised) * (1 - ok))
     cmd = hold_if(ok, theta_cmd, held)
     cmd_dot = hold_if(ok, rate, ca.DM.zeros(cfg.n_joints))
@@ -166,10 +169,15 @@ def build_step(cfg: ControllerConfig, modules: LawModules, name: str = "lce_step
                 cond = cond * ok
             flags = flags + ca.if_else(cond > 0.5, float(2 ** bit), 0)
 
+    # A held step keeps the state; a state that is not finite itself (corrupted memory: finite
+    # inputs never make one) is zeroed instead, so the next step restarts the law from its inputs
+    # rather than holding for ever.
+    state_ok = all_finite(x)
     next_parts = []
     for fld in lstate:
         new = ctx.next_state.get(fld.name, ctx.state[fld.name])
-        next_parts.append(hold_if(ok, new, ctx.state[fld.name]))
+        kept = hold_if(state_ok, ctx.state[fld.name], ca.DM.zeros(fld.size))
+        next_parts.append(hold_if(ok, new, kept))
     del candidate_state
     x_next = ca.vertcat(*next_parts)
 
