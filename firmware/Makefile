@@ -53,7 +53,7 @@ m4: | $(BUILD)
 
 # int is 16 bits on the C28x: the host build (32-bit int) does not see a uint16_t shifted by 16 before its cast
 int16:
-	$(CLANG) --target=msp430 -ffreestanding -fsyntax-only $(STRICT) -Isrc -Igenerated $(wildcard src/*.c)
+	$(CLANG) --target=msp430 -ffreestanding -fsyntax-only $(STRICT) -Isrc -Igenerated $(wildcard src/*.c) $(wildcard generated/*.c)
 
 # the board port compiled against its register model (the behaviour: tests/test_firmware_port_f28335.py)
 PORT := port/f28335
@@ -76,7 +76,7 @@ c2000:
 	@echo "$(CL2000) $(C2000FLAGS) -Isrc -Igenerated -I$(PORT) -I<C2000Ware>/device_support/f2833x/headers/include \\"
 	@echo "    -I<C2000Ware>/device_support/f2833x/common/include $(APP) $(PORT)/fw_port_f28335.c $(PORT)/main_f28335.c \\"
 	@echo "    <C2000Ware device support files: $(PORT)/README.md> \\"
-	@echo "    -z -l 28335_RAM_lnk.cmd -l DSP2833x_Headers_nonBIOS.cmd -l rts2800_fpu32_eabi.lib -o lce_fw.out"
+	@echo "    -z -l F28335.cmd -l DSP2833x_Headers_nonBIOS.cmd -l rts2800_fpu32_eabi.lib -o lce_fw.out"
 
 clean:
 	rm -rf $(BUILD)

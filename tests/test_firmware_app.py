@@ -12,7 +12,7 @@ PERIOD_US = 20000
 FEEDBACK_STALE, FEEDBACK_OUTAGE, FEEDBACK_TIMEOUT = 0x0001, 0x0002, 0x0004
 VISION_STALE, VISION_TIMEOUT, HOLD = 0x0008, 0x0010, 0x0020
 NO_FEEDBACK_YET, NO_VISION_YET = 0x0040, 0x0080
-ENCODE_FAILED, TX_OVERFLOW, DRIVE_FAULT = 0x0100, 0x0200, 0x0400
+ENCODE_FAILED, TX_OVERFLOW, DRIVE_FAULT, CORE_NONFINITE = 0x0100, 0x0200, 0x0400, 0x0800
 
 
 @pytest.fixture(scope="module")
@@ -225,6 +225,38 @@ def test_drive_fault_flag(fw):
     assert flags == [0, 0, DRIVE_FAULT, DRIVE_FAULT, 0, 0]
     # counted too: a flag of the last task alone is gone by the time telemetry reads the status
     assert fw.app_status()["drive_fault_tasks"] == 2
+
+
+def test_a_corrupted_core_state_is_flagged_and_restarts_the_law(fw):
+    """A state word that is not finite (corrupted RAM): one task holds on the measured joints (the bad
+    word is the last command) with FW_FLAG_CORE_NONFINITE and the core's bit in core_faults, the core
+    zeroes its state, and the next task runs the law again; nothing latches."""
+    import numpy as np
+
+    from lce_ctrl.law.context import FAULT_BITS
+    from lce_ctrl.protocols.modbus_rtu import decode_command
+
+    fw.app_init()
+    for k in range(3):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+        fw.rs485_take()
+    fw.poke_state(1, float("nan"))  # last_command[0] (LCE_CORE_STATE_LAST_COMMAND_OFFSET)
+    got = []
+    for k in range(3, 6):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        st = task_at(fw, k * PERIOD_US)
+        got.append((st["flags"], st["core_faults"] & 3, st["tx_len"] > 0))
+        if k == 3:
+            sent = np.float32(decode_command(fw.rs485_take()).theta_d)
+            assert np.array_equal(sent, fw.app_inputs()[:N])  # the measured joints (theta_meas, offset 0)
+            assert not np.any(fw.app_state())  # zeroed: the next step initialises from its inputs
+        fw.rs485_take()
+    assert got == [(CORE_NONFINITE, 1 << FAULT_BITS["nonfinite_input"], True), (0, 0, True), (0, 0, True)]
+    assert fw.app_status()["core_nonfinite_tasks"] == 1
+    assert np.all(np.isfinite(fw.app_state())) and fw.app_state()[0] == 1.0
 
 
 def test_tx_overflow_flag(fw):

@@ -44,6 +44,11 @@ uint32_t fw_host_crc_updates(void);
  * counters: tasks, holds, no_feedback_tasks, vision_frames, reentries, encode_failures,
  * tx_overflows, drive_fault_tasks */
 void fw_host_status(uint16_t *words8, uint32_t *counters8);
+/* the core's fault_flags of the last step it ran (LCE_CORE_FAULT_*); tasks where it held on a
+ * non-finite input, state or result (FW_FLAG_CORE_NONFINITE) */
+uint16_t fw_host_core_faults(uint32_t *nonfinite_tasks);
+/* tests only: overwrite state word i of the core (a corrupted memory word) */
+void fw_host_poke_state(uint16_t i, float value);
 void fw_host_vectors(float *in, float *out, float *state);
 void fw_host_app_stats(uint32_t *can13, uint32_t *vision7);
 /* the vision estimate: pose, velocity; per obstacle x, y, vx, vy, radius (FW_N_SLOTS x 5);

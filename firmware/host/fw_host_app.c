@@ -71,6 +71,20 @@ void fw_host_status(uint16_t *words8, uint32_t *counters8)
     counters8[7] = s->drive_fault_tasks;
 }
 
+uint16_t fw_host_core_faults(uint32_t *nonfinite_tasks)
+{
+    *nonfinite_tasks = fw_app_status()->core_nonfinite_tasks;
+    return fw_app_status()->core_faults;
+}
+
+void fw_host_poke_state(uint16_t i, float value)
+{
+    /* the state array itself is not const (fw_app.c owns it): only the view is */
+    if (i < (uint16_t)LCE_CORE_N_STATE) {
+        ((float *)fw_app_state())[i] = value;
+    }
+}
+
 void fw_host_vectors(float *in, float *out, float *state)
 {
     uint16_t i;

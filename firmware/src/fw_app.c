@@ -58,7 +58,8 @@ void fw_app_default_config(fw_config_t *cfg)
 }
 
 /* finite: x - x is 0 for every finite x, NaN for an infinity or a NaN */
-static uint16_t finite_(float x) { return (uint16_t)((x - x) == 0.0f); }
+/* by the exponent bits, not by a compare: the C28x FPU does not compare NaN the IEEE way */
+static uint16_t finite_(float x) { return fw_f32_bits_finite(fw_f32_bits(x)); }
 
 uint16_t fw_app_check_config(const fw_config_t *cfg)
 {
@@ -108,6 +109,8 @@ uint16_t fw_app_init(const fw_config_t *cfg)
     g.st.encode_failures = 0uL;
     g.st.tx_overflows = 0uL;
     g.st.drive_fault_tasks = 0uL;
+    g.st.core_nonfinite_tasks = 0uL;
+    g.st.core_faults = 0u;
     g.st.rx_frames = 0u;
     g.st.rx_octets = 0u;
     g.st.crc_checks = 0u;
@@ -396,6 +399,14 @@ static void control_task_at(uint32_t now)
     }
     g.in[LCE_CORE_IN_HOLD_OFFSET] = hold;
     lce_core_step(g.in, g.state, g.out, g.state);  /* state_next may alias state */
+    /* the core's fault bits are a sum of powers of two below 2^8, always finite: exact in a uint16_t */
+    g.st.core_faults = (uint16_t)g.out[LCE_CORE_OUT_FAULT_FLAGS_OFFSET];
+    if ((g.st.core_faults & (LCE_CORE_FAULT_NONFINITE_INPUT | LCE_CORE_FAULT_NONFINITE_OUTPUT)) != 0u) {
+        /* held (the last command or the measured joints); a corrupted state is zeroed by the core
+         * itself, so the next step restarts the law rather than holding for ever */
+        flags |= FW_FLAG_CORE_NONFINITE;
+        g.st.core_nonfinite_tasks += 1uL;
+    }
     n = fw_mb_encode_command(&g.out[LCE_CORE_OUT_THETA_CMD_OFFSET], &g.out[LCE_CORE_OUT_THETA_DOT_CMD_OFFSET],
                              (uint16_t)NJ, g.st.seq, g.cfg.slave, g.tx);
     g.st.ran_core = 1u;

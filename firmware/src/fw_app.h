@@ -68,6 +68,7 @@
 #define FW_FLAG_ENCODE_FAILED 0x0100u  /* non-finite command: nothing sent this period */
 #define FW_FLAG_TX_OVERFLOW 0x0200u    /* no room in the RS485 transmitter: nothing sent */
 #define FW_FLAG_DRIVE_FAULT 0x0400u    /* some joint reports its Fault bit */
+#define FW_FLAG_CORE_NONFINITE 0x0800u /* the core held its command: a non-finite input, state or result */
 
 /* problems fw_app_check_config finds in a fw_config_t (a sum of bits; 0: none) */
 #define FW_CFG_OK 0x0000u
@@ -101,6 +102,8 @@ typedef struct {
     uint32_t encode_failures;       /* FW_FLAG_ENCODE_FAILED: no command sent */
     uint32_t tx_overflows;          /* FW_FLAG_TX_OVERFLOW: no command sent */
     uint32_t drive_fault_tasks;     /* FW_FLAG_DRIVE_FAULT */
+    uint32_t core_nonfinite_tasks;  /* FW_FLAG_CORE_NONFINITE */
+    uint16_t core_faults;           /* the core's fault_flags (FAULT_BITS) of the last step it ran */
     /* receive work of the last task (bounds in the comment above FW_SERVICE_SCI_CHUNK) */
     uint16_t rx_frames;             /* CAN frames read */
     uint16_t rx_octets;             /* SCI octets read (= CRC register updates) */

@@ -83,7 +83,8 @@ _SIGS = {
     "fw_host_task": ([], None), "fw_host_default_arm_gains": ([VP], ctypes.c_uint16),
     "fw_host_n_joints": ([], ctypes.c_uint16), "fw_host_n_arm_gains": ([], ctypes.c_uint16), "fw_host_nest_task_at_can_read": ([ctypes.c_uint16], None),
     "fw_host_crc_updates": ([], ctypes.c_uint32), "fw_host_flush_denormals": ([ctypes.c_uint16], ctypes.c_uint16),
-    "fw_host_status": ([VP, VP], None), "fw_host_vectors": ([VP, VP, VP], None),
+    "fw_host_status": ([VP, VP], None), "fw_host_core_faults": ([VP], ctypes.c_uint16),
+    "fw_host_poke_state": ([ctypes.c_uint16, ctypes.c_float], None), "fw_host_vectors": ([VP, VP, VP], None),
     "fw_host_app_stats": ([VP, VP], None), "fw_host_vision_estimate": ([VP, VP, VP], ctypes.c_uint16),
     "fw_host_can_decode": ([ctypes.c_uint32, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint32,
                             VP, VP, VP], ctypes.c_uint16),
@@ -298,7 +299,9 @@ class FirmwareLib:
     def app_status(self) -> dict[str, int]:
         w, c = np.zeros(8, U16), np.zeros(8, U32)
         self.lib.fw_host_status(_p(w), _p(c))
-        return _status(w, c)
+        nonfinite = np.zeros(1, U32)
+        core_faults = int(self.lib.fw_host_core_faults(_p(nonfinite)))
+        return {**_status(w, c), "core_faults": core_faults, "core_nonfinite_tasks": int(nonfinite[0])}
 
     def crc_updates(self) -> int:
         """CRC-16/CCITT octet updates done so far by the library (a host-only counter)."""
@@ -316,6 +319,17 @@ class FirmwareLib:
         out = np.zeros(max_octets, U16)
         n = self.lib.fw_host_rs485_take(_p(out), max_octets)
         return bytes(out[:n].astype(np.uint8))
+
+    def app_state(self) -> np.ndarray:
+        """The core state after the last step (float32)."""
+        i = np.zeros(self.lib.lce_core_n_inputs(), F32)
+        o, s = np.zeros(self.lib.lce_core_n_outputs(), F32), np.zeros(self.lib.lce_core_n_state(), F32)
+        self.lib.fw_host_vectors(_p(i), _p(o), _p(s))
+        return s
+
+    def poke_state(self, index: int, value: float) -> None:
+        """Tests only: overwrite one word of the core state (a corrupted memory word)."""
+        self.lib.fw_host_poke_state(index, value)
 
     def app_inputs(self) -> np.ndarray:
         """The inputs of the last core step (float32)."""

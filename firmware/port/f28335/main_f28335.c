@@ -18,6 +18,11 @@ int main(void)
     fw_config_t cfg;
     lce_core_selftest_result r;
     InitSysCtrl();      /* PLL to 150 MHz, watchdog, peripheral clocks */
+#if defined(__TMS320C28XX_FPU32__)
+    /* round to nearest: the FPU rounds toward zero after reset, and the host's bits (and the
+     * self-test's vectors) are those of round-to-nearest (firmware/README.md) */
+    __asm(" SETFLG RNDF32=1");
+#endif
     DINT;
     InitPieCtrl();
     IER = 0x0000u;
