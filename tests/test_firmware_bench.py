@@ -99,9 +99,10 @@ def test_vision_faults_give_the_same_core_inputs(tmp_path, monkeypatch, profile,
     m = _run_recorded(tmp_path, profile, duration_s, monkeypatch)
     fw = m["bench"]["parser_stats"]["firmware"]
     assert fw["mismatch"] == {"inputs": 0, "ran": 0}
-    # the same packets accepted (the harness's parser gets a tick's octets at once, so it can
-    # call a damaged packet 'truncated' where the octet-by-octet firmware says 'bad_crc')
+    # the same packets accepted and the same verdicts: the harness's parser gets a tick's octets at
+    # once and the firmware one octet at a time, and both take them octet by octet
     assert fw["vision"]["frames_ok"] == m["bench"]["parser_stats"]["vision"]["frames_ok"] < m["steps"]
+    assert fw["vision"] == m["bench"]["parser_stats"]["vision"]
 
 
 def test_a_stalled_bench_overflows_the_host_queues_without_ending_the_run(law):

@@ -143,6 +143,11 @@ def test_parser_garbage_exact(parts: list[tuple[bytes, VisionFrame]], chunk: int
 def test_parser_truncated_then_good(first: VisionFrame, second: VisionFrame, data: st.DataObject) -> None:
     """A packet cut after k bytes is counted once (k >= 2) and never hides the next packet.
 
+    Its verdict is what the bytes show when each arrives (the firmware's octet-by-octet view): mostly
+    'bad_crc' (the next packet's bytes fill the cut one up to its length before the next is complete),
+    'truncated' where the next packet is complete first, 'bad_length' where the next packet's sync
+    octet is read as the cut one's LEN.
+
     Unless the next packet's first bytes are the cut-off tail: a packet whose CRC high byte is 0xA5
     (seq 605, t 252, pose (1085.6458740234375, -638.2640991210938, float32(-1.9)), no obstacles: CRC
     0xA545), cut after 23 bytes, is completed by the 0xA5 that begins the next packet: the stream
@@ -155,8 +160,29 @@ def test_parser_truncated_then_good(first: VisionFrame, second: VisionFrame, dat
     parser = VisionParser()
     assert parser.feed(a[:k] + b) == [second]
     assert parser.stats["garbage_bytes"] == k
-    assert parser.stats["truncated"] == (1 if k >= 2 else 0)
-    assert parser.stats["bad_crc"] == parser.stats["bad_length"] == 0
+    assert sum(parser.stats[r] for r in ("truncated", "bad_crc", "bad_length")) == (1 if k >= 2 else 0)
+
+
+@given(st.lists(st.tuples(st.binary(max_size=12), frames), min_size=1, max_size=4),
+       st.lists(st.integers(0, 255), max_size=8), st.data())
+@settings(max_examples=150)
+def test_parser_verdicts_do_not_depend_on_how_the_stream_is_cut(parts, flips, data: st.DataObject) -> None:
+    """Packets, garbage and flipped bytes, fed whole, octet by octet, or in random reads: the same
+    packets and the same statistics (the bench's monitor and the firmware read different chunks)."""
+    stream = bytearray(b"".join(g + vp.encode_vision(f) for g, f in parts))
+    for f in flips:
+        pos = data.draw(st.integers(0, len(stream) - 1))
+        stream[pos] ^= f
+    stream = bytes(stream)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(stream)), max_size=10)))
+    reads = [stream[i:j] for i, j in zip([0, *cuts], [*cuts, len(stream)])]
+    whole, octets, chunked = VisionParser(), VisionParser(), VisionParser()
+    got_whole = whole.feed(stream)
+    got_octets = [f for i in range(len(stream)) for f in octets.feed(stream[i:i + 1])]
+    got_chunked = [f for r in reads for f in chunked.feed(r)]
+    assert got_whole == got_octets == got_chunked
+    assert whole.stats == octets.stats == chunked.stats
+    assert whole.pending == octets.pending == chunked.pending
 
 
 @given(frames, frames, st.data())
@@ -307,12 +333,14 @@ def test_parser_seq_wraps_without_a_gap() -> None:
     assert parser.stats["seq_gaps"] == 1
 
 
-def test_parser_a_packet_cut_after_its_sync_pair_is_truncated() -> None:
-    """Cut after 2 bytes, the 'LEN' byte is the next packet's 0xA5: truncated, not bad_length."""
+def test_parser_a_packet_cut_after_its_sync_pair_costs_one_candidate() -> None:
+    """Cut after 2 bytes, the 'LEN' byte is the next packet's 0xA5: when it arrives nothing shows the
+    cut (the next packet is not there yet), so it is one bad_length candidate, as in the firmware,
+    and the next packet is found."""
     good = vp.encode_vision(_frame(1))
     parser = VisionParser()
     assert parser.feed(vp.SYNC + good) == [vp.decode_vision(good)]
-    assert (parser.stats["truncated"], parser.stats["bad_length"], parser.stats["garbage_bytes"]) == (1, 0, 2)
+    assert (parser.stats["truncated"], parser.stats["bad_length"], parser.stats["garbage_bytes"]) == (0, 1, 2)
 
 
 @pytest.mark.parametrize("n", [-1, 20])

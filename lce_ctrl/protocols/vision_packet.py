@@ -340,10 +340,21 @@ class VisionParser:
         return False
 
     def feed(self, data: bytes | bytearray) -> list[VisionFrame]:
-        """Add received bytes; return the packets completed by them, in order."""
-        buf = self._buf
-        buf += data
+        """Add received bytes; return the packets completed by them, in order.
+
+        The bytes are taken one at a time, as the firmware's parser (``fw_vision.c``) takes them, so
+        the verdicts and statistics do not depend on how the stream was cut into reads: a damaged
+        packet followed by a good one is 'bad_crc' whether both came in one read or octet by octet.
+        """
         out: list[VisionFrame] = []
+        for octet in bytes(data):
+            self._buf.append(octet)
+            self._scan(out)
+        return out
+
+    def _scan(self, out: list[VisionFrame]) -> None:
+        """Classify what the buffer holds now; append completed packets to ``out``."""
+        buf = self._buf
         while buf:
             kind, total = self._classify(0)
             if kind == "no":
@@ -386,7 +397,6 @@ class VisionParser:
                 self.stats["seq_gaps"] += 1
             self._last_seq = frame.seq
             out.append(frame)
-        return out
 
     def _reject(self, reason: str) -> None:
         """Count a rejected candidate and drop its first byte only (resync from the next)."""
