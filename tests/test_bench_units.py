@@ -88,6 +88,16 @@ def test_profile_probabilities_of_one_draw_sum_to_at_most_one(tmp_path, text, ke
     assert load_profile(str(f)).sci_truncate == 0.5
 
 
+def test_an_outage_time_beyond_the_float_range_is_one_error(tmp_path):
+    """An integer of 400 digits in a window raised OverflowError (a traceback, exit 1)."""
+    f = tmp_path / "p.toml"
+    f.write_text(f"[outage]\nfeedback = [[0, {'9' * 400}]]\n")
+    with pytest.raises(ConfigError) as e:
+        load_profile(str(f))
+    msg = str(e.value)
+    assert "outage.feedback[0]" in msg and "finite" in msg and len(msg) < 300, msg
+
+
 @pytest.mark.parametrize("text,key", [
     ("[can]\ndrop = true\n", "can.drop"),        # was a drop probability of 1: every frame lost, a run of nothing
     ("[sci]\ncorrupt = false\n", "sci.corrupt"),

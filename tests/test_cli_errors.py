@@ -857,7 +857,7 @@ def test_two_direct_runs_in_one_second_without_out_get_two_folders(tmp_path, mon
     (["run", "./fig8", "--link", "direct"], "./fig8: key '(file)': found 'no such file'; expected an existing "
                                             "scenario file (the shipped scenario is named 'fig8', without a folder)"),
     (["run", "scenes/fig9", "--link", "direct"], "scenes/fig9: key '(file)': found 'no such file'"),
-    (["plant", "--scenario", "fig13", "--rs485", "/dev/null"], "(did you mean 'fig12'?)"),
+    (["plant", "--scenario", "fig13", "--link", "virtual", "--rs485", "/dev/null"], "(did you mean 'fig12'?)"),
     (["compare", "Random"], "(did you mean 'random'?)"),
     (["run", "fig8", "--link", "direct", "--faults", "None"], "(did you mean 'none'?)"),
     (["run", "fig8", "--faults", "feedback_outage"], "(did you mean 'feedback_outage_200ms'?)"),
@@ -869,7 +869,7 @@ def test_a_mistyped_name_gets_a_did_you_mean(tmp_path, monkeypatch, capsys, argv
 
 
 def test_a_name_far_from_every_choice_gets_no_guess(capsys):
-    err = _one_line_error(capsys, ["run", "xyz", "--link", "direct"], "one of fig10")
+    err = _one_line_error(capsys, ["run", "xyz", "--link", "direct"], "one of fig8, fig9, fig9_onpath, fig10")
     assert "did you mean" not in err
 
 
@@ -1021,6 +1021,15 @@ def test_compare_help_names_every_experiment_an_option_applies_to():
         assert all(name in prefix for name in where), (option, text)
 
 
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_alone_needs_a_bus_another_process_can_reach(capsys, monkeypatch, command, port):
+    """Started alone with no --link and no $CAN_INTERFACE, it ran on python-can's in-process virtual bus
+    and sent ~1,000 frames no controller could see, without a word."""
+    monkeypatch.delenv("CAN_INTERFACE", raising=False)
+    _one_line_error(capsys, [command, "--scenario", "fig12", port, "loop://"], "'--link'", "--link udp",
+                    "inside one process only")
+
+
 @pytest.mark.parametrize("command", ["plant", "vision"])
 def test_emulator_help_says_dt_takes_only_the_bench_period(capsys, command):
     """--help offered '--dt: control period in s (default 0.02)', and every other value is refused."""
@@ -1032,11 +1041,12 @@ def test_emulator_help_says_dt_takes_only_the_bench_period(capsys, command):
 
 
 @pytest.mark.parametrize("name,folder", [("../../evil", "_.._evil-casadi64-"), ("a/b", "a_b-casadi64-"),
-                                         (".hidden", "hidden-casadi64-"), ("", "run-casadi64-"),
+                                         (".hidden", "hidden-casadi64-"), ("...", "run-casadi64-"),
                                          ("my scene", "my_scene-casadi64-")])
 def test_a_scenario_name_makes_one_plain_folder_under_runs(tmp_path, monkeypatch, name, folder):
     """The default folder of a direct run is named after [scenario] name, free text in the user's file:
-    '../../evil' wrote the run outside runs/ (two folders up), 'a/b' made runs/a/b-..., '' runs/-casadi64-..."""
+    '../../evil' wrote the run outside runs/ (two folders up), 'a/b' made runs/a/b-..., '' runs/-casadi64-...
+    (an empty name is refused now: ``test_an_empty_or_overlong_scenario_name``)."""
     work = tmp_path / "w" / "x"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
@@ -1045,6 +1055,28 @@ def test_a_scenario_name_makes_one_plain_folder_under_runs(tmp_path, monkeypatch
     assert sorted(p.name for p in work.iterdir()) == ["runs"] and sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "w"]
     (made,) = list((work / "runs").iterdir())
     assert made.name.startswith(folder) and (made / "metrics.json").is_file(), made
+
+
+def test_an_empty_or_overlong_scenario_name(tmp_path, monkeypatch, capsys):
+    """name = "" named nothing (the summary began ': converged=...'): refused in one line. A name of 300
+    characters made a folder name over 255 bytes ("File name too long" after the run, an empty runs/
+    left behind): the default folder's name is cut to 100 characters of it."""
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(capsys, ["run", _scenario(tmp_path, 'name = "fig12"', 'name = "  "'), "--link", "direct"],
+                    "scenario.name", "a non-empty string")
+    assert not (tmp_path / "runs").exists()
+    scene = _scenario(tmp_path, 'name = "fig12"', f'name = "{"a" * 300}"')
+    assert bench_main(["run", scene, "--link", "direct", "--duration", "0.1", "--quiet", "--no-plots"]) == 0
+    (made,) = list((tmp_path / "runs").iterdir())
+    assert made.name == "a" * 100 + made.name[100:] and made.name[100:].startswith("-casadi64-"), made.name
+
+
+@pytest.mark.parametrize("option", ["--out", "--results"])
+def test_a_path_option_with_a_name_over_255_bytes_is_refused_before_the_work(tmp_path, monkeypatch, capsys, option):
+    monkeypatch.chdir(tmp_path)
+    argv = ["compare", "fig8", option, str(tmp_path / ("b" * 300) / "x")]
+    _one_line_error(capsys, argv, f"'{option}'", "at most 255 bytes", "is 300")
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("argv", [["run", "fig8", "--link", "direct", "--duration", "0.1"],

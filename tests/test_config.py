@@ -1074,3 +1074,34 @@ def test_the_suite_method_runs_the_files_supervisor_settings(tmp_path, cfg):
     run = LCE_ROUTE.simulate(law, make_core("casadi64", law), scene, (0, 0), rollout_core_for(law))
     assert run.metrics["supervisor"]["decisions"] == 1
     assert dataclasses.replace(rare, supervisor=cfg.supervisor) == cfg
+
+
+def test_an_error_shows_a_long_value_shortened_and_an_array_of_tables_by_name(tmp_path):
+    """A 20,000-row waypoint table printed 570 KB in its one line; [[robot]] printed the whole table."""
+    from lce_ctrl.config.errors import ConfigError as Err
+
+    rows = [[0.01 * i, 165.0, 441.0, 1.5] for i in range(20_000)]
+    msg = str(Err("f.toml", "object", {"motion": "waypoints", "waypoints": rows}, "a table"))
+    assert len(msg) < 400 and "waypoints" in msg, msg
+    assert "an array of 1 table ([[...]])" in str(Err("f.toml", "robot", [{"name": "x"}], "a table [robot]"))
+    path = "/a/" + "p" * 200 + "/s.json"
+    assert path in str(Err("(command line)", "--stats", path, "a file"))  # a path is shown whole
+
+
+def test_an_error_in_a_file_with_a_utf8_bom_names_its_line(tmp_path):
+    text = Path(default_controller_path()).read_text().replace("critical_points_per_link = 5", "critical_points_per_link = 500")
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    with pytest.raises(ConfigError) as e:
+        load_controller(str(p))
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if s.startswith("critical_points_per_link"))
+    assert str(e.value).startswith(f"{p}:{line}: key 'robot.critical_points_per_link'"), str(e.value)
+
+
+def test_an_integer_key_out_of_range_says_an_integer(tmp_path):
+    text = Path(default_controller_path()).read_text()
+    assert "max_obstacles = 4" in text
+    p = tmp_path / "c.toml"
+    p.write_text(text.replace("max_obstacles = 4", "max_obstacles = 0"))
+    with pytest.raises(ConfigError, match="expected an integer >= 1"):
+        load_controller(str(p))

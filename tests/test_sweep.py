@@ -33,6 +33,8 @@ def test_a_set_is_a_key_and_its_toml_values(text, key, values):
     ("control.dls_lambda_mm2=abc", "'abc' is not one"),
     ("control.dls_lambda_mm2=1,,2", "'' is not one"),
     ("control.dls_lambda_mm2=100,100.0", "given twice"),
+    ("arm_avoid.gains=[38, 74, 38, 38],[38.0, 74, 38, 38.0]", "given twice"),  # 1 and 1.0 in a list too
+    ("control.dls_lambda_mm2=1 # a note", "'1 # a note' is not one"),  # TOML read it as 1
 ])
 def test_a_bad_set_is_one_error_naming_the_option(text, needle):
     with pytest.raises(ConfigError) as err:
@@ -84,6 +86,15 @@ def test_a_folder_with_files_in_it_is_refused_before_anything_runs(tmp_path, cap
     assert main(["sweep", "--set", "clearance.margin_mm=5,8", "--seeds", "2", "--out", str(tmp_path)]) == 2
     assert "a new or empty folder" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
+def test_a_supervisor_sweep_without_lce_route_is_refused(tmp_path, capsys):
+    """Only lce_route reads [supervisor]: with --methods lce every variant ran the same suite, unsaid."""
+    out = tmp_path / "sw"
+    assert main(["sweep", "--set", "supervisor.safe_mm=4,6", "--seeds", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "'--methods'" in err and "lce_route" in err, err
+    assert not out.exists()
 
 
 def test_a_stopped_sweep_keeps_the_variants_it_finished(tmp_path, monkeypatch, capsys):

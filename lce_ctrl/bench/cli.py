@@ -11,7 +11,7 @@ import math
 import time
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, missing_above, prepare_out, refuse_other_kind, remove_made
+from ..cli.outdir import FolderBusy, folder_name, missing_above, prepare_out, refuse_other_kind, remove_made
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -40,7 +40,7 @@ def add_run_options(run: argparse.ArgumentParser) -> None:
 
 def _emulator_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", required=True, help="scenario name or .toml (theta0 / trajectories)")
-    p.add_argument("--link", default=None, help="virtual | udp | socketcan (default $CAN_INTERFACE)")
+    p.add_argument("--link", default=None, help="virtual | udp | socketcan (default $CAN_INTERFACE; one is needed: virtual reaches this process only)")
     p.add_argument("--channel", default=None,
                    help="bus channel (default $CAN_CHANNEL, or the link's default: python-can's udp_multicast "
                         "group for udp); the controller side must use the same")
@@ -90,6 +90,12 @@ def check_emulator_link(args: argparse.Namespace) -> None:
 
     link = resolve_link(args.link, args.channel, args.udp_port)  # (a bad value: LinkError naming it)
     option = "--link" if args.link else f"$CAN_INTERFACE (={os.environ.get('CAN_INTERFACE', '')})"
+    if link.link == "virtual" and not args.link and not os.environ.get("CAN_INTERFACE", "").strip():
+        # the default bus: started alone, it sent its frames onto a bus that exists inside this
+        # process only, where no controller could see them, and said nothing
+        raise ConfigError("(command line)", "--link", "(none: the default, virtual)",
+                          "a bus another process can reach: --link udp or --link socketcan (python-can's "
+                          "virtual bus exists inside one process only; give --link virtual for that)")
     if link.link == "direct":
         raise ConfigError("(command line)", option, link.link,
                           "a bus for the emulator: --link virtual, udp or socketcan ('direct' is the simulator "
@@ -137,7 +143,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
     faults = load_profile(args.faults)
     core_tag = args.core or "c"
     named_at = time.time()  # (a rename after a fallback keeps the folder's time stamp)
-    out = Path(args.out) if args.out else default_run_folder(f"{Path(args.scenario).stem}-{link.link}-{core_tag}",
+    out = Path(args.out) if args.out else default_run_folder(f"{folder_name(Path(args.scenario).stem)}-{link.link}-{core_tag}",
                                                              now=named_at)
     opt = BenchOptions(scenario=args.scenario, link=link, clock=args.clock, faults=faults, faults_spec=args.faults,
                        out=out, core=args.core, config=args.config, quiet=args.quiet,
@@ -174,7 +180,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
             raise
     b = m["bench"]
     if args.out is None and b["core"] != core_tag:  # the fallback to casadi64: a '-c-' folder held no C run
-        out = _renamed_for_core(out, f"{Path(args.scenario).stem}-{link.link}-{b['core']}", named_at)
+        out = _renamed_for_core(out, f"{folder_name(Path(args.scenario).stem)}-{link.link}-{b['core']}", named_at)
     lt = b["loop_timing"]
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"
             if args.clock == "realtime" else f"realtime_factor={m.get('realtime_factor')}")

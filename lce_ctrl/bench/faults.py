@@ -97,6 +97,21 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _finite(v: Any) -> bool:
+    """A number that is a finite float (an integer of 400 digits is not: float() overflows)."""
+    try:
+        return _is_number(v) and math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+def _infinite(v: Any) -> bool:
+    try:
+        return _is_number(v) and math.isinf(v)
+    except OverflowError:
+        return False
+
+
 #: What an ``[outage]`` entry holds, in the words of every message about one.
 _WINDOWS_TEXT = "a list of [t0, t1] windows in s, 0 <= t0 < t1, finite"
 
@@ -114,12 +129,12 @@ def _outage_windows(file: str, key: str, value: Any) -> tuple[tuple[float, float
         raise ConfigError(file, key, value, _WINDOWS_TEXT)
     windows = []
     for i, w in enumerate(value):
-        ok = (isinstance(w, list) and len(w) == 2 and all(_is_number(x) and math.isfinite(x) for x in w)
+        ok = (isinstance(w, list) and len(w) == 2 and all(_finite(x) for x in w)
               and 0 <= w[0] < w[1])
         if not ok:
             raise ConfigError(file, f"{key}[{i}]", w, _WINDOWS_TEXT + (" (an outage to the end of the run: any "
                               "t1 past its duration)" if isinstance(w, list) and any(
-                                  _is_number(x) and math.isinf(x) for x in w) else ""))
+                                  _infinite(x) for x in w) else ""))
         windows.append((float(w[0]), float(w[1])))
     windows.sort()
     for (a0, a1), (b0, b1) in zip(windows, windows[1:]):
@@ -138,7 +153,7 @@ def load_profile(spec: str | None) -> FaultProfile:
     if spec is None:
         return BUILTIN["none"]
     if not spec.strip():
-        raise ConfigError("(command line)", "--faults", repr(spec),
+        raise ConfigError("(command line)", "--faults", spec,
                           "a built-in profile (" + ", ".join(BUILTIN) + ") or the path of a TOML profile; "
                           "leave --faults out for no faults")
     if spec in BUILTIN:

@@ -18,7 +18,7 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits, warn_scenario
-from .outdir import clear_run_files, default_run_folder, folder_name, refuse_blank, refuse_other_kind, staged_out
+from .outdir import clear_run_files, default_run_folder, folder_name, refuse_unusable_path, refuse_other_kind, staged_out
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
 from ..transports.can_bus import LINKS, LinkError, resolve_link
@@ -246,7 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"training episodes (random start and target, 10 s each; default 6, 1 .. {MAX_EPISODES:,})")
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
     cal.add_argument("--rounds", type=int, default=2,
-                     help="coordinate-descent rounds over the grid (default 2; 0 keeps the start values); "
+                     help="coordinate-descent rounds over the grid (default 2; 0 scores the search's fixed start values, "
+                          "not the file's table, and --write would then replace the table with them); "
                           "the default search takes about 1 min (one core)")
     cal.add_argument("--write", default=None, help="replace the [neuron] table of this TOML file")
     cal.set_defaults(func=cmd_calibrate)
@@ -270,8 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        refuse_blank(getattr(args, "out", None), "--out", "a folder path")  # run and compare
-        refuse_blank(getattr(args, "results", None), "--results", "a file path for the results page")
+        refuse_unusable_path(getattr(args, "out", None), "--out", "a folder path")  # run and compare
+        refuse_unusable_path(getattr(args, "results", None), "--results", "a file path for the results page")
         status = int(args.func(args))
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not at exit
         return status

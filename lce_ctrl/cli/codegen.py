@@ -32,7 +32,7 @@ from ..codegen import CodegenError, generate, write_files
 from ..codegen.budget import budget_items, over_budget_message
 from ..config import ConfigError, load_controller
 from ..interrupts import check_interrupt, interrupts_raise, is_mangled_interrupt
-from .outdir import refuse_blank
+from .outdir import refuse_unusable_path
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        refuse_blank(args.out, "--out", "the output folder")  # Path("") is the current folder
+        refuse_unusable_path(args.out, "--out", "the output folder")  # Path("") is the current folder
         from ..law.default import build_paper_law
 
         cfg = load_controller(args.config)  # a non-UTF-8 file is a ConfigError (config/schema.py)
@@ -97,8 +97,10 @@ def _main(argv: list[str] | None) -> int:
         print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
     if not args.quiet:
         m = gen.manifest
-        print(f"lce-codegen: {out}: {len(written)} of {len(gen.files)} files written "
-              f"({m['sizes']['instructions']} instructions; "
+        kept = len(gen.files) - len(written)
+        print(f"lce-codegen: {out}: {len(written)} of {len(gen.files)} files written"
+              + (f", {kept} unchanged " if kept else " ")
+              + f"({m['sizes']['instructions']} instructions; "
               + "; ".join(item.describe() for item in budget_items(m)) + ")")
     return verify_on_m4(out, quiet=args.quiet) if args.verify_m4 else 0
 

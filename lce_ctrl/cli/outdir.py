@@ -149,14 +149,23 @@ def check_replaceable(path: Path, option: str = "--out") -> None:
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
 
 
-def folder_name(name: str) -> str:
-    """``name`` as one plain folder name: anything but letters, digits, ``.``, ``_`` and ``-`` becomes ``_``.
+#: longest name ``folder_name`` gives: room for the link, core, time stamp and ``-N`` a default run
+#: folder adds, within the 255 bytes of a file name (the result is ASCII: a character is a byte)
+FOLDER_NAME_MAX = 100
+#: a file name's longest length on Linux file systems (NAME_MAX)
+NAME_MAX = 255
+
+
+def folder_name(name: str, limit: int = FOLDER_NAME_MAX) -> str:
+    """``name`` as one plain folder name: anything but letters, digits, ``.``, ``_`` and ``-`` becomes ``_``,
+    cut to ``limit`` characters.
 
     A direct run's default folder is named after the scenario's ``[scenario] name``, free text in the
     user's file: ``name = "../../x"`` wrote the run two folders above ``runs/``, ``"a/b"`` into a new
-    ``runs/a/``, a leading dot hid the folder, and ``""`` named it ``-casadi64-...``.
+    ``runs/a/``, a leading dot hid the folder, ``""`` named it ``-casadi64-...``, and a name of 300
+    characters failed with "File name too long" after leaving an empty ``runs/``.
     """
-    plain = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
+    plain = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")[:limit]
     return plain or "run"
 
 
@@ -193,7 +202,7 @@ def default_run_folder(name: str, root: Path = Path("runs"), now: float | None =
     or replaced the first's files once it had ended): a name taken already gets ``-2``, ``-3``, ...
     """
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    base = root / f"{folder_name(name)}-{stamp}"
+    base = root / f"{folder_name(name, NAME_MAX - 24)}-{stamp}"  # (24: the stamp and a -NN)
     folder, n = base, 1
     while os.path.lexists(folder):
         n += 1
@@ -201,15 +210,24 @@ def default_run_folder(name: str, root: Path = Path("runs"), now: float | None =
     return folder
 
 
-def refuse_blank(value: str | None, option: str, what: str) -> None:
-    """ConfigError if a path option was given but is empty or blank (``--out "$OUT"`` with OUT unset).
+def refuse_unusable_path(value: str | None, option: str, what: str) -> None:
+    """ConfigError if a path option was given but is empty or blank (``--out "$OUT"`` with OUT unset), or has
+    a name longer than a file name can be.
 
     Left alone, ``Path("")`` is the current folder: ``lce-codegen --out ''`` wrote
     its seven files there, ``run`` / ``compare --out ''`` fell back to the default
-    folder and ``compare all --results ''`` wrote no page, each with status 0.
+    folder and ``compare all --results ''`` wrote no page, each with status 0. A name over 255 bytes
+    failed at the first file written (``run``: after the whole run) with the OS's "File name too long".
     """
-    if value is not None and not value.strip():
+    if value is None:
+        return
+    if not value.strip():
         raise ConfigError("(command line)", option, value, f"{what} (the path is empty: an unset variable?)")
+    for part in Path(value).parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            raise ConfigError("(command line)", option, value,
+                              f"{what} whose every name is at most {NAME_MAX} bytes ('{part[:20]}...' is {size})")
 
 
 def prepare_out(path: Path, option: str = "--out") -> Path:

@@ -78,6 +78,15 @@ def _split_top_level(text: str) -> list[str]:
     return [p.strip() for p in parts]
 
 
+def _as_read(value: Any) -> Any:
+    """``value`` with its numbers as floats (booleans kept), to tell which values a sweep gives twice."""
+    if isinstance(value, list):
+        return [_as_read(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _as_read(v) for k, v in value.items()}
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+
+
 def parse_set(text: str) -> Axis:
     """``TABLE.KEY=V1,V2,...`` as an :class:`Axis`; ConfigError naming ``--set`` for anything else.
 
@@ -99,13 +108,15 @@ def parse_set(text: str) -> Axis:
                           + did_you_mean(name, keys))
     parsed = []
     for part in _split_top_level(values):
-        doc = parse_toml_text(f"v = {part}") if part else None
-        if doc is None or set(doc) != {"v"}:
+        # read inside brackets on one line: a comment ("1 # note", which TOML would read as 1) then hides
+        # the closing bracket and is refused
+        doc = parse_toml_text(f"v = [{part}]") if part else None
+        if doc is None or set(doc) != {"v"} or len(doc["v"]) != 1:
             raise ConfigError("(command line)", "--set", f"{key}={values}", _VALUE_TEXT + f" ({part!r} is not one)")
-        parsed.append(doc["v"])
-    # 100 and 100.0 are one value of a float key (and 1 is not true): compared as the schema reads them
-    same = [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else json.dumps(v, sort_keys=True)
-            for v in parsed]
+        parsed.append(doc["v"][0])
+    # 100 and 100.0 are one value of a float key (and 1 is not true), in a list too: compared as the
+    # schema reads them
+    same = [json.dumps(_as_read(v), sort_keys=True) for v in parsed]
     for i, w in enumerate(same):
         if same.count(w) > 1:
             raise ConfigError("(command line)", "--set", f"{key}={values}",
@@ -237,7 +248,7 @@ def markdown(doc: dict[str, Any]) -> str:
     keys = list(doc["axes"])
     lines = [f"# Parameter sweep: {doc['seeds']} scenes from seed {doc['seed']} per variant", "",
              f"Base file: {doc['config']}. Each row is that file with the values shown (`variant-NN.toml`, the "
-             "file its suite ran; its tables and failure pictures in `variant-NN/`). Success = converged (held "
+             "file its suite ran; its tables and suite picture in `variant-NN/`). Success = converged (held "
              "to the end) and no collision, as in `lce-bench compare random`. The base file's own values are "
              "marked (base); the best success of each method is in bold.", ""]
     if doc.get("aborted"):

@@ -44,6 +44,12 @@ def run(args: argparse.Namespace) -> int:
     check_suite_numbers(args.seeds, args.seed, args.workers)
     methods = _method_list(args.methods)
     axes = [parse_set(s) for s in args.sets]
+    route_only = [a.key for a in axes if a.key.startswith("supervisor.")]
+    if route_only and "lce_route" not in methods:
+        # every variant would run the same suite: only lce_route reads [supervisor]
+        raise ConfigError("(command line)", "--methods", args.methods,
+                          f"lce_route among the methods: {', '.join(route_only)} is read by lce_route only, so "
+                          "without it every variant runs the same suite (add --methods lce,lce_route)")
     build_variants(args.config, assignments(axes))  # every variant checked before a folder is made
     out = Path(args.out) if args.out else default_run_folder("sweep")
     _empty_or_new(out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import reprlib
 from typing import Iterable
 
 #: ``table[2].name[0][1]``: a table (an array of tables' entry), then a key; list indices after it
@@ -45,7 +46,7 @@ def key_line(file: str, key: str) -> int | None:
     try:
         if not os.path.isfile(file) or os.path.getsize(file) > _LINE_SEARCH_BYTES:
             return None
-        with open(file, encoding="utf-8", errors="replace") as fh:
+        with open(file, encoding="utf-8-sig", errors="replace") as fh:  # tomllib reads a BOM file too
             lines = fh.read().splitlines()
     except OSError:
         return None
@@ -74,6 +75,20 @@ def key_line(file: str, key: str) -> int | None:
     return header
 
 
+#: how much of a wrong value a message shows: a 20,000-row table or a 400-digit number is cut
+#: (its start says what it was), so that an error stays one readable line
+_FOUND = reprlib.Repr()
+_FOUND.maxstring, _FOUND.maxlong, _FOUND.maxother = 300, 40, 80  # (300: a path is shown whole)
+_FOUND.maxlist, _FOUND.maxdict, _FOUND.maxtuple, _FOUND.maxlevel = 6, 4, 6, 3
+
+
+def _short(found: object) -> str:
+    """``repr(found)`` for a message, shortened where it is long; an array of tables says so."""
+    if isinstance(found, list) and found and all(isinstance(x, dict) for x in found):
+        return f"an array of {len(found)} table{'s' if len(found) != 1 else ''} ([[...]])"
+    return _FOUND.repr(found)
+
+
 class ConfigError(ValueError):
     """A configuration file is wrong; the message says where and what to do.
 
@@ -88,7 +103,7 @@ class ConfigError(ValueError):
         # ``line``: where the error was found when it is known otherwise (a TOML syntax error's line)
         self.line = line if line is not None else key_line(str(file), str(key))
         where = f"{file}:{self.line}" if self.line is not None else f"{file}"
-        super().__init__(f"{where}: key '{key}': found {found!r}; expected {expected}")
+        super().__init__(f"{where}: key '{key}': found {_short(found)}; expected {expected}")
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:

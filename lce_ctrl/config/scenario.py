@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -277,7 +278,9 @@ def _scenario_dir() -> Path:
 
 def list_scenarios() -> list[str]:
     """Names of the shipped scenarios."""
-    return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+    # natural order: fig8 before fig10, as the paper numbers them
+    return sorted((p.stem for p in _scenario_dir().glob("*.toml")),
+                  key=lambda s: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)])
 
 
 def load_shipped_scenario(name: str) -> Scenario:

@@ -78,9 +78,10 @@ def _expected_text(spec: Key, siblings: dict[str, Any]) -> str:
     return f"a {spec.kind}"
 
 
-def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
+def _check_number(file: str, key: str, value: Any, spec: Key, what: str = "a number") -> float:
+    """``value`` as a float within ``spec``'s range; ``what`` names the kind in messages ("an integer")."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(file, key, value, f"a number ({_range_text(spec)})")
+        raise ConfigError(file, key, value, f"{what} ({_range_text(spec)})")
     try:
         v = float(value)
     except OverflowError:  # an integer beyond the float range (its digits are not worth printing)
@@ -89,9 +90,9 @@ def _check_number(file: str, key: str, value: Any, spec: Key) -> float:
     if not math.isfinite(v):
         raise ConfigError(file, key, value, "a finite number")
     if spec.low is not None and (v <= spec.low if spec.strict else v < spec.low):
-        raise ConfigError(file, key, value, f"a number {_range_text(spec)}")
+        raise ConfigError(file, key, value, f"{what} {_range_text(spec)}")
     if spec.high is not None and v > spec.high:
-        raise ConfigError(file, key, value, f"a number {_range_text(spec)}")
+        raise ConfigError(file, key, value, f"{what} {_range_text(spec)}")
     return v
 
 
@@ -102,7 +103,7 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
     if spec.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(file, key, value, f"an integer ({_range_text(spec)})")
-        _check_number(file, key, value, spec)
+        _check_number(file, key, value, spec, "an integer")
         return int(value)
     if spec.kind == "bool":
         if not isinstance(value, bool):
@@ -111,6 +112,8 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
     if spec.kind == "str":
         if not isinstance(value, str):
             raise ConfigError(file, key, value, "a string")
+        if spec.required and not value.strip():  # a name that names nothing (``: converged=...`` in the summary)
+            raise ConfigError(file, key, value, "a non-empty string")
         if spec.choices is not None and value not in spec.choices:
             raise ConfigError(file, key, value, "one of " + ", ".join(spec.choices))
         return value

@@ -165,7 +165,8 @@ def build_library(sources: dict[str, str], extra_flags: tuple[str, ...] = (),
         Path(tmp_lib).unlink(missing_ok=True)
         msg = (r.stderr or r.stdout).strip().splitlines()
         head = "\n".join(msg[:20])
-        raise CoreBuildError(f"compiling the generated C failed ({' '.join(cmd[:1] + list(flags))}) in {folder}:\n{head}")
+        said = f":\n{head}" if head else f": it exited with status {r.returncode} and printed nothing"
+        raise CoreBuildError(f"compiling the generated C failed ({' '.join(cmd[:1] + list(flags))}) in {folder}{said}")
     if os.path.getsize(tmp_lib) == 0:  # (LCE_CC=true): cached, it failed to load on every later run too
         Path(tmp_lib).unlink(missing_ok=True)
         raise CoreBuildError(f"the C compiler {cc} exited with status 0 but wrote no library: is it a C compiler? "
