@@ -1333,3 +1333,21 @@ def test_no_plots_writes_every_file_but_the_pngs_and_the_same_states(tmp_path, l
     assert others == {p.name for p in (tmp_path / "without").iterdir()}
     assert bench_main(base + ["--out", str(tmp_path / "with"), "--no-plots"]) == 0  # over the earlier run
     assert not list((tmp_path / "with").glob("*.png"))
+
+
+@pytest.mark.parametrize("kind", ["controller key", "fault key", "link"])
+def test_a_misspelt_key_or_link_gets_a_did_you_mean(tmp_path, capsys, kind):
+    from lce_ctrl.config.controller import default_controller_path
+
+    if kind == "controller key":
+        cfg = tmp_path / "c.toml"
+        cfg.write_text(Path(default_controller_path()).read_text().replace("dls_lambda_mm2 =", "dls_lamda_mm2 =", 1))
+        argv, needle = ["run", "fig9", "--link", "direct", "--config", str(cfg)], "did you mean 'dls_lambda_mm2'?"
+    elif kind == "fault key":
+        prof = tmp_path / "f.toml"
+        prof.write_text("[can]\ndorp = 0.2\n")
+        argv, needle = ["run", "fig9", "--link", "direct", "--faults", str(prof)], "did you mean 'drop'?"
+    else:
+        argv, needle = ["run", "fig9", "--link", "dierct"], "did you mean 'direct'?"
+    _one_line_error(capsys, argv, needle)
+    assert not (tmp_path / "runs").exists()

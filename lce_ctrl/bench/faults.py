@@ -179,7 +179,8 @@ def load_profile(spec: str | None) -> FaultProfile:
                               "(is this a fault profile? docs: README, Bench)")
         for sub, v in val.items():
             if sub not in SECTIONS[key]:
-                raise ConfigError(str(path), f"{key}.{sub}", v, "one of " + ", ".join(SECTIONS[key]))
+                raise ConfigError(str(path), f"{key}.{sub}", v, "one of " + ", ".join(SECTIONS[key])
+                                  + did_you_mean(sub, SECTIONS[key]))
             name = f"{key}.{sub}"
             if key == "outage":
                 kw[f"{sub}_outages"] = _outage_windows(str(path), name, v)

@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from .errors import ConfigError, count_values
+from .errors import ConfigError, count_values, did_you_mean
 
 #: The largest float32 (the law runs in float32 and the generated C holds its constants as float: beyond it, inf).
 FLT_MAX = 3.4028234663852886e38
@@ -165,7 +165,7 @@ def check_table(
     if unknown:
         raise ConfigError(
             file, f"{prefix}.{unknown[0]}" if prefix else unknown[0], "an unknown key",
-            "one of " + ", ".join(sorted(specs)),
+            "one of " + ", ".join(sorted(specs)) + did_you_mean(unknown[0], specs),
         )
     out: dict[str, Any] = {}
     for name, spec in specs.items():

@@ -87,8 +87,10 @@ def resolve_link(link: str | None = None, channel: str | None = None, port: int 
         given, source = DEFAULT_LINK, "default link"
     name = _ALIASES.get(given, given)
     if name not in LINKS:
+        from ..config.errors import did_you_mean
+
         raise LinkError(f"{source} '{given}': expected one of {', '.join(LINKS)} "
-                        f"(python-can names: virtual, udp_multicast, socketcan)"
+                        f"(python-can names: virtual, udp_multicast, socketcan){did_you_mean(given, [*LINKS, *_ALIASES])}"
                         + (" -- fix or unset it, or pass --link" if source.startswith("$") else ""))
     chan = channel or env.get("CAN_CHANNEL") or DEFAULT_CHANNEL[name]
     chosen = True
