@@ -48,6 +48,7 @@ import casadi as ca
 import numpy as np
 from tqdm import tqdm
 
+from .progress import redraw_interval
 from .config.controller import ControllerConfig, NeuronParams
 from .config.errors import ConfigError
 from .law.default import paper_modules
@@ -198,7 +199,7 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
     best = score(knobs)
     log(f"start: mean cost {best:.3f} s  {knobs}")
     total = rounds * len(KNOBS) * len(GRID)
-    with tqdm(total=total, desc="calibrate", unit="candidate") as bar:
+    with tqdm(total=total, desc="calibrate", unit="candidate", mininterval=redraw_interval()) as bar:
         for r in range(rounds):
             for name in KNOBS:
                 centre = knobs[name]

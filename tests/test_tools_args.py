@@ -411,3 +411,20 @@ def test_bench_cores_math_times_every_math_function_the_step_calls():
     rows = {ln.split()[0]: ln.split()[1:] for ln in r.stdout.splitlines()[2:] if ln.startswith("  ") and
             not ln.lstrip().startswith("all:")}
     assert rows["sincos"][1] == str(counts["sincos"]), r.stdout
+
+
+def test_a_progress_bar_redraws_rarely_into_a_log(monkeypatch):
+    """A calibration's bar left hundreds of redraws in a CI log: off a terminal it redraws every 15 s."""
+    import io
+
+    from lce_ctrl import progress
+
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    assert progress.redraw_interval() == progress.LOG_INTERVAL_S == 15.0
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr("sys.stderr", Tty())
+    assert progress.redraw_interval() == 0.1

@@ -71,6 +71,7 @@ from ..config import ConfigError, load_controller
 from ..config.controller import ControllerConfig
 from ..config.scenario import ObstacleSpec, Scenario, Trajectory
 from ..interrupts import interrupts_raise
+from ..progress import redraw_interval
 from ..sim.geometry import arm_clearance, joint_positions
 from . import failures
 from .holdable import best_hold_clearance
@@ -324,7 +325,8 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     workers = max(1, min(workers or usable_cores(), seeds))
     jobs = [(seed, i) for i in range(seeds)]
     t0 = time.perf_counter()
-    bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress)
+    bar = tqdm(total=seeds, desc=f"compare random ({workers} workers)", unit="scene", disable=not progress,
+               mininterval=redraw_interval())
     scenes: list[dict[str, Any]] = []
     aborted = None
     # Ctrl-C or SIGTERM: stop, keep the scenes that are done and write them (nothing finished is lost).
