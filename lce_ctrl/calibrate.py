@@ -48,12 +48,12 @@ import casadi as ca
 import numpy as np
 from tqdm import tqdm
 
-from .progress import redraw_interval
 from .config.controller import ControllerConfig, NeuronParams
 from .config.errors import ConfigError
 from .law.default import paper_modules
 from .law.planners.neuron_pid import NeuronPIDPlanner
 from .law.step import build_step
+from .progress import redraw_interval
 from .sim.geometry import joint_positions
 from .sim.metrics import ATT_TOL_RAD, POS_TOL_MM
 
