@@ -514,22 +514,23 @@ def test_initialised_zero_alone_restarts_the_law(cfg, planner, ee, arm):
     assert state_matters
 
 
-def test_initialised_zero_does_not_restart_a_state_with_a_non_finite_word(cfg):
-    """The restart above holds for finite state words only: a NaN or inf word (a state a non-finite
-    fault left) is caught by the non-finite guard, which holds (fault bit nonfinite_input) and keeps
-    the state as it is, step after step. The README said `initialised = 0` restarted the law
-    "whatever the other state words hold"; such a state needs lce_core_init (a zeroed state)."""
+def test_a_state_with_a_non_finite_word_is_held_once_then_restarts(cfg):
+    """The restart above holds for finite state words; a NaN or inf word (a corrupted memory word:
+    finite inputs never make one) is caught by the non-finite guard, which holds one step (fault bit
+    nonfinite_input) and zeroes the state, so the next step is the restart itself. Until the twentieth
+    session the guard kept the state as it was, and held step after step for ever."""
     from lce_ctrl.law.context import FAULT_BITS
     from lce_ctrl.law.registry import build_law
 
     law = build_law(cfg, "neuron_pid", "lce", "lce")
     u = _restart_scenes(law)[0]
-    init, flags = law.state.slice("initialised"), law.outputs.slice("fault_flags")
-    y0, _ = (np.array(v).ravel() for v in law.function(u, law.initial_state()))
+    flags = law.outputs.slice("fault_flags")
+    y0, x0 = (np.array(v).ravel() for v in law.function(u, law.initial_state()))
     for bad in (np.nan, np.inf):
         x = np.array(law.initial_state(), dtype=float).ravel()
+        x[law.state.slice("initialised")] = 1.0
         x[law.state.slice("neuron_w")] = bad
-        for _ in range(3):
-            y, x = (np.array(v).ravel() for v in law.function(u, x))
-            assert int(y[flags][0]) & (1 << FAULT_BITS["nonfinite_input"]) and x[init][0] == 0.0
-            assert not np.isfinite(x[law.state.slice("neuron_w")]).any() and not np.array_equal(y, y0)
+        y, x = (np.array(v).ravel() for v in law.function(u, x))
+        assert int(y[flags][0]) & (1 << FAULT_BITS["nonfinite_input"]) and not x.any()
+        y, x = (np.array(v).ravel() for v in law.function(u, x))
+        assert np.array_equal(y, y0) and np.array_equal(x, x0)
