@@ -44,6 +44,7 @@ from ..cli.outdir import check_replaceable, clear_run_files, locked_for_run, mak
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range, warn_scenario
 from ..core import make_core
+from ..progress import redraw_interval
 from ..transports.can_bus import UDP_DEFAULT_PORT, CanLink, open_bus, private_udp_port
 from ..transports.serial_link import LinkClosed, LinkTimeout, link_stats, open_pty_pair
 from .. import interrupts
@@ -351,7 +352,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc=f"{scenario.name} [{link.link}/{opt.clock}/{core_name}]", unit="step",
-                   delay=1.0, disable=opt.quiet, leave=False)
+                   delay=1.0, disable=opt.quiet, leave=False, mininterval=redraw_interval())
         if opt.clock == "realtime":
             gc.collect()
             gc.freeze()

@@ -16,6 +16,7 @@ from ..config.scenario import Scenario
 from ..core import Core
 from ..interrupts import check_interrupt
 from ..law.step import Law
+from ..progress import redraw_interval
 from .inputs import pack_inputs
 from .metrics import ATT_TOL_RAD, POS_TOL_MM, compute_metrics, pose_errors
 from .record import Recorder
@@ -103,7 +104,7 @@ def simulate(law: Law, core: Core, scenario: Scenario, progress: bool = True, st
     rec = Recorder(law)
     t0 = time.perf_counter()
     bar = tqdm(total=steps, desc=f"{scenario.name} [{core.name}]", unit="step", delay=1.0,
-               disable=not progress, leave=False)
+               disable=not progress, leave=False, mininterval=redraw_interval())
     for p in range(steps):
         t = p * dt
         obj, obj_vel, obs = world.at_step(p)  # = object_pose(t), object_velocity(t), obstacles(t)
