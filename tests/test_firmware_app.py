@@ -39,6 +39,16 @@ def task_at(fw, t_us: int) -> dict[str, int]:
     return fw.task()
 
 
+def start_clean(fw, periods: int) -> None:
+    """Initialise the application and run ``periods`` fault-free periods (k = 0 ..), their frames taken."""
+    fw.app_init()
+    for k in range(periods):
+        feed_joints(fw, k)
+        feed_vision(fw, k, k * PERIOD_US)
+        assert task_at(fw, k * PERIOD_US)["flags"] == 0
+        fw.rs485_take()
+
+
 # -- defect: data stamped later than the task's now ------------------------------------------
 def test_data_read_by_a_task_is_as_old_as_the_task_with_a_running_clock(fw):
     """A real clock advances while the task runs: the receive path must use the task's now.
@@ -62,12 +72,7 @@ def test_a_task_nested_in_the_receive_path_is_refused(fw):
     """The receive path belongs to the control task; a nested task (Timer0 interrupt inside
     the task, after an overrun with nesting enabled) must not run a second snapshot, core step
     and command in the middle of the first one."""
-    fw.app_init()
-    for k in range(3):
-        feed_joints(fw, k)
-        feed_vision(fw, k, k * PERIOD_US)
-        assert task_at(fw, k * PERIOD_US)["flags"] == 0
-    fw.rs485_take()
+    start_clean(fw, 3)
     feed_joints(fw, 3)
     feed_vision(fw, 3, 3 * PERIOD_US)
     fw.nest_task_at_can_read(2)  # interrupt after the first frame of the period was read
@@ -236,12 +241,7 @@ def test_a_corrupted_core_state_is_flagged_and_restarts_the_law(fw):
     from lce_ctrl.law.context import FAULT_BITS
     from lce_ctrl.protocols.modbus_rtu import decode_command
 
-    fw.app_init()
-    for k in range(3):
-        feed_joints(fw, k)
-        feed_vision(fw, k, k * PERIOD_US)
-        assert task_at(fw, k * PERIOD_US)["flags"] == 0
-        fw.rs485_take()
+    start_clean(fw, 3)
     fw.poke_state(1, float("nan"))  # last_command[0] (LCE_CORE_STATE_LAST_COMMAND_OFFSET)
     got = []
     for k in range(3, 6):
