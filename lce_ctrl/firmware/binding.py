@@ -320,12 +320,16 @@ class FirmwareLib:
         n = self.lib.fw_host_rs485_take(_p(out), max_octets)
         return bytes(out[:n].astype(np.uint8))
 
-    def app_state(self) -> np.ndarray:
-        """The core state after the last step (float32)."""
+    def _vectors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(inputs, outputs, state) of the application's last core step (float32 copies)."""
         i = np.zeros(self.lib.lce_core_n_inputs(), F32)
         o, s = np.zeros(self.lib.lce_core_n_outputs(), F32), np.zeros(self.lib.lce_core_n_state(), F32)
         self.lib.fw_host_vectors(_p(i), _p(o), _p(s))
-        return s
+        return i, o, s
+
+    def app_state(self) -> np.ndarray:
+        """The core state after the last step (float32)."""
+        return self._vectors()[2]
 
     def poke_state(self, index: int, value: float) -> None:
         """Tests only: overwrite one word of the core state (a corrupted memory word)."""
@@ -333,10 +337,7 @@ class FirmwareLib:
 
     def app_inputs(self) -> np.ndarray:
         """The inputs of the last core step (float32)."""
-        i = np.zeros(self.lib.lce_core_n_inputs(), F32)
-        o, s = np.zeros(self.lib.lce_core_n_outputs(), F32), np.zeros(self.lib.lce_core_n_state(), F32)
-        self.lib.fw_host_vectors(_p(i), _p(o), _p(s))
-        return i
+        return self._vectors()[0]
 
     def app_vision_estimate(self) -> dict | None:
         """The firmware's Remark-2 estimate (float32), or None before the first packet."""
