@@ -1107,3 +1107,17 @@ def test_outage_windows_that_touch_are_kept_in_time_order(tmp_path):
     p = load_profile(str(f))
     assert p.vision_outages == ((1.0, 2.0), (2.0, 2.5)) and p.feedback_outages == ((0.0, 1e6),)
     assert json.loads(json.dumps(p.as_dict(), allow_nan=False))["vision_outages"] == [[1.0, 2.0], [2.0, 2.5]]
+
+
+@pytest.mark.parametrize("value,asks", [("1", False), ("yes", False), ("0", True), ("false", True), ("Off", True),
+                                        ("", True)])
+def test_no_realtime_priority_reads_false_as_unset(monkeypatch, value, asks):
+    import os
+
+    from lce_ctrl.bench import clock
+
+    calls = []
+    monkeypatch.setattr(os, "sched_setscheduler", lambda *a: calls.append(a))
+    monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", value)
+    policy = clock.try_realtime_priority()
+    assert bool(calls) == asks and (policy == "SCHED_FIFO") == asks, (value, policy)

@@ -1351,3 +1351,13 @@ def test_a_misspelt_key_or_link_gets_a_did_you_mean(tmp_path, capsys, kind):
         argv, needle = ["run", "fig9", "--link", "dierct"], "did you mean 'direct'?"
     _one_line_error(capsys, argv, needle)
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("argv_tail", [["compare", "all", "--results", "afile/x.md", "--out", "cmp"],
+                                       ["run", "fig9", "--link", "direct", "--out", "afile/run"]])
+def test_a_path_below_a_file_says_that_the_file_is_not_a_folder(tmp_path, monkeypatch, capsys, argv_tail):
+    """mkdir's "File exists" said nothing about which part of the path was wrong."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("mine")
+    _one_line_error(capsys, argv_tail, f"{tmp_path / 'afile'} is a file, not a folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

@@ -33,7 +33,8 @@ def try_realtime_priority() -> str:
     """
     import os
 
-    if os.environ.get("LCE_NO_REALTIME_PRIORITY", "") not in ("", "0"):
+    # ("false", "no" and "off" mean unset, as "0" does: LCE_NO_REALTIME_PRIORITY=false kept SCHED_OTHER)
+    if os.environ.get("LCE_NO_REALTIME_PRIORITY", "").strip().lower() not in ("", "0", "false", "no", "off"):
         return "SCHED_OTHER"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))

@@ -249,6 +249,10 @@ def prepare_out(path: Path, option: str = "--out") -> Path:
         raise ConfigError("(command line)", option, str(path),
                           f"a folder (this path is a symbolic link to {target}, which does not resolve to one: "
                           "make that folder, or choose another path)")
+    blocked = file_above(path)
+    if blocked is not None:
+        raise ConfigError("(command line)", option, str(path), f"a folder that can be created ({blocked} is a file, "
+                          "not a folder)")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -272,6 +276,15 @@ def check_writable(path: Path, option: str = "--out") -> None:
     os.close(fd)
     with contextlib.suppress(OSError):
         os.unlink(probe)
+
+
+def file_above(path: Path) -> Path | None:
+    """The nearest existing path above ``path`` if it is a file, not a folder (else None).
+
+    ``--out afile/run`` and ``--results afile/r.md`` were answered with mkdir's "File exists".
+    """
+    nearest = next((d for d in path.absolute().parents if os.path.lexists(d)), None)
+    return nearest if nearest is not None and not nearest.is_dir() else None
 
 
 def missing_above(path: Path) -> list[Path]:

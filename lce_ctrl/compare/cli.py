@@ -10,8 +10,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..cli.outdir import (check_writable, default_run_folder, missing_above, prepare_out, refuse_other_kind,
-                          remove_made, staged_out)
+from ..cli.outdir import (check_writable, default_run_folder, file_above, missing_above, prepare_out,
+                          refuse_other_kind, remove_made, staged_out)
 from ..config import ConfigError
 from ..config.errors import did_you_mean
 from ..interrupts import check_interrupt, interrupts_raise
@@ -162,6 +162,10 @@ def _check_results(path: str) -> None:
     p = Path(path)
     if p.is_dir():
         raise ConfigError("(command line)", "--results", path, "a file for the results page (this path is a folder)")
+    blocked = file_above(p)
+    if blocked is not None:
+        raise ConfigError("(command line)", "--results", path, f"a file that can be written ({blocked} is a file, "
+                          "not a folder)")
     existed = p.exists()
     made_above = [d for d in p.absolute().parents if not d.exists()]  # innermost first
     try:
