@@ -57,6 +57,10 @@ def test_bench_title_names_the_shaded_holds_or_none():
     assert bench_title("fig8", 0) == "fig8: watchdogs (no hold step)"
     assert bench_title("fig8", 1) == "fig8: watchdogs (1 hold step, shaded)"
     assert bench_title("fig8", 3) == "fig8: watchdogs (3 hold steps, shaded)"
+    # the steps before the drives first report are held too: named apart, so that the
+    # count matches metrics.json's hold_steps
+    assert bench_title("fig9", 17, 1) == "fig9: watchdogs (17 hold steps + 1 before the first feedback, shaded)"
+    assert bench_title("fig9", 0, 2) == "fig9: watchdogs (2 before the first feedback, shaded)"
 
 
 def test_the_last_hold_lasts_the_median_tick():

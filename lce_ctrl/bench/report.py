@@ -157,9 +157,17 @@ def hold_spans(t: np.ndarray, hold: np.ndarray, period_s: float | None = None) -
     return spans
 
 
-def bench_title(title: str, n_hold: int) -> str:
-    """bench.png's title: the hold steps it shades, or that there were none (not "0 hold steps, shaded")."""
-    return f"{title}: watchdogs ({count_text(n_hold, 'hold step') + ', shaded' if n_hold else 'no hold step'})"
+def bench_title(title: str, n_hold: int, n_waiting: int = 0) -> str:
+    """bench.png's title: the hold steps it shades, or that there were none (not "0 hold steps, shaded").
+
+    ``n_hold`` counts as metrics.json's ``hold_steps`` does (steps the law ran held); the steps
+    before the drives first reported (``steps_before_first_feedback``: held, no law step) are
+    shaded too and named apart, so the title and the run's summary give the same count.
+    """
+    parts = [count_text(n_hold, "hold step")] if n_hold else []
+    if n_waiting:
+        parts.append(f"{n_waiting} before the first feedback")
+    return f"{title}: watchdogs ({' + '.join(parts) + ', shaded' if parts else 'no hold step'})"
 
 
 def _plot_bench(h: Harness, path: Path, title: str) -> None:
@@ -187,8 +195,7 @@ def _plot_bench(h: Harness, path: Path, title: str) -> None:
             a.axvspan(t0, t1, color="C3", alpha=0.15, lw=0)
     a1.set_ylabel("data age (ms)")
     a1.legend(fontsize=7, loc="upper right")
-    n_hold = int(np.sum(hold)) if len(hold) else 0
-    a1.set_title(bench_title(title, n_hold))
+    a1.set_title(bench_title(title, h.holds, h.no_feedback_ticks))
     a2.step(t, hold, where="post", color="C3", label="hold")
     a2.set_ylim(-0.15, 1.15)
     a2.set_yticks([0, 1], ["run", "hold"])
