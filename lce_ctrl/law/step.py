@@ -10,9 +10,11 @@
     dTheta   = joint limits(dTheta)
     Theta_d  = Theta + dTheta                         (eq 5)
 
-then the non-finite guard: a NaN / inf anywhere, or the ``hold`` input, holds
-the last command with zero velocity, raises a fault bit, and leaves the state
-unchanged. The result is one CasADi SX function ``lce_step(inputs, state) ->
+then the non-finite guard: a NaN / inf in the inputs or the results, or the
+``hold`` input, holds the last command with zero velocity, raises a fault bit,
+and leaves the state unchanged; a NaN / inf in the state itself (a corrupted
+word: finite inputs never make one) holds once on the measured joints and
+zeroes the next state, so the following step restarts the law. The result is one CasADi SX function ``lce_step(inputs, state) ->
 (outputs, next_state)`` on flat vectors whose layouts are in ``Law``.
 """
 

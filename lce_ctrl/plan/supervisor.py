@@ -1,6 +1,6 @@
 """The law with a route planner behind it: a vision-host supervisor for the randomized suite's traps.
 
-The paper's law (eq (1)-(24)) is a one-step reactive law: it cannot see that an obstacle patrol
+The paper's law (eq (1)-(35)) is a one-step reactive law: it cannot see that an obstacle patrol
 will close the way in half a second, nor choose the posture to wait in. The supervisor runs
 beside it at the vision host's rate and looks ahead with the law itself:
 

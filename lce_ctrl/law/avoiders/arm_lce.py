@@ -42,9 +42,12 @@ links, that push drives the neighbouring link in, and the clearance limit then
 stops the task for good (fig11 stalled 4-5 mm short with a 1 mm floor). The
 clearance limit's null-space pass now moves blocked links, so no floor is needed.
 
-Known limitation (measured, not yet fixed). The collisions in fig9,
-fig9_onpath and fig11 are not a gain problem. Raising ``gain_scale``, the
-push floor or lowering ``point_dls_lambda_mm2`` makes them worse. Two causes:
+What this module cannot do alone (measured). With this avoider alone,
+fig9, fig9_onpath and fig11 collided; the clearance limit
+(``law/limits/clearance_scale.py``) now slows the task where a point cannot
+escape, and all three run with 0 collisions. The collisions were not a gain
+problem: raising ``gain_scale``, the push floor or lowering
+``point_dls_lambda_mm2`` made them worse. Two causes:
 
 1. What the point actually does along n, n^T J_o (I - J* J) J_o* n, is often
    close to 0 and can even be negative. This happens for points on the links
@@ -56,7 +59,7 @@ push floor or lowering ``point_dls_lambda_mm2`` makes them worse. Two causes:
    700 mm/s. Using the null-space-restricted inverse (J_o N)* (Maciejewski-Klein)
    in place of N J_o* did not help: along n the point's null-space mobility is
    itself near zero there. Only slowing the task step when the nearest point
-   cannot escape can avoid the collision, and that is not in this module.
+   cannot escape avoids the collision: the clearance limit does that.
 2. The ~300 rad/s^2 chatter (period-2 and period-3 sign flips, e.g. fig12 at
    9.2 s and 19.1 s) happens when the nearest critical point jumps between
    adjacent links (L2 t=0.6/0.8 <-> L3 t=0.2). The Jacobian mask then changes,
