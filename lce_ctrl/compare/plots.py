@@ -70,34 +70,41 @@ def plot_paths(runs: Sequence[MethodRun], path: Path, title: str) -> None:
     links = np.asarray(rec0.law.cfg.link_lengths_mm)
     fig, ax = plt.subplots(figsize=(6.8, 6.8))
     j0 = joint_positions(links, rec0.theta[0])
-    ax.plot(j0[:, 0], j0[:, 1], "-o", color="0.6", ms=3, lw=2, label="arm at start")
+    (start,) = ax.plot(j0[:, 0], j0[:, 1], "-o", color="0.6", ms=3, lw=2, label="arm at start")
+    handles = []
+    end = None
     for i, r in enumerate(runs):
         rec = r.result.recorder
         ee = rec.output("ee_pose")
-        ax.plot(ee[:, 0], ee[:, 1], label=r.label, **style(i))
+        handles += ax.plot(ee[:, 0], ee[:, 1], label=r.label, **style(i))
         jf = joint_positions(links, rec.theta[-1])
-        ax.plot(jf[:, 0], jf[:, 1], "-", color=f"C{i}", lw=1, alpha=0.5,
-                label="arm at the end (thin, each method's colour)" if i == 0 else None)
+        (line,) = ax.plot(jf[:, 0], jf[:, 1], "-", color=f"C{i}", lw=1, alpha=0.5,
+                          label="arm at the end (thin, each method's colour)")
+        end = end or line
     obj = np.asarray(rec0.object_pose)
     ax.plot(obj[:, 0], obj[:, 1], "g--", lw=1)
-    ax.plot(obj[-1, 0], obj[-1, 1], "g*", ms=14, label="object")
+    (star,) = ax.plot(obj[-1, 0], obj[-1, 1], "g*", ms=14, label="object at the end (its path dashed)")
+    handles += [start, end, star]
     if rec0.obstacles and rec0.obstacles[0]:
         for j in range(len(rec0.obstacles[0])):
             traj = np.array([o[j][0] for o in rec0.obstacles])
             rad = rec0.obstacles[0][j][1]
             ax.plot(traj[:, 0], traj[:, 1], ":", color="C3", lw=1)
-            ax.add_patch(plt.Circle(traj[0], rad, color="C3", alpha=0.4))
+            disc = ax.add_patch(plt.Circle(traj[0], rad, color="C3", alpha=0.4,
+                                           label="obstacle at start (faint: at the end, path dotted)"))
             if np.ptp(traj, axis=0).max() > 1.0:
                 ax.add_patch(plt.Circle(traj[-1], rad, color="C3", alpha=0.15))
             ax.annotate(f"obs{j + 1}", traj[0], textcoords="offset points", xytext=(6, 6), color="C3")
+        handles.append(disc)
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    # below the axes: inside, "best" still covered the start arm or an obstacle's trail
+    ax.legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2)
     ax.set_title(title + ": EE paths")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
