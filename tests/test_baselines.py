@@ -223,7 +223,8 @@ def _one_sx_graph_without_calls(f: ca.Function) -> bool:
 def test_registry_builds_every_combination_branch_free(cfg):
     for p in PLANNERS:
         law = build_law(cfg, planner=p, ee="none", arm="none")
-        assert law.function.n_in() == 2
+        assert law.function.n_in() == 2 and law.modules.planner.name == p, p
+        assert _one_sx_graph_without_calls(law.function), p
     for e in EE_AVOIDERS:
         for a in ARM_AVOIDERS:
             law = build_law(cfg, ee=e, arm=a)

@@ -69,6 +69,7 @@ def test_can_log_decodes_to_states_within_encoder_resolution(full_run):
     lsb = DriveParams().lsb_rad
     with open(out / "states.csv") as fh:
         rows = list(csv.DictReader(fh))
+    assert len(rows) == 1000  # 20 s of 20 ms steps: the loop below checks 143 of them
     for r in rows[:: 7]:
         t = f"{float(r['t_s']):.6f}"
         for j in range(1, 8):

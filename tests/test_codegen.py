@@ -5,6 +5,7 @@ and the c core's build / manifest checks."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -44,8 +45,13 @@ def test_cli_writes_the_five_files(tmp_path, capsys):
     assert "instructions" in capsys.readouterr().out
     m = json.loads((out / "lce_core_manifest.json").read_text())
     assert m["generator"] == "lce-codegen"
-    # unchanged files are not rewritten; our own files may be overwritten
+    # unchanged files are not rewritten (a make that depends on them rebuilds nothing); our own
+    # files may be overwritten
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    os.utime(out / "lce_core.c", ns=(1, 1))  # a rewrite would give it a new time
+    stamps["lce_core.c"] = 1
     assert codegen_main(["--out", str(out), "--quiet"]) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamps
     (out / "lce_core.c").write_text(MARKER + "\nstale\n")
     (out / "notes.txt").write_text("mine")
     assert codegen_main(["--out", str(out), "--quiet"]) == 0
@@ -492,7 +498,8 @@ def _clang() -> str | None:
     return None
 
 
-def test_generated_c_is_clean_under_clang_weverything(tmp_path, gen):
+@pytest.mark.parametrize("target", ["host", "msp430"])
+def test_generated_c_is_clean_under_clang_weverything(tmp_path, gen, target):
     """Firmware teams build with their own, often stricter, warning sets: every generated file is
     warning-free under clang's -Weverything, on the host and with the C28x's 16-bit int (MSP430
     target). Selects used to test a float as a condition (`w ? a : b`): 762 -Wfloat-conversion
@@ -500,16 +507,18 @@ def test_generated_c_is_clean_under_clang_weverything(tmp_path, gen):
     cc = _clang()
     if cc is None:
         pytest.skip("clang not installed (Debian package clang; .ci/run installs it)")
+    flags = ["--target=msp430", "-ffreestanding"] if target == "msp430" else []
     for name, text in gen.files.items():
         (tmp_path / name).write_text(text)
     assert "(LCE_W(" in gen.files["lce_core.c"] and " != 0.0f) ? " in gen.files["lce_core.c"]
-    for target in ([], ["--target=msp430", "-ffreestanding"]):
-        for src in ("lce_core.c", "lce_math.c", "lce_core_selftest.c"):
-            r = subprocess.run([cc, *target, "-std=c99", "-Weverything", "-Werror", "-fsyntax-only", src],
-                               cwd=tmp_path, capture_output=True, text=True)
-            if r.returncode != 0 and "unknown target" in r.stderr:
-                continue  # a clang built without MSP430: the host run still counts
-            assert r.returncode == 0 and not r.stderr.strip(), (target, src, r.stderr[:2000])
+    for src in ("lce_core.c", "lce_math.c", "lce_core_selftest.c"):
+        r = subprocess.run([cc, *flags, "-std=c99", "-Weverything", "-Werror", "-fsyntax-only", src],
+                           cwd=tmp_path, capture_output=True, text=True)
+        if r.returncode != 0 and "unknown target" in r.stderr:
+            pytest.skip(f"{cc} has no MSP430 target (Debian's clang has it; .ci/run installs it)")
+        assert r.returncode == 0 and not r.stderr.strip(), (target, src, r.stderr[:2000])
+    if target == "msp430":
+        return
     # the check does catch a float used as a condition
     (tmp_path / "probe.c").write_text("float f(float w);\nfloat f(float w) { return w ? 1.0f : 0.0f; }\n")
     r = subprocess.run([cc, "-std=c99", "-Weverything", "-Werror", "-fsyntax-only", "probe.c"],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -47,7 +48,10 @@ def test_compare_fig10_writes_table_json_and_plots(tmp_path):
     verdicts = {c["claim"]: c["verdict"] for c in doc["claims"]}
     assert len(verdicts) == 2 and verdicts["LCE has no collision (issue 6's bar)"] == "confirms"
     similar = next(c for c in doc["claims"] if c["claim"].startswith("the cosine-curve model and LCE"))
-    assert similar["verdict"] in ("confirms", "contradicts") and "RMS" in similar["evidence"]
+    # the verdict follows the RMS it reports, against the stated bar (5 deg)
+    rms = float(re.search(r"difference RMS ([0-9.]+) deg", similar["evidence"]).group(1))
+    assert "bar: RMS < 5.0 deg" in similar["evidence"]
+    assert similar["verdict"] == ("confirms" if rms < 5.0 else "contradicts"), similar
     md = (out / "comparison.md").read_text()
     assert "| method | converged |" in md and "cosine curve" in md and "## The paper's claims" in md
     for p in ("errors.png", "paths.png", "joints.png"):
@@ -571,6 +575,7 @@ def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, 
     rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err)
     runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec, metrics={})) for i in range(6)]
     plots.plot_errors(runs, tmp_path / "e.png", "same curves")
+    assert len(figs[0].axes) == 4  # position and attitude, linear and log
     for ax in figs[0].axes:
         looks = [(ln.get_linestyle(), ln.get_linewidth(), ln.get_color()) for ln in ax.get_lines()
                  if ln.get_label().startswith("m")]

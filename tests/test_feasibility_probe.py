@@ -51,6 +51,10 @@ def test_an_impossible_scene_is_certified(probe, cfg):
     # the reachability certificate (joints 1-3) proves it too, and finds nothing in the easy scene
     prob = probe.Problem.from_scene(probe._W["arm"], sc, 1, 0.0)
     assert probe.certify_trapped(prob, max_step=5)["step"] == 1
+    far = ObstacleSpec(Trajectory("waypoints", (-300.0, -300.0), waypoints=((0.0, -300.0, -300.0),
+                                                                              (3.0, -200.0, -350.0))), 20.0)
+    easy = probe.Problem.from_scene(probe._W["arm"], _scene(cfg, (far,)), 1, 0.0)
+    assert probe.certify_trapped(easy, max_step=5) is None
 
 
 def test_a_link_that_jumps_an_obstacle_between_steps_is_not_proven_continuous(probe, cfg):

@@ -40,7 +40,7 @@ def test_points_segments_distance_is_segments_by_points():
 
 def test_arm_clearance_is_the_nearest_link_minus_the_radius():
     joints = np.array([[0.0, 0.0], [0.0, 100.0], [50.0, 100.0]])
-    # 10 mm below the middle of the last link, 40 mm from the first: 10 - 4
+    # 10 mm below the middle of the last link, 25 mm from the first: 10 - 4
     assert arm_clearance(joints, np.array([25.0, 90.0]), 4.0) == pytest.approx(6.0)
     # beyond the EE: the distance to the tip, here inside the obstacle
     assert arm_clearance(joints, np.array([53.0, 104.0]), 7.0) == pytest.approx(-2.0)

@@ -98,14 +98,16 @@ def test_ee_avoider_degenerate_case_uses_previous_then_base_side_then_seeded_rho
     ee = joint_positions(np.array(law.cfg.link_lengths_mm), TH0)[-1]
     obs = ee + np.array([-50.0, 0.0])
     obj = (ee[0] - 200.0, ee[1], 1.5)              # object exactly behind the obstacle: T_obs x T_obj = 0
-    fn = module_function(law, lambda ctx: {"e": av.target_error(ctx)})
+    fn = module_function(law, lambda ctx: {"e": av.target_error(ctx), "u_c": ctx.scratch["ee_uc"]})
     u = inputs(law, TH0, obj=obj, obstacles=[(obs, (0, 0), 20.0)])
     out = fn(u, state_with(law, initialised=1.0, ee_cross_prev=-1.0, ee_rng=100.0))   # (23-d): previous side
     assert out["state:ee_cross_prev"][0] == -1.0
+    assert np.allclose(np.ravel(out["u_c"])[:2], [0.0, 1.0], atol=1e-12)  # side -1: perp((-1, 0)) = (0, 1)
     # no previous side: pass between the obstacle and the base (base is below the EE here: side +1)
     out = fn(u, state_with(law, initialised=1.0, ee_cross_prev=0.0, ee_rng=100.0))
-    u_c = np.array([0.0, -1.0])                    # side +1: perp((-1, 0)) = (0, -1), toward the base's side
-    assert out["state:ee_cross_prev"][0] == 1.0 and np.dot(u_c, -obs) > 0
+    assert obs[1] > 0  # the obstacle is above the base: the base's side of it is -y
+    assert out["state:ee_cross_prev"][0] == 1.0
+    assert np.allclose(np.ravel(out["u_c"])[:2], [0.0, -1.0], atol=1e-12)  # the module's own direction
     # EE, obstacle, object and base all on the x axis: only rho (23-e) can decide
     th = np.zeros(7)
     ee0 = np.array([sum(law.cfg.link_lengths_mm), 0.0])

@@ -42,7 +42,9 @@ def test_no_band_for_a_static_object(tmp_path, monkeypatch):
     monkeypatch.setattr(plots.plt, "close", figs.append)
     rec = _recorder(moving_from=100)
     plots.plot_errors(rec, tmp_path / "errors.png", "static")
-    assert all(not ax.collections for ax in figs[0].axes if ax.get_yscale() == "log")
+    log_axes = [ax for ax in figs[0].axes if ax.get_yscale() == "log"]
+    assert len(log_axes) == 2  # position and attitude (never an empty check)
+    assert all(not ax.collections for ax in log_axes)
 
 
 # ------------------------------------------------------------------ report.md's verdict line

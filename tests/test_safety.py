@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from lce_ctrl.core.casadi64 import CasadiCore
 from lce_ctrl.law.context import FAULT_BITS
+from lce_ctrl.law.default import build_paper_law
 from lawkit import inputs, state_with
 
 TH0 = np.radians([-10, 10, 10, 10, 0, 20, 20])
@@ -114,21 +117,43 @@ def test_a_held_step_reports_no_limit_acting(law):
     assert _bits(held, law) == {"hold_requested"}
     assert np.array_equal(held[law.outputs.slice("theta_cmd")], TH0)
 
-def test_joint_speed_limit_keeps_direction_and_position_limits_clamp(law, cfg):
-    # far object: the unlimited step would be large; the limited one is parallel to it
-    x = state_with(law, initialised=1.0, neuron_w=np.array([0, 0, 0, 1.0, 1.0, 1.0, 0, 0, 0]))
-    u = inputs(law, TH0, obj=(100.0, 450.0, 2.5))
-    out, _ = _step(law, u, x)
+_WEIGHTS = np.array([0, 0, 0, 1.0, 1.0, 1.0, 0, 0, 0])
+
+
+def test_joint_speed_limit_scales_the_whole_step_keeping_its_direction(law, cfg):
+    # far object: the same law with 1000x faster joints gives the unlimited step; the limited
+    # step is that step scaled by one factor (clipping each joint alone would bend it)
+    fast = dataclasses.replace(cfg, joint_speed_max_rad_s=tuple(1000 * v for v in cfg.joint_speed_max_rad_s))
+    free_law = build_paper_law(fast)
+    x = state_with(law, initialised=1.0, neuron_w=_WEIGHTS)
+    out, _ = _step(law, inputs(law, TH0, obj=(100.0, 450.0, 2.5)), x)
+    free, _ = _step(free_law, inputs(free_law, TH0, obj=(100.0, 450.0, 2.5)), x)
     d = out[law.outputs.slice("theta_cmd")] - TH0
-    ratio = np.abs(d) / (np.array(cfg.joint_speed_max_rad_s) * cfg.dt_s)
-    assert np.max(ratio) <= 1 + 1e-9
-    assert "joint_speed_limited" in _bits(out, law) and np.isclose(np.max(ratio), 1.0)
-    # position limit: start at the upper limit of joint 2 and push outward
-    th = np.array(cfg.joint_max_rad) - 1e-4
-    th[0] = 0.0
-    out, _ = _step(law, inputs(law, th, obj=(50.0, 100.0, 3.0)), x)
+    d_free = free[free_law.outputs.slice("theta_cmd")] - TH0
+    per_step = np.array(cfg.joint_speed_max_rad_s) * cfg.dt_s
+    assert np.sum(np.abs(d_free) > per_step) >= 2  # several joints too fast: per-joint clipping would differ
+    assert "joint_speed_limited" in _bits(out, law) and "joint_speed_limited" not in _bits(free, free_law)
+    ratio = np.abs(d) / per_step
+    assert np.isclose(np.max(ratio), 1.0) and np.max(ratio) <= 1 + 1e-9  # the fastest joint at its limit
+    scale = np.max(np.abs(d_free) / per_step)
+    assert np.allclose(d, d_free / scale, rtol=1e-9, atol=1e-12)  # parallel, shortened by one factor
+    assert not np.allclose(d, np.clip(d_free, -per_step, per_step), rtol=1e-3)
+
+
+def test_a_joint_pushed_outward_at_its_limit_stops_at_the_limit(law, cfg):
+    # joint 7 just inside its upper limit, an object the arm reaches by turning it further:
+    # with the limits out of the way (+-3.1 rad) the step would carry it 0.063 rad past
+    th = TH0.copy()
+    th[6] = cfg.joint_max_rad[6] - 1e-5
+    wide = dataclasses.replace(cfg, joint_min_rad=(-3.1,) * 7, joint_max_rad=(3.1,) * 7)
+    wide_law = build_paper_law(wide)
+    x = state_with(law, initialised=1.0, last_command=th, neuron_w=_WEIGHTS)
+    free, _ = _step(wide_law, inputs(wide_law, th, obj=(300.0, -200.0, -1.0)), x)
+    assert free[wide_law.outputs.slice("theta_cmd")][6] > cfg.joint_max_rad[6] + 0.01
+    out, _ = _step(law, inputs(law, th, obj=(300.0, -200.0, -1.0)), x)
     cmd = out[law.outputs.slice("theta_cmd")]
-    assert np.all(cmd <= np.array(cfg.joint_max_rad) + 1e-12) and np.all(cmd >= np.array(cfg.joint_min_rad) - 1e-12)
+    assert np.all(cmd <= np.array(cfg.joint_max_rad)) and np.all(cmd >= np.array(cfg.joint_min_rad))
+    assert th[6] <= cmd[6] <= cfg.joint_max_rad[6]  # it still moves outward, up to the limit
 
 
 def test_random_inputs_never_produce_nan(law):

@@ -65,8 +65,9 @@ def test_one_scene_draws_visible_curves_and_an_aborted_suite_says_so():
                             aborted="interrupted after 1 of 200 scenes"))
     a_clr, a_t = fig.axes[1], fig.axes[2]
     for ax in (a_clr, a_t):
-        for line in ax.get_lines():
-            if line.get_label() in ("A", "B"):
-                assert len(set(map(tuple, line.get_xydata().tolist()))) >= 2, (ax.get_title(), line.get_label())
+        curves = [line for line in ax.get_lines() if line.get_label() in ("A", "B")]
+        assert curves, (ax.get_title(), [line.get_label() for line in ax.get_lines()])  # never an empty check
+        for line in curves:
+            assert len(set(map(tuple, line.get_xydata().tolist()))) >= 2, (ax.get_title(), line.get_label())
     assert "incomplete: interrupted after 1 of 200 scenes" in fig._suptitle.get_text()
     plt.close(fig)
