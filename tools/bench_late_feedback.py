@@ -20,7 +20,8 @@ import tempfile
 from pathlib import Path
 
 from lce_ctrl.bench.faults import load_profile
-from lce_ctrl.bench.run import LATE_FEEDBACK_GRACE_S, BenchOptions, check_options, run_bench
+from lce_ctrl.bench.lateness import LATE_FEEDBACK_GRACE_S
+from lce_ctrl.bench.run import BenchOptions, check_options, run_bench
 from lce_ctrl.config import ConfigError
 from lce_ctrl.interrupts import run_tool
 from lce_ctrl.transports.can_bus import LinkError, resolve_link

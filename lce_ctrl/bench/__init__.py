@@ -14,6 +14,7 @@ Data flow (one module per concept)::
 * :mod:`.harness` -- the controller side: decode, estimate, step the core, command.
 * :mod:`.clock` -- lockstep and realtime clocks, loop timing statistics.
 * :mod:`.sync` -- lockstep SYNC/ACK frames for emulators in separate processes.
+* :mod:`.lateness` -- how late emulator processes on the wall clock put their data out.
 * :mod:`.faults` -- fault profiles and injectors.
 * :mod:`.canlog` -- candump ``.log`` writer.
 * :mod:`.run` -- ``lce-bench run``: start everything, run, stop, write the run folder.

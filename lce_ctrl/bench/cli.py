@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from ..cli.outdir import FolderBusy, folder_name, missing_above, prepare_out, re
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
+from .lateness import late_emulators
 
 #: how long ago an emulator's --epoch may be (it catches up on everything since at once)
 EPOCH_PAST_S = 10.0
@@ -189,6 +191,9 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
           f"collisions={m.get('collisions')} "
           f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
+    for late in late_emulators(b.get("emulators") or {}):
+        print(f"lce-bench: warning: {late} (the host was too busy for the emulator processes: a quieter host, "
+              "root for SCHED_FIFO, or --clock lockstep gives faithful timing)", file=sys.stderr)
     if not m["aborted"]:
         return 0
     return INTERRUPTED_STATUS if m["aborted"].startswith(INTERRUPTED) else 1

@@ -23,9 +23,11 @@ CLOCKS = ("lockstep", "realtime")
 #: ``faults.py``) all assume it
 BENCH_DT_S = 0.02
 SPIN_S = 0.0015
+#: the controller loop's SCHED_FIFO priority (the emulator processes take one more: ``lateness.py``)
+FIFO_PRIORITY = 10
 
 
-def try_realtime_priority() -> str:
+def try_realtime_priority(priority: int = FIFO_PRIORITY) -> str:
     """Best effort: SCHED_FIFO for this process (needs privileges); returns the policy in use.
 
     ``LCE_NO_REALTIME_PRIORITY=1`` keeps the normal policy: a realtime run spins
@@ -37,7 +39,7 @@ def try_realtime_priority() -> str:
     if os.environ.get("LCE_NO_REALTIME_PRIORITY", "").strip().lower() not in ("", "0", "false", "no", "off"):
         return "SCHED_OTHER"
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         return "SCHED_FIFO"
     except (AttributeError, OSError):
         return "SCHED_OTHER"

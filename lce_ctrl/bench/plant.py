@@ -27,6 +27,8 @@ from ..protocols.modbus_rtu import DEFAULT_SLAVE, ModbusFrameReader, decode_comm
 from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout, link_stats
 from .drive_model import DriveModel, DriveParams
 from .faults import CanFaultInjector, FaultProfile, in_windows
+from .clock import try_realtime_priority
+from .lateness import EMULATOR_FIFO_PRIORITY, LATE_FEEDBACK_GRACE_S, SendLateness
 
 EPS = 1e-9
 
@@ -53,6 +55,9 @@ class PlantEmulator:
         self.stats: dict[str, int] = {"commands_applied": 0, "commands_rejected": 0, "commands_unapplied": 0,
                                       "responses_sent": 0, "samples": 0, "outage_samples": 0, "frames_sent": 0}
         self.wire_s = 69 * 10 / self.p.rs485_baud
+        #: realtime process only: how late each frame went out on the wall clock (``lateness.py``)
+        self.lateness: SendLateness | None = None
+        self.scheduler: str | None = None
 
     # -- input ------------------------------------------------------------------
     def receive(self, data: bytes, t_sent: float) -> None:
@@ -113,9 +118,11 @@ class PlantEmulator:
                 self._sample(self.next_sample)
                 self.next_sample += self.p.feedback_period_s
             while self._tx and self._tx[0][0] <= self.t + EPS:
-                _, _, fid, data = heapq.heappop(self._tx)
+                t_due, _, fid, data = heapq.heappop(self._tx)
                 self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
                 self.frames_sent += 1
+                if self.lateness is not None:  # (t_end is the wall clock's now: it is sent now)
+                    self.lateness.add(t_due, t_end)
             if t_ev >= t_end - EPS and self.next_event() > t_end + EPS:
                 return
 
@@ -140,8 +147,9 @@ class PlantEmulator:
         faults and the feedback samples an outage window suppressed (each: no JointState frame of any joint)."""
         self.stats["frames_sent"] = self.frames_sent
         injected = {**self.injector.injected, "feedback_outage_samples": self.stats["outage_samples"]}
+        timing = {} if self.lateness is None else {"send_lateness": self.lateness.stats(), "scheduler": self.scheduler}
         return {"plant": dict(self.stats), "plant_modbus_reader": dict(self.reader.stats),
-                "injected": injected, "rs485_link": link_stats(self.rs485)}
+                "injected": injected, "rs485_link": link_stats(self.rs485), **timing}
 
 
 def plant_main(args: Any) -> int:
@@ -199,6 +207,10 @@ def plant_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
+        # (frames later than the controller's wait for late feedback were missed by their tick)
+        grace = LATE_FEEDBACK_GRACE_S if args.epoch_from_bus else 0.0
+        plant.lateness = SendLateness(dt, grace)
+        plant.scheduler = try_realtime_priority(EMULATOR_FIFO_PRIORITY)
         return sync.serve_realtime(bus, epoch, ppid, advance, plant.next_event, 0.001, on_stop=stop,
                                    alive_node=sync.NODE_PLANT if args.epoch_from_bus else None)
 

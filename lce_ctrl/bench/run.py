@@ -54,13 +54,11 @@ from .clock import BENCH_DT_S, LockstepClock, LoopTiming, RealtimeClock, normal_
 from .drive_model import DriveParams
 from .faults import FaultProfile
 from .harness import BenchStalled, Captures, Harness
+from .lateness import LATE_FEEDBACK_GRACE_S
 from .plant import PlantEmulator, finish_input
 from .vision import VisionEmulator, VisionParams
 
 
-#: realtime with emulator processes: how long after its deadline a tick that found no feedback
-#: waits for late frames (:meth:`Harness.wait_late_feedback`); well inside the 20 ms period
-LATE_FEEDBACK_GRACE_S = 0.005
 #: realtime: bench t = 0 is this long after the loop is ready; with emulator processes, after their
 #: EPOCH frame is sent (:mod:`.sync`), so that they have it before their first event (2-4 ms before t = 0)
 EPOCH_MARGIN_S = 0.05

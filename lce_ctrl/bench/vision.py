@@ -23,7 +23,9 @@ import numpy as np
 from ..config.scenario import Scenario
 from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, VisionFrame, encode_vision
 from ..transports.serial_link import ByteLink, link_stats
+from .clock import try_realtime_priority
 from .faults import FaultProfile, SerialFaultInjector, in_windows
+from .lateness import EMULATOR_FIFO_PRIORITY, SendLateness
 
 EPS = 1e-9
 CAMERA_EPOCH_S = 1.0
@@ -55,6 +57,9 @@ class VisionEmulator:
         self.t = t_start
         self.stats = {"exposures": 0, "packets_sent": 0, "dropouts": 0, "outage_frames": 0, "bytes_sent": 0,
                       "saturated": 0}
+        #: realtime process only: how late each packet was written on the wall clock (``lateness.py``)
+        self.lateness: SendLateness | None = None
+        self.scheduler: str | None = None
 
     def next_event(self) -> float:
         return self.next_exposure + self.p.latency_s
@@ -102,6 +107,8 @@ class VisionEmulator:
                 continue
             data = self.injector.apply(encode_vision(frame))
             self.link.write(data)
+            if self.lateness is not None:  # (t_end is the wall clock's now: it is written now)
+                self.lateness.add(te + self.p.latency_s, t_end)
             self.stats["packets_sent"] += 1
             self.stats["bytes_sent"] += len(data)
         self.t = t_end
@@ -110,7 +117,8 @@ class VisionEmulator:
         """The camera's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the SCI
         faults and the camera frames an outage window suppressed (no packet sent)."""
         injected = {**self.injector.injected, "vision_outage_frames": self.stats["outage_frames"]}
-        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link)}
+        timing = {} if self.lateness is None else {"send_lateness": self.lateness.stats(), "scheduler": self.scheduler}
+        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link), **timing}
 
 
 def vision_main(args: Any) -> int:
@@ -150,6 +158,7 @@ def vision_main(args: Any) -> int:
         epoch, code = (args.epoch, 0) if args.epoch is not None else sync.wait_epoch(bus, ppid)
         if epoch is None:
             return code
+        cam.lateness, cam.scheduler = SendLateness(dt), try_realtime_priority(EMULATOR_FIFO_PRIORITY)
         return sync.serve_realtime(bus, epoch, ppid, cam.advance, cam.next_event, 0.002,
                                    alive_node=sync.NODE_VISION if args.epoch_from_bus else None)
 
