@@ -1,5 +1,7 @@
 # firmware/Makefile - the controller firmware: application layer (src/), host HAL (host/)
 # and the generated core (generated/, from `lce-codegen --out firmware/generated`).
+# GENERATED=DIR builds against another export (`lce-codegen --config my_robot.toml --out DIR`;
+# a relative DIR is taken from firmware/), e.g. make -C firmware host m4 GENERATED=$PWD/my_core
 #
 #   make host    shared library for the host (what lce_ctrl.firmware loads; it holds the fuzz driver's entry points)
 #   make fuzz    ASan + UBSan fuzz driver, 1e6 streams   (FUZZ_N=..., FUZZ_SEED=...)
@@ -9,6 +11,7 @@
 #   make port    the F28335 board port (port/f28335) against its register model: strict gcc, and a 16-bit int (clang MSP430)
 #   make c2000   prints the TI C2000 (cl2000) command for the TMS320F28335 with the board port (not run here)
 BUILD ?= build
+GENERATED ?= generated
 CC ?= gcc
 ARMCC ?= arm-none-eabi-gcc
 # the first clang on PATH (Debian's clang package installs only clang-NN on some releases); make CLANG=... to choose
@@ -19,8 +22,8 @@ FUZZ_N ?= 1000000
 FUZZ_SEED ?= 1
 
 STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wdouble-promotion -Wconversion -Werror -ffp-contract=off -fno-fast-math
-INC := -Isrc -Ihost -Igenerated
-APP := $(wildcard src/*.c) generated/lce_core.c generated/lce_math.c generated/lce_core_selftest.c
+INC := -Isrc -Ihost -I$(GENERATED)
+APP := $(wildcard src/*.c) $(GENERATED)/lce_core.c $(GENERATED)/lce_math.c $(GENERATED)/lce_core_selftest.c
 HOST := host/fw_hal_host.c host/fw_host.c host/fw_host_app.c host/fw_fuzz.c
 PARSERS := src/fw_bytes.c src/fw_can.c src/fw_modbus.c src/fw_vision.c host/fw_fuzz.c
 M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2 -ffunction-sections -fdata-sections
@@ -53,11 +56,11 @@ m4: | $(BUILD)
 
 # int is 16 bits on the C28x: the host build (32-bit int) does not see a uint16_t shifted by 16 before its cast
 int16:
-	$(CLANG) --target=msp430 -ffreestanding -fsyntax-only $(STRICT) -Isrc -Igenerated $(wildcard src/*.c) $(wildcard generated/*.c)
+	$(CLANG) --target=msp430 -ffreestanding -fsyntax-only $(STRICT) -Isrc -I$(GENERATED) $(wildcard src/*.c) $(wildcard $(GENERATED)/*.c)
 
 # the board port compiled against its register model (the behaviour: tests/test_firmware_port_f28335.py)
 PORT := port/f28335
-PORTINC := -I$(PORT) -I$(PORT)/model -Isrc -Igenerated
+PORTINC := -I$(PORT) -I$(PORT)/model -Isrc -I$(GENERATED)
 port:
 	$(CC) $(STRICT) -ffreestanding -fsyntax-only -DFW_PORT_REG_MODEL $(PORTINC) $(PORT)/fw_port_f28335.c \
 		$(PORT)/model/f28335_model.c $(PORT)/main_f28335.c
@@ -66,14 +69,14 @@ port:
 
 # bare metal on the emulated Cortex-M4F: start-up and semihosting in qemu/ (lce_ctrl/firmware/qemu_m4.py runs the same)
 qemu-selftest: | $(BUILD)
-	$(ARMCC) $(STRICT) $(M4FLAGS) -ffreestanding -nostdlib -nostartfiles -T qemu/m4_qemu.ld -Iqemu -Igenerated \
-		qemu/m4_start.c qemu/m4_selftest_main.c generated/lce_core.c generated/lce_math.c generated/lce_core_selftest.c \
+	$(ARMCC) $(STRICT) $(M4FLAGS) -ffreestanding -nostdlib -nostartfiles -T qemu/m4_qemu.ld -Iqemu -I$(GENERATED) \
+		qemu/m4_start.c qemu/m4_selftest_main.c $(GENERATED)/lce_core.c $(GENERATED)/lce_math.c $(GENERATED)/lce_core_selftest.c \
 		-lgcc -o $(BUILD)/m4_selftest.elf
 	$(QEMU) -M mps2-an386 -nographic -monitor none -serial none -semihosting-config enable=on,target=native \
 		-kernel $(BUILD)/m4_selftest.elf
 
 c2000:
-	@echo "$(CL2000) $(C2000FLAGS) -Isrc -Igenerated -I$(PORT) -I<C2000Ware>/device_support/f2833x/headers/include \\"
+	@echo "$(CL2000) $(C2000FLAGS) -Isrc -I$(GENERATED) -I$(PORT) -I<C2000Ware>/device_support/f2833x/headers/include \\"
 	@echo "    -I<C2000Ware>/device_support/f2833x/common/include $(APP) $(PORT)/fw_port_f28335.c $(PORT)/main_f28335.c \\"
 	@echo "    <C2000Ware device support files: $(PORT)/README.md> \\"
 	@echo "    -z -l F28335.cmd -l DSP2833x_Headers_nonBIOS.cmd -l rts2800_fpu32_eabi.lib -o lce_fw.out"

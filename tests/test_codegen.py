@@ -918,14 +918,16 @@ def test_a_step_exactly_at_its_budgets_fits(gen):
 
 def test_the_over_budget_message_names_both_budgets_with_their_shares(gen):
     """Both items over by half: each with its share of its limit, then what drives the cost (the
-    default config: 4 obstacle slots, 7 links of 5 critical points, 4 evade passes, 20 ms)."""
+    default config: 4 obstacle slots, 7 joints, 4 evade passes, 20 ms). The critical points per
+    link are not named: the nearest one is found in closed form, so their count costs almost nothing
+    (docs/performance.md: P = 1 against 5, 289 cycles)."""
     m = json.loads(json.dumps(gen.manifest))
     m["cycles"].update(cpu_hz=150_000_000, period_s=0.02, cycles_per_step=90_000)
     m["bytes"]["work_plus_state"] = 12_288
     assert over_budget_message(m) == (
         "over the TMS320F28335 budget: estimated C28x cycles per step 90,000 of 60,000 cycles (150.0%); "
         "work + state 12,288 of 8,192 bytes (150.0%). The step's cost grows with control.max_obstacles "
-        "(4 here), the critical points (35 here: robot.critical_points_per_link per link) and "
+        "(4 here), the joints (7 here: robot.link_lengths_mm) and "
         "clearance.evade_passes (4 here); reduce one of them, or check the cycle count on the target "
         "before flashing (the cycle budget is 2% of control.dt_s, 0.02 s here)")
 

@@ -249,3 +249,33 @@ def test_a_core_of_more_joints_than_the_firmware_carries_is_one_line(tmp_path, c
     with pytest.raises(ConfigError, match=r"nine\.toml: key 'robot\.link_lengths_mm': found '9 joints'; "
                                           r"expected at most 8 joints with --core firmware.*--core c or ref32"):
         FirmwareCore(build_paper_law(nine))
+
+
+def test_the_firmware_builds_against_an_export_of_another_robot(tmp_path, cfg):
+    """``lce-codegen --config my_robot.toml --out DIR`` and then ``make -C firmware ... GENERATED=DIR``:
+    the Makefile named ``generated/`` itself, so a user's own export could only be built by
+    overwriting the committed one (which a test then reports as stale) or by copying the tree."""
+    import math
+
+    from lce_ctrl.codegen import generate
+    from lce_ctrl.law.default import build_paper_law
+
+    if shutil.which("make") is None or shutil.which("gcc") is None:
+        pytest.skip("make / gcc not installed")
+    four = cfg.with_overrides(link_lengths_mm=(200.0, 150.0, 120.0, 80.0), joint_min_rad=(-math.pi / 2,) * 4,
+                              joint_max_rad=(math.pi / 2,) * 4, joint_speed_max_rad_s=(3.0,) * 4,
+                              source="four.toml")
+    export = tmp_path / "my_core"
+    export.mkdir()
+    for name, text in generate(build_paper_law(four)).files.items():
+        (export / name).write_text(text)
+    assert "#define LCE_CORE_IN_THETA_MEAS_SIZE 4\n" in (export / "lce_core.h").read_text()
+    build = tmp_path / "build"
+    r = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "host", f"GENERATED={export}", f"BUILD={build}"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and (build / "liblce_firmware.so").is_file(), r.stderr
+    # ... and it is that export that was compiled: a marker in its header stops the build
+    (export / "lce_core.h").write_text("#error this is my_core\n" + (export / "lce_core.h").read_text())
+    r = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "host", f"GENERATED={export}", f"BUILD={build}"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "this is my_core" in r.stderr, r.stderr

@@ -63,7 +63,7 @@ def over_budget_message(manifest: dict) -> str | None:
     robot = manifest["robot"]
     return ("over the TMS320F28335 budget: " + "; ".join(item.describe() for item in over)
             + f". The step's cost grows with control.max_obstacles ({robot['obstacle_slots']} here), the "
-            f"critical points ({robot['critical_points']} here: robot.critical_points_per_link per link)"
+            f"joints ({robot['joints']} here: robot.link_lengths_mm)"
             + (f" and clearance.evade_passes ({robot['evade_passes']} here)" if "evade_passes" in robot else "")
             + "; reduce one of them, or check the cycle count on the target before flashing "
             f"(the cycle budget is 2% of control.dt_s, {manifest['cycles']['period_s']:g} s here)")
