@@ -110,3 +110,37 @@ def test_the_warnings_follow_a_duration_given_on_the_command_line(tmp_path):
     assert scenario_warnings(sc, load_controller()) == []
     found = scenario_warnings(sc, load_controller(), 2.0)
     assert len(found) == 1 and "the object is 616.0 mm from the base at t = 1.6 s" in found[0], found
+
+
+@pytest.mark.parametrize("drop, warned", [(("normalisation", "input_scale"), "normalisation and input_scale"),
+                                          (("input_scale",), "input_scale"), (("normalisation",), "normalisation"),
+                                          ((), None)])
+def test_a_neuron_table_that_leaves_out_its_normalisation_is_warned_about(tmp_path, drop, warned):
+    """planar7.toml's calibrated weights with `normalisation` / `input_scale` left out ran on the
+    paper's literal defaults: the planner diverged in 4 steps and the arm stood still for the rest of
+    the run (496 of 500 fault steps), with nothing printed before it."""
+    from lce_ctrl.config.controller import default_controller_path
+    from lce_ctrl.config.fit import controller_warnings
+
+    text = Path(default_controller_path()).read_text()
+    lines = [ln for ln in text.splitlines() if not any(ln.startswith(k + " ") for k in drop)]
+    f = tmp_path / "mine.toml"
+    f.write_text("\n".join(lines) + "\n")
+    cfg = load_controller(f)
+    got = controller_warnings(cfg)
+    if drop:
+        (line,) = got
+        assert line.startswith(f"{f}: [neuron] {warned} not given: ") and "planar7.toml" in line
+    else:
+        assert got == []
+    # Table II read literally on purpose (both keys spelt out): no warning
+    table2 = Path(default_controller_path()).with_name("planar7_table2.toml")
+    assert controller_warnings(load_controller(table2)) == []
+    if len(drop) == 2:  # ... and the run says it before it starts, and counts the fault steps
+        r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig8", "--config", str(f),
+                            "--link", "direct", "--core", "casadi64", "--duration", "0.3", "--no-plots",
+                            "--quiet", "--out", str(tmp_path / "run")], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        assert "lce-bench: warning: " + str(f) + ": [neuron] normalisation and input_scale not given" in r.stderr
+        faults = int(r.stdout.split("fault_steps=")[1].split()[0])
+        assert faults > 0  # the diverged planner's steps, now on the summary line

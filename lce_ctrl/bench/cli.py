@@ -190,6 +190,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
           f"converged={m.get('converged')} t_converge_s={fmt_metric(m.get('t_converge_s'))} "
           f"collisions={m.get('collisions')} "
           f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
+          f"fault_steps={m.get('fault_steps')} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
     for late in late_emulators(b.get("emulators") or {}):
         print(f"lce-bench: warning: {late} (the host was too busy for the emulator processes: a quieter host, "

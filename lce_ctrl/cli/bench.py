@@ -87,7 +87,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               if args.supervisor else "")
     print(f"{scenario.name}: converged={m['converged']} t_converge_s={fmt_metric(m['t_converge_s'])} "
           f"final_position_error_mm={'None' if final is None else f'{final:.3f}'} collisions={m['collisions']} "
-          f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])}{routed} -> {out}")
+          f"min_clearance_mm={fmt_metric(m['min_clearance_mm'])} fault_steps={m.get('fault_steps')}{routed} -> {out}")
     return 0
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from ..codegen import CodegenError, generate, write_files
 from ..codegen.budget import budget_items, over_budget_message
 from ..config import ConfigError, load_controller
+from ..config.fit import controller_warnings
 from ..interrupts import check_interrupt, interrupts_raise, is_mangled_interrupt
 from .outdir import refuse_unusable_path
 
@@ -95,6 +96,8 @@ def _main(argv: list[str] | None) -> int:
         return 2
     if over is not None:
         print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
+    for line in controller_warnings(cfg):
+        print(f"lce-codegen: warning: {line}", file=sys.stderr)
     if not args.quiet:
         m = gen.manifest
         kept = len(gen.files) - len(written)

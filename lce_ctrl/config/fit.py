@@ -136,6 +136,28 @@ def check_vision_range(scenario: Scenario, run_s: float, dt_s: float) -> None:
                                       f"packet carries, {where})")
 
 
+def controller_warnings(cfg: ControllerConfig) -> list[str]:
+    """What in a controller file that loads is likely not meant: each a line to warn with.
+
+    ``[neuron] normalisation`` and ``input_scale`` default to the paper's literal reading
+    (``"scale"``, ``[1, 1, 1]``), not to the shipped file's calibrated ``"norm"`` and
+    ``[1, 1, 0.01]``. A robot file that copied the shipped weights and left the two keys out ran
+    with a planner that diverged within a few steps (held still by the non-finite guard for the
+    rest of the run), and nothing said why. A file that says ``normalisation = "scale"`` means the
+    literal reading (``planar7_table2.toml``), and its ``input_scale`` may then be left at 1.
+    """
+    neuron = (cfg.raw or {}).get("neuron", {})
+    left_out = [k for k in ("normalisation", "input_scale") if k not in neuron]
+    if not left_out or neuron.get("normalisation") == "scale":
+        return []
+    it = "they default" if len(left_out) == 2 else "it defaults"
+    return [f"{cfg.source}: [neuron] {' and '.join(left_out)} not given: {it} to the paper's literal reading "
+            "(normalisation \"scale\", input_scale [1, 1, 1]), not to planar7.toml's calibrated \"norm\" and "
+            "[1, 1, 0.01], and with Table II's or planar7.toml's weights the literal reading diverges within a "
+            "few steps (docs/neuron.md); give both keys (copy them from lce_ctrl/data/planar7.toml), or run "
+            "lce-bench calibrate"]
+
+
 def scenario_warnings(scenario: Scenario, cfg: ControllerConfig, duration_s: float | None = None) -> list[str]:
     """What makes a scenario that fits the controller still unable to succeed: each a line to warn with.
 
@@ -192,7 +214,7 @@ def warn_scenario(scenario: Scenario, cfg: ControllerConfig, duration_s: float |
     """Print :func:`scenario_warnings` to stderr, one ``PROG: warning:`` line each; return them."""
     import sys
 
-    lines = scenario_warnings(scenario, cfg, duration_s)
+    lines = controller_warnings(cfg) + scenario_warnings(scenario, cfg, duration_s)
     for line in lines:
         print(f"{prog}: warning: {line}", file=sys.stderr)
     return lines
