@@ -1121,3 +1121,16 @@ def test_no_realtime_priority_reads_false_as_unset(monkeypatch, value, asks):
     monkeypatch.setenv("LCE_NO_REALTIME_PRIORITY", value)
     policy = clock.try_realtime_priority()
     assert bool(calls) == asks and (policy == "SCHED_FIFO") == asks, (value, policy)
+
+
+def test_an_outage_window_after_the_run_is_named_before_it_runs():
+    """--faults all on a 10 s scenario: its outages (10 s and 12 s) injected nothing, and nothing said so."""
+    from lce_ctrl.bench.faults import load_profile
+
+    prof = load_profile("all")
+    assert prof.windows_after(20.0) == []
+    (vision,) = prof.windows_after(11.0)  # the vision outage at 12 s only
+    assert vision.startswith("fault profile 'all': its vision outage [12, 12.1) s starts at or after the run's end")
+    lines = prof.windows_after(10.0)  # a window from the run's end on is outside it too
+    assert [ln.split(" outage")[0].rsplit(" ", 1)[1] for ln in lines] == ["feedback", "vision"]
+    assert load_profile("can_drop10_sci_corrupt1").windows_after(1.0) == []

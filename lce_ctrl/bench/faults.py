@@ -77,6 +77,21 @@ class FaultProfile:
     def active(self) -> bool:
         return self != replace(FaultProfile(), name=self.name, seed=self.seed)
 
+    def windows_after(self, run_s: float) -> list[str]:
+        """One line per outage window that starts at or after the run's end (it injects nothing).
+
+        The built-in outages start at 10 s (fig12's and fig9's 20 s and 14 s runs): on a 10 s
+        scenario ``--faults all`` silently left them out.
+        """
+        out = []
+        for what, windows in (("feedback", self.feedback_outages), ("vision", self.vision_outages)):
+            for t0, t1 in windows:
+                if t0 >= run_s - 1e-9:
+                    out.append(f"fault profile '{self.name}': its {what} outage [{t0:g}, {t1:g}) s starts at or after "
+                               f"the run's end ({run_s:g} s) and injects nothing (a longer --duration, or a profile "
+                               "file with an earlier [outage] window)")
+        return out
+
 
 BUILTIN: dict[str, FaultProfile] = {
     "none": FaultProfile("none"),

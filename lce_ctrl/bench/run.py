@@ -267,6 +267,8 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
 
     cfg, scenario = check_options(opt)
     warn_scenario(scenario, cfg, opt.duration_s)
+    for line in opt.faults.windows_after(opt.duration_s if opt.duration_s is not None else scenario.duration_s):
+        print(f"lce-bench: warning: {line}", file=sys.stderr)
     law = build_paper_law(cfg)
     core, core_name, core_note = pick_core(opt.core, law)
     interrupts.check_interrupt()  # a Ctrl-C / SIGTERM that CasADi swallowed while the law was built
