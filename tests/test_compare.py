@@ -118,6 +118,11 @@ def test_random_suite_small_run_is_independent_of_workers():
     three = run_random(3, seed=5, methods=("lce", "none"), workers=2, progress=False)   # and of N
     assert three["scenes"][:2] == one["scenes"]
     assert "of the 3 scenes have an obstacle patrolling across" in three["markdown"]
+    # the results name the controller they are for (a suite run with --config said nothing of it)
+    from lce_ctrl.config import load_controller
+
+    assert one["config"] == "planar7.toml" and one["config_digest"] == load_controller().digest()
+    assert f"Controller `planar7.toml` (config digest `{one['config_digest'][:16]}`)" in one["markdown"]
     s = summarize(one["scenes"], ("lce", "none"))
     assert set(s) == {"lce", "none"} and 0.0 <= s["lce"]["success_rate"] <= 1.0
     for k in ("lce", "none"):   # held to the end implies reached once

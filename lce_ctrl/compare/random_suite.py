@@ -319,6 +319,8 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
         if k not in methods:
             raise KeyError(f"explain: '{k}' is not one of the methods run ({', '.join(methods)})")
     images = str(out) if out is not None else None
+    cfg_used = load_controller(config)  # (the results say which controller file they are for)
+    config_used = (cfg_used.source, cfg_used.digest())
     if out is not None:  # an earlier run's files in this folder (tables, pictures) would mix with this run's
         out.mkdir(parents=True, exist_ok=True)
         clear_compare_files(out)
@@ -360,7 +362,8 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
                     bar.close()
             except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
                 aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
-            return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted)
+            return _finish(scenes, seeds, seed, workers, methods, explain, out, time.perf_counter() - t0, aborted,
+                           config_used)
     finally:   # also when a scene raised: the caller gets its own handlers back
         if on_main:
             signal.signal(signal.SIGINT, signal.SIG_DFL if old_int is None else old_int)
@@ -368,10 +371,12 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
 
 
 def _finish(scenes: list[dict[str, Any]], seeds: int, seed: int, workers: int, methods: tuple[str, ...],
-            explain: tuple[str, ...], out: Path | None, wall: float, aborted: str | None) -> dict[str, Any]:
+            explain: tuple[str, ...], out: Path | None, wall: float, aborted: str | None,
+            config: tuple[str, str]) -> dict[str, Any]:
     scenes.sort(key=lambda s: s["index"])
     done = len(scenes)
     doc = {"experiment": "random", "seed": seed, "seeds": seeds, "scenes_done": done, "aborted": aborted,
+           "config": config[0], "config_digest": config[1],
            "workers": workers, "wall_s": wall,
            "duration_s": DURATION_S, "methods": {k: ALL[k].describe() for k in methods},
            "summary": summarize(scenes, methods), "scenes": scenes}
@@ -419,6 +424,8 @@ def markdown(doc: dict[str, Any]) -> str:
     if doc.get("aborted"):
         lines += [f"**Incomplete: {doc['aborted']}.** The table is over the {done} scenes that finished "
                   "(comparison.json lists them); run again for the whole suite.", ""]
+    if doc.get("config"):
+        lines += [f"Controller `{doc['config']}` (config digest `{doc['config_digest'][:16]}`).", ""]
     lines += [
              f"{doc['duration_s']:.0f} s per scene, {doc['workers']} workers, wall time {doc['wall_s']:.1f} s. "
              "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged (held to the end) and no "
