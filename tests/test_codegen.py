@@ -1056,3 +1056,25 @@ def test_header_carries_the_config_arm_gains(gen, law):
     assert m is not None
     values = [float.fromhex(v.strip().rstrip("f")) for v in m.group(1).split(",")]
     assert values == [float(np.float32(g)) for g in law.cfg.arm_gains] and len(values) == law.cfg.max_obstacles
+
+
+def test_an_export_of_more_joints_than_the_firmware_carries_says_so(tmp_path, capsys):
+    """A 9-joint export was written without a word; make -C firmware then stopped with an #error per
+    file. The export still works (its own firmware, --link direct), so it is a warning, not an error."""
+    from lce_ctrl.config.controller import default_controller_path
+
+    text = Path(default_controller_path()).read_text()
+    nine = {"link_lengths_mm": "[88.0, 88.0, 88.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.0]",
+            "joint_min_deg": "[-150.0, -150.0, -150.0, -150.0, -150.0, -150.0, -150.0, -150.0, -150.0]",
+            "joint_max_deg": "[150.0, 150.0, 150.0, 150.0, 150.0, 150.0, 150.0, 150.0, 150.0]",
+            "joint_speed_max_deg_s": "[180.0, 180.0, 180.0, 180.0, 180.0, 180.0, 180.0, 180.0, 180.0]"}
+    lines = [next((f"{k} = {v}" for k, v in nine.items() if ln.startswith(k + " ")), ln) for ln in text.splitlines()]
+    cfg_file = tmp_path / "nine.toml"
+    cfg_file.write_text("\n".join(lines) + "\n")
+    assert codegen_main(["--config", str(cfg_file), "--out", str(tmp_path / "gen"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert f"lce-codegen: warning: {cfg_file}: 9 joints: firmware/ and the bench carry at most 8" in err
+    assert "#define LCE_CORE_IN_THETA_MEAS_SIZE 9\n" in (tmp_path / "gen" / "lce_core.h").read_text()
+    # the shipped arm has nothing to warn about
+    assert codegen_main(["--out", str(tmp_path / "gen7"), "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().err

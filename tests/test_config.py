@@ -1105,3 +1105,12 @@ def test_an_integer_key_out_of_range_says_an_integer(tmp_path):
     p.write_text(text.replace("max_obstacles = 4", "max_obstacles = 0"))
     with pytest.raises(ConfigError, match="expected an integer >= 1"):
         load_controller(str(p))
+
+
+def test_a_list_of_lists_of_links_is_named_as_the_wrong_type(tmp_path):
+    """[[200, 150], [100, 60]] was answered "found '2 links'; expected at least 4 links"."""
+    text = _base().replace("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]",
+                           "link_lengths_mm = [[200.0, 150.0], [100.0, 60.0]]")
+    with pytest.raises(ConfigError) as e:
+        load_controller(_write(tmp_path, text))
+    assert e.value.key == "robot.link_lengths_mm[0]" and "expected a number" in str(e.value), str(e.value)

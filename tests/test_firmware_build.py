@@ -247,7 +247,7 @@ def test_a_core_of_more_joints_than_the_firmware_carries_is_one_line(tmp_path, c
                               joint_max_rad=(math.pi / 2,) * 9, joint_speed_max_rad_s=(3.0,) * 9,
                               source="nine.toml")
     with pytest.raises(ConfigError, match=r"nine\.toml: key 'robot\.link_lengths_mm': found '9 joints'; "
-                                          r"expected at most 8 joints with --core firmware.*--core c or ref32"):
+                                          r"expected at most 8 joints with --core firmware.*--core c, ref32 or casadi64"):
         FirmwareCore(build_paper_law(nine))
 
 

@@ -96,6 +96,12 @@ def _main(argv: list[str] | None) -> int:
         return 2
     if over is not None:
         print(f"lce-codegen: warning: {cfg.source}: {over}", file=sys.stderr)
+    from ..protocols.can_feedback import MAX_JOINTS
+
+    if cfg.n_joints > MAX_JOINTS:  # (only make -C firmware said so, with an #error for each file it compiled)
+        print(f"lce-codegen: warning: {cfg.source}: {cfg.n_joints} joints: firmware/ and the bench carry at most "
+              f"{MAX_JOINTS} (the CAN feedback and the Modbus command), so this core builds only into firmware of "
+              "your own; in lce-bench it runs with --link direct and --core c, ref32 or casadi64", file=sys.stderr)
     for line in controller_warnings(cfg):
         print(f"lce-codegen: warning: {line}", file=sys.stderr)
     if not args.quiet:

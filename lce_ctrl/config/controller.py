@@ -258,7 +258,8 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
         if required not in data:
             raise ConfigError(file, required, "nothing (missing)", f"a [{required}] table")
     links = data["robot"].get("link_lengths_mm") if isinstance(data["robot"], dict) else None
-    if isinstance(links, list) and len(links) < MIN_LINKS:  # before the keys whose length follows it:
+    numbers = isinstance(links, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in links)
+    if numbers and len(links) < MIN_LINKS:  # before the keys whose length follows it (a list of lists: the type check's):
         # with 2 links, joint_min_deg's 7 values were the mistake named ("expected 2 values")
         raise ConfigError(file, "robot.link_lengths_mm", f"{len(links)} links",
                           f"at least {MIN_LINKS} links (a redundant planar arm needs s > N = 3)")

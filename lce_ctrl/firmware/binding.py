@@ -412,7 +412,7 @@ class FirmwareCore:
         if law.cfg.n_joints > MAX_JOINTS:
             raise ConfigError(law.cfg.source, "robot.link_lengths_mm", f"{law.cfg.n_joints} joints",
                               f"at most {MAX_JOINTS} joints with --core {cls.name} (the firmware's CAN feedback and "
-                              f"Modbus command carry joints 1..{MAX_JOINTS}): use --core c or ref32 for this robot")
+                              f"Modbus command carry joints 1..{MAX_JOINTS}): use --core c, ref32 or casadi64 for this robot")
 
     # -- configuration (once per run) ------------------------------------------
     def attach(self, arm_gains, theta_park, outage_s: float, timeout_s: float, vision_timeout_s: float,
