@@ -196,8 +196,14 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
         p = apply_knobs(base, k, cfg)
         return float(np.mean([sim.cost(p, e) for e in eps]))
 
+    def shown(k: dict[str, float]) -> str:
+        """The knobs as the table gets them: a learning rate the search took past the cap is logged capped."""
+        eff = {name: (min(v, OJA_MARGIN) if name.startswith("eta_") else v) for name, v in k.items()}
+        capped = [name for name in k if eff[name] != k[name]]
+        return f"{eff}" + (f" ({', '.join(capped)} capped at {OJA_MARGIN:g}: Oja's rule)" if capped else "")
+
     best = score(knobs)
-    log(f"start: mean cost {best:.3f} s  {knobs}")
+    log(f"start: mean cost {best:.3f} s  {shown(knobs)}")
     total = rounds * len(KNOBS) * len(GRID)
     with tqdm(total=total, desc="calibrate", unit="candidate", mininterval=redraw_interval()) as bar:
         for r in range(rounds):
@@ -210,7 +216,7 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
                         best, knobs = c, trial
                     bar.update(1)
                 bar.set_postfix(cost=f"{best:.3f}")
-            log(f"round {r + 1}: mean cost {best:.3f} s  {knobs}")
+            log(f"round {r + 1}: mean cost {best:.3f} s  {shown(knobs)}")
     return apply_knobs(base, knobs, cfg), knobs, best
 
 

@@ -354,3 +354,15 @@ def test_write_into_a_copy_of_the_config_with_another_name_is_allowed(tmp_path, 
     monkeypatch.setattr(cal, "calibrate", lambda *a, **k: (_calibrated(cfg.neuron), {}, 1.0))
     assert bench_main(["calibrate", "--config", str(DATA / "planar7_table2.toml"), "--write", str(path)]) == 0
     assert load_controller(path).neuron.alpha == pytest.approx(_calibrated(cfg.neuron).alpha)
+
+
+def test_the_log_shows_the_learning_rates_the_table_gets(cfg):
+    """The search scales eta past Oja's cap (0.5) and the table gets the cap: the log said 0.6."""
+    from lce_ctrl.calibrate import calibrate
+
+    lines: list[str] = []
+    start = {"eta_pos": 0.6, "eta_att": 0.28, "beta_pos": 0.01, "delta_pos": 0.04, "beta_att": 0.06, "delta_att": 0.5}
+    params, knobs, _ = calibrate(cfg, episodes=1, rounds=0, start=start, log=lines.append)
+    assert knobs["eta_pos"] == 0.6 and params.eta_p[:2] == (0.5, 0.5)
+    (line,) = lines
+    assert "'eta_pos': 0.5," in line and "(eta_pos capped at 0.5: Oja's rule)" in line and "0.6" not in line
