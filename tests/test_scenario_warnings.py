@@ -144,3 +144,31 @@ def test_a_neuron_table_that_leaves_out_its_normalisation_is_warned_about(tmp_pa
         assert "lce-bench: warning: " + str(f) + ": [neuron] normalisation and input_scale not given" in r.stderr
         faults = int(r.stdout.split("fault_steps=")[1].split()[0])
         assert faults > 0  # the diverged planner's steps, now on the summary line
+
+
+def test_a_shipped_scenario_for_another_arm_says_to_copy_it(tmp_path):
+    """fig12 with a 4-joint controller said "found '7 values'; expected 4 values" and no more."""
+    import dataclasses
+    import math
+
+    from lce_ctrl.config import ConfigError
+    from lce_ctrl.config.fit import check_scenario_fits
+
+    four = dataclasses.replace(load_controller(), link_lengths_mm=(200.0, 150.0, 120.0, 80.0),
+                               joint_min_rad=(-math.pi / 2,) * 4, joint_max_rad=(math.pi / 2,) * 4,
+                               joint_speed_max_rad_s=(3.0,) * 4, source="arm4.toml")
+    with pytest.raises(ConfigError) as e:
+        check_scenario_fits(load_scenario("fig12"), four)
+    assert str(e.value).endswith("the shipped scenarios are for the paper's 7-joint arm: copy "
+                                 "lce_ctrl/data/scenarios/fig12.toml, give its theta0_deg 4 angles and run the copy")
+    own = tmp_path / "fig12.toml"  # a file of the user's own: no such advice
+    own.write_text(_shipped_text("fig12"))
+    with pytest.raises(ConfigError) as e:
+        check_scenario_fits(load_scenario(str(own)), four)
+    assert "copy lce_ctrl" not in str(e.value) and "expected 4 values" in str(e.value)
+
+
+def _shipped_text(name: str) -> str:
+    from lce_ctrl.config.scenario import _scenario_dir
+
+    return (_scenario_dir() / f"{name}.toml").read_text()

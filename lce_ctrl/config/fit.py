@@ -34,8 +34,14 @@ def check_scenario_fits(scenario: Scenario, cfg: ControllerConfig, duration_s: f
                           f"{MAX_DURATION_S:g} s (a day) and {MAX_STEPS:,} steps")
     n = cfg.n_joints
     if len(scenario.theta0_rad) != n:
+        from .scenario import list_scenarios
+
+        stem = file[: -len(".toml")] if file.endswith(".toml") else file
+        shipped = ("/" not in file and stem in list_scenarios())  # (a shipped one is named by its file name)
+        hint = (f"; the shipped scenarios are for the paper's 7-joint arm: copy lce_ctrl/data/scenarios/{file}, "
+                f"give its theta0_deg {n} angles and run the copy" if shipped else "")
         raise ConfigError(file, "scenario.theta0_deg", count_values(len(scenario.theta0_rad)),
-                          f"{count_values(n)}, one per joint of robot '{cfg.robot_name}' ({cfg.source})")
+                          f"{count_values(n)}, one per joint of robot '{cfg.robot_name}' ({cfg.source}){hint}")
     for i, (v, lo, hi) in enumerate(zip(scenario.theta0_rad, cfg.joint_min_rad, cfg.joint_max_rad)):
         if not lo <= v <= hi:
             raise ConfigError(file, f"scenario.theta0_deg[{i}]", round(math.degrees(v), 6),
