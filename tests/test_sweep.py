@@ -61,6 +61,23 @@ def test_a_bad_value_of_the_last_variant_is_found_before_anything_runs():
     assert [c.dls_lambda_mm2 for c in cfgs] == [100.0, 400.0]
 
 
+def test_a_slot_count_swept_against_the_files_gains_says_what_to_do(tmp_path):
+    """control.max_obstacles=4,5 on a file that lists 4 gains: the error named the gains only."""
+    with pytest.raises(ConfigError) as err:
+        build_variants(None, assignments([Axis("control.max_obstacles", (4, 5))]))
+    msg = str(err.value)
+    assert msg.startswith("(--set control.max_obstacles=5): key 'arm_avoid.gains': found '4 values'; expected 5 values")
+    assert "leave arm_avoid.gains out of a copy of the file" in msg, msg
+    # ... which works: each count takes the default gains per slot
+    from lce_ctrl.config.controller import default_controller_path
+
+    lines = open(default_controller_path()).read().splitlines()
+    mine = tmp_path / "mine.toml"
+    mine.write_text("\n".join(ln for ln in lines if not ln.startswith("gains ")) + "\n")
+    _, cfgs = build_variants(str(mine), assignments([Axis("control.max_obstacles", (4, 5))]))
+    assert [len(c.arm_gains) for c in cfgs] == [4, 5]
+
+
 def test_a_sweep_writes_one_table_and_each_variants_file_and_suite(tmp_path, capsys):
     out = tmp_path / "sw"
     code = main(["sweep", "--set", "clearance.margin_mm=5,8", "--seeds", "2", "--workers", "1", "--quiet",

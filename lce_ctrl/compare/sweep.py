@@ -162,7 +162,18 @@ def build_variants(base_file: str | None, assigns: list[dict[str, Any]]) -> tupl
     cfgs = []
     for assign in assigns:
         label = f"(--set {assignment_text(assign)})"
-        cfg = parse_controller(variant_data(base, assign), label)
+        try:
+            cfg = parse_controller(variant_data(base, assign), label)
+        except ConfigError as exc:
+            if (exc.key == "arm_avoid.gains" and "control.max_obstacles" in assign
+                    and "arm_avoid.gains" not in assign):
+                # the file's gains are one per slot of its own max_obstacles: a swept slot count breaks them
+                raise ConfigError(label, exc.key, exc.found,
+                                  f"{exc.expected}: the gains of {path} are one per obstacle slot of its own "
+                                  "max_obstacles; leave arm_avoid.gains out of a copy of the file (each count then "
+                                  "takes the default gains per slot), or sweep each count on its own with "
+                                  "--set arm_avoid.gains=[...] of that length") from None
+            raise
         check_config_fits(cfg)
         cfgs.append(cfg)
     return base, cfgs
