@@ -67,6 +67,12 @@ class SendLateness:
                 "late_ms_max": float(ms.max())}
 
 
+def timing_stats(lateness: SendLateness | None, scheduler: str | None) -> dict[str, Any]:
+    """An emulator's ``send_lateness`` and ``scheduler`` statistics: none where it was not timed
+    (lockstep, or driven in-process by the loop)."""
+    return {} if lateness is None else {"send_lateness": lateness.stats(), "scheduler": scheduler}
+
+
 def late_emulators(emulators: dict[str, Any]) -> list[str]:
     """One phrase per emulator process whose items missed their tick more than :data:`WARN_SHARE` of the time.
 

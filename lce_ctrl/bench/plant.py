@@ -28,7 +28,7 @@ from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout, link_sta
 from .drive_model import DriveModel, DriveParams
 from .faults import CanFaultInjector, FaultProfile, in_windows
 from .clock import try_realtime_priority
-from .lateness import EMULATOR_FIFO_PRIORITY, LATE_FEEDBACK_GRACE_S, SendLateness
+from .lateness import EMULATOR_FIFO_PRIORITY, LATE_FEEDBACK_GRACE_S, SendLateness, timing_stats
 
 EPS = 1e-9
 
@@ -147,9 +147,8 @@ class PlantEmulator:
         faults and the feedback samples an outage window suppressed (each: no JointState frame of any joint)."""
         self.stats["frames_sent"] = self.frames_sent
         injected = {**self.injector.injected, "feedback_outage_samples": self.stats["outage_samples"]}
-        timing = {} if self.lateness is None else {"send_lateness": self.lateness.stats(), "scheduler": self.scheduler}
         return {"plant": dict(self.stats), "plant_modbus_reader": dict(self.reader.stats),
-                "injected": injected, "rs485_link": link_stats(self.rs485), **timing}
+                "injected": injected, "rs485_link": link_stats(self.rs485), **timing_stats(self.lateness, self.scheduler)}
 
 
 def plant_main(args: Any) -> int:

@@ -25,7 +25,7 @@ from ..protocols.vision_packet import COORD_LIMIT_MM, PHI_LIMIT_RAD, Obstacle, V
 from ..transports.serial_link import ByteLink, link_stats
 from .clock import try_realtime_priority
 from .faults import FaultProfile, SerialFaultInjector, in_windows
-from .lateness import EMULATOR_FIFO_PRIORITY, SendLateness
+from .lateness import EMULATOR_FIFO_PRIORITY, SendLateness, timing_stats
 
 EPS = 1e-9
 CAMERA_EPOCH_S = 1.0
@@ -117,8 +117,7 @@ class VisionEmulator:
         """The camera's counters; ``injected`` (summed into metrics.json ``injected_faults``) has the SCI
         faults and the camera frames an outage window suppressed (no packet sent)."""
         injected = {**self.injector.injected, "vision_outage_frames": self.stats["outage_frames"]}
-        timing = {} if self.lateness is None else {"send_lateness": self.lateness.stats(), "scheduler": self.scheduler}
-        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link), **timing}
+        return {"vision": dict(self.stats), "injected": injected, "sci_link": link_stats(self.link), **timing_stats(self.lateness, self.scheduler)}
 
 
 def vision_main(args: Any) -> int:
