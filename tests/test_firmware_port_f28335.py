@@ -653,7 +653,7 @@ def test_the_port_core_refuses_a_robot_of_more_joints_naming_itself(cfg):
     nine = cfg.with_overrides(link_lengths_mm=(88.0,) * 9, joint_min_rad=(-math.pi / 2,) * 9,
                               joint_max_rad=(math.pi / 2,) * 9, joint_speed_max_rad_s=(3.0,) * 9,
                               source="nine.toml")
-    with pytest.raises(ConfigError, match=r"expected at most 8 joints with --core f28335 .*--core c or ref32"):
+    with pytest.raises(ConfigError, match=r"expected at most 8 joints with --core f28335 .*--core c, ref32 or casadi64"):
         PortFirmwareCore(build_paper_law(nine))
 
 
