@@ -162,7 +162,7 @@ def test_a_shipped_scenario_for_another_arm_says_to_copy_it(tmp_path):
     assert str(e.value).endswith("the shipped scenarios are for the paper's 7-joint arm: copy "
                                  "lce_ctrl/data/scenarios/fig12.toml, give its theta0_deg 4 angles and run the copy")
     own = tmp_path / "fig12.toml"  # a file of the user's own: no such advice
-    own.write_text(_shipped_text("fig12"))
+    own.write_text(_shipped_text("fig12"))  # (the shipped file's text, as a file of the user's own)
     with pytest.raises(ConfigError) as e:
         check_scenario_fits(load_scenario(str(own)), four)
     assert "copy lce_ctrl" not in str(e.value) and "expected 4 values" in str(e.value)

@@ -152,13 +152,12 @@ def controller_warnings(cfg: ControllerConfig) -> list[str]:
     rest of the run), and nothing said why. A file that says ``normalisation = "scale"`` means the
     literal reading (``planar7_table2.toml``), and its ``input_scale`` may then be left at 1.
     """
-    out: list[str] = []
     neuron = (cfg.raw or {}).get("neuron", {})
     left_out = [k for k in ("normalisation", "input_scale") if k not in neuron]
     if not left_out or neuron.get("normalisation") == "scale":
-        return out
+        return []
     it = "they default" if len(left_out) == 2 else "it defaults"
-    return out + [f"{cfg.source}: [neuron] {' and '.join(left_out)} not given: {it} to the paper's literal reading "
+    return [f"{cfg.source}: [neuron] {' and '.join(left_out)} not given: {it} to the paper's literal reading "
             "(normalisation \"scale\", input_scale [1, 1, 1]), not to planar7.toml's calibrated \"norm\" and "
             "[1, 1, 0.01], and with Table II's or planar7.toml's weights the literal reading diverges within a "
             "few steps (docs/neuron.md); give both keys (copy them from lce_ctrl/data/planar7.toml), or run "
