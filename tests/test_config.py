@@ -56,6 +56,8 @@ def test_default_reproduces_paper_parameters(cfg):
         ("theta1 = 0.6", "theta1 = 0.6\ntheta9 = 1.0", "ee_avoid.theta9", "one of"),
         ("gains = [38.0, 74.0, 38.0, 38.0]", "gains = [38.0, 74.0]", "arm_avoid.gains", "4 values"),
         ('normalisation = "norm"', 'normalisation = "magic"', "neuron.normalisation", "one of scale, norm"),
+        # messages name the arm by it ("one per joint of robot 'planar7'"): a blank one names nothing
+        ('name = "planar7"', 'name = "  "', "robot.name", "a non-empty string"),
         ("dt_s = 0.02", 'dt_s = "fast"', "control.dt_s", "a number"),
         ("link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0, 88.0, 57.85]", "link_lengths_mm = [118.0, 88.0, 88.0, 88.0, 88.0]",
          "robot.joint_min_deg", "5 values, one per entry of robot.link_lengths_mm"),

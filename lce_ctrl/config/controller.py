@@ -41,7 +41,7 @@ LINK_MIN_MM = 1e-3
 LINK_MAX_MM = 1e6
 
 ROBOT_KEYS = {
-    "name": Key("str", default="robot"),
+    "name": Key("str", default="robot", nonempty=True),
     "kind": Key("str", default="planar", choices=("planar",),
                 doc="'planar' (N = 3, M = 2); spatial chains come later"),
     # bounded both ways: the law divides by a link's squared length, which overflowed (1e300 mm) or was

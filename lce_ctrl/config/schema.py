@@ -27,7 +27,8 @@ class Key:
     parsed sibling values for lengths that depend on other keys; ``length_of``
     then names the key it follows, for the error message); ``low`` /
     ``high`` bound numbers (``high`` inclusive; ``low`` too unless ``strict``); ``required`` keys
-    without ``default`` must be present.
+    without ``default`` must be present; a ``required`` or ``nonempty`` string may not be blank
+    (a name that names nothing).
     """
 
     kind: str
@@ -39,6 +40,7 @@ class Key:
     strict: bool = False
     choices: tuple[str, ...] | None = None
     doc: str = ""
+    nonempty: bool = False
     length_of: str = ""
 
 
@@ -112,7 +114,7 @@ def check_value(file: str, key: str, value: Any, spec: Key, siblings: dict[str, 
     if spec.kind == "str":
         if not isinstance(value, str):
             raise ConfigError(file, key, value, "a string")
-        if spec.required and not value.strip():  # a name that names nothing (``: converged=...`` in the summary)
+        if (spec.required or spec.nonempty) and not value.strip():  # a name that names nothing (``: converged=...`` in the summary)
             raise ConfigError(file, key, value, "a non-empty string")
         if spec.choices is not None and value not in spec.choices:
             raise ConfigError(file, key, value, "one of " + ", ".join(spec.choices))
