@@ -112,3 +112,22 @@ def test_a_supervised_run_is_the_same_with_the_kernels_or_without(lib, cfg, monk
     assert np.array_equal(np.asarray(fast.recorder.theta), np.asarray(slow.recorder.theta))
     assert {k: v for k, v in fast.metrics["supervisor"].items() if k != "search_s"} == \
         {k: v for k, v in slow.metrics["supervisor"].items() if k != "search_s"}
+
+
+@pytest.mark.parametrize("value,numpy", [("numpy", True), (" NumPy ", True), ("c", False), ("", False)])
+def test_the_switch_takes_its_two_choices(monkeypatch, value, numpy):
+    monkeypatch.setenv("LCE_ROUTE_KERNELS", value)
+    assert kernels.numpy_requested() is numpy
+
+
+def test_a_misspelt_switch_is_refused_before_the_work(monkeypatch, capsys):
+    """LCE_ROUTE_KERNELS=nupmy ran the compiled kernels without a word: now one line, exit 2, nothing run."""
+    from lce_ctrl.cli.bench import main as bench_main
+    from lce_ctrl.core.cbuild import CoreBuildError
+
+    monkeypatch.setenv("LCE_ROUTE_KERNELS", "nupmy")
+    with pytest.raises(CoreBuildError, match="LCE_ROUTE_KERNELS='nupmy'"):
+        kernels.library()
+    assert bench_main(["list"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and "expected 'numpy'" in err and "'c'" in err

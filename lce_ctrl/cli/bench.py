@@ -21,6 +21,7 @@ from ..config.fit import check_scenario_fits, warn_scenario
 from .outdir import clear_run_files, default_run_folder, folder_name, refuse_unusable_path, refuse_other_kind, staged_out
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
+from ..plan import kernels
 from ..transports.can_bus import LINKS, LinkError, resolve_link
 
 if TYPE_CHECKING:  # (the parser imports nothing heavy: --help stays fast)
@@ -273,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         refuse_unusable_path(getattr(args, "out", None), "--out", "a folder path")  # run and compare
         refuse_unusable_path(getattr(args, "results", None), "--results", "a file path for the results page")
+        kernels.numpy_requested()  # a misspelt LCE_ROUTE_KERNELS is refused before the work, not in a worker
         status = int(args.func(args))
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not at exit
         return status

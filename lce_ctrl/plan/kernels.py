@@ -10,7 +10,8 @@ batches); only the time changes. The sines and cosines stay numpy's.
 
 Host-only double-precision helpers of the vision-host planner, not firmware: built once per
 compiler into the core cache (``core.cbuild``). Without a C compiler, or with
-``LCE_ROUTE_KERNELS=numpy``, the numpy definitions run instead (the same values, slower).
+``LCE_ROUTE_KERNELS=numpy``, the numpy definitions run instead (the same values, slower);
+``LCE_ROUTE_KERNELS=c`` is what unset means, and any other value is an error.
 """
 
 from __future__ import annotations
@@ -102,11 +103,28 @@ _tried = False
 build_error: str | None = None
 
 
+#: what ``LCE_ROUTE_KERNELS`` may say: "c" (or unset, or blank) compiles the kernels, "numpy" switches them off
+CHOICES = ("c", "numpy")
+
+
+def numpy_requested() -> bool:
+    """True when ``LCE_ROUTE_KERNELS=numpy``; another value than the two choices is an error, not a silent "c"."""
+    if "LCE_ROUTE_KERNELS" not in os.environ:  # (asked on every call: a membership test is cheap)
+        return False
+    value = os.environ["LCE_ROUTE_KERNELS"].strip().lower()
+    if value not in CHOICES + ("",):
+        from ..core.cbuild import CoreBuildError
+
+        raise CoreBuildError(f"LCE_ROUTE_KERNELS={os.environ['LCE_ROUTE_KERNELS']!r}: expected 'numpy' (the route "
+                             "search's numpy definitions) or 'c' (its compiled kernels, the same values; also "
+                             "what unset means)")
+    return value == "numpy"
+
+
 def library() -> ctypes.CDLL | None:
     """The compiled kernels, or None (no C compiler, a failed build, or ``LCE_ROUTE_KERNELS=numpy``)."""
     global _lib, _tried, build_error
-    # (asked on every call, so that the switch works at any time; a membership test is cheap)
-    if "LCE_ROUTE_KERNELS" in os.environ and os.environ["LCE_ROUTE_KERNELS"].strip().lower() == "numpy":
+    if numpy_requested():  # asked on every call, so that the switch works at any time
         return None
     if not _tried:
         _tried = True
