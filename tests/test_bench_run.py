@@ -186,6 +186,22 @@ def test_crashed_emulator_leaves_a_complete_run_folder(tmp_path):
     assert (tmp_path / "states.csv").exists() and (tmp_path / "report.md").exists()
 
 
+def test_an_aborted_run_goes_beside_an_earlier_runs_results(tmp_path):
+    """A Ctrl-C a few seconds into a re-run replaced a complete run of 1000 steps with one of 183: an aborted
+    run into a folder that holds a run's results keeps them and goes to aborted-run-* beside them."""
+    first = _run(tmp_path, duration=0.4, plots=False)
+    assert first["aborted"] is None and first["steps"] == 20
+    earlier = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    m = _run(tmp_path, link="udp", duration=4.0, plant_args=["--die-at-step", "10"], ack_timeout_s=3.0, plots=False)
+    assert m["aborted"] and "plant" in m["aborted"]
+    aside = Path(m["out"])
+    assert aside.parent == tmp_path and aside.name.startswith("aborted-run-")
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == earlier
+    saved = json.loads((aside / "metrics.json").read_text())
+    assert saved["aborted"] == m["aborted"] and saved["steps"] == 10 and (aside / "can.log").is_file()
+    assert not [p for p in tmp_path.rglob(".*")]  # no staging folder or mark left anywhere
+
+
 def test_an_earlier_runs_emulator_statistics_are_not_reported(tmp_path):
     # an earlier run in the same folder left its statistics; this run's plant dies before writing its own
     (tmp_path / "plant_stats.json").write_text(json.dumps({"plant": {"frames_sent": 123456}}))

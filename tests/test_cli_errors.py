@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import sys
@@ -195,9 +196,11 @@ def test_an_unusable_udp_channel_is_one_line_and_leaves_nothing_behind(tmp_path,
     # an existing folder (an earlier run's) is left as it was
     old = tmp_path / "old"
     old.mkdir()
+    _earlier_run(old)
     (old / "can.log").write_text("(0.000000) vcan0 101#00\n")
     _one_line_error(capsys, ["run", "fig12", "--link", "udp", "--out", str(old)], "can0")
-    assert [p.name for p in old.iterdir()] == ["can.log"] and (old / "can.log").read_text().startswith("(0.0")
+    assert sorted(p.name for p in old.iterdir()) == ["can.log", "metrics.json"]
+    assert (old / "can.log").read_text().startswith("(0.0")
     assert _open_fds() == fds
 
 
@@ -257,12 +260,18 @@ def test_a_final_error_that_is_not_finite_prints_none_not_a_traceback(tmp_path, 
     assert "final_position_error_mm=None " in capsys.readouterr().out
 
 
+def _earlier_run(out: Path, steps: int = 1000) -> None:
+    """An earlier run's metrics.json in ``out`` (the keys every run's has: cli.outdir.RUN_METRICS_KEYS)."""
+    (out / "metrics.json").write_text(json.dumps({"scenario": "fig8", "core": "c", "steps": steps, "note": "earlier run"}))
+
+
 def test_a_reused_run_folder_holds_only_the_new_runs_files(tmp_path):
     # an earlier bench run's captures must not sit next to a later direct run's results
     out = tmp_path / "run"
     out.mkdir()
-    for name in ("bench.csv", "can.log", "rs485_tx.bin", "plant_stats.json", "metrics.json"):
+    for name in ("bench.csv", "can.log", "rs485_tx.bin", "plant_stats.json"):
         (out / name).write_text("earlier run\n")
+    _earlier_run(out)
     (out / "notes.txt").write_text("mine\n")
     r = subprocess.run([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig8", "--link", "direct",
                         "--duration", "0.2", "--quiet", "--out", str(out)], capture_output=True, text=True)
@@ -516,13 +525,14 @@ def test_ctrl_c_while_a_direct_run_writes_leaves_the_folder_as_it_was(tmp_path, 
     out = tmp_path / "r"
     if reused:
         out.mkdir()
-        (out / "metrics.json").write_text("earlier run")
+        _earlier_run(out)
+        earlier = (out / "metrics.json").read_text()
         (out / "notes.txt").write_text("mine")
     _interrupt_after_one_file(monkeypatch, runner, "write_run_folder", "states.csv")
     assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 130
     if reused:
         assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt"]
-        assert (out / "metrics.json").read_text() == "earlier run"
+        assert (out / "metrics.json").read_text() == earlier
     else:
         assert not out.exists()
 
@@ -547,11 +557,27 @@ def test_ctrl_c_while_compare_writes_leaves_the_folder_as_it_was(tmp_path, capsy
 def test_a_direct_run_into_a_reused_folder_replaces_its_run_files(tmp_path):
     out = tmp_path / "r"
     out.mkdir()
+    _earlier_run(out)
     (out / "bench.csv").write_text("earlier bench run")
     (out / "notes.txt").write_text("mine")
     assert bench_main(["run", "fig8", "--link", "direct", "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == ["errors.png", "joints.png", "metrics.json", "notes.txt", "path.png", "report.md", "states.csv"]
+
+
+@pytest.mark.parametrize("link", ["direct", "virtual"])
+@pytest.mark.parametrize("files", [{"errors.png": b"my plot"}, {"metrics.json": b'{"mine": 1}', "can.log": b"my log"},
+                                   {"metrics.json": b"not json", "report.md": b"my notes"}])
+def test_files_named_like_a_runs_but_no_runs_are_refused_and_kept(tmp_path, capsys, link, files):
+    """A folder of the user's own can.log, metrics.json or errors.png lost them to a run's files without a word
+    (errors.png even under --no-plots): they are a run's only beside a run's metrics.json."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    _one_line_error(capsys, ["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--no-plots",
+                             "--out", str(out)], "'--out'", *files, "no run's metrics.json", "choose another folder")
+    assert _folder(out) == files
 
 
 def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, monkeypatch):
@@ -570,7 +596,8 @@ def test_ctrl_c_before_the_bench_loop_leaves_no_run_folder(tmp_path, capsys, mon
 def _earlier_bench_run(out: Path) -> dict[str, bytes]:
     """A reused --out: an earlier run's files and one of the user's, with their contents."""
     out.mkdir()
-    files = {"metrics.json": b"earlier run", "can.log": b"earlier frames", "states.csv": b"earlier states",
+    files = {"metrics.json": b'{"scenario": "fig8", "core": "c", "steps": 5, "note": "earlier run"}',
+             "can.log": b"earlier frames", "states.csv": b"earlier states",
              "notes.txt": b"mine"}
     for name, data in files.items():
         (out / name).write_bytes(data)
@@ -790,21 +817,32 @@ def test_the_plant_start_delay_hook_takes_only_a_sane_delay(capsys, monkeypatch,
 
 
 @pytest.mark.parametrize("link", ["direct", "virtual"])
-def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path, capsys, link):
-    # kill -9 (or a power cut) leaves the run's hidden staging folder: they piled up, one per killed run.
-    # The next run holds the folder's lock, so any staging folder then is a dead run's.
+def test_a_killed_runs_staging_folder_is_kept_visible_by_the_next_run(tmp_path, capsys, link):
+    """kill -9 (or a power cut) leaves the run's hidden staging folder: they piled up, one per killed run, and
+    then were deleted with the captures in them (all there was of that run). The next run holds the folder's
+    lock, so any marked staging folder then is a dead run's: one with files becomes a visible killed-run-*,
+    an empty one goes, and a .partial-* folder without lce-bench's mark (the user's own) is left alone."""
+    from lce_ctrl.cli.outdir import STAGE_MARK
+
     out = tmp_path / "r"
     stale = out / ".partial-killed1"
     stale.mkdir(parents=True)
+    (stale / STAGE_MARK).write_text("staging folder of lce-bench")
     (stale / "can.log").write_text("half a run")
     (out / ".partial-killed2").mkdir()
-    (out / ".partialnot").mkdir()            # not a staging folder (no '-'): left alone
+    (out / ".partial-killed2" / STAGE_MARK).write_text("staging folder of lce-bench")
+    (out / ".partial-mine").mkdir()           # no mark: the user's own, left alone
+    (out / ".partial-mine" / "important.txt").write_text("precious")
+    (out / ".partialnot").mkdir()             # not a staging folder (no '-'): left alone
     assert bench_main(["run", "fig8", "--link", link, "--duration", "0.1", "--quiet", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "removed 2 staging folder(s) of an earlier run that was killed" in err
-    assert ".partial-killed1, .partial-killed2" in err
-    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".partialnot"]
-    assert (out / "metrics.json").is_file()
+    (kept,) = [p for p in out.iterdir() if p.name.startswith("killed-run-")]
+    assert f"kept what 1 earlier run(s) killed before they finished had written, in {out}: {kept.name}" in err
+    assert "removed 1 empty staging folder(s)" in err and ".partial-killed2" in err
+    assert sorted(p.name for p in kept.iterdir()) == ["can.log"] and (kept / "can.log").read_text() == "half a run"
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".partial-mine", ".partialnot"]
+    assert (out / ".partial-mine" / "important.txt").read_text() == "precious"
+    assert (out / "metrics.json").is_file() and not (out / STAGE_MARK).exists()
 
 
 def test_a_live_runs_staging_folder_is_left_alone(tmp_path, capsys):

@@ -12,7 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli.outdir import FolderBusy, folder_name, missing_above, prepare_out, refuse_other_kind, remove_made
+from ..cli.outdir import (FolderBusy, folder_name, missing_above, prepare_out, refuse_foreign_run_files,
+                          refuse_other_kind, remove_made)
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -153,6 +154,7 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                        plots=args.plots)
     check_options(opt)  # before the run folder exists
     refuse_other_kind(out, "run")
+    refuse_foreign_run_files(out)  # (files of a run's names that no run wrote: the user's, not replaced)
     from ..codegen import CodegenError
     from ..core.cbuild import CoreBuildError
     from ..interrupts import interrupts_raise
@@ -181,7 +183,11 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
                 remove_made(out, made_above)
             raise
     b = m["bench"]
-    if args.out is None and b["core"] != core_tag:  # the fallback to casadi64: a '-c-' folder held no C run
+    if "out" in m:  # aborted, beside the earlier run's results it did not replace
+        print(f"lce-bench: the earlier run's results in {out} are kept; this aborted run's files are in {m['out']}",
+              file=sys.stderr)
+        out = Path(m["out"])
+    elif args.out is None and b["core"] != core_tag:  # the fallback to casadi64: a '-c-' folder held no C run
         out = _renamed_for_core(out, f"{folder_name(Path(args.scenario).stem)}-{link.link}-{b['core']}", named_at)
     lt = b["loop_timing"]
     tail = (f"jitter_ms_p99={lt.get('jitter_ms_p99', 0):.3f} deadline_misses={lt.get('deadline_misses')}"

@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli.outdir import check_replaceable, clear_run_files, locked_for_run, make_stage, move_into
+from ..cli.outdir import (ABORTED_PREFIX, check_replaceable, clear_run_files, holds_run, locked_for_run, make_stage,
+                          move_into, set_aside)
 from ..config import ConfigError, load_controller, load_scenario
 from ..config.fit import check_scenario_fits, check_vision_range, warn_scenario
 from ..core import make_core
@@ -472,9 +473,15 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
             metrics = write_bench_folder(stage, harness, scenario, info, emu_stats, timing, aborted,
                                          plots=opt.plots)
             moving = True
-            clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)
-            move_into(stage, out)
-            stage.rmdir()
+            if aborted is not None and holds_run(out):
+                # an aborted run does not replace an earlier one's results: a Ctrl-C a few seconds into a
+                # re-run turned a complete run of 1000 steps into one of 183; it goes beside them instead
+                aside = set_aside(stage, out, ABORTED_PREFIX)
+                metrics["out"] = str(aside)
+            else:
+                clear_run_files(out)  # (if this or the move fails, what is left stays in the staging folder)
+                move_into(stage, out)
+                shutil.rmtree(stage)
         finally:
             if not moving:  # a file that could not be written or flushed (a full disk): the folder stays as it was
                 shutil.rmtree(stage, ignore_errors=True)

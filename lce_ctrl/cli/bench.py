@@ -18,7 +18,8 @@ from ..bench import cli as bench_cli
 from ..config import ConfigError, default_controller_path, list_scenarios, load_controller, load_scenario
 from ..config.scenario import load_shipped_scenario
 from ..config.fit import check_scenario_fits, warn_scenario
-from .outdir import clear_run_files, default_run_folder, folder_name, refuse_unusable_path, refuse_other_kind, staged_out
+from .outdir import (clear_run_files, default_run_folder, folder_name, refuse_foreign_run_files, refuse_other_kind,
+                     refuse_unusable_path, staged_out)
 from ..core import CORE_NAMES
 from ..interrupts import is_mangled_interrupt
 from ..plan import kernels
@@ -64,6 +65,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else _default_out(scenario.name + ("-route" if args.supervisor else ""),
                                                        args.core)
     refuse_other_kind(out, "run")
+    refuse_foreign_run_files(out)  # (files of a run's names that no run wrote: the user's, not replaced)
     # written aside, then moved in place of an earlier run's files (clear_run_files): Ctrl-C or an error
     # leaves the folder as it was, or none
     try:

@@ -6,10 +6,11 @@ work, so a path that is a file or cannot be created is a one-line
 
 A run folder given again (``--out`` of an earlier run) is reused: the files a
 run writes (:data:`RUN_FILES`) are removed first, so the folder never mixes one
-run's captures with another's results; any other file in it is left alone.
+run's captures with another's results; any other file in it is left alone, and
+files of those names that no run wrote are refused (:func:`refuse_foreign_run_files`).
 A run writes into a staging folder inside it, locks the folder meanwhile
-(:func:`lock_out`), and removes the staging folders that killed runs left
-(:func:`remove_stale_stages`).
+(:func:`lock_out`), and keeps what killed runs' staging folders hold in a
+visible folder of its own (:func:`salvage_stale_stages`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import json
 import os
 import re
 import shutil
@@ -45,6 +47,36 @@ def clear_run_files(path: Path, option: str = "--out") -> None:
         except OSError as exc:
             raise ConfigError("(command line)", option, str(path),
                               f"a folder whose earlier run files can be replaced ({name}: {exc.strerror or exc})") from None
+
+
+#: keys every ``lce-bench run`` metrics.json has (direct and bench runs): what marks the folder's files as a run's
+RUN_METRICS_KEYS = ("scenario", "core", "steps")
+
+
+def holds_run(path: Path) -> bool:
+    """Whether ``path`` holds an lce-bench run's metrics.json (a JSON object with :data:`RUN_METRICS_KEYS`)."""
+    try:
+        data = json.loads((path / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and all(k in data for k in RUN_METRICS_KEYS)
+
+
+def refuse_foreign_run_files(path: Path, option: str = "--out") -> None:
+    """ConfigError if ``path`` holds files named like a run's (:data:`RUN_FILES`) but no run's metrics.json.
+
+    A run given an earlier run's folder replaces that run's files; it went by the names alone, so a
+    folder of the user's own can.log, metrics.json or errors.png lost them without a word (errors.png
+    even under ``--no-plots``, which writes none).
+    """
+    present = [n for n in RUN_FILES if os.path.lexists(path / n)]
+    if present and not holds_run(path):
+        raise ConfigError("(command line)", option, str(path),
+                          f"a folder whose files named like a run's are an earlier lce-bench run's ({', '.join(present)} "
+                          f"{'is' if len(present) == 1 else 'are'} there, but no run's metrics.json beside "
+                          f"{'it' if len(present) == 1 else 'them'}: a run would replace "
+                          f"{'it' if len(present) == 1 else 'them'}; move {'it' if len(present) == 1 else 'them'}, "
+                          "or choose another folder)")
 
 
 class FolderBusy(ConfigError):
@@ -84,44 +116,84 @@ def lock_out(path: Path, option: str = "--out") -> Iterator[bool]:
 
 #: the prefix of a run's staging folder inside its run folder (moved in and removed at the end)
 STAGE_PREFIX = ".partial-"
+#: the file that marks a staging folder as lce-bench's own (never moved into the run folder)
+STAGE_MARK = ".lce-bench-stage"
+#: the prefix of the visible folder that keeps what a killed run's staging folder held
+KILLED_PREFIX = "killed-run-"
 
 
 def make_stage(path: Path, option: str = "--out") -> Path:
     """A fresh staging folder inside ``path`` to write results into before they are moved in;
     ConfigError naming ``option`` when ``path`` takes no new folder (read-only, or a full disk)."""
     try:
-        return Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=path))
+        stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=path))
+        (stage / STAGE_MARK).write_text(f"staging folder of lce-bench (pid {os.getpid()})\n")
     except OSError as exc:
         raise ConfigError("(command line)", option, str(path),
                           f"a folder that can be written ({exc.strerror or exc})") from None
+    return stage
 
 
-def remove_stale_stages(path: Path) -> list[str]:
-    """Remove the staging folders a killed run left in ``path``; their names, for one line of notice.
+#: the prefix of the folder an aborted run goes to when the run folder holds an earlier run's results
+ABORTED_PREFIX = "aborted-run-"
 
-    Call it only with :func:`lock_out` held (it yielded True): a live run holds the lock
-    for as long as its staging folder exists, so every one found then is a dead run's
-    (kill -9, a power cut), whose files never reached the folder. Without the lock they
-    piled up, hidden, one per killed run.
+
+def set_aside(stage: Path, path: Path, prefix: str) -> Path:
+    """Rename the staging folder ``stage`` to a visible ``path/PREFIX-YYYYmmdd-HHMMSS`` (the stage's
+    start; ``-2``, ``-3``, ... if taken), without its mark; the new folder's path."""
+    try:
+        started = (stage / STAGE_MARK).stat().st_mtime
+    except OSError:
+        started = time.time()
+    base = path / (prefix + time.strftime("%Y%m%d-%H%M%S", time.localtime(started)))
+    target, n = base, 1
+    while os.path.lexists(target):
+        n += 1
+        target = base.with_name(f"{base.name}-{n}")
+    os.rename(stage, target)
+    with contextlib.suppress(FileNotFoundError):
+        (target / STAGE_MARK).unlink()
+    return target
+
+
+def salvage_stale_stages(path: Path) -> tuple[list[str], list[str]]:
+    """Deal with the staging folders killed runs left in ``path``: (removed, kept) folder names.
+
+    Call it only with :func:`lock_out` held (it yielded True): a live run holds the lock for as
+    long as its staging folder exists, so every one found then is a dead run's (kill -9, a power
+    cut), whose files never reached the folder. One that holds files (a killed bench run's
+    can.log and serial captures) is renamed to a visible ``killed-run-*`` folder: those captures
+    are all there is of that run. An empty one is removed. Only folders with lce-bench's mark
+    (:data:`STAGE_MARK`) are touched: a ``.partial-*`` folder of the user's own is left alone.
     """
-    removed = []
+    removed, kept = [], []
     for item in sorted(path.glob(STAGE_PREFIX + "*")):
-        if item.is_dir() and not item.is_symlink():
+        if not item.is_dir() or item.is_symlink() or not (item / STAGE_MARK).is_file():
+            continue
+        if not [p for p in item.iterdir() if p.name != STAGE_MARK]:
             shutil.rmtree(item, ignore_errors=True)
             if not os.path.lexists(item):  # (one that cannot be removed stays, and is not named)
                 removed.append(item.name)
-    return removed
+            continue
+        try:
+            kept.append(set_aside(item, path, KILLED_PREFIX).name)
+        except OSError:
+            continue
+    return removed, kept
 
 
 def locked_for_run(path: Path, stack: contextlib.ExitStack, option: str = "--out") -> None:
-    """Lock the folder ``path`` for the rest of ``stack`` and clear the staging folders of killed runs.
+    """Lock the folder ``path`` for the rest of ``stack`` and deal with the staging folders of killed runs.
 
     The notice goes to stderr: a run folder that a killed run left is the user's to know about.
     """
     if stack.enter_context(lock_out(path, option)):
-        removed = remove_stale_stages(path)
+        removed, kept = salvage_stale_stages(path)
+        if kept:
+            print(f"lce-bench: kept what {len(kept)} earlier run(s) killed before they finished had written, in "
+                  f"{path}: {', '.join(kept)} (never complete: no metrics.json; delete when done)", file=sys.stderr)
         if removed:
-            print(f"lce-bench: removed {len(removed)} staging folder(s) of an earlier run that was killed "
+            print(f"lce-bench: removed {len(removed)} empty staging folder(s) of an earlier run that was killed "
                   f"before it finished, in {path}: {', '.join(removed)}", file=sys.stderr)
 
 
@@ -344,6 +416,8 @@ def staged_out(path: Path, clear: Callable[[Path], None], option: str = "--out")
 def move_into(src: Path, dst: Path) -> None:
     """Move everything in ``src`` into ``dst`` (same file system: renames), merging subfolders."""
     for item in src.iterdir():
+        if item.name == STAGE_MARK:
+            continue
         target = dst / item.name
         if item.is_dir() and target.is_dir():
             move_into(item, target)
