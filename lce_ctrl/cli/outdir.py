@@ -92,7 +92,7 @@ def lock_out(path: Path, option: str = "--out") -> Iterator[bool]:
     it. The lock is on the folder itself (``flock`` on its descriptor: nothing is left in it,
     and a run that dies releases it); where the file system cannot lock, the run goes on.
     Yields whether the lock is held: only then is every staging folder in ``path`` a dead run's
-    (:func:`remove_stale_stages`).
+    (:func:`salvage_stale_stages`).
     """
     try:
         fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)

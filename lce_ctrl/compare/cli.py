@@ -256,7 +256,7 @@ def run_random_staged(out: Path, seeds: int, seed: int, config: str | None, work
     from .run import check_compare_replaceable, clear_compare_files
 
     with contextlib.ExitStack() as held:
-        locked_for_run(out, held)  # (another run into it meanwhile: FolderBusy; a killed run's stage: removed)
+        locked_for_run(out, held)  # (another run into it meanwhile: FolderBusy; a killed run's stage: kept as killed-run-*)
         check_compare_replaceable(out)  # (replaced only after the last scene: a file that cannot be is found now)
         stage = make_stage(out)
         held.callback(shutil.rmtree, stage, True)
