@@ -1399,3 +1399,20 @@ def test_a_path_below_a_file_says_that_the_file_is_not_a_folder(tmp_path, monkey
     (tmp_path / "afile").write_text("mine")
     _one_line_error(capsys, argv_tail, f"{tmp_path / 'afile'} is a file, not a folder")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_a_bench_run_whose_drives_never_report_says_so(tmp_path, capsys):
+    """A fault profile dropping every CAN frame gave converged=None, exit 0 and "No step was recorded." alone:
+    the cause (no feedback, so no law step) was one number deep in metrics.json."""
+    prof = tmp_path / "drop_all.toml"
+    prof.write_text("[can]\ndrop = 1.0\n")
+    out = tmp_path / "r"
+    assert bench_main(["run", "fig8", "--faults", str(prof), "--duration", "0.2", "--quiet", "--no-plots",
+                       "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lce-bench: warning: no step was recorded: no joint feedback arrived in the run's 10 ticks")
+    assert len(err.splitlines()) == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["steps"] == 0 and m["bench"]["watchdog"]["steps_before_first_feedback"] == 10
+    assert m["bench"]["injected_faults"]["can_dropped"] == 70
+    assert "no joint feedback arrived in the run's 10 ticks" in (out / "report.md").read_text()

@@ -18,6 +18,7 @@ from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
 from .lateness import late_emulators
+from .report import no_step_text
 
 #: how long ago an emulator's --epoch may be (it catches up on everything since at once)
 EPOCH_PAST_S = 10.0
@@ -198,6 +199,9 @@ def cmd_run_bench(args: argparse.Namespace, link) -> int:  # type: ignore[no-unt
           f"min_clearance_mm={fmt_metric(m.get('min_clearance_mm'))} hold_steps={b['watchdog']['hold_steps']} "
           f"fault_steps={m.get('fault_steps')} "
           f"wall_s={b['loop_wall_s']:.2f} {tail} aborted={m['aborted']} -> {out}")
+    if not m.get("steps"):
+        why = no_step_text(b["watchdog"]["steps_before_first_feedback"])
+        print(f"lce-bench: warning: {why[0].lower()}{why[1:]}", file=sys.stderr)
     for late in late_emulators(b.get("emulators") or {}):
         print(f"lce-bench: warning: {late} (the host was too busy for the emulator processes: a quieter host, "
               "root for SCHED_FIFO, or --clock lockstep gives faithful timing)", file=sys.stderr)

@@ -90,7 +90,7 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
                          plots=plots)
     else:
         rec.write_csv(out / "states.csv")
-        (out / "report.md").write_text(f"# Run: {scenario.name}\n\nNo step was recorded.\n")
+        (out / "report.md").write_text(f"# Run: {scenario.name}\n\n{no_step_text(harness.no_feedback_ticks)}\n")
     with open(out / "bench.csv", "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(BENCH_COLUMNS)
@@ -155,6 +155,20 @@ def hold_spans(t: np.ndarray, hold: np.ndarray, period_s: float | None = None) -
         else:
             spans.append((float(ti), float(te)))
     return spans
+
+
+def no_step_text(n_waiting: int) -> str:
+    """Why a bench run recorded no step: report.md's sentence and the command's warning.
+
+    A run whose drives never reported (a fault profile dropping every CAN frame, a plant that
+    sends nothing) said only "No step was recorded." and exited 0; the cause was one number deep in
+    metrics.json (``steps_before_first_feedback``).
+    """
+    if not n_waiting:
+        return "No step was recorded."
+    return (f"No step was recorded: no joint feedback arrived in the run's {count_text(n_waiting, 'tick')}, so "
+            "the controller never ran its law (it waits for every joint's first CAN feedback frame; see "
+            "metrics.json bench.injected_faults and bench.parser_stats.can_feedback).")
 
 
 def bench_title(title: str, n_hold: int, n_waiting: int = 0) -> str:
