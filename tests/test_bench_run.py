@@ -209,6 +209,12 @@ def test_an_earlier_runs_emulator_statistics_are_not_reported(tmp_path):
     assert m["aborted"] and "plant" in m["aborted"]
     assert "plant" not in m["bench"]["emulators"] and not (tmp_path / "plant_stats.json").exists()
     assert m["bench"]["emulators"]["vision"]["vision"]["exposures"] > 0  # the live one's are
+    # the dead one's injected counters are unknown, not left out (a run killed under can_mixed showed no CAN row)
+    inj = m["bench"]["injected_faults"]
+    assert {k: inj[k] for k in ("can_dropped", "can_delayed", "feedback_outage_samples")} == dict.fromkeys(
+        ("can_dropped", "can_delayed", "feedback_outage_samples"))
+    assert inj["sci_corrupted"] == 0 and inj["vision_outage_frames"] == 0 and inj["rs485_corrupted"] == 0
+    assert "| can_dropped | unknown (the plant emulator wrote no statistics) |" in (tmp_path / "report.md").read_text()
 
 
 def test_a_failed_setup_closes_what_it_opened(tmp_path, monkeypatch):

@@ -266,6 +266,13 @@ class CanFaultInjector:
         return [(t, data)]
 
 
+def emulator_injected_keys(name: str, profile: FaultProfile) -> tuple[str, ...]:
+    """The ``injected_faults`` counters the emulator ``name`` ("plant" or "vision") reports in its statistics."""
+    if name == "plant":
+        return (*CanFaultInjector(profile).injected, "feedback_outage_samples")
+    return (*SerialFaultInjector(profile, "sci").injected, "vision_outage_frames")
+
+
 @dataclass
 class SerialFaultInjector:
     """Noise bursts, truncation and corruption of the packets written on one serial link."""

@@ -30,16 +30,34 @@ from ..sim.metrics import compute_metrics
 from ..sim.runner import RunResult, tracking_metrics, write_run_folder
 from ..sim.summary import count_text
 from .clock import LoopTiming
+from .faults import FaultProfile, emulator_injected_keys
 from .harness import BENCH_COLUMNS, Harness
 from .watchdog import FLAG_BITS
 
 
-def _injected(harness: Harness, emu: dict[str, Any]) -> dict[str, int]:
-    out = dict(harness.injected())
+def _injected(harness: Harness, emu: dict[str, Any], processes: bool, profile: FaultProfile) -> dict[str, int | None]:
+    """The faults injected in the run: the harness's (RS485) and each emulator's.
+
+    An emulator process that died before writing its statistics leaves its counters unknown
+    (None): they were left out, so a run killed under ``can_mixed`` showed no CAN row at all, as if
+    none had been injected.
+    """
+    out: dict[str, int | None] = dict(harness.injected())
     for part in emu.values():
         for k, v in part.get("injected", {}).items():
-            out[k] = out.get(k, 0) + v
+            out[k] = (out.get(k) or 0) + v
+    if processes:
+        for name in ("plant", "vision"):
+            if name not in emu:
+                out.update({k: None for k in emulator_injected_keys(name, profile)})
     return out
+
+
+def _count_cell(key: str, value: int | None) -> str:
+    """A count of the injected-fault table; unknown when its emulator wrote no statistics."""
+    if value is not None:
+        return str(value)
+    return f"unknown (the {'plant' if key.startswith(('can_', 'feedback_')) else 'vision'} emulator wrote no statistics)"
 
 
 def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: dict[str, Any],
@@ -67,7 +85,7 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
         metrics = {"scenario": scenario.name, "steps": 0, **flat}
     bench = {
         **info,
-        "injected_faults": _injected(harness, emu),
+        "injected_faults": _injected(harness, emu, bool(info["processes"]), harness.faults),
         "parser_stats": harness.parser_stats(),
         # foreign frames are told apart by the emulator's frame totals, which only the lockstep clock
         # exchanges: under realtime the count is not known (null), not 0
@@ -251,7 +269,7 @@ def _append_report(path: Path, metrics: dict[str, Any], bench: dict[str, Any], p
     if bench.get("core_note"):
         lines += [f"Note: {bench['core_note']}.", ""]
     lines += ["| injected fault | count |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in sorted(bench["injected_faults"].items())]
+    lines += [f"| {k} | {_count_cell(k, v)} |" for k, v in sorted(bench["injected_faults"].items())]
     lines += ["", "| parser | counter | value |", "|---|---|---|"]
     for p, st in bench["parser_stats"].items():
         lines += [f"| {p} | {k} | {v} |" for k, v in st.items() if v]
