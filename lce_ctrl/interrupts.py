@@ -25,7 +25,10 @@ import sys
 from collections.abc import Callable, Iterator
 from typing import Any, NoReturn
 
-_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: the signals that stop a command cleanly: Ctrl-C, SIGTERM, and SIGHUP (the terminal closed, an ssh session
+#: dropped: at its default it killed a bench run with no result and no line)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_SIGNALS = set(STOP_SIGNALS)
 _requested = False
 _depth = 0  # how many interrupts_raise blocks are open
 
@@ -66,9 +69,9 @@ def check_interrupt() -> None:
 
 @contextlib.contextmanager
 def interrupts_raise() -> Iterator[None]:
-    """For the ``with`` block: SIGTERM raises KeyboardInterrupt as Ctrl-C does, and both set the flag.
+    """For the ``with`` block: SIGTERM and SIGHUP raise KeyboardInterrupt as Ctrl-C does, and all set the flag.
 
-    Only signals left at their default (SIGTERM's kills the process without
+    Only signals left at their default (SIGTERM's and SIGHUP's kill the process without
     clean-up; SIGINT's raises KeyboardInterrupt) and only on the main thread;
     the earlier handlers are restored afterwards. The flag is cleared when the
     outermost block starts and ends, so :func:`check_interrupt` outside any
@@ -88,7 +91,8 @@ def interrupts_raise() -> Iterator[None]:
             _depth += 1
             counted = True
             try:
-                for sig, default in ((signal.SIGTERM, signal.SIG_DFL), (signal.SIGINT, signal.default_int_handler)):
+                for sig, default in ((signal.SIGTERM, signal.SIG_DFL), (signal.SIGHUP, signal.SIG_DFL),
+                                     (signal.SIGINT, signal.default_int_handler)):
                     if signal.getsignal(sig) is default:
                         old[sig] = default  # noted before the swap: restored even if a signal cuts in
                         signal.signal(sig, _raise_interrupt)
@@ -106,7 +110,7 @@ def interrupts_raise() -> Iterator[None]:
 
 @contextlib.contextmanager
 def interrupts_held() -> Iterator[None]:
-    """Block SIGINT / SIGTERM in this thread for the ``with`` block (a no-op where the platform cannot)."""
+    """Block SIGINT / SIGTERM / SIGHUP in this thread for the ``with`` block (a no-op where the platform cannot)."""
     try:
         before = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
     except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform

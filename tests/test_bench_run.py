@@ -276,6 +276,38 @@ def test_ctrl_c_leaves_a_complete_run_folder(tmp_path):
     assert m["bench"]["loop_timing"]["ticks"] > 0
 
 
+def _default_sighup() -> None:
+    """In the child: SIGHUP at its default and unblocked (a suite run under nohup would pass on SIG_IGN)."""
+    import signal
+
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGHUP})
+
+
+@pytest.mark.parametrize("link", ["virtual", "udp"])
+def test_a_closed_terminal_leaves_a_complete_run_folder(tmp_path, link):
+    """SIGHUP (the terminal closed, an ssh session dropped) killed the run at its default: no result, no line,
+    only a hidden staging folder. It stops the run as Ctrl-C does now, emulator processes included."""
+    import os
+    import signal
+    import time
+
+    env = dict(os.environ, LCE_NO_REALTIME_PRIORITY="1")
+    p = subprocess.Popen([sys.executable, "-m", "lce_ctrl.cli.bench", "run", "fig12", "--clock", "realtime",
+                          "--link", link, "--out", str(tmp_path), "--quiet", "--no-plots", "--core", "casadi64"],
+                         env=env, preexec_fn=_default_sighup, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while max((f.stat().st_size for f in tmp_path.glob(".partial-*/can.log")), default=0) < 2000:
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.1)
+    p.send_signal(signal.SIGHUP)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err[-2000:]
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["aborted"].startswith("interrupted") and "SIGHUP" in m["aborted"] and m["steps"] > 0
+    assert not list(tmp_path.glob(".partial-*"))
+
+
 _SIGNAL_DURING_WRITE = """
 import json, os, signal, sys, time
 from pathlib import Path

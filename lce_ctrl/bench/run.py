@@ -319,11 +319,13 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
     aborted: str | None = None
     emu_stats: dict[str, Any] = {}
     child_codes: dict[str, int | None] = {}
-    old_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    old_handlers = {s: signal.getsignal(s) for s in interrupts.STOP_SIGNALS}
 
     gate = _StepGate()
     try:
         signal.signal(signal.SIGTERM, gate.handler)
+        if old_handlers[signal.SIGHUP] in (signal.SIG_DFL, interrupts._raise_interrupt):  # (nohup's SIG_IGN stays)
+            signal.signal(signal.SIGHUP, gate.handler)
         # Python's default, or interrupts_raise's (lce-bench run's, from before the law is built); an
         # ignored SIGINT stays ignored
         if old_handlers[signal.SIGINT] in (signal.default_int_handler, interrupts._raise_interrupt):
@@ -410,7 +412,7 @@ def run_bench(opt: BenchOptions) -> dict[str, Any]:
         bar.close()
         loop_wall = time.perf_counter() - t_loop0
     except KeyboardInterrupt:
-        aborted = f"{INTERRUPTED} (Ctrl-C or SIGTERM)"
+        aborted = f"{INTERRUPTED} (Ctrl-C, SIGTERM or SIGHUP)"
     except (BenchStalled, EmulatorDied, LinkTimeout, LinkClosed) as exc:
         aborted = f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # still leave a complete run folder, then re-raise below

@@ -234,6 +234,7 @@ def _init_pool_worker(*args: Any) -> None:
     """A pool worker: Ctrl-C is the main process's to handle (it stops the pool), and the pool stops
     a worker with SIGTERM (not the main process's handler inherited through fork)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # (a closed terminal: the main process stops the pool)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _init_worker(*args)
 
@@ -335,8 +336,8 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
     # interrupts_raise: SIGTERM raises as Ctrl-C does, and one that CasADi swallowed inside a scene
     # run in this process (--workers 1) is raised by the simulator's next step (check_interrupt)
     on_main = threading.current_thread() is threading.main_thread()
-    old_int, old_term = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) if on_main \
-        else (None, None)
+    old_int, old_term, old_hup = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
+                                  signal.getsignal(signal.SIGHUP)) if on_main else (None, None, None)
     try:
         with interrupts_raise():
             try:
@@ -359,6 +360,7 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
                     if on_main:
                         signal.signal(signal.SIGINT, signal.SIG_IGN)
                         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+                        signal.signal(signal.SIGHUP, signal.SIG_IGN)
                     bar.close()
             except KeyboardInterrupt:   # the pool's exit has terminated and joined its workers
                 aborted = f"interrupted after {len(scenes)} of {seeds} scenes"
@@ -368,6 +370,7 @@ def run_random(seeds: int, seed: int = 0, out: Path | None = None, config: str |
         if on_main:
             signal.signal(signal.SIGINT, signal.SIG_DFL if old_int is None else old_int)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
+            signal.signal(signal.SIGHUP, signal.SIG_DFL if old_hup is None else old_hup)
 
 
 def _finish(scenes: list[dict[str, Any]], seeds: int, seed: int, workers: int, methods: tuple[str, ...],
