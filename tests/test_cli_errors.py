@@ -1416,3 +1416,26 @@ def test_a_bench_run_whose_drives_never_report_says_so(tmp_path, capsys):
     assert m["steps"] == 0 and m["bench"]["watchdog"]["steps_before_first_feedback"] == 10
     assert m["bench"]["injected_faults"]["can_dropped"] == 70
     assert "no joint feedback arrived in the run's 10 ticks" in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize("script,module", [("bench", "lce_ctrl.cli.bench"), ("codegen", "lce_ctrl.cli.codegen")])
+def test_ctrl_c_while_the_command_loads_is_one_line(monkeypatch, capsys, script, module):
+    """A Ctrl-C in the first 0.7 s (numpy, CasADi, matplotlib loading) printed a traceback: the console scripts
+    import their command inside the entry point, where it is caught."""
+    import importlib.abc
+
+    import lce_ctrl.cli.entry as entry
+    from lce_ctrl.config.schema import parse_toml_text
+
+    class Interrupted(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name == module:
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, module, raising=False)
+    monkeypatch.setattr(sys, "meta_path", [Interrupted(), *sys.meta_path])
+    assert getattr(entry, script)() == 130
+    assert capsys.readouterr().err == f"lce-{script}: interrupted\n"
+    scripts = parse_toml_text((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts[f"lce-{script}"] == f"lce_ctrl.cli.entry:{script}"
