@@ -116,7 +116,9 @@ def test_cli_reports_user_errors_without_traceback(tmp_path):
 @pytest.mark.parametrize("content,needles", [
     (b"\xff\xfe[robot]\n", ("not UTF-8", "at byte 0", "UTF-8 text file")),            # e.g. saved as UTF-16
     (b"# Th\xe9ta\n[robot]\n", ("not UTF-8", "at byte 4")),                          # a Latin-1 comment
-    (b"[control]\ndt_s = 1" + b"0" * 5000 + b"\n", ("(syntax)", "4300 digits")),     # beyond int conversion
+    (b"[control]\ndt_s = 1" + b"0" * 5000 + b"\n", ("(syntax)", "more than 4300 digits", "float32")),  # beyond int
+    # nested 600 deep: the TOML reader's recursion ran out (a RecursionError traceback from every file reader)
+    (b"[robot]\nlink_lengths_mm = " + b"[" * 600 + b"]" * 600 + b"\n", ("(syntax)", "nested too deep")),
 ])
 def test_unreadable_bytes_are_one_config_error(tmp_path, loader, content, needles):
     p = tmp_path / "bad.toml"
@@ -125,6 +127,17 @@ def test_unreadable_bytes_are_one_config_error(tmp_path, loader, content, needle
         loader(str(p))
     msg = str(ei.value)
     assert str(p) in msg and all(n in msg for n in needles), msg
+
+
+@pytest.mark.parametrize("old,new,shown", [
+    ("dt_s = 0.02", "dt_s = 2024-01-01", "found 2024-01-01 (a TOML date or time)"),   # was datetime.date(2024, 1, 1)
+    ("dt_s = 0.02", "dt_s = 12:30:00", "found 12:30:00 (a TOML date or time)"),
+    ("dt_s = 0.02", "dt_s = {value = 0.02}", "found a table (value)"),                  # was {'value': 0.02}
+])
+def test_a_wrong_value_is_shown_as_toml_not_as_python(tmp_path, old, new, shown):
+    with pytest.raises(ConfigError) as ei:
+        load_controller(_write(tmp_path, _base().replace(old, new, 1)))
+    assert "key 'control.dt_s'" in str(ei.value) and shown in str(ei.value), str(ei.value)
 
 
 def test_an_integer_beyond_the_float_range_is_a_config_error(tmp_path):
@@ -1116,3 +1129,11 @@ def test_a_list_of_lists_of_links_is_named_as_the_wrong_type(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_controller(_write(tmp_path, text))
     assert e.value.key == "robot.link_lengths_mm[0]" and "expected a number" in str(e.value), str(e.value)
+
+
+def test_text_nested_too_deep_is_not_toml():
+    """``sweep --set key=[[[...]]]`` 600 deep raised a RecursionError out of the TOML reader."""
+    from lce_ctrl.config.schema import parse_toml_text
+
+    assert parse_toml_text("x = " + "[" * 600 + "]" * 600) is None
+    assert parse_toml_text("x = " + "[" * 20 + "]" * 20) == {"x": [[[[[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]]]]]}

@@ -112,7 +112,8 @@ def parse_set(text: str) -> Axis:
         # the closing bracket and is refused
         doc = parse_toml_text(f"v = [{part}]") if part else None
         if doc is None or set(doc) != {"v"} or len(doc["v"]) != 1:
-            raise ConfigError("(command line)", "--set", f"{key}={values}", _VALUE_TEXT + f" ({part!r} is not one)")
+            shown = f"{part[:40]!r}..." if len(part) > 40 else repr(part)
+            raise ConfigError("(command line)", "--set", f"{key}={values}", _VALUE_TEXT + f" ({shown} is not one)")
         parsed.append(doc["v"][0])
     # 100 and 100.0 are one value of a float key (and 1 is not true), in a list too: compared as the
     # schema reads them

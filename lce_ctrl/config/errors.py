@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import os
 import re
 import reprlib
@@ -86,6 +87,11 @@ def _short(found: object) -> str:
     """``repr(found)`` for a message, shortened where it is long; an array of tables says so."""
     if isinstance(found, list) and found and all(isinstance(x, dict) for x in found):
         return f"an array of {len(found)} table{'s' if len(found) != 1 else ''} ([[...]])"
+    if isinstance(found, (datetime.date, datetime.time)):  # (datetime is a date) shown as written, not datetime.date(...)
+        return f"{found.isoformat()} (a TOML date or time)"
+    if isinstance(found, dict):  # a table where a value or an array of tables belongs, not Python's {...}
+        keys = ", ".join(list(found)[:4]) + (", ..." if len(found) > 4 else "")
+        return f"a table ({keys})" if found else "an empty table"
     return _FOUND.repr(found)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -191,7 +192,7 @@ def parse_toml_text(text: str) -> dict[str, Any] | None:
     """The TOML document in ``text``, or None if it is not valid TOML."""
     try:
         return tomllib.loads(text)
-    except ValueError:  # TOMLDecodeError, or a value Python cannot convert
+    except (ValueError, RecursionError):  # TOMLDecodeError, a value Python cannot convert, or nested hundreds deep
         return None
 
 
@@ -227,5 +228,11 @@ def read_toml(path: str) -> dict[str, Any]:
         # FILE:LINE: as for every other mistake (an editor jumps to it); tomllib gives the line in its text
         at = re.search(r"at line (\d+), column \d+", str(exc))
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML", line=int(at[1]) if at else None) from None
+    except RecursionError:  # arrays or inline tables nested hundreds deep: the reader recurses once per level
+        raise ConfigError(path, "(syntax)", "values nested too deep for the TOML reader (hundreds of [ or { levels)",
+                          "valid TOML of a config, scenario or fault profile (its values nest two or three levels)") from None
     except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        if "int_max_str_digits" in str(exc) or "digits" in str(exc) and "integer" in str(exc):
+            raise ConfigError(path, "(syntax)", f"an integer of more than {getattr(sys, 'get_int_max_str_digits', lambda: 4300)()} digits",
+                              "numbers a config can hold (a float32 reaches about 3.4e38)") from None
         raise ConfigError(path, "(syntax)", str(exc), "valid TOML with values Python can read") from None
