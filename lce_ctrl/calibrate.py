@@ -207,6 +207,7 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
     total = rounds * len(KNOBS) * len(GRID)
     with tqdm(total=total, desc="calibrate", unit="candidate", mininterval=redraw_interval()) as bar:
         for r in range(rounds):
+            before = knobs
             for name in KNOBS:
                 centre = knobs[name]
                 for g in GRID:
@@ -217,6 +218,12 @@ def calibrate(cfg: ControllerConfig, episodes: int = 6, seed: int = 2026, rounds
                     bar.update(1)
                 bar.set_postfix(cost=f"{best:.3f}")
             log(f"round {r + 1}: mean cost {best:.3f} s  {shown(knobs)}")
+            if knobs is before and r + 1 < rounds:
+                # a round that moved no knob is repeated exactly by every later one (the same trials,
+                # the same costs): stop, with the same result as the remaining rounds would give
+                log(f"round {r + 1} moved no knob: the search has converged (rounds {r + 2} .. {rounds} "
+                    "would repeat it)")
+                break
     return apply_knobs(base, knobs, cfg), knobs, best
 
 

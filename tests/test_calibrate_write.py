@@ -93,7 +93,8 @@ def test_an_unsafe_layout_fails_before_calibrating(tmp_path, capsys, monkeypatch
 
 
 @pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-3"], ["--rounds", "-1"], ["--seed", "-1"],
-                                  ["--episodes", "99999999999999"]])  # drew them all first: it looked hung
+                                  ["--episodes", "99999999999999"],   # drew them all first: it looked hung
+                                  ["--rounds", "101"]])                 # --rounds 100000 showed an ETA of 190 h
 def test_bad_search_options_are_one_line_before_any_work(args, capsys, monkeypatch):
     import lce_ctrl.calibrate as cal
 
@@ -366,3 +367,27 @@ def test_the_log_shows_the_learning_rates_the_table_gets(cfg):
     assert knobs["eta_pos"] == 0.6 and params.eta_p[:2] == (0.5, 0.5)
     (line,) = lines
     assert "'eta_pos': 0.5," in line and "(eta_pos capped at 0.5: Oja's rule)" in line and "0.6" not in line
+
+
+def test_the_search_stops_after_a_round_that_moves_no_knob(monkeypatch):
+    """Every later round would repeat such a round exactly (the same trials, the same costs): it stops there."""
+    import lce_ctrl.calibrate as cal
+    from lce_ctrl.config import load_controller
+
+    calls = []
+
+    class FlatCost:  # no trial is better than the start: round 1 moves nothing
+        def __init__(self, cfg):
+            pass
+
+        def cost(self, params, episode):
+            calls.append(params)
+            return 1.0
+
+    monkeypatch.setattr(cal, "EpisodeSimulator", FlatCost)
+    monkeypatch.setattr(cal, "training_episodes", lambda cfg, n, seed: [None])
+    lines: list[str] = []
+    _, knobs, best = cal.calibrate(load_controller(), episodes=1, rounds=50, log=lines.append)
+    assert len(calls) == 1 + len(cal.KNOBS) * len(cal.GRID)  # the start and one round, not fifty
+    assert best == 1.0 and lines[-1].startswith("round 1 moved no knob") and "rounds 2 .. 50" in lines[-1]
+    assert not [line for line in lines if line.startswith("round 2")]

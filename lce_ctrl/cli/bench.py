@@ -137,6 +137,9 @@ def _refuse_bench_options(args: argparse.Namespace) -> None:
 
 #: Most training episodes ``calibrate`` takes (about an hour with the default search on 2 cores).
 MAX_EPISODES = 1000
+#: Most search rounds ``calibrate`` takes (each about 30 s with the default 6 episodes; a round that moves no
+#: knob ends the search anyway, so more would only be a slip of the keyboard: --rounds 100000 showed 190 h)
+MAX_ROUNDS = 100
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
@@ -148,6 +151,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    ("--seed", args.seed, 0, "a seed: 0 or more")):
         if value < low:
             raise ConfigError("(command line)", flag, value, what)
+    if args.rounds > MAX_ROUNDS:
+        raise ConfigError("(command line)", "--rounds", args.rounds,
+                          f"at most {MAX_ROUNDS} search rounds (each about 30 s with 6 episodes; the search stops "
+                          "by itself after a round that moves no knob)")
     if args.episodes > MAX_EPISODES:  # all are drawn before the search, with no progress: it looked hung
         raise ConfigError("(command line)", "--episodes", args.episodes,
                           f"at most {MAX_EPISODES:,} training episodes (the default 6 take about 1 min with --rounds 2)")
@@ -249,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"training episodes (random start and target, 10 s each; default 6, 1 .. {MAX_EPISODES:,})")
     cal.add_argument("--seed", type=int, default=2026, help="seed of the training episodes (default 2026, 0 or more)")
     cal.add_argument("--rounds", type=int, default=2,
-                     help="coordinate-descent rounds over the grid (default 2; 0 scores the search's fixed start values, "
+                     help="coordinate-descent rounds over the grid (default 2, at most 100; it stops after a round "
+                          "that moves no knob; 0 scores the search's fixed start values, "
                           "not the file's table, and --write would then replace the table with them); "
                           "the default search takes about 1 min (one core)")
     cal.add_argument("--write", default=None, help="replace the [neuron] table of this TOML file")
