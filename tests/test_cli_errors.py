@@ -373,17 +373,38 @@ def test_an_emulator_stats_path_that_cannot_be_written_is_refused_at_start(tmp_p
 
 
 @pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
-@pytest.mark.parametrize("epoch", ["nan", "inf", "-inf", "0"])
+@pytest.mark.parametrize("epoch", ["nan", "inf", "-inf", "0", "ahead"])
 def test_an_emulator_epoch_that_is_not_a_recent_time_is_refused(capsys, monkeypatch, command, port, epoch):
     """The emulator catches up on every event since --epoch at once: NaN sent frames without end, 0 (the
-    boot) the whole uptime's feedback in one burst, inf nothing ever."""
+    boot) the whole uptime's feedback in one burst, inf nothing ever; one a million seconds ahead waited
+    11 days without a word."""
+    import time
+
     import lce_ctrl.bench.plant
     import lce_ctrl.bench.vision
 
     monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)  # refused before it starts
     monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
-    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://",
-                             f"--epoch={epoch}"], "--epoch", "time.monotonic()")
+    value = str(time.monotonic() + 1e6) if epoch == "ahead" else epoch
+    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://", "--clock",
+                             "realtime", f"--epoch={value}"], "--epoch", "time.monotonic()", "60 s ahead")
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_emulator_epoch_under_lockstep_is_refused(capsys, monkeypatch, command, port):
+    """Lockstep steps on the controller's SYNC frames: an --epoch there was accepted and did nothing."""
+    import time
+
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: 0)
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: 0)
+    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, "loop://", "--clock",
+                             "lockstep", f"--epoch={time.monotonic()}"], "--epoch", "--clock lockstep",
+                    "add --clock realtime")
+    assert bench_main([command, "--scenario", "fig12", "--link", "virtual", port, "loop://", "--clock", "realtime",
+                       f"--epoch={time.monotonic()}"]) == 0
 
 
 def test_a_robot_with_more_joints_than_the_can_feedback_carries_is_refused_on_the_bench(tmp_path, capsys):

@@ -22,6 +22,8 @@ from .report import no_step_text
 
 #: how long ago an emulator's --epoch may be (it catches up on everything since at once)
 EPOCH_PAST_S = 10.0
+#: how far ahead ``--epoch`` may lie: an emulator given one a million seconds ahead waited 11 days, silent
+EPOCH_AHEAD_S = 60.0
 
 
 def add_run_options(run: argparse.ArgumentParser) -> None:
@@ -123,14 +125,19 @@ def _guard(fn):  # type: ignore[no-untyped-def]
         delay = getattr(args, "start_delay", 0.0)  # the plant's test hook (a process slow to start)
         if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
             raise ConfigError("(command line)", "--start-delay", delay, "a delay between 0 and 60 s")
+        if args.epoch is not None and args.clock != "realtime":
+            # lockstep steps on the controller's SYNC frames: an epoch there was accepted and did nothing
+            raise ConfigError("(command line)", "--epoch", args.epoch,
+                              "no --epoch under --clock lockstep (the steps follow the controller's SYNC frames): "
+                              "add --clock realtime, or leave --epoch out")
         if args.epoch is not None:
             # the emulator runs every event from bench t = 0 to now at once: an epoch long past (--epoch 0,
             # i.e. the boot) flooded the bus with the feedback of the whole uptime, NaN without end
             now = time.monotonic()
-            if not (math.isfinite(args.epoch) and args.epoch >= now - EPOCH_PAST_S):
+            if not (math.isfinite(args.epoch) and now - EPOCH_PAST_S <= args.epoch <= now + EPOCH_AHEAD_S):
                 raise ConfigError("(command line)", "--epoch", args.epoch,
-                                  f"the time.monotonic() of bench t = 0, at most {EPOCH_PAST_S:g} s ago (now "
-                                  f"{now:.3f}); leave it out to start at once")
+                                  f"the time.monotonic() of bench t = 0, at most {EPOCH_PAST_S:g} s ago or "
+                                  f"{EPOCH_AHEAD_S:g} s ahead (now {now:.3f}); leave it out to start at once")
         elif args.clock == "realtime" and not args.epoch_from_bus:
             args.epoch = time.monotonic()
         return int(fn(args))
