@@ -124,6 +124,17 @@ def test_the_direct_link_has_no_bus():
         open_bus(CanLink("direct", ""))
 
 
+def test_a_blank_can_channel_is_refused_as_a_blank_can_interface_is():
+    """CAN_CHANNEL="   " ran on a channel named by spaces (metrics.json: "channel": "   "), while the same in
+    CAN_INTERFACE or --channel was refused; "" stays unset, and --channel still wins over it."""
+    with pytest.raises(LinkError, match=r"\$CAN_CHANNEL '   ': blank"):
+        resolve_link("virtual", env={"CAN_CHANNEL": "   "})
+    with pytest.raises(LinkError, match=r"\$CAN_INTERFACE '  '"):
+        resolve_link(env={"CAN_INTERFACE": "  "})
+    assert resolve_link("virtual", env={"CAN_CHANNEL": ""}).channel == resolve_link("virtual", env={}).channel
+    assert resolve_link("virtual", "bench-y", env={"CAN_CHANNEL": "   "}).channel == "bench-y"
+
+
 def test_an_explicit_channel_wins_over_the_environment():
     assert resolve_link("socketcan", "vcan7", env={"CAN_CHANNEL": "vcan3"}).channel == "vcan7"
     assert resolve_link("virtual", env={"CAN_CHANNEL": "bench-x"}).channel == "bench-x"

@@ -92,7 +92,11 @@ def resolve_link(link: str | None = None, channel: str | None = None, port: int 
         raise LinkError(f"{source} '{given}': expected one of {', '.join(LINKS)} "
                         f"(python-can names: virtual, udp_multicast, socketcan){did_you_mean(given, [*LINKS, *_ALIASES])}"
                         + (" -- fix or unset it, or pass --link" if source.startswith("$") else ""))
-    chan = channel or env.get("CAN_CHANNEL") or DEFAULT_CHANNEL[name]
+    env_chan = env.get("CAN_CHANNEL", "")
+    # (as $CAN_INTERFACE: "" is unset, spaces are a value that names nothing)
+    if not channel and env_chan and not env_chan.strip():
+        raise LinkError(f"$CAN_CHANNEL {env_chan!r}: blank; give a channel (e.g. vcan0), unset it, or pass --channel")
+    chan = channel or env_chan or DEFAULT_CHANNEL[name]
     chosen = True
     if port is not None:
         port = _check_port(port, "--udp-port")
