@@ -658,6 +658,8 @@ def test_the_emulators_end_fails_a_run_only_when_something_was_lost():
     assert ch.end_problem({"plant": 0, "vision": 0}) is None
     assert ch.end_problem({"plant": 130, "vision": 0}) is None
     assert ch.end_problem({"plant": 0, "vision": 1}).startswith("EmulatorDied: vision emulator exited with status 1")
+    # a signal's number is named (it read "exited with status -9")
+    assert ch.end_problem({"plant": -9, "vision": 0}).startswith("EmulatorDied: plant emulator was killed by SIGKILL")
     ch.forced.append("vision")
     assert ch.end_problem({"plant": 0, "vision": 130}).startswith("BenchStalled: the vision emulator did not stop")
 
@@ -704,3 +706,12 @@ def test_outage_windows_are_counted_with_the_injected_faults(tmp_path):
     assert m["bench"]["parser_stats"]["can_feedback"]["missed_frames"] == 7 * 5
     report = (tmp_path / "run" / "report.md").read_text()
     assert "| feedback_outage_samples | 5 |" in report and "| vision_outage_frames | 5 |" in report
+
+
+def test_an_emulators_statistics_are_named_where_they_will_be():
+    """Inside lce-bench run's staging folder, which is gone once the run folder is written, the path named
+    a folder that no longer existed."""
+    from lce_ctrl.bench.emulator_process import shown_stats_path
+
+    assert shown_stats_path("/x/run/.partial-ab12/plant_stats.json") == "plant_stats.json in the run folder /x/run"
+    assert shown_stats_path("/x/stats.json") == "/x/stats.json"

@@ -113,6 +113,15 @@ def test_a_boolean_is_not_a_fault_number(tmp_path, text, key):
     assert e.value.key == key and str(f) in str(e.value)
 
 
+def test_a_fault_seed_is_0_or_more_as_every_other_seed(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("seed = -3\n[can]\ndrop = 0.1\n")
+    with pytest.raises(ConfigError, match=r"key 'seed'.*0 or more"):
+        load_profile(str(f))
+    f.write_text("seed = 0\n[can]\ndrop = 0.1\n")
+    assert load_profile(str(f)).seed == 0
+
+
 @pytest.mark.parametrize("section", ["sci", "rs485"])
 def test_a_noise_burst_longer_than_a_period_carries_is_refused(tmp_path, section):
     # noise_bytes = 10**12 drew bursts of up to a terabyte before each packet: the bench run hung

@@ -391,6 +391,18 @@ def test_an_emulator_epoch_that_is_not_a_recent_time_is_refused(capsys, monkeypa
 
 
 @pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
+def test_an_empty_emulator_port_is_one_line(capsys, monkeypatch, command, port):
+    """--rs485 "$PORT" with PORT unset said "could not open port : [Errno 2] No such file or directory: ''"."""
+    import lce_ctrl.bench.plant
+    import lce_ctrl.bench.vision
+
+    monkeypatch.setattr(lce_ctrl.bench.plant, "plant_main", lambda args: pytest.fail("started"))
+    monkeypatch.setattr(lce_ctrl.bench.vision, "vision_main", lambda args: pytest.fail("started"))
+    _one_line_error(capsys, [command, "--scenario", "fig12", "--link", "virtual", port, " "], port,
+                    "the path is empty: an unset variable?")
+
+
+@pytest.mark.parametrize("command,port", [("plant", "--rs485"), ("vision", "--sci")])
 def test_an_emulator_epoch_under_lockstep_is_refused(capsys, monkeypatch, command, port):
     """Lockstep steps on the controller's SYNC frames: an --epoch there was accepted and did nothing."""
     import time

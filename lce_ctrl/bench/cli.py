@@ -117,6 +117,11 @@ def _guard(fn):  # type: ignore[no-untyped-def]
 
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
         check_emulator_link(args)
+        for option in ("rs485", "sci"):  # --rs485 "$PORT" with PORT unset: "could not open port : [Errno 2] ..."
+            port = getattr(args, option, None)
+            if port is not None and not port.strip():
+                raise ConfigError("(command line)", f"--{option}", port,
+                                  "a serial port, pty path or pyserial URL (the path is empty: an unset variable?)")
         if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
             stats = Path(args.stats)
             if stats.is_dir() or not stats.parent.is_dir():

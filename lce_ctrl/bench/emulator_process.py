@@ -23,6 +23,17 @@ from ..transports.can_bus import CanLink, open_bus
 from ..transports.serial_link import ByteLink, LinkClosed, LinkTimeout
 
 
+def shown_stats_path(stats_path: str) -> str:
+    """The statistics file as the user will find it: one that ``lce-bench run`` put in its staging folder
+    moves into the run folder at the end (the staging folder's path no longer exists by then)."""
+    from ..cli.outdir import STAGE_PREFIX
+
+    path = Path(stats_path)
+    if path.parent.name.startswith(STAGE_PREFIX):
+        return f"{path.name} in the run folder {path.parent.parent}"
+    return stats_path
+
+
 def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | None,
                    body: Callable[[can.BusABC], int], stats: Callable[[], dict[str, Any] | None]) -> int:
     """Run ``body(bus)`` on a bus opened on ``link``; its status, 130 on Ctrl-C or SIGTERM, 1 on a lost link.
@@ -59,6 +70,6 @@ def serve_emulator(name: str, link: CanLink, port: ByteLink, stats_path: str | N
                 bus.shutdown()
                 port.close()
     if code == 130:  # (it ended with status 130 and nothing on the terminal: killed, or stopped?)
-        print(f"lce-bench {name}: interrupted" + (f"; statistics written to {stats_path}" if written else ""),
-              file=sys.stderr)
+        print(f"lce-bench {name}: interrupted" + (f"; statistics written to {shown_stats_path(stats_path)}"
+                                                  if written else ""), file=sys.stderr)
     return code

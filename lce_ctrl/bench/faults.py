@@ -184,8 +184,8 @@ def load_profile(spec: str | None) -> FaultProfile:
     kw: dict[str, Any] = {"name": path.stem}
     for key, val in data.items():
         if key == "seed":
-            if isinstance(val, bool) or not isinstance(val, int):
-                raise ConfigError(str(path), "seed", val, "an integer")
+            if isinstance(val, bool) or not isinstance(val, int) or val < 0:  # (as every other seed: 0 or more)
+                raise ConfigError(str(path), "seed", val, "an integer, 0 or more")
             kw["seed"] = val
             continue
         if key not in SECTIONS or not isinstance(val, dict):

@@ -66,6 +66,16 @@ EPOCH_MARGIN_S = 0.05
 EPOCH_MARGIN_PROCESSES_S = 0.2
 
 
+def exit_text(rc: int) -> str:
+    """How a child process ended, for a message: "exited with status 1", or "was killed by SIGKILL" for -9."""
+    if rc < 0:
+        try:
+            return f"was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"was killed by signal {-rc}"
+    return f"exited with status {rc}"
+
+
 class EmulatorDied(RuntimeError):
     pass
 
@@ -127,7 +137,7 @@ class _Children:
         for name, p in self.procs.items():
             rc = p.poll()
             if rc is not None:
-                raise EmulatorDied(f"{name} emulator exited with status {rc} (see {name}.stderr)")
+                raise EmulatorDied(f"{name} emulator {exit_text(rc)} (see {name}.stderr)")
 
     def stop(self, timeout: float = STOP_TIMEOUT_S) -> dict[str, int | None]:
         deadline = time.monotonic() + timeout
@@ -165,7 +175,7 @@ class _Children:
                     f"{', '.join(n + '.stderr' for n in self.forced)})")
         for name, rc in codes.items():
             if rc not in (0, INTERRUPTED_STATUS):
-                return f"EmulatorDied: {name} emulator exited with status {rc} at the end of the run (see {name}.stderr)"
+                return f"EmulatorDied: {name} emulator {exit_text(rc)} at the end of the run (see {name}.stderr)"
         return None
 
 

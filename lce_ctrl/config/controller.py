@@ -250,7 +250,8 @@ def parse_controller(data: dict[str, Any], file: str) -> ControllerConfig:
         table = "scenario" if "scenario" in data else "object"
         raise ConfigError(file, table, f"a [{table}] table: this is a scenario file, not a controller file",
                           "a controller file ([robot], [neuron], ...; lce_ctrl/data/planar7.toml): give a "
-                          f"scenario as the scenario (lce-bench run {file}), not as --config")
+                          f"scenario as the scenario (lce-bench run {file}), not as a controller file (--config, "
+                          "calibrate --write)")
     check_tables(file, data, {"robot": ROBOT_KEYS, "control": CONTROL_KEYS, "neuron": NEURON_KEYS,
                               "ee_avoid": EE_AVOID_KEYS, "arm_avoid": ARM_AVOID_KEYS,
                               "clearance": CLEARANCE_KEYS, "supervisor": SUPERVISOR_KEYS})
