@@ -342,6 +342,8 @@ def test_a_signal_while_the_folder_is_written_does_not_cut_it_short(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     seen = json.loads(res.stdout.strip().splitlines()[-1])
     assert seen == {"metrics_before_plots": True, "aborted": None, "restored": True}
+    # the two signals are not acted on, and the user is told so once (they were ignored without a word)
+    assert res.stderr.count("lce-bench: writing the run folder first") == 1, res.stderr[-2000:]
     for f in ("metrics.json", "states.csv", "bench.csv", "bench.png", "errors.png", "report.md"):
         assert (tmp_path / f).stat().st_size > 0, f
     assert "## Bench" in (tmp_path / "report.md").read_text()

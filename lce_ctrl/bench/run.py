@@ -548,10 +548,32 @@ def _shutdown(bus: Any) -> None:
         pass
 
 
+class _WritingNotice:
+    """The handler while the run folder is written: the signal is not acted on, and said so once.
+
+    A Ctrl-C during the few seconds of plots after a run was ignored without a word (it looked
+    as if the command had hung, or had not seen it).
+    """
+
+    def __init__(self) -> None:
+        self.said = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        if self.said or signum == signal.SIGHUP:  # (after a hangup there is no terminal to tell)
+            return
+        self.said = True
+        try:
+            print("lce-bench: writing the run folder first (a few seconds); the command ends then", file=sys.stderr)
+        except (OSError, ValueError):  # a closed or broken stderr: the folder matters more than the line
+            pass
+
+
 def _ignore_signals(handlers: dict[int, Any]) -> None:
+    notice = _WritingNotice()
     for sig in handlers:
         try:
-            signal.signal(sig, signal.SIG_IGN)
+            # (SIG_IGN for a signal that was ignored before: nohup's SIGHUP, a background job's SIGINT)
+            signal.signal(sig, signal.SIG_IGN if handlers[sig] is signal.SIG_IGN else notice)
         except ValueError:  # not the main thread: signals go to the main thread anyway
             pass
 
