@@ -45,6 +45,8 @@ def test_fig12_virtual_lockstep(full_run):
     assert b["parser_stats"]["vision"]["frames_ok"] == 1000
     assert b["parser_stats"]["modbus_echo"]["responses"] == 999
     assert "![bench.png](bench.png)" in (out / "report.md").read_text()
+    wd = b["watchdog"]  # bench.csv's flag counts cover every tick: the ones before the first feedback too
+    assert wd["flag_steps"]["hold"] == wd["hold_steps"] + wd["steps_before_first_feedback"]
 
 
 def test_can_log_decodes_to_states_within_encoder_resolution(full_run):

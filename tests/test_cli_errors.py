@@ -1447,6 +1447,7 @@ def test_a_bench_run_whose_drives_never_report_says_so(tmp_path, capsys):
     assert len(err.splitlines()) == 1
     m = json.loads((out / "metrics.json").read_text())
     assert m["steps"] == 0 and m["bench"]["watchdog"]["steps_before_first_feedback"] == 10
+    assert m["bench"]["watchdog"]["flag_steps"]["hold"] == 10 and m["bench"]["watchdog"]["hold_steps"] == 0
     assert m["bench"]["injected_faults"]["can_dropped"] == 70
     assert "no joint feedback arrived in the run's 10 ticks" in (out / "report.md").read_text()
 

@@ -146,6 +146,8 @@ def _serial_links(bench: dict[str, Any]) -> dict[str, dict[str, int]]:
 
 
 def _flag_counts(h: Harness) -> dict[str, int]:
+    """Ticks with each flag bit set, over every tick of bench.csv: the ticks before the first feedback too
+    (held, no law step), so ``hold`` here is ``hold_steps`` + ``steps_before_first_feedback``."""
     flags = np.array([r[2] for r in h.rows], dtype=int) if h.rows else np.zeros(0, dtype=int)
     return {name: int(np.sum((flags >> bit) & 1)) for name, bit in FLAG_BITS.items()}
 
