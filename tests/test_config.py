@@ -519,6 +519,18 @@ def test_a_config_error_gives_the_line_of_the_key(tmp_path):
     assert key_line("planar7.toml", "robot") is None  # a shipped file's bare name: not a file here to read
 
 
+def test_an_element_of_a_multi_line_array_gives_its_own_line(tmp_path):
+    """``object.waypoints[2]`` was reported at the ``waypoints = [`` line: in a long table the user had to count rows."""
+    from lce_ctrl.config.errors import key_line
+
+    p = _write(tmp_path, "[object]\nwaypoints = [  # t, x, y, phi\n  [0.0, 1, 2, 0],\n\n  # a comment, [not, a, row]\n"
+                         "  [1.0, 'a,]', 2, 0], [2.0, 3, 4, 0],\n  [3.0,\n   5, 6, 0],\n]\npose = [1, 2, 3]\n", "s.toml")
+    assert [key_line(str(p), f"object.waypoints[{k}]") for k in range(4)] == [3, 6, 6, 7]
+    assert key_line(str(p), "object.waypoints[3][1]") == 7      # the row's start (a later index is within it)
+    assert key_line(str(p), "object.waypoints[9]") == 2         # no such row: the key's own line
+    assert key_line(str(p), "object.pose[2]") == 10             # one line: the key's line
+
+
 @pytest.mark.parametrize("content,line,needle", [
     (b"[robot]\nname = 'x'\n[control\ndt_s = 0.02\n", 3, "(syntax)"),         # an unclosed header
     (b"[scenario]\nname = 'x'\n[object]\n[object]\n", 4, "(syntax)"),         # a table declared twice

@@ -9,7 +9,8 @@ import reprlib
 from typing import Iterable
 
 #: ``table[2].name[0][1]``: a table (an array of tables' entry), then a key; list indices after it
-_KEY_PATH = re.compile(r"^(?P<table>[A-Za-z0-9_-]+)(?:\[(?P<entry>\d+)\])?(?:\.(?P<name>[A-Za-z0-9_-]+))?(?:\[\d+\])*$")
+_KEY_PATH = re.compile(r"^(?P<table>[A-Za-z0-9_-]+)(?:\[(?P<entry>\d+)\])?(?:\.(?P<name>[A-Za-z0-9_-]+))?"
+                       r"(?:\[(?P<index>\d+)\])?(?:\[\d+\])*$")
 _HEADER = re.compile(r"^\s*(?P<open>\[\[?)\s*(?P<table>[A-Za-z0-9_.-]+)\s*\]\]?")
 #: Largest file searched for a key's line (a config, scenario or fault profile is a few KB).
 _LINE_SEARCH_BYTES = 4 * 2**20
@@ -72,8 +73,46 @@ def key_line(file: str, key: str) -> int | None:
                     return header
             continue
         if name is not None and current == (table, entry) and re.match(rf"^\s*{re.escape(name)}\s*=", line):
-            return i + 1
+            if m["index"] is None:
+                return i + 1
+            return element_line(lines, i, int(m["index"]))
     return header
+
+
+def element_line(lines: list[str], start: int, index: int) -> int:
+    """The line (1-based) where element ``index`` of the array set on line ``start`` (0-based) begins.
+
+    ``object.waypoints[2]`` was reported at the ``waypoints = [`` line, so a user had to count the rows
+    of a long table to find the wrong one. Brackets, commas, strings and comments are followed as far as
+    that element; an array that ends first gives the key's own line.
+    """
+    depth, count, quote = 0, 0, ""
+    for i in range(start, len(lines)):
+        text = lines[i][lines[i].index("=") + 1:] if i == start else lines[i]
+        j = 0
+        while j < len(text):
+            c = text[j]
+            if quote:
+                if c == "\\" and quote == '"':
+                    j += 1  # (an escaped character: not the closing quote)
+                elif c == quote:
+                    quote = ""
+            elif c == "#":
+                break  # a comment, to the end of the line
+            elif depth == 1 and count == index and not c.isspace() and c not in ",]":
+                return i + 1  # the element's first character
+            elif c in "\"'":
+                quote = c
+            elif c in "[{":
+                depth += 1
+            elif c in "]}":
+                depth -= 1
+                if depth <= 0:
+                    return start + 1
+            elif c == "," and depth == 1:
+                count += 1
+            j += 1
+    return start + 1
 
 
 #: how much of a wrong value a message shows: a 20,000-row table or a 400-digit number is cut
