@@ -332,8 +332,9 @@ def test_a_bad_waypoint_time_names_its_row(tmp_path, first, bad_row, needles):
         load_scenario(str(p))
     msg = str(ei.value)
     assert all(n in msg for n in needles) and len(msg) < 300, msg[:400]
-    # a row and a column of a list: the line of its key (4 lines of [scenario], [object], motion, waypoints)
-    assert ei.value.line == 7, msg[:400]
+    # a row of a multi-line list: the row's own line (the key's is line 7: 4 lines of [scenario], [object],
+    # motion, then waypoints = [; row k is on line 8 + k)
+    assert ei.value.line == 8 + (bad_row or 0), msg[:400]
 
 
 @pytest.mark.parametrize("edit,key,needles", [
