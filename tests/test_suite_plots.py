@@ -71,3 +71,21 @@ def test_one_scene_draws_visible_curves_and_an_aborted_suite_says_so():
             assert len(set(map(tuple, line.get_xydata().tolist()))) >= 2, (ax.get_title(), line.get_label())
     assert "incomplete: interrupted after 1 of 200 scenes" in fig._suptitle.get_text()
     plt.close(fig)
+
+
+def test_the_clearance_panel_shows_the_deepest_contact_and_tells_the_methods_apart():
+    """The panel was cut at -20 mm (APF's -21.6 mm fell off, so LCE looked like the deepest) and had no legend,
+    with six solid lines over each other."""
+    import matplotlib.pyplot as plt
+
+    from lce_ctrl.compare.suite_plots import suite_figure
+
+    deep = dict(_m(False, collisions=3), min_clearance_mm=-31.5)
+    fig = suite_figure(_doc([{"index": 0, "methods": {"a": _m(True), "b": deep}},
+                             {"index": 1, "methods": {"a": _m(False, collisions=1), "b": _m(True)}}]))
+    a_clr = fig.axes[1]
+    assert a_clr.get_xlim()[0] <= -31.5
+    assert [t.get_text() for t in a_clr.get_legend().get_texts()] == ["A", "B"]
+    a, b = (line for line in a_clr.get_lines() if line.get_label() in ("A", "B"))
+    assert a.get_linestyle() != b.get_linestyle()
+    plt.close(fig)

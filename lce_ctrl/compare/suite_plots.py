@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
 from ..sim.summary import count_text  # noqa: E402
+from .plots import style  # noqa: E402
 
 #: outcome of one method on one scene: its code in the scene matrix, label and colour
 OUTCOMES = (("success", "#2ca02c"), ("stall", "#ff9f1c"), ("collision", "#d62728"))
@@ -80,21 +81,27 @@ def suite_figure(doc: dict[str, Any]) -> "plt.Figure":
     a_out.set_title("outcome per method")
     a_out.legend(fontsize=8, loc="lower left", bbox_to_anchor=(0, 1.08), ncol=3, frameon=False)
 
+    deepest = 0.0
     for i, k in enumerate(keys):
         clear = [s["methods"][k]["min_clearance_mm"] for s in scenes
                  if s["methods"][k]["min_clearance_mm"] is not None]
         x, f = _ecdf(clear)
+        # each method its own dash pattern (the six curves lie on each other: APF's was hidden under the others)
+        look = style(i)
         if len(x):  # from 0 % at the smallest value to 100 % past the panel's right edge (one scene is a line too)
-            a_clr.step(np.r_[x[0], x, max(x[-1], 150.0)], 100 * np.r_[0.0, f, 1.0], where="post",
-                       color=f"C{i}", lw=1.6, label=labels[i])
+            a_clr.step(np.r_[x[0], x, max(x[-1], 150.0)], 100 * np.r_[0.0, f, 1.0], where="post", **look,
+                       label=labels[i])
+            deepest = min(deepest, float(x[0]))
         conv = [s["methods"][k]["t_converge_s"] for s in scenes if s["methods"][k]["success"]]
         x, f = _ecdf(conv)
         share = 100 * len(conv) / max(n, 1)
         a_t.step(np.r_[0.0, x, doc["duration_s"]], np.r_[0.0, f * share, share],
-                 where="post", color=f"C{i}", lw=1.6, label=labels[i])
+                 where="post", **look, label=labels[i])
     a_clr.axvline(0, color="k", lw=1)
     a_clr.text(0, 98, " contact", fontsize=8, va="top")
-    a_clr.set_xlim(-20, 150)
+    # down to the deepest penetration of any method (a fixed -20 mm cut APF's, LRCM's and no avoidance's off)
+    a_clr.set_xlim(min(-20.0, 5.0 * np.floor(deepest / 5.0) - 5.0), 150)
+    a_clr.legend(fontsize=7, loc="lower right")
     a_clr.set_ylim(0, 100)
     a_clr.set_xlabel("minimum clearance in the scene (mm)")
     a_clr.set_ylabel("scenes at or below (%)")
