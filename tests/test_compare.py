@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import math
 import re
 import signal
 import subprocess
@@ -144,8 +145,38 @@ def test_summarize_on_hand_rows():
     assert s["scenes"] == 4 and s["success_rate"] == 0.25 and s["collision_rate"] == 0.5
     assert s["converged_rate"] == 0.5 and s["reached_no_collision_rate"] == 0.5
     assert s["median_t_converge_s"] == 3.5 and s["median_min_clearance_mm"] == 12.0
+    assert s["stall_rate"] == 0.25  # success + stall + collision = 1
+    assert s["success_rate"] + s["stall_rate"] + s["collision_rate"] == 1.0
     empty = summarize([], ("lce",))["lce"]
     assert empty["success_rate"] is None and empty["median_t_converge_s"] is None
+    assert empty["success_ci95"] is None and empty["stall_rate"] is None
+
+
+def test_success_interval_and_sign_test_on_hand_cases():
+    """Wilson's interval for 168 of 200 (84 %) and the exact sign test: by hand from their formulas."""
+    from lce_ctrl.compare.random_suite import sign_test_p, wilson_interval
+
+    lo, hi = wilson_interval(168, 200)
+    p, z, n = 0.84, 1.96, 200
+    c, h = (p + z * z / (2 * n)) / (1 + z * z / n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert (lo, hi) == pytest.approx((c - h, c + h)) and (round(100 * lo, 1), round(100 * hi, 1)) == (78.3, 88.4)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 0) is None
+    assert sign_test_p(0, 0) == 1.0 and sign_test_p(3, 3) == 1.0
+    assert sign_test_p(5, 0) == pytest.approx(2 / 32)                           # 2 * (1/2)^5
+    assert sign_test_p(19, 5) == pytest.approx(2 * sum(math.comb(24, k) for k in range(6)) / 2**24)
+    assert sign_test_p(1, 9) == sign_test_p(9, 1)
+
+
+def test_the_paired_line_counts_the_scenes_only_one_method_wins():
+    from lce_ctrl.compare.random_suite import paired_text
+
+    def sc(a, b):
+        return {"methods": {"lce": {"success": a}, "apf": {"success": b}}}
+
+    scenes = [sc(True, False)] * 6 + [sc(False, True)] + [sc(True, True)] * 5 + [sc(False, False)] * 2
+    text = paired_text(scenes, {"lce": {"method": "LCE"}, "apf": {"method": "APF"}})
+    assert "APF 6 / 1 (p = 0.12)" in text and text.startswith("Paired on the same scenes, LCE alone succeeds")
+    assert paired_text(scenes, {"apf": {"method": "APF"}}) == ""
 
 def test_best_hold_clearance_on_hand_cases(cfg):
     from lce_ctrl.compare.holdable import best_hold_clearance

@@ -290,6 +290,19 @@ def usable_cores() -> int:
 
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
+    """The 95 % Wilson score interval of a rate of ``successes`` in ``n`` scenes (None for no scene).
+
+    200 scenes leave a rate about +-5 points uncertain: without it, 84.0 % against 83.5 % read as a ranking.
+    """
+    if n <= 0:
+        return None
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
 def summarize(scenes: list[dict[str, Any]], method_keys: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     summary = {}
     n = len(scenes)
@@ -300,7 +313,10 @@ def summarize(scenes: list[dict[str, Any]], method_keys: tuple[str, ...]) -> dic
         summary[k] = {
             "method": ALL[k].label, "scenes": n,
             "success_rate": sum(r["success"] for r in rows) / n if n else None,
+            "success_ci95": wilson_interval(sum(r["success"] for r in rows), n),
             "collision_rate": sum(r["collisions"] > 0 for r in rows) / n if n else None,
+            # no collision and not converged to the end: stopped short, or lost the object again
+            "stall_rate": sum(not r["success"] and r["collisions"] == 0 for r in rows) / n if n else None,
             "converged_rate": len(conv) / n if n else None,
             "reached_no_collision_rate": (sum(r.get("reached", False) and r["collisions"] == 0 for r in rows) / n
                                           if n else None),
@@ -421,6 +437,14 @@ def _num(v: float | None) -> str:
     return "-" if v is None else f"{v:.2f}"
 
 
+def _in_the_way_text(placed: int, done: int) -> str:
+    """How many scenes got an obstacle patrolling across the way (the sentence for the others only if any)."""
+    text = f"{placed} of the {done} scenes have an obstacle patrolling across the straight way to the object"
+    if placed == done:
+        return text + "."
+    return text + " (in the others it could not be placed there and was drawn freely)."
+
+
 def markdown(doc: dict[str, Any]) -> str:
     done = doc.get("scenes_done", doc["seeds"])
     lines = [f"# Randomized suite: {doc['seeds']} scenes from seed {doc['seed']}", ""]
@@ -434,15 +458,51 @@ def markdown(doc: dict[str, Any]) -> str:
              "Scenes: see lce_ctrl/compare/random_suite.py. Success = converged (held to the end) and no "
              "collision; 'reached once' counts scenes where the EE was within both tolerances at some step "
              "(it may have lost the object again). "
-             f"{sum(sc.get('obstacle_in_the_way', False) for sc in doc['scenes'])} of the {done} scenes "
-             "have an obstacle patrolling across the straight way to the object (in the others it could not be "
-             "placed there and was drawn freely).", "",
-             "| method | modules | success | collision rate | converged | reached once, no collision "
-             "| median t_converge (s) | median min clearance (mm) |",
-             "|---|---|---|---|---|---|---|---|"]
+             + _in_the_way_text(sum(sc.get('obstacle_in_the_way', False) for sc in doc['scenes']), done) + " "
+             "Success + stall + collision = 100 %; 'converged' counts the scenes that also collided; the "
+             "median convergence time is over the converged scenes, the median minimum clearance over all "
+             "(a negative one is a contact's depth). The interval is the success rate's 95 % Wilson interval: "
+             "two methods whose intervals overlap widely are not told apart by this suite.", "",
+             "| method | modules | success (95 % interval) | stall | collision rate | converged | reached once, "
+             "no collision | median t_converge (s) | median min clearance (mm) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for k, s in doc["summary"].items():
-        lines.append(f"| {s['method']} | {doc['methods'][k]} | {_pct(s['success_rate'])} | {_pct(s['collision_rate'])} | "
+        ci = s.get("success_ci95")
+        ci_text = f" ({100 * ci[0]:.1f}-{100 * ci[1]:.1f})" if ci else ""
+        lines.append(f"| {s['method']} | {doc['methods'][k]} | {_pct(s['success_rate'])}{ci_text} | "
+                     f"{_pct(s.get('stall_rate'))} | {_pct(s['collision_rate'])} | "
                      f"{_pct(s['converged_rate'])} | {_pct(s.get('reached_no_collision_rate'))} | "
                      f"{_num(s['median_t_converge_s'])} | {_num(s['median_min_clearance_mm'])} |")
     lines.append("")
+    paired = paired_text(doc["scenes"], doc["summary"])
+    if paired:
+        lines += [paired, ""]
     return "\n".join(lines)
+
+
+def sign_test_p(wins: int, losses: int) -> float:
+    """Two-sided exact sign test (McNemar's on the scenes where exactly one method succeeds)."""
+    n = wins + losses
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(0, min(wins, losses) + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)
+
+
+def paired_text(scenes: list[dict[str, Any]], summary: dict[str, dict[str, Any]], first: str = "lce") -> str:
+    """LCE against each other method on the same scenes: where only one of the two succeeds, and the sign test.
+
+    Every method runs the same scenes, so the scenes one wins and the other loses say more than two rates
+    with overlapping intervals (a difference of 7 points over 200 scenes can be clear when paired).
+    """
+    if first not in summary or len(summary) < 2 or not scenes:
+        return ""
+    parts = []
+    for k, s in summary.items():
+        if k == first:
+            continue
+        wins = sum(sc["methods"][first]["success"] and not sc["methods"][k]["success"] for sc in scenes)
+        losses = sum(sc["methods"][k]["success"] and not sc["methods"][first]["success"] for sc in scenes)
+        parts.append(f"{s['method']} {wins} / {losses} (p = {sign_test_p(wins, losses):.2g})")
+    return (f"Paired on the same scenes, {summary[first]['method']} alone succeeds / the other alone succeeds, "
+            "with the two-sided sign test's p (below 0.05: a difference this suite shows): " + "; ".join(parts) + ".")

@@ -100,7 +100,21 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+#: the columns a scenario whose object moves adds: "converged" (held to the end) hid a method that lost the
+#: moving object and caught it again after the stop (fig12's APF: converged at 11.02 s, 5.84 mm off on the way)
+MOVING_COLUMNS = [("max_tracking_error_while_moving_mm", "max error while the object moves (mm)"),
+                  ("max_position_error_after_stop_mm", "max error from 3 s after its stop (mm)")]
+
+
+def columns_for(rows: list[dict[str, Any]], columns: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``columns``, with :data:`MOVING_COLUMNS` where some row tracked a moving object."""
+    if any(r.get(MOVING_COLUMNS[0][0]) is not None for r in rows):
+        return [*columns, *MOVING_COLUMNS]
+    return columns
+
+
 def table(rows: list[dict[str, Any]], columns: list[tuple[str, str]] = COLUMNS) -> list[str]:
+    columns = columns_for(rows, columns)
     lines = ["| " + " | ".join(h for _, h in columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(k)) for k, _ in columns) + " |")
