@@ -91,6 +91,25 @@ def test_cortex_m4f_build_and_size(tmp_path):
     assert text > 0 and bss < 68 * 1024
 
 
+def test_the_control_tasks_stack_fits_the_f28335s_default_stack(tmp_path):
+    """port/f28335/README.md (Stack): the step spills to the stack although its work array is static; on the
+    Cortex-M4F its path from the control task takes about 1.4 KB, and the F28335's default stack is 2 KB."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("arm-none-eabi-gcc not installed")
+    frames = {}
+    for src in (FIRMWARE_DIR / "generated" / "lce_core.c", FIRMWARE_DIR / "src" / "fw_app.c"):
+        subprocess.run(["arm-none-eabi-gcc", *STRICT, "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
+                        "-mfloat-abi=hard", "-O2", "-fstack-usage", f"-I{FIRMWARE_DIR / 'src'}",
+                        f"-I{FIRMWARE_DIR / 'host'}", f"-I{FIRMWARE_DIR / 'generated'}", "-c", str(src),
+                        "-o", str(tmp_path / (src.stem + ".o"))], check=True, capture_output=True, cwd=tmp_path)
+        for line in (tmp_path / (src.stem + ".su")).read_text().splitlines():
+            where, size, kind = line.split("\t")
+            frames[where.rsplit(":", 1)[-1]] = (int(size), kind)
+    step, task = frames["lce_core_step"], frames["fw_app_control_task"]
+    assert step[1] == task[1] == "static"  # no frame that grows with the input (no VLA, no alloca)
+    assert 0 < step[0] + task[0] <= 2048 - 256, frames  # room left for the receive interrupts nesting on it
+
+
 def test_firmware_refuses_a_hand_edited_generated_core(tmp_path, monkeypatch):
     import lce_ctrl.firmware.build as fb
     from lce_ctrl.core.ctypes_core import CoreMismatchError
@@ -279,3 +298,15 @@ def test_the_firmware_builds_against_an_export_of_another_robot(tmp_path, cfg):
     r = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "host", f"GENERATED={export}", f"BUILD={build}"],
                        capture_output=True, text=True)
     assert r.returncode != 0 and "this is my_core" in r.stderr, r.stderr
+
+
+def test_make_help_lists_every_target():
+    if shutil.which("make") is None:
+        pytest.skip("make not installed")
+    import re
+
+    phony = re.search(r"^\.PHONY: (.+)$", (FIRMWARE_DIR / "Makefile").read_text(), re.M)[1].split()
+    listed = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "help"], capture_output=True, text=True,
+                            check=True).stdout
+    shown = {line.split()[1] for line in listed.splitlines() if line.startswith("  make ")}
+    assert shown == set(phony) - {"all", "clean"}, (shown, phony)

@@ -591,3 +591,39 @@ def test_can_dlc_codes_above_8_carry_8_octets(fw):
     assert fw.lib.fw_host_asm_feed(0x101, 0, 15, data.ctypes.data) == 1
     assert asm.feed(0x101, bytes.fromhex("60E3160006FF0507")) is not None
     assert fw.asm_stats() == asm.stats
+
+
+def _header_constants(name: str) -> dict[str, str]:
+    """``#define NAME VALUE`` of a firmware header (the value's text, its comment cut)."""
+    import re
+
+    from lce_ctrl.firmware.build import FIRMWARE_DIR
+
+    text = (FIRMWARE_DIR / "src" / name).read_text()
+    return {m[1]: m[2].strip() for m in re.finditer(r"^#define (FW_\w+) ([^/\n]+)", text, re.M)}
+
+
+def test_the_firmware_headers_carry_the_protocols_constants():
+    """Limits and bits written twice, in C and in lce_ctrl/protocols: a change to one must reach the other
+    (the behavioural stream tests would only catch a drift on a packet near the limit)."""
+    from lce_ctrl.protocols import modbus_rtu, vision_packet
+    from lce_ctrl.protocols.can_feedback import DriveStatus
+
+    def c_uint(v: str) -> int:
+        return int(v.rstrip("uLl"), 0)
+
+    def c_bits(v: str) -> float:
+        return struct.unpack("<f", struct.pack("<I", c_uint(v)))[0]
+
+    vis, can, mb = _header_constants("fw_vision.h"), _header_constants("fw_can.h"), _header_constants("fw_modbus.h")
+    assert float(vis["FW_VIS_COORD_LIMIT_MM"].rstrip("f")) == c_bits(vis["FW_VIS_COORD_LIMIT_BITS"]) \
+        == vision_packet.COORD_LIMIT_MM
+    assert float(vis["FW_VIS_RADIUS_MAX_MM"].rstrip("f")) == c_bits(vis["FW_VIS_RADIUS_MAX_BITS"]) \
+        == vision_packet.RADIUS_MAX_MM
+    assert c_bits(vis["FW_VIS_PHI_LIMIT_BITS"]) == vision_packet.PHI_LIMIT_RAD
+    assert {k: c_uint(can[f"FW_CAN_STATUS_{k}"]) for k in ("ENABLED", "FAULT", "LIMIT")} == \
+        {"ENABLED": DriveStatus.ENABLED, "FAULT": DriveStatus.FAULT, "LIMIT": DriveStatus.LIMIT}
+    assert c_uint(mb["FW_MB_MAX_READ_REGISTERS"]) == modbus_rtu.MAX_REGISTERS
+    with pytest.raises(EncodeError, match=r"\.\.247"):  # the Python encoder's top address is the C one
+        encode_command([0.0], [0.0], 0, slave=c_uint(mb["FW_MB_MAX_SLAVE"]) + 1)
+    assert encode_command([0.0], [0.0], 0, slave=c_uint(mb["FW_MB_MAX_SLAVE"]))[0] == 247

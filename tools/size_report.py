@@ -26,7 +26,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-std=c99",
-         "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion", "-ffp-contract=off",
+         "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion", "-fsingle-precision-constant",
+         "-ffp-contract=off",
          "-fstack-usage"]
 SOURCES = ("lce_core.c", "lce_math.c")
 #: reported after the total: the start-up self-test is optional in a firmware image

@@ -4,6 +4,9 @@
 #include "fw_hal.h"
 #include "fw_modbus.h"
 
+/* microseconds per second: a vision timestamp step of a second or more is not a velocity sample */
+#define FW_APP_US_PER_S 1000000uL
+
 #define NJ FW_N_JOINTS
 #define NS FW_N_SLOTS
 
@@ -65,7 +68,7 @@ uint16_t fw_app_check_config(const fw_config_t *cfg)
 {
     uint16_t i;
     uint16_t bad = FW_CFG_OK;
-    if (cfg->slave < 1u || cfg->slave > 247u) {
+    if (cfg->slave < 1u || cfg->slave > FW_MB_MAX_SLAVE) {
         bad |= FW_CFG_BAD_SLAVE;
     }
     if (cfg->max_obstacles > (uint16_t)NS) {
@@ -177,7 +180,7 @@ static void vision_update(const fw_vision_frame_t *f, uint32_t now)
 {
     uint16_t j;
     uint32_t dus = f->timestamp_us - g.est.prev_ts;
-    uint16_t ok = (uint16_t)(g.est.valid != 0u && dus > 0uL && dus < 1000000uL);
+    uint16_t ok = (uint16_t)(g.est.valid != 0u && dus > 0uL && dus < FW_APP_US_PER_S);
     /* v = d / (dus * 1e-6) as d * (1e6f / dus); dus < 2^24 converts exactly */
     float q = ok != 0u ? 1.0e6f / (float)dus : 0.0f;
     uint16_t n = f->n_obstacles <= (uint16_t)NS ? f->n_obstacles : (uint16_t)NS;
@@ -355,7 +358,7 @@ static void control_task_at(uint32_t now)
         if (g.rx_valid[j] == 0u) {
             all_valid = 0u;
         }
-        if ((g.can.status[j] & 0x02u) != 0u) {
+        if ((g.can.status[j] & FW_CAN_STATUS_FAULT) != 0u) {
             flags |= FW_FLAG_DRIVE_FAULT;
         }
     }

@@ -27,6 +27,11 @@
  * Python stack (SocketCAN, python-can) delivers them: accepted like DLC 8 */
 #define FW_CAN_DLC_CODE_MAX 15u
 
+/* byte 6 of JointState: the drive's status bits (DriveStatus in lce_ctrl/protocols/can_feedback.py) */
+#define FW_CAN_STATUS_ENABLED 0x01u
+#define FW_CAN_STATUS_FAULT 0x02u
+#define FW_CAN_STATUS_LIMIT 0x04u
+
 #define FW_CAN_FLAG_EXT 0x01u
 #define FW_CAN_FLAG_RTR 0x02u
 #define FW_CAN_FLAG_ERR 0x04u

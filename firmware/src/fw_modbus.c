@@ -21,7 +21,7 @@ uint16_t fw_mb_encode_command(const float *theta_d, const float *theta_dot_d, ui
     uint16_t i;
     uint16_t count;
     uint16_t len;
-    if (n < 1u || n > FW_MB_MAX_JOINTS || slave > 247u) {
+    if (n < 1u || n > FW_MB_MAX_JOINTS || slave > FW_MB_MAX_SLAVE) {
         return 0u;
     }
     for (i = 0u; i < n; ++i) {
@@ -120,7 +120,7 @@ uint16_t fw_mb_decode_response(const uint16_t *frame, uint16_t len, uint16_t *sl
 
 uint16_t fw_mb_encode_response(uint16_t address, uint16_t count, uint16_t slave, uint16_t *out)
 {
-    if (slave < 1u || slave > 247u || count < 1u || count > 123u) {
+    if (slave < 1u || slave > FW_MB_MAX_SLAVE || count < 1u || count > FW_MB_MAX_READ_REGISTERS) {
         return 0u;
     }
     out[0] = FW_OCTET(slave);

@@ -13,6 +13,8 @@
 #define FW_MB_FUNC_WRITE_MULTIPLE 0x10u
 #define FW_MB_EXCEPTION_BIT 0x80u
 #define FW_MB_DEFAULT_SLAVE 1u
+#define FW_MB_MAX_SLAVE 247u        /* unicast addresses are 1..247 (Modbus over serial line, 2.2) */
+#define FW_MB_MAX_READ_REGISTERS 123u  /* a response of at most 123 registers fits 256 octets */
 #define FW_MB_MAX_JOINTS 8u
 #define FW_MB_REQUEST_OVERHEAD 9u
 #define FW_MB_MAX_FRAME (FW_MB_REQUEST_OVERHEAD + 2u * (2u + 4u * FW_MB_MAX_JOINTS))  /* 77 */

@@ -35,8 +35,12 @@ CORE_FILES = ("lce_core.c", "lce_math.c", "lce_core_selftest.c")
 HARNESS_FILES = ("m4_start.c", "m4_selftest_main.c")
 ARM_CC = "arm-none-eabi-gcc"
 QEMU = "qemu-system-arm"
-#: the same strict flags as the firmware's Cortex-M4F build (firmware/Makefile, target m4)
-M4_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Wconversion", "-Werror",
+#: the strict flags of the firmware's Cortex-M4F build (firmware/Makefile, targets m4 and qemu-selftest:
+#: GCC_STRICT and M4FLAGS), and what an image without a C library needs (-ffreestanding -nostdlib
+#: -nostartfiles; -ffreestanding also keeps gcc from turning the zeroing loops into memset calls, which
+#: the objects of ``make m4`` make: a board image links memset from its C library)
+M4_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror=double-promotion",
+            "-fsingle-precision-constant", "-Wconversion", "-Werror",
             "-ffp-contract=off", "-fno-fast-math", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
             "-mfloat-abi=hard", "-ffreestanding", "-nostdlib", "-nostartfiles")
 QEMU_ARGS = ("-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none",
