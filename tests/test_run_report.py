@@ -105,6 +105,11 @@ def test_bench_report_counts_hand_cases(tmp_path):
            "vision": {"injected": {"can_dropped": 5, "vision_outage_frames": 4}}}
     assert report._injected(harness, emu) == {"rs485_noise_bytes": 3, "can_dropped": 7, "feedback_outage_samples": 1,
                                               "vision_outage_frames": 4}
+    # an emulator process that wrote no statistics: its counters are unknown, the others' still summed
+    gone = report._injected(harness, {"vision": {"injected": {"vision_outage_frames": 4}}}, processes=True)
+    assert gone["vision_outage_frames"] == 4 and gone["rs485_noise_bytes"] == 3
+    assert gone["feedback_outage_samples"] is None and gone["can_delayed"] is None and gone["can_dropped"] is None
+    assert report._count_cell("can_delayed", None) == "unknown (the plant emulator wrote no statistics)"
     counts = report._flag_counts(harness)
     assert (counts["hold"], counts["no_vision_yet"], counts["feedback_stale"], counts["vision_timeout"]) == (2, 1, 1, 0)
     link = {"tx_bytes": 10, "rx_bytes": 9, "tx_overflow": 0}

@@ -266,8 +266,10 @@ class CanFaultInjector:
         return [(t, data)]
 
 
-def emulator_injected_keys(name: str, profile: FaultProfile) -> tuple[str, ...]:
-    """The ``injected_faults`` counters the emulator ``name`` ("plant" or "vision") reports in its statistics."""
+def emulator_injected_keys(name: str) -> tuple[str, ...]:
+    """The ``injected_faults`` counters the emulator ``name`` ("plant" or "vision") reports in its statistics
+    (whatever its profile: every counter is there, 0 when nothing of its kind was injected)."""
+    profile = FaultProfile("none")
     if name == "plant":
         return (*CanFaultInjector(profile).injected, "feedback_outage_samples")
     return (*SerialFaultInjector(profile, "sci").injected, "vision_outage_frames")

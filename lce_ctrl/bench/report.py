@@ -30,12 +30,12 @@ from ..sim.metrics import compute_metrics
 from ..sim.runner import RunResult, tracking_metrics, write_run_folder
 from ..sim.summary import count_text
 from .clock import LoopTiming
-from .faults import FaultProfile, emulator_injected_keys
+from .faults import emulator_injected_keys
 from .harness import BENCH_COLUMNS, Harness
 from .watchdog import FLAG_BITS
 
 
-def _injected(harness: Harness, emu: dict[str, Any], processes: bool, profile: FaultProfile) -> dict[str, int | None]:
+def _injected(harness: Harness, emu: dict[str, Any], processes: bool = False) -> dict[str, int | None]:
     """The faults injected in the run: the harness's (RS485) and each emulator's.
 
     An emulator process that died before writing its statistics leaves its counters unknown
@@ -49,7 +49,7 @@ def _injected(harness: Harness, emu: dict[str, Any], processes: bool, profile: F
     if processes:
         for name in ("plant", "vision"):
             if name not in emu:
-                out.update({k: None for k in emulator_injected_keys(name, profile)})
+                out.update({k: None for k in emulator_injected_keys(name)})
     return out
 
 
@@ -85,7 +85,7 @@ def write_bench_folder(out: Path, harness: Harness, scenario: Scenario, info: di
         metrics = {"scenario": scenario.name, "steps": 0, **flat}
     bench = {
         **info,
-        "injected_faults": _injected(harness, emu, bool(info["processes"]), harness.faults),
+        "injected_faults": _injected(harness, emu, bool(info.get("processes"))),
         "parser_stats": harness.parser_stats(),
         # foreign frames are told apart by the emulator's frame totals, which only the lockstep clock
         # exchanges: under realtime the count is not known (null), not 0
