@@ -608,7 +608,7 @@ def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, 
     figs = []
     monkeypatch.setattr(plots.plt, "close", figs.append)
     err = np.c_[np.linspace(100, 50, 20), np.zeros(20), np.linspace(0.5, 0.1, 20)]
-    rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err)
+    rec = SimpleNamespace(t=list(np.arange(20) * 0.02), output=lambda name: err, object_pose=[[0.0, 0.0, 0.0]] * 20)
     runs = [SimpleNamespace(label=f"m{i}", result=SimpleNamespace(recorder=rec, metrics={})) for i in range(6)]
     plots.plot_errors(runs, tmp_path / "e.png", "same curves")
     assert len(figs[0].axes) == 4  # position and attitude, linear and log
@@ -628,7 +628,9 @@ def test_error_overlay_marks_each_convergence_time_on_the_log_axes(tmp_path, mon
     figs = []
     monkeypatch.setattr(plots.plt, "close", figs.append)
     err = np.c_[np.geomspace(100, 0.1, 50), np.zeros(50), np.geomspace(0.5, 1e-4, 50)]
-    rec = SimpleNamespace(t=list(np.arange(50) * 0.02), output=lambda name: err)
+    # the object moves from step 30 on: shaded on all four axes, the first shade labelled
+    rec = SimpleNamespace(t=list(np.arange(50) * 0.02), output=lambda name: err,
+                          object_pose=[[0.0, 0.0, 0.0]] * 30 + [[float(k), 0.0, 0.0] for k in range(1, 21)])
     done = {"t_converge_position_s": 0.62, "t_converge_attitude_s": 0.84}
     never = {"t_converge_position_s": None, "t_converge_attitude_s": None}
     runs = [SimpleNamespace(label="fast", result=SimpleNamespace(recorder=rec, metrics=done)),
@@ -640,6 +642,8 @@ def test_error_overlay_marks_each_convergence_time_on_the_log_axes(tmp_path, mon
     for ax, (tc, tol) in zip(log_axes, [(0.62, 4.0), (0.84, 0.02)]):
         dots = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
         assert [(list(d.get_xdata()), list(d.get_ydata()), d.get_color()) for d in dots] == [([tc], [tol], "C0")]
+    assert all(ax.collections for ax in figs[0].axes) and len(figs[0].axes) == 4  # each axis has its shade
+    assert [c.get_label() for ax in figs[0].axes for c in ax.collections].count("object moving") == 1
 
 
 def test_ctrl_c_before_the_first_scene_finishes_is_exit_130_not_a_traceback(tmp_path, monkeypatch, capsys):

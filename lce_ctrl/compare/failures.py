@@ -149,14 +149,29 @@ def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, 
             ax.set_ylim(centre[1] - half, centre[1] + half)
             ax.set_aspect("equal")
             ax.grid(alpha=0.25)
-            ax.tick_params(labelsize=7)
+            ax.tick_params(labelsize=8)
             clr = float(np.min(rec.clearance[k])) if len(rec.clearance[k]) else float("nan")
-            ax.set_title(f"t = {rec.t[k]:.2f} s, clearance {clr:.1f} mm", fontsize=8)
-    fig.suptitle(title, fontsize=10)
+            ax.set_title(f"t = {rec.t[k]:.2f} s, clearance {clr:.1f} mm", fontsize=9)
+        axes[row][0].set_ylabel(("whole workspace" if row == 0 else "around the contact" if
+                                 case["kind"] == "collision" else "around the EE") + ": y (mm)", fontsize=9)
+    for ax in axes[1]:
+        ax.set_xlabel("x (mm)", fontsize=9)
+    # what the marks are: the picture is looked at alone, from failures-*.md
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    keys = [Line2D([], [], color="k", marker="o", ms=3, lw=1.6, label="arm (joints)"),
+            Patch(color="C1", alpha=0.45, label="obstacle (line: its last 0.5 s)"),
+            *([Patch(color="C3", alpha=0.45, label="the obstacle it hits")] if case["kind"] == "collision" else []),
+            Line2D([], [], color="g", marker="*", ls="", ms=10, label="object now"),
+            Line2D([], [], color="g", marker="x", ls="", ms=8, label="object at the end of the scene")]
+    fig.legend(handles=keys, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=len(keys), fontsize=9,
+               frameon=False)
+    fig.suptitle(title, fontsize=11)
     # fixed margins: tight_layout measured every label (1.4 s of a 2.3 s picture, about 10 % of the
     # randomized suite's time) to place 8 square panels whose layout never changes
-    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.04, top=0.91, wspace=0.22, hspace=0.2)
-    fig.savefig(path, dpi=80)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.88, wspace=0.22, hspace=0.22)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..sim.geometry import joint_positions  # noqa: E402
-from ..sim.plots import positive_or_gap, style_log_error_axes  # noqa: E402
+from ..sim.plots import positive_or_gap, shade_object_motion, style_log_error_axes  # noqa: E402
 from ..sim.metrics import ATT_TOL_RAD, POS_TOL_MM  # noqa: E402
 from .measure import MethodRun  # noqa: E402
 
@@ -48,14 +48,18 @@ def plot_errors(runs: Sequence[MethodRun], path: Path, title: str) -> None:
             tc = r.result.metrics.get(key)
             if tc is not None and np.isfinite(tc):
                 ax.plot([tc], [tol], "o", color=style(i)["color"], ms=6, mec="k", mew=0.6, zorder=5)
-    a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1)
-    a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15)
+    a1.axhline(POS_TOL_MM, color="k", ls=":", lw=1, label=f"{POS_TOL_MM:g} mm tolerance")
+    a2.axhspan(-ATT_TOL_RAD, ATT_TOL_RAD, color="g", alpha=0.15, label=f"+-{ATT_TOL_RAD:g} rad tolerance")
+    # fig12's APF loses the moving object and catches it after the stop: shown against when it moves
+    moves = shade_object_motion(runs[0].result.recorder, (a1, a2, l1, l2)) if runs else False
+    if moves:
+        a2.legend(fontsize=8, loc="upper right")
     a1.set_ylabel("(a) position error |e| (mm)")
     a2.set_ylabel("(b) attitude error (rad)")
     style_log_error_axes(l1, l2)
     a2.set_xlabel("time (s)")
     l2.set_xlabel("time (s); dots: converged (held to the end)")
-    a1.set_title(title)
+    a1.set_title(f"{title}: errors against time")
     l1.set_title("the same on a log scale: who crosses the tolerance when")
     a1.legend(fontsize=8, loc="upper right")
     for ax in axes.ravel():

@@ -15,6 +15,20 @@ from .metrics import ATT_TOL_RAD, POS_TOL_MM  # noqa: E402
 from .record import Recorder  # noqa: E402
 
 
+def shade_object_motion(rec, axes) -> bool:  # type: ignore[no-untyped-def]
+    """Shade the steps where the object moves on each of ``axes`` (the first one's shade is labelled
+    "object moving"); whether it moves at all. Errors that grow while it moves are tracking, not convergence."""
+    t = np.asarray(rec.t)
+    obj = np.asarray(rec.object_pose)
+    moving = np.r_[False, np.any(obj[1:] != obj[:-1], axis=1)] if len(obj) > 1 else np.zeros(len(t), bool)
+    if not moving.any():
+        return False
+    for i, ax in enumerate(axes):
+        ax.fill_between(t, 0, 1, where=moving[:len(t)], color="0.85", transform=ax.get_xaxis_transform(),
+                        label="object moving" if i == 0 else None, zorder=0)
+    return True
+
+
 def style_log_error_axes(ax_pos, ax_att) -> None:
     """Log-scale position / attitude error axes with the convergence tolerances (SPEC 4) drawn.
 
@@ -58,12 +72,7 @@ def plot_errors(rec: Recorder, path: Path, title: str, routed: np.ndarray | None
     l2.plot(t, positive_or_gap(err[:, 2]), "C3", lw=1.2)
     style_log_error_axes(l1, l2)
     l1.set_title("the same on a log scale (dotted: the tolerance)")
-    obj = np.asarray(rec.object_pose)
-    moving = np.r_[False, np.any(obj[1:] != obj[:-1], axis=1)] if len(obj) > 1 else np.zeros(len(t), bool)
-    if moving.any():
-        for ax in (l1, l2):
-            ax.fill_between(t, 0, 1, where=moving, color="0.85", transform=ax.get_xaxis_transform(),
-                            label="object moving" if ax is l1 else None, zorder=0)
+    if shade_object_motion(rec, (l1, l2)):
         l1.legend(loc="upper right", fontsize=8)
     if routed is not None and np.any(routed):
         for ax in (a1, a2):
