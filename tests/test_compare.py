@@ -594,9 +594,13 @@ def test_results_summary_counts_untestable_claims_apart():
            "claims": fig9_claims(_fig9_runs(lrcm_converged=False))}
     rnd = {"seeds": 1, "seed": 0, "summary": {}, "failures": {}, "scenes": [], "markdown": "# x\n\n"}
     text = page({"fig9": doc}, rnd, Path("runs/compare"), 1.0)
-    verdicts = [c["verdict"] for c in doc["claims"]]
-    assert (f"{verdicts.count('confirms')} of the paper's claims confirmed, {verdicts.count('contradicts')} "
+    # issue 6's own zero-collision bar is not the paper's claim: counted apart (it made 5 of 11 "confirmed")
+    paper = [c["verdict"] for c in doc["claims"] if "(issue 6's bar)" not in c["claim"]]
+    bar = [c["verdict"] for c in doc["claims"] if "(issue 6's bar)" in c["claim"]]
+    assert bar == ["confirms"] and len(paper) == len(doc["claims"]) - 1
+    assert (f"{paper.count('confirms')} of the paper's claims confirmed, {paper.count('contradicts')} "
             f"contradicted, 1 not testable") in text
+    assert "issue 6's zero-collision bar for LCE is met in 1 of the 1 experiments that have obstacles" in text
 
 
 def test_overlay_curves_of_methods_that_coincide_stay_distinguishable(tmp_path, monkeypatch):

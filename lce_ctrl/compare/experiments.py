@@ -83,8 +83,21 @@ def fig8_claims(runs: Runs) -> list[Claim]:
     dx = runs["proposed"].row["first_step_dx"]
     out.append(verdict(math.hypot(dx[0], dx[1]) < 0.01 and abs(dx[2]) < 0.05,
                        "the proposed first step is near 0: paper (-0.000041 mm, 0.00024 mm, 0.028 rad)",
-                       f"ours ({dx[0]:.6f} mm, {dx[1]:.6f} mm, {dx[2]:.4f} rad)"))
+                       f"ours ({dx[0]:.6f} mm, {dx[1]:.6f} mm, {dx[2]:.4f} rad); near 0 here: below 0.01 mm "
+                       f"and 0.05 rad (its position part {_ratio(math.hypot(dx[0], dx[1]), PAPER_FIRST_POS_MM)} the "
+                       f"paper's, {_ratio(PAPER_DX0_POS_MM, math.hypot(dx[0], dx[1]))} below the baselines' "
+                       f"{PAPER_DX0_POS_MM:.1f} mm)"))
     return out
+
+
+#: |dX| of the paper's first steps (mm): the proposed planner's (-0.000041, 0.00024) and the baselines' common one
+PAPER_FIRST_POS_MM = math.hypot(0.000041, 0.00024)
+PAPER_DX0_POS_MM = math.hypot(20.8, 6.34)
+
+
+def _ratio(a: float, b: float) -> str:
+    """``a / b`` as "36x" (or "-" when b is 0)."""
+    return f"{a / b:,.0f}x" if b else "-"
 
 
 #: fig9: a turn counts as large against APF's small one when its deviation is at least this multiple
@@ -184,9 +197,16 @@ EXPERIMENTS: dict[str, Experiment] = {
                        "common baseline first step dX = (-20.8 mm, 6.34 mm, 0.03 rad); proposed first step "
                        "(-0.000041 mm, 0.00024 mm, 0.028 rad); proposed path slightly longer, joints smoother",
                        ["Baselines are tuned so that their planner's first output is the paper's dX0 "
-                        "(law/tuning.py; each planner's docstring says how). |dX0_pos| = 21.7 mm per step is "
+                        "(law/tuning.py; each planner's docstring says how), except fixed clamping, whose first "
+                        "step lies along the initial error: its least-squares match is (-20.25, 7.78) mm "
+                        "against (-20.8, 6.34) (the planner first step column). |dX0_pos| = 21.7 mm per step is "
                         "1.09 m/s, above the paper's own 0.7 m/s EE limit: our safety layer scales every "
                         "baseline's executed first step to 14 mm (first_step_dx in comparison.json).",
+                        "The baselines' peak acceleration from rest, 130.9 rad/s^2 for all five, is the safety "
+                        "layer's: joint 1 reaches its speed limit (150 deg/s, 2.618 rad/s) in the first 20 ms "
+                        "step. The planners differ in what they ask for, not in what the arm is allowed to do, "
+                        "so the 'lowest peak acceleration' claim rests on the proposed planner asking for less "
+                        "than that limit at the start; 'acc. after start' compares the motions after it.",
                         "The LCE avoiders are in every fig8 law; without obstacles they are inactive (f = 1, z = 0)."]),
     "fig9": Experiment("fig9", "fig9", "Fig 9", [APF, LRCM, LCE], fig9_claims,
                        "LCE and LRCM make a large turn, APF only a small one; LCE path shorter and smoother "

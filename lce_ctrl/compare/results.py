@@ -19,6 +19,9 @@ from .experiments import EXPERIMENTS
 from .failures import tally_text
 from .run import _cell, run_experiment, table
 
+#: how the claim of issue 6's own bar is named (experiments.zero_collisions): counted apart from the paper's
+ISSUE_BAR = "(issue 6's bar)"
+
 SHORT = [("method", "method"), ("converged", "conv."), ("t_converge_position_s", "t pos (s)"),
          ("t_converge_attitude_s", "t att (s)"), ("path_length_mm", "path (mm)"),
          ("min_clearance_mm", "min clear. (mm)"), ("collisions", "coll. steps"),
@@ -152,8 +155,9 @@ def failure_notes(rnd: dict[str, Any]) -> list[str]:
     return [f"Where LCE still fails ({t['failed']} of {rnd['seeds']}, classified by "
             f"lce_ctrl/compare/failures.py; one picture per scene in `random/failures-lce/`, the list in "
             f"`random/failures-lce.md`): {tally_text(t)}. "
-            f"{t['hooked']} of the collisions have the obstacle inside the loop of arm and base-EE chord "
-            f"(the arm is hooked around it), {t['early']} come in the first second. {everyone} "
+            f"Across those categories (a scene counts in one category, by priority), {t['hooked']} of the "
+            f"collisions have the obstacle inside the loop of arm and base-EE chord (the arm is hooked around "
+            f"it) and {t['early']} come in the first second. {everyone} "
             f"{'scene fails' if everyone == 1 else 'scenes fail'} for every method run ({', '.join(rnd['summary'])}), so the best of them per scene would reach "
             f"{100 * (1 - everyone / rnd['seeds']):.1f}%. " + FAILURE_WHY, ""]
 
@@ -198,6 +202,7 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
              "|e_att| < 0.02 rad held to the end of the run. Peak acceleration / jerk count the start from "
              "rest; 'acc. after start' is metrics.json's max_joint_accel_rad_s2.", ""]
     agree = disagree = untestable = 0
+    bar_met = bar_missed = 0  # issue 6's zero-collision bar: ours, not a claim of the paper (counted apart)
     for name, doc in docs.items():
         lines += [f"## {name} ({doc['paper']})", "", f"Paper reports: {doc['paper_reports']}.", ""]
         if name == "fig8":
@@ -209,6 +214,10 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
         lines += table(doc["rows"], SHORT) + ["", "| paper's claim | verdict | measured |", "|---|---|---|"]
         for c in doc["claims"]:
             lines.append(f"| {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+            if ISSUE_BAR in c["claim"]:
+                bar_met += c["verdict"] == "confirms"
+                bar_missed += c["verdict"] != "confirms"
+                continue
             agree += c["verdict"] == "confirms"
             disagree += c["verdict"] == "contradicts"
             untestable += c["verdict"] == "not testable"
@@ -239,5 +248,6 @@ def page(docs: dict[str, dict[str, Any]], rnd: dict[str, Any], out: Path, wall: 
     lines += ["## Summary", "", f"{agree} of the paper's claims confirmed, {disagree} contradicted"
               + (f", {untestable} not testable (a method the claim compares never reached the object)"
                  if untestable else "")
-              + "; issue 6's zero-collision bar counts as a claim.", ""]
+              + f"; apart from those, issue 6's zero-collision bar for LCE is met in {bar_met} of the "
+              f"{bar_met + bar_missed} experiments that have obstacles.", ""]
     return "\n".join(lines) + "\n"
