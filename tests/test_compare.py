@@ -926,3 +926,13 @@ def test_explain_is_checked_with_the_other_options(explain, methods, needle):
     with pytest.raises(ConfigError) as err:
         cli._check_options(args)
     assert needle in str(err.value) and "--explain" in str(err.value)
+
+
+def test_closest_approach_is_the_step_of_the_smallest_clearance():
+    from types import SimpleNamespace
+
+    from lce_ctrl.compare.plots import closest_approach
+
+    assert closest_approach(SimpleNamespace(clearance=[[5.0, 9.0], [3.0, 40.0], [4.0, 2.5], [7.0]])) == (2, 2.5)
+    assert closest_approach(SimpleNamespace(clearance=[[], []])) is None  # no obstacle: nothing to draw
+    assert closest_approach(SimpleNamespace(clearance=[])) is None

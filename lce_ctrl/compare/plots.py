@@ -100,16 +100,41 @@ def plot_paths(runs: Sequence[MethodRun], path: Path, title: str) -> None:
                 ax.add_patch(plt.Circle(traj[-1], rad, color="C3", alpha=0.15))
             ax.annotate(f"obs{j + 1}", traj[0], textcoords="offset points", xytext=(6, 6), color="C3")
         handles.append(disc)
+        closest = closest_approach(runs[-1].result.recorder)
+        moving = any(np.ptp(np.array([o[j][0] for o in rec0.obstacles]), axis=0).max() > 1.0
+                     for j in range(len(rec0.obstacles[0])))
+        if closest is not None and moving:
+            # moving obstacles drawn at start and end only did not show where they were when the arm came
+            # nearest (fig12's obstacles 1 and 2 end where they began): the last method's closest approach
+            k, gap = closest
+            rec = runs[-1].result.recorder
+            jk = joint_positions(links, rec.theta[k])
+            i_last = len(runs) - 1
+            (near,) = ax.plot(jk[:, 0], jk[:, 1], "--", color=f"C{i_last}", lw=1.4,
+                              label=f"{runs[-1].label}'s arm and the obstacles (outlined) at its closest "
+                                    f"approach, t = {rec.t[k]:.2f} s, {gap:.1f} mm")
+            for p_ob, rad in rec.obstacles[k]:
+                ax.add_patch(plt.Circle(p_ob, rad, fill=False, ls="--", color="C3", lw=1.2))
+            handles.append(near)
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.grid(alpha=0.3)
     # below the axes: inside, "best" still covered the start arm or an obstacle's trail
-    ax.legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2)
+    ax.legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
     ax.set_title(title + ": EE paths")
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
+
+
+def closest_approach(rec) -> tuple[int, float] | None:  # type: ignore[no-untyped-def]
+    """(step, clearance in mm) where the arm came nearest to any obstacle, or None without obstacles."""
+    per_step = [float(np.min(c)) if len(c) else np.inf for c in rec.clearance]
+    if not per_step or not np.isfinite(np.min(per_step)):
+        return None
+    k = int(np.argmin(per_step))
+    return k, per_step[k]
 
 
 def plot_joints(runs: Sequence[MethodRun], path: Path, title: str) -> None:
@@ -130,9 +155,12 @@ def plot_joints(runs: Sequence[MethodRun], path: Path, title: str) -> None:
         axes[k // cols][k % cols].axis("off")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    axes[0][0].legend(ncol=4, fontsize=7)
+    # one legend for all panels, above them: inside the first panel it covered a joint's curve
+    handles, labels = axes[0][0].get_legend_handles_labels()
     fig.suptitle(title + ": joint trajectories")
-    fig.tight_layout()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.965 if rows > 1 else 0.93),
+               ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.94 if rows > 1 else 0.88))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
