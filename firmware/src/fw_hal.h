@@ -29,7 +29,11 @@ uint16_t hal_can_write(const fw_can_frame_t *f);
 uint16_t hal_sci_read(uint16_t *buf, uint16_t max);
 /* Queue the n octets of one frame on the RS485 transmitter (the port drives DE), all or none:
  * n if they fit, else 0 and nothing queued.  A Modbus RTU frame cut short is no frame, and the
- * next one would follow it without the 3.5-character silence that delimits RTU frames. */
+ * next one would follow it without the 3.5-character silence that delimits RTU frames.
+ * All or none keeps frames whole; it does not space them: a frame queued while the one before
+ * is still going out follows it without that silence.  The control task writes one frame per
+ * period, and a frame (77 octets at most) takes well under a period at the drives' baud rate,
+ * so the silence is the rest of the period; a task that overruns its period can break it. */
 uint16_t hal_rs485_write(const uint16_t *buf, uint16_t n);
 /* Free-running microseconds, counting up (wraps modulo 2^32; compare by unsigned difference).
  * The F28335's CPU timers count down: with Timer 1 at PRD = 0xFFFFFFFF and a 1 MHz tick
