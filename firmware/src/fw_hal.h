@@ -32,7 +32,7 @@ uint16_t hal_sci_read(uint16_t *buf, uint16_t max);
  * next one would follow it without the 3.5-character silence that delimits RTU frames.
  * All or none keeps frames whole; it does not space them: a frame queued while the one before
  * is still going out follows it without that silence.  The control task writes one frame per
- * period, and a frame (77 octets at most) takes well under a period at the drives' baud rate,
+ * period, and a frame (77 octets at most: 0.85 ms at the port's 1 Mbaud 8E1) takes well under one,
  * so the silence is the rest of the period; a task that overruns its period can break it. */
 uint16_t hal_rs485_write(const uint16_t *buf, uint16_t n);
 /* Free-running microseconds, counting up (wraps modulo 2^32; compare by unsigned difference).
