@@ -71,12 +71,11 @@ def refuse_foreign_run_files(path: Path, option: str = "--out") -> None:
     """
     present = [n for n in RUN_FILES if os.path.lexists(path / n)]
     if present and not holds_run(path):
+        are, them = ("is", "it") if len(present) == 1 else ("are", "them")
         raise ConfigError("(command line)", option, str(path),
-                          f"a folder whose files named like a run's are an earlier lce-bench run's ({', '.join(present)} "
-                          f"{'is' if len(present) == 1 else 'are'} there, but no run's metrics.json beside "
-                          f"{'it' if len(present) == 1 else 'them'}: a run would replace "
-                          f"{'it' if len(present) == 1 else 'them'}; move {'it' if len(present) == 1 else 'them'}, "
-                          "or choose another folder)")
+                          f"a folder whose files named like a run's are an earlier lce-bench run's "
+                          f"({', '.join(present)} {are} there, but no run's metrics.json beside {them}: a run "
+                          f"would replace {them}; move {them}, or choose another folder)")
 
 
 class FolderBusy(ConfigError):
@@ -145,11 +144,7 @@ def set_aside(stage: Path, path: Path, prefix: str) -> Path:
         started = (stage / STAGE_MARK).stat().st_mtime
     except OSError:
         started = time.time()
-    base = path / (prefix + time.strftime("%Y%m%d-%H%M%S", time.localtime(started)))
-    target, n = base, 1
-    while os.path.lexists(target):
-        n += 1
-        target = base.with_name(f"{base.name}-{n}")
+    target = unused_name(path / (prefix + time.strftime("%Y%m%d-%H%M%S", time.localtime(started))))
     os.rename(stage, target)
     with contextlib.suppress(FileNotFoundError):
         (target / STAGE_MARK).unlink()
@@ -274,7 +269,11 @@ def default_run_folder(name: str, root: Path = Path("runs"), now: float | None =
     or replaced the first's files once it had ended): a name taken already gets ``-2``, ``-3``, ...
     """
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    base = root / f"{folder_name(name, NAME_MAX - 24)}-{stamp}"  # (24: the stamp and a -NN)
+    return unused_name(root / f"{folder_name(name, NAME_MAX - 24)}-{stamp}")  # (24: the stamp and a -NN)
+
+
+def unused_name(base: Path) -> Path:
+    """``base``, or ``base-2``, ``base-3``, ... : the first that names nothing yet."""
     folder, n = base, 1
     while os.path.lexists(folder):
         n += 1
