@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from ..cli.outdir import (FolderBusy, folder_name, missing_above, prepare_out, refuse_foreign_run_files,
-                          refuse_other_kind, remove_made)
+                          refuse_other_kind, refuse_unusable_path, remove_made)
 from ..config import ConfigError
 from ..transports.can_bus import LinkError
 from .clock import BENCH_DT_S, CLOCKS
@@ -118,10 +118,7 @@ def _guard(fn):  # type: ignore[no-untyped-def]
         check_bench_dt(args.dt, "(command line)", "--dt", "leave --dt at its default")
         check_emulator_link(args)
         for option in ("rs485", "sci"):  # --rs485 "$PORT" with PORT unset: "could not open port : [Errno 2] ..."
-            port = getattr(args, option, None)
-            if port is not None and not port.strip():
-                raise ConfigError("(command line)", f"--{option}", port,
-                                  "a serial port, pty path or pyserial URL (the path is empty: an unset variable?)")
+            refuse_unusable_path(getattr(args, option, None), f"--{option}", "a serial port, pty path or pyserial URL")
         if args.stats is not None:  # written on exit: a path that cannot take it would fail only then
             stats = Path(args.stats)
             if stats.is_dir() or not stats.parent.is_dir():
