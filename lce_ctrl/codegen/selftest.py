@@ -56,15 +56,20 @@ def selftest_vectors(law, prog: Program, n_random: int = N_RANDOM, edge_labels: 
     from ..reference.replay32 import Replay32
 
     u, x = random_batch(law, n_random, seed=SEED, wild_fraction=wild_fraction)
-    labels = [f"random {i}" for i in range(n_random)]
     eu, ex, elabels = edge_cases(law)
-    for label in (elabels if edge_labels is None else edge_labels):
+    labels = selftest_labels(n_random, elabels, edge_labels)
+    for label in labels[n_random:]:
         k = elabels.index(label)
         u = np.vstack([u, eu[k:k + 1]])
         x = np.vstack([x, ex[k:k + 1]])
-        labels.append(label)
     y, xn = Replay32(prog).batch(u, x)
     return u, x, y, xn, labels
+
+
+def selftest_labels(n_random: int, all_edge_labels: list[str], edge_labels: tuple[str, ...] | None) -> list[str]:
+    """The label of each vector :func:`selftest_vectors` draws, in its order: the random rows, then
+    ``edge_labels`` (None: every one of ``all_edge_labels``, ``cases.edge_cases``'s)."""
+    return [f"random {i}" for i in range(n_random)] + list(all_edge_labels if edge_labels is None else edge_labels)
 
 
 def _table(name: str, rows: np.ndarray, labels: list[str], width: str) -> list[str]:

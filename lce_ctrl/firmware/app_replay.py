@@ -42,7 +42,8 @@ import numpy as np
 
 from .binding import CAN_STAT_KEYS, VISION_STAT_KEYS
 from .build import FIRMWARE_DIR
-from .qemu_m4 import ARM_CC, HARNESS_DIR, M4_FLAGS, QEMU, QEMU_ARGS, M4RunError, M4ToolMissing, missing_tools, run_tool
+from .qemu_m4 import (ARM_CC, HARNESS_DIR, M4_FLAGS, QEMU, QEMU_ARGS, M4RunError, M4ToolMissing, check_opt, missing_tools,
+                      run_tool)
 
 #: stream operations of the C table (firmware/qemu/m4_app_table.h)
 OP_TASK, OP_CAN, OP_SCI = 1, 2, 3
@@ -376,8 +377,7 @@ def run_apps_on_m4(recs: list[AppRecording], *, opt: str = "-O2", timeout_s: flo
     generated core at -O2, QEMU ~0.3 s for a 150-tick table); each recording only adds its
     table's object and a link.  All recordings must come from the same core.
     """
-    if opt not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
-        raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
+    check_opt(opt)
     if any(r.core_sources != recs[0].core_sources for r in recs[1:]):
         raise ValueError("the recordings come from different cores: run them one at a time")
     why = missing_tools()

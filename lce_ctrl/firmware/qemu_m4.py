@@ -81,6 +81,16 @@ def missing_tools() -> str | None:
             + " ".join(p for _, p in missing) + "; .ci/run installs them)")
 
 
+#: the optimisation flags the harness builds with
+OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+
+
+def check_opt(opt: str) -> None:
+    """ValueError unless ``opt`` is one of :data:`OPT_LEVELS`."""
+    if opt not in OPT_LEVELS:
+        raise ValueError(f"opt must be one of {' '.join(OPT_LEVELS)}, got {opt!r}")
+
+
 def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt: str = "-O2",
                        fpscr_set: int = 0, timeout_s: float = 120.0) -> M4SelftestResult:
     """Build the self-test of the core in ``core_dir`` for the Cortex-M4F and run it under QEMU.
@@ -95,11 +105,10 @@ def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt
     why = missing_tools()
     if why:
         raise M4ToolMissing(why)
-    if opt not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
-        raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
+    check_opt(opt)
     if not 0 <= fpscr_set < 2 ** 32:
         raise ValueError(f"fpscr_set must be a 32-bit mask, got {fpscr_set!r}")
-    rc, text = _build_and_run([HARNESS_DIR / f for f in HARNESS_FILES] + [core / f for f in CORE_FILES], [core],
+    rc, text = build_and_run([HARNESS_DIR / f for f in HARNESS_FILES] + [core / f for f in CORE_FILES], [core],
                               [f"M4_FPSCR_SET={fpscr_set:#x}u"] if fpscr_set else [], opt, timeout_s,
                               f"the self-test of {core}")
     m = _LINE.search(text)
@@ -152,9 +161,13 @@ def _stop_group(p: subprocess.Popen) -> None:
             return
 
 
-def _build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[str], opt: str, timeout_s: float,
-                   what: str) -> tuple[int, str]:
-    """Link ``sources`` with the bare-metal start-up for mps2-an386 and run them: (exit status, output)."""
+def build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[str], opt: str, timeout_s: float,
+                   what: str, qemu_args: tuple[str, ...] = (), elf_copy: Path | None = None) -> tuple[int, str]:
+    """Link ``sources`` with the bare-metal start-up for mps2-an386 and run them: (exit status, output).
+
+    ``qemu_args``: more options for QEMU (the step cost's ``-icount``); ``elf_copy``: where to keep
+    the program (the step cost disassembles it).
+    """
     with tempfile.TemporaryDirectory(prefix="lce-m4-") as tmp:
         elf = Path(tmp) / "program.elf"
         cmd = [ARM_CC, *M4_FLAGS, opt, "-T", str(HARNESS_DIR / "m4_qemu.ld"),
@@ -163,8 +176,10 @@ def _build_and_run(sources: list[Path], include_dirs: list[Path], defines: list[
         r = run_tool(cmd)
         if r.returncode != 0 or r.stderr.strip():
             raise M4RunError(f"the Cortex-M4F build of {what} failed:\n{r.stderr.strip()}")
+        if elf_copy is not None:
+            shutil.copyfile(elf, elf_copy)
         try:
-            r = run_tool([QEMU, *QEMU_ARGS, "-kernel", str(elf)], timeout_s)
+            r = run_tool([QEMU, *QEMU_ARGS, *qemu_args, "-kernel", str(elf)], timeout_s)
         except subprocess.TimeoutExpired:
             raise M4RunError(f"{QEMU} did not finish {what} in {timeout_s:g} s") from None
     return r.returncode, r.stdout + "\n" + r.stderr  # semihosting writes to QEMU's stderr
@@ -181,15 +196,14 @@ def run_fuzz_on_m4(n_streams: int, seed: int = 1, *, opt: str = "-O2", timeout_s
 
     if not (0 <= n_streams < 2 ** 32 and 0 <= seed < 2 ** 32):
         raise ValueError(f"n_streams and seed must be 0 .. 2**32 - 1, got {n_streams}, {seed}")
-    if opt not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
-        raise ValueError(f"opt must be one of -O0 -O1 -O2 -O3 -Os, got {opt!r}")
+    check_opt(opt)
     why = missing_tools()
     if why:
         raise M4ToolMissing(why)
     src, host = FIRMWARE_DIR / "src", FIRMWARE_DIR / "host"
     sources = [HARNESS_DIR / "m4_start.c", HARNESS_DIR / "m4_fuzz_main.c", host / "fw_fuzz.c",
                *(src / f for f in ("fw_bytes.c", "fw_can.c", "fw_modbus.c", "fw_vision.c"))]
-    rc, text = _build_and_run(sources, [src, host], [f"M4_FUZZ_STREAMS={n_streams}uL", f"M4_FUZZ_SEED={seed}uL"],
+    rc, text = build_and_run(sources, [src, host], [f"M4_FUZZ_STREAMS={n_streams}uL", f"M4_FUZZ_SEED={seed}uL"],
                               opt, timeout_s, "the parser fuzz")
     m = re.search(r"LCE_FUZZ((?: \d+){%d})" % len(FUZZ_KEYS), text)
     if m is None or rc not in (0, 1):
