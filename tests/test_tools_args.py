@@ -31,6 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
     (["bench_lockstep.py", "--link", "direct"], "--link"),
     (["bench_lockstep.py", "--scenario", "no_such_scene"], "no_such_scene"),
     (["m4_selftest.py", "--levels", "O9"], "--levels"),
+    (["m4_step_cost.py", "--levels", "O9"], "--levels"),
+    (["m4_step_cost.py", "--dir", "tools"], "lce_core.c"),
+    (["m4_step_cost.py", "--dir", ""], "--dir ''"),
+    (["m4_step_cost.py", "--random", "-1"], "--random must be 0 .. 1000"),
+    (["m4_step_cost.py", "--random", "100000"], "--random must be 0 .. 1000"),  # the tables would not fit the board
+    (["m4_step_cost.py", "--random", "5", "--dir", "tools"], "leave out --dir"),
     (["m4_selftest.py", "--app", "--app-seconds", "0"], "--app-seconds"),
     (["m4_selftest.py", "--app", "--app-faults", "no_such_profile"], "--app-faults"),
     (["cycle_report.py", "--config", "no/such/robot.toml"], "--config"),
