@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .build import FIRMWARE_DIR
-from .m4_paths import disassemble, longest_path
+from .m4_paths import OBJDUMP, disassemble, longest_path
 from .qemu_m4 import HARNESS_DIR, M4RunError, M4ToolMissing, build_and_run, check_opt, many_vector_sources, \
     missing_tools
 
@@ -132,7 +132,12 @@ def measure_step_cost_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", l
         if rc != 0:
             raise M4RunError(f"the step cost program exited with {rc} (output: {text.strip()[-300:]!r})")
         try:
-            bound = longest_path(disassemble([elf]), "lce_core_step")
+            functions = disassemble([elf])
+        except FileNotFoundError:
+            raise M4ToolMissing(f"{OBJDUMP} not installed (Debian: apt-get install binutils-arm-none-eabi, "
+                                "which gcc-arm-none-eabi brings)") from None
+        try:
+            bound = longest_path(functions, "lce_core_step")
         except (ValueError, KeyError) as exc:  # UnknownControlFlow is a ValueError
             raise M4RunError(f"the M4F code of lce_core_step has no fixed cost: {exc}") from exc
     counts, per = parse_cost_output(text)
