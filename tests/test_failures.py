@@ -353,3 +353,19 @@ def test_markdown_rows_link_the_pictures_and_count_hooked_and_early_apart():
     assert "| 12 | stall | joint limit | 9.98 | " in page and "[png](failures-lce/scene-012.png)" in page
     assert "Collisions with the obstacle inside the arm's loop (any category): 2; collisions before 1 s: 1." in page
     assert "png" not in failures.markdown("LCE", 20, [_STALL], None)
+
+
+def test_a_stalls_zoomed_pictures_follow_the_ee_and_a_collisions_stay_on_the_contact(law):
+    """The arm stretched along +x (EE at the sum of the links), then turned 90 degrees at the base
+    (EE on +y): a stall's zoom is centred on each step's own EE (the EE at the end left the earlier
+    pictures empty); a collision's stays where the contact is, in all four."""
+    total = float(np.sum(law.cfg.link_lengths_mm))
+    turned = np.zeros(7)
+    turned[0] = math.pi / 2
+    far = [((0.0, -500.0), 20.0)]
+    rec = _rows_record(law, [(np.zeros(7), (0.0, 0.0, 0.0), far), (turned, (0.0, 0.0, 0.0), far)])
+    stall = {"kind": "stall", "step": 1}
+    assert failures.zoom_centre(rec, stall, 0) == pytest.approx([total, 0.0])
+    assert failures.zoom_centre(rec, stall, 1) == pytest.approx([0.0, total], abs=1e-9)
+    hit = {"kind": "collision", "step": 1, "obstacle": 1}
+    assert failures.zoom_centre(rec, hit, 0) == pytest.approx([0.0, -500.0])

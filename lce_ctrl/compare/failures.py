@@ -112,6 +112,15 @@ def snapshot_steps(k_end: int, span: int) -> list[int]:
     return [int(round(first + (k_end - first) * i / 3)) for i in range(4)]
 
 
+def zoom_centre(rec: Recorder, case: dict[str, Any], k: int) -> np.ndarray:
+    """Where the zoomed picture of step ``k`` is centred: on the contact for a collision (the same
+    place in all four, so the obstacle is seen coming), on the EE of that step for a stall (the EE
+    at the end left the earlier pictures of an arm that had moved empty)."""
+    if case["kind"] == "collision":
+        return np.asarray(rec.obstacles[case["step"]][case["obstacle"] - 1][0], dtype=float)
+    return joint_positions(np.asarray(rec.law.cfg.link_lengths_mm), rec.theta[k])[-1]
+
+
 def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, title: str) -> None:
     """Four snapshots before the contact (0.9 s, 0.6 s, 0.3 s, 0) or over the last 3 s of a stall
     (:func:`snapshot_steps`); top row the whole workspace, bottom row zoomed on the contact (or on the EE)."""
@@ -124,15 +133,12 @@ def plot_case(rec: Recorder, scene: Scenario, case: dict[str, Any], path: Path, 
     dt = rec.law.cfg.dt_s
     k_end = case["step"]
     ks = snapshot_steps(k_end, 45 if case["kind"] == "collision" else 150)
-    if case["kind"] == "collision":
-        focus = rec.obstacles[k_end][case["obstacle"] - 1][0]
-    else:
-        focus = joint_positions(links, rec.theta[k_end])[-1]
     reach = float(np.sum(links)) + 40.0
     goal = scene.object.at(scene.duration_s)
     fig, axes = plt.subplots(2, 4, figsize=(15, 7.6))
-    for row, (centre, half) in enumerate(((np.zeros(2), reach), (focus, 160.0))):
+    for row in range(2):
         for ax, k in zip(axes[row], ks):
+            centre, half = (np.zeros(2), reach) if row == 0 else (zoom_centre(rec, case, k), 160.0)
             j = joint_positions(links, rec.theta[k])
             ax.plot(j[:, 0], j[:, 1], "-o", color="k", ms=2.5, lw=1.6)
             trail = np.arange(max(0, k - int(round(0.5 / dt))), k + 1)
