@@ -127,7 +127,31 @@ def test_lce_codegen_verify_m4_checks_the_folder_it_wrote(tmp_path, capsys):
     from lce_ctrl.cli.codegen import main as codegen_main
 
     assert codegen_main(["--out", str(tmp_path / "gen"), "--verify-m4"]) == 0
-    assert "--verify-m4: the Cortex-M4F computes the host's bits (20 vectors, 0 ULP)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "--verify-m4: the Cortex-M4F computes the host's bits (20 vectors, 0 ULP)" in out
+    assert "--verify-m4: a fixed cost: no loop in the step's code, at most 27,467 Cortex-M4F instructions" in out
+
+
+@pytest.mark.parametrize("outcome, status, needle", [
+    ("loop", 1, "--verify-m4: the M4F code of lce_core_step has no fixed cost: lce_sqrtf has a loop"),
+    ("tools", 2, "error: --verify-m4: arm-none-eabi-objdump not installed"),
+])
+def test_lce_codegen_verify_m4_reports_a_loop_and_missing_tools_after_the_bits(tmp_path, capsys, monkeypatch,
+                                                                             outcome, status, needle):
+    from lce_ctrl.cli.codegen import verify_on_m4
+    from lce_ctrl.firmware import m4_cost
+
+    def fake(folder):
+        assert folder == tmp_path
+        if outcome == "loop":
+            raise m4_cost.NoFixedCost("the M4F code of lce_core_step has no fixed cost: lce_sqrtf has a loop "
+                                      "(closing at 0x1234): its cost depends on how often it runs")
+        raise M4ToolMissing("arm-none-eabi-objdump not installed (Debian: apt-get install binutils-arm-none-eabi)")
+
+    monkeypatch.setattr(qemu_m4, "run_selftest_on_m4", lambda folder: qemu_m4.M4SelftestResult(20, 0, 0, 0, 0))
+    monkeypatch.setattr(m4_cost, "measure_step_cost_on_m4", fake)
+    assert verify_on_m4(tmp_path) == status
+    assert needle in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("outcome, status, needle", [

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lce_ctrl.firmware.m4_cost import (instructions_from_ticks, measure_many_vectors_cost_on_m4,
+from lce_ctrl.firmware.m4_cost import (NoFixedCost, instructions_from_ticks, measure_many_vectors_cost_on_m4,
                                        measure_step_cost_on_m4, parse_cost_output)
 from lce_ctrl.firmware.m4_paths import (UnknownControlFlow, disassemble, find_loop, longest_path,
                                         parse_disassembly)
@@ -153,7 +153,7 @@ def test_a_core_with_a_loop_on_data_is_refused(tmp_path):
     assert head in math
     (tmp_path / "lce_math.c").write_text(math.replace(
         head, head + "    while (x > 4.0f) {\n        x = x * 0.25f;\n    }\n", 1))
-    with pytest.raises(M4RunError, match="has a loop"):
+    with pytest.raises(NoFixedCost, match="lce_sqrtf has a loop"):
         measure_step_cost_on_m4(tmp_path, opt="-O2")
 
 

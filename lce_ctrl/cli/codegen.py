@@ -17,8 +17,9 @@ it an error (status 2, nothing written), for scripts and CI.
 
 ``--verify-m4`` then runs the written folder's self-test on QEMU's emulated
 Cortex-M4F (``lce_ctrl/firmware/qemu_m4.py``; needs arm-none-eabi-gcc and
-qemu-system-arm): status 1 when a vector gives other bits than the host's
-reference, 2 when the tools are missing.
+qemu-system-arm) and checks that gcc's code of the step has no loop
+(``lce_ctrl/firmware/m4_cost.py``): status 1 when a vector gives other bits than
+the host's reference or the step has a loop, 2 when the tools are missing.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fail-over-budget", action="store_true",
                     help="exit with status 2 and write nothing when the step exceeds the target's cycle or memory budget")
     ap.add_argument("--verify-m4", action="store_true",
-                    help="after writing, run the self-test on QEMU's emulated Cortex-M4F (status 1 on other bits)")
+                    help="after writing, run the self-test on QEMU's emulated Cortex-M4F and check that the step's "
+                         "code has no loop (status 1 on other bits or a loop)")
     return ap
 
 
@@ -129,6 +131,26 @@ def verify_on_m4(out: Path, quiet: bool = False) -> int:
         return 1
     if not quiet:
         print(f"lce-codegen: --verify-m4: the Cortex-M4F computes the host's bits ({r.vectors} vectors, 0 ULP)")
+    return verify_fixed_cost_on_m4(out, quiet)
+
+
+def verify_fixed_cost_on_m4(out: Path, quiet: bool = False) -> int:
+    """The folder's step on the emulated Cortex-M4F has no loop: 0 (with its bound), 1 it has one, 2 it could not run."""
+    from ..firmware import m4_cost
+    from ..firmware.qemu_m4 import M4RunError, M4ToolMissing
+
+    try:
+        c = m4_cost.measure_step_cost_on_m4(out)
+    except m4_cost.NoFixedCost as exc:
+        print(f"lce-codegen: --verify-m4: {exc}", file=sys.stderr)
+        return 1
+    except (M4ToolMissing, M4RunError) as exc:
+        print(f"lce-codegen: error: --verify-m4: {exc}", file=sys.stderr)
+        return 2
+    if not quiet:
+        print(f"lce-codegen: --verify-m4: a fixed cost: no loop in the step's code, at most {c.longest_path:,} "
+              f"Cortex-M4F instructions per step at {c.opt} ({c.least:,} .. {c.most:,} measured on the "
+              f"{len(c.instructions)} vectors; tools/m4_step_cost.py)")
     return 0
 
 

@@ -46,6 +46,10 @@ _ROW = re.compile(r"LCE_COST v=(\d+) ticks=(\d+)")
 _END = re.compile(r"LCE_COST_END vectors=(\d+)")
 
 
+class NoFixedCost(M4RunError):
+    """gcc's code of the step has a loop, or a jump the analysis cannot follow: no bound for all inputs."""
+
+
 @dataclass(frozen=True)
 class M4StepCost:
     """Instructions per ``lce_core_step`` on each vector, as the emulated M4F executed them."""
@@ -139,7 +143,7 @@ def measure_step_cost_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", l
         try:
             bound = longest_path(functions, "lce_core_step")
         except (ValueError, KeyError) as exc:  # UnknownControlFlow is a ValueError
-            raise M4RunError(f"the M4F code of lce_core_step has no fixed cost: {exc}") from exc
+            raise NoFixedCost(f"the M4F code of lce_core_step has no fixed cost: {exc}") from exc
     counts, per = parse_cost_output(text)
     names = labels if labels is not None else [f"vector {i}" for i in range(len(counts))]
     if len(names) != len(counts):
