@@ -133,7 +133,7 @@ def test_lce_codegen_verify_m4_checks_the_folder_it_wrote(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("outcome, status, needle", [
-    ("loop", 1, "--verify-m4: the M4F code of lce_core_step has no fixed cost: lce_sqrtf has a loop"),
+    ("loop", 1, "--verify-m4: the M4F code of lce_core_step has no bound for every input: lce_sqrtf has a loop"),
     ("tools", 2, "error: --verify-m4: arm-none-eabi-objdump not installed"),
 ])
 def test_lce_codegen_verify_m4_reports_a_loop_and_missing_tools_after_the_bits(tmp_path, capsys, monkeypatch,
@@ -144,7 +144,7 @@ def test_lce_codegen_verify_m4_reports_a_loop_and_missing_tools_after_the_bits(t
     def fake(folder):
         assert folder == tmp_path
         if outcome == "loop":
-            raise m4_cost.NoFixedCost("the M4F code of lce_core_step has no fixed cost: lce_sqrtf has a loop "
+            raise m4_cost.NoFixedCost("the M4F code of lce_core_step has no bound for every input: lce_sqrtf has a loop "
                                       "(closing at 0x1234): its cost depends on how often it runs")
         raise M4ToolMissing("arm-none-eabi-objdump not installed (Debian: apt-get install binutils-arm-none-eabi)")
 
@@ -331,13 +331,13 @@ def test_lce_codegen_verify_m4_stopped_by_sigterm_is_one_line_and_leaves_no_buil
 
 @pytest.fixture
 def no_m4_build(monkeypatch):
-    """The M4F drivers with the tools 'installed' and no build or QEMU run: ``_build_and_run`` fails the test."""
+    """The M4F drivers with the tools 'installed' and no build or QEMU run: ``build_and_run`` fails the test."""
     monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
 
     def no_build(*args, **kw):
         pytest.fail("the options should have been refused before any build")
 
-    monkeypatch.setattr(qemu_m4, "_build_and_run", no_build)
+    monkeypatch.setattr(qemu_m4, "build_and_run", no_build)
 
 
 @pytest.mark.parametrize("call", [
@@ -365,7 +365,7 @@ def test_a_selftest_whose_exit_status_disagrees_with_its_line_is_an_error(monkey
     """The program exits 1 exactly when it saw failed vectors: any other pairing (a fault after the line,
     a line from something else) is no verdict."""
     monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
-    monkeypatch.setattr(qemu_m4, "_build_and_run", lambda *a: (rc, "semihosting\n" + _selftest_line(failed)))
+    monkeypatch.setattr(qemu_m4, "build_and_run", lambda *a: (rc, "semihosting\n" + _selftest_line(failed)))
     if ok:
         assert run_selftest_on_m4() == qemu_m4.M4SelftestResult(20, failed, 7 if failed else 0, 3, 4)
     else:
@@ -379,7 +379,7 @@ def test_fuzz_counters_from_a_run_that_crashed_are_an_error(monkeypatch, rc, ok)
 
     monkeypatch.setattr(qemu_m4, "missing_tools", lambda: None)
     line = "LCE_FUZZ " + " ".join(str(10 + k) for k in range(len(FUZZ_KEYS)))
-    monkeypatch.setattr(qemu_m4, "_build_and_run", lambda *a: (rc, line + "\n"))
+    monkeypatch.setattr(qemu_m4, "build_and_run", lambda *a: (rc, line + "\n"))
     if ok:
         assert qemu_m4.run_fuzz_on_m4(5) == {k: 10 + i for i, k in enumerate(FUZZ_KEYS)}
     else:
