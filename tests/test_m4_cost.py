@@ -3,14 +3,16 @@ measurement under QEMU against it (where arm-none-eabi-gcc and qemu-system-arm a
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
 import pytest
 
+from lce_ctrl.firmware import m4_cost
 from lce_ctrl.firmware.m4_cost import (NoFixedCost, instructions_from_ticks, measure_many_vectors_cost_on_m4,
                                        measure_step_cost_on_m4, parse_cost_output)
-from lce_ctrl.firmware.m4_paths import (UnknownControlFlow, disassemble, find_loop, longest_path,
+from lce_ctrl.firmware.m4_paths import (UnknownControlFlow, disassemble, entry_points, find_loop, longest_path,
                                         parse_disassembly)
 from lce_ctrl.firmware.qemu_m4 import M4RunError, missing_tools
 
@@ -76,13 +78,75 @@ def test_a_backward_branch_into_straight_code_is_not_a_loop():
 
 @pytest.mark.parametrize("line, needle", [
     (" 208:	bx	r3", "through a register"),
-    (" 208:	tbb	[pc, r1]", "through a register or a table"),
+    (" 208:	tbb	[pc, r1]", "through a register, memory or a table"),
+    (" 208:	bxeq	r3", "through a register"),                       # conditional, in an IT block
+    (" 208:	ldrne.w	pc, [r3]", "through a register, memory"),
+    (" 208:	moveq	pc, r3", "through a register"),
+    (" 208:	ldmia.w	r3, {r0, pc}", "memory"),                      # loads pc from another base than sp!
+    (" 208:	bl	104 <helper+0x4>", "enters no function of the listing at its start"),
     (" 208:	beq.n	900 <elsewhere+0x4>", "no target in the function"),
 ])
 def test_a_jump_the_analysis_cannot_follow_is_refused(line, needle):
     f = parse_disassembly(DIAMOND.replace(" 208:	adds	r0, #2", line))
     with pytest.raises(UnknownControlFlow, match=needle):
         longest_path(f, "step")
+
+
+def test_conditional_calls_returns_and_tail_calls_keep_both_ways():
+    """In an IT block: ``bleq`` is a call (its callee counted) that goes on; ``popne {pc}`` and
+    ``ldmiaeq sp!, {pc}`` return or go on; ``beq.w helper`` tails into helper or goes on; ``blt`` is a
+    branch ("less than"), not a call."""
+    text = """
+00000100 <helper>:
+ 100:	movs	r1, #1
+ 102:	adds	r0, r0, r1
+ 104:	bx	lr
+
+00000200 <g>:
+ 200:	cmp	r0, #0
+ 202:	it	eq
+ 204:	bleq	100 <helper>
+ 208:	it	ne
+ 20a:	popne	{r4, pc}
+ 20c:	it	eq
+ 20e:	ldmiaeq.w	sp!, {r4, pc}
+ 212:	blt.n	218 <g+0x18>
+ 214:	beq.w	100 <helper>
+ 218:	adds	r0, #1
+ 21a:	bx	lr
+ 21c:	.word	0x20000010
+"""
+    f = parse_disassembly(text)
+    # cmp, it, bleq (1 + 3), it, popne, it, ldmiaeq, blt, beq.w (1 + 3, then on), adds, bx lr = 17
+    assert longest_path(f, "g") == 17
+    assert find_loop(f["g"], entry_points(f)) is None  # the literal pool's word after the return is never run
+
+
+def test_a_listing_that_ends_where_the_code_runs_on_is_refused():
+    """A symbol in a function's middle cuts its listing: the first part falls into the second."""
+    f = parse_disassembly(DIAMOND.replace(" 20e:	pop	{r4, pc}", " 20e:	adds	r0, #3"))
+    with pytest.raises(UnknownControlFlow, match="the listing ends at 0x20e"):
+        longest_path(f, "step")
+
+
+def test_two_static_functions_of_one_name_are_told_apart_by_address():
+    text = DIAMOND + """
+00000500 <helper>:
+ 500:	movs	r1, #1
+ 502:	adds	r0, r0, r1
+ 504:	adds	r0, r0, r1
+ 506:	adds	r0, r0, r1
+ 508:	adds	r0, r0, r1
+ 50a:	bx	lr
+
+00000600 <caller>:
+ 600:	bl	500 <helper>
+ 604:	bx	lr
+"""
+    f = parse_disassembly(text)
+    assert set(f) >= {"helper", "helper@500"}
+    assert longest_path(f, "caller") == 1 + 6 + 1
+    assert longest_path(f, "step") == 9  # still the first helper's 3
 
 
 def test_a_function_that_calls_itself_is_a_loop():
@@ -93,28 +157,38 @@ def test_a_function_that_calls_itself_is_a_loop():
 
 def test_a_call_outside_the_analysed_code_is_refused():
     f = parse_disassembly(DIAMOND.replace("bl	100 <helper>", "bl	900 <memset>"))
-    with pytest.raises(ValueError, match="calls memset"):
+    with pytest.raises(UnknownControlFlow, match="memset> at 0x204: enters no function of the listing"):
         longest_path(f, "step")
 
 
 def test_ticks_become_instructions_when_the_calibration_is_a_straight_line():
     per = 25.6  # 1024 ns per instruction, 40 ns per SysTick tick
     reads = 1  # what the reads add to a block of nops
-    t = [int((n + reads) * per) for n in (100, 600, 1100)]
+    t = [int((n + reads) * per) for n in (100, 5100, 10100)]
     counts, got = instructions_from_ticks([int((25_000 + reads) * per), int((26_387 + reads) * per)], *t)
-    assert counts == [25_000, 26_387] and got == pytest.approx(per, rel=1e-3)
+    assert counts == [25_000, 26_387] and got == pytest.approx(per, rel=1e-4)
+
+
+def test_the_calibration_is_not_off_by_the_rounding_of_one_tick():
+    """QEMU's SysTick rounds each reading to a tick: with 25.6 ticks per instruction, blocks 1,000
+    nops apart gave 25.599, one instruction too many on every 25,000-instruction step."""
+    per = 25.6
+    for shift in (0.0, 0.4, 0.9):  # where between two ticks the blocks start
+        t = [int((n + 1) * per + shift) for n in (100, 5100, 10100)]
+        counts, _ = instructions_from_ticks([int((25_000 + 1) * per + shift)], *t)
+        assert counts == [25_000]
 
 
 def test_a_calibration_that_is_not_a_straight_line_is_an_error():
     """Without -icount, SysTick follows the host's clock: the three blocks do not line up."""
     with pytest.raises(M4RunError, match="not exact"):
-        instructions_from_ticks([1000], 2586, 9000, 28186)
+        instructions_from_ticks([1000], 2586, 90000, 258586)
     with pytest.raises(M4RunError, match="not exact"):
         instructions_from_ticks([1000], 0, 0, 0)  # a timer that did not move
 
 
 def test_output_that_misses_a_vector_is_an_error():
-    head = "LCE_COST_CAL nop100=2586 nop600=15386 nop1100=28186\n"
+    head = "LCE_COST_CAL nop100=2586 nop5100=130586 nop10100=258586\n"
     ok = head + "LCE_COST v=0 ticks=640000\nLCE_COST v=1 ticks=650000\nLCE_COST_END vectors=2\n"
     assert parse_cost_output(ok)[0] == [24_999, 25_390]
     with pytest.raises(M4RunError, match="every vector"):
@@ -127,18 +201,32 @@ def test_the_shipped_core_has_no_loop_and_every_measured_step_is_within_its_long
         r = measure_step_cost_on_m4(opt=opt)
         assert r.ticks_per_instruction == pytest.approx(25.6, abs=0.01)  # 2**10 ns / 40 ns (25 MHz)
         assert len(r.instructions) == 20
-        # the measurement adds the call's few instructions (arguments, bl) to the step's own
-        assert r.most <= r.longest_path + 16, r
+        # the measurement adds the call's few instructions (arguments, bl) to the step's own (and
+        # measure_step_cost_on_m4 refuses a measurement beyond that)
+        assert r.most <= r.longest_path + m4_cost.CALL_OVERHEAD, r
         # a bound that is not vacuous: the dearest input comes within 10 % of it
         assert r.longest_path < 1.10 * r.most, r
         assert r.spread < 0.10, r
 
 
 @needs_m4
+@pytest.mark.parametrize("bound, needle", [
+    (20_000, "more than the longest path through its code (20,000) and the call"),  # the analysis undercounts
+    (700_000, "more than SysTick's 24 bits hold"),
+])
+def test_a_measurement_beyond_the_bound_or_beyond_systick_is_an_error(monkeypatch, bound, needle):
+    from lce_ctrl.firmware import m4_cost
+
+    monkeypatch.setattr(m4_cost, "longest_path", lambda functions, name: bound)
+    with pytest.raises(M4RunError, match=re.escape(needle)):
+        measure_step_cost_on_m4(opt="-O2")
+
+
+@needs_m4
 def test_the_edge_cases_stay_within_the_bound_too(law):
     r = measure_many_vectors_cost_on_m4(law, 50, opt="-O2")
     assert len(r.instructions) > 500
-    assert r.most <= r.longest_path + 16, (r.most, r.longest_path, r.label_of(r.most))
+    assert r.most <= r.longest_path + m4_cost.CALL_OVERHEAD, (r.most, r.longest_path, r.label_of(r.most))
     assert r.spread < 0.15, (r.least, r.label_of(r.least), r.most, r.label_of(r.most))
 
 

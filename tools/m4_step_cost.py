@@ -13,8 +13,9 @@ make it execute more). ``--random N`` measures N random vectors (a tenth with
 magnitudes 1e-30 .. 1e30) and every edge case (NaN, inf, denormals, singular
 arms, obstacles at the EE) of the default law's core instead of the folder's
 shipped self-test vectors, and names the cheapest and dearest.
-Exit 0, or 2 when a tool is missing, the folder is not an lce-codegen output,
-or the step's code has a loop or a jump the analysis cannot follow.
+Exit 0; 1 when the step's code has a loop or a jump the analysis cannot follow
+(no bound for every input); 2 when a tool is missing or the folder is not an
+lce-codegen output.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from lce_ctrl.firmware.m4_cost import (M4StepCost, measure_many_vectors_cost_on_m4,  # noqa: E402
+from lce_ctrl.firmware.m4_cost import (M4StepCost, NoFixedCost, measure_many_vectors_cost_on_m4,  # noqa: E402
                                        measure_step_cost_on_m4)
 from lce_ctrl.firmware.qemu_m4 import M4RunError, M4ToolMissing  # noqa: E402
 
@@ -76,6 +77,9 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 r = measure_step_cost_on_m4(args.dir, opt=f"-{level}")
                 what = f"the self-test vectors of {args.dir}"
+        except NoFixedCost as exc:
+            print(f"m4_step_cost: {exc}", file=sys.stderr)
+            return 1
         except (M4ToolMissing, M4RunError) as exc:
             print(f"m4_step_cost: {exc}", file=sys.stderr)
             return 2

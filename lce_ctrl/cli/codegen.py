@@ -19,7 +19,8 @@ it an error (status 2, nothing written), for scripts and CI.
 Cortex-M4F (``lce_ctrl/firmware/qemu_m4.py``; needs arm-none-eabi-gcc and
 qemu-system-arm) and checks that gcc's code of the step has no loop
 (``lce_ctrl/firmware/m4_cost.py``): status 1 when a vector gives other bits than
-the host's reference or the step has a loop, 2 when the tools are missing.
+the host's reference or the step has a loop (or a jump the analysis cannot
+follow), 2 when the tools are missing.
 """
 
 from __future__ import annotations
@@ -135,7 +136,8 @@ def verify_on_m4(out: Path, quiet: bool = False) -> int:
 
 
 def verify_fixed_cost_on_m4(out: Path, quiet: bool = False) -> int:
-    """The folder's step on the emulated Cortex-M4F has no loop: 0 (with its bound), 1 it has one, 2 it could not run."""
+    """The folder's step on the emulated Cortex-M4F has a bound for every input: 0 (printed), 1 it has a loop or a
+    jump the analysis cannot follow, 2 it could not run."""
     from ..firmware import m4_cost
     from ..firmware.qemu_m4 import M4RunError, M4ToolMissing
 

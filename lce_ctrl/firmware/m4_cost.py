@@ -39,7 +39,7 @@ ICOUNT_ARGS = ("-icount", "shift=10")
 COST_FILES = ("m4_start.c", "m4_cost_main.c")
 #: the core's files the cost program links (the self-test's source is included by m4_cost_main.c)
 CORE_FILES = ("lce_core.c", "lce_math.c")
-_CAL = re.compile(r"LCE_COST_CAL nop100=(\d+) nop600=(\d+) nop1100=(\d+)")
+_CAL = re.compile(r"LCE_COST_CAL nop100=(\d+) nop5100=(\d+) nop10100=(\d+)")
 #: how far, in instructions, the calibration blocks may stray from a straight line
 CAL_TOLERANCE = 2.0
 _ROW = re.compile(r"LCE_COST v=(\d+) ticks=(\d+)")
@@ -48,6 +48,12 @@ _END = re.compile(r"LCE_COST_END vectors=(\d+)")
 
 class NoFixedCost(M4RunError):
     """gcc's code of the step has a loop, or a jump the analysis cannot follow: no bound for all inputs."""
+
+
+#: what the measurement adds to the step's own instructions: the call (arguments, ``bl``) between the reads
+CALL_OVERHEAD = 8
+#: SysTick's 24 bits: a step of more ticks would be measured modulo this
+SYSTICK_RANGE = 2 ** 24
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,7 @@ class M4StepCost:
     opt: str
     ticks_per_instruction: float
     #: the most instructions any input can make the step execute: the longest path through gcc's code
-    #: (``m4_paths.longest_path``; the measurements add the call's few instructions)
+    #: (``m4_paths.longest_path``; the measurements add the call's few, at most :data:`CALL_OVERHEAD`)
     longest_path: int
 
     @property
@@ -84,22 +90,23 @@ class M4StepCost:
         return self.labels[self.instructions.index(instructions)]
 
 
-def instructions_from_ticks(ticks: list[int], nop100: int, nop600: int, nop1100: int) -> tuple[list[int], float]:
+def instructions_from_ticks(ticks: list[int], nop100: int, nop5100: int, nop10100: int) -> tuple[list[int], float]:
     """(instructions per measurement, ticks per instruction) from SysTick readings.
 
-    ``nop100`` / ``nop600`` / ``nop1100``: the ticks across blocks of 100, 600
-    and 1,100 nops, read in one asm statement each. The ticks per instruction
-    come from the outer two; the middle one must then count as 500 more than the
-    first, to :data:`CAL_TOLERANCE` instructions, or the counting is not exact
-    (QEMU run without ``-icount``, where SysTick follows the host's clock) and
-    this raises M4RunError. What the reads add to a block (an instruction or two
-    under QEMU 7.2, which times an I/O access to about one instruction) is taken
-    off every measurement.
+    ``nop100`` / ``nop5100`` / ``nop10100``: the ticks across blocks of 100, 5,100
+    and 10,100 nops, read in one asm statement each. The ticks per instruction
+    come from the outer two (10,000 instructions apart, so a tick's rounding moves
+    a step's count by less than 0.01); the middle one must then count as 5,000
+    more than the first, to :data:`CAL_TOLERANCE` instructions, or the counting is
+    not exact (QEMU run without ``-icount``, where SysTick follows the host's
+    clock) and this raises M4RunError. What the reads add to a block (an
+    instruction or two under QEMU 7.2, which times an I/O access to about one
+    instruction) is taken off every measurement.
     """
-    per = (nop1100 - nop100) / 1000
-    if per <= 0 or abs((nop600 - nop100) / per - 500) > CAL_TOLERANCE:
-        raise M4RunError(f"QEMU's instruction counting is not exact (SysTick ticks across 100, 600 and 1,100 nops: "
-                         f"{nop100}, {nop600}, {nop1100}): run it with {' '.join(ICOUNT_ARGS)}")
+    per = (nop10100 - nop100) / 10_000
+    if per <= 0 or abs((nop5100 - nop100) / per - 5_000) > CAL_TOLERANCE:
+        raise M4RunError(f"QEMU's instruction counting is not exact (SysTick ticks across 100, 5,100 and 10,100 "
+                         f"nops: {nop100}, {nop5100}, {nop10100}): run it with {' '.join(ICOUNT_ARGS)}")
     reads = nop100 / per - 100
     return [round(t / per - reads) for t in ticks], per
 
@@ -140,11 +147,19 @@ def measure_step_cost_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", l
         except FileNotFoundError:
             raise M4ToolMissing(f"{OBJDUMP} not installed (Debian: apt-get install binutils-arm-none-eabi, "
                                 "which gcc-arm-none-eabi brings)") from None
+        if "lce_core_step" not in functions:
+            raise M4RunError(f"no lce_core_step in the disassembly of the step cost program built from {core}")
         try:
             bound = longest_path(functions, "lce_core_step")
-        except (ValueError, KeyError) as exc:  # UnknownControlFlow is a ValueError
-            raise NoFixedCost(f"the M4F code of lce_core_step has no fixed cost: {exc}") from exc
+        except ValueError as exc:  # a loop, or UnknownControlFlow
+            raise NoFixedCost(f"the M4F code of lce_core_step has no bound for every input: {exc}") from exc
     counts, per = parse_cost_output(text)
+    if (bound + CALL_OVERHEAD) * per >= SYSTICK_RANGE:
+        raise M4RunError(f"a step of up to {bound:,} instructions is more than SysTick's 24 bits hold at "
+                         f"{per:.2f} ticks per instruction: the measurement would wrap")
+    if max(counts) > bound + CALL_OVERHEAD:
+        raise M4RunError(f"a step measured {max(counts):,} instructions, more than the longest path through its "
+                         f"code ({bound:,}) and the call ({CALL_OVERHEAD}): the analysis (m4_paths) is wrong here")
     names = labels if labels is not None else [f"vector {i}" for i in range(len(counts))]
     if len(names) != len(counts):
         raise ValueError(f"{len(names)} labels for {len(counts)} vectors")
