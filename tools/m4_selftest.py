@@ -34,6 +34,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from lce_ctrl.firmware.qemu_m4 import (FPSCR_ROUND_TOWARD_ZERO, M4RunError, M4ToolMissing,  # noqa: E402
                                        run_fuzz_on_m4, run_selftest_on_m4)
+from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,15 +149,4 @@ def _app(profiles: list[str], seconds: float, opts: list[str], fpscr: int) -> in
 
 
 if __name__ == "__main__":
-    try:
-        status = main()
-        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
-    except KeyboardInterrupt:  # Ctrl-C (during a QEMU run too): one line and 128 + SIGINT, not a traceback
-        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as the other tools do
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
-        sys.exit(141)
-    sys.exit(status)
+    run_tool(main)  # Ctrl-C / SIGTERM (during a QEMU run too): one line and 130; | head: quiet 141

@@ -30,6 +30,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 from lce_ctrl.firmware.m4_cost import (M4StepCost, NoFixedCost, measure_many_vectors_cost_on_m4,  # noqa: E402
                                        measure_step_cost_on_m4)
 from lce_ctrl.firmware.qemu_m4 import M4RunError, M4ToolMissing  # noqa: E402
+from lce_ctrl.interrupts import run_tool  # noqa: E402
 
 #: --random's cap: the vectors' tables must fit the emulated board's 4 MB of code memory
 MAX_RANDOM = 1000
@@ -92,15 +93,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        status = main()
-        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's last flush
-    except KeyboardInterrupt:  # Ctrl-C (during a QEMU run too): one line and 128 + SIGINT, not a traceback
-        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # | head: stop quietly with 128 + SIGPIPE, as the other tools do
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the interpreter's last flush)
-        sys.exit(141)
-    sys.exit(status)
+    run_tool(main)  # Ctrl-C / SIGTERM (during a QEMU run too): one line and 130; | head: quiet 141

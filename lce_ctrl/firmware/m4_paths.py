@@ -184,26 +184,8 @@ def successors(insns: list[Instruction], entries: dict[int, str] | None = None) 
 
 def find_loop(insns: list[Instruction], entries: dict[int, str] | None = None) -> int | None:
     """The address where a cycle of the function's graph (from its first instruction) closes, or None."""
-    succ = successors(insns, entries)
-    if not insns:
-        return None
-    state = [0] * len(insns)  # 0 not seen, 1 on the current path, 2 done
-    state[0] = 1
-    stack = [(0, 0)]
-    while stack:
-        node, k = stack[-1]
-        if k < len(succ[node]):
-            stack[-1] = (node, k + 1)
-            nxt = succ[node][k]
-            if state[nxt] == 1:
-                return insns[nxt].address
-            if state[nxt] == 0:
-                state[nxt] = 1
-                stack.append((nxt, 0))
-        else:
-            state[node] = 2
-            stack.pop()
-    return None
+    closing = _depth_first(successors(insns, entries))[1]
+    return None if closing is None else insns[closing].address
 
 
 def entry_points(functions: dict[str, list[Instruction]]) -> dict[int, str]:
@@ -231,9 +213,8 @@ def longest_path(functions: dict[str, list[Instruction]], name: str, _memo: dict
     if loop is not None:
         raise ValueError(f"{name} has a loop (closing at {loop:#x}): its cost depends on how often it runs")
     succ = successors(insns, entries)
-    order = _topological(succ)  # from the first instruction: the reachable ones
     best = [0] * len(insns)
-    for i in reversed(order):
+    for i in _depth_first(succ)[0]:  # the reachable ones, each after those it leads to
         called = callee(insns[i], entries)
         cost = 1 + (longest_path(functions, called, memo) if called is not None else 0)
         best[i] = cost + max((best[j] for j in succ[i]), default=0)
@@ -241,23 +222,28 @@ def longest_path(functions: dict[str, list[Instruction]], name: str, _memo: dict
     return memo[name]
 
 
-def _topological(succ: list[list[int]]) -> list[int]:
-    """The nodes reachable from node 0 of the acyclic graph ``succ``, ordered so that every edge goes forward."""
+def _depth_first(succ: list[list[int]]) -> tuple[list[int], int | None]:
+    """A walk of ``succ`` from node 0: the nodes it reaches, each after all those it leads to
+    (post-order), and the first node a cycle comes back to (None when there is no cycle)."""
     order: list[int] = []
+    closing: int | None = None
     if not succ:
-        return order
-    seen = [False] * len(succ)
-    seen[0] = True
+        return order, closing
+    state = [0] * len(succ)  # 0 not seen, 1 on the current path, 2 done
+    state[0] = 1
     stack = [(0, 0)]
     while stack:
         node, k = stack[-1]
         if k < len(succ[node]):
             stack[-1] = (node, k + 1)
             nxt = succ[node][k]
-            if not seen[nxt]:
-                seen[nxt] = True
+            if state[nxt] == 1 and closing is None:
+                closing = nxt
+            if state[nxt] == 0:
+                state[nxt] = 1
                 stack.append((nxt, 0))
         else:
+            state[node] = 2
             order.append(node)
             stack.pop()
-    return order[::-1]
+    return order, closing
