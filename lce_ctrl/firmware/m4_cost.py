@@ -29,8 +29,8 @@ from pathlib import Path
 
 from .build import FIRMWARE_DIR
 from .m4_paths import OBJDUMP, disassemble, longest_path
-from .qemu_m4 import HARNESS_DIR, M4RunError, M4ToolMissing, build_and_run, check_opt, many_vector_sources, \
-    missing_tools
+from .qemu_m4 import (HARNESS_DIR, M4RunError, M4ToolMissing, build_and_run, check_core_folder, check_opt,
+                      many_vector_sources, missing_tools)
 
 #: QEMU's deterministic instruction counting: 2**10 ns of virtual time per guest instruction
 #: (SysTick, 24 bits on the board's 25 MHz clock, then moves 25.6 ticks per instruction and
@@ -129,10 +129,7 @@ def measure_step_cost_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", l
     """
     check_opt(opt)
     core = Path(core_dir)
-    absent = [f for f in CORE_FILES + ("lce_core_selftest.c", "lce_core.h", "lce_math.h", "lce_core_selftest.h")
-              if not (core / f).is_file()]
-    if absent:
-        raise M4RunError(f"{core}: no {', '.join(absent)} (a folder written by lce-codegen --out holds them)")
+    check_core_folder(core)  # the self-test's files: m4_cost_main.c includes lce_core_selftest.c
     why = missing_tools()
     if why:
         raise M4ToolMissing(why)

@@ -81,6 +81,13 @@ def missing_tools() -> str | None:
             + " ".join(p for _, p in missing) + "; .ci/run installs them)")
 
 
+def check_core_folder(core: Path) -> None:
+    """M4RunError unless ``core`` holds the generated files a self-test build needs (its C and headers)."""
+    absent = [f for f in CORE_FILES + ("lce_core.h", "lce_math.h", "lce_core_selftest.h") if not (core / f).is_file()]
+    if absent:
+        raise M4RunError(f"{core}: no {', '.join(absent)} (a folder written by lce-codegen --out holds them)")
+
+
 #: the optimisation flags the harness builds with
 OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
 
@@ -99,9 +106,7 @@ def run_selftest_on_m4(core_dir: Path | str = FIRMWARE_DIR / "generated", *, opt
     FPSCR bits set before the self-test (0: the reset state, round to nearest).
     """
     core = Path(core_dir)
-    absent = [f for f in CORE_FILES + ("lce_core.h", "lce_math.h", "lce_core_selftest.h") if not (core / f).is_file()]
-    if absent:
-        raise M4RunError(f"{core}: no {', '.join(absent)} (a folder written by lce-codegen --out holds them)")
+    check_core_folder(core)
     why = missing_tools()
     if why:
         raise M4ToolMissing(why)
