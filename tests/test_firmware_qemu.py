@@ -6,6 +6,7 @@ both from Debian); elsewhere the tests that need them skip with one line.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -129,7 +130,9 @@ def test_lce_codegen_verify_m4_checks_the_folder_it_wrote(tmp_path, capsys):
     assert codegen_main(["--out", str(tmp_path / "gen"), "--verify-m4"]) == 0
     out = capsys.readouterr().out
     assert "--verify-m4: the Cortex-M4F computes the host's bits (20 vectors, 0 ULP)" in out
-    assert "--verify-m4: a fixed cost: no loop in the step's code, at most 27,467 Cortex-M4F instructions" in out
+    # the bound is gcc's (27,467 with Debian 12's arm-none-eabi-gcc 12.2 at -O2); another gcc gives another
+    assert re.search(r"--verify-m4: a fixed cost: no loop in the step's code, at most [1-9][\d,]+ Cortex-M4F "
+                     r"instructions per step at -O2 \([\d,]+ \.\. [\d,]+ measured on the 20 vectors", out), out
 
 
 @pytest.mark.parametrize("outcome, status, needle", [
