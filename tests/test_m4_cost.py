@@ -21,11 +21,13 @@ needs_m4 = pytest.mark.skipif(missing_tools() is not None, reason=missing_tools(
 
 # A diamond (cbz picks one of two arms) with a call on the long arm, a helper of 3 instructions,
 # and a tail call into the helper; in objdump's format (--no-show-raw-insn).
-DIAMOND = """
+HELPER = """
 00000100 <helper>:
  100:	movs	r1, #1
  102:	adds	r0, r0, r1
  104:	bx	lr
+"""
+DIAMOND = HELPER + """
 
 00000200 <step>:
  200:	push	{r4, lr}
@@ -96,11 +98,7 @@ def test_conditional_calls_returns_and_tail_calls_keep_both_ways():
     """In an IT block: ``bleq`` is a call (its callee counted) that goes on; ``popne {pc}`` and
     ``ldmiaeq sp!, {pc}`` return or go on; ``beq.w helper`` tails into helper or goes on; ``blt`` is a
     branch ("less than"), not a call."""
-    text = """
-00000100 <helper>:
- 100:	movs	r1, #1
- 102:	adds	r0, r0, r1
- 104:	bx	lr
+    text = HELPER + """
 
 00000200 <g>:
  200:	cmp	r0, #0
